@@ -1,0 +1,58 @@
+# us — the two front-door commands are `make demo` and `make test`.
+# One cargo target dir (./target) serves cargo, clippy and maturin alike.
+
+SHELL := /bin/bash
+VENV ?= .venv
+PY := $(VENV)/bin/python
+PIP := $(VENV)/bin/pip
+export CARGO_TARGET_DIR ?= $(CURDIR)/target
+export PYTHONHASHSEED := 0
+SCALE ?= default
+
+.PHONY: setup venv build py-bindings test lint cargo-test pytest bench demo clean
+
+## setup: Python venv at .venv with the training stack, the Rust build, and the us_py bindings (idempotent)
+setup: venv build py-bindings
+
+venv: $(VENV)/.installed
+
+$(VENV)/.installed: python/train/pyproject.toml
+	test -x $(PY) || python3 -m venv $(VENV)
+	$(PIP) install -q --upgrade pip
+	$(PIP) install -q -e "python/train[dev]"
+	touch $@
+
+build:
+	cargo build --workspace --bins
+
+py-bindings: venv
+	VIRTUAL_ENV=$(CURDIR)/$(VENV) PATH=$(CURDIR)/$(VENV)/bin:$$PATH \
+	  $(VENV)/bin/maturin develop -q --manifest-path crates/us_py/Cargo.toml
+
+## lint: rustfmt, clippy (warnings are errors), ruff
+lint: venv
+	cargo fmt --all --check
+	cargo clippy --workspace --all-targets -- -D warnings
+	$(VENV)/bin/ruff check python tests
+	$(VENV)/bin/ruff format --check python tests
+
+cargo-test:
+	cargo test --workspace
+
+pytest: venv py-bindings build
+	$(PY) -m pytest -q python tests
+
+## test: everything CI runs
+test: lint cargo-test pytest
+
+## bench: every benchmark; writes bench/results.json
+bench: setup
+	cargo run --release -p us_runtime --bin us-runtime -- bench --out bench/results.json
+
+## demo: the main job, end to end
+demo: setup
+	@echo "make demo: the end-to-end pipeline is not built yet (see issue 7)"; exit 1
+
+clean:
+	cargo clean
+	rm -rf $(VENV)

@@ -1,0 +1,541 @@
+//! The one TOML configuration of a run (`configs/sim.toml`).
+//!
+//! Every section rejects unknown keys and every value is range-checked after
+//! parsing; an error names the key, the value it got and what is allowed.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+/// A configuration that could not be read, parsed or validated.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("cannot read config file {path}: {source}")]
+    Io {
+        /// The path that was tried.
+        path: String,
+        /// The underlying error.
+        source: std::io::Error,
+    },
+    /// TOML syntax error, unknown key or wrong type (the message names the key).
+    #[error("invalid config {origin}: {message}")]
+    Parse {
+        /// File name or `<string>`.
+        origin: String,
+        /// The parser's message, with line and column.
+        message: String,
+    },
+    /// A value outside its allowed range.
+    #[error("config key `{key}` = {value} is out of range: expected {allowed}")]
+    OutOfRange {
+        /// Dotted key, e.g. `controller.force_limit_n`.
+        key: String,
+        /// The value found.
+        value: String,
+        /// What is allowed, in words.
+        allowed: String,
+    },
+}
+
+/// Checks `lo <= v <= hi` (and finiteness) for the dotted `key`.
+fn check_range(key: &str, v: f64, lo: f64, hi: f64) -> Result<(), ConfigError> {
+    if v.is_finite() && v >= lo && v <= hi {
+        Ok(())
+    } else {
+        Err(ConfigError::OutOfRange {
+            key: key.to_string(),
+            value: v.to_string(),
+            allowed: format!("a number in [{lo}, {hi}]"),
+        })
+    }
+}
+
+/// Checks that `v` is one of `allowed` for the dotted `key`.
+fn check_one_of(key: &str, v: &str, allowed: &[&str]) -> Result<(), ConfigError> {
+    if allowed.contains(&v) {
+        Ok(())
+    } else {
+        Err(ConfigError::OutOfRange {
+            key: key.to_string(),
+            value: format!("{v:?}"),
+            allowed: format!("one of {allowed:?}"),
+        })
+    }
+}
+
+/// Timing of the run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SimConfig {
+    /// Master seed of the run (phantoms, start poses, noise).
+    pub seed: u64,
+    /// Rate at which observations are sampled and logged, Hz (reference: 10).
+    pub sample_rate_hz: f64,
+    /// Rate at which the policy is asked for an action, Hz (reference: 2).
+    pub control_rate_hz: f64,
+    /// Servo (physics and joint-target) rate, Hz.
+    pub servo_rate_hz: f64,
+    /// Longest episode, seconds of sim time.
+    pub max_episode_s: f64,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        Self {
+            seed: 0,
+            sample_rate_hz: 10.0,
+            control_rate_hz: 2.0,
+            servo_rate_hz: 500.0,
+            max_episode_s: 30.0,
+        }
+    }
+}
+
+/// Which patient is scanned.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PhantomConfig {
+    /// Phantom seed; seeds >= 1000 are reserved for evaluation.
+    pub seed: u64,
+    /// Cranio-caudal breathing amplitude of kidney and liver, metres (0 disables).
+    pub breathing_amplitude_m: f64,
+    /// Breathing period, seconds.
+    pub breathing_period_s: f64,
+}
+
+impl Default for PhantomConfig {
+    fn default() -> Self {
+        Self {
+            seed: 0,
+            breathing_amplitude_m: 0.0,
+            breathing_period_s: 4.0,
+        }
+    }
+}
+
+/// The convex abdominal transducer.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ProbeConfig {
+    /// Centre frequency, MHz.
+    pub frequency_mhz: f64,
+    /// Angular field of view of the fan, degrees.
+    pub field_of_view_deg: f64,
+    /// Imaging depth below the transducer face, metres.
+    pub depth_m: f64,
+    /// Radius of curvature of the convex array, metres.
+    pub radius_m: f64,
+    /// Dynamic range of log compression, dB.
+    pub dynamic_range_db: f64,
+    /// Overall receive gain, dB.
+    pub gain_db: f64,
+}
+
+impl Default for ProbeConfig {
+    fn default() -> Self {
+        Self {
+            frequency_mhz: 3.5,
+            field_of_view_deg: 60.0,
+            depth_m: 0.16,
+            radius_m: 0.05,
+            dynamic_range_db: 60.0,
+            gain_db: 0.0,
+        }
+    }
+}
+
+/// Soft-tissue reaction and force/torque sensor.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ContactConfig {
+    /// Small-indentation tissue stiffness of the whole probe face, N/m.
+    pub stiffness_n_per_m: f64,
+    /// Exponent of the stiffening law F = k d (1 + (d / d_ref)^p) (dimensionless).
+    pub stiffening_exponent: f64,
+    /// Indentation at which stiffness has doubled, metres.
+    pub stiffening_depth_m: f64,
+    /// Tissue damping, N s/m.
+    pub damping_n_s_per_m: f64,
+    /// Coulomb friction coefficient between gel-coated probe and skin.
+    pub friction_coefficient: f64,
+    /// Standard deviation of sensor force noise, N.
+    pub force_noise_n: f64,
+    /// Standard deviation of sensor torque noise, N m.
+    pub torque_noise_nm: f64,
+    /// Constant sensor bias on each force axis, N.
+    pub force_bias_n: f64,
+}
+
+impl Default for ContactConfig {
+    fn default() -> Self {
+        Self {
+            stiffness_n_per_m: 600.0,
+            stiffening_exponent: 2.0,
+            stiffening_depth_m: 0.02,
+            damping_n_s_per_m: 20.0,
+            friction_coefficient: 0.2,
+            force_noise_n: 0.05,
+            torque_noise_nm: 0.002,
+            force_bias_n: 0.0,
+        }
+    }
+}
+
+/// The force-limited Cartesian controller.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControllerConfig {
+    /// Contact force held along the probe axis, newtons.
+    pub force_setpoint_n: f64,
+    /// Lowest force setpoint an action may ask for, newtons.
+    pub force_min_n: f64,
+    /// Highest force setpoint an action may ask for, newtons.
+    pub force_max_n: f64,
+    /// Hard force limit, checked at the servo rate: above it the probe retracts, newtons.
+    pub force_limit_n: f64,
+    /// Largest translation one action may ask for, metres.
+    pub max_translation_m: f64,
+    /// Largest rotation one action may ask for, radians.
+    pub max_rotation_rad: f64,
+    /// Admittance gain: probe-axis velocity per newton of force error, m/(N s).
+    pub admittance_gain: f64,
+    /// Joint speed limit, rad/s (UR5e: 180 deg/s).
+    pub joint_speed_limit_rad_s: f64,
+    /// Joint acceleration limit, rad/s^2.
+    pub joint_acceleration_limit_rad_s2: f64,
+}
+
+impl Default for ControllerConfig {
+    fn default() -> Self {
+        Self {
+            force_setpoint_n: 8.0,
+            force_min_n: 3.0,
+            force_max_n: 15.0,
+            force_limit_n: 20.0,
+            max_translation_m: 0.01,
+            max_rotation_rad: 0.1,
+            admittance_gain: 0.002,
+            joint_speed_limit_rad_s: std::f64::consts::PI,
+            joint_acceleration_limit_rad_s2: 10.0,
+        }
+    }
+}
+
+/// The simulated sonographer's imperfections.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SonographerConfig {
+    /// Standard deviation of per-step translation noise, metres.
+    pub position_noise_m: f64,
+    /// Standard deviation of per-step rotation noise, radians.
+    pub rotation_noise_rad: f64,
+    /// Systematic bias of the perceived target, metres.
+    pub bias_m: f64,
+    /// Relative spread of hand speed between scans (0 = always the same).
+    pub speed_variation: f64,
+    /// Probability that a scan overshoots the target and corrects back.
+    pub overshoot_probability: f64,
+    /// Probability per step of hesitating (holding still).
+    pub hesitation_probability: f64,
+}
+
+impl Default for SonographerConfig {
+    fn default() -> Self {
+        Self {
+            position_noise_m: 0.0005,
+            rotation_noise_rad: 0.005,
+            bias_m: 0.001,
+            speed_variation: 0.2,
+            overshoot_probability: 0.2,
+            hesitation_probability: 0.05,
+        }
+    }
+}
+
+/// Where and how the run is logged.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LoggingConfig {
+    /// Directory that receives one MCAP file per recording.
+    pub dir: String,
+    /// Chunk compression: `zstd`, `lz4` or `none`.
+    pub compression: String,
+    /// Target uncompressed chunk size, bytes.
+    pub chunk_size_bytes: u64,
+}
+
+impl Default for LoggingConfig {
+    fn default() -> Self {
+        Self {
+            dir: "logs".into(),
+            compression: "zstd".into(),
+            chunk_size_bytes: 4 * 1024 * 1024,
+        }
+    }
+}
+
+/// Which policy drives the probe.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PolicyConfig {
+    /// `sonographer` (the simulated expert) or `onnx` (a trained network).
+    pub kind: String,
+    /// Exported policy network (for `kind = "onnx"`).
+    pub policy_onnx: String,
+    /// Exported state-quality network (for `kind = "onnx"`).
+    pub quality_onnx: String,
+    /// Episodes to run.
+    pub episodes: u32,
+}
+
+impl Default for PolicyConfig {
+    fn default() -> Self {
+        Self {
+            kind: "sonographer".into(),
+            policy_onnx: "models/policy.onnx".into(),
+            quality_onnx: "models/quality.onnx".into(),
+            episodes: 1,
+        }
+    }
+}
+
+/// The whole run configuration.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    /// Timing and seed.
+    pub sim: SimConfig,
+    /// The patient.
+    pub phantom: PhantomConfig,
+    /// The transducer and its image.
+    pub probe: ProbeConfig,
+    /// Tissue reaction and sensor.
+    pub contact: ContactConfig,
+    /// Force-limited Cartesian controller.
+    pub controller: ControllerConfig,
+    /// The simulated expert.
+    pub sonographer: SonographerConfig,
+    /// MCAP logging.
+    pub logging: LoggingConfig,
+    /// The policy that drives the probe.
+    pub policy: PolicyConfig,
+}
+
+impl Config {
+    /// Reads, parses and validates a TOML file.
+    pub fn from_file(path: impl AsRef<Path>) -> Result<Self, ConfigError> {
+        let path = path.as_ref();
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
+        Self::parse(&text, &path.display().to_string())
+    }
+
+    /// Parses and validates TOML text; `origin` names it in errors.
+    pub fn parse(text: &str, origin: &str) -> Result<Self, ConfigError> {
+        let cfg: Config = toml::from_str(text).map_err(|e| ConfigError::Parse {
+            origin: origin.to_string(),
+            message: e.to_string(),
+        })?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// Checks every value against its allowed range.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let s = &self.sim;
+        check_range("sim.sample_rate_hz", s.sample_rate_hz, 0.1, 1000.0)?;
+        check_range("sim.control_rate_hz", s.control_rate_hz, 0.1, 1000.0)?;
+        check_range("sim.servo_rate_hz", s.servo_rate_hz, 50.0, 5000.0)?;
+        check_range("sim.max_episode_s", s.max_episode_s, 0.1, 3600.0)?;
+        for (key, rate) in [
+            ("sim.sample_rate_hz", s.sample_rate_hz),
+            ("sim.control_rate_hz", s.control_rate_hz),
+        ] {
+            let ratio = s.servo_rate_hz / rate;
+            if (ratio - ratio.round()).abs() > 1e-9 {
+                return Err(ConfigError::OutOfRange {
+                    key: key.into(),
+                    value: rate.to_string(),
+                    allowed: format!(
+                        "a rate that divides sim.servo_rate_hz = {} exactly",
+                        s.servo_rate_hz
+                    ),
+                });
+            }
+        }
+        let p = &self.phantom;
+        check_range(
+            "phantom.breathing_amplitude_m",
+            p.breathing_amplitude_m,
+            0.0,
+            0.02,
+        )?;
+        check_range("phantom.breathing_period_s", p.breathing_period_s, 3.0, 5.0)?;
+        let pr = &self.probe;
+        check_range("probe.frequency_mhz", pr.frequency_mhz, 1.0, 15.0)?;
+        check_range("probe.field_of_view_deg", pr.field_of_view_deg, 10.0, 120.0)?;
+        check_range("probe.depth_m", pr.depth_m, 0.02, 0.30)?;
+        check_range("probe.radius_m", pr.radius_m, 0.01, 0.1)?;
+        check_range("probe.dynamic_range_db", pr.dynamic_range_db, 20.0, 100.0)?;
+        check_range("probe.gain_db", pr.gain_db, -40.0, 40.0)?;
+        let c = &self.contact;
+        check_range("contact.stiffness_n_per_m", c.stiffness_n_per_m, 50.0, 5000.0)?;
+        check_range("contact.stiffening_exponent", c.stiffening_exponent, 1.0, 4.0)?;
+        check_range("contact.stiffening_depth_m", c.stiffening_depth_m, 0.002, 0.1)?;
+        check_range("contact.damping_n_s_per_m", c.damping_n_s_per_m, 0.0, 1000.0)?;
+        check_range("contact.friction_coefficient", c.friction_coefficient, 0.0, 1.5)?;
+        check_range("contact.force_noise_n", c.force_noise_n, 0.0, 5.0)?;
+        check_range("contact.torque_noise_nm", c.torque_noise_nm, 0.0, 0.5)?;
+        check_range("contact.force_bias_n", c.force_bias_n, -5.0, 5.0)?;
+        let k = &self.controller;
+        check_range("controller.force_limit_n", k.force_limit_n, 1.0, 50.0)?;
+        check_range("controller.force_min_n", k.force_min_n, 0.0, k.force_limit_n)?;
+        check_range(
+            "controller.force_max_n",
+            k.force_max_n,
+            k.force_min_n,
+            k.force_limit_n,
+        )?;
+        check_range(
+            "controller.force_setpoint_n",
+            k.force_setpoint_n,
+            k.force_min_n,
+            k.force_max_n,
+        )?;
+        check_range("controller.max_translation_m", k.max_translation_m, 1e-5, 0.1)?;
+        check_range("controller.max_rotation_rad", k.max_rotation_rad, 1e-4, 1.0)?;
+        check_range("controller.admittance_gain", k.admittance_gain, 0.0, 0.1)?;
+        check_range(
+            "controller.joint_speed_limit_rad_s",
+            k.joint_speed_limit_rad_s,
+            0.01,
+            std::f64::consts::PI,
+        )?;
+        check_range(
+            "controller.joint_acceleration_limit_rad_s2",
+            k.joint_acceleration_limit_rad_s2,
+            0.1,
+            100.0,
+        )?;
+        let so = &self.sonographer;
+        check_range("sonographer.position_noise_m", so.position_noise_m, 0.0, 0.01)?;
+        check_range("sonographer.rotation_noise_rad", so.rotation_noise_rad, 0.0, 0.2)?;
+        check_range("sonographer.bias_m", so.bias_m, 0.0, 0.01)?;
+        check_range("sonographer.speed_variation", so.speed_variation, 0.0, 0.9)?;
+        check_range(
+            "sonographer.overshoot_probability",
+            so.overshoot_probability,
+            0.0,
+            1.0,
+        )?;
+        check_range(
+            "sonographer.hesitation_probability",
+            so.hesitation_probability,
+            0.0,
+            0.9,
+        )?;
+        let l = &self.logging;
+        check_one_of("logging.compression", &l.compression, &["zstd", "lz4", "none"])?;
+        check_range(
+            "logging.chunk_size_bytes",
+            l.chunk_size_bytes as f64,
+            4096.0,
+            1024.0 * 1024.0 * 1024.0,
+        )?;
+        let po = &self.policy;
+        check_one_of("policy.kind", &po.kind, &["sonographer", "onnx"])?;
+        check_range("policy.episodes", po.episodes as f64, 1.0, 100_000.0)?;
+        Ok(())
+    }
+
+    /// Serialises back to TOML (embedded in MCAP metadata).
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("a validated config always serialises")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn shipped() -> String {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs/sim.toml");
+        std::fs::read_to_string(path).expect("configs/sim.toml ships with the repo")
+    }
+
+    #[test]
+    fn shipped_config_parses_and_equals_defaults() {
+        let cfg = Config::parse(&shipped(), "sim.toml").unwrap();
+        assert_eq!(cfg, Config::default());
+    }
+
+    #[test]
+    fn unknown_key_is_rejected_by_name() {
+        let err = Config::parse("[controller]\nforce_limt_n = 20.0\n", "t").unwrap_err();
+        let msg = err.to_string();
+        assert!(matches!(err, ConfigError::Parse { .. }));
+        assert!(msg.contains("force_limt_n"), "{msg}");
+    }
+
+    #[test]
+    fn unknown_section_is_rejected() {
+        let err = Config::parse("[robot_arm]\nx = 1\n", "t").unwrap_err();
+        assert!(err.to_string().contains("robot_arm"), "{err}");
+    }
+
+    #[test]
+    fn wrong_type_names_the_key() {
+        let err = Config::parse("[sim]\nseed = \"abc\"\n", "t").unwrap_err();
+        let msg = err.to_string();
+        assert!(msg.contains("seed"), "{msg}");
+    }
+
+    #[test]
+    fn out_of_range_names_key_value_and_range() {
+        let err = Config::parse("[controller]\nforce_limit_n = 500.0\n", "t").unwrap_err();
+        let msg = err.to_string();
+        assert!(msg.contains("controller.force_limit_n"), "{msg}");
+        assert!(msg.contains("500"), "{msg}");
+        assert!(msg.contains("[1, 50]"), "{msg}");
+    }
+
+    #[test]
+    fn setpoint_must_sit_inside_the_force_band() {
+        let err = Config::parse("[controller]\nforce_setpoint_n = 18.0\n", "t").unwrap_err();
+        assert!(err.to_string().contains("controller.force_setpoint_n"), "{err}");
+    }
+
+    #[test]
+    fn rates_must_divide_the_servo_rate() {
+        let err = Config::parse("[sim]\ncontrol_rate_hz = 3.0\n", "t").unwrap_err();
+        assert!(err.to_string().contains("sim.control_rate_hz"), "{err}");
+    }
+
+    #[test]
+    fn bad_enum_value_lists_the_choices() {
+        let err = Config::parse("[policy]\nkind = \"magic\"\n", "t").unwrap_err();
+        let msg = err.to_string();
+        assert!(msg.contains("policy.kind") && msg.contains("onnx"), "{msg}");
+    }
+
+    #[test]
+    fn missing_file_is_a_clear_error() {
+        let err = Config::from_file("/nonexistent/sim.toml").unwrap_err();
+        assert!(err.to_string().contains("/nonexistent/sim.toml"), "{err}");
+    }
+
+    #[test]
+    fn nan_is_out_of_range() {
+        let err = Config::parse("[probe]\ndepth_m = nan\n", "t").unwrap_err();
+        assert!(err.to_string().contains("probe.depth_m"), "{err}");
+    }
+
+    #[test]
+    fn round_trips_through_toml() {
+        let cfg = Config::default();
+        assert_eq!(Config::parse(&cfg.to_toml(), "t").unwrap(), cfg);
+    }
+}

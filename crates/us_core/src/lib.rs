@@ -1,0 +1,12 @@
+//! `us_core`: the shared vocabulary of the `us` runtime.
+//!
+//! Plain data types with their conventions (SI units, `[w, x, y, z]`
+//! quaternions, named frames), the robot model loaded from URDF with its
+//! kinematics, the force-limited Cartesian controller, and the TOML
+//! configuration. No I/O beyond reading a URDF or config file.
+
+pub mod config;
+pub mod quat;
+pub mod types;
+
+pub use types::{Action, Observation, Pose, Twist, Wrench, IMAGE_SIZE};

@@ -1,0 +1,65 @@
+//! Quaternion conventions at the boundary: `[w, x, y, z]`, unit norm, `w >= 0`.
+
+use nalgebra::{Quaternion, UnitQuaternion};
+
+/// Converts a unit quaternion to `[w, x, y, z]` with the sign chosen so `w >= 0`.
+pub fn to_wxyz(q: &UnitQuaternion<f64>) -> [f64; 4] {
+    let q = q.quaternion();
+    let s = if q.w < 0.0 { -1.0 } else { 1.0 };
+    [s * q.w, s * q.i, s * q.j, s * q.k]
+}
+
+/// Builds a unit quaternion from `[w, x, y, z]`; `None` if any entry is not
+/// finite or the norm is too small to normalise.
+pub fn from_wxyz(wxyz: [f64; 4]) -> Option<UnitQuaternion<f64>> {
+    if wxyz.iter().any(|v| !v.is_finite()) {
+        return None;
+    }
+    let q = Quaternion::new(wxyz[0], wxyz[1], wxyz[2], wxyz[3]);
+    if q.norm() < 1e-9 {
+        return None;
+    }
+    Some(UnitQuaternion::from_quaternion(q))
+}
+
+/// `normalize(o + d_o)` with the sign kept so `w >= 0`: how an action's `dO`
+/// is applied to an orientation (DESIGN.md, "Actions and control").
+pub fn apply_delta(o: [f64; 4], d_o: [f64; 4]) -> Option<[f64; 4]> {
+    let sum = [o[0] + d_o[0], o[1] + d_o[1], o[2] + d_o[2], o[3] + d_o[3]];
+    from_wxyz(sum).map(|q| to_wxyz(&q))
+}
+
+/// Element-wise `b - a` of two boundary quaternions: the `dO` that takes `a` to `b`.
+pub fn delta(a: [f64; 4], b: [f64; 4]) -> [f64; 4] {
+    [b[0] - a[0], b[1] - a[1], b[2] - a[2], b[3] - a[3]]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wxyz_round_trip_keeps_w_non_negative() {
+        let q = UnitQuaternion::from_euler_angles(0.3, -2.9, 1.2);
+        let w = to_wxyz(&q);
+        assert!(w[0] >= 0.0);
+        let back = from_wxyz(w).unwrap();
+        assert!(back.angle_to(&q) < 1e-12);
+    }
+
+    #[test]
+    fn delta_then_apply_recovers_target() {
+        let a = to_wxyz(&UnitQuaternion::from_euler_angles(0.1, 0.2, 0.3));
+        let b = to_wxyz(&UnitQuaternion::from_euler_angles(0.15, 0.1, 0.35));
+        let got = apply_delta(a, delta(a, b)).unwrap();
+        for i in 0..4 {
+            assert!((got[i] - b[i]).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn non_finite_quaternion_is_rejected() {
+        assert!(from_wxyz([f64::NAN, 0.0, 0.0, 0.0]).is_none());
+        assert!(from_wxyz([0.0; 4]).is_none());
+    }
+}

@@ -1,0 +1,49 @@
+//! The `us-runtime` command line: parses arguments and dispatches to one
+//! module per subcommand under `commands/`.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+use crate::commands;
+
+/// Robotic ultrasound scanning runtime: simulator, controller, policy, logger.
+#[derive(Debug, Parser)]
+#[command(name = "us-runtime", version, about, long_about = None)]
+pub struct Cli {
+    /// Run configuration (TOML); see configs/sim.toml.
+    #[arg(long, global = true, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// What to do; with none, run the session the config describes.
+    #[command(subcommand)]
+    pub command: Option<Command>,
+}
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Robot model: forward and inverse kinematics.
+    #[command(subcommand)]
+    Robot(commands::robot::RobotCommand),
+}
+
+/// Parses the command line, runs it, and maps errors to a message and exit code 1.
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// Runs a parsed command line.
+pub fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Some(Command::Robot(cmd)) => commands::robot::run(cmd, cli.config.as_deref()),
+        None => commands::session::run(cli.config.as_deref()),
+    }
+}

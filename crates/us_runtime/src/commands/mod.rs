@@ -1,0 +1,4 @@
+//! One module per `us-runtime` subcommand.
+
+pub mod robot;
+pub mod session;

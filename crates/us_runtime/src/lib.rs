@@ -1,0 +1,5 @@
+//! `us_runtime`: the nodes of a run (sim, controller, policy, logger), their
+//! iceoryx2 topics, MCAP logging and the `us-runtime` command line.
+
+pub mod cli;
+pub mod commands;

@@ -1,0 +1,6 @@
+//! `us_sim`: the simulated patient and sonographer.
+//!
+//! A procedural kidney phantom, the probe-tissue contact that yields the
+//! wrench at the force/torque sensor, the B-mode image of the probe's
+//! imaging plane, the task's ground truth, the simulated sonographer and the
+//! stepping environment that ties them together. Pure logic: no files, no IPC.
