@@ -47,7 +47,7 @@ test: lint cargo-test pytest
 
 ## bench: every benchmark; writes bench/results.json
 bench: setup
-	cargo run --release -p us_runtime --bin us-runtime -- bench --out bench/results.json
+	$(PY) bench/collect.py
 
 ## demo: the main job, end to end
 demo: setup

@@ -204,6 +204,16 @@ pub struct ControllerConfig {
     pub joint_speed_limit_rad_s: f64,
     /// Joint acceleration limit, rad/s^2.
     pub joint_acceleration_limit_rad_s2: f64,
+    /// Fastest probe translation the controller commands, m/s (caps the per-action translation at high control rates).
+    pub max_linear_speed_m_s: f64,
+    /// Fastest probe rotation the controller commands, rad/s.
+    pub max_angular_speed_rad_s: f64,
+    /// Change of force setpoint per metre of action along the beam axis, N/m.
+    pub force_nudge_n_per_m: f64,
+    /// Lower corner of the box in `base` that the probe origin must stay in, metres.
+    pub workspace_min_m: [f64; 3],
+    /// Upper corner of the box in `base` that the probe origin must stay in, metres.
+    pub workspace_max_m: [f64; 3],
 }
 
 impl Default for ControllerConfig {
@@ -218,6 +228,11 @@ impl Default for ControllerConfig {
             admittance_gain: 0.002,
             joint_speed_limit_rad_s: std::f64::consts::PI,
             joint_acceleration_limit_rad_s2: 10.0,
+            max_linear_speed_m_s: 0.05,
+            max_angular_speed_rad_s: 0.5,
+            force_nudge_n_per_m: 600.0,
+            workspace_min_m: [0.15, -0.35, -0.10],
+            workspace_max_m: [0.75, 0.35, 0.50],
         }
     }
 }
@@ -420,6 +435,21 @@ impl Config {
             0.1,
             100.0,
         )?;
+        check_range("controller.max_linear_speed_m_s", k.max_linear_speed_m_s, 1e-4, 0.5)?;
+        check_range(
+            "controller.max_angular_speed_rad_s",
+            k.max_angular_speed_rad_s,
+            1e-3,
+            3.0,
+        )?;
+        check_range("controller.force_nudge_n_per_m", k.force_nudge_n_per_m, 0.0, 1e5)?;
+        for (i, axis) in ["x", "y", "z"].iter().enumerate() {
+            let lo_key = format!("controller.workspace_min_m[{i}] ({axis})");
+            let hi_key = format!("controller.workspace_max_m[{i}] ({axis})");
+            // UR5e reach is 0.85 m: a box beyond 1 m around the base cannot be reached anyway.
+            check_range(&lo_key, k.workspace_min_m[i], -1.0, 1.0)?;
+            check_range(&hi_key, k.workspace_max_m[i], k.workspace_min_m[i] + 1e-3, 1.0)?;
+        }
         let so = &self.sonographer;
         check_range("sonographer.position_noise_m", so.position_noise_m, 0.0, 0.01)?;
         check_range("sonographer.rotation_noise_rad", so.rotation_noise_rad, 0.0, 0.2)?;

@@ -6,7 +6,9 @@
 //! configuration. No I/O beyond reading a URDF or config file.
 
 pub mod config;
+pub mod controller;
 pub mod quat;
+pub mod robot;
 pub mod types;
 
 pub use types::{Action, Observation, Pose, Twist, Wrench, IMAGE_SIZE};

@@ -1,2 +1,25 @@
 //! `us_py`: the pyo3 module that exposes the simulator, the sonographer, the
 //! robot model and the MCAP log reader to Python.
+//!
+//! Python never re-implements what Rust does: every class here is a thin
+//! wrapper that checks and converts arrays at the boundary (`convert`) and
+//! calls the Rust crates. Arrays cross as numpy `float64`/`uint8`;
+//! quaternions are `[w, x, y, z]` with `w >= 0`.
+
+use pyo3::prelude::*;
+
+pub mod convert;
+pub mod errors;
+pub mod log;
+pub mod robot;
+
+/// Robotic-ultrasound simulator, UR5e robot model, sonographer and MCAP log
+/// reader of the `us` project (Rust, via pyo3).
+#[pymodule]
+fn us_py(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add_class::<robot::PyRobot>()?;
+    m.add_function(wrap_pyfunction!(log::read_log, m)?)?;
+    m.add_function(wrap_pyfunction!(log::write_synthetic_log, m)?)?;
+    Ok(())
+}

@@ -26,6 +26,12 @@ pub enum Command {
     /// Robot model: forward and inverse kinematics.
     #[command(subcommand)]
     Robot(commands::robot::RobotCommand),
+    /// Print a checksum line per received image (IPC tests and debugging).
+    #[command(hide = true)]
+    IpcEcho(crate::ipc::cli::EchoArgs),
+    /// Publish synthetic images of known content (IPC tests and debugging).
+    #[command(hide = true)]
+    IpcPublish(crate::ipc::cli::PublishArgs),
 }
 
 /// Parses the command line, runs it, and maps errors to a message and exit code 1.
@@ -44,6 +50,8 @@ pub fn main() -> ExitCode {
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Some(Command::Robot(cmd)) => commands::robot::run(cmd, cli.config.as_deref()),
+        Some(Command::IpcEcho(args)) => crate::ipc::cli::echo(&args),
+        Some(Command::IpcPublish(args)) => crate::ipc::cli::publish(&args),
         None => commands::session::run(cli.config.as_deref()),
     }
 }

@@ -4,3 +4,8 @@
 //! wrench at the force/torque sensor, the B-mode image of the probe's
 //! imaging plane, the task's ground truth, the simulated sonographer and the
 //! stepping environment that ties them together. Pure logic: no files, no IPC.
+pub mod contact;
+pub mod ground_truth;
+pub mod phantom;
+pub mod scene;
+pub mod ultrasound;

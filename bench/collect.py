@@ -1,0 +1,69 @@
+"""Runs every benchmark of the project and writes bench/results.json.
+
+Each benchmark is a command that prints, as its last line of stdout, a JSON
+list of figures: {"name", "value", "unit", optional "baseline": {"name",
+"value", "unit"}, optional "ratio", optional "note"}. This script only runs
+them and merges their figures; the measuring is done by the benchmarks.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+# (name, command) pairs; Rust benchmarks are release builds of examples.
+BENCHMARKS: list[tuple[str, list[str]]] = [
+    ("render", ["cargo", "run", "-q", "--release", "-p", "us_sim", "--example", "bench_render", "--", "--json"]),
+    ("contact", ["cargo", "run", "-q", "--release", "-p", "us_sim", "--example", "bench_contact", "--", "--json"]),
+    ("env", ["cargo", "run", "-q", "--release", "-p", "us_sim", "--example", "bench_env", "--", "--json"]),
+    ("log", ["cargo", "run", "-q", "--release", "-p", "us_log", "--example", "bench_log", "--", "--json"]),
+    ("ipc", ["cargo", "run", "-q", "--release", "-p", "us_runtime", "--example", "bench_ipc", "--", "--json"]),
+    ("train", [sys.executable, "-m", "us_train.bench", "--json"]),
+]
+
+
+def main() -> int:
+    only = set(sys.argv[1:])
+    figures: list[dict] = []
+    failures: list[str] = []
+    for name, cmd in BENCHMARKS:
+        if only and name not in only:
+            continue
+        print(f"[bench] {name}: {' '.join(cmd)}", flush=True)
+        t0 = time.perf_counter()
+        proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
+        if proc.returncode != 0:
+            failures.append(name)
+            print(proc.stderr[-4000:], file=sys.stderr)
+            continue
+        lines = [ln for ln in proc.stdout.strip().splitlines() if ln.strip()]
+        try:
+            got = json.loads(lines[-1])
+        except (IndexError, json.JSONDecodeError):
+            failures.append(name)
+            print(f"[bench] {name}: last stdout line is not JSON", file=sys.stderr)
+            continue
+        for fig in got if isinstance(got, list) else [got]:
+            fig.setdefault("benchmark", name)
+            figures.append(fig)
+            print(f"    {fig['name']}: {fig['value']:.4g} {fig['unit']}")
+        print(f"    ({time.perf_counter() - t0:.1f} s)")
+    out = {
+        "machine": {"platform": platform.platform(), "python": platform.python_version()},
+        "figures": figures,
+        "failed": failures,
+    }
+    path = ROOT / "bench" / "results.json"
+    path.write_text(json.dumps(out, indent=2) + "\n")
+    print(f"[bench] wrote {path} ({len(figures)} figures, {len(failures)} failed)")
+    return 1 if failures else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

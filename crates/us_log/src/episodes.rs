@@ -1,0 +1,344 @@
+//! [`read_episodes`]: a recording as per-episode columnar arrays, the form
+//! the training side wants (one contiguous buffer per field, sample-major).
+//!
+//! A sample is the set of messages sharing one log time inside an episode;
+//! it is kept only when image, pose, joints, wrench, action and label are
+//! all present (a crash can cut the last one short). `/us/quality` is
+//! optional (NaN where absent).
+
+use std::path::Path;
+
+use base64::Engine;
+use serde::Deserialize;
+
+use crate::reader::{self, ChannelInfo, Problem, ProblemKind, ScanReport};
+use crate::schemas;
+use crate::LogError;
+
+/// One episode, columnar; `n` samples, arrays sample-major.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct EpisodeData {
+    /// Episode index.
+    pub index: u32,
+    /// Phantom seed.
+    pub phantom_seed: u64,
+    /// Episode start time, ns.
+    pub start_time_ns: u64,
+    /// Episode end time, ns (`None` if the recording stopped inside the episode).
+    pub end_time_ns: Option<u64>,
+    /// Outcome from the end event (`None` if unfinished).
+    pub outcome: Option<String>,
+    /// Probe position in base at the start, m.
+    pub start_position: [f64; 3],
+    /// Probe orientation `[w, x, y, z]` at the start.
+    pub start_orientation: [f64; 4],
+    /// Samples.
+    pub n: usize,
+    /// Image width.
+    pub width: u32,
+    /// Image height.
+    pub height: u32,
+    /// Sample times, ns `[n]`.
+    pub time_ns: Vec<u64>,
+    /// Images, mono8 `[n * height * width]`.
+    pub images: Vec<u8>,
+    /// Probe position in base, m `[n * 3]`.
+    pub position: Vec<f64>,
+    /// Probe orientation in base `[w, x, y, z]` `[n * 4]`.
+    pub orientation: Vec<f64>,
+    /// Wrench `[fx, fy, fz, tx, ty, tz]` in ft_sensor `[n * 6]`.
+    pub wrench: Vec<f64>,
+    /// Executed action `[dpx, dpy, dpz, dow, dox, doy, doz]` `[n * 7]`.
+    pub action: Vec<f64>,
+    /// Action executed as asked `[n]`.
+    pub action_executed: Vec<bool>,
+    /// Joint names.
+    pub joint_names: Vec<String>,
+    /// Joint angles, rad `[n * joints]`.
+    pub joints: Vec<f64>,
+    /// Joint velocities, rad/s `[n * joints]`.
+    pub joint_velocities: Vec<f64>,
+    /// Label: acceptable standard plane `[n]`.
+    pub label: Vec<bool>,
+    /// Label: plane distance, m `[n]`.
+    pub label_distance_m: Vec<f64>,
+    /// Label: plane angle, rad `[n]`.
+    pub label_angle_rad: Vec<f64>,
+    /// Label: centroid offset, mm `[n]`.
+    pub label_centroid_offset_mm: Vec<f64>,
+    /// q(s) `[n]`, NaN where not logged.
+    pub quality: Vec<f64>,
+}
+
+/// A message decoded into what the columns need.
+enum Msg {
+    Episode(schemas::Episode),
+    Image { w: u32, h: u32, data: Vec<u8> },
+    Pose([f64; 3], [f64; 4]),
+    Joints(schemas::JointState),
+    Wrench([f64; 6]),
+    Action([f64; 7], bool),
+    Label(schemas::Label),
+    Quality(f64),
+    Other,
+    Bad(String),
+}
+
+fn decode(c: &ChannelInfo, _t: u64, data: &[u8]) -> Msg {
+    fn parse<'a, T: Deserialize<'a>>(c: &ChannelInfo, data: &'a [u8]) -> Result<T, String> {
+        serde_json::from_slice(data)
+            .map_err(|e| format!("{} ({}): {e}", c.topic, c.schema_name))
+    }
+    let r = match c.topic.as_str() {
+        t if t == schemas::IMAGE.topic => parse::<schemas::RawImage>(c, data).and_then(|m| {
+            let bytes = base64::engine::general_purpose::STANDARD
+                .decode(m.data.as_bytes())
+                .map_err(|e| format!("{}: image data is not base64: {e}", c.topic))?;
+            if m.encoding != "mono8" || bytes.len() != (m.width * m.height) as usize {
+                return Err(format!(
+                    "{}: {} bytes of {:?} for {}x{}: expected mono8 with width*height bytes",
+                    c.topic,
+                    bytes.len(),
+                    m.encoding,
+                    m.width,
+                    m.height
+                ));
+            }
+            Ok(Msg::Image {
+                w: m.width,
+                h: m.height,
+                data: bytes,
+            })
+        }),
+        t if t == schemas::PROBE_POSE.topic => parse::<schemas::PoseInFrame>(c, data)
+            .map(|m| Msg::Pose(m.pose.position.to_array(), m.pose.orientation.to_wxyz())),
+        t if t == schemas::JOINT_STATE.topic => parse(c, data).map(Msg::Joints),
+        t if t == schemas::WRENCH.topic => parse::<schemas::Wrench>(c, data).map(|m| {
+            let (f, q) = (m.force, m.torque);
+            Msg::Wrench([f[0], f[1], f[2], q[0], q[1], q[2]])
+        }),
+        t if t == schemas::ACTION.topic => parse::<schemas::Action>(c, data).map(|m| {
+            let (p, o) = (m.dp, m.d_o);
+            Msg::Action([p[0], p[1], p[2], o[0], o[1], o[2], o[3]], m.executed)
+        }),
+        t if t == schemas::LABEL.topic => parse(c, data).map(Msg::Label),
+        t if t == schemas::QUALITY.topic => parse::<schemas::Quality>(c, data).map(|m| Msg::Quality(m.q)),
+        t if t == schemas::EPISODE.topic => parse(c, data).map(Msg::Episode),
+        _ => Ok(Msg::Other),
+    };
+    r.unwrap_or_else(Msg::Bad)
+}
+
+/// The messages of one sample gathered so far.
+#[derive(Default)]
+struct Pending {
+    time_ns: u64,
+    image: Option<(u32, u32, Vec<u8>)>,
+    pose: Option<([f64; 3], [f64; 4])>,
+    joints: Option<schemas::JointState>,
+    wrench: Option<[f64; 6]>,
+    action: Option<([f64; 7], bool)>,
+    label: Option<schemas::Label>,
+    quality: Option<f64>,
+    any: bool,
+}
+
+/// Builds the episodes from the ordered message stream.
+#[derive(Default)]
+struct Builder {
+    episodes: Vec<EpisodeData>,
+    open: Option<EpisodeData>,
+    pending: Pending,
+    incomplete_samples: u64,
+    outside_episode: u64,
+    bad_messages: Vec<String>,
+}
+
+impl Builder {
+    fn flush_sample(&mut self) {
+        let p = std::mem::take(&mut self.pending);
+        if !p.any {
+            return;
+        }
+        let Some(ep) = self.open.as_mut() else {
+            self.outside_episode += 1;
+            return;
+        };
+        let (Some((w, h, img)), Some((pos, ori)), Some(joints), Some(wrench), Some((act, exe)), Some(label)) =
+            (p.image, p.pose, p.joints, p.wrench, p.action, p.label)
+        else {
+            self.incomplete_samples += 1;
+            return;
+        };
+        if ep.n == 0 {
+            ep.width = w;
+            ep.height = h;
+            ep.joint_names = joints.name.clone();
+        }
+        if (w, h) != (ep.width, ep.height) || joints.position.len() != ep.joint_names.len() {
+            self.bad_messages.push(format!(
+                "episode {} sample at t={} ns: image {w}x{h} / {} joints differ from the episode's {}x{} / {}",
+                ep.index,
+                p.time_ns,
+                joints.position.len(),
+                ep.width,
+                ep.height,
+                ep.joint_names.len()
+            ));
+            return;
+        }
+        ep.n += 1;
+        ep.time_ns.push(p.time_ns);
+        ep.images.extend_from_slice(&img);
+        ep.position.extend_from_slice(&pos);
+        ep.orientation.extend_from_slice(&ori);
+        ep.joints.extend_from_slice(&joints.position);
+        ep.joint_velocities.extend_from_slice(&joints.velocity);
+        ep.wrench.extend_from_slice(&wrench);
+        ep.action.extend_from_slice(&act);
+        ep.action_executed.push(exe);
+        ep.label.push(label.acceptable);
+        ep.label_distance_m.push(label.distance_m);
+        ep.label_angle_rad.push(label.angle_rad);
+        ep.label_centroid_offset_mm.push(label.centroid_offset_mm);
+        ep.quality.push(p.quality.unwrap_or(f64::NAN));
+    }
+
+    fn push(&mut self, t: u64, m: Msg) {
+        if self.pending.any && t != self.pending.time_ns {
+            self.flush_sample();
+        }
+        let m = match m {
+            Msg::Episode(e) => {
+                self.flush_sample();
+                self.on_episode(t, e);
+                return;
+            }
+            Msg::Other => return,
+            Msg::Bad(why) => {
+                self.bad_messages.push(why);
+                return;
+            }
+            m => m,
+        };
+        let p = &mut self.pending;
+        match m {
+            Msg::Image { w, h, data } => p.image = Some((w, h, data)),
+            Msg::Pose(a, b) => p.pose = Some((a, b)),
+            Msg::Joints(j) => p.joints = Some(j),
+            Msg::Wrench(w) => p.wrench = Some(w),
+            Msg::Action(a, e) => p.action = Some((a, e)),
+            Msg::Label(l) => p.label = Some(l),
+            Msg::Quality(q) => p.quality = Some(q),
+            Msg::Episode(_) | Msg::Other | Msg::Bad(_) => unreachable!("handled above"),
+        }
+        p.time_ns = t;
+        p.any = true;
+    }
+
+    fn on_episode(&mut self, t: u64, e: schemas::Episode) {
+        match e.event.as_str() {
+            "start" => {
+                if let Some(unfinished) = self.open.take() {
+                    self.episodes.push(unfinished);
+                }
+                self.open = Some(EpisodeData {
+                    index: e.index,
+                    phantom_seed: e.phantom_seed,
+                    start_time_ns: t,
+                    start_position: e.start_pose.position,
+                    start_orientation: e.start_pose.orientation,
+                    ..EpisodeData::default()
+                });
+            }
+            "end" => match self.open.take() {
+                Some(mut ep) if ep.index == e.index => {
+                    ep.end_time_ns = Some(t);
+                    ep.outcome = Some(e.outcome);
+                    self.episodes.push(ep);
+                }
+                other => {
+                    self.open = other;
+                    self.bad_messages
+                        .push(format!("end of episode {} at t={t} ns without its start", e.index));
+                }
+            },
+            other => self
+                .bad_messages
+                .push(format!("/us/episode event {other:?}: expected \"start\" or \"end\"")),
+        }
+    }
+
+    fn finish(mut self) -> Self {
+        self.flush_sample();
+        if let Some(ep) = self.open.take() {
+            self.episodes.push(ep);
+        }
+        self
+    }
+}
+
+/// Everything [`read_episodes_with_report`] found.
+#[derive(Clone, Debug)]
+pub struct EpisodesRead {
+    /// The episodes, in file order.
+    pub episodes: Vec<EpisodeData>,
+    /// The scan (damage, metadata, channels).
+    pub report: ScanReport,
+}
+
+/// Reads every episode of a recording, recovering what it can from damaged
+/// or unfinished files; [`EpisodesRead::report`] says what was lost.
+pub fn read_episodes_with_report(path: impl AsRef<Path>) -> Result<EpisodesRead, LogError> {
+    let path = path.as_ref();
+    let mut b = Builder::default();
+    let mut report = reader::scan(path, decode, |_, t, m| b.push(t, m))?;
+    let b = b.finish();
+    if b.incomplete_samples > 0 {
+        report.problems.push(Problem {
+            kind: ProblemKind::Truncated,
+            offset: report.file_size,
+            message: format!(
+                "{} samples lack one of image/pose/joints/wrench/action/label: dropped",
+                b.incomplete_samples
+            ),
+        });
+    }
+    if b.outside_episode > 0 {
+        report.problems.push(Problem {
+            kind: ProblemKind::BadMessage,
+            offset: 0,
+            message: format!("{} samples outside any episode: dropped", b.outside_episode),
+        });
+    }
+    if let Some(first) = b.bad_messages.first() {
+        report.problems.push(Problem {
+            kind: ProblemKind::BadMessage,
+            offset: 0,
+            message: format!("{} bad messages, the first: {first}", b.bad_messages.len()),
+        });
+    }
+    Ok(EpisodesRead {
+        episodes: b.episodes,
+        report,
+    })
+}
+
+/// Reads every episode of a recording as columnar arrays.
+///
+/// Damaged or unfinished files give what could be recovered; only a file
+/// from which nothing can be read is an error. Use
+/// [`read_episodes_with_report`] to learn what was lost.
+pub fn read_episodes(path: impl AsRef<Path>) -> Result<Vec<EpisodeData>, LogError> {
+    let path = path.as_ref();
+    let r = read_episodes_with_report(path)?;
+    if r.report.messages == 0 && !r.report.problems.is_empty() {
+        let why: Vec<&str> = r.report.problems.iter().map(|p| p.message.as_str()).collect();
+        return Err(LogError::Unreadable(format!(
+            "{}: nothing readable: {}",
+            path.display(),
+            why.join("; ")
+        )));
+    }
+    Ok(r.episodes)
+}

@@ -1,0 +1,72 @@
+//! `us_log`: MCAP schemas, writer and reader of `us` recordings.
+//!
+//! - [`schemas`]: topics, Foxglove and `us.*` JSON schemas, message types.
+//! - [`writer`]: [`LogWriter`], one file per recording, episodes one after another.
+//! - [`reader`]: a recovering scanner (files without footer, truncated, damaged chunks).
+//! - [`episodes`]: [`read_episodes`], per-episode columnar arrays for training.
+//! - [`inspect`]: [`inspect()`](inspect::inspect), the report behind `us-runtime inspect`.
+//! - [`synthetic`]: deterministic synthetic recordings for tests and benchmarks.
+//!
+//! Nothing here depends on the simulator: the writer takes plain data.
+
+use std::path::Path;
+
+pub mod episodes;
+pub mod inspect;
+pub mod reader;
+pub mod schemas;
+pub mod synthetic;
+pub mod writer;
+
+pub use episodes::{read_episodes, EpisodeData};
+pub use inspect::{inspect, InspectReport, Status};
+pub use writer::{
+    ActionRecord, Compression, EpisodeStart, LabelRecord, LinkTransform, LogOptions, LogWriter,
+    SampleRecord, WriteStats,
+};
+
+/// Why a log could not be written or read.
+#[derive(Debug, thiserror::Error)]
+pub enum LogError {
+    /// The file could not be opened, read or written.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The underlying error.
+        source: std::io::Error,
+    },
+    /// The MCAP library refused a write.
+    #[error("{path}: MCAP error: {source}")]
+    Mcap {
+        /// The file.
+        path: String,
+        /// The underlying error.
+        source: mcap::McapError,
+    },
+    /// The file is not an MCAP file at all.
+    #[error("{0}")]
+    NotMcap(String),
+    /// Nothing usable could be recovered from the file.
+    #[error("{0}")]
+    Unreadable(String),
+    /// Bad input to the writer (names the field, the value and what was expected).
+    #[error("invalid log input: {0}")]
+    InvalidInput(String),
+}
+
+impl LogError {
+    pub(crate) fn io(path: &Path, source: std::io::Error) -> Self {
+        Self::Io {
+            path: path.display().to_string(),
+            source,
+        }
+    }
+
+    pub(crate) fn mcap(path: &Path, source: mcap::McapError) -> Self {
+        Self::Mcap {
+            path: path.display().to_string(),
+            source,
+        }
+    }
+}

@@ -1,0 +1,549 @@
+//! A recovering, chunk-parallel scanner of MCAP files.
+//!
+//! The scanner walks the top-level records itself instead of trusting the
+//! summary, so it reads files that were never finished (no footer: the
+//! writer crashed or was killed), files truncated in the middle of a record,
+//! and files with damaged chunks: a chunk whose CRC or compression stream is
+//! broken is reported by offset and skipped, and reading goes on with the
+//! next record. Only a damaged record *header* (opcode or length) stops the
+//! walk, because nothing after it can be located.
+//!
+//! Chunks are decompressed and their messages decoded on all cores (rayon),
+//! then handed to the consumer in file order.
+
+use std::collections::{BTreeMap, HashMap};
+use std::fs::File;
+use std::io::{BufReader, Read};
+use std::path::Path;
+
+use mcap::records::{self, op};
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::LogError;
+
+/// Largest record the scanner accepts, bytes; a longer length field means the header is damaged.
+const MAX_RECORD_LEN: u64 = 1 << 32;
+/// Chunks decoded in parallel per batch: bounds memory to a few chunk sizes per core.
+const BATCH_CHUNKS: usize = 16;
+
+/// A channel as declared in the file.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize)]
+pub struct ChannelInfo {
+    /// Channel id.
+    pub id: u16,
+    /// Topic.
+    pub topic: String,
+    /// Schema name (empty when the channel has none).
+    pub schema_name: String,
+    /// Schema encoding.
+    pub schema_encoding: String,
+    /// Message encoding.
+    pub message_encoding: String,
+}
+
+/// What kind of damage a [`Problem`] is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ProblemKind {
+    /// The file has no footer: the writer never called finish (crash or kill).
+    NoFooter,
+    /// The file ends inside a record.
+    Truncated,
+    /// A chunk's CRC does not match its content.
+    CrcMismatch,
+    /// A chunk could not be decompressed or its records parsed.
+    BadChunk,
+    /// A record header (opcode or length) is invalid; nothing after it can be read.
+    BadRecord,
+    /// A message refers to a channel that was never declared (its chunk was lost).
+    UnknownChannel,
+    /// A message's payload does not parse as its schema.
+    BadMessage,
+    /// The summary disagrees with what was read.
+    SummaryMismatch,
+}
+
+/// One thing wrong with a file, located by byte offset.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize)]
+pub struct Problem {
+    /// Category.
+    pub kind: ProblemKind,
+    /// Byte offset of the record concerned (or of the end of the file).
+    pub offset: u64,
+    /// What is wrong, in words.
+    pub message: String,
+}
+
+/// What a scan found, besides the messages it handed over.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct ScanReport {
+    /// File size, bytes.
+    pub file_size: u64,
+    /// MCAP header profile.
+    pub profile: String,
+    /// MCAP header library.
+    pub library: String,
+    /// A footer was found (the writer finished the file).
+    pub has_footer: bool,
+    /// Chunks read whole.
+    pub chunks_ok: u64,
+    /// Chunks that were damaged and skipped.
+    pub chunks_bad: u64,
+    /// Good chunks per compression (`""` = none).
+    pub compression: BTreeMap<String, u64>,
+    /// Compressed bytes of good chunks.
+    pub compressed_bytes: u64,
+    /// Uncompressed bytes of good chunks.
+    pub uncompressed_bytes: u64,
+    /// Messages handed to the consumer.
+    pub messages: u64,
+    /// Earliest message log time, ns.
+    pub first_time_ns: Option<u64>,
+    /// Latest message log time, ns.
+    pub last_time_ns: Option<u64>,
+    /// Channels by id.
+    pub channels: BTreeMap<u16, ChannelInfo>,
+    /// Metadata records (name -> key -> value), in file order.
+    pub metadata: Vec<(String, BTreeMap<String, String>)>,
+    /// Message count stated by the summary's statistics, if the file has one.
+    pub summary_message_count: Option<u64>,
+    /// Everything found wrong.
+    pub problems: Vec<Problem>,
+}
+
+impl ScanReport {
+    /// Metadata value `key` of the first metadata record called `name`.
+    pub fn metadata_value(&self, name: &str, key: &str) -> Option<&str> {
+        self.metadata
+            .iter()
+            .find(|(n, _)| n == name)
+            .and_then(|(_, m)| m.get(key))
+            .map(String::as_str)
+    }
+
+    /// Complete: a footer and nothing wrong.
+    pub fn is_complete(&self) -> bool {
+        self.has_footer && self.problems.is_empty()
+    }
+
+    /// A one-line account of what was recovered, for error messages.
+    pub fn recovered_summary(&self) -> String {
+        let upto = match self.last_time_ns {
+            Some(t) => format!(" up to t={:.3} s", t as f64 * 1e-9),
+            None => String::new(),
+        };
+        format!(
+            "recovered {} chunks ({} damaged), {} messages{upto}",
+            self.chunks_ok, self.chunks_bad, self.messages
+        )
+    }
+}
+
+/// A record taken out of a chunk (or from the top level).
+enum Rec {
+    Schema {
+        id: u16,
+        name: String,
+        encoding: String,
+    },
+    Channel(records::Channel),
+    Message {
+        channel_id: u16,
+        log_time: u64,
+        data: Vec<u8>,
+    },
+}
+
+/// A unit of work of one batch, in file order.
+enum Item {
+    Chunk { offset: u64, body: Vec<u8> },
+    Loose(Vec<Rec>),
+}
+
+/// A decoded chunk: its records, or why it was skipped.
+struct DecodedChunk {
+    records: Vec<Rec>,
+    compression: String,
+    compressed: u64,
+    uncompressed: u64,
+}
+
+fn opcode_name(opcode: u8) -> &'static str {
+    match opcode {
+        op::HEADER => "header",
+        op::FOOTER => "footer",
+        op::SCHEMA => "schema",
+        op::CHANNEL => "channel",
+        op::MESSAGE => "message",
+        op::CHUNK => "chunk",
+        op::MESSAGE_INDEX => "message index",
+        op::CHUNK_INDEX => "chunk index",
+        op::ATTACHMENT => "attachment",
+        op::ATTACHMENT_INDEX => "attachment index",
+        op::STATISTICS => "statistics",
+        op::METADATA => "metadata",
+        op::METADATA_INDEX => "metadata index",
+        op::SUMMARY_OFFSET => "summary offset",
+        op::DATA_END => "data end",
+        _ => "private",
+    }
+}
+
+fn decode_chunk(offset: u64, body: &[u8]) -> Result<DecodedChunk, Problem> {
+    let bad = |kind, message: String| Problem {
+        kind,
+        offset,
+        message: format!("chunk at offset {offset}: {message}"),
+    };
+    let (header, data) = match mcap::parse_record(op::CHUNK, body) {
+        Ok(records::Record::Chunk { header, data }) => (header, data),
+        Ok(_) => unreachable!("parse_record(CHUNK) yields a chunk"),
+        Err(e) => return Err(bad(ProblemKind::BadChunk, format!("malformed header: {e}"))),
+    };
+    let compression = header.compression.clone();
+    let compressed = header.compressed_size;
+    let uncompressed = header.uncompressed_size;
+    let reader = mcap::read::ChunkReader::new(header, &data).map_err(|e| {
+        bad(
+            ProblemKind::BadChunk,
+            format!("cannot read ({compression:?}): {e}"),
+        )
+    })?;
+    let mut out = Vec::new();
+    for rec in reader {
+        let rec = rec.map_err(|e| match e {
+            mcap::McapError::BadChunkCrc { saved, calculated } => bad(
+                ProblemKind::CrcMismatch,
+                format!("CRC mismatch (stored {saved:08x}, computed {calculated:08x})"),
+            ),
+            other => bad(
+                ProblemKind::BadChunk,
+                format!("damaged {compression:?} data: {other}"),
+            ),
+        })?;
+        match rec {
+            records::Record::Schema { header, .. } => out.push(Rec::Schema {
+                id: header.id,
+                name: header.name,
+                encoding: header.encoding,
+            }),
+            records::Record::Channel(c) => out.push(Rec::Channel(c)),
+            records::Record::Message { header, data } => out.push(Rec::Message {
+                channel_id: header.channel_id,
+                log_time: header.log_time,
+                data: data.into_owned(),
+            }),
+            _ => {}
+        }
+    }
+    Ok(DecodedChunk {
+        records: out,
+        compression,
+        compressed,
+        uncompressed,
+    })
+}
+
+/// Reads exactly `buf.len()` bytes or as many as the file still has.
+fn read_full(r: &mut impl Read, buf: &mut [u8]) -> std::io::Result<usize> {
+    let mut n = 0;
+    while n < buf.len() {
+        match r.read(&mut buf[n..]) {
+            Ok(0) => break,
+            Ok(k) => n += k,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(e) => return Err(e),
+        }
+    }
+    Ok(n)
+}
+
+/// The shared state of a scan while batches are processed.
+struct Scanner {
+    report: ScanReport,
+    schemas: HashMap<u16, (String, String)>,
+    orphans: u64,
+    first_orphan_offset: Option<u64>,
+}
+
+impl Scanner {
+    fn add_schema(&mut self, id: u16, name: String, encoding: String) {
+        self.schemas.insert(id, (name, encoding));
+    }
+
+    fn add_channel(&mut self, c: records::Channel) {
+        let (schema_name, schema_encoding) =
+            self.schemas.get(&c.schema_id).cloned().unwrap_or_default();
+        self.report.channels.insert(
+            c.id,
+            ChannelInfo {
+                id: c.id,
+                topic: c.topic,
+                schema_name,
+                schema_encoding,
+                message_encoding: c.message_encoding,
+            },
+        );
+    }
+
+    fn process_batch<T, D, C>(&mut self, batch: &mut Vec<Item>, decode: &D, consume: &mut C)
+    where
+        T: Send,
+        D: Fn(&ChannelInfo, u64, &[u8]) -> T + Sync,
+        C: FnMut(&ChannelInfo, u64, T),
+    {
+        let items = std::mem::take(batch);
+        let decoded: Vec<(u64, Result<DecodedChunk, Problem>)> = items
+            .into_par_iter()
+            .map(|item| match item {
+                Item::Chunk { offset, body } => (offset, decode_chunk(offset, &body)),
+                Item::Loose(records) => (
+                    u64::MAX,
+                    Ok(DecodedChunk {
+                        records,
+                        compression: String::new(),
+                        compressed: 0,
+                        uncompressed: 0,
+                    }),
+                ),
+            })
+            .collect();
+        // Declarations first, in order, so the parallel decode below sees
+        // every channel that precedes its messages.
+        let mut messages: Vec<(u64, u16, u64, Vec<u8>)> = Vec::new();
+        for (offset, d) in decoded {
+            match d {
+                Err(p) => {
+                    self.report.chunks_bad += 1;
+                    self.report.problems.push(p);
+                }
+                Ok(d) => {
+                    if offset != u64::MAX {
+                        self.report.chunks_ok += 1;
+                        *self.report.compression.entry(d.compression).or_insert(0) += 1;
+                        self.report.compressed_bytes += d.compressed;
+                        self.report.uncompressed_bytes += d.uncompressed;
+                    }
+                    for r in d.records {
+                        match r {
+                            Rec::Schema { id, name, encoding } => {
+                                self.add_schema(id, name, encoding)
+                            }
+                            Rec::Channel(c) => self.add_channel(c),
+                            Rec::Message {
+                                channel_id,
+                                log_time,
+                                data,
+                            } => messages.push((offset, channel_id, log_time, data)),
+                        }
+                    }
+                }
+            }
+        }
+        let channels = &self.report.channels;
+        let values: Vec<Option<T>> = messages
+            .par_iter()
+            .map(|(_, id, t, data)| channels.get(id).map(|c| decode(c, *t, data)))
+            .collect();
+        for ((offset, id, t, _), v) in messages.into_iter().zip(values) {
+            match v {
+                None => {
+                    self.orphans += 1;
+                    self.first_orphan_offset.get_or_insert(offset);
+                }
+                Some(v) => {
+                    let r = &mut self.report;
+                    r.messages += 1;
+                    r.first_time_ns = Some(r.first_time_ns.map_or(t, |f| f.min(t)));
+                    r.last_time_ns = Some(r.last_time_ns.map_or(t, |l| l.max(t)));
+                    let c = &self.report.channels[&id];
+                    consume(c, t, v);
+                }
+            }
+        }
+    }
+}
+
+/// Scans `path`, decoding every message with `decode` (in parallel) and
+/// handing the results to `consume` in file order.
+///
+/// Errors only when nothing can be read at all (the file cannot be opened,
+/// or does not start with the MCAP magic); every other kind of damage is
+/// listed in [`ScanReport::problems`] and reading goes on where it can.
+pub fn scan<T, D, C>(path: &Path, decode: D, mut consume: C) -> Result<ScanReport, LogError>
+where
+    T: Send,
+    D: Fn(&ChannelInfo, u64, &[u8]) -> T + Sync,
+    C: FnMut(&ChannelInfo, u64, T),
+{
+    let file = File::open(path).map_err(|e| LogError::io(path, e))?;
+    let file_size = file.metadata().map_err(|e| LogError::io(path, e))?.len();
+    let mut r = BufReader::with_capacity(1 << 20, file);
+    let mut magic = [0u8; 8];
+    let n = read_full(&mut r, &mut magic).map_err(|e| LogError::io(path, e))?;
+    if n < magic.len() || magic != mcap::MAGIC {
+        return Err(LogError::NotMcap(format!(
+            "{}: not an MCAP file: the first 8 bytes are {:02x?}, expected the MCAP magic {:02x?}",
+            path.display(),
+            &magic[..n],
+            mcap::MAGIC
+        )));
+    }
+    let mut s = Scanner {
+        report: ScanReport {
+            file_size,
+            ..ScanReport::default()
+        },
+        schemas: HashMap::new(),
+        orphans: 0,
+        first_orphan_offset: None,
+    };
+    let mut batch: Vec<Item> = Vec::new();
+    let mut loose: Vec<Rec> = Vec::new();
+    let mut offset = magic.len() as u64;
+    let mut in_summary = false;
+    let mut head = [0u8; 9];
+    loop {
+        let n = read_full(&mut r, &mut head).map_err(|e| LogError::io(path, e))?;
+        if n == 0 {
+            break;
+        }
+        if n < head.len() {
+            s.report.problems.push(Problem {
+                kind: ProblemKind::Truncated,
+                offset,
+                message: format!(
+                    "file ends at offset {} inside a record header ({n} of 9 bytes)",
+                    offset + n as u64
+                ),
+            });
+            break;
+        }
+        let opcode = head[0];
+        let len = u64::from_le_bytes(head[1..].try_into().expect("8 bytes"));
+        let remaining = file_size.saturating_sub(offset + 9);
+        if opcode == 0 || (0x10..0x80).contains(&opcode) || len > MAX_RECORD_LEN {
+            s.report.problems.push(Problem {
+                kind: ProblemKind::BadRecord,
+                offset,
+                message: format!(
+                    "record at offset {offset}: invalid header (opcode {opcode:#04x}, length {len}): \
+                     the file is damaged here and nothing after it can be located"
+                ),
+            });
+            break;
+        }
+        if len > remaining {
+            s.report.problems.push(Problem {
+                kind: ProblemKind::Truncated,
+                offset,
+                message: format!(
+                    "{} at offset {offset} declares {len} bytes but the file ends after {remaining}: \
+                     the file was cut while this record was written",
+                    opcode_name(opcode)
+                ),
+            });
+            break;
+        }
+        let mut body = vec![0u8; len as usize];
+        r.read_exact(&mut body)
+            .map_err(|e| LogError::io(path, e))?;
+        let here = offset;
+        offset += 9 + len;
+        match opcode {
+            op::CHUNK if !in_summary => {
+                if !loose.is_empty() {
+                    batch.push(Item::Loose(std::mem::take(&mut loose)));
+                }
+                batch.push(Item::Chunk { offset: here, body });
+                if batch.len() >= BATCH_CHUNKS {
+                    s.process_batch(&mut batch, &decode, &mut consume);
+                }
+            }
+            op::DATA_END => {
+                in_summary = true;
+            }
+            op::FOOTER => {
+                s.report.has_footer = true;
+                break;
+            }
+            op::MESSAGE_INDEX | op::CHUNK_INDEX | op::ATTACHMENT | op::ATTACHMENT_INDEX => {}
+            op::METADATA_INDEX | op::SUMMARY_OFFSET => {}
+            op::HEADER | op::SCHEMA | op::CHANNEL | op::MESSAGE | op::METADATA | op::STATISTICS => {
+                match mcap::parse_record(opcode, &body) {
+                    Err(e) => s.report.problems.push(Problem {
+                        kind: ProblemKind::BadRecord,
+                        offset: here,
+                        message: format!(
+                            "{} record at offset {here} does not parse: {e}",
+                            opcode_name(opcode)
+                        ),
+                    }),
+                    Ok(records::Record::Header(h)) => {
+                        s.report.profile = h.profile;
+                        s.report.library = h.library;
+                    }
+                    Ok(records::Record::Metadata(m)) => s.report.metadata.push((m.name, m.metadata)),
+                    Ok(records::Record::Statistics(st)) => {
+                        s.report.summary_message_count = Some(st.message_count)
+                    }
+                    // The summary repeats schemas and channels: known already.
+                    Ok(_) if in_summary => {}
+                    Ok(records::Record::Schema { header, .. }) => loose.push(Rec::Schema {
+                        id: header.id,
+                        name: header.name,
+                        encoding: header.encoding,
+                    }),
+                    Ok(records::Record::Channel(c)) => loose.push(Rec::Channel(c)),
+                    Ok(records::Record::Message { header, data }) => loose.push(Rec::Message {
+                        channel_id: header.channel_id,
+                        log_time: header.log_time,
+                        data: data.into_owned(),
+                    }),
+                    Ok(_) => {}
+                }
+            }
+            _ => {}
+        }
+    }
+    if !loose.is_empty() {
+        batch.push(Item::Loose(loose));
+    }
+    s.process_batch(&mut batch, &decode, &mut consume);
+    if s.orphans > 0 {
+        let offset = s.first_orphan_offset.unwrap_or(0);
+        s.report.problems.push(Problem {
+            kind: ProblemKind::UnknownChannel,
+            offset,
+            message: format!(
+                "{} messages (first in the chunk at offset {offset}) refer to channels that are \
+                 not declared in any readable chunk: skipped",
+                s.orphans
+            ),
+        });
+    }
+    if !s.report.has_footer {
+        let summary = s.report.recovered_summary();
+        s.report.problems.insert(
+            0,
+            Problem {
+                kind: ProblemKind::NoFooter,
+                offset: file_size,
+                message: format!("no footer: the file was not finished (writer crashed or was killed); {summary}"),
+            },
+        );
+    } else if let Some(stated) = s.report.summary_message_count {
+        if stated != s.report.messages + s.orphans && s.report.chunks_bad == 0 {
+            s.report.problems.push(Problem {
+                kind: ProblemKind::SummaryMismatch,
+                offset: file_size,
+                message: format!(
+                    "the summary states {stated} messages but {} were read",
+                    s.report.messages
+                ),
+            });
+        }
+    }
+    Ok(s.report)
+}

@@ -1,0 +1,249 @@
+//! Deterministic synthetic recordings: every field of sample `i` of episode
+//! `e` is a closed-form function of `(e, i)`, so a test (Rust or Python) can
+//! check a log it did not write itself value by value.
+//!
+//! Image pixel at row `r`, column `c` (all integer arithmetic, no overflow):
+//! `(7 r + 13 c + 31 i + 101 e + ((2654435761 r c + 40503 i) >> 7)) mod 256`.
+
+use std::path::Path;
+
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+
+use crate::writer::{
+    ActionRecord, EpisodeStart, LabelRecord, LinkTransform, LogOptions, LogWriter, SampleRecord,
+    WriteStats,
+};
+use crate::LogError;
+
+/// Joint names of the synthetic arm (those of the UR5e URDF).
+pub const JOINT_NAMES: [&str; 6] = [
+    "shoulder_pan_joint",
+    "shoulder_lift_joint",
+    "elbow_joint",
+    "wrist_1_joint",
+    "wrist_2_joint",
+    "wrist_3_joint",
+];
+
+/// Sample interval of the synthetic recording: 10 Hz, the reference sample rate.
+pub const SAMPLE_PERIOD_NS: u64 = 100_000_000;
+
+/// What to generate.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SyntheticSpec {
+    /// Episodes.
+    pub episodes: u32,
+    /// Samples per episode.
+    pub samples: u32,
+    /// Image side, pixels.
+    pub image_size: u32,
+    /// Log q(s) on `/us/quality`.
+    pub with_quality: bool,
+}
+
+impl Default for SyntheticSpec {
+    fn default() -> Self {
+        Self {
+            episodes: 2,
+            samples: 20,
+            image_size: 224,
+            with_quality: true,
+        }
+    }
+}
+
+/// One sample with owned data.
+#[derive(Clone, Debug, PartialEq)]
+pub struct OwnedSample {
+    /// Sim time, ns.
+    pub time_ns: u64,
+    /// Image, `size * size`.
+    pub image: Vec<u8>,
+    /// Image side.
+    pub size: u32,
+    /// Probe position in base, m.
+    pub position: [f64; 3],
+    /// Probe orientation `[w, x, y, z]`.
+    pub orientation: [f64; 4],
+    /// Joint angles, rad.
+    pub joint_positions: [f64; 6],
+    /// Joint velocities, rad/s.
+    pub joint_velocities: [f64; 6],
+    /// Wrench `[fx, fy, fz, tx, ty, tz]`.
+    pub wrench: [f64; 6],
+    /// Action and its execution.
+    pub action: ActionRecord,
+    /// Label.
+    pub label: LabelRecord,
+    /// q(s).
+    pub quality: Option<f64>,
+}
+
+/// Start time of episode `e`, ns: episodes follow each other with a one-sample gap.
+pub fn episode_start_ns(spec: &SyntheticSpec, e: u32) -> u64 {
+    u64::from(e) * (u64::from(spec.samples) + 2) * SAMPLE_PERIOD_NS
+}
+
+/// Pixel `(r, c)` of sample `i` of episode `e` (see the module docs).
+pub fn pixel(e: u32, i: u32, r: u32, c: u32) -> u8 {
+    let (e, i, r, c) = (u64::from(e), u64::from(i), u64::from(r), u64::from(c));
+    ((7 * r + 13 * c + 31 * i + 101 * e + ((2_654_435_761 * r * c + 40_503 * i) >> 7)) % 256) as u8
+}
+
+/// Orientation of sample `i` of episode `e`: a small tilt about x and y.
+fn orientation(e: u32, i: u32) -> [f64; 4] {
+    let q = UnitQuaternion::from_euler_angles(
+        std::f64::consts::PI - 0.01 * f64::from(i),
+        0.02 * f64::from(e),
+        0.003 * f64::from(i),
+    );
+    us_core::quat::to_wxyz(&q)
+}
+
+/// Sample `i` of episode `e`.
+pub fn sample(spec: &SyntheticSpec, e: u32, i: u32) -> OwnedSample {
+    let n = spec.image_size;
+    let mut image = Vec::with_capacity((n * n) as usize);
+    for r in 0..n {
+        for c in 0..n {
+            image.push(pixel(e, i, r, c));
+        }
+    }
+    let fi = f64::from(i);
+    let fe = f64::from(e);
+    let mut joint_positions = [0.0; 6];
+    let mut joint_velocities = [0.0; 6];
+    for j in 0..6 {
+        joint_positions[j] = -1.5 + 0.5 * j as f64 + 0.001 * fi + 0.01 * fe;
+        joint_velocities[j] = 0.01 * (j as f64 + 1.0) * (fi * 0.3).sin();
+    }
+    let o = orientation(e, i);
+    let o_next = orientation(e, i + 1);
+    OwnedSample {
+        time_ns: episode_start_ns(spec, e) + (u64::from(i) + 1) * SAMPLE_PERIOD_NS,
+        image,
+        size: n,
+        position: [0.4 + 0.001 * fi, -0.1 + 0.05 * fe, 0.12 - 0.0001 * fi],
+        orientation: o,
+        joint_positions,
+        joint_velocities,
+        wrench: [
+            0.1 * (fi * 0.7).sin(),
+            -0.2 + 0.01 * fe,
+            -(5.0 + f64::from(i % 10)),
+            0.001 * fi,
+            -0.002,
+            1e-4 * fe,
+        ],
+        action: ActionRecord {
+            action: [0.001, -0.0005 * fe, 1e-4, o_next[0] - o[0], o_next[1] - o[1], o_next[2] - o[2], o_next[3] - o[3]],
+            executed: i % 7 != 0,
+            translation_clamps: u32::from(i % 7 == 0),
+            rotation_clamps: 0,
+        },
+        label: LabelRecord {
+            acceptable: i % 3 == 0,
+            distance_m: 0.001 * f64::from(i % 3),
+            angle_rad: 0.01 * f64::from(i % 5),
+            centroid_offset_mm: 0.5 * f64::from(i % 4),
+        },
+        quality: spec.with_quality.then(|| f64::from(i) / f64::from(spec.samples.max(1))),
+    }
+}
+
+/// Link transforms of the synthetic arm: world -> base -> shoulder ... -> probe.
+pub fn transforms(i: u32) -> Vec<(String, String, Isometry3<f64>)> {
+    let chain = [
+        "world",
+        "base",
+        "shoulder_link",
+        "upper_arm_link",
+        "forearm_link",
+        "wrist_1_link",
+        "wrist_2_link",
+        "wrist_3_link",
+        "flange",
+        "ft_sensor",
+        "probe",
+    ];
+    chain
+        .windows(2)
+        .enumerate()
+        .map(|(k, w)| {
+            let iso = Isometry3::from_parts(
+                Translation3::new(0.01 * k as f64, 0.1, 0.001 * f64::from(i)),
+                UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.1 * k as f64),
+            );
+            (w[0].to_string(), w[1].to_string(), iso)
+        })
+        .collect()
+}
+
+/// Options the synthetic recordings are written with.
+pub fn options(compression: crate::Compression, chunk_size_bytes: u64) -> LogOptions {
+    LogOptions {
+        compression,
+        chunk_size_bytes,
+        joint_names: JOINT_NAMES.iter().map(|s| s.to_string()).collect(),
+        config_toml: Some("[sim]\nseed = 7\n".to_string()),
+        ..LogOptions::default()
+    }
+}
+
+/// Writes the episodes of `spec` into an open writer; with `end_last = false`
+/// the last episode is left open (as a crashed recorder would).
+pub fn write_episodes(w: &mut LogWriter, spec: &SyntheticSpec, end_last: bool) -> Result<(), LogError> {
+    for e in 0..spec.episodes {
+        let first = sample(spec, e, 0);
+        w.begin_episode(EpisodeStart {
+            index: e,
+            time_ns: episode_start_ns(spec, e),
+            phantom_seed: 100 + u64::from(e),
+            start_position: first.position,
+            start_orientation: first.orientation,
+        })?;
+        for i in 0..spec.samples {
+            let s = sample(spec, e, i);
+            let tf = transforms(i);
+            let links: Vec<LinkTransform<'_>> = tf
+                .iter()
+                .map(|(p, c, iso)| LinkTransform {
+                    parent: p,
+                    child: c,
+                    transform: *iso,
+                })
+                .collect();
+            w.write_sample(&SampleRecord {
+                time_ns: s.time_ns,
+                image: &s.image,
+                width: s.size,
+                height: s.size,
+                position: s.position,
+                orientation: s.orientation,
+                joint_positions: &s.joint_positions,
+                joint_velocities: &s.joint_velocities,
+                transforms: &links,
+                wrench: s.wrench,
+                action: s.action,
+                label: s.label,
+                quality: s.quality,
+            })?;
+        }
+        if end_last || e + 1 < spec.episodes {
+            let end = episode_start_ns(spec, e) + (u64::from(spec.samples) + 1) * SAMPLE_PERIOD_NS;
+            w.end_episode(end, if e % 2 == 0 { "reached" } else { "timeout" })?;
+        }
+    }
+    Ok(())
+}
+
+/// Writes a complete synthetic recording to `path`.
+pub fn write_synthetic(
+    path: &Path,
+    spec: &SyntheticSpec,
+    options: &LogOptions,
+) -> Result<WriteStats, LogError> {
+    let mut w = LogWriter::create(path, options)?;
+    write_episodes(&mut w, spec, true)?;
+    w.finish()
+}

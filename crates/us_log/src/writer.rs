@@ -1,0 +1,515 @@
+//! [`LogWriter`]: one MCAP file per recording, episodes one after another.
+//!
+//! Layout of a file: header (library `us-runtime <version>`), a first chunk
+//! with every schema and channel, the run config as metadata `us.config`,
+//! then chunks of messages (zstd by default), and on [`LogWriter::finish`]
+//! the summary and footer. Chunks are built in memory and written whole
+//! (`disable_seeking`), so a writer killed at any moment leaves a file whose
+//! every complete chunk is readable (see [`crate::reader`]).
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+
+use base64::Engine;
+use nalgebra::Isometry3;
+
+use crate::schemas::{self, ChannelDef, Time};
+use crate::LogError;
+
+/// Chunk compression of a recording.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Compression {
+    /// Zstandard (the default: best ratio at high speed).
+    Zstd,
+    /// LZ4 (faster, larger).
+    Lz4,
+    /// Uncompressed chunks.
+    None,
+}
+
+impl Compression {
+    /// Parses `zstd`, `lz4` or `none` (the values of `logging.compression`).
+    pub fn parse(s: &str) -> Result<Self, LogError> {
+        match s {
+            "zstd" => Ok(Self::Zstd),
+            "lz4" => Ok(Self::Lz4),
+            "none" => Ok(Self::None),
+            other => Err(LogError::InvalidInput(format!(
+                "compression {other:?} is not supported: expected one of \"zstd\", \"lz4\", \"none\""
+            ))),
+        }
+    }
+
+    fn to_mcap(self) -> Option<mcap::Compression> {
+        match self {
+            Self::Zstd => Some(mcap::Compression::Zstd),
+            Self::Lz4 => Some(mcap::Compression::Lz4),
+            Self::None => None,
+        }
+    }
+}
+
+/// How a recording is written.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LogOptions {
+    /// Chunk compression.
+    pub compression: Compression,
+    /// Target uncompressed chunk size, bytes (a chunk is closed once it exceeds this).
+    pub chunk_size_bytes: u64,
+    /// MCAP header `library` field, e.g. `us-runtime 0.1.0`.
+    pub library: String,
+    /// Names of the arm joints, in the order of [`SampleRecord::joint_positions`].
+    pub joint_names: Vec<String>,
+    /// Run configuration as TOML text, embedded as metadata `us.config` / `toml`.
+    pub config_toml: Option<String>,
+}
+
+impl Default for LogOptions {
+    fn default() -> Self {
+        Self {
+            compression: Compression::Zstd,
+            chunk_size_bytes: 4 * 1024 * 1024,
+            library: format!("us-runtime {}", env!("CARGO_PKG_VERSION")),
+            joint_names: Vec::new(),
+            config_toml: None,
+        }
+    }
+}
+
+/// A rigid transform of one frame (`child`) in another (`parent`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LinkTransform<'a> {
+    /// Parent frame name.
+    pub parent: &'a str,
+    /// Child frame name.
+    pub child: &'a str,
+    /// Pose of `child` in `parent` (parent <- child).
+    pub transform: Isometry3<f64>,
+}
+
+/// Ground-truth label of one sample.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LabelRecord {
+    /// The image shows an acceptable standard plane.
+    pub acceptable: bool,
+    /// Distance of the image plane from the standard plane, m.
+    pub distance_m: f64,
+    /// Angle between image plane and standard plane, rad.
+    pub angle_rad: f64,
+    /// Offset of the kidney centroid from the image centre line, mm.
+    pub centroid_offset_mm: f64,
+}
+
+/// The executed action of one sample and how the limits treated it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ActionRecord {
+    /// `[dpx, dpy, dpz, dow, dox, doy, doz]` (dp in `base`, m; dO of the `[w, x, y, z]` quaternion).
+    pub action: [f64; 7],
+    /// True when executed as asked.
+    pub executed: bool,
+    /// Times the translation limit clamped it.
+    pub translation_clamps: u32,
+    /// Times the rotation limit clamped it.
+    pub rotation_clamps: u32,
+}
+
+/// Everything logged at one sample, as plain data borrowed from the caller.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SampleRecord<'a> {
+    /// Sim time, ns; every message of the sample carries it as log and publish time.
+    pub time_ns: u64,
+    /// B-mode image, row-major `height x width`, mono8.
+    pub image: &'a [u8],
+    /// Image columns.
+    pub width: u32,
+    /// Image rows.
+    pub height: u32,
+    /// Probe position in `base`, m.
+    pub position: [f64; 3],
+    /// Probe orientation in `base`, `[w, x, y, z]`.
+    pub orientation: [f64; 4],
+    /// Joint angles, rad, in the order of [`LogOptions::joint_names`].
+    pub joint_positions: &'a [f64],
+    /// Joint velocities, rad/s, same order.
+    pub joint_velocities: &'a [f64],
+    /// Link transforms for `/tf` (world -> base and every link parent -> child).
+    pub transforms: &'a [LinkTransform<'a>],
+    /// Tissue wrench on the probe in `ft_sensor`, `[fx, fy, fz, tx, ty, tz]`.
+    pub wrench: [f64; 6],
+    /// The action executed over this sample interval.
+    pub action: ActionRecord,
+    /// Ground-truth label.
+    pub label: LabelRecord,
+    /// q(s) when a state-quality network runs.
+    pub quality: Option<f64>,
+}
+
+/// Start of an episode.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EpisodeStart {
+    /// Episode index within the recording.
+    pub index: u32,
+    /// Sim time of the start, ns.
+    pub time_ns: u64,
+    /// Phantom (patient) seed.
+    pub phantom_seed: u64,
+    /// Probe position in `base` at the start, m.
+    pub start_position: [f64; 3],
+    /// Probe orientation in `base` at the start, `[w, x, y, z]`.
+    pub start_orientation: [f64; 4],
+}
+
+/// Counts of what a writer wrote.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct WriteStats {
+    /// Samples written.
+    pub samples: u64,
+    /// Messages written, all channels.
+    pub messages: u64,
+    /// Episodes started.
+    pub episodes: u64,
+}
+
+/// Writes one recording.
+pub struct LogWriter {
+    path: PathBuf,
+    writer: mcap::Writer<BufWriter<File>>,
+    channel_ids: [u16; schemas::CHANNELS.len()],
+    sequences: [u32; schemas::CHANNELS.len()],
+    joint_names: Vec<String>,
+    episode: Option<EpisodeStart>,
+    last_time_ns: Option<u64>,
+    stats: WriteStats,
+    json: Vec<u8>,
+}
+
+fn channel_index(def: &ChannelDef) -> usize {
+    schemas::CHANNELS
+        .iter()
+        .position(|c| c.topic == def.topic)
+        .expect("every ChannelDef used by the writer is in CHANNELS")
+}
+
+fn check_finite(what: &str, values: &[f64]) -> Result<(), LogError> {
+    match values.iter().position(|v| !v.is_finite()) {
+        None => Ok(()),
+        Some(i) => Err(LogError::InvalidInput(format!(
+            "{what}[{i}] = {} is not finite: expected finite numbers",
+            values[i]
+        ))),
+    }
+}
+
+impl LogWriter {
+    /// Creates `path` (truncating it) and writes header, schemas, channels and config.
+    pub fn create(path: impl AsRef<Path>, options: &LogOptions) -> Result<Self, LogError> {
+        let path = path.as_ref().to_path_buf();
+        if options.chunk_size_bytes < 1024 {
+            return Err(LogError::InvalidInput(format!(
+                "chunk_size_bytes = {} is too small: expected at least 1024",
+                options.chunk_size_bytes
+            )));
+        }
+        let file = File::create(&path).map_err(|e| LogError::io(&path, e))?;
+        let opts = mcap::WriteOptions::new()
+            .compression(options.compression.to_mcap())
+            .chunk_size(Some(options.chunk_size_bytes))
+            .library(options.library.clone())
+            .profile("")
+            // Chunks are assembled in memory and written in one piece, so a
+            // crash never leaves a half-written chunk header behind.
+            .disable_seeking(true);
+        let mut writer = mcap::Writer::with_options(BufWriter::new(file), opts)
+            .map_err(|e| LogError::mcap(&path, e))?;
+        let mut channel_ids = [0u16; schemas::CHANNELS.len()];
+        for (i, c) in schemas::CHANNELS.iter().enumerate() {
+            let schema_id = writer
+                .add_schema(c.schema_name, schemas::SCHEMA_ENCODING, c.schema.as_bytes())
+                .map_err(|e| LogError::mcap(&path, e))?;
+            channel_ids[i] = writer
+                .add_channel(
+                    schema_id,
+                    c.topic,
+                    schemas::MESSAGE_ENCODING,
+                    &BTreeMap::new(),
+                )
+                .map_err(|e| LogError::mcap(&path, e))?;
+        }
+        // Metadata closes the chunk holding schemas and channels: a reader of
+        // a crashed file always finds them before any message.
+        let mut metadata = BTreeMap::new();
+        if let Some(toml) = &options.config_toml {
+            metadata.insert(schemas::CONFIG_METADATA_KEY.to_string(), toml.clone());
+        }
+        writer
+            .write_metadata(&mcap::records::Metadata {
+                name: schemas::CONFIG_METADATA_NAME.to_string(),
+                metadata,
+            })
+            .map_err(|e| LogError::mcap(&path, e))?;
+        writer.flush().map_err(|e| LogError::mcap(&path, e))?;
+        Ok(Self {
+            path,
+            writer,
+            channel_ids,
+            sequences: [0; schemas::CHANNELS.len()],
+            joint_names: options.joint_names.clone(),
+            episode: None,
+            last_time_ns: None,
+            stats: WriteStats::default(),
+            json: Vec::with_capacity(128 * 1024),
+        })
+    }
+
+    /// Path of the file being written.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// What has been written so far.
+    pub fn stats(&self) -> WriteStats {
+        self.stats
+    }
+
+    fn check_time(&mut self, time_ns: u64) -> Result<(), LogError> {
+        if let Some(last) = self.last_time_ns {
+            if time_ns < last {
+                return Err(LogError::InvalidInput(format!(
+                    "time_ns = {time_ns} goes back in time: expected >= {last} (the previous message)"
+                )));
+            }
+        }
+        self.last_time_ns = Some(time_ns);
+        Ok(())
+    }
+
+    fn write_json<T: serde::Serialize>(
+        &mut self,
+        def: &ChannelDef,
+        time_ns: u64,
+        msg: &T,
+    ) -> Result<(), LogError> {
+        self.json.clear();
+        serde_json::to_writer(&mut self.json, msg)
+            .map_err(|e| LogError::InvalidInput(format!("{}: cannot encode: {e}", def.topic)))?;
+        let i = channel_index(def);
+        let header = mcap::records::MessageHeader {
+            channel_id: self.channel_ids[i],
+            sequence: self.sequences[i],
+            log_time: time_ns,
+            publish_time: time_ns,
+        };
+        self.sequences[i] = self.sequences[i].wrapping_add(1);
+        self.writer
+            .write_to_known_channel(&header, &self.json)
+            .map_err(|e| LogError::mcap(&self.path, e))?;
+        self.stats.messages += 1;
+        Ok(())
+    }
+
+    fn episode_message(&self, event: &str, time_ns: u64, outcome: &str) -> schemas::Episode {
+        let e = self.episode.as_ref().expect("checked by callers");
+        schemas::Episode {
+            timestamp: Time::from_ns(time_ns),
+            index: e.index,
+            event: event.to_string(),
+            phantom_seed: e.phantom_seed,
+            start_pose: schemas::EpisodePose {
+                frame_id: schemas::BASE_FRAME.to_string(),
+                position: e.start_position,
+                orientation: e.start_orientation,
+            },
+            outcome: outcome.to_string(),
+        }
+    }
+
+    /// Starts an episode; the previous one must have been ended.
+    pub fn begin_episode(&mut self, start: EpisodeStart) -> Result<(), LogError> {
+        if let Some(open) = &self.episode {
+            return Err(LogError::InvalidInput(format!(
+                "begin_episode({}) while episode {} is still open: call end_episode first",
+                start.index, open.index
+            )));
+        }
+        check_finite("start_position", &start.start_position)?;
+        check_finite("start_orientation", &start.start_orientation)?;
+        self.check_time(start.time_ns)?;
+        let t = start.time_ns;
+        self.episode = Some(start);
+        let msg = self.episode_message("start", t, "");
+        self.write_json(&schemas::EPISODE, t, &msg)?;
+        self.stats.episodes += 1;
+        Ok(())
+    }
+
+    /// Ends the open episode with its outcome (e.g. `reached`, `timeout`) and
+    /// flushes, so a finished episode survives a later crash.
+    pub fn end_episode(&mut self, time_ns: u64, outcome: &str) -> Result<(), LogError> {
+        if self.episode.is_none() {
+            return Err(LogError::InvalidInput(
+                "end_episode without an open episode: call begin_episode first".into(),
+            ));
+        }
+        self.check_time(time_ns)?;
+        let msg = self.episode_message("end", time_ns, outcome);
+        self.write_json(&schemas::EPISODE, time_ns, &msg)?;
+        self.episode = None;
+        self.flush()
+    }
+
+    /// Writes every message of one sample of the open episode.
+    pub fn write_sample(&mut self, s: &SampleRecord<'_>) -> Result<(), LogError> {
+        if self.episode.is_none() {
+            return Err(LogError::InvalidInput(
+                "write_sample without an open episode: call begin_episode first".into(),
+            ));
+        }
+        let expected = s.width as usize * s.height as usize;
+        if s.image.len() != expected || expected == 0 {
+            return Err(LogError::InvalidInput(format!(
+                "image has {} bytes: expected width * height = {} * {} = {expected} (> 0)",
+                s.image.len(),
+                s.width,
+                s.height
+            )));
+        }
+        let n = self.joint_names.len();
+        if s.joint_positions.len() != n || s.joint_velocities.len() != n {
+            return Err(LogError::InvalidInput(format!(
+                "{} joint positions and {} velocities: expected {n} each (LogOptions::joint_names)",
+                s.joint_positions.len(),
+                s.joint_velocities.len()
+            )));
+        }
+        check_finite("position", &s.position)?;
+        check_finite("orientation", &s.orientation)?;
+        check_finite("joint_positions", s.joint_positions)?;
+        check_finite("joint_velocities", s.joint_velocities)?;
+        check_finite("wrench", &s.wrench)?;
+        check_finite("action", &s.action.action)?;
+        check_finite(
+            "label",
+            &[
+                s.label.distance_m,
+                s.label.angle_rad,
+                s.label.centroid_offset_mm,
+            ],
+        )?;
+        if let Some(q) = s.quality {
+            if !(0.0..=1.0).contains(&q) {
+                return Err(LogError::InvalidInput(format!(
+                    "quality q = {q} is out of range: expected a number in [0, 1]"
+                )));
+            }
+        }
+        self.check_time(s.time_ns)?;
+        let t = s.time_ns;
+        let ts = Time::from_ns(t);
+
+        let image = schemas::RawImage {
+            timestamp: ts,
+            frame_id: schemas::PROBE_FRAME.into(),
+            width: s.width,
+            height: s.height,
+            encoding: "mono8".into(),
+            step: s.width,
+            data: base64::engine::general_purpose::STANDARD
+                .encode(s.image)
+                .into(),
+        };
+        self.write_json(&schemas::IMAGE, t, &image)?;
+
+        let pose = schemas::PoseInFrame {
+            timestamp: ts,
+            frame_id: schemas::BASE_FRAME.into(),
+            pose: schemas::Pose {
+                position: schemas::Vector3::from_array(s.position),
+                orientation: schemas::Quaternion::from_wxyz(s.orientation),
+            },
+        };
+        self.write_json(&schemas::PROBE_POSE, t, &pose)?;
+
+        let tf = schemas::FrameTransforms {
+            transforms: s
+                .transforms
+                .iter()
+                .map(|l| {
+                    let v = l.transform.translation.vector;
+                    schemas::FrameTransform {
+                        timestamp: ts,
+                        parent_frame_id: l.parent.to_string(),
+                        child_frame_id: l.child.to_string(),
+                        translation: schemas::Vector3::from_array([v.x, v.y, v.z]),
+                        rotation: schemas::Quaternion::from_wxyz(us_core::quat::to_wxyz(
+                            &l.transform.rotation,
+                        )),
+                    }
+                })
+                .collect(),
+        };
+        self.write_json(&schemas::TF, t, &tf)?;
+
+        let joints = schemas::JointState {
+            timestamp: ts,
+            name: self.joint_names.clone(),
+            position: s.joint_positions.to_vec(),
+            velocity: s.joint_velocities.to_vec(),
+        };
+        self.write_json(&schemas::JOINT_STATE, t, &joints)?;
+
+        let w = s.wrench;
+        let wrench = schemas::Wrench {
+            timestamp: ts,
+            frame_id: schemas::FT_SENSOR_FRAME.into(),
+            force: [w[0], w[1], w[2]],
+            torque: [w[3], w[4], w[5]],
+        };
+        self.write_json(&schemas::WRENCH, t, &wrench)?;
+
+        let a = s.action.action;
+        let action = schemas::Action {
+            timestamp: ts,
+            frame_id: schemas::BASE_FRAME.into(),
+            dp: [a[0], a[1], a[2]],
+            d_o: [a[3], a[4], a[5], a[6]],
+            executed: s.action.executed,
+            translation_clamps: s.action.translation_clamps,
+            rotation_clamps: s.action.rotation_clamps,
+        };
+        self.write_json(&schemas::ACTION, t, &action)?;
+
+        let label = schemas::Label {
+            timestamp: ts,
+            acceptable: s.label.acceptable,
+            distance_m: s.label.distance_m,
+            angle_rad: s.label.angle_rad,
+            centroid_offset_mm: s.label.centroid_offset_mm,
+        };
+        self.write_json(&schemas::LABEL, t, &label)?;
+
+        if let Some(q) = s.quality {
+            let quality = schemas::Quality { timestamp: ts, q };
+            self.write_json(&schemas::QUALITY, t, &quality)?;
+        }
+        self.stats.samples += 1;
+        Ok(())
+    }
+
+    /// Closes the current chunk and pushes everything written so far to the OS.
+    pub fn flush(&mut self) -> Result<(), LogError> {
+        self.writer
+            .flush()
+            .map_err(|e| LogError::mcap(&self.path, e))
+    }
+
+    /// Writes summary and footer and closes the file. An open episode is
+    /// left without an end event (readers report it as unfinished).
+    pub fn finish(mut self) -> Result<WriteStats, LogError> {
+        self.writer
+            .finish()
+            .map_err(|e| LogError::mcap(&self.path, e))?;
+        Ok(self.stats)
+    }
+}

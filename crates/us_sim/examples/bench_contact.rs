@@ -1,0 +1,83 @@
+//! Throughput of `ContactModel::step` at the servo rate, printed as JSON.
+//!
+//! `cargo run --release -p us_sim --example bench_contact` (or without
+//! `--release` for the dev profile). The skin is a flank-like cylinder patch
+//! meshed as finely as a phantom patch (200 x 200 vertices, ~80k triangles);
+//! the probe is the default 16 x 5 convex face. Three regimes: lifted off
+//! (early-out), pressed and sliding (the common case in an episode), and a
+//! scan with tilt and varying depth.
+
+use std::hint::black_box;
+use std::time::Instant;
+
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use us_core::config::{ContactConfig, ProbeConfig};
+use us_sim::contact::{ContactModel, ProbeFace, SkinSurface};
+
+const DT: f64 = 0.002;
+const RADIUS: f64 = 0.15;
+
+fn probe_at(x: f64, y: f64, depth: f64, tilt: f64) -> Isometry3<f64> {
+    // On the cylinder z = sqrt(R^2 - y^2): outward normal (0, y, z) / R.
+    let z = (RADIUS * RADIUS - y * y).sqrt();
+    let normal = Vector3::new(0.0, y, z) / RADIUS;
+    let down = UnitQuaternion::rotation_between(&Vector3::z(), &(-normal)).unwrap();
+    let tilt = UnitQuaternion::from_axis_angle(&Vector3::y_axis(), tilt);
+    Isometry3::from_parts(
+        Translation3::from(Vector3::new(x, y, z) - normal * depth),
+        down * tilt,
+    )
+}
+
+fn run(model: &mut ContactModel, n: usize, pose: impl Fn(usize) -> Isometry3<f64>) -> (f64, f64) {
+    let poses: Vec<_> = (0..n).map(pose).collect();
+    let start = Instant::now();
+    let mut acc = 0.0;
+    for p in &poses {
+        acc += model.step(black_box(p), DT).normal_force_n;
+    }
+    let secs = start.elapsed().as_secs_f64();
+    black_box(acc);
+    (n as f64 / secs, secs / n as f64 * 1e9)
+}
+
+fn main() {
+    let skin = SkinSurface::from_height_fn((-0.15, 0.15), (-0.12, 0.12), 200, 200, |_, y| {
+        (RADIUS * RADIUS - y * y).sqrt()
+    })
+    .expect("cylinder patch");
+    let triangles = skin.indices().len();
+    let face = ProbeFace::from_probe_config(&ProbeConfig::default()).expect("default face");
+    let points = face.points().len();
+    let build = Instant::now();
+    let mut model = ContactModel::new(
+        skin,
+        face,
+        Isometry3::translation(0.0, 0.0, 0.12),
+        &ContactConfig::default(),
+        0,
+    )
+    .expect("contact model");
+    let build_ms = build.elapsed().as_secs_f64() * 1e3;
+
+    let n = 200_000;
+    // Warm-up.
+    run(&mut model, 10_000, |k| probe_at(0.0, 0.0, 0.01, 0.0 * k as f64));
+    let (lift_sps, lift_ns) = run(&mut model, n, |k| probe_at(0.0, 0.0, -0.05 - 1e-7 * k as f64, 0.0));
+    model.reset();
+    let (slide_sps, slide_ns) = run(&mut model, n, |k| {
+        probe_at(-0.05 + 0.01 * DT * k as f64 % 0.1, 0.02, 0.012, 0.0)
+    });
+    model.reset();
+    let (scan_sps, scan_ns) = run(&mut model, n, |k| {
+        let t = k as f64 * DT;
+        probe_at(0.04 * (0.5 * t).sin(), 0.03 * (0.3 * t).sin(), 0.012 + 0.004 * (2.0 * t).sin(), 0.15 * (0.7 * t).sin())
+    });
+    let profile = if cfg!(debug_assertions) { "dev" } else { "release" };
+    println!(
+        "{{\"bench\": \"contact_step\", \"profile\": \"{profile}\", \"skin_triangles\": {triangles}, \"face_points\": {points}, \"build_ms\": {build_ms:.2}, \"steps\": {n}, \
+\"lifted_off\": {{\"steps_per_s\": {lift_sps:.0}, \"ns_per_step\": {lift_ns:.0}}}, \
+\"pressed_sliding\": {{\"steps_per_s\": {slide_sps:.0}, \"ns_per_step\": {slide_ns:.0}}}, \
+\"scan\": {{\"steps_per_s\": {scan_sps:.0}, \"ns_per_step\": {scan_ns:.0}}}}}"
+    );
+}

@@ -1,0 +1,694 @@
+//! Procedural right-flank phantom in the `world` frame.
+//!
+//! `world`: z up, origin on the table top under the flank, +x cranio-caudal
+//! (towards the head), +y lateral (docs/ARCHITECTURE.md). The skin is part of
+//! an elliptic cylinder along x, its top about 0.13 m above the table. Below
+//! it, following the skin: dermis (2 mm), subcutaneous fat with fibrous septa,
+//! abdominal-wall muscle with the lower ribs embedded in it (cranial), then
+//! perirenal fat holding the right kidney (capsule, cortex, medullary
+//! pyramids, renal sinus with the renal pelvis/vein), the liver's inferior
+//! tip cranial and superficial to the upper pole, and posterior muscle deep.
+//!
+//! Breathing moves the kidney and the liver (and their speckle) along +x:
+//! `shift(t) = amplitude * sin(2 pi t / period + phase)`, phase from the seed;
+//! ribs, skin and wall are held still.
+//!
+//! Seeds `>= EVALUATION_SEED_START` (1000) are reserved for evaluation:
+//! training and demonstrations must use seeds below it.
+
+mod tissue;
+
+pub use tissue::{reflection_coefficient, AcousticProperties, Tissue, TISSUE_COUNT};
+
+use nalgebra::{Point3, Rotation3, UnitQuaternion, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use us_core::config::PhantomConfig;
+
+/// First phantom seed reserved for evaluation; seeds below it are for training.
+pub const EVALUATION_SEED_START: u64 = 1000;
+
+/// Extent of the skin patch the contact model meshes, `world` x range, metres.
+pub const SKIN_PATCH_X: (f64, f64) = (-0.20, 0.20);
+/// Extent of the skin patch the contact model meshes, `world` y range, metres.
+pub const SKIN_PATCH_Y: (f64, f64) = (-0.15, 0.15);
+
+/// Nominal kidney semi-axes along its local x (long axis), y (thickness,
+/// antero-posterior) and z (width, towards the skin), metres: an adult kidney
+/// is about 11 x 5 x 4 cm (Rumack, "Diagnostic Ultrasound", 5th ed.).
+pub const KIDNEY_NOMINAL_SEMI_AXES_M: [f64; 3] = [0.055, 0.020, 0.025];
+
+/// A phantom parameter that was out of range.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PhantomError {
+    /// Breathing amplitude or period outside what the model supports.
+    #[error("breathing {what} = {value} is out of range: expected {allowed}")]
+    Breathing {
+        /// `amplitude_m` or `period_s`.
+        what: &'static str,
+        /// The value given.
+        value: f64,
+        /// The allowed range.
+        allowed: &'static str,
+    },
+}
+
+/// Cranio-caudal breathing motion of kidney and liver.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Breathing {
+    amplitude_m: f64,
+    period_s: f64,
+}
+
+impl Breathing {
+    /// No breathing (breath held).
+    pub fn none() -> Self {
+        Self {
+            amplitude_m: 0.0,
+            period_s: 4.0,
+        }
+    }
+
+    /// Amplitude (half the peak-to-peak excursion) 0-0.02 m, period 3-5 s.
+    pub fn new(amplitude_m: f64, period_s: f64) -> Result<Self, PhantomError> {
+        if !(amplitude_m.is_finite() && (0.0..=0.02).contains(&amplitude_m)) {
+            return Err(PhantomError::Breathing {
+                what: "amplitude_m",
+                value: amplitude_m,
+                allowed: "a number in [0, 0.02] m",
+            });
+        }
+        if !(period_s.is_finite() && (3.0..=5.0).contains(&period_s)) {
+            return Err(PhantomError::Breathing {
+                what: "period_s",
+                value: period_s,
+                allowed: "a number in [3, 5] s",
+            });
+        }
+        Ok(Self {
+            amplitude_m,
+            period_s,
+        })
+    }
+
+    /// From the `[phantom]` section of the run configuration.
+    pub fn from_config(cfg: &PhantomConfig) -> Result<Self, PhantomError> {
+        Self::new(cfg.breathing_amplitude_m, cfg.breathing_period_s)
+    }
+
+    /// Amplitude, metres (half peak-to-peak).
+    pub fn amplitude_m(&self) -> f64 {
+        self.amplitude_m
+    }
+
+    /// Period, seconds.
+    pub fn period_s(&self) -> f64 {
+        self.period_s
+    }
+}
+
+/// Cross-section of one rib: a cylinder along roughly `world` y that follows
+/// the skin at a fixed depth.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Rib {
+    /// `world` x of the rib axis at y = 0, metres.
+    pub x_m: f64,
+    /// Change of the axis' x per metre of y (obliquity).
+    pub dx_dy: f64,
+    /// Depth of the axis below the skin, metres.
+    pub depth_m: f64,
+    /// Radius, metres.
+    pub radius_m: f64,
+}
+
+impl Rib {
+    /// `world` x of the rib axis at lateral position `y`.
+    pub fn x_at(&self, y: f64) -> f64 {
+        self.x_m + self.dx_dy * y
+    }
+}
+
+/// What a point is made of: the tissue, a local multiplier of its scatter
+/// amplitude (striation, texture), and whether its speckle moves with breathing.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TissueSample {
+    /// The tissue class.
+    pub tissue: Tissue,
+    /// Multiplier of the tissue's scatter amplitude at this point.
+    pub scatter_scale: f32,
+    /// True for tissue that moves with breathing (kidney, liver).
+    pub moves: bool,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+enum Anatomy {
+    /// The full right-flank anatomy.
+    Flank,
+    /// One tissue everywhere below a flat skin surface (for measurements).
+    Homogeneous(Tissue),
+}
+
+/// The procedural patient.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Phantom {
+    seed: u64,
+    anatomy: Anatomy,
+    breathing: Breathing,
+    breathing_phase_rad: f64,
+    // Skin: z = skin_z0 + skin_b * sqrt(1 - (y / skin_a)^2) + skin_slope_x * x.
+    skin_z0: f64,
+    skin_a: f64,
+    skin_b: f64,
+    skin_slope_x: f64,
+    dermis_m: f64,
+    fat_m: f64,
+    muscle_m: f64,
+    septa_spacing_m: f64,
+    septa_phase: [f64; 4],
+    ribs: Vec<Rib>,
+    liver_tip_x: f64,
+    liver_tip_depth: f64,
+    liver_slope: f64,
+    deep_muscle_depth: f64,
+    kidney_centre0: Vector3<f64>,
+    kidney_rot: Rotation3<f64>,
+    kidney_rot_inv: Rotation3<f64>,
+    kidney_semi: Vector3<f64>,
+    kidney_inv_semi2: Vector3<f64>,
+    sinus_frac: Vector3<f64>,
+    pyramids: Vec<Vector3<f64>>,
+    pyramid_radius_m: f64,
+    pelvis_radius_m: f64,
+    speckle_offset: Vector3<f64>,
+}
+
+/// Triangle mesh of a skin patch (for a rapier trimesh collider).
+#[derive(Clone, Debug, PartialEq)]
+pub struct SkinMesh {
+    /// Vertices in `world`, metres.
+    pub vertices: Vec<Point3<f64>>,
+    /// Triangles as vertex indices, counter-clockwise seen from above (normals up, out of the body).
+    pub indices: Vec<[u32; 3]>,
+}
+
+/// Skin heights on a regular grid (for a heightfield collider).
+#[derive(Clone, Debug, PartialEq)]
+pub struct SkinHeightfield {
+    /// `world` x of the first and last grid column, metres.
+    pub x_range: (f64, f64),
+    /// `world` y of the first and last grid row, metres.
+    pub y_range: (f64, f64),
+    /// Samples along x.
+    pub nx: usize,
+    /// Samples along y.
+    pub ny: usize,
+    /// `world` z of the skin, row-major: `heights[iy * nx + ix]`.
+    pub heights: Vec<f64>,
+}
+
+fn uniform(rng: &mut ChaCha8Rng, lo: f64, hi: f64) -> f64 {
+    lo + (hi - lo) * rng.random::<f64>()
+}
+
+impl Phantom {
+    /// True for seeds reserved for evaluation (`>= EVALUATION_SEED_START`).
+    pub fn is_evaluation_seed(seed: u64) -> bool {
+        seed >= EVALUATION_SEED_START
+    }
+
+    /// The patient for `seed`: kidney position +-2 cm (x, y), depth of its
+    /// centre 6-8.5 cm below the skin (pushed deeper if needed to clear the
+    /// muscle), orientation +-15 deg about each axis, size +-15 %, fat 12-25 mm,
+    /// muscle 10-18 mm, three ribs whose first axis lies 5-8 cm cranial.
+    pub fn from_seed(seed: u64, breathing: Breathing) -> Self {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x6b69_646e_6579_2121);
+        let skin_a = uniform(&mut rng, 0.23, 0.28);
+        let skin_b = uniform(&mut rng, 0.08, 0.11);
+        let skin_top = uniform(&mut rng, 0.12, 0.15);
+        let skin_z0 = skin_top - skin_b;
+        let skin_slope_x = uniform(&mut rng, -0.05, 0.05);
+        let dermis_m = 0.002;
+        let fat_m = uniform(&mut rng, 0.012, 0.025);
+        let muscle_m = uniform(&mut rng, 0.010, 0.018);
+        let septa_spacing_m = uniform(&mut rng, 0.004, 0.007);
+        let septa_phase = [
+            uniform(&mut rng, 0.0, std::f64::consts::TAU),
+            uniform(&mut rng, 0.0, std::f64::consts::TAU),
+            uniform(&mut rng, 0.0, std::f64::consts::TAU),
+            uniform(&mut rng, 0.0, std::f64::consts::TAU),
+        ];
+        let rib_x0 = uniform(&mut rng, 0.05, 0.08);
+        let rib_spacing = uniform(&mut rng, 0.022, 0.030);
+        let rib_dxdy = uniform(&mut rng, -0.25, 0.25);
+        let rib_depth = dermis_m + fat_m + 0.5 * muscle_m;
+        let ribs = (0..3)
+            .map(|i| Rib {
+                x_m: rib_x0 + i as f64 * rib_spacing + uniform(&mut rng, -0.003, 0.003),
+                dx_dy: rib_dxdy,
+                depth_m: rib_depth + uniform(&mut rng, -0.002, 0.002),
+                radius_m: uniform(&mut rng, 0.005, 0.0065),
+            })
+            .collect();
+
+        let scale = uniform(&mut rng, 0.85, 1.15);
+        let n = KIDNEY_NOMINAL_SEMI_AXES_M;
+        let kidney_semi = Vector3::new(
+            n[0] * scale * uniform(&mut rng, 0.96, 1.04),
+            n[1] * scale * uniform(&mut rng, 0.96, 1.04),
+            n[2] * scale * uniform(&mut rng, 0.96, 1.04),
+        );
+        let deg = std::f64::consts::PI / 180.0;
+        let roll = uniform(&mut rng, -15.0, 15.0) * deg;
+        let pitch = uniform(&mut rng, -15.0, 15.0) * deg;
+        let yaw = uniform(&mut rng, -15.0, 15.0) * deg;
+        let kidney_rot = Rotation3::from_euler_angles(roll, pitch, yaw);
+        let kx = uniform(&mut rng, -0.02, 0.02);
+        let ky = uniform(&mut rng, -0.02, 0.02);
+        let mut depth_c = uniform(&mut rng, 0.06, 0.085);
+        // Half-height of the rotated ellipsoid along world z.
+        let m = kidney_rot.matrix();
+        let half_h = ((m[(2, 0)] * kidney_semi.x).powi(2)
+            + (m[(2, 1)] * kidney_semi.y).powi(2)
+            + (m[(2, 2)] * kidney_semi.z).powi(2))
+        .sqrt();
+        let wall = dermis_m + fat_m + muscle_m;
+        depth_c = depth_c.max(wall + 0.006 + half_h);
+
+        let mut phantom = Self {
+            seed,
+            anatomy: Anatomy::Flank,
+            breathing,
+            breathing_phase_rad: 0.0,
+            skin_z0,
+            skin_a,
+            skin_b,
+            skin_slope_x,
+            dermis_m,
+            fat_m,
+            muscle_m,
+            septa_spacing_m,
+            septa_phase,
+            ribs,
+            liver_tip_x: 0.0,
+            liver_tip_depth: 0.0,
+            liver_slope: uniform(&mut rng, 0.6, 1.0),
+            deep_muscle_depth: depth_c + half_h + uniform(&mut rng, 0.008, 0.02),
+            kidney_centre0: Vector3::zeros(),
+            kidney_rot,
+            kidney_rot_inv: kidney_rot.inverse(),
+            kidney_semi,
+            kidney_inv_semi2: kidney_semi.map(|s| 1.0 / (s * s)),
+            sinus_frac: Vector3::new(
+                uniform(&mut rng, 0.55, 0.65),
+                uniform(&mut rng, 0.40, 0.50),
+                uniform(&mut rng, 0.30, 0.38),
+            ),
+            pyramids: Vec::new(),
+            pyramid_radius_m: uniform(&mut rng, 0.007, 0.009) * scale,
+            pelvis_radius_m: uniform(&mut rng, 0.003, 0.0045),
+            speckle_offset: Vector3::new(
+                uniform(&mut rng, 0.0, 1.0),
+                uniform(&mut rng, 0.0, 1.0),
+                uniform(&mut rng, 0.0, 1.0),
+            ),
+        };
+        let skin_c = phantom.skin_height(kx, ky);
+        phantom.kidney_centre0 = Vector3::new(kx, ky, skin_c - depth_c);
+        // Liver tip: cranial of the kidney centre, at the depth of the upper
+        // pole's anterior surface (hepatorenal recess).
+        phantom.liver_tip_x = kx + kidney_semi.x * uniform(&mut rng, -0.1, 0.3);
+        phantom.liver_tip_depth = wall + uniform(&mut rng, 0.005, 0.012);
+        phantom.breathing_phase_rad = uniform(&mut rng, 0.0, std::f64::consts::TAU);
+        // Pyramids: a ring around the sinus in the kidney's long-axis plane
+        // (local x-z) plus a few out of it, in local metric coordinates.
+        let mut pyramids = Vec::new();
+        let count = 10;
+        for i in 0..count {
+            let phi = (i as f64 + uniform(&mut rng, -0.2, 0.2)) / count as f64 * std::f64::consts::TAU;
+            let rr = uniform(&mut rng, 0.66, 0.74);
+            let yy = uniform(&mut rng, -0.35, 0.35);
+            if phi.sin() < -0.85 {
+                // No pyramid in front of the hilum.
+                continue;
+            }
+            pyramids.push(Vector3::new(
+                rr * phi.cos() * kidney_semi.x,
+                yy * kidney_semi.y,
+                rr * phi.sin() * kidney_semi.z,
+            ));
+        }
+        phantom.pyramids = pyramids;
+        phantom
+    }
+
+    /// A phantom of one tissue below a flat skin surface at z = 0.13 m, for
+    /// measurements of speckle statistics and attenuation (no skin layer, no
+    /// anatomy); the seed moves the speckle field.
+    pub fn homogeneous(tissue: Tissue, seed: u64) -> Self {
+        let mut p = Self::from_seed(seed, Breathing::none());
+        p.anatomy = Anatomy::Homogeneous(tissue);
+        p.skin_z0 = 0.13;
+        p.skin_b = 0.0;
+        p.skin_slope_x = 0.0;
+        p
+    }
+
+    /// The seed this phantom was built from.
+    pub fn seed(&self) -> u64 {
+        self.seed
+    }
+
+    /// The breathing model.
+    pub fn breathing(&self) -> Breathing {
+        self.breathing
+    }
+
+    /// Breathing phase at t = 0, radians.
+    pub fn breathing_phase_rad(&self) -> f64 {
+        self.breathing_phase_rad
+    }
+
+    /// Cranio-caudal displacement of kidney and liver at time `t_s`, `world` metres.
+    pub fn breathing_offset(&self, t_s: f64) -> Vector3<f64> {
+        let b = &self.breathing;
+        if b.amplitude_m == 0.0 {
+            return Vector3::zeros();
+        }
+        let s = b.amplitude_m
+            * (std::f64::consts::TAU * t_s / b.period_s + self.breathing_phase_rad).sin();
+        Vector3::new(s, 0.0, 0.0)
+    }
+
+    /// World z of the skin above (x, y), metres.
+    pub fn skin_height(&self, x: f64, y: f64) -> f64 {
+        let u = (y / self.skin_a).clamp(-0.98, 0.98);
+        self.skin_z0 + self.skin_b * (1.0 - u * u).sqrt() + self.skin_slope_x * x
+    }
+
+    /// Outward unit normal of the skin above (x, y), `world`.
+    pub fn skin_normal(&self, _x: f64, y: f64) -> Vector3<f64> {
+        let u = (y / self.skin_a).clamp(-0.98, 0.98);
+        let dh_dy = -self.skin_b * u / (self.skin_a * (1.0 - u * u).sqrt());
+        Vector3::new(-self.skin_slope_x, -dh_dy, 1.0).normalize()
+    }
+
+    /// Signed distance of `p` (world) from the skin: positive outside (air),
+    /// negative inside. First order in the distance (exact for a plane; the
+    /// skin's radii of curvature are > 0.2 m, so it is within 1 % for |d| < 2 cm).
+    pub fn skin_signed_distance(&self, p: &Point3<f64>) -> f64 {
+        let n = self.skin_normal(p.x, p.y);
+        (p.z - self.skin_height(p.x, p.y)) * n.z
+    }
+
+    /// The skin patch (`SKIN_PATCH_X` x `SKIN_PATCH_Y`) as a triangle mesh with
+    /// `nx` x `ny` vertices (each at least 2).
+    pub fn skin_mesh(&self, nx: usize, ny: usize) -> SkinMesh {
+        let hf = self.skin_heightfield(nx, ny);
+        let (nx, ny) = (hf.nx, hf.ny);
+        let mut vertices = Vec::with_capacity(nx * ny);
+        for iy in 0..ny {
+            for ix in 0..nx {
+                let (x, y) = hf.grid_xy(ix, iy);
+                vertices.push(Point3::new(x, y, hf.heights[iy * nx + ix]));
+            }
+        }
+        let mut indices = Vec::with_capacity(2 * (nx - 1) * (ny - 1));
+        for iy in 0..ny - 1 {
+            for ix in 0..nx - 1 {
+                let a = (iy * nx + ix) as u32;
+                let b = a + 1;
+                let c = a + nx as u32;
+                let d = c + 1;
+                indices.push([a, b, d]);
+                indices.push([a, d, c]);
+            }
+        }
+        SkinMesh { vertices, indices }
+    }
+
+    /// Skin heights of the patch on an `nx` x `ny` grid (each at least 2).
+    pub fn skin_heightfield(&self, nx: usize, ny: usize) -> SkinHeightfield {
+        let nx = nx.max(2);
+        let ny = ny.max(2);
+        let mut hf = SkinHeightfield {
+            x_range: SKIN_PATCH_X,
+            y_range: SKIN_PATCH_Y,
+            nx,
+            ny,
+            heights: Vec::with_capacity(nx * ny),
+        };
+        for iy in 0..ny {
+            for ix in 0..nx {
+                let (x, y) = hf.grid_xy(ix, iy);
+                hf.heights.push(self.skin_height(x, y));
+            }
+        }
+        hf
+    }
+
+    /// The ribs.
+    pub fn ribs(&self) -> &[Rib] {
+        if matches!(self.anatomy, Anatomy::Homogeneous(_)) {
+            return &[];
+        }
+        &self.ribs
+    }
+
+    /// Kidney centre in `world` at time `t_s` (breathing included).
+    pub fn kidney_centre(&self, t_s: f64) -> Point3<f64> {
+        Point3::from(self.kidney_centre0 + self.breathing_offset(t_s))
+    }
+
+    /// Kidney orientation in `world`: its local x is the long axis, local z
+    /// its width (roughly world z, the beam direction of a flank scan), and
+    /// the hilum on its deep (local -z, medial) side.
+    pub fn kidney_orientation(&self) -> UnitQuaternion<f64> {
+        UnitQuaternion::from_rotation_matrix(&self.kidney_rot)
+    }
+
+    /// Kidney long axis (unit, `world`), pointing cranially (+x).
+    pub fn kidney_long_axis(&self) -> Vector3<f64> {
+        let a = self.kidney_rot * Vector3::x();
+        if a.x < 0.0 {
+            -a
+        } else {
+            a
+        }
+    }
+
+    /// Kidney semi-axes (long, lateral, antero-posterior), metres.
+    pub fn kidney_semi_axes(&self) -> Vector3<f64> {
+        self.kidney_semi
+    }
+
+    /// Depth of the kidney centre below the skin straight above it, metres.
+    pub fn kidney_depth(&self) -> f64 {
+        let c = self.kidney_centre0;
+        self.skin_height(c.x, c.y) - c.z
+    }
+
+    /// Depth of the bottom of the abdominal-wall muscle below the skin, metres.
+    pub fn wall_thickness(&self) -> f64 {
+        self.dermis_m + self.fat_m + self.muscle_m
+    }
+
+    /// True when `p` (world) lies inside the kidney capsule at time `t_s`.
+    pub fn is_in_kidney(&self, p: &Point3<f64>, t_s: f64) -> bool {
+        if matches!(self.anatomy, Anatomy::Homogeneous(_)) {
+            return false;
+        }
+        let u = self.kidney_local(p, t_s);
+        u.component_mul(&u).dot(&self.kidney_inv_semi2) <= 1.0
+    }
+
+    /// Offset of this phantom's speckle lattice (fractions of one lattice period).
+    pub fn speckle_offset(&self) -> Vector3<f64> {
+        self.speckle_offset
+    }
+
+    /// The tissue at `p` (world) at time `t_s`.
+    pub fn tissue_at(&self, p: &Point3<f64>, t_s: f64) -> Tissue {
+        self.sample(p, t_s).tissue
+    }
+
+    /// Kidney-local metric coordinates of a world point.
+    fn kidney_local(&self, p: &Point3<f64>, t_s: f64) -> Vector3<f64> {
+        let c = self.kidney_centre0 + self.breathing_offset(t_s);
+        self.kidney_rot_inv * (p.coords - c)
+    }
+
+    /// The tissue at `p` (world) at time `t_s`, with its local scatter scale.
+    pub fn sample(&self, p: &Point3<f64>, t_s: f64) -> TissueSample {
+        self.sample_with_shift(p, self.breathing_offset(t_s).x)
+    }
+
+    /// As [`Phantom::sample`], with the breathing shift along x given (the
+    /// renderer computes it once per image).
+    pub fn sample_with_shift(&self, p: &Point3<f64>, shift_x: f64) -> TissueSample {
+        let still = |tissue: Tissue, scatter_scale: f32| TissueSample {
+            tissue,
+            scatter_scale,
+            moves: false,
+        };
+        let h = self.skin_height(p.x, p.y);
+        let d = h - p.z;
+        if d < 0.0 {
+            return still(Tissue::Air, 1.0);
+        }
+        if let Anatomy::Homogeneous(t) = self.anatomy {
+            return still(t, 1.0);
+        }
+        if d < self.dermis_m {
+            return still(Tissue::Skin, 1.0);
+        }
+        let fat_end = self.dermis_m + self.fat_m;
+        let wall = fat_end + self.muscle_m;
+        let rib_reach = self.ribs[0].depth_m + 0.008;
+        if d < rib_reach {
+            for rib in &self.ribs {
+                let dx = p.x - rib.x_at(p.y);
+                let dd = d - rib.depth_m;
+                if dx * dx + dd * dd < rib.radius_m * rib.radius_m {
+                    return still(Tissue::Bone, 1.0);
+                }
+            }
+        }
+        if d < fat_end {
+            let sp = &self.septa_phase;
+            let wav = 0.0025 * (p.x * 60.0 + sp[0]).sin() * (p.y * 45.0 + sp[1]).sin()
+                + 0.0012 * (p.x * 150.0 + sp[2]).sin()
+                + 0.0008 * (p.y * 170.0 + sp[3]).sin();
+            let s = (d + wav) / self.septa_spacing_m;
+            let f = s - s.floor();
+            return if f < 0.11 {
+                still(Tissue::Septum, 1.0)
+            } else {
+                still(Tissue::Fat, 1.0)
+            };
+        }
+        if d < wall {
+            // Fibre bundles roughly parallel to the skin give the striated look.
+            let s = (d + 0.0006 * (p.x * 400.0).sin()) * (std::f64::consts::TAU / 0.0018);
+            return still(Tissue::Muscle, (1.0 + 0.55 * s.sin()) as f32);
+        }
+        let moving = |tissue: Tissue, scatter_scale: f32| TissueSample {
+            tissue,
+            scatter_scale,
+            moves: true,
+        };
+        // Kidney.
+        let c = self.kidney_centre0 + Vector3::new(shift_x, 0.0, 0.0);
+        let u = self.kidney_rot_inv * (p.coords - c);
+        let rho2 = u.component_mul(&u).dot(&self.kidney_inv_semi2);
+        if rho2 <= 1.0 {
+            let rho = rho2.sqrt();
+            let capsule_frac = 0.0012 / self.kidney_semi.z;
+            if rho > 1.0 - capsule_frac {
+                return moving(Tissue::Capsule, 1.0);
+            }
+            let s = &self.kidney_semi;
+            let f = &self.sinus_frac;
+            let sx = u.x / (s.x * f.x);
+            let sy = u.y / (s.y * f.y);
+            let sz = u.z / (s.z * f.z);
+            let in_sinus = sx * sx + sy * sy + sz * sz < 1.0
+                // The sinus opens medially (local -z, deep) at the hilum.
+                || (u.z < 0.0 && sx.abs() < 0.35 && sy.abs() < 0.6);
+            if in_sinus {
+                // Renal pelvis / vein: fluid tube from the centre to the hilum.
+                let r2 = u.x * u.x + u.y * u.y;
+                if u.z < 0.2 * s.z && r2 < self.pelvis_radius_m * self.pelvis_radius_m {
+                    return moving(Tissue::Blood, 1.0);
+                }
+                // Sinus fat is lobulated: a slow texture keeps it from being uniform.
+                let tex = 1.0 + 0.35 * ((u.x * 700.0).sin() * (u.z * 900.0 + u.y * 300.0).sin());
+                return moving(Tissue::Sinus, tex as f32);
+            }
+            let r2p = self.pyramid_radius_m * self.pyramid_radius_m;
+            for py in &self.pyramids {
+                if (u - py).norm_squared() < r2p {
+                    return moving(Tissue::Medulla, 1.0);
+                }
+            }
+            return moving(Tissue::Cortex, 1.0);
+        }
+        // Liver: a wedge whose inferior tip points caudally.
+        let q = p.x - shift_x - self.liver_tip_x;
+        if q > self.liver_slope * (d - self.liver_tip_depth).abs() && d < self.liver_tip_depth + 0.12 {
+            return moving(Tissue::Liver, 1.0);
+        }
+        if d > self.deep_muscle_depth {
+            let s = (d + 0.0008 * (p.x * 300.0).sin()) * (std::f64::consts::TAU / 0.0022);
+            return still(Tissue::Muscle, (1.0 + 0.5 * s.sin()) as f32);
+        }
+        // Perirenal fat: fibrous strands give it a coarse texture.
+        let tex = 1.0 + 0.4 * ((p.x * 250.0).sin() * (p.y * 310.0 + d * 200.0).sin());
+        still(Tissue::PerirenalFat, tex as f32)
+    }
+
+    /// Unit normal (world, either orientation) of the interface between
+    /// tissues `a` and `b` at `p`, used for the incidence-angle falloff of
+    /// specular reflection.
+    pub fn interface_normal(&self, p: &Point3<f64>, shift_x: f64, a: Tissue, b: Tissue) -> Vector3<f64> {
+        let skin_n = || self.skin_normal(p.x, p.y);
+        if matches!(self.anatomy, Anatomy::Homogeneous(_)) {
+            return skin_n();
+        }
+        let has = |t: Tissue| a == t || b == t;
+        if has(Tissue::Bone) {
+            // Nearest rib: radial direction in the (x, depth) plane; depth grows downwards.
+            let d = self.skin_height(p.x, p.y) - p.z;
+            let mut best = (f64::INFINITY, Vector3::z());
+            for rib in &self.ribs {
+                let dx = p.x - rib.x_at(p.y);
+                let dd = d - rib.depth_m;
+                let r = (dx * dx + dd * dd).sqrt();
+                if r < best.0 {
+                    best = (r, Vector3::new(dx, 0.0, -dd));
+                }
+            }
+            return best.1.try_normalize(1e-12).unwrap_or_else(Vector3::z);
+        }
+        let c = self.kidney_centre0 + Vector3::new(shift_x, 0.0, 0.0);
+        let u = self.kidney_rot_inv * (p.coords - c);
+        let a_k = a.is_kidney();
+        let b_k = b.is_kidney();
+        if a_k != b_k || has(Tissue::Capsule) {
+            let g = u.component_mul(&self.kidney_inv_semi2);
+            return (self.kidney_rot * g).try_normalize(1e-12).unwrap_or_else(Vector3::z);
+        }
+        if has(Tissue::Medulla) {
+            let nearest = self
+                .pyramids
+                .iter()
+                .min_by(|x, y| (u - *x).norm_squared().total_cmp(&(u - *y).norm_squared()))
+                .copied()
+                .unwrap_or_else(Vector3::zeros);
+            return (self.kidney_rot * (u - nearest)).try_normalize(1e-12).unwrap_or_else(Vector3::z);
+        }
+        if has(Tissue::Sinus) || has(Tissue::Blood) {
+            let s = self.kidney_semi.component_mul(&self.sinus_frac);
+            let g = u.component_div(&s.component_mul(&s));
+            return (self.kidney_rot * g).try_normalize(1e-12).unwrap_or_else(Vector3::z);
+        }
+        if has(Tissue::Liver) {
+            let d = self.skin_height(p.x, p.y) - p.z;
+            let sgn = if d > self.liver_tip_depth { 1.0 } else { -1.0 };
+            return Vector3::new(1.0, 0.0, self.liver_slope * sgn).normalize();
+        }
+        skin_n()
+    }
+}
+
+impl SkinHeightfield {
+    /// `world` (x, y) of grid sample (ix, iy).
+    pub fn grid_xy(&self, ix: usize, iy: usize) -> (f64, f64) {
+        let fx = ix as f64 / (self.nx - 1) as f64;
+        let fy = iy as f64 / (self.ny - 1) as f64;
+        (
+            self.x_range.0 + fx * (self.x_range.1 - self.x_range.0),
+            self.y_range.0 + fy * (self.y_range.1 - self.y_range.0),
+        )
+    }
+}

@@ -1,0 +1,282 @@
+//! The simulated sonographer: a demonstrator that sees the ground truth and
+//! moves the probe, one sample step at a time, from wherever it is to the
+//! standard plane, then holds still, as a hand guiding the probe would.
+//!
+//! Two layers:
+//! - [`expert_action`]: pure and stateless, the ideal hand's `(dP, dO)` for
+//!   any probe pose and target (this is the "human guidance" of
+//!   post-optimization: it must answer for any state, not only on its own path);
+//! - [`Sonographer`]: one demonstrator in one episode, seeded, with the human
+//!   imperfections of [`SonographerConfig`]: tremor noise, a systematic bias
+//!   of where it thinks the target is, a per-scan hand speed, scans that pass
+//!   the target and come back, and hesitations. Deterministic given the seed
+//!   and the sequence of poses it is shown; `Clone` is its snapshot.
+//!
+//! Depth is not the hand's business here: the force loop of the controller
+//! owns the probe axis, so the expert moves the probe only across its axis
+//! (an axial `dP` would nudge the force setpoint instead).
+//!
+//! Hand speed: free-hand abdominal scanning sweeps at roughly 5-10 mm/s
+//! (freehand 3-D ultrasound protocols ask for a steady ~1 cm/s sweep, e.g.
+//! Prager et al., "Three-dimensional ultrasound imaging", Proc. IMechE H 224,
+//! 2010); the default 8 mm/s gives 0.8 mm per 10 Hz sample. Approaching the
+//! target the hand slows down in proportion to the remaining error, which is
+//! why the reference data set averages ~21 s per 1-3 cm scan
+//! (21,221 samples / 100 demonstrations at 10 Hz).
+
+use nalgebra::{Isometry3, Unit, UnitQuaternion, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
+use us_core::config::SonographerConfig;
+use us_core::quat;
+use us_core::Action;
+
+/// Tuning of the ideal hand of [`expert_action`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ExpertParams {
+    /// Interval one action covers (the sample period), s.
+    pub step_s: f64,
+    /// Top hand speed across the probe axis, m/s.
+    pub speed_m_s: f64,
+    /// Top hand rotation speed, rad/s (~10 deg/s when rotating a probe by hand).
+    pub angular_speed_rad_s: f64,
+    /// Fraction of the remaining error corrected per step near the target
+    /// (a proportional approach: it slows down as it arrives, no overshoot).
+    pub approach_gain: f64,
+}
+
+impl Default for ExpertParams {
+    fn default() -> Self {
+        Self {
+            step_s: 0.1,
+            speed_m_s: 0.008,
+            angular_speed_rad_s: 10f64.to_radians(),
+            approach_gain: 0.35,
+        }
+    }
+}
+
+/// The ideal hand's action from `probe` towards `target` (both the probe
+/// frame in `base`): `dP` across the probe axis, at most `speed * step`
+/// long and a fraction `approach_gain` of the remaining error; `dO` turns
+/// the orientation the same way, with `apply_delta(O, dO)` landing exactly on
+/// the planned orientation.
+pub fn expert_action(
+    probe: &Isometry3<f64>,
+    target: &Isometry3<f64>,
+    params: &ExpertParams,
+) -> Action {
+    let axis = probe.rotation * Vector3::z();
+    let e = target.translation.vector - probe.translation.vector;
+    let lateral = e - axis * e.dot(&axis);
+    let dist = lateral.norm();
+    let step = (params.speed_m_s * params.step_s).min(params.approach_gain * dist);
+    let dp = if dist > 0.0 {
+        lateral * (step / dist)
+    } else {
+        Vector3::zeros()
+    };
+    let next = turn_towards(&probe.rotation, &target.rotation, params);
+    Action {
+        dp: [dp.x, dp.y, dp.z],
+        d_o: quat::delta(quat::to_wxyz(&probe.rotation), quat::to_wxyz(&next)),
+    }
+}
+
+/// One step of rotation from `from` towards `to` under the expert's limits.
+fn turn_towards(
+    from: &UnitQuaternion<f64>,
+    to: &UnitQuaternion<f64>,
+    params: &ExpertParams,
+) -> UnitQuaternion<f64> {
+    let angle = from.angle_to(to);
+    if angle < 1e-12 {
+        return *from;
+    }
+    let step = (params.angular_speed_rad_s * params.step_s).min(params.approach_gain * angle);
+    // `rotation_to` is the short way round; scaling its angle keeps the axis.
+    let rel = from.rotation_to(to);
+    let scaled = rel.powf(step / angle);
+    scaled * from
+}
+
+/// Error of `probe` from `target`: lateral distance (m) across the probe axis and angle (rad).
+pub fn pose_error(probe: &Isometry3<f64>, target: &Isometry3<f64>) -> (f64, f64) {
+    let axis = probe.rotation * Vector3::z();
+    let e = target.translation.vector - probe.translation.vector;
+    ((e - axis * e.dot(&axis)).norm(), probe.rotation.angle_to(&target.rotation))
+}
+
+/// Within this lateral error (m) and angle (rad) the sonographer stops and holds.
+pub const HOLD_ENTER: (f64, f64) = (0.0008, 0.015);
+/// Beyond this lateral error (m) or angle (rad) a holding sonographer corrects again.
+pub const HOLD_EXIT: (f64, f64) = (0.0025, 0.05);
+/// Longest hesitation, in steps.
+pub const MAX_HESITATION_STEPS: u32 = 5;
+/// Range of how far an overshooting scan passes the target, m.
+pub const OVERSHOOT_RANGE_M: (f64, f64) = (0.004, 0.010);
+
+/// One simulated sonographer in one episode (see the module docs).
+#[derive(Clone, Debug)]
+pub struct Sonographer {
+    cfg: SonographerConfig,
+    params: ExpertParams,
+    rng: ChaCha8Rng,
+    /// Perceived target offset, expressed in the target frame (x, y only), m.
+    bias_in_target: Vector3<f64>,
+    /// This scan's hand speed factor.
+    speed_factor: f64,
+    /// Distance past the target this scan aims at first (0 = no overshoot), m.
+    overshoot_m: f64,
+    /// Direction of the overshoot in `base`, fixed at the first step.
+    overshoot_dir: Option<Vector3<f64>>,
+    /// True once the overshoot point has been reached (correcting back).
+    overshoot_done: bool,
+    /// Steps of hesitation left.
+    hesitation_left: u32,
+    /// Holding still at the (perceived) target.
+    holding: bool,
+    steps: u64,
+}
+
+impl Sonographer {
+    /// A sonographer for one episode, its imperfections drawn from `seed`.
+    pub fn new(cfg: &SonographerConfig, seed: u64) -> Self {
+        Self::with_params(cfg, ExpertParams::default(), seed)
+    }
+
+    /// [`Sonographer::new`] with explicit hand tuning (e.g. another sample period).
+    pub fn with_params(cfg: &SonographerConfig, params: ExpertParams, seed: u64) -> Self {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x736f_6e6f_6772_6170);
+        let phi = rng.random_range(0.0..std::f64::consts::TAU);
+        let bias_in_target = Vector3::new(phi.cos(), phi.sin(), 0.0) * cfg.bias_m;
+        let speed_factor = 1.0 + cfg.speed_variation * rng.random_range(-1.0..=1.0);
+        let overshoot_m = if rng.random_bool(cfg.overshoot_probability) {
+            rng.random_range(OVERSHOOT_RANGE_M.0..OVERSHOOT_RANGE_M.1)
+        } else {
+            0.0
+        };
+        Self {
+            cfg: cfg.clone(),
+            params,
+            rng,
+            bias_in_target,
+            speed_factor,
+            overshoot_m,
+            overshoot_dir: None,
+            overshoot_done: false,
+            hesitation_left: 0,
+            holding: false,
+            steps: 0,
+        }
+    }
+
+    /// This scan's hand-speed factor (1 = nominal).
+    pub fn speed_factor(&self) -> f64 {
+        self.speed_factor
+    }
+
+    /// How far this scan passes the target before correcting, m (0 = it does not).
+    pub fn overshoot_m(&self) -> f64 {
+        self.overshoot_m
+    }
+
+    /// True while the sonographer holds still at what it believes is the target.
+    pub fn is_holding(&self) -> bool {
+        self.holding
+    }
+
+    /// Actions given so far.
+    pub fn steps(&self) -> u64 {
+        self.steps
+    }
+
+    /// Where this sonographer believes the target is (its bias applied), in `base`.
+    pub fn perceived_target(&self, target: &Isometry3<f64>) -> Isometry3<f64> {
+        let mut t = *target;
+        t.translation.vector += target.rotation * self.bias_in_target;
+        t
+    }
+
+    /// The hand's next action for the probe at `probe` (probe in `base`),
+    /// the true standard plane being `target` (probe frame in `base`).
+    /// Any pose is a valid input.
+    pub fn action_for(&mut self, probe: &Isometry3<f64>, target: &Isometry3<f64>) -> Action {
+        self.steps += 1;
+        let perceived = self.perceived_target(target);
+        let mut aim = perceived;
+        if self.overshoot_m > 0.0 && !self.overshoot_done {
+            let axis = probe.rotation * Vector3::z();
+            let dir = *self.overshoot_dir.get_or_insert_with(|| {
+                let e = perceived.translation.vector - probe.translation.vector;
+                (e - axis * e.dot(&axis))
+                    .try_normalize(1e-9)
+                    .unwrap_or_else(|| target.rotation * Vector3::x())
+            });
+            aim.translation.vector += dir * self.overshoot_m;
+            let (d, _) = pose_error(probe, &aim);
+            if d < 0.5 * HOLD_EXIT.0 {
+                self.overshoot_done = true;
+                aim = perceived;
+            }
+        }
+
+        let (dist, angle) = pose_error(probe, &aim);
+        if self.holding {
+            if dist > HOLD_EXIT.0 || angle > HOLD_EXIT.1 {
+                self.holding = false;
+            } else {
+                return Action::default();
+            }
+        } else if aim == perceived && dist < HOLD_ENTER.0 && angle < HOLD_ENTER.1 {
+            self.holding = true;
+            return Action::default();
+        }
+
+        if self.hesitation_left > 0 {
+            self.hesitation_left -= 1;
+            return Action::default();
+        }
+        if self.cfg.hesitation_probability > 0.0
+            && self.rng.random_bool(self.cfg.hesitation_probability)
+        {
+            self.hesitation_left = self.rng.random_range(0..MAX_HESITATION_STEPS);
+            return Action::default();
+        }
+
+        let params = ExpertParams {
+            speed_m_s: self.params.speed_m_s * self.speed_factor,
+            angular_speed_rad_s: self.params.angular_speed_rad_s * self.speed_factor,
+            ..self.params
+        };
+        let ideal = expert_action(probe, &aim, &params);
+        self.with_tremor(probe, ideal)
+    }
+
+    /// Adds hand tremor: translation noise across the probe axis and a small random rotation.
+    fn with_tremor(&mut self, probe: &Isometry3<f64>, ideal: Action) -> Action {
+        let sp = self.cfg.position_noise_m;
+        let sr = self.cfg.rotation_noise_rad;
+        let mut gauss = |s: f64| -> f64 {
+            let n: f64 = self.rng.sample(StandardNormal);
+            n * s
+        };
+        let axis = probe.rotation * Vector3::z();
+        let n = Vector3::new(gauss(sp), gauss(sp), gauss(sp));
+        let dp = Vector3::from(ideal.dp) + (n - axis * n.dot(&axis));
+        let o = quat::to_wxyz(&probe.rotation);
+        let planned = quat::apply_delta(o, ideal.d_o)
+            .and_then(quat::from_wxyz)
+            .unwrap_or(probe.rotation);
+        let wobble = Vector3::new(gauss(sr), gauss(sr), gauss(sr));
+        let noisy = match Unit::try_new(wobble, 1e-15) {
+            Some(ax) => UnitQuaternion::from_axis_angle(&ax, wobble.norm()) * planned,
+            None => planned,
+        };
+        Action {
+            dp: [dp.x, dp.y, dp.z],
+            d_o: quat::delta(o, quat::to_wxyz(&noisy)),
+        }
+    }
+}

@@ -1,0 +1,589 @@
+//! The line tracer, point-spread function, receive chain and scan converter.
+
+use nalgebra::{Isometry3, Point3, Vector3};
+use rayon::prelude::*;
+
+use us_core::config::ProbeConfig;
+use us_core::IMAGE_SIZE;
+
+use super::geometry::FanGeometry;
+use super::speckle::{field_correlation, ScattererField, LATTICE_N, LATTICE_SPACING_M};
+use crate::phantom::{reflection_coefficient, Phantom, Tissue, TISSUE_COUNT};
+
+/// Pixels of one image (`IMAGE_SIZE * IMAGE_SIZE`).
+pub const IMAGE_PIXELS: usize = IMAGE_SIZE * IMAGE_SIZE;
+
+/// Attenuation the time-gain compensation undoes, dB/cm/MHz: the liver value
+/// of the tissue table (Duck 1990: 0.5-0.9), close to the ~0.5-0.7 average
+/// of soft tissue a scanner's default TGC curve assumes (Szabo 2014, sec. 10.2).
+pub const TGC_DB_PER_CM_MHZ: f64 = 0.7;
+
+/// Echo amplitude of a normal-incidence interface per unit `sqrt(R)`,
+/// relative to the diffuse echo of liver. Calibrated by eye so a fat/muscle
+/// fascia (R ~ 0.013) is ~15 dB above liver speckle and bone saturates, as in
+/// clinical images.
+const SPECULAR_GAIN: f32 = 14.0;
+/// Incidence angle at which a specular echo has fallen to 1/e, radians: with a
+/// ~2 cm aperture at 5-15 cm only interfaces within some 15-25 deg of normal
+/// send their mirror echo back into the array.
+const SPECULAR_ANGLE_RAD: f64 = 0.35;
+/// Fraction of the specular echo kept at grazing incidence (rough surfaces).
+const SPECULAR_FLOOR: f64 = 0.08;
+/// Elevation taps (offset along probe y, metres; weight): integrating the
+/// scatterer field over the slice thickness.
+const ELEVATION_TAPS: [(f64, f32); 2] = [
+    (-0.6e-3, std::f32::consts::FRAC_1_SQRT_2),
+    (0.6e-3, std::f32::consts::FRAC_1_SQRT_2),
+];
+/// Axial PSF taps at the sample spacing (0.625 mm): a Gaussian of sigma 0.75
+/// samples (FWHM 1.1 mm, about half a 3.5 MHz three-cycle pulse).
+const AXIAL_KERNEL: [f32; 5] = [0.169, 0.641, 1.0, 0.641, 0.169];
+/// Half-width of the lateral PSF, in scan lines.
+const LATERAL_HALF: usize = 3;
+/// Lateral FWHM at the face, metres, and its growth per metre of depth:
+/// ~lambda x f-number with a fixed elevation lens and a dynamic receive
+/// aperture (Szabo 2014, ch. 7): 1.2 mm shallow, ~5.7 mm at 16 cm.
+const LATERAL_FWHM_0_M: f64 = 1.2e-3;
+const LATERAL_FWHM_SLOPE: f64 = 0.028;
+/// Receiver noise amplitude before TGC, relative to a unit liver echo at the
+/// face: about -40 dB below liver at 16 cm after TGC.
+const NOISE_AMPLITUDE: f32 = 2.0e-6;
+/// Display level of a unit-power (liver, fully compensated) echo: dB below white.
+const UNIT_ECHO_DB_BELOW_WHITE: f32 = 24.0;
+
+/// Bad input to the renderer.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RenderError {
+    /// The output buffer has the wrong length.
+    #[error("output buffer has {got} elements, expected {expected}")]
+    OutputSize {
+        /// Length given.
+        got: usize,
+        /// Length expected.
+        expected: usize,
+    },
+    /// No coupling values.
+    #[error("coupling is empty: expected at least one value in [0, 1] along the array")]
+    EmptyCoupling,
+    /// A coupling value outside [0, 1] or not finite.
+    #[error("coupling[{index}] = {value} is out of range: expected a number in [0, 1]")]
+    CouplingOutOfRange {
+        /// Position in the slice.
+        index: usize,
+        /// The value found.
+        value: f32,
+    },
+    /// The probe pose has a non-finite entry.
+    #[error("probe pose is not finite: expected a finite translation and unit quaternion")]
+    NonFinitePose,
+    /// The time is not finite.
+    #[error("time t_s = {0} is not finite")]
+    NonFiniteTime(f64),
+}
+
+/// One image of a batch.
+#[derive(Clone, Copy, Debug)]
+pub struct RenderJob<'a> {
+    /// The patient.
+    pub phantom: &'a Phantom,
+    /// Probe pose in `world` (world <- probe).
+    pub probe_in_world: Isometry3<f64>,
+    /// Sim time, seconds (breathing).
+    pub t_s: f64,
+    /// Coupling along the array in [0, 1], at least one value.
+    pub coupling: &'a [f32],
+}
+
+/// Scan-conversion entry: one in-fan pixel and its bilinear source.
+#[derive(Clone, Copy, Debug)]
+struct LutEntry {
+    pixel: u32,
+    base: u32,
+    wl: f32,
+    wk: f32,
+}
+
+/// Per-render working memory (allocated once).
+#[derive(Clone, Debug)]
+struct Scratch {
+    re: Vec<f32>,
+    im: Vec<f32>,
+    env: Vec<f32>,
+    acc_re: Vec<f32>,
+    acc_im: Vec<f32>,
+}
+
+impl Scratch {
+    fn new(n: usize, ns: usize) -> Self {
+        Self {
+            re: vec![0.0; n],
+            im: vec![0.0; n],
+            env: vec![0.0; n],
+            acc_re: vec![0.0; ns],
+            acc_im: vec![0.0; ns],
+        }
+    }
+}
+
+/// The immutable part of a renderer: geometry, tables, lookup.
+#[derive(Clone, Debug)]
+struct Core {
+    geometry: FanGeometry,
+    line_dirs: Vec<(f64, f64)>,
+    /// Lateral PSF weights, `lateral[j * ns + k]` for tap j in 0..2*LATERAL_HALF+1.
+    lateral: Vec<f32>,
+    /// Per-sample gain with TGC (calibration included).
+    gain_tgc: Vec<f32>,
+    /// Per-sample gain without TGC.
+    gain_flat: Vec<f32>,
+    step_atten: [f32; TISSUE_COUNT],
+    impedance: [f64; TISSUE_COUNT],
+    scatter: [f32; TISSUE_COUNT],
+    lut: Vec<LutEntry>,
+    db_floor: f32,
+    grey_per_db: f32,
+}
+
+/// The B-mode renderer of one probe configuration.
+#[derive(Clone, Debug)]
+pub struct Renderer {
+    core: Core,
+    tgc: bool,
+    scratch: Scratch,
+}
+
+/// `log2(x)` for positive normal `x`, to ~1e-4 (a 4th-order minimax fit on
+/// the mantissa): `f32::log2` would cost a third of the render time.
+#[inline]
+fn fast_log2(x: f32) -> f32 {
+    let bits = x.to_bits();
+    let e = ((bits >> 23) & 0xff) as i32 - 127;
+    let m = f32::from_bits((bits & 0x007f_ffff) | 0x3f80_0000);
+    let p = -1.741_793_9 + (2.821_202_6 + (-1.469_956_8 + (0.447_179_55 - 0.056_570_851 * m) * m) * m) * m;
+    e as f32 + p
+}
+
+impl Core {
+    fn new(probe: &ProbeConfig) -> Self {
+        let g = FanGeometry::new(probe);
+        let nl = g.n_lines;
+        let ns = g.n_samples;
+        let line_dirs = (0..nl).map(|l| g.line_angle(l).sin_cos()).collect();
+        let ds = g.sample_spacing_m();
+        let dth = g.line_spacing_rad();
+        let taps = 2 * LATERAL_HALF + 1;
+        let mut lateral = vec![0.0f32; taps * ns];
+        let mut gain_tgc = vec![0.0f32; ns];
+        let mut gain_flat = vec![0.0f32; ns];
+        // Power of the field after the separable PSF, for unit-variance
+        // inputs with the lattice correlation: dividing by its square root
+        // makes a unit-scatter tissue give unit mean echo power at every depth.
+        let corr = |d_m: f64| field_correlation(d_m / LATTICE_SPACING_M);
+        let ax_norm: f32 = AXIAL_KERNEL.iter().map(|a| a * a).sum::<f32>().sqrt();
+        let mut p_ax = 0.0;
+        for (i, a) in AXIAL_KERNEL.iter().enumerate() {
+            for (j, b) in AXIAL_KERNEL.iter().enumerate() {
+                p_ax += (a * b / (ax_norm * ax_norm)) as f64 * corr((i as f64 - j as f64) * ds);
+            }
+        }
+        let mut p_el = 0.0;
+        for (oa, wa) in ELEVATION_TAPS {
+            for (ob, wb) in ELEVATION_TAPS {
+                p_el += (wa * wb) as f64 * corr(oa - ob);
+            }
+        }
+        for k in 0..ns {
+            let depth = (k as f64 + 0.5) * ds;
+            let r = g.sample_range(k);
+            let spacing = r * dth;
+            let fwhm = LATERAL_FWHM_0_M + LATERAL_FWHM_SLOPE * depth;
+            let sigma_lines = fwhm / 2.354_82 / spacing;
+            let mut w = [0.0f64; 2 * LATERAL_HALF + 1];
+            for (j, wj) in w.iter_mut().enumerate() {
+                let x = j as f64 - LATERAL_HALF as f64;
+                *wj = (-0.5 * (x / sigma_lines).powi(2)).exp();
+            }
+            let n2: f64 = w.iter().map(|v| v * v).sum::<f64>().sqrt();
+            let mut p_lat = 0.0;
+            for (i, wi) in w.iter().enumerate() {
+                for (j, wj) in w.iter().enumerate() {
+                    p_lat += wi * wj / (n2 * n2) * corr((i as f64 - j as f64) * spacing);
+                }
+            }
+            for (j, wj) in w.iter().enumerate() {
+                lateral[j * ns + k] = (wj / n2) as f32 / ax_norm;
+            }
+            // E|s|^2 = 2 for unit variance per component.
+            let norm = 1.0 / (2.0 * p_ax * p_el * p_lat).sqrt();
+            let tgc = 10f64.powf(TGC_DB_PER_CM_MHZ * g.frequency_mhz * depth * 100.0 / 10.0);
+            let gain = 10f64.powf(probe.gain_db / 20.0);
+            gain_tgc[k] = (norm * tgc * gain) as f32;
+            gain_flat[k] = (norm * gain) as f32;
+        }
+        let mut step_atten = [0.0f32; TISSUE_COUNT];
+        let mut impedance = [0.0f64; TISSUE_COUNT];
+        let mut scatter = [0.0f32; TISSUE_COUNT];
+        for t in Tissue::ALL {
+            let p = t.properties();
+            // Two-way intensity loss over one sample is 10^(-2 alpha f ds / 10);
+            // the echo amplitude is its square root.
+            step_atten[t.index()] =
+                10f64.powf(-p.attenuation_db_cm_mhz * g.frequency_mhz * ds * 100.0 / 10.0) as f32;
+            impedance[t.index()] = p.impedance_mrayl;
+            scatter[t.index()] = p.scatter as f32;
+        }
+        let mut lut = Vec::new();
+        for row in 0..IMAGE_SIZE {
+            for col in 0..IMAGE_SIZE {
+                let (x, z) = g.point_of(col, row);
+                if !g.contains(x, z) {
+                    continue;
+                }
+                let zc = z + g.radius_m;
+                let th = x.atan2(zc);
+                let r = (x * x + zc * zc).sqrt();
+                let fl = ((th + g.half_angle_rad) / dth - 0.5).clamp(0.0, (nl - 1) as f64);
+                let fk = ((r - g.radius_m) / ds - 0.5).clamp(0.0, (ns - 1) as f64);
+                let l0 = (fl.floor() as usize).min(nl - 2);
+                let k0 = (fk.floor() as usize).min(ns - 2);
+                lut.push(LutEntry {
+                    pixel: (row * IMAGE_SIZE + col) as u32,
+                    base: (l0 * ns + k0) as u32,
+                    wl: (fl - l0 as f64) as f32,
+                    wk: (fk - k0 as f64) as f32,
+                });
+            }
+        }
+        let dr = probe.dynamic_range_db as f32;
+        Self {
+            geometry: g,
+            line_dirs,
+            lateral,
+            gain_tgc,
+            gain_flat,
+            step_atten,
+            impedance,
+            scatter,
+            lut,
+            db_floor: UNIT_ECHO_DB_BELOW_WHITE - dr,
+            grey_per_db: 255.0 / dr,
+        }
+    }
+
+    fn check(&self, job: &RenderJob<'_>) -> Result<(), RenderError> {
+        if job.coupling.is_empty() {
+            return Err(RenderError::EmptyCoupling);
+        }
+        for (index, &value) in job.coupling.iter().enumerate() {
+            if !(value.is_finite() && (0.0..=1.0).contains(&value)) {
+                return Err(RenderError::CouplingOutOfRange { index, value });
+            }
+        }
+        let p = &job.probe_in_world;
+        let q = p.rotation.quaternion();
+        if !(p.translation.vector.iter().all(|v| v.is_finite()) && q.coords.iter().all(|v| v.is_finite())) {
+            return Err(RenderError::NonFinitePose);
+        }
+        if !job.t_s.is_finite() {
+            return Err(RenderError::NonFiniteTime(job.t_s));
+        }
+        Ok(())
+    }
+
+    /// Coupling of line `l`, interpolated along the array.
+    fn line_coupling(&self, coupling: &[f32], l: usize) -> f32 {
+        if coupling.len() == 1 {
+            return coupling[0];
+        }
+        let u = (l as f32 + 0.5) / self.geometry.n_lines as f32 * (coupling.len() - 1) as f32;
+        let i0 = (u.floor() as usize).min(coupling.len() - 2);
+        let t = u - i0 as f32;
+        coupling[i0] * (1.0 - t) + coupling[i0 + 1] * t
+    }
+
+    /// Traces every scan line into `s.re/s.im` (pre-PSF complex echoes).
+    fn trace(&self, job: &RenderJob<'_>, s: &mut Scratch) {
+        let g = &self.geometry;
+        let ns = g.n_samples;
+        let field = ScattererField::global();
+        let ph = job.phantom;
+        let pose = &job.probe_in_world;
+        let shift = ph.breathing_offset(job.t_s).x;
+        let apex = pose * Point3::new(0.0, 0.0, -g.radius_m);
+        let ey = pose.rotation * Vector3::y();
+        let inv = 1.0 / LATTICE_SPACING_M;
+        let off = ph.speckle_offset() * LATTICE_N as f64;
+        let elev: [Vector3<f64>; 2] = [
+            ey * (ELEVATION_TAPS[0].0 * inv),
+            ey * (ELEVATION_TAPS[1].0 * inv),
+        ];
+        let ds = g.sample_spacing_m();
+        // Receiver noise: a different stretch of the lattice for every time
+        // and phantom, so frames differ but the same inputs give the same bytes.
+        let mut h = job.t_s.to_bits() ^ ph.seed().wrapping_mul(0x9e37_79b9_7f4a_7c15);
+        h ^= h >> 31;
+        h = h.wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        h ^= h >> 29;
+        let noise_base = h as usize;
+        for (l, &(sin_t, cos_t)) in self.line_dirs.iter().enumerate() {
+            let dir = pose.rotation * Vector3::new(sin_t, 0.0, cos_t);
+            let re = &mut s.re[l * ns..(l + 1) * ns];
+            let im = &mut s.im[l * ns..(l + 1) * ns];
+            let mut amp = self.line_coupling(job.coupling, l);
+            let mut prev = Tissue::Gel;
+            let mut entered = false;
+            for k in 0..ns {
+                let r = g.sample_range(k);
+                let p = apex + dir * r;
+                let smp = ph.sample_with_shift(&p, shift);
+                let mut tissue = smp.tissue;
+                if !entered {
+                    // Where the contact model reports coupling, the skin
+                    // conforms to the face: air under the face is gel.
+                    if tissue == Tissue::Air {
+                        tissue = Tissue::Gel;
+                    } else {
+                        entered = true;
+                    }
+                }
+                let mut spec = 0.0f32;
+                if tissue != prev && amp > 0.0 {
+                    let rr = reflection_coefficient(self.impedance[prev.index()], self.impedance[tissue.index()]);
+                    let n = ph.interface_normal(&p, shift, prev, tissue);
+                    let cos_i = n.dot(&dir).abs().min(1.0);
+                    let ang = cos_i.acos() / SPECULAR_ANGLE_RAD;
+                    let falloff = SPECULAR_FLOOR + (1.0 - SPECULAR_FLOOR) * (-ang * ang).exp();
+                    spec = SPECULAR_GAIN * (rr.sqrt() * falloff) as f32;
+                    // Transmitted intensity (1 - R) each way: amplitude (1 - R).
+                    amp *= (1.0 - rr) as f32;
+                }
+                prev = tissue;
+                let nz = field.node(noise_base.wrapping_add(l * ns + k));
+                let sc = self.scatter[tissue.index()] * smp.scatter_scale;
+                if sc > 0.0 && amp > 1e-9 {
+                    let base = if smp.moves {
+                        Point3::new(p.x - shift, p.y, p.z)
+                    } else {
+                        p
+                    };
+                    let gc = base.coords * inv + off;
+                    let a = field.sample([gc.x + elev[0].x, gc.y + elev[0].y, gc.z + elev[0].z]);
+                    let b = field.sample([gc.x + elev[1].x, gc.y + elev[1].y, gc.z + elev[1].z]);
+                    let w0 = ELEVATION_TAPS[0].1;
+                    let w1 = ELEVATION_TAPS[1].1;
+                    let a_sc = amp * sc;
+                    re[k] = a_sc * (w0 * a[0] + w1 * b[0]) + amp * spec + NOISE_AMPLITUDE * nz[0];
+                    im[k] = a_sc * (w0 * a[1] + w1 * b[1]) + NOISE_AMPLITUDE * nz[1];
+                } else {
+                    re[k] = amp * spec + NOISE_AMPLITUDE * nz[0];
+                    im[k] = NOISE_AMPLITUDE * nz[1];
+                }
+                amp *= self.step_atten[tissue.index()];
+            }
+            let _ = ds;
+        }
+    }
+
+    /// Applies the PSF and receive gain: envelope into `s.env`.
+    fn envelope(&self, tgc: bool, s: &mut Scratch) {
+        let ns = self.geometry.n_samples;
+        let nl = self.geometry.n_lines;
+        // Axial PSF in place, per line (5 taps).
+        for l in 0..nl {
+            for buf in [&mut s.re, &mut s.im] {
+                let line = &mut buf[l * ns..(l + 1) * ns];
+                // Sliding window of the 5 input samples around k (zero outside).
+                let mut w = [0.0f32, 0.0, line[0], line[1], line[2]];
+                let a = AXIAL_KERNEL;
+                for k in 0..ns {
+                    line[k] = a[0] * w[0] + a[1] * w[1] + a[2] * w[2] + a[3] * w[3] + a[4] * w[4];
+                    w = [w[1], w[2], w[3], w[4], if k + 3 < ns { line[k + 3] } else { 0.0 }];
+                }
+            }
+        }
+        let gain = if tgc { &self.gain_tgc } else { &self.gain_flat };
+        let taps = 2 * LATERAL_HALF + 1;
+        for l in 0..nl {
+            s.acc_re.fill(0.0);
+            s.acc_im.fill(0.0);
+            for j in 0..taps {
+                let src = l as isize + j as isize - LATERAL_HALF as isize;
+                if src < 0 || src >= nl as isize {
+                    continue;
+                }
+                let src = src as usize;
+                let w = &self.lateral[j * ns..(j + 1) * ns];
+                let re = &s.re[src * ns..(src + 1) * ns];
+                let im = &s.im[src * ns..(src + 1) * ns];
+                for k in 0..ns {
+                    s.acc_re[k] += w[k] * re[k];
+                    s.acc_im[k] += w[k] * im[k];
+                }
+            }
+            let env = &mut s.env[l * ns..(l + 1) * ns];
+            for k in 0..ns {
+                let a = s.acc_re[k];
+                let b = s.acc_im[k];
+                env[k] = (a * a + b * b).sqrt() * gain[k];
+            }
+        }
+    }
+
+    /// Log compression and scan conversion of `s.env` into `out`.
+    fn compress_and_convert(&self, s: &mut Scratch, out: &mut [u8]) {
+        // 20 log10(x) = 20 log10(2) log2(x).
+        const DB_PER_LOG2: f32 = 6.020_6;
+        for v in s.env.iter_mut() {
+            let db = DB_PER_LOG2 * fast_log2(v.max(1e-12));
+            *v = ((db - self.db_floor) * self.grey_per_db).clamp(0.0, 255.0);
+        }
+        out.fill(0);
+        let ns = self.geometry.n_samples;
+        let g = &s.env;
+        for e in &self.lut {
+            let b = e.base as usize;
+            let top = g[b] + (g[b + 1] - g[b]) * e.wk;
+            let bot = g[b + ns] + (g[b + ns + 1] - g[b + ns]) * e.wk;
+            let v = top + (bot - top) * e.wl;
+            out[e.pixel as usize] = (v + 0.5) as u8;
+        }
+    }
+}
+
+impl Renderer {
+    /// A renderer for `probe` (a validated config), with TGC on.
+    pub fn new(probe: &ProbeConfig) -> Self {
+        let core = Core::new(probe);
+        let n = core.geometry.n_lines * core.geometry.n_samples;
+        let ns = core.geometry.n_samples;
+        // Build the shared lattice now rather than inside the first render.
+        let _ = ScattererField::global();
+        Self {
+            core,
+            tgc: true,
+            scratch: Scratch::new(n, ns),
+        }
+    }
+
+    /// Fan and image geometry (scale, line angles, sample ranges).
+    pub fn geometry(&self) -> &FanGeometry {
+        &self.core.geometry
+    }
+
+    /// Switches time-gain compensation on or off (on by default).
+    pub fn set_tgc(&mut self, on: bool) {
+        self.tgc = on;
+    }
+
+    /// Whether time-gain compensation is on.
+    pub fn tgc(&self) -> bool {
+        self.tgc
+    }
+
+    /// Length of the envelope buffer of [`Renderer::render_envelope`]
+    /// (`n_lines * n_samples`).
+    pub fn envelope_len(&self) -> usize {
+        self.core.geometry.n_lines * self.core.geometry.n_samples
+    }
+
+    /// Renders the 8-bit B-mode image of the probe plane into `out`
+    /// (`IMAGE_SIZE * IMAGE_SIZE`, row-major, row 0 at the face). `coupling`
+    /// holds the acoustic coupling in [0, 1] at evenly spaced positions along
+    /// the array (-x end first; any length >= 1, interpolated); echo
+    /// amplitude scales with it, 0 is an air gap. Allocation-free.
+    pub fn render(
+        &mut self,
+        phantom: &Phantom,
+        probe_in_world: &Isometry3<f64>,
+        t_s: f64,
+        coupling: &[f32],
+        out: &mut [u8],
+    ) -> Result<(), RenderError> {
+        if out.len() != IMAGE_PIXELS {
+            return Err(RenderError::OutputSize {
+                got: out.len(),
+                expected: IMAGE_PIXELS,
+            });
+        }
+        let job = RenderJob {
+            phantom,
+            probe_in_world: *probe_in_world,
+            t_s,
+            coupling,
+        };
+        self.core.check(&job)?;
+        self.core.trace(&job, &mut self.scratch);
+        self.core.envelope(self.tgc, &mut self.scratch);
+        self.core.compress_and_convert(&mut self.scratch, out);
+        Ok(())
+    }
+
+    /// The linear envelope before log compression (after PSF, TGC and gain),
+    /// on the polar grid: `out[l * n_samples + k]` for line `l`, sample `k`,
+    /// length [`Renderer::envelope_len`]. A unit-scatter tissue (liver) with
+    /// its attenuation compensated has unit mean envelope power.
+    pub fn render_envelope(
+        &mut self,
+        phantom: &Phantom,
+        probe_in_world: &Isometry3<f64>,
+        t_s: f64,
+        coupling: &[f32],
+        out: &mut [f32],
+    ) -> Result<(), RenderError> {
+        if out.len() != self.envelope_len() {
+            return Err(RenderError::OutputSize {
+                got: out.len(),
+                expected: self.envelope_len(),
+            });
+        }
+        let job = RenderJob {
+            phantom,
+            probe_in_world: *probe_in_world,
+            t_s,
+            coupling,
+        };
+        self.core.check(&job)?;
+        self.core.trace(&job, &mut self.scratch);
+        self.core.envelope(self.tgc, &mut self.scratch);
+        out.copy_from_slice(&self.scratch.env);
+        Ok(())
+    }
+
+    /// Renders many images in parallel (rayon) into `out`, which holds
+    /// `jobs.len()` consecutive images.
+    pub fn render_batch(&self, jobs: &[RenderJob<'_>], out: &mut [u8]) -> Result<(), RenderError> {
+        if out.len() != jobs.len() * IMAGE_PIXELS {
+            return Err(RenderError::OutputSize {
+                got: out.len(),
+                expected: jobs.len() * IMAGE_PIXELS,
+            });
+        }
+        for job in jobs {
+            self.core.check(job)?;
+        }
+        let n = self.envelope_len();
+        let ns = self.core.geometry.n_samples;
+        out.par_chunks_mut(IMAGE_PIXELS).zip(jobs.par_iter()).for_each_init(
+            || Scratch::new(n, ns),
+            |scratch, (img, job)| {
+                self.core.trace(job, scratch);
+                self.core.envelope(self.tgc, scratch);
+                self.core.compress_and_convert(scratch, img);
+            },
+        );
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fast_log2_matches_std() {
+        for &x in &[1e-9f32, 0.001, 0.3, 1.0, 1.5, 2.0, 3.7, 1000.0, 6.5e7] {
+            let err = (fast_log2(x) - x.log2()).abs();
+            assert!(err < 2e-4, "log2({x}): error {err}");
+        }
+    }
+}

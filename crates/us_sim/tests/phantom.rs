@@ -1,0 +1,174 @@
+//! The phantom: determinism, seed variation within the documented ranges,
+//! breathing, the skin API and the tissue layering.
+
+use nalgebra::{Point3, Vector3};
+use us_sim::phantom::{Breathing, Phantom, Tissue, KIDNEY_NOMINAL_SEMI_AXES_M, SKIN_PATCH_X, SKIN_PATCH_Y};
+
+#[test]
+fn same_seed_gives_the_same_phantom_and_different_seeds_differ() {
+    let a = Phantom::from_seed(7, Breathing::none());
+    let b = Phantom::from_seed(7, Breathing::none());
+    let c = Phantom::from_seed(8, Breathing::none());
+    assert_eq!(a, b);
+    assert_ne!(a.kidney_centre(0.0), c.kidney_centre(0.0));
+}
+
+#[test]
+fn evaluation_seeds_start_at_1000() {
+    assert!(!Phantom::is_evaluation_seed(0));
+    assert!(!Phantom::is_evaluation_seed(999));
+    assert!(Phantom::is_evaluation_seed(1000));
+    assert!(Phantom::is_evaluation_seed(123_456));
+}
+
+#[test]
+fn seeds_vary_the_kidney_within_the_stated_ranges() {
+    let n = KIDNEY_NOMINAL_SEMI_AXES_M;
+    let mut xs = Vec::new();
+    let mut depths = Vec::new();
+    let mut tilts = Vec::new();
+    for seed in 0..60 {
+        let p = Phantom::from_seed(seed, Breathing::none());
+        let c = p.kidney_centre(0.0);
+        assert!(c.x.abs() <= 0.02 + 1e-12 && c.y.abs() <= 0.02 + 1e-12, "seed {seed}: centre {c}");
+        let d = p.kidney_depth();
+        assert!((0.06..=0.11).contains(&d), "seed {seed}: depth {d}");
+        // The kidney sits below the abdominal wall.
+        assert!(d - p.kidney_semi_axes().max() * 0.0 > p.wall_thickness());
+        let s = p.kidney_semi_axes();
+        for i in 0..3 {
+            let r = s[i] / n[i];
+            assert!((0.85 * 0.96 - 1e-9..=1.15 * 1.04 + 1e-9).contains(&r), "seed {seed}: axis {i} ratio {r}");
+        }
+        // Yaw and pitch of at most 15 deg each tilt the long axis by at most ~21.2 deg.
+        let tilt = p.kidney_long_axis().angle(&Vector3::x()).to_degrees();
+        assert!(tilt <= 21.3, "seed {seed}: long axis {tilt} deg from world x");
+        xs.push(c.x);
+        depths.push(d);
+        tilts.push(tilt);
+        let ribs = p.ribs();
+        assert_eq!(ribs.len(), 3);
+        assert!((0.047..=0.083).contains(&ribs[0].x_m), "seed {seed}: first rib at {}", ribs[0].x_m);
+    }
+    let spread = |v: &[f64]| v.iter().cloned().fold(f64::MIN, f64::max) - v.iter().cloned().fold(f64::MAX, f64::min);
+    assert!(spread(&xs) > 0.025, "kidney x barely varies: {}", spread(&xs));
+    assert!(spread(&depths) > 0.015, "depth barely varies: {}", spread(&depths));
+    assert!(spread(&tilts) > 8.0, "orientation barely varies: {}", spread(&tilts));
+}
+
+#[test]
+fn breathing_moves_kidney_cranio_caudally_with_amplitude_and_period() {
+    let b = Breathing::new(0.015, 4.0).unwrap();
+    let p = Phantom::from_seed(3, b);
+    let c0 = p.kidney_centre(0.0);
+    let mut lo = f64::MAX;
+    let mut hi = f64::MIN;
+    for i in 0..400 {
+        let t = i as f64 * 0.01;
+        let c = p.kidney_centre(t);
+        assert!((c.y - c0.y).abs() < 1e-12 && (c.z - c0.z).abs() < 1e-12);
+        lo = lo.min(c.x);
+        hi = hi.max(c.x);
+    }
+    assert!(((hi - lo) - 0.03).abs() < 2e-4, "peak-to-peak {}", hi - lo);
+    let c_next = p.kidney_centre(4.0);
+    assert!((c_next - c0).norm() < 1e-9, "not periodic");
+    // The skin does not move.
+    assert_eq!(p.skin_height(0.01, 0.02), Phantom::from_seed(3, Breathing::none()).skin_height(0.01, 0.02));
+}
+
+#[test]
+fn breathing_out_of_range_is_a_named_error() {
+    let e = Breathing::new(0.05, 4.0).unwrap_err().to_string();
+    assert!(e.contains("amplitude_m") && e.contains("0.05"), "{e}");
+    let e = Breathing::new(0.01, 1.0).unwrap_err().to_string();
+    assert!(e.contains("period_s"), "{e}");
+    assert!(Breathing::new(f64::NAN, 4.0).is_err());
+}
+
+#[test]
+fn skin_normal_matches_the_height_gradient_and_distance_sign() {
+    let p = Phantom::from_seed(11, Breathing::none());
+    for &(x, y) in &[(0.0, 0.0), (0.05, -0.08), (-0.12, 0.1)] {
+        let h = 1e-6;
+        let dx = (p.skin_height(x + h, y) - p.skin_height(x - h, y)) / (2.0 * h);
+        let dy = (p.skin_height(x, y + h) - p.skin_height(x, y - h)) / (2.0 * h);
+        let expect = Vector3::new(-dx, -dy, 1.0).normalize();
+        let n = p.skin_normal(x, y);
+        assert!((n - expect).norm() < 1e-6 && (n.norm() - 1.0).abs() < 1e-12);
+        let z = p.skin_height(x, y);
+        assert!(p.skin_signed_distance(&Point3::new(x, y, z + 0.01)) > 0.0099);
+        assert!(p.skin_signed_distance(&Point3::new(x, y, z - 0.01)) < -0.0099);
+    }
+    let top = p.skin_height(0.0, 0.0);
+    assert!((0.11..=0.16).contains(&top), "skin top at {top}");
+}
+
+#[test]
+fn skin_mesh_covers_the_patch_with_upward_triangles() {
+    let p = Phantom::from_seed(2, Breathing::none());
+    let m = p.skin_mesh(21, 16);
+    assert_eq!(m.vertices.len(), 21 * 16);
+    assert_eq!(m.indices.len(), 2 * 20 * 15);
+    for v in &m.vertices {
+        assert!(v.x >= SKIN_PATCH_X.0 - 1e-12 && v.x <= SKIN_PATCH_X.1 + 1e-12);
+        assert!(v.y >= SKIN_PATCH_Y.0 - 1e-12 && v.y <= SKIN_PATCH_Y.1 + 1e-12);
+        assert!((v.z - p.skin_height(v.x, v.y)).abs() < 1e-12);
+    }
+    for t in &m.indices {
+        let [a, b, c] = t.map(|i| m.vertices[i as usize]);
+        let n = (b - a).cross(&(c - a));
+        assert!(n.z > 0.0, "triangle {t:?} faces down");
+    }
+    let hf = p.skin_heightfield(5, 4);
+    let (x, y) = hf.grid_xy(2, 3);
+    assert!((hf.heights[3 * 5 + 2] - p.skin_height(x, y)).abs() < 1e-12);
+}
+
+#[test]
+fn tissues_are_layered_from_skin_to_kidney() {
+    let p = Phantom::from_seed(5, Breathing::none());
+    let c = p.kidney_centre(0.0);
+    let top = p.skin_height(c.x, c.y);
+    let at = |depth: f64| p.tissue_at(&Point3::new(c.x, c.y, top - depth), 0.0);
+    assert_eq!(at(-0.001), Tissue::Air);
+    assert_eq!(at(0.001), Tissue::Skin);
+    assert!(matches!(at(0.006), Tissue::Fat | Tissue::Septum));
+    assert_eq!(at(p.wall_thickness() - 0.002), Tissue::Muscle);
+    // The kidney centre lies in the renal sinus (or its pelvis).
+    assert!(matches!(p.tissue_at(&c, 0.0), Tissue::Sinus | Tissue::Blood));
+    assert!(p.is_in_kidney(&c, 0.0));
+    // Going down from the skin, the first kidney tissue met is the capsule.
+    let mut first = None;
+    let mut d = 0.0;
+    while d < 0.15 {
+        let t = at(d);
+        if t.is_kidney() {
+            first = Some(t);
+            break;
+        }
+        d += 0.0002;
+    }
+    assert_eq!(first, Some(Tissue::Capsule));
+    // A rib's axis is bone.
+    let r = p.ribs()[0];
+    let y = 0.01;
+    let q = Point3::new(r.x_at(y), y, p.skin_height(r.x_at(y), y) - r.depth_m);
+    assert_eq!(p.tissue_at(&q, 0.0), Tissue::Bone);
+}
+
+#[test]
+fn kidney_tissue_moves_with_breathing() {
+    let p = Phantom::from_seed(4, Breathing::new(0.02, 4.0).unwrap());
+    let c0 = p.kidney_centre(0.0);
+    // Find a time with a large shift, then check the centre moved with it.
+    let t = (0..40).map(|i| i as f64 * 0.1).max_by(|a, b| {
+        (p.kidney_centre(*a).x - c0.x).abs().total_cmp(&(p.kidney_centre(*b).x - c0.x).abs())
+    });
+    let t = t.unwrap();
+    let c1 = p.kidney_centre(t);
+    assert!((c1.x - c0.x).abs() > 0.015);
+    assert!(p.is_in_kidney(&c1, t));
+    let edge = c0 + (c1 - c0).normalize() * -(p.kidney_semi_axes().x * 0.95);
+    assert!(p.is_in_kidney(&edge, 0.0) != p.is_in_kidney(&edge, t) || !p.is_in_kidney(&edge, t));
+}

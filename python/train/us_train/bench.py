@@ -1,0 +1,97 @@
+"""Micro benchmark: training samples/s of the compact and paper models, log/npz read samples/s.
+
+``python -m us_train.bench [--threads N] [--log PATH]`` prints one JSON object. The training
+number is forward + backward + Adam step of the policy path on random 224x224 inputs (no data
+loading), so it is the model's ceiling on this machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from us_train.policies.deng import DengConfig, DengPolicy
+
+
+def train_throughput(preset: str, batch: int, steps: int, warmup: int = 2) -> dict:
+    """Samples/s of training the policy path of a preset on random data."""
+    model = DengPolicy(DengConfig.preset(preset)).train()
+    opt = torch.optim.Adam([p for p in model.parameters() if p.requires_grad], lr=1e-3)
+    g = torch.Generator().manual_seed(0)
+    img = torch.randint(0, 256, (batch, 1, 224, 224), dtype=torch.uint8, generator=g)
+    o = torch.randn(batch, 4, generator=g)
+    w = torch.randn(batch, 6, generator=g)
+    a = torch.randn(batch, 7, generator=g)
+    for i in range(warmup + steps):
+        if i == warmup:
+            t0 = time.perf_counter()
+        loss = F.mse_loss(model.action_normalized(model.features(img, o, w)), a)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    dt = time.perf_counter() - t0
+    return {
+        "preset": preset,
+        "parameters": model.num_parameters(),
+        "batch": batch,
+        "steps": steps,
+        "samples_per_s": batch * steps / dt,
+    }
+
+
+def read_throughput(path: str | None) -> dict:
+    """Samples/s of loading episodes (MCAP through us_py.read_log, else a temporary npz)."""
+    from us_train.data import load_episodes, save_episode_npz
+
+    if path is None:
+        n = 200
+        rng = np.random.default_rng(0)
+        ep = {
+            "images": rng.integers(0, 256, (n, 224, 224), dtype=np.uint8),
+            "orientation": np.tile([1.0, 0, 0, 0], (n, 1)),
+            "wrench": rng.normal(size=(n, 6)),
+            "position": rng.normal(size=(n, 3)),
+            "action": rng.normal(size=(n, 7)),
+            "label": np.zeros(n, np.uint8),
+            "time_ns": np.arange(n, dtype=np.int64),
+            "joints": np.zeros((n, 6)),
+            "phantom_seed": 0,
+        }
+        tmp = tempfile.mkdtemp()
+        path = str(save_episode_npz(Path(tmp) / "bench.npz", ep))
+    t0 = time.perf_counter()
+    eps = load_episodes(path)
+    dt = time.perf_counter() - t0
+    n = sum(len(e["images"]) for e in eps)
+    return {"source": path, "samples": n, "samples_per_s": n / dt}
+
+
+def main(argv: list[str] | None = None) -> dict:
+    """Runs the benchmarks and prints their JSON."""
+    p = argparse.ArgumentParser(prog="python -m us_train.bench", description=__doc__)
+    p.add_argument("--threads", type=int, default=2, help="torch intra-op threads")
+    p.add_argument("--log", help="MCAP log or npz to time reading (default: a temporary npz)")
+    p.add_argument("--paper-steps", type=int, default=2)
+    p.add_argument("--compact-steps", type=int, default=20)
+    a = p.parse_args(argv)
+    torch.set_num_threads(a.threads)
+    result = {
+        "torch": torch.__version__,
+        "threads": a.threads,
+        "train_compact": train_throughput("compact", 64, a.compact_steps),
+        "train_paper": train_throughput("paper", 8, a.paper_steps, warmup=1),
+        "read": read_throughput(a.log),
+    }
+    print(json.dumps(result, indent=2))
+    return result
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,29 @@
+"""Datasets from demonstration logs, augmentation, and the reference setup's video preprocessing."""
+
+from us_train.data.augment import AugmentConfig, augment_image
+from us_train.data.dataset import (
+    DemoDataset,
+    compute_stats,
+    load_episodes,
+    make_loader,
+    save_episode_npz,
+    split_by_episode,
+    validate_episode,
+)
+from us_train.data.video import Mp4Writer, ingest_video, preprocess_frame, write_mp4
+
+__all__ = [
+    "AugmentConfig",
+    "DemoDataset",
+    "Mp4Writer",
+    "augment_image",
+    "compute_stats",
+    "ingest_video",
+    "load_episodes",
+    "make_loader",
+    "preprocess_frame",
+    "save_episode_npz",
+    "split_by_episode",
+    "validate_episode",
+    "write_mp4",
+]

@@ -1,0 +1,226 @@
+"""Demonstration episodes -> torch Dataset of (image, orientation, wrench) -> (action, label).
+
+An episode is a dict with the keys of ``us_py.read_log`` (one per recorded scan): ``images``
+uint8 (N,224,224), ``orientation`` (N,4) [w,x,y,z] probe in base, ``wrench`` (N,6)
+[fx,fy,fz,tx,ty,tz] in ft_sensor, ``position`` (N,3) m, ``action`` (N,7)
+[dpx,dpy,dpz,dow,dox,doy,doz] per sample, ``label`` uint8 (N,) 1 = acceptable,
+``time_ns`` int64 (N,), ``joints`` (N,6) rad (NaN where unknown), ``phantom_seed`` int.
+Episodes come from MCAP logs (through ``us_py.read_log``; Python does not re-parse MCAP) or
+from ``.npz`` files with the same keys (``us-train ingest`` writes those).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch.utils.data import Dataset, DistributedSampler
+
+from us_train.data.augment import AugmentConfig, augment_image
+from us_train.policies.deng import NormStats
+
+#: Per-sample array keys of an episode and their trailing shapes.
+EPISODE_ARRAYS: dict[str, tuple[int, ...]] = {
+    "images": (224, 224),
+    "orientation": (4,),
+    "wrench": (6,),
+    "position": (3,),
+    "action": (7,),
+    "label": (),
+    "time_ns": (),
+    "joints": (6,),
+}
+
+
+def validate_episode(ep: dict[str, Any], origin: str = "episode") -> dict[str, Any]:
+    """Checks keys, shapes and dtypes; returns the episode with canonical dtypes."""
+    missing = sorted(set(EPISODE_ARRAYS) - set(ep))
+    if missing:
+        raise ValueError(f"{origin}: missing keys {missing}; expected {sorted(EPISODE_ARRAYS)}")
+    n = len(ep["images"])
+    if n == 0:
+        raise ValueError(f"{origin}: the episode has no samples")
+    out: dict[str, Any] = {"phantom_seed": int(ep.get("phantom_seed", -1))}
+    for key, tail in EPISODE_ARRAYS.items():
+        a = np.asarray(ep[key])
+        if a.shape != (n, *tail):
+            raise ValueError(f"{origin}: {key} has shape {a.shape}, expected {(n, *tail)}")
+        if key == "images":
+            if a.dtype != np.uint8:
+                raise ValueError(f"{origin}: images have dtype {a.dtype}, expected uint8")
+            a = np.ascontiguousarray(a)
+        elif key == "label":
+            a = a.astype(np.uint8)
+        elif key == "time_ns":
+            a = a.astype(np.int64)
+        else:
+            a = a.astype(np.float64)
+            if key != "joints" and not np.isfinite(a).all():
+                raise ValueError(f"{origin}: {key} contains non-finite values")
+        out[key] = a
+    return out
+
+
+def _episode_files(path: Path) -> list[Path]:
+    if path.is_dir():
+        files = sorted([*path.glob("*.mcap"), *path.glob("*.npz")])
+        if not files:
+            raise FileNotFoundError(f"{path}: no .mcap or .npz episode files in this directory")
+        return files
+    if not path.exists():
+        raise FileNotFoundError(f"episode source {path} does not exist")
+    if path.suffix not in (".mcap", ".npz"):
+        raise ValueError(f"{path}: expected an .mcap log, an .npz episode or a directory")
+    return [path]
+
+
+def load_episodes(sources: str | os.PathLike | Sequence[str | os.PathLike]) -> list[dict]:
+    """Episodes of every MCAP log / npz file / directory in ``sources``, in order."""
+    if isinstance(sources, str | os.PathLike):
+        sources = [sources]
+    episodes: list[dict] = []
+    for src in sources:
+        for f in _episode_files(Path(src)):
+            if f.suffix == ".mcap":
+                import us_py  # the Rust reader; Python never re-parses the logs
+
+                for i, ep in enumerate(us_py.read_log(str(f))):
+                    episodes.append(validate_episode(ep, f"{f} episode {i}"))
+            else:
+                with np.load(f) as z:
+                    ep = {k: z[k] for k in z.files}
+                episodes.append(validate_episode(ep, str(f)))
+    if not episodes:
+        raise ValueError(f"no episodes found in {list(map(str, sources))}")
+    return episodes
+
+
+def save_episode_npz(path: str | os.PathLike, ep: dict[str, Any]) -> Path:
+    """Writes one episode as an ``.npz`` with the ``read_log`` keys."""
+    ep = validate_episode(ep, str(path))
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    np.savez_compressed(p, **{k: np.asarray(v) for k, v in ep.items()})
+    return p
+
+
+def split_by_episode(
+    n_episodes: int, val_fraction: float = 0.2, seed: int = 0
+) -> tuple[list[int], list[int]]:
+    """Shuffled episode indices split train/val (8:2 by default); both non-empty when n >= 2."""
+    if not 0.0 < val_fraction < 1.0:
+        raise ValueError(f"val_fraction = {val_fraction}: expected a number in (0, 1)")
+    if n_episodes < 2:
+        raise ValueError(f"need at least 2 episodes to split by episode, got {n_episodes}")
+    perm = np.random.default_rng(seed).permutation(n_episodes)
+    n_val = min(n_episodes - 1, max(1, round(val_fraction * n_episodes)))
+    return sorted(perm[n_val:].tolist()), sorted(perm[:n_val].tolist())
+
+
+def compute_stats(episodes: Sequence[dict]) -> NormStats:
+    """Normalisation statistics of the given (training-split) episodes."""
+    cat = {k: np.concatenate([e[k] for e in episodes]) for k in ("orientation", "wrench", "action")}
+    images = np.concatenate([e["images"][:: max(1, len(e["images"]) // 50)] for e in episodes])
+    return NormStats.from_arrays(images, cat["orientation"], cat["wrench"], cat["action"])
+
+
+def collate_batch(batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """Collate function for a dataset that already returns whole batches (``__getitems__``)."""
+    return batch
+
+
+class DemoDataset(Dataset):
+    """Samples of many episodes, concatenated; batches are gathered at once (``__getitems__``)."""
+
+    def __init__(
+        self,
+        episodes: Sequence[dict],
+        augment: AugmentConfig | None = None,
+        seed: int = 0,
+        actions: Sequence[np.ndarray] | None = None,
+    ):
+        if not episodes:
+            raise ValueError("DemoDataset: no episodes")
+        self.images = torch.from_numpy(np.concatenate([e["images"] for e in episodes]))
+        f32 = {"dtype": torch.float32}
+        self.orientation = torch.as_tensor(
+            np.concatenate([e["orientation"] for e in episodes]), **f32
+        )
+        self.wrench = torch.as_tensor(np.concatenate([e["wrench"] for e in episodes]), **f32)
+        acts = actions if actions is not None else [e["action"] for e in episodes]
+        self.action = torch.as_tensor(np.concatenate(acts), **f32)
+        self.label = torch.as_tensor(np.concatenate([e["label"] for e in episodes]), **f32)
+        self.episode = torch.cat(
+            [torch.full((len(e["images"]),), i, dtype=torch.long) for i, e in enumerate(episodes)]
+        )
+        self.augment = augment
+        self.seed = seed
+        self.epoch = 0
+
+    def set_epoch(self, epoch: int) -> None:
+        """Changes the augmentation draw; (seed, epoch, index) gives the same frame on any rank."""
+        self.epoch = epoch
+
+    def __len__(self) -> int:
+        return len(self.images)
+
+    def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
+        return {k: v[0] for k, v in self.__getitems__([i]).items()}
+
+    def __getitems__(self, indices: Sequence[int]) -> dict[str, torch.Tensor]:
+        idx = torch.as_tensor(list(indices), dtype=torch.long)
+        images = self.images[idx]
+        if self.augment is not None:
+            frames = images.numpy()
+            images = torch.from_numpy(
+                np.stack(
+                    [
+                        augment_image(
+                            frames[j],
+                            np.random.default_rng([self.seed, self.epoch, int(i)]),
+                            self.augment,
+                        )
+                        for j, i in enumerate(idx.tolist())
+                    ]
+                )
+            )
+        return {
+            "image": images.unsqueeze(1),
+            "orientation": self.orientation[idx],
+            "wrench": self.wrench[idx],
+            "action": self.action[idx],
+            "label": self.label[idx],
+            "episode": self.episode[idx],
+        }
+
+
+def make_loader(
+    dataset: DemoDataset,
+    batch_size: int,
+    shuffle: bool,
+    seed: int,
+    world_size: int = 1,
+    rank: int = 0,
+    drop_last: bool = False,
+) -> torch.utils.data.DataLoader:
+    """Loader of per-rank batches of ``batch_size // world_size`` samples.
+
+    One process uses the same ``DistributedSampler`` permutation as ``world_size`` processes,
+    so a global batch holds the same samples either way (the DDP equivalence test relies on it).
+    """
+    if batch_size % world_size:
+        raise ValueError(f"batch_size {batch_size} is not divisible by world size {world_size}")
+    sampler = DistributedSampler(
+        dataset, num_replicas=world_size, rank=rank, shuffle=shuffle, seed=seed, drop_last=False
+    )
+    return torch.utils.data.DataLoader(
+        dataset,
+        batch_size=batch_size // world_size,
+        sampler=sampler,
+        collate_fn=collate_batch,
+        drop_last=drop_last,
+    )

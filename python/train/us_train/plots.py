@@ -1,0 +1,79 @@
+"""Figures of the reference paper: loss curves, demonstrated vs predicted actions, confidence."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+
+import matplotlib
+
+matplotlib.use("Agg")  # files only; no display on training machines
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+ACTION_NAMES = ["dpx [m]", "dpy [m]", "dpz [m]", "dow", "dox", "doy", "doz"]
+
+
+def plot_losses(
+    path: str | os.PathLike, history: Sequence[dict], baseline: float | None = None
+) -> None:
+    """Training and validation loss per epoch (log scale), with the zero-action baseline."""
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ep = [h["epoch"] for h in history]
+    ax.plot(ep, [h["train_loss"] for h in history], "o-", label="train")
+    ax.plot(ep, [h["val_loss"] for h in history], "s-", label="validation")
+    if baseline is not None:
+        ax.axhline(baseline, color="gray", ls="--", label="zero-action baseline")
+    ax.set_xlabel("epoch")
+    ax.set_ylabel("MSE (normalised action units)")
+    ax.set_yscale("log")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_actions(
+    path: str | os.PathLike, demonstrated: np.ndarray, predicted: np.ndarray, title: str = ""
+) -> None:
+    """Demonstrated vs predicted value over the samples of one episode, per action dimension."""
+    fig, axes = plt.subplots(7, 1, figsize=(7, 12), sharex=True)
+    t = np.arange(len(demonstrated))
+    for j, ax in enumerate(axes):
+        ax.plot(t, demonstrated[:, j], label="demonstrated")
+        ax.plot(t, predicted[:, j], label="predicted")
+        ax.set_ylabel(ACTION_NAMES[j])
+        ax.grid(alpha=0.3)
+    axes[0].legend(loc="upper right")
+    axes[0].set_title(title)
+    axes[-1].set_xlabel("sample")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_confidence(
+    path: str | os.PathLike, curves: dict[str, list[Sequence[float]]], title: str = ""
+) -> None:
+    """State quality q over the steps of scans, one colour per policy (thin: scans, thick: mean)."""
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for i, (name, eps) in enumerate(curves.items()):
+        color = f"C{i}"
+        for q in eps:
+            ax.plot(np.arange(len(q)), q, color=color, alpha=0.25, lw=0.8)
+        if eps:
+            n = max(len(q) for q in eps)
+            padded = np.array([np.pad(q, (0, n - len(q)), mode="edge") for q in eps])
+            ax.plot(np.arange(n), padded.mean(0), color=color, lw=2.2, label=f"{name} (mean)")
+    ax.axhline(0.8, color="gray", ls=":", lw=0.8)
+    ax.axhline(0.2, color="gray", ls=":", lw=0.8)
+    ax.set_ylim(-0.02, 1.02)
+    ax.set_xlabel("control step")
+    ax.set_ylabel("confidence q(s)")
+    ax.set_title(title)
+    ax.legend()
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)

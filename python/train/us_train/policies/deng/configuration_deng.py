@@ -1,0 +1,144 @@
+"""Configuration of the Deng et al. (2021) policy: a compact default and the paper-sized variant."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+#: Feature width of each of the three front-network branches (reference method: 128).
+BRANCH_FEATURES = 128
+
+#: Inputs of the policy, as the reference method defines the state s = (X, O, F).
+IMAGE_SIZE = 224
+ORIENTATION_DIM = 4
+WRENCH_DIM = 6
+ACTION_DIM = 7
+
+
+def _compact_convs() -> list[list[int]]:
+    # After a 2x average pool (224 -> 112), strided convs do the work of pooling stages:
+    # 112 -> 56 -> 28 -> 14. A 1-channel full-resolution conv is the slowest layer on CPU
+    # (its weight gradient vectorises badly), so the compact model never runs one.
+    return [[16, 3, 2, 0], [32, 3, 2, 0], [64, 3, 2, 0]]
+
+
+@dataclass
+class DengConfig:
+    """Architecture of the three-branch front network and its two heads.
+
+    ``image_downsample`` average-pools the image by that factor before the convs (1 = off).
+    ``image_convs`` lists the image branch's convolutions as ``[out_channels, kernel, stride,
+    maxpool]`` (``maxpool`` = 1 appends a 2x2 max-pool); every conv pads by ``(kernel - 1) // 2``.
+    The conv stack ends in ``AdaptiveAvgPool2d(image_pool)``, whose output size must divide the
+    spatial size it receives (the legacy ONNX exporter refuses other ratios).
+    """
+
+    image_size: int = IMAGE_SIZE
+    image_downsample: int = 2
+    image_convs: list[list[int]] = field(default_factory=_compact_convs)
+    image_pool: int = 7
+    image_fc: list[int] = field(default_factory=list)
+    feature_dim: int = BRANCH_FEATURES
+    state_hidden: int = 64
+    action_hidden: list[int] = field(default_factory=lambda: [256])
+    quality_hidden: list[int] = field(default_factory=lambda: [128])
+    norm: str = "batch"
+    dropout: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.norm not in ("batch", "none"):
+            raise ValueError(f"DengConfig.norm = {self.norm!r}: expected 'batch' or 'none'")
+        if not 0.0 <= self.dropout < 1.0:
+            raise ValueError(f"DengConfig.dropout = {self.dropout}: expected a number in [0, 1)")
+        if self.image_downsample < 1 or self.image_size % self.image_downsample:
+            raise ValueError(
+                f"DengConfig.image_downsample = {self.image_downsample}: expected a divisor "
+                f"of image_size {self.image_size}"
+            )
+        for i, layer in enumerate(self.image_convs):
+            if len(layer) != 4 or min(layer[:3]) < 1 or layer[3] not in (0, 1):
+                raise ValueError(
+                    f"DengConfig.image_convs[{i}] = {layer}: expected [out_channels>=1, "
+                    "kernel>=1, stride>=1, maxpool in {0, 1}]"
+                )
+        side = self.conv_output_size()
+        if side < self.image_pool or side % self.image_pool != 0:
+            raise ValueError(
+                f"DengConfig.image_pool = {self.image_pool} does not divide the conv stack's "
+                f"output size {side}x{side} (image_size {self.image_size}); the legacy ONNX "
+                "exporter needs an adaptive pool whose output divides its input"
+            )
+
+    def conv_output_size(self) -> int:
+        """Side length of the image branch's feature map before the adaptive pool."""
+        side = self.image_size // self.image_downsample
+        for _, kernel, stride, pool in self.image_convs:
+            side = (side + 2 * ((kernel - 1) // 2) - kernel) // stride + 1
+            if pool:
+                side //= 2
+        return side
+
+    @classmethod
+    def compact(cls) -> DengConfig:
+        """Default: small enough to train on a laptop CPU, same structure as the paper."""
+        return cls()
+
+    @classmethod
+    def paper(cls) -> DengConfig:
+        """Paper-sized variant: a VGG-16 image branch with two 4096-wide FC layers.
+
+        The reference network had 127,424,519 parameters; this one has about 1.35e8 (see
+        ``DengPolicy.num_parameters``) — the size is not the point, the structure is.
+        """
+        vgg = [
+            [64, 3, 1, 0], [64, 3, 1, 1],
+            [128, 3, 1, 0], [128, 3, 1, 1],
+            [256, 3, 1, 0], [256, 3, 1, 0], [256, 3, 1, 1],
+            [512, 3, 1, 0], [512, 3, 1, 0], [512, 3, 1, 1],
+            [512, 3, 1, 0], [512, 3, 1, 0], [512, 3, 1, 1],
+        ]  # fmt: skip
+        return cls(
+            image_downsample=1,
+            image_convs=vgg,
+            image_pool=7,
+            image_fc=[4096, 4096],
+            state_hidden=128,
+            action_hidden=[512],
+            quality_hidden=[512],
+        )
+
+    @classmethod
+    def tiny(cls) -> DengConfig:
+        """Smallest useful network, for tests and smoke runs."""
+        return cls(
+            image_downsample=4,
+            image_convs=[[8, 3, 2, 0], [16, 3, 2, 0]],
+            image_pool=7,
+            state_hidden=32,
+            action_hidden=[64],
+            quality_hidden=[32],
+        )
+
+    @classmethod
+    def preset(cls, name: str) -> DengConfig:
+        """Named presets: ``compact``, ``paper`` or ``tiny``."""
+        presets = {"compact": cls.compact, "paper": cls.paper, "tiny": cls.tiny}
+        if name not in presets:
+            raise ValueError(f"unknown model preset {name!r}: expected one of {sorted(presets)}")
+        return presets[name]()
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-JSON form (saved beside every checkpoint)."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> DengConfig:
+        """Inverse of :meth:`to_dict`; unknown keys are an error naming them."""
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise ValueError(
+                f"unknown DengConfig keys {unknown}: expected a subset of {sorted(known)}"
+            )
+        return cls(**d)

@@ -1,0 +1,254 @@
+"""The reference method's network: three branches -> 384-d feature -> action and quality heads.
+
+Input normalisation lives inside the module as buffers, so an exported ONNX graph takes raw
+inputs (image pixels 0..255, orientation [w,x,y,z], wrench [fx,fy,fz,tx,ty,tz] in N and N m)
+and returns a raw action [dpx,dpy,dpz,dow,dox,doy,doz] (m, quaternion units per sample).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from us_train.policies.deng.configuration_deng import (
+    ACTION_DIM,
+    ORIENTATION_DIM,
+    WRENCH_DIM,
+    DengConfig,
+)
+
+#: A standard deviation below this is treated as a constant input (divide by 1 instead).
+_MIN_STD = 1e-8
+
+
+@dataclass
+class NormStats:
+    """Input/target normalisation statistics, computed on the training split only."""
+
+    image_mean: float = 0.5
+    image_std: float = 0.25
+    orientation_mean: list[float] = field(default_factory=lambda: [1.0, 0.0, 0.0, 0.0])
+    orientation_std: list[float] = field(default_factory=lambda: [1.0] * ORIENTATION_DIM)
+    wrench_mean: list[float] = field(default_factory=lambda: [0.0] * WRENCH_DIM)
+    wrench_std: list[float] = field(default_factory=lambda: [1.0] * WRENCH_DIM)
+    action_mean: list[float] = field(default_factory=lambda: [0.0] * ACTION_DIM)
+    action_std: list[float] = field(default_factory=lambda: [1.0] * ACTION_DIM)
+
+    def __post_init__(self) -> None:
+        dims = {
+            "orientation_mean": ORIENTATION_DIM,
+            "orientation_std": ORIENTATION_DIM,
+            "wrench_mean": WRENCH_DIM,
+            "wrench_std": WRENCH_DIM,
+            "action_mean": ACTION_DIM,
+            "action_std": ACTION_DIM,
+        }
+        for name, dim in dims.items():
+            v = [float(x) for x in getattr(self, name)]
+            if len(v) != dim or not all(np.isfinite(v)):
+                raise ValueError(f"NormStats.{name} = {v}: expected {dim} finite numbers")
+            if name.endswith("_std"):
+                v = [x if x > _MIN_STD else 1.0 for x in v]
+            setattr(self, name, v)
+        if not (np.isfinite(self.image_std) and self.image_std > _MIN_STD):
+            self.image_std = 1.0
+
+    @classmethod
+    def from_arrays(
+        cls,
+        images: np.ndarray,
+        orientation: np.ndarray,
+        wrench: np.ndarray,
+        action: np.ndarray,
+    ) -> NormStats:
+        """Statistics of training-split arrays; ``images`` is uint8 (N, H, W), scaled to [0, 1]."""
+        # Pixel moments over a strided subsample: exact enough and O(1) memory for 1e5 frames.
+        sub = images[:: max(1, len(images) // 2000)].astype(np.float64) / 255.0
+        return cls(
+            image_mean=float(sub.mean()),
+            image_std=float(sub.std()),
+            orientation_mean=orientation.mean(0).tolist(),
+            orientation_std=orientation.std(0).tolist(),
+            wrench_mean=wrench.mean(0).tolist(),
+            wrench_std=wrench.std(0).tolist(),
+            action_mean=action.mean(0).tolist(),
+            action_std=action.std(0).tolist(),
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-JSON form."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> NormStats:
+        """Inverse of :meth:`to_dict`."""
+        return cls(**d)
+
+
+def _mlp(sizes: list[int], dropout: float, last_relu: bool) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    for i in range(len(sizes) - 1):
+        layers.append(nn.Linear(sizes[i], sizes[i + 1]))
+        if i < len(sizes) - 2 or last_relu:
+            layers.append(nn.ReLU(inplace=True))
+            if dropout > 0 and i < len(sizes) - 2:
+                layers.append(nn.Dropout(dropout))
+    return nn.Sequential(*layers)
+
+
+class DengPolicy(nn.Module):
+    """Front network (image CNN, orientation MLP, wrench MLP, 128-d each) + two heads.
+
+    ``forward(image, orientation, wrench)`` returns the raw action; ``quality(...)`` the
+    probability that the state is an acceptable standard plane.
+    """
+
+    def __init__(self, config: DengConfig | None = None, stats: NormStats | None = None):
+        super().__init__()
+        self.config = config or DengConfig()
+        cfg = self.config
+        convs: list[nn.Module] = []
+        if cfg.image_downsample > 1:
+            convs.append(nn.AvgPool2d(cfg.image_downsample))
+        in_ch = 1
+        for out_ch, kernel, stride, pool in cfg.image_convs:
+            convs.append(
+                nn.Conv2d(in_ch, out_ch, kernel, stride, (kernel - 1) // 2, bias=cfg.norm == "none")
+            )
+            if cfg.norm == "batch":
+                convs.append(nn.BatchNorm2d(out_ch))
+            convs.append(nn.ReLU(inplace=True))
+            if pool:
+                convs.append(nn.MaxPool2d(2))
+            in_ch = out_ch
+        convs += [nn.AdaptiveAvgPool2d(cfg.image_pool), nn.Flatten()]
+        flat = in_ch * cfg.image_pool * cfg.image_pool
+        self.image_branch = nn.Sequential(
+            *convs, _mlp([flat, *cfg.image_fc, cfg.feature_dim], cfg.dropout, last_relu=True)
+        )
+        self.orientation_branch = _mlp(
+            [ORIENTATION_DIM, cfg.state_hidden, cfg.feature_dim], 0.0, last_relu=True
+        )
+        self.wrench_branch = _mlp(
+            [WRENCH_DIM, cfg.state_hidden, cfg.feature_dim], 0.0, last_relu=True
+        )
+        joint = 3 * cfg.feature_dim
+        self.action_head = _mlp([joint, *cfg.action_hidden, ACTION_DIM], cfg.dropout, False)
+        self.quality_head = _mlp([joint, *cfg.quality_hidden, 1], cfg.dropout, False)
+        for name, dim in (
+            ("image_mean", 1),
+            ("image_std", 1),
+            ("orientation_mean", ORIENTATION_DIM),
+            ("orientation_std", ORIENTATION_DIM),
+            ("wrench_mean", WRENCH_DIM),
+            ("wrench_std", WRENCH_DIM),
+            ("action_mean", ACTION_DIM),
+            ("action_std", ACTION_DIM),
+        ):
+            self.register_buffer(name, torch.zeros(dim))
+        self.set_stats(stats or NormStats())
+
+    def set_stats(self, stats: NormStats) -> None:
+        """Copies normalisation statistics into the module's buffers."""
+        for name, value in stats.to_dict().items():
+            buf = getattr(self, name)
+            buf.copy_(torch.as_tensor(np.atleast_1d(value), dtype=buf.dtype))
+
+    def stats(self) -> NormStats:
+        """The normalisation statistics held in the buffers."""
+        d = {}
+        for f in dataclasses.fields(NormStats):
+            v = getattr(self, f.name).detach().cpu().double().tolist()
+            d[f.name] = v[0] if f.name.startswith("image_") else v
+        return NormStats(**d)
+
+    def front_modules(self) -> list[nn.Module]:
+        """The shared front network (frozen while the quality head trains)."""
+        return [self.image_branch, self.orientation_branch, self.wrench_branch]
+
+    def features(
+        self, image: torch.Tensor, orientation: torch.Tensor, wrench: torch.Tensor
+    ) -> torch.Tensor:
+        """The concatenated 384-d feature of raw inputs; image (N,1,H,W) or (N,H,W), 0..255."""
+        if image.dim() == 3:
+            image = image.unsqueeze(1)
+        # One multiply-add per pixel: (x / 255 - mean) / std folded into scale and offset.
+        scale = 1.0 / (255.0 * self.image_std)
+        x = image.to(torch.float32) * scale - self.image_mean / self.image_std
+        o = (orientation.to(torch.float32) - self.orientation_mean) / self.orientation_std
+        w = (wrench.to(torch.float32) - self.wrench_mean) / self.wrench_std
+        return torch.cat(
+            [self.image_branch(x), self.orientation_branch(o), self.wrench_branch(w)], dim=1
+        )
+
+    def action_normalized(self, features: torch.Tensor) -> torch.Tensor:
+        """The action head's output in normalised units (what the MSE is computed on)."""
+        return self.action_head(features)
+
+    def normalize_action(self, action: torch.Tensor) -> torch.Tensor:
+        """Raw action -> normalised units of the training split."""
+        return (action.to(torch.float32) - self.action_mean) / self.action_std
+
+    def denormalize_action(self, action_n: torch.Tensor) -> torch.Tensor:
+        """Normalised action -> raw action."""
+        return action_n * self.action_std + self.action_mean
+
+    def forward(
+        self, image: torch.Tensor, orientation: torch.Tensor, wrench: torch.Tensor
+    ) -> torch.Tensor:
+        """Raw action (N, 7) for raw inputs."""
+        return self.denormalize_action(self.action_head(self.features(image, orientation, wrench)))
+
+    def quality_logit(
+        self, image: torch.Tensor, orientation: torch.Tensor, wrench: torch.Tensor
+    ) -> torch.Tensor:
+        """Logit (N, 1) of the probability that the state is acceptable."""
+        return self.quality_head(self.features(image, orientation, wrench))
+
+    def quality(
+        self, image: torch.Tensor, orientation: torch.Tensor, wrench: torch.Tensor
+    ) -> torch.Tensor:
+        """State quality q(s) in [0, 1], shape (N, 1)."""
+        return torch.sigmoid(self.quality_logit(image, orientation, wrench))
+
+    def num_parameters(self, part: str = "all") -> int:
+        """Parameters of ``all``, ``front``, ``policy`` (front + action head) or ``quality``."""
+        front = sum(p.numel() for m in self.front_modules() for p in m.parameters())
+        action = sum(p.numel() for p in self.action_head.parameters())
+        quality = sum(p.numel() for p in self.quality_head.parameters())
+        counts = {
+            "all": front + action + quality,
+            "front": front,
+            "policy": front + action,
+            "quality": front + quality,
+        }
+        if part not in counts:
+            raise ValueError(f"unknown part {part!r}: expected one of {sorted(counts)}")
+        return counts[part]
+
+
+class PolicyExport(nn.Module):
+    """Export wrapper: raw inputs -> raw action, named as in the ONNX contract."""
+
+    def __init__(self, model: DengPolicy):
+        super().__init__()
+        self.model = model
+
+    def forward(self, image, orientation, wrench):  # noqa: D102 - the wrapped model documents it
+        return self.model(image, orientation, wrench)
+
+
+class QualityExport(nn.Module):
+    """Export wrapper: raw inputs -> state quality q(s) in [0, 1]."""
+
+    def __init__(self, model: DengPolicy):
+        super().__init__()
+        self.model = model
+
+    def forward(self, image, orientation, wrench):  # noqa: D102 - the wrapped model documents it
+        return self.model.quality(image, orientation, wrench)

@@ -1,0 +1,56 @@
+"""Running a trained network on ``us_py`` observations (one state at a time, CPU or GPU)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch
+
+from us_train.policies.deng import DengPolicy
+
+
+def _frames(image: Any) -> tuple[np.ndarray, bool]:
+    """Image(s) -> (N, H, W) uint8 and whether a single frame was given.
+
+    Accepts us_py's (H, W) / stacked (N, H, W) and the gym env's (H, W, 1) / (N, H, W, 1).
+    """
+    img = np.asarray(image)
+    if img.dtype != np.uint8:
+        raise ValueError(f"observation image: expected uint8, got {img.dtype}")
+    if img.ndim >= 3 and img.shape[-1] == 1:
+        img = img[..., 0]
+    if img.ndim == 2:
+        return img[None], True
+    if img.ndim == 3:
+        return img, False
+    raise ValueError(f"observation image: expected (H, W) or (N, H, W)[, 1], got {img.shape}")
+
+
+def obs_tensors(
+    obs: dict[str, Any], device: torch.device | str = "cpu"
+) -> tuple[torch.Tensor, ...]:
+    """An observation dict (single or stacked) -> (image (N,1,H,W) uint8, orientation, wrench)."""
+    img, _ = _frames(obs["image"])
+    image = torch.from_numpy(np.ascontiguousarray(img)).unsqueeze(1).to(device)
+    o = torch.as_tensor(np.atleast_2d(obs["orientation"]), dtype=torch.float32, device=device)
+    w = torch.as_tensor(np.atleast_2d(obs["wrench"]), dtype=torch.float32, device=device)
+    return image, o, w
+
+
+@torch.no_grad()
+def policy_action(model: DengPolicy, obs: dict[str, Any]) -> np.ndarray:
+    """The policy's raw action(s) for an observation: (7,) for one state, (N, 7) for stacked."""
+    model.eval()
+    device = next(model.parameters()).device
+    a = model(*obs_tensors(obs, device)).cpu().numpy().astype(np.float64)
+    return a[0] if _frames(obs["image"])[1] else a
+
+
+@torch.no_grad()
+def quality_of(model: DengPolicy, obs: dict[str, Any]) -> float | np.ndarray:
+    """q(s) in [0, 1] of an observation (float for one state, (N,) array for stacked)."""
+    model.eval()
+    device = next(model.parameters()).device
+    q = model.quality(*obs_tensors(obs, device)).squeeze(1).cpu().numpy().astype(np.float64)
+    return float(q[0]) if _frames(obs["image"])[1] else q

@@ -1,0 +1,1 @@
+"""Training commands: behaviour cloning, quality head, post-optimization, evaluation, export."""

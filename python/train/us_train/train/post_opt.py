@@ -1,0 +1,258 @@
+"""Post-optimization with guided explorations (reference step 3).
+
+The pre-trained policy scans in ``us_py.Env`` from fresh start poses. At every state s the
+simulated sonographer proposes an action a' (``env.sonographer_action()``) besides the
+policy's a. Both are tried from the same state through ``env.snapshot()`` / ``restore()``:
+the reward of each is r(s, x) = q(f_p(s, x)) - q(s), with q the frozen state-quality network
+and f_p the simulator's transition over one control period. The state is labelled with the
+action of higher reward (ties go to the sonographer). Labels are aggregated over rounds
+(DAgger-like, optionally together with the original demonstrations) and the policy is
+retrained on them with MSE (reference: 200 epochs, lr 1e-3).
+
+Which action continues the scan (``execute``): ``policy`` (default) executes the policy's own
+action, as the reference lets the policy scan under supervision; this is what makes the
+labels cover the states the policy itself reaches (its overshoots included), which is the
+point of DAgger. ``winner`` executes the better action instead (faster, better-behaved
+exploration, but fewer of the policy's own mistakes get labelled).
+
+The quality network is a separate frozen copy (loaded from its own checkpoint), so
+retraining the policy's front network cannot move the reward.
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from us_train import common
+from us_train.data import DemoDataset, load_episodes, save_episode_npz
+from us_train.rollout import policy_action, quality_of
+from us_train.train.bc import train_epochs
+from us_train.train.distributed import DistInfo
+
+
+@dataclass
+class PostOptConfig:
+    """Guided-exploration run; every key may be set in a TOML/JSON file."""
+
+    #: Pre-trained (behaviour-cloned) policy checkpoint.
+    policy_checkpoint: str = "runs/bc/best"
+    #: State-quality checkpoint (frozen; gives the reward).
+    quality_checkpoint: str = "runs/quality/best"
+    #: Original demonstrations to keep in the training set (empty: labels only).
+    demos: list[str] = field(default_factory=list)
+    out: str = "runs/post_opt"
+    #: us_core config TOML file of the simulator (empty: defaults).
+    sim_config: str = ""
+    rounds: int = 4
+    episodes_per_round: int = 8
+    #: Control steps per exploration scan (2 Hz: 40 steps = 20 s).
+    max_steps: int = 40
+    #: policy (reference: the policy scans under supervision) or winner.
+    execute: str = "policy"
+    #: Retraining epochs after each round (reference: 200 in all, lr 1e-3).
+    epochs_per_round: int = 50
+    batch_size: int = 64
+    lr: float = 1e-3
+    #: Phantom seeds of explorations are drawn from [0, phantom_seed_max) (eval uses >= 1000).
+    phantom_seed_max: int = 1000
+    seed: int = 0
+    device: str = "auto"
+    num_threads: int = 0
+    max_steps_per_epoch: int = 0
+    resume: bool = False
+
+    def __post_init__(self) -> None:
+        if isinstance(self.demos, str):
+            self.demos = [self.demos]
+        if self.execute not in ("policy", "winner"):
+            raise ValueError(f"PostOptConfig.execute = {self.execute!r}: expected policy|winner")
+        if not 0 < self.phantom_seed_max <= 1000:
+            raise ValueError(
+                f"PostOptConfig.phantom_seed_max = {self.phantom_seed_max}: expected 1..1000 "
+                "(seeds >= 1000 are held out for evaluation)"
+            )
+        for k in ("rounds", "episodes_per_round", "max_steps", "epochs_per_round", "batch_size"):
+            if getattr(self, k) < 1:
+                raise ValueError(f"PostOptConfig.{k} = {getattr(self, k)}: expected >= 1")
+
+
+def make_env(sim_config: str = ""):
+    """A ``us_py.Env`` from a config file (defaults when empty)."""
+    import us_py
+
+    return us_py.Env(config_path=sim_config or None)
+
+
+def explore_episode(
+    env, policy, quality, phantom_seed: int, start_seed: int, max_steps: int, execute: str
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """One guided exploration: (labelled episode in read_log form, its statistics)."""
+    obs = env.reset(phantom_seed, start_seed)
+    rec: dict[str, list] = {k: [] for k in ("images", "orientation", "wrench", "position")}
+    labels, acceptable, human_won, r_pol, r_hum, q_trace = [], [], [], [], [], []
+    time_ns = []
+    for _ in range(max_steps):
+        gt = env.ground_truth()
+        a = policy_action(policy, obs)
+        a_h = np.asarray(env.sonographer_action(), dtype=np.float64)
+        q_s = quality_of(quality, obs)
+        snap = env.snapshot()
+        obs_a, info_a = env.step(a)
+        q_a = quality_of(quality, obs_a)
+        snap_a = env.snapshot()
+        env.restore(snap)
+        obs_h, info_h = env.step(a_h)
+        q_h = quality_of(quality, obs_h)
+        ra, rh = q_a - q_s, q_h - q_s
+        human = rh >= ra  # ties go to the sonographer
+        for k, src in (("images", "image"), ("orientation", "orientation"), ("wrench", "wrench")):
+            rec[k].append(np.asarray(obs[src]))
+        rec["position"].append(np.asarray(obs["position"]))
+        time_ns.append(int(obs["time_ns"]))
+        labels.append(a_h if human else a)
+        acceptable.append(bool(gt["acceptable"]))
+        human_won.append(human)
+        r_pol.append(ra)
+        r_hum.append(rh)
+        q_trace.append(q_s)
+        if execute == "winner" and human:
+            obs, info = obs_h, info_h  # the env already holds the post-sonographer state
+        else:
+            env.restore(snap_a)
+            obs, info = obs_a, info_a
+        if bool(info["done"]):
+            break
+    final = env.ground_truth()
+    n = len(labels)
+    episode = {
+        "images": np.stack(rec["images"]).astype(np.uint8),
+        "orientation": np.stack(rec["orientation"]),
+        "wrench": np.stack(rec["wrench"]),
+        "position": np.stack(rec["position"]),
+        "action": np.stack(labels),
+        "label": np.array(acceptable, np.uint8),
+        "time_ns": np.array(time_ns, np.int64),
+        "joints": np.full((n, 6), np.nan),
+        "phantom_seed": phantom_seed,
+    }
+    stats = {
+        "phantom_seed": phantom_seed,
+        "start_seed": start_seed,
+        "steps": n,
+        "human_win_rate": float(np.mean(human_won)),
+        "mean_reward_policy": float(np.mean(r_pol)),
+        "mean_reward_human": float(np.mean(r_hum)),
+        "mean_reward_label": float(np.mean(np.maximum(r_pol, r_hum))),
+        "final_acceptable": bool(final["acceptable"]),
+        "final_distance_m": float(final["distance_m"]),
+        "q_trace": q_trace,
+    }
+    return episode, stats
+
+
+def run(cfg: PostOptConfig) -> dict[str, Any]:
+    """Runs the rounds of guided exploration and retraining; returns the per-round log."""
+    if cfg.num_threads > 0:
+        torch.set_num_threads(cfg.num_threads)
+    common.seed_everything(cfg.seed)
+    device = common.pick_device(cfg.device)
+    info = DistInfo(device=device)
+    out = Path(cfg.out)
+    quality = common.load_model(cfg.quality_checkpoint, device)
+    quality.requires_grad_(False)
+    demos = load_episodes(cfg.demos) if cfg.demos else []
+    start_round, log, optimizer = 0, [], None
+    if cfg.resume:
+        policy = common.load_model(out / "last", device)
+        policy.quality_head.requires_grad_(False)
+        optimizer = torch.optim.Adam([p for p in policy.parameters() if p.requires_grad], lr=cfg.lr)
+        meta = common.load_train_state(out / "last", optimizer)
+        start_round, log = meta["round"], meta["log"]
+    else:
+        policy = common.load_model(cfg.policy_checkpoint, device)
+    aggregated = [ep for r in range(start_round) for ep in load_episodes(out / f"round{r:02d}")]
+    env = make_env(cfg.sim_config)
+    rng = np.random.default_rng([cfg.seed, 0x9057])
+    seeds = rng.integers(
+        0, [cfg.phantom_seed_max, 2**31 - 1], size=(cfg.rounds, cfg.episodes_per_round, 2)
+    )
+    run_meta = {"kind": "post_opt", "train_config": common.to_jsonable(cfg)}
+    for r in range(start_round, cfg.rounds):
+        round_eps, round_stats = [], []
+        for e in tqdm(range(cfg.episodes_per_round), desc=f"explore round {r + 1}", leave=False):
+            ph, st = (int(v) for v in seeds[r, e])
+            ep, stats = explore_episode(env, policy, quality, ph, st, cfg.max_steps, cfg.execute)
+            save_episode_npz(out / f"round{r:02d}" / f"ep{e:03d}.npz", ep)
+            round_eps.append(ep)
+            round_stats.append(stats)
+        aggregated += round_eps
+        train_ds = DemoDataset(demos + aggregated, seed=cfg.seed + r)
+        hist, optimizer = train_epochs(
+            policy, train_ds, None,
+            epochs=cfg.epochs_per_round, batch_size=min(cfg.batch_size, len(train_ds)),
+            lr=cfg.lr, seed=cfg.seed + r, info=info, optimizer=optimizer,
+            max_steps_per_epoch=cfg.max_steps_per_epoch, desc=f"retrain {r + 1}",
+        )  # fmt: skip
+        entry = {
+            "round": r + 1,
+            "episodes": len(round_eps),
+            "labelled_states": sum(len(e["action"]) for e in round_eps),
+            "aggregated_states": sum(len(e["action"]) for e in aggregated),
+            "human_win_rate": float(np.mean([s["human_win_rate"] for s in round_stats])),
+            "mean_reward_policy": float(np.mean([s["mean_reward_policy"] for s in round_stats])),
+            "mean_reward_human": float(np.mean([s["mean_reward_human"] for s in round_stats])),
+            "mean_reward_label": float(np.mean([s["mean_reward_label"] for s in round_stats])),
+            "exploration_success_rate": float(
+                np.mean([s["final_acceptable"] for s in round_stats])
+            ),
+            "mean_final_distance_m": float(np.mean([s["final_distance_m"] for s in round_stats])),
+            "final_train_loss": hist[-1]["train_loss"],
+            "episodes_detail": [
+                {k: v for k, v in s.items() if k != "q_trace"} for s in round_stats
+            ],
+        }
+        log.append(entry)
+        tqdm.write(
+            f"post-opt round {r + 1}: human won {entry['human_win_rate']:.0%}, "
+            f"r_policy {entry['mean_reward_policy']:+.4f}, "
+            f"r_human {entry['mean_reward_human']:+.4f}, "
+            f"loss {entry['final_train_loss']:.4f}"
+        )
+        common.save_model(out / "last", policy, {**run_meta, "round": r + 1})
+        common.save_train_state(out / "last", optimizer, {"round": r + 1, "log": log})
+        common.write_json(out / "rounds.json", log)
+    common.save_model(out / "final", policy, {**run_meta, "round": cfg.rounds})
+    results = {"rounds": log, "quality_checkpoint": cfg.quality_checkpoint}
+    common.write_json(out / "results.json", results)
+    return results
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    """Entry point of ``us-train post-opt``."""
+    p = argparse.ArgumentParser(prog="us-train post-opt", description=__doc__)
+    p.add_argument("--config", help="TOML or JSON file of PostOptConfig keys")
+    p.add_argument("--policy", dest="policy_checkpoint")
+    p.add_argument("--quality", dest="quality_checkpoint")
+    p.add_argument("--demos", nargs="+")
+    p.add_argument("--out")
+    p.add_argument("--sim-config", dest="sim_config")
+    p.add_argument("--rounds", type=int)
+    p.add_argument("--episodes-per-round", dest="episodes_per_round", type=int)
+    p.add_argument("--max-steps", dest="max_steps", type=int)
+    p.add_argument("--epochs-per-round", dest="epochs_per_round", type=int)
+    p.add_argument("--execute", choices=["policy", "winner"])
+    p.add_argument("--seed", type=int)
+    p.add_argument("--resume", action="store_true", default=None)
+    a = vars(p.parse_args(argv))
+    return run(common.load_config(PostOptConfig, a.pop("config"), a))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,212 @@
+"""State-quality network (reference step 2): the front network frozen, a head -> q(s) in [0, 1].
+
+Binary cross-entropy on the acceptable (1) / not acceptable (0) labels. Acceptable states are
+the minority (reference: 4,055 of 21,221), so the loss weighs positives by n_neg / n_pos
+(``balance = "pos_weight"``) or batches are drawn class-balanced (``balance = "sampler"``).
+Accuracy and balanced accuracy (mean of the two class recalls) are reported for both splits
+(reference: 98.52 % train, 95.04 % validation accuracy). The front is frozen and runs in eval
+mode, so its 384-d features are computed once and the head trains on them.
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from tqdm import tqdm
+
+from us_train import common
+from us_train.data import DemoDataset, load_episodes, split_by_episode
+from us_train.policies.deng import DengPolicy
+
+
+@dataclass
+class QualityConfig:
+    """Quality-head run; every key may be set in a TOML/JSON file."""
+
+    #: Behaviour-cloning checkpoint directory whose front network is reused (frozen).
+    bc_checkpoint: str = "runs/bc/best"
+    #: Labelled episodes (MCAP / npz / directories); split by episode like BC (same seed).
+    data: list[str] = field(default_factory=list)
+    out: str = "runs/quality"
+    epochs: int = 30
+    batch_size: int = 256
+    lr: float = 1e-3
+    val_fraction: float = 0.2
+    seed: int = 0
+    #: Class-imbalance handling: pos_weight (weighted BCE) or sampler (balanced batches).
+    balance: str = "pos_weight"
+    device: str = "auto"
+    num_threads: int = 0
+    resume: bool = False
+
+    def __post_init__(self) -> None:
+        if isinstance(self.data, str):
+            self.data = [self.data]
+        if self.balance not in ("pos_weight", "sampler"):
+            raise ValueError(
+                f"QualityConfig.balance = {self.balance!r}: expected 'pos_weight' or 'sampler'"
+            )
+        if self.epochs < 1 or self.batch_size < 1 or not self.lr > 0:
+            raise ValueError(f"QualityConfig: epochs, batch_size and lr must be positive ({self})")
+
+
+@torch.no_grad()
+def front_features(
+    model: DengPolicy, ds: DemoDataset, device: torch.device, batch: int = 256
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """384-d features (eval mode) and labels of every sample of ``ds``."""
+    model.eval()
+    feats, labels = [], []
+    for s in range(0, len(ds), batch):
+        b = ds.__getitems__(range(s, min(len(ds), s + batch)))
+        feats.append(
+            model.features(
+                b["image"].to(device), b["orientation"].to(device), b["wrench"].to(device)
+            ).cpu()
+        )
+        labels.append(b["label"])
+    return torch.cat(feats), torch.cat(labels)
+
+
+def classification_metrics(prob: np.ndarray, label: np.ndarray) -> dict[str, float]:
+    """Accuracy, balanced accuracy, class recalls and the majority-class rate at threshold 0.5."""
+    pred = prob >= 0.5
+    pos = label > 0.5
+    tpr = float((pred & pos).sum() / max(1, pos.sum()))
+    tnr = float((~pred & ~pos).sum() / max(1, (~pos).sum()))
+    return {
+        "accuracy": float((pred == pos).mean()),
+        "balanced_accuracy": 0.5 * (tpr + tnr),
+        "recall_acceptable": tpr,
+        "recall_unacceptable": tnr,
+        "majority_rate": float(max(pos.mean(), 1 - pos.mean())),
+        "positives": int(pos.sum()),
+        "samples": int(len(label)),
+    }
+
+
+def run(cfg: QualityConfig) -> dict[str, Any]:
+    """Trains the quality head on the frozen front; returns (and writes) the results."""
+    if cfg.num_threads > 0:
+        torch.set_num_threads(cfg.num_threads)
+    if not cfg.data:
+        raise ValueError("QualityConfig.data is empty: give labelled MCAP logs or npz episodes")
+    common.seed_everything(cfg.seed)
+    device = common.pick_device(cfg.device)
+    out = Path(cfg.out)
+    src = Path(cfg.out) / "last" if cfg.resume else Path(cfg.bc_checkpoint)
+    model = common.load_model(src, device)
+    episodes = load_episodes(cfg.data)
+    train_ids, val_ids = split_by_episode(len(episodes), cfg.val_fraction, cfg.seed)
+    f_tr, y_tr = front_features(model, DemoDataset([episodes[i] for i in train_ids]), device)
+    f_va, y_va = front_features(model, DemoDataset([episodes[i] for i in val_ids]), device)
+    n_pos = int(y_tr.sum())
+    n_neg = len(y_tr) - n_pos
+    if n_pos == 0 or n_neg == 0:
+        raise ValueError(
+            f"training split has {n_pos} acceptable and {n_neg} unacceptable states: "
+            "the quality head needs both classes"
+        )
+    for m in model.front_modules():
+        m.requires_grad_(False)
+    model.action_head.requires_grad_(False)
+    head = model.quality_head
+    head.requires_grad_(True)
+    opt = torch.optim.Adam(head.parameters(), lr=cfg.lr)
+    history: list[dict] = []
+    start = 0
+    if cfg.resume:
+        meta = common.load_train_state(out / "last", opt)
+        start, history = meta["epoch"], meta["history"]
+    pos_weight = torch.tensor([n_neg / n_pos]) if cfg.balance == "pos_weight" else None
+    f_tr, y_tr = f_tr.to(device), y_tr.to(device)
+    g = torch.Generator().manual_seed(cfg.seed)
+    run_meta = {
+        "kind": "quality",
+        "train_config": common.to_jsonable(cfg),
+        "bc_checkpoint": str(cfg.bc_checkpoint),
+        "train_episodes": train_ids,
+        "val_episodes": val_ids,
+    }
+    best = max((h["val"]["balanced_accuracy"] for h in history), default=-1.0)
+
+    def probs(f: torch.Tensor) -> np.ndarray:
+        head.eval()
+        with torch.no_grad():
+            return torch.sigmoid(head(f.to(device))).squeeze(1).cpu().numpy()
+
+    for epoch in tqdm(range(start, cfg.epochs), desc="quality", leave=False):
+        head.train()
+        if cfg.balance == "sampler":
+            w = torch.where(y_tr.cpu() > 0.5, 0.5 / n_pos, 0.5 / n_neg)
+            order = torch.multinomial(w, len(y_tr), replacement=True, generator=g)
+        else:
+            order = torch.randperm(len(y_tr), generator=g)
+        total = 0.0
+        for s in range(0, len(order), cfg.batch_size):
+            idx = order[s : s + cfg.batch_size].to(device)
+            logit = head(f_tr[idx]).squeeze(1)
+            loss = F.binary_cross_entropy_with_logits(
+                logit, y_tr[idx], pos_weight=None if pos_weight is None else pos_weight.to(device)
+            )
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            total += float(loss.item()) * len(idx)
+        rec = {
+            "epoch": epoch + 1,
+            "train_loss": total / len(order),
+            "train": classification_metrics(probs(f_tr), y_tr.cpu().numpy()),
+            "val": classification_metrics(probs(f_va), y_va.numpy()),
+        }
+        history.append(rec)
+        common.save_model(out / "last", model, run_meta)
+        common.save_train_state(out / "last", opt, {"epoch": epoch + 1, "history": history})
+        if rec["val"]["balanced_accuracy"] > best:
+            best = rec["val"]["balanced_accuracy"]
+            common.save_model(out / "best", model, {**run_meta, "epoch": epoch + 1})
+        common.write_json(out / "history.json", history)
+    final = history[-1]
+    best_rec = max(history, key=lambda h: h["val"]["balanced_accuracy"])
+    results = {
+        "train": final["train"],
+        "val": final["val"],
+        "best_epoch": best_rec["epoch"],
+        "best_val": best_rec["val"],
+        "pos_weight": None if pos_weight is None else float(pos_weight),
+        "balance": cfg.balance,
+        "reference_accuracy": {"train": 0.9852, "val": 0.9504},
+        "num_parameters_head": sum(p.numel() for p in head.parameters()),
+    }
+    common.write_json(out / "results.json", results)
+    return results
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """CLI flags of ``us-train quality``."""
+    p.add_argument("--config", help="TOML or JSON file of QualityConfig keys")
+    p.add_argument("--bc-checkpoint", dest="bc_checkpoint")
+    p.add_argument("--data", nargs="+")
+    p.add_argument("--out")
+    p.add_argument("--epochs", type=int)
+    p.add_argument("--balance", choices=["pos_weight", "sampler"])
+    p.add_argument("--seed", type=int)
+    p.add_argument("--resume", action="store_true", default=None)
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    """Entry point of ``us-train quality``."""
+    p = argparse.ArgumentParser(prog="us-train quality", description=__doc__)
+    add_arguments(p)
+    a = vars(p.parse_args(argv))
+    return run(common.load_config(QualityConfig, a.pop("config"), a))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,75 @@
+"""Behaviour cloning and the quality head train for real on small data and learn."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from us_train import common
+from us_train.train import bc, quality
+
+
+@pytest.fixture(scope="module")
+def bc_run(synthetic_dir, tmp_path_factory):
+    out = tmp_path_factory.mktemp("bc")
+    cfg = bc.BCConfig(
+        data=[str(synthetic_dir)], out=str(out), model="tiny", epochs=3, batch_size=32,
+        augment=True, seed=0,
+    )  # fmt: skip
+    return out, bc.run(cfg)
+
+
+def test_bc_validation_loss_falls_below_the_zero_action_baseline(bc_run):
+    out, res = bc_run
+    assert res["train_samples"] == 480 and res["val_samples"] == 120  # 8:2 by episode
+    assert res["initial_val_loss"] == pytest.approx(res["zero_action_val_loss"], rel=0.5)
+    assert res["final_val_loss"] < 0.6 * res["zero_action_val_loss"]
+    assert res["best_val_loss"] < 0.6 * res["initial_val_loss"]
+    hist = json.loads((out / "history.json").read_text())
+    assert [h["epoch"] for h in hist] == [1, 2, 3]
+    for name in ("loss_curves.png", "actions_val_episode.png"):
+        assert (out / name).stat().st_size > 10_000  # a real figure, not an empty canvas
+    assert json.loads((out / "results.json").read_text())["best_epoch"] in (1, 2, 3)
+    meta = common.read_meta(out / "best")
+    assert sorted(meta["train_episodes"] + meta["val_episodes"]) == list(range(10))
+
+
+def test_bc_resume_continues_from_the_last_epoch(bc_run, synthetic_dir):
+    out, _ = bc_run
+    before = common.load_model(out / "last")
+    cfg = bc.BCConfig(
+        data=[str(synthetic_dir)], out=str(out), model="tiny", epochs=4, batch_size=32,
+        resume=True, plots=False,
+    )  # fmt: skip
+    bc.run(cfg)
+    hist = json.loads((out / "history.json").read_text())
+    assert [h["epoch"] for h in hist] == [1, 2, 3, 4]
+    after = common.load_model(out / "last")
+    assert common.weights_hash(before) != common.weights_hash(after)
+    # The normalisation statistics are those of the first run's training split.
+    np.testing.assert_allclose(after.stats().action_mean, before.stats().action_mean)
+
+
+def test_quality_head_beats_the_majority_class(bc_run, synthetic_dir, tmp_path):
+    out, _ = bc_run
+    cfg = quality.QualityConfig(
+        bc_checkpoint=str(out / "best"), data=[str(synthetic_dir)], out=str(tmp_path / "q"),
+        epochs=40,
+    )  # fmt: skip
+    res = quality.run(cfg)
+    assert res["pos_weight"] > 1.0  # acceptable states are the minority
+    assert res["train"]["accuracy"] > res["train"]["majority_rate"]
+    assert res["best_val"]["balanced_accuracy"] > 0.75
+    # The front network stayed frozen: identical to the BC checkpoint's.
+    bcm = common.load_model(out / "best")
+    qm = common.load_model(tmp_path / "q" / "best")
+    for a, b in zip(bcm.image_branch.parameters(), qm.image_branch.parameters(), strict=True):
+        assert (a == b).all()
+
+
+def test_config_file_rejects_unknown_keys(tmp_path):
+    p = tmp_path / "bc.toml"
+    p.write_text('data = ["x"]\nepochz = 3\n')
+    with pytest.raises(ValueError, match=r"unknown BCConfig keys \['epochz'\]"):
+        common.load_config(bc.BCConfig, p)

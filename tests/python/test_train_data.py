@@ -1,0 +1,81 @@
+"""Dataset, split, statistics and augmentation of us_train.data."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import synthetic_episode
+from us_train.data import (
+    AugmentConfig,
+    DemoDataset,
+    augment_image,
+    compute_stats,
+    load_episodes,
+    make_loader,
+    split_by_episode,
+    validate_episode,
+)
+
+
+def test_split_by_episode_is_disjoint_seeded_and_8_to_2():
+    tr, va = split_by_episode(10, 0.2, seed=3)
+    assert len(tr) == 8 and len(va) == 2
+    assert set(tr).isdisjoint(va) and set(tr) | set(va) == set(range(10))
+    assert (tr, va) == split_by_episode(10, 0.2, seed=3)
+    assert va != split_by_episode(10, 0.2, seed=4)[1] or tr != split_by_episode(10, 0.2, 4)[0]
+    with pytest.raises(ValueError, match="at least 2 episodes"):
+        split_by_episode(1)
+
+
+def test_stats_come_from_the_training_split_only(synthetic_dir):
+    eps = load_episodes(synthetic_dir)
+    tr, va = split_by_episode(len(eps), 0.2, 0)
+    st = compute_stats([eps[i] for i in tr])
+    train_actions = np.concatenate([eps[i]["action"] for i in tr])
+    all_actions = np.concatenate([e["action"] for e in eps])
+    np.testing.assert_allclose(st.action_mean, train_actions.mean(0), rtol=1e-12)
+    assert not np.allclose(st.action_mean, all_actions.mean(0), rtol=1e-6, atol=0)
+    assert 0.0 < st.image_mean < 1.0 and st.image_std > 0
+
+
+def test_dataset_batches_have_contract_shapes(synthetic_dir):
+    eps = load_episodes(synthetic_dir)
+    ds = DemoDataset(eps[:2])
+    assert len(ds) == 120
+    b = ds.__getitems__([0, 5, 119])
+    assert b["image"].shape == (3, 1, 224, 224) and str(b["image"].dtype) == "torch.uint8"
+    assert b["orientation"].shape == (3, 4) and b["wrench"].shape == (3, 6)
+    assert b["action"].shape == (3, 7) and b["label"].shape == (3,)
+    np.testing.assert_allclose(b["action"][2].numpy(), eps[1]["action"][59], atol=1e-7)
+    loader = make_loader(ds, 32, shuffle=True, seed=0, drop_last=True)
+    batches = list(loader)
+    assert len(batches) == 3 and all(x["image"].shape[0] == 32 for x in batches)
+
+
+def test_validate_episode_names_the_bad_key():
+    ep = synthetic_episode(0, n=5)
+    ep["wrench"] = ep["wrench"][:, :5]
+    with pytest.raises(ValueError, match=r"wrench has shape \(5, 5\), expected \(5, 6\)"):
+        validate_episode(ep)
+    ep = synthetic_episode(0, n=5)
+    ep["images"] = ep["images"].astype(np.float32)
+    with pytest.raises(ValueError, match="expected uint8"):
+        validate_episode(ep)
+
+
+def test_augmentation_is_deterministic_bounded_and_keeps_speckle():
+    frame = synthetic_episode(1, n=1)["images"][0]
+    cfg = AugmentConfig(gain_db=3.0, max_shift_px=4, speckle_sigma=0.05)
+    a = augment_image(frame, np.random.default_rng(7), cfg)
+    b = augment_image(frame, np.random.default_rng(7), cfg)
+    c = augment_image(frame, np.random.default_rng(8), cfg)
+    assert a.dtype == np.uint8 and a.shape == frame.shape
+    assert np.array_equal(a, b) and not np.array_equal(a, c)
+    # Gain of at most 3 dB over a 60 dB range moves the mean by at most 12.75 grey levels.
+    assert abs(float(a.mean()) - float(frame.mean())) < 13.5
+    # Multiplicative noise keeps the texture: strongly correlated with the (shifted) original.
+    only_noise = augment_image(frame, np.random.default_rng(0), AugmentConfig(0, 60, 0, 0.05))
+    r = np.corrcoef(only_noise.ravel().astype(float), frame.ravel().astype(float))[0, 1]
+    assert r > 0.95
+    dark = np.zeros_like(frame)
+    assert augment_image(dark, np.random.default_rng(0), AugmentConfig(0, 60, 0, 0.2)).max() == 0

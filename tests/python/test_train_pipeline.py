@@ -1,0 +1,130 @@
+"""The whole method on demonstrations recorded by the real simulator: BC -> quality ->
+post-optimization -> evaluation on held-out phantoms -> ONNX export."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from conftest import SHORT_SCANS
+
+pytest.importorskip("us_py")  # stopgap until the bindings are required
+
+from us_train import common  # noqa: E402
+from us_train.data import load_episodes  # noqa: E402
+from us_train.train import bc, export, post_opt, quality  # noqa: E402
+from us_train.train import eval as evaluate
+
+
+@pytest.fixture(scope="module")
+def sim_config(tmp_path_factory):
+    p = tmp_path_factory.mktemp("sim") / "sim.toml"
+    p.write_text(SHORT_SCANS)
+    return str(p)
+
+
+@pytest.fixture(scope="module")
+def trained(demo_log, tmp_path_factory):
+    root = tmp_path_factory.mktemp("pipeline")
+    bc_res = bc.run(
+        bc.BCConfig(data=[demo_log], out=str(root / "bc"), model="tiny", epochs=4, batch_size=32)
+    )
+    q_res = quality.run(
+        quality.QualityConfig(
+            bc_checkpoint=str(root / "bc" / "best"),
+            data=[demo_log],
+            out=str(root / "q"),
+            epochs=40,
+        )
+    )
+    return root, bc_res, q_res
+
+
+def test_recorded_demos_have_the_log_contract(demo_log):
+    eps = load_episodes(demo_log)
+    assert len(eps) == 8
+    for ep in eps:
+        assert ep["images"].dtype == np.uint8 and ep["images"].shape[1:] == (224, 224)
+        np.testing.assert_allclose(np.linalg.norm(ep["orientation"], axis=1), 1.0, atol=1e-6)
+        assert np.all(ep["orientation"][:, 0] >= 0)
+        np.testing.assert_allclose(
+            ep["action"][:-1, :3], np.diff(ep["position"], axis=0), atol=1e-9
+        )
+    labels = np.concatenate([e["label"] for e in eps])
+    assert 0 < labels.mean() < 1, "the demos need both acceptable and unacceptable states"
+
+
+def test_bc_learns_the_sonographer(trained):
+    _, res, _ = trained
+    assert res["best_val_loss"] < 0.8 * res["zero_action_val_loss"]
+
+
+def test_quality_beats_the_majority_class(trained):
+    _, _, res = trained
+    assert res["train"]["accuracy"] > res["train"]["majority_rate"]
+    assert res["best_val"]["balanced_accuracy"] > 0.6
+
+
+def test_post_opt_eval_and_export(trained, sim_config, tmp_path):
+    root, _, _ = trained
+    po = post_opt.run(
+        post_opt.PostOptConfig(
+            policy_checkpoint=str(root / "bc" / "best"),
+            quality_checkpoint=str(root / "q" / "best"),
+            out=str(tmp_path / "po"),
+            sim_config=sim_config,
+            rounds=2,
+            episodes_per_round=2,
+            max_steps=5,
+            epochs_per_round=2,
+        )
+    )
+    assert [r["round"] for r in po["rounds"]] == [1, 2]
+    for r in po["rounds"]:
+        assert 0.0 <= r["human_win_rate"] <= 1.0
+        assert (
+            r["mean_reward_label"] >= max(r["mean_reward_policy"], r["mean_reward_human"]) - 1e-12
+        )
+    assert po["rounds"][1]["aggregated_states"] == 2 * po["rounds"][0]["labelled_states"]
+    labelled = load_episodes(tmp_path / "po" / "round00")
+    assert len(labelled) == 2 and labelled[0]["action"].shape[1] == 7
+
+    ev = evaluate.run(
+        evaluate.EvalConfig(
+            policies={
+                "pre-trained": str(root / "bc" / "best"),
+                "optimized": str(tmp_path / "po" / "final"),
+            },
+            quality_checkpoint=str(root / "q" / "best"),
+            phantom_seeds=[1000],
+            max_steps=4,
+            sim_config=sim_config,
+            out=str(tmp_path / "ev"),
+            video=True,
+        )
+    )
+    saved = json.loads((tmp_path / "ev" / "eval.json").read_text())
+    for name in ("pre-trained", "optimized"):
+        s = saved["policies"][name]["summary"]
+        assert s["episodes"] == 1 and 0 <= s["success_rate"] <= 1
+        assert s["max_peak_force_n"] >= 0
+        ep = ev["policies"][name]["episodes"][0]
+        assert ep["phantom_seed"] == 1000 and len(ep["q_trace"]) == ep["steps"] + 1
+    assert (tmp_path / "ev" / "confidence.png").stat().st_size > 10_000
+    assert len(list((tmp_path / "ev" / "videos").glob("*.mp4"))) == 2
+    with pytest.raises(ValueError, match="held-out seeds >= 1000"):
+        evaluate.EvalConfig(phantom_seeds=[3])
+
+    res = export.run(
+        export.ExportConfig(
+            policy_checkpoint=str(tmp_path / "po" / "final"),
+            quality_checkpoint=str(root / "q" / "best"),
+            out=str(tmp_path / "models"),
+        )
+    )
+    assert res["policy"]["max_abs_diff"] < 1e-4 and res["quality"]["max_abs_diff"] < 1e-4
+    meta = json.loads((tmp_path / "models" / "policy.json").read_text())
+    assert meta["weights_sha256"] == common.weights_hash(
+        common.load_model(tmp_path / "po" / "final")
+    )
