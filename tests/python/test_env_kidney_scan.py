@@ -74,3 +74,22 @@ def test_snapshot_restore_continues_bit_identically():
     o2, _ = env.step(a)
     np.testing.assert_array_equal(o1["image"], o2["image"])
     np.testing.assert_array_equal(o1["wrench"], o2["wrench"])
+
+
+def test_batched_vec_env_matches_single_envs_and_autoresets_together():
+    from us_train.envs import KidneyScanVecEnv
+
+    vec = KidneyScanVecEnv(2, max_steps=3)
+    obs, info = vec.reset(options={"phantom_seeds": [3, 1001], "start_seeds": [8, 9]})
+    assert vec.observation_space.contains(obs)
+    single = KidneyScanEnv(max_steps=3)
+    s_obs, _ = single.reset(options={"phantom_seed": 1001, "start_seed": 9})
+    np.testing.assert_array_equal(obs["image"][1], s_obs["image"])
+    a = np.tile(np.array([4e-4, 0, 0, 0, 0, 0, 0], np.float32), (2, 1))
+    for _ in range(3):
+        obs, rew, term, trunc, info = vec.step(a)
+        s_obs, s_rew, *_ = single.step(a[1])
+        np.testing.assert_array_equal(obs["image"][1], s_obs["image"])
+    assert np.all(trunc | term)  # the shared step limit ends every scan
+    obs, rew, term, trunc, info = vec.step(a)  # next-step autoreset of the whole batch
+    assert not term.any() and not trunc.any() and np.all(rew == 0)

@@ -42,7 +42,9 @@ def test_bc_resume_continues_from_the_last_epoch(bc_run, synthetic_dir):
         data=[str(synthetic_dir)], out=str(out), model="tiny", epochs=4, batch_size=32,
         resume=True, plots=False,
     )  # fmt: skip
-    bc.run(cfg)
+    res = bc.run(cfg)
+    # The untrained baseline is the first run's, not a re-evaluation of the resumed weights.
+    assert res["initial_val_loss"] == bc_run[1]["initial_val_loss"]
     hist = json.loads((out / "history.json").read_text())
     assert [h["epoch"] for h in hist] == [1, 2, 3, 4]
     after = common.load_model(out / "last")
@@ -73,3 +75,21 @@ def test_config_file_rejects_unknown_keys(tmp_path):
     p.write_text('data = ["x"]\nepochz = 3\n')
     with pytest.raises(ValueError, match=r"unknown BCConfig keys \['epochz'\]"):
         common.load_config(bc.BCConfig, p)
+
+
+def test_example_configs_parse():
+    from pathlib import Path
+
+    from us_train.train import eval as evaluate
+    from us_train.train import export, post_opt
+
+    d = Path(__file__).resolve().parents[2] / "python" / "train" / "configs"
+    kinds = {
+        "bc_compact": bc.BCConfig, "bc_paper": bc.BCConfig, "quality": quality.QualityConfig,
+        "post_opt": post_opt.PostOptConfig, "eval": evaluate.EvalConfig,
+        "export": export.ExportConfig,
+    }  # fmt: skip
+    for name, cls in kinds.items():
+        cfg = common.load_config(cls, d / f"{name}.toml")
+        assert isinstance(cfg, cls)
+    assert bc.BCConfig(model="paper").model_config().image_fc == [4096, 4096]

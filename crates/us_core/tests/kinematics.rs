@@ -87,13 +87,20 @@ fn tool_frames_are_offset_along_flange_z_with_aligned_axes() {
     let mut rng = ChaCha8Rng::seed_from_u64(2);
     let q = random_q(&robot, &mut rng);
     let flange = robot.fk(&q, "flange").unwrap();
-    for (link, dz) in [("ft_sensor", 0.0375), ("probe_body", 0.0375), ("probe", 0.1875)] {
+    for (link, dz) in [
+        ("ft_sensor", 0.0375),
+        ("probe_body", 0.0375),
+        ("probe", 0.1875),
+    ] {
         let rel = flange.inverse() * robot.fk(&q, link).unwrap();
         assert!(
             (rel.translation.vector - Vector3::new(0.0, 0.0, dz)).norm() < 1e-12,
             "{link}: {rel:?}"
         );
-        assert!(rel.rotation.angle() < 1e-12, "{link} axes not aligned with flange");
+        assert!(
+            rel.rotation.angle() < 1e-12,
+            "{link} axes not aligned with flange"
+        );
     }
 }
 
@@ -193,7 +200,10 @@ fn ik_warm_start_converges_in_three_iterations_without_restarts() {
             continue;
         }
         let target = robot.fk(&q, "probe").unwrap();
-        let seed: Vec<f64> = q.iter().map(|v| v + rng.random_range(-6e-3..6e-3)).collect();
+        let seed: Vec<f64> = q
+            .iter()
+            .map(|v| v + rng.random_range(-6e-3..6e-3))
+            .collect();
         let sol = robot.ik_with(&target, "probe", &seed, &opts).unwrap();
         let (ep, er) = residual(&robot, &sol, "probe", &target);
         assert!(ep < 1e-9 && er < 1e-9, "{ep} m, {er} rad");
@@ -234,7 +244,10 @@ fn ik_returns_the_solution_closest_to_the_seed() {
             .zip(wanted)
             .map(|(a, b)| (a - b).abs())
             .fold(0.0, f64::max);
-        assert!(gap < 1e-6, "seed {seed:?} gave {sol:?}, expected {wanted:?}");
+        assert!(
+            gap < 1e-6,
+            "seed {seed:?} gave {sol:?}, expected {wanted:?}"
+        );
     }
     // A seed offset by a full turn on joint 1 gets the 2 pi-shifted answer.
     let mut seed = up.to_vec();
@@ -246,10 +259,8 @@ fn ik_returns_the_solution_closest_to_the_seed() {
 #[test]
 fn unreachable_pose_is_an_error_not_an_answer() {
     let robot = Robot::ur5e_probe();
-    let target = Isometry3::from_parts(
-        Translation3::new(2.0, 0.0, 0.5),
-        UnitQuaternion::identity(),
-    );
+    let target =
+        Isometry3::from_parts(Translation3::new(2.0, 0.0, 0.5), UnitQuaternion::identity());
     match robot.ik(&target, "probe", &[0.0, -1.57, 1.57, 0.0, 1.57, 0.0]) {
         Err(IkError::Unreachable {
             position_error,
@@ -300,7 +311,10 @@ fn jacobian_matches_finite_differences_of_fk() {
                 let col = j.column(k);
                 let lin_err = (col.fixed_rows::<3>(0) - v).norm();
                 let ang_err = (col.fixed_rows::<3>(3) - w).norm();
-                assert!(lin_err < 1e-7 && ang_err < 1e-7, "{link} col {k}: {lin_err} {ang_err}");
+                assert!(
+                    lin_err < 1e-7 && ang_err < 1e-7,
+                    "{link} col {k}: {lin_err} {ang_err}"
+                );
             }
             // Joints beyond wrist_2_link do not move it.
             if link == "wrist_2_link" {
@@ -331,7 +345,15 @@ fn manipulability_vanishes_at_singularities_and_is_positive_elsewhere() {
         // Keep away from the three UR singularities (q3 = 0, q5 = 0, wrist over base axis).
         q[2] = q[2].signum() * q[2].abs().clamp(0.3, PI - 0.3);
         q[4] = 1.0 + 0.5 * (q[4] / (2.0 * PI));
-        if robot.fk(&q, "wrist_1_link").unwrap().translation.vector.xy().norm() < 0.15 {
+        if robot
+            .fk(&q, "wrist_1_link")
+            .unwrap()
+            .translation
+            .vector
+            .xy()
+            .norm()
+            < 0.15
+        {
             continue;
         }
         assert!(robot.manipulability(&q, "flange").unwrap() > 1e-5, "{q:?}");
@@ -354,7 +376,10 @@ fn any_serial_urdf_works_continuous_and_prismatic() {
     let r = Robot::from_urdf_str(TWO_LINK).unwrap();
     assert_eq!(r.dof(), 2);
     assert_eq!(r.root_frame(), "root");
-    assert_eq!(r.joint_kinds(), [JointKind::Continuous, JointKind::Prismatic]);
+    assert_eq!(
+        r.joint_kinds(),
+        [JointKind::Continuous, JointKind::Prismatic]
+    );
     assert!(r.joint_limits()[0].upper.is_infinite());
     let (th, s) = (0.7f64, 0.2);
     let t = r.fk(&[th, s], "tip").unwrap();
@@ -363,9 +388,14 @@ fn any_serial_urdf_works_continuous_and_prismatic() {
     assert!((t.translation.vector - expected).norm() < 1e-12, "{t:?}");
     // Prismatic column is the axis; revolute column is z x r.
     let j = r.jacobian(&[th, s], "tip").unwrap();
-    assert!((j.column(1).fixed_rows::<3>(0) - Vector3::new(th.cos(), th.sin(), 0.0)).norm() < 1e-12);
+    assert!(
+        (j.column(1).fixed_rows::<3>(0) - Vector3::new(th.cos(), th.sin(), 0.0)).norm() < 1e-12
+    );
     assert!(j.column(1).fixed_rows::<3>(3).norm() == 0.0);
-    assert!((j.column(0).fixed_rows::<3>(0) - Vector3::new(-expected.y, expected.x, 0.0)).norm() < 1e-12);
+    assert!(
+        (j.column(0).fixed_rows::<3>(0) - Vector3::new(-expected.y, expected.x, 0.0)).norm()
+            < 1e-12
+    );
 }
 
 #[test]
@@ -416,7 +446,10 @@ fn fixed_side_branches_are_allowed_and_addressable() {
 fn unknown_link_and_bad_joints_give_clear_errors() {
     let robot = Robot::ur5e_probe();
     let e = robot.fk(&[0.0; 6], "gripper").unwrap_err().to_string();
-    assert!(e.contains("unknown link `gripper`") && e.contains("flange"), "{e}");
+    assert!(
+        e.contains("unknown link `gripper`") && e.contains("flange"),
+        "{e}"
+    );
     let e = robot.fk(&[0.0; 7], "flange").unwrap_err().to_string();
     assert!(e.contains("expected 6") && e.contains("got 7"), "{e}");
     let e = robot

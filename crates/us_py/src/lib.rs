@@ -9,6 +9,7 @@
 use pyo3::prelude::*;
 
 pub mod convert;
+pub mod env;
 pub mod errors;
 pub mod log;
 pub mod robot;
@@ -19,6 +20,9 @@ pub mod robot;
 fn us_py(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add_class::<robot::PyRobot>()?;
+    m.add_class::<env::PyEnv>()?;
+    m.add_class::<env::PyEnvSnapshot>()?;
+    m.add_class::<env::PyVecEnv>()?;
     m.add_function(wrap_pyfunction!(log::read_log, m)?)?;
     m.add_function(wrap_pyfunction!(log::write_synthetic_log, m)?)?;
     Ok(())

@@ -32,6 +32,12 @@ pub enum Command {
     /// Publish synthetic images of known content (IPC tests and debugging).
     #[command(hide = true)]
     IpcPublish(crate::ipc::cli::PublishArgs),
+    /// Summarise an MCAP recording: episodes, channels, force, labels, damage
+    /// (exit 0 complete, 2 partially recovered, 1 unreadable).
+    Inspect(commands::inspect::InspectArgs),
+    /// Write a synthetic recording of known content (log tests).
+    #[command(hide = true)]
+    LogSelftest(commands::log_selftest::LogSelftestArgs),
 }
 
 /// Parses the command line, runs it, and maps errors to a message and exit code 1.
@@ -41,7 +47,12 @@ pub fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");
-            ExitCode::FAILURE
+            // A partly recovered log has its own status so scripts can tell it from a failure.
+            if e.is::<commands::inspect::PartialLog>() {
+                ExitCode::from(2)
+            } else {
+                ExitCode::FAILURE
+            }
         }
     }
 }
@@ -52,6 +63,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Some(Command::Robot(cmd)) => commands::robot::run(cmd, cli.config.as_deref()),
         Some(Command::IpcEcho(args)) => crate::ipc::cli::echo(&args),
         Some(Command::IpcPublish(args)) => crate::ipc::cli::publish(&args),
+        Some(Command::Inspect(args)) => commands::inspect::run(&args),
+        Some(Command::LogSelftest(args)) => commands::log_selftest::run(&args),
         None => commands::session::run(cli.config.as_deref()),
     }
 }

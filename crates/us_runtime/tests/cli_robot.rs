@@ -58,7 +58,14 @@ const Q: [f64; 6] = [0.0, -1.5708, 1.5708, 0.0, 1.5708, 0.0];
 
 #[test]
 fn fk_flange_prints_the_dh_pose_as_json() {
-    let out = us_runtime(&["robot", "fk", "--joints", "0,-1.5708,1.5708,0,1.5708,0", "--link", "flange"]);
+    let out = us_runtime(&[
+        "robot",
+        "fk",
+        "--joints",
+        "0,-1.5708,1.5708,0,1.5708,0",
+        "--link",
+        "flange",
+    ]);
     let v = json_stdout(&out);
     assert_eq!(v["frame"], "base");
     assert_eq!(v["link"], "flange");
@@ -67,7 +74,10 @@ fn fk_flange_prints_the_dh_pose_as_json() {
     assert_eq!((p.len(), o.len()), (3, 4));
     assert!(o[0] >= 0.0, "w must be >= 0: {o:?}");
     let (p_dh, r_dh) = dh_flange(&Q);
-    assert!((Vector3::new(p[0], p[1], p[2]) - p_dh).norm() < 1e-9, "{p:?} vs {p_dh:?}");
+    assert!(
+        (Vector3::new(p[0], p[1], p[2]) - p_dh).norm() < 1e-9,
+        "{p:?} vs {p_dh:?}"
+    );
     let r = UnitQuaternion::from_quaternion(Quaternion::new(o[0], o[1], o[2], o[3]));
     assert!(r.angle_to(&r_dh) < 1e-9, "{o:?}");
 }
@@ -76,8 +86,14 @@ fn fk_flange_prints_the_dh_pose_as_json() {
 fn ik_then_fk_round_trips_through_the_cli() {
     let (pos, ori) = ("0.4,0.1,0.3", "0,1,0,0");
     let ik = json_stdout(&us_runtime(&[
-        "robot", "ik", "--position", pos, "--orientation", ori,
-        "--seed-joints", "0,-1.5708,1.5708,-1.5708,-1.5708,0",
+        "robot",
+        "ik",
+        "--position",
+        pos,
+        "--orientation",
+        ori,
+        "--seed-joints",
+        "0,-1.5708,1.5708,-1.5708,-1.5708,0",
     ]));
     let q = floats(&ik["joints"]);
     assert_eq!(q.len(), 6);
@@ -102,12 +118,26 @@ fn errors_exit_non_zero_with_a_clear_message() {
     assert!(err.contains("expected 6") && err.contains("got 3"), "{err}");
     assert!(out.stdout.is_empty());
 
-    let out = us_runtime(&["robot", "ik", "--position", "2.5,0,0.3", "--orientation", "1,0,0,0"]);
+    let out = us_runtime(&[
+        "robot",
+        "ik",
+        "--position",
+        "2.5,0,0.3",
+        "--orientation",
+        "1,0,0,0",
+    ]);
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("unreachable"), "{err}");
 
-    let out = us_runtime(&["robot", "fk", "--joints", "0,0,0,0,0,0", "--urdf", "/no/such.urdf"]);
+    let out = us_runtime(&[
+        "robot",
+        "fk",
+        "--joints",
+        "0,0,0,0,0,0",
+        "--urdf",
+        "/no/such.urdf",
+    ]);
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("/no/such.urdf"));
 }

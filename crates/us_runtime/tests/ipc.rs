@@ -17,12 +17,35 @@ use us_runtime::ipc::{
     SUBSCRIBER_BUFFER,
 };
 
-/// A fresh domain + prefix per test: pid and a counter make it unique.
-fn unique_config(test: &str) -> IpcConfig {
-    static COUNTER: AtomicU32 = AtomicU32::new(0);
-    let n = COUNTER.fetch_add(1, Ordering::Relaxed);
-    let pid = std::process::id();
-    IpcConfig::new(format!("us/test/{test}_{pid}_{n}")).with_domain(format!("ust{pid}x{n}_"))
+/// A fresh domain + prefix per test (pid and a counter make it unique); on
+/// drop it deletes whatever the domain left in /dev/shm, which is only
+/// iceoryx2's per-domain node counter once every node is gone.
+struct TestDomain {
+    cfg: IpcConfig,
+}
+
+impl TestDomain {
+    fn new(test: &str) -> Self {
+        static COUNTER: AtomicU32 = AtomicU32::new(0);
+        let n = COUNTER.fetch_add(1, Ordering::Relaxed);
+        let pid = std::process::id();
+        let cfg = IpcConfig::new(format!("us/test/{test}_{pid}_{n}"))
+            .with_domain(format!("ust{pid}x{n}_"));
+        Self { cfg }
+    }
+}
+
+impl Drop for TestDomain {
+    fn drop(&mut self) {
+        let domain = self.cfg.domain.as_deref().unwrap();
+        if let Ok(dir) = std::fs::read_dir("/dev/shm") {
+            for e in dir.flatten() {
+                if e.file_name().to_string_lossy().starts_with(domain) {
+                    let _ = std::fs::remove_file(e.path());
+                }
+            }
+        }
+    }
 }
 
 /// A child `us-runtime` whose stdout JSON lines arrive on a channel; killed on drop.
@@ -132,7 +155,8 @@ fn not_stalled_bound(unloaded: Duration) -> Duration {
 
 #[test]
 fn subscriber_in_another_process_receives_every_image_intact() {
-    let cfg = unique_config("every");
+    let domain_guard = TestDomain::new("every");
+    let cfg = domain_guard.cfg.clone();
     let node = IpcNode::open(&cfg, "test_pub").unwrap();
     let mut publisher = node.image_publisher().unwrap();
     const N: u64 = 200;
@@ -182,7 +206,8 @@ fn subscriber_in_another_process_receives_every_image_intact() {
 
 #[test]
 fn slow_subscriber_never_stalls_the_publisher() {
-    let cfg = unique_config("slow");
+    let domain_guard = TestDomain::new("slow");
+    let cfg = domain_guard.cfg.clone();
     let node = IpcNode::open(&cfg, "test_pub").unwrap();
     let mut publisher = node.image_publisher().unwrap();
     const N: u64 = 300;
@@ -219,7 +244,10 @@ fn slow_subscriber_never_stalls_the_publisher() {
         "a slow subscriber must lose frames, got all"
     );
     assert!(seqs.windows(2).all(|w| w[0] < w[1]), "order kept: {seqs:?}");
-    assert!(seqs[0] >= first, "no frame from before it connected");
+    assert!(
+        seqs[0] + 1 >= first,
+        "nothing older than the one history frame from before it connected"
+    );
     assert_eq!(
         *seqs.last().unwrap(),
         first + N - 1,
@@ -233,7 +261,8 @@ fn slow_subscriber_never_stalls_the_publisher() {
 
 #[test]
 fn killed_subscriber_never_stalls_the_publisher_and_is_cleaned_up() {
-    let cfg = unique_config("killed_sub");
+    let domain_guard = TestDomain::new("killed_sub");
+    let cfg = domain_guard.cfg.clone();
     let node = IpcNode::open(&cfg, "test_pub").unwrap();
     let mut publisher = node.image_publisher().unwrap();
     const N: u64 = 300;
@@ -265,20 +294,21 @@ fn killed_subscriber_never_stalls_the_publisher_and_is_cleaned_up() {
     let sub = node.image_subscriber().unwrap();
     let seq = publisher.next_sequence();
     publish_burst(&mut publisher, 1);
-    let img = sub
-        .receive_timeout(Duration::from_secs(2), Duration::from_millis(1))
-        .unwrap()
-        .expect("frame after the kill");
+    // First the one history frame from before it joined, then the new one.
+    let history = sub.receive().unwrap().expect("history frame");
+    assert_eq!(history.header().sequence, seq - 1);
+    let img = sub.receive().unwrap().expect("frame after the kill");
     assert_eq!(img.header().sequence, seq);
     assert_eq!(checksum(img.pixels()), synthetic_checksum(seq));
 }
 
-/// Files of `domain` in iceoryx2's shared-memory directory.
+/// Shared-memory files of `domain` except its `global_mgmt` segment (a
+/// 16-byte node counter iceoryx2 keeps for the domain's lifetime).
 fn shm_files(domain: &str) -> Vec<String> {
     std::fs::read_dir("/dev/shm")
         .map(|d| {
             d.filter_map(|e| e.ok()?.file_name().into_string().ok())
-                .filter(|n| n.starts_with(domain))
+                .filter(|n| n.starts_with(domain) && !n.ends_with(".global_mgmt"))
                 .collect()
         })
         .unwrap_or_default()
@@ -286,7 +316,8 @@ fn shm_files(domain: &str) -> Vec<String> {
 
 #[test]
 fn stale_publisher_killed_with_sigkill_is_cleaned_at_start() {
-    let cfg = unique_config("stale");
+    let domain_guard = TestDomain::new("stale");
+    let cfg = domain_guard.cfg.clone();
     let domain = cfg.domain.clone().unwrap();
     let mut publisher_proc = Proc::spawn(&cfg, "ipc-publish", &["--count", "5", "--hold-s", "30"]);
     publisher_proc.wait_ready();
@@ -352,7 +383,8 @@ fn stale_publisher_killed_with_sigkill_is_cleaned_at_start() {
 
 #[test]
 fn failed_render_sends_nothing_and_keeps_the_sequence() {
-    let cfg = unique_config("render_err");
+    let domain_guard = TestDomain::new("render_err");
+    let cfg = domain_guard.cfg.clone();
     let node = IpcNode::open(&cfg, "test").unwrap();
     let mut publisher = node.image_publisher().unwrap();
     let sub = node.image_subscriber().unwrap();
@@ -375,7 +407,8 @@ fn failed_render_sends_nothing_and_keeps_the_sequence() {
 
 #[test]
 fn sensor_topics_carry_their_values_and_late_subscribers_get_the_latest() {
-    let cfg = unique_config("sensors");
+    let domain_guard = TestDomain::new("sensors");
+    let cfg = domain_guard.cfg.clone();
     let node = IpcNode::open(&cfg, "test").unwrap();
     let wrench_pub = node.publisher::<WrenchMsg>().unwrap();
     let wrench_sub = node.subscriber::<WrenchMsg>().unwrap();
@@ -397,6 +430,7 @@ fn sensor_topics_carry_their_values_and_late_subscribers_get_the_latest() {
 
     // History of one: a subscriber that joins late starts from the newest sample.
     let late = node.subscriber::<WrenchMsg>().unwrap();
+    wrench_pub.update_connections().unwrap();
     assert_eq!(late.latest().unwrap().unwrap().sequence, 2);
 
     let action_pub = node.publisher::<ActionMsg>().unwrap();

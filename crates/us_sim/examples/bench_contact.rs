@@ -21,7 +21,10 @@ fn probe_at(x: f64, y: f64, depth: f64, tilt: f64) -> Isometry3<f64> {
     // On the cylinder z = sqrt(R^2 - y^2): outward normal (0, y, z) / R.
     let z = (RADIUS * RADIUS - y * y).sqrt();
     let normal = Vector3::new(0.0, y, z) / RADIUS;
-    let down = UnitQuaternion::rotation_between(&Vector3::z(), &(-normal)).unwrap();
+    // normal = R_x(-phi) z, phi = atan2(y, z); the probe looks along -normal.
+    let phi = y.atan2(z);
+    let down = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), -phi)
+        * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
     let tilt = UnitQuaternion::from_axis_angle(&Vector3::y_axis(), tilt);
     Isometry3::from_parts(
         Translation3::from(Vector3::new(x, y, z) - normal * depth),

@@ -5,7 +5,9 @@
 //! imaging plane, the task's ground truth, the simulated sonographer and the
 //! stepping environment that ties them together. Pure logic: no files, no IPC.
 pub mod contact;
+pub mod env;
 pub mod ground_truth;
 pub mod phantom;
 pub mod scene;
+pub mod sonographer;
 pub mod ultrasound;

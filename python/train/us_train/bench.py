@@ -47,9 +47,18 @@ def train_throughput(preset: str, batch: int, steps: int, warmup: int = 2) -> di
 
 
 def read_throughput(path: str | None) -> dict:
-    """Samples/s of loading episodes (MCAP through us_py.read_log, else a temporary npz)."""
+    """Samples/s of loading episodes: an MCAP log through us_py.read_log (one recorded here
+    when no path is given and us_py is installed), else a temporary npz."""
     from us_train.data import load_episodes, save_episode_npz
 
+    if path is None:
+        try:
+            import us_py
+
+            tmp = tempfile.mkdtemp()
+            path = us_py.record_demos(str(Path(tmp) / "bench.mcap"), 2, None, 0)
+        except ImportError:
+            pass
     if path is None:
         n = 200
         rng = np.random.default_rng(0)

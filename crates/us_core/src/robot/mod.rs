@@ -312,7 +312,9 @@ mod tests {
         let l = r.joint_limits();
         assert!((l[2].upper - std::f64::consts::PI).abs() < 1e-12);
         assert!((l[0].upper - 2.0 * std::f64::consts::PI).abs() < 1e-12);
-        assert!(l.iter().all(|l| (l.velocity - std::f64::consts::PI).abs() < 1e-12));
+        assert!(l
+            .iter()
+            .all(|l| (l.velocity - std::f64::consts::PI).abs() < 1e-12));
     }
 
     #[test]

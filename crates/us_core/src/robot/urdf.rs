@@ -73,7 +73,11 @@ fn from_parsed(urdf: &urdf_rs::Robot, origin: &str) -> Result<Robot, RobotError>
         .collect();
     let root = match roots.as_slice() {
         [r] => *r,
-        [] => return Err(tree_err("every link has a parent (a cycle): no root link".into())),
+        [] => {
+            return Err(tree_err(
+                "every link has a parent (a cycle): no root link".into(),
+            ))
+        }
         many => {
             let names: Vec<&str> = many.iter().map(|&i| urdf.links[i].name.as_str()).collect();
             return Err(tree_err(format!(
@@ -201,7 +205,7 @@ fn from_parsed(urdf: &urdf_rs::Robot, origin: &str) -> Result<Robot, RobotError>
                     "limits lower = {lower}, upper = {upper}: expected lower <= upper"
                 )));
             }
-            if !(l.velocity >= 0.0) || !(l.effort >= 0.0) {
+            if l.velocity.is_nan() || l.velocity < 0.0 || l.effort.is_nan() || l.effort < 0.0 {
                 return Err(invalid(format!(
                     "velocity = {}, effort = {}: expected non-negative numbers",
                     l.velocity, l.effort

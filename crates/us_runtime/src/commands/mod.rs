@@ -1,4 +1,6 @@
 //! One module per `us-runtime` subcommand.
 
+pub mod inspect;
+pub mod log_selftest;
 pub mod robot;
 pub mod session;

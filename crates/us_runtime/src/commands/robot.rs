@@ -26,7 +26,12 @@ pub enum RobotCommand {
     /// Forward kinematics: pose of a link in the root frame (`base`).
     Fk {
         /// Joint values (rad, or m for prismatic joints), comma separated, root to tip.
-        #[arg(long, value_delimiter = ',', allow_hyphen_values = true, required = true)]
+        #[arg(
+            long,
+            value_delimiter = ',',
+            allow_hyphen_values = true,
+            required = true
+        )]
         joints: Vec<f64>,
         /// Link whose pose is printed.
         #[arg(long, default_value = "probe")]
@@ -37,10 +42,20 @@ pub enum RobotCommand {
     /// Inverse kinematics: joint values that put a link at a pose in the root frame.
     Ik {
         /// Target position x,y,z in the root frame, metres.
-        #[arg(long, value_delimiter = ',', allow_hyphen_values = true, required = true)]
+        #[arg(
+            long,
+            value_delimiter = ',',
+            allow_hyphen_values = true,
+            required = true
+        )]
         position: Vec<f64>,
         /// Target orientation as a unit quaternion w,x,y,z.
-        #[arg(long, value_delimiter = ',', allow_hyphen_values = true, required = true)]
+        #[arg(
+            long,
+            value_delimiter = ',',
+            allow_hyphen_values = true,
+            required = true
+        )]
         orientation: Vec<f64>,
         /// Seed joint values; the solution closest to it is returned
         /// (default: the middle of each joint's range, 0 where unlimited).

@@ -33,6 +33,7 @@ use std::time::Instant;
 use iceoryx2::node::NodeView;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 use iceoryx2::sample::Sample;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
@@ -487,6 +488,15 @@ impl ImagePublisher {
         )
     }
 
+    /// Connects subscribers that joined since the last send and hands them
+    /// the history; `send` does this implicitly, so call it only to serve a
+    /// late subscriber before the next frame.
+    pub fn update_connections(&self) -> Result<(), IpcError> {
+        self.publisher
+            .update_connections()
+            .map_err(|e| iox_err("update connections", &self.name, e))
+    }
+
     /// Loans a 224x224 sample, lets `render` write the pixels in place, and
     /// sends it with a header of `time_ns` and the next sequence number.
     ///
@@ -662,6 +672,13 @@ impl<T: TopicMessage> TopicPublisher<T> {
             timeout,
             || self.subscriber_count(),
         )
+    }
+
+    /// Connects late subscribers and hands them the history (`publish` does this implicitly).
+    pub fn update_connections(&self) -> Result<(), IpcError> {
+        self.publisher
+            .update_connections()
+            .map_err(|e| iox_err("update connections", &self.name, e))
     }
 
     /// Writes `msg` into a loaned sample and sends it; returns the number of receivers.

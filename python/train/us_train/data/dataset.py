@@ -166,12 +166,15 @@ class DemoDataset(Dataset):
         self.epoch = epoch
 
     def __len__(self) -> int:
+        """Number of samples."""
         return len(self.images)
 
     def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
+        """One sample (the batch path below with a batch of one)."""
         return {k: v[0] for k, v in self.__getitems__([i]).items()}
 
     def __getitems__(self, indices: Sequence[int]) -> dict[str, torch.Tensor]:
+        """A whole batch at once (torch's DataLoader calls this instead of per-item fetches)."""
         idx = torch.as_tensor(list(indices), dtype=torch.long)
         images = self.images[idx]
         if self.augment is not None:

@@ -210,9 +210,11 @@ class Mp4Writer:
             self._writer = None
 
     def __enter__(self) -> Mp4Writer:
+        """Context manager: closes the file on exit."""
         return self
 
     def __exit__(self, *exc) -> None:
+        """Finishes the file."""
         self.close()
 
 

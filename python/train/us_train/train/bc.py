@@ -106,6 +106,7 @@ class _NormalizedPolicy(torch.nn.Module):
         self.model = model
 
     def forward(self, image, orientation, wrench):
+        """Normalised action (N, 7)."""
         return self.model.action_normalized(self.model.features(image, orientation, wrench))
 
 
@@ -268,8 +269,9 @@ def _run(cfg: BCConfig, info: DistInfo) -> dict[str, Any]:
             weight_decay=cfg.weight_decay,
         )
         meta = common.load_train_state(out / "last", optimizer)
-        start_epoch, history = meta["epoch"], meta["history"]
-    initial = evaluate_policy(model, val_ds, info.device)
+        start_epoch, history, initial = meta["epoch"], meta["history"], meta["initial"]
+    else:
+        initial = evaluate_policy(model, val_ds, info.device)
     run_meta = {
         "kind": "bc",
         "train_config": common.to_jsonable(cfg),
@@ -286,7 +288,9 @@ def _run(cfg: BCConfig, info: DistInfo) -> dict[str, Any]:
         if not info.is_main:
             return
         common.save_model(out / "last", model, run_meta)
-        common.save_train_state(out / "last", opt, {"epoch": epoch + 1, "history": hist})
+        common.save_train_state(
+            out / "last", opt, {"epoch": epoch + 1, "history": hist, "initial": initial}
+        )
         if hist[-1]["val_loss"] < best["val_loss"]:
             best = hist[-1]
             common.save_model(out / "best", model, {**run_meta, "epoch": epoch + 1})

@@ -7,7 +7,7 @@ Per scan:
     overshoot      q rose above 0.8 and later fell below 0.2 (the reference's failure mode)
     steps_to_target  first step of the final, held run of acceptable states (None: never)
     final_distance_m, final_angle_rad   ground-truth errors at the end
-    peak_force_n   largest normal contact force seen
+    peak_force_n   largest normal contact force seen (max over each control period)
 Writes ``OUT/eval.json`` and ``OUT/confidence.png`` (q over the steps, one colour per
 policy); ``--video`` writes ``OUT/videos/<policy>_phantom<seed>.mp4`` of every scan.
 The simulated sonographer can be evaluated the same way as a reference ("sonographer").
@@ -109,7 +109,8 @@ def scan(env, policy, quality, phantom: int, start: int, max_steps: int, writer=
         obs, info = env.step(np.asarray(a, dtype=np.float64))
         q_trace.append(quality_of(quality, obs))
         acceptable.append(bool(info["acceptable"]))
-        forces.append(float(info["normal_force_n"]))
+        # The largest force over the control period when the simulator reports it.
+        forces.append(float(info.get("max_normal_force_n", info["normal_force_n"])))
         if bool(info["done"]):
             break
     if writer is not None:

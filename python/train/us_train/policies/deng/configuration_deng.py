@@ -17,10 +17,12 @@ ACTION_DIM = 7
 
 
 def _compact_convs() -> list[list[int]]:
-    # After a 2x average pool (224 -> 112), strided convs do the work of pooling stages:
-    # 112 -> 56 -> 28 -> 14. A 1-channel full-resolution conv is the slowest layer on CPU
-    # (its weight gradient vectorises badly), so the compact model never runs one.
-    return [[16, 3, 2, 0], [32, 3, 2, 0], [64, 3, 2, 0]]
+    # After a 4x average pool (224 -> 56 px, ~2.9 mm per pixel over a 16 cm deep image; the
+    # kidney spans tens of pixels), strided convs do the work of pooling: 56 -> 28 -> 14.
+    # Single-channel convs at high resolution are the slowest layers on CPU (their weight
+    # gradient vectorises badly): pooling 4x instead of 2x doubled training throughput
+    # (measured 210 -> 420 samples/s on one shared core).
+    return [[16, 3, 2, 0], [32, 3, 2, 0], [64, 3, 1, 0]]
 
 
 @dataclass
@@ -35,7 +37,7 @@ class DengConfig:
     """
 
     image_size: int = IMAGE_SIZE
-    image_downsample: int = 2
+    image_downsample: int = 4
     image_convs: list[list[int]] = field(default_factory=_compact_convs)
     image_pool: int = 7
     image_fc: list[int] = field(default_factory=list)

@@ -239,7 +239,8 @@ class PolicyExport(nn.Module):
         super().__init__()
         self.model = model
 
-    def forward(self, image, orientation, wrench):  # noqa: D102 - the wrapped model documents it
+    def forward(self, image, orientation, wrench):
+        """Raw action (N, 7) of raw inputs."""
         return self.model(image, orientation, wrench)
 
 
@@ -250,5 +251,6 @@ class QualityExport(nn.Module):
         super().__init__()
         self.model = model
 
-    def forward(self, image, orientation, wrench):  # noqa: D102 - the wrapped model documents it
+    def forward(self, image, orientation, wrench):
+        """q(s) (N, 1) of raw inputs."""
         return self.model.quality(image, orientation, wrench)

@@ -1,0 +1,613 @@
+//! The stepping environment: one patient, one robot, one probe.
+//!
+//! [`Env::step`] executes one action over one control period: per servo tick
+//! (dt = 1 / `sim.servo_rate_hz`) the force-limited controller turns the
+//! action and the last measured force into joint targets, FK gives the probe
+//! in `base` and, through [`crate::scene::BASE_IN_WORLD`], in `world`, and the
+//! contact model returns the wrench and the gel coupling. At every sample tick
+//! (`sim.sample_rate_hz`) a [`SampleRecord`] is taken for logging, with the
+//! ground-truth errors and label, and the B-mode image is rendered into the
+//! env's one reusable buffer; the observation at the end of the period uses
+//! the last render. The servo is ideal: the arm is where its joint targets are.
+//!
+//! Deterministic given the config, the phantom seed, the start and the
+//! actions; [`Env::snapshot`] / [`Env::restore`] continue bit-identically
+//! (controller state, contact stick/slip and sensor-noise RNG, time).
+
+use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use us_core::config::{Config, ConfigError};
+use us_core::controller::{
+    axial_force_n, ActionOutcome, CartesianController, ControllerCounters, ControllerError,
+    ControllerState, Joints, ProbeKinematics,
+};
+use us_core::quat;
+use us_core::robot::Robot;
+use us_core::{Action, Observation, IMAGE_SIZE};
+
+use crate::contact::law::indentation_for_force_m;
+use crate::contact::{
+    ContactError, ContactModel, ContactSnapshot, ContactState, ProbeFace, SkinSurface,
+};
+use crate::ground_truth::{is_acceptable, standard_plane, Errors, GroundTruth};
+use crate::phantom::{Breathing, Phantom, PhantomError};
+use crate::scene::{base_to_world, world_to_base};
+use crate::ultrasound::{RenderError, Renderer, IMAGE_PIXELS};
+
+/// Inner and outer radius of the start annulus around the standard position, m
+/// (the reference method starts 1-3 cm from the target).
+pub const START_ANNULUS_M: (f64, f64) = (0.01, 0.03);
+/// Range of the start's orientation perturbation from the standard plane, rad (1-5 deg).
+pub const START_TILT_RAD: (f64, f64) = (1.0 * std::f64::consts::PI / 180.0, 5.0 * std::f64::consts::PI / 180.0);
+/// Smallest face fraction in contact for a usable image (label needs it).
+pub const CONTACT_OK_FRACTION: f64 = 0.5;
+/// Smallest normal force for a usable image (label needs it), N.
+pub const CONTACT_OK_FORCE_N: f64 = 1.0;
+/// Skin mesh resolution of the contact model over the phantom's skin patch (vertices per side).
+pub const SKIN_MESH_VERTICES: (usize, usize) = (81, 61);
+/// Servo ticks the contact settles at the start pose before time 0.
+const SETTLE_TICKS: usize = 5;
+/// Seed of the joint search for start poses: elbow up, wrist pointing down, base x towards the patient.
+pub const HOME_JOINTS: Joints = [0.0, -1.3, 1.6, -1.87, -1.57, 0.0];
+
+/// Why the env could not be built, reset, stepped or restored.
+#[derive(Debug, thiserror::Error)]
+pub enum EnvError {
+    /// The configuration is invalid.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// Breathing parameters the phantom does not support.
+    #[error(transparent)]
+    Phantom(#[from] PhantomError),
+    /// The contact model rejected its inputs.
+    #[error(transparent)]
+    Contact(#[from] ContactError),
+    /// A rate the controller cannot run at.
+    #[error(transparent)]
+    Controller(#[from] ControllerError),
+    /// The renderer rejected its inputs.
+    #[error(transparent)]
+    Render(#[from] RenderError),
+    /// A start pose the arm cannot reach.
+    #[error("start pose {0} is not reachable by the arm: expected a probe pose within the UR5e workspace")]
+    Unreachable(String),
+    /// A start pose or joint vector with a non-finite value.
+    #[error("start {0} is not finite: expected finite metres, radians and a unit quaternion")]
+    NonFiniteStart(String),
+    /// `step` before `reset`.
+    #[error("the env has no episode: call reset(phantom_seed, start) first")]
+    NotReset,
+}
+
+/// Where an episode starts.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum StartPose {
+    /// Drawn from `seed`: probe on the skin 1-3 cm around the standard
+    /// position, the standard orientation tilted by 1-5 deg, pressed to the
+    /// indentation of the force setpoint.
+    Sampled {
+        /// Seed of the draw.
+        seed: u64,
+    },
+    /// The probe frame at this pose in `world` (pressed into the skin by the caller's choice).
+    InWorld(Isometry3<f64>),
+    /// The arm at these joints, rad.
+    Joints(Joints),
+}
+
+/// One sample (at `sim.sample_rate_hz`) inside a step, for logging.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SampleRecord {
+    /// Sim time, ns.
+    pub time_ns: u64,
+    /// Joint positions, rad.
+    pub joints: Joints,
+    /// Probe position in `base`, m.
+    pub position: [f64; 3],
+    /// Probe orientation in `base`, `[w, x, y, z]`, w >= 0.
+    pub orientation: [f64; 4],
+    /// Measured wrench in `ft_sensor`, `[fx, fy, fz, tx, ty, tz]`.
+    pub wrench: [f64; 6],
+    /// True (noise-free) wrench in `ft_sensor`.
+    pub true_wrench: [f64; 6],
+    /// True normal contact force, N.
+    pub normal_force_n: f64,
+    /// The motion executed since the previous sample, as an action:
+    /// `(P[i] - P[i-1], O[i] - O[i-1])` in `base` (the reference method's
+    /// action of sample `i-1` is this field of sample `i`).
+    pub motion_since_previous: Action,
+    /// The action the controller was executing (clamped) during this sample interval.
+    pub commanded: Action,
+    /// Ground-truth errors from the standard plane.
+    pub errors: Errors,
+    /// Acceptable standard plane (ground-truth label).
+    pub acceptable: bool,
+}
+
+/// What one [`Env::step`] returns.
+#[derive(Clone, Debug)]
+pub struct StepResult {
+    /// Observation at the end of the control period.
+    pub observation: Observation,
+    /// Sample records taken inside the period (at the sample rate).
+    pub samples: Vec<SampleRecord>,
+    /// Ground-truth errors at the end of the period.
+    pub errors: Errors,
+    /// Acceptable standard plane at the end of the period.
+    pub acceptable: bool,
+    /// What the controller did with the action (executed, clamped action).
+    pub outcome: ActionOutcome,
+    /// Controller counters since reset.
+    pub counters: ControllerCounters,
+    /// Contact state at the end of the period.
+    pub contact: ContactState,
+    /// Largest true normal contact force on any servo tick of the period, N.
+    pub max_normal_force_n: f64,
+    /// Largest true compressive force along the probe axis on any servo tick of the period, N.
+    pub max_axial_force_n: f64,
+    /// The episode has reached `sim.max_episode_s`.
+    pub done: bool,
+}
+
+/// Everything needed to continue an episode bit-identically.
+#[derive(Clone, Debug)]
+pub struct EnvSnapshot {
+    phantom_seed: u64,
+    controller: ControllerState,
+    control_rate_hz: f64,
+    contact: ContactSnapshot,
+    tick: u64,
+    axial_force_n: f64,
+    last_sample_pose: Isometry3<f64>,
+    image: Vec<u8>,
+    errors: Errors,
+    acceptable: bool,
+    last_outcome: ActionOutcome,
+}
+
+/// The stepping environment (see the module docs).
+pub struct Env {
+    cfg: Config,
+    robot: Robot,
+    controller: CartesianController,
+    phantom: Phantom,
+    ground_truth: GroundTruth,
+    renderer: Renderer,
+    contact: ContactModel,
+    ft_in_probe: UnitQuaternion<f64>,
+    render_images: bool,
+    ticks_per_sample: u64,
+    tick: u64,
+    axial_force_n: f64,
+    last_sample_pose: Isometry3<f64>,
+    image: Vec<u8>,
+    errors: Errors,
+    acceptable: bool,
+    last_outcome: ActionOutcome,
+    episodes: u64,
+    has_episode: bool,
+}
+
+/// The phantom's skin patch as the contact model's triangle mesh.
+fn skin_of(phantom: &Phantom) -> Result<SkinSurface, ContactError> {
+    let mesh = phantom.skin_mesh(SKIN_MESH_VERTICES.0, SKIN_MESH_VERTICES.1);
+    SkinSurface::from_mesh(mesh.vertices, mesh.indices)
+}
+
+/// Mixes seeds into one (SplitMix64 finaliser), so every episode gets its own noise stream.
+fn mix(a: u64, b: u64) -> u64 {
+    let mut z = a ^ b.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+fn finite_iso(p: &Isometry3<f64>) -> bool {
+    p.translation.vector.iter().all(|v| v.is_finite())
+        && p.rotation.coords.iter().all(|v| v.is_finite())
+}
+
+impl Env {
+    /// An env for `cfg` (validated here), with phantom `cfg.phantom.seed` at
+    /// the standard plane until the first [`Env::reset`].
+    pub fn new(cfg: &Config) -> Result<Env, EnvError> {
+        cfg.validate()?;
+        let robot = Robot::ur5e_probe();
+        let phantom = Phantom::from_seed(cfg.phantom.seed, Breathing::from_config(&cfg.phantom)?);
+        let ft = robot
+            .fk(&HOME_JOINTS, "ft_sensor")
+            .expect("the shipped URDF has an ft_sensor link");
+        let probe = robot.probe_in_base(&HOME_JOINTS);
+        let probe_in_sensor = ft.inverse() * probe;
+        let contact = ContactModel::new(
+            skin_of(&phantom)?,
+            ProbeFace::from_probe_config(&cfg.probe)?,
+            probe_in_sensor,
+            &cfg.contact,
+            cfg.sim.seed,
+        )?;
+        let controller = CartesianController::new(
+            &cfg.controller,
+            cfg.sim.control_rate_hz,
+            cfg.sim.servo_rate_hz,
+            HOME_JOINTS,
+            &robot,
+        )?;
+        let ground_truth = GroundTruth::new(&phantom, &cfg.probe);
+        let pose = robot.probe_in_base(&HOME_JOINTS);
+        let errors = ground_truth.errors(&phantom, &base_to_world(&pose), 0.0);
+        Ok(Env {
+            cfg: cfg.clone(),
+            ft_in_probe: probe_in_sensor.rotation.inverse(),
+            robot,
+            controller,
+            ground_truth,
+            renderer: Renderer::new(&cfg.probe),
+            contact,
+            phantom,
+            render_images: true,
+            ticks_per_sample: (cfg.sim.servo_rate_hz / cfg.sim.sample_rate_hz).round() as u64,
+            tick: 0,
+            axial_force_n: 0.0,
+            last_sample_pose: pose,
+            image: vec![0; IMAGE_PIXELS],
+            errors,
+            acceptable: false,
+            last_outcome: ActionOutcome {
+                executed: Action::default(),
+                status: us_core::controller::ActionStatus::Accepted,
+                force_setpoint_n: cfg.controller.force_setpoint_n,
+            },
+            episodes: 0,
+            has_episode: false,
+        })
+    }
+
+    /// Turns image rendering on or off (off: images stay black; for fast
+    /// force and control tests; errors and labels are still computed).
+    pub fn set_render_images(&mut self, on: bool) {
+        self.render_images = on;
+    }
+
+    /// Re-times the control period (e.g. to the sample rate, for a hand-guiding sonographer).
+    pub fn set_control_rate_hz(&mut self, hz: f64) -> Result<(), EnvError> {
+        self.controller.set_control_rate_hz(hz)?;
+        Ok(())
+    }
+
+    /// Control rate, Hz.
+    pub fn control_rate_hz(&self) -> f64 {
+        self.controller.control_rate_hz()
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &Config {
+        &self.cfg
+    }
+
+    /// Starts an episode on phantom `phantom_seed` (seeds >= 1000 are
+    /// evaluation patients) at `start`; returns the first observation (time 0).
+    pub fn reset(&mut self, phantom_seed: u64, start: StartPose) -> Result<Observation, EnvError> {
+        if phantom_seed != self.phantom.seed() {
+            self.load_phantom(phantom_seed)?;
+        }
+        let start_key = match start {
+            StartPose::Sampled { seed } => seed,
+            _ => self.episodes,
+        };
+        let q = match start {
+            StartPose::Joints(q) => {
+                if q.iter().any(|v| !v.is_finite()) {
+                    return Err(EnvError::NonFiniteStart(format!("joints {q:?}")));
+                }
+                q
+            }
+            StartPose::InWorld(p) => self.joints_for(&p)?,
+            StartPose::Sampled { seed } => {
+                let p = self.sample_start(seed);
+                self.joints_for(&p)?
+            }
+        };
+        self.episodes += 1;
+        self.controller.reset(q, &self.robot)?;
+        self.contact
+            .reset_with_seed(mix(mix(self.cfg.sim.seed, phantom_seed), start_key));
+        let pose = self.robot.probe_in_base(&q);
+        let world = base_to_world(&pose);
+        let dt = 1.0 / self.cfg.sim.servo_rate_hz;
+        for _ in 0..SETTLE_TICKS {
+            self.contact.step(&world, dt);
+        }
+        self.axial_force_n = axial_force_n(&self.contact.last_state().measured_wrench, &self.ft_in_probe);
+        self.tick = 0;
+        self.last_sample_pose = pose;
+        self.has_episode = true;
+        self.last_outcome = ActionOutcome {
+            executed: Action::default(),
+            status: us_core::controller::ActionStatus::Accepted,
+            force_setpoint_n: self.controller.force_setpoint_n(),
+        };
+        self.measure_and_render(&pose)?;
+        Ok(self.observation())
+    }
+
+    fn load_phantom(&mut self, seed: u64) -> Result<(), EnvError> {
+        self.phantom = Phantom::from_seed(seed, Breathing::from_config(&self.cfg.phantom)?);
+        self.ground_truth = GroundTruth::new(&self.phantom, &self.cfg.probe);
+        self.contact.replace_skin(skin_of(&self.phantom)?)?;
+        Ok(())
+    }
+
+    /// A start pose in `world` drawn from `seed` (see [`StartPose::Sampled`]).
+    pub fn sample_start(&self, seed: u64) -> Isometry3<f64> {
+        let mut rng = ChaCha8Rng::seed_from_u64(mix(seed, 0x7374_6172_74));
+        let std = standard_plane(&self.phantom, 0.0);
+        let s = std.translation.vector;
+        let n = self.phantom.skin_normal(s.x, s.y);
+        let x = std.rotation * Vector3::x();
+        let t1 = (x - n * x.dot(&n)).normalize();
+        let t2 = n.cross(&t1);
+        // Uniform over the annulus area, not over its radius.
+        let (r0, r1) = START_ANNULUS_M;
+        let r = (r0 * r0 + rng.random::<f64>() * (r1 * r1 - r0 * r0)).sqrt();
+        let phi = rng.random_range(0.0..std::f64::consts::TAU);
+        let mut p = s + (t1 * phi.cos() + t2 * phi.sin()) * r;
+        p.z = self.phantom.skin_height(p.x, p.y);
+        let axis = loop {
+            let v = Vector3::new(
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+            );
+            if let Some(u) = Unit::try_new(v, 1e-3).filter(|_| v.norm() <= 1.0) {
+                break u;
+            }
+        };
+        let tilt = rng.random_range(START_TILT_RAD.0..START_TILT_RAD.1);
+        let rot = UnitQuaternion::from_axis_angle(&axis, tilt) * std.rotation;
+        // Pressed in along the beam to the indentation of the force setpoint.
+        let depth = indentation_for_force_m(self.cfg.controller.force_setpoint_n, &self.cfg.contact);
+        let p = p + (rot * Vector3::z()) * depth;
+        Isometry3::from_parts(Translation3::from(p), rot)
+    }
+
+    fn joints_for(&self, probe_in_world: &Isometry3<f64>) -> Result<Joints, EnvError> {
+        if !finite_iso(probe_in_world) {
+            return Err(EnvError::NonFiniteStart(format!("{probe_in_world:?}")));
+        }
+        let target = world_to_base(probe_in_world);
+        self.robot
+            .probe_ik(&target, &HOME_JOINTS)
+            .ok_or_else(|| EnvError::Unreachable(format!("{probe_in_world:?} (world)")))
+    }
+
+    /// Executes `action` over one control period (see the module docs).
+    pub fn step(&mut self, action: &Action) -> Result<StepResult, EnvError> {
+        self.step_with(action, |_, _| {})
+    }
+
+    /// [`Env::step`] that also hands every sample record with its image
+    /// (the env's reusable buffer; black when rendering is off) to `on_sample`,
+    /// e.g. to copy it into a loaned shared-memory sample.
+    pub fn step_with(
+        &mut self,
+        action: &Action,
+        mut on_sample: impl FnMut(&SampleRecord, &[u8]),
+    ) -> Result<StepResult, EnvError> {
+        if !self.has_episode {
+            return Err(EnvError::NotReset);
+        }
+        let outcome = self.controller.set_action(action, &self.robot);
+        self.last_outcome = outcome;
+        let dt = 1.0 / self.cfg.sim.servo_rate_hz;
+        let n = self.controller.ticks_per_action();
+        let mut samples = Vec::new();
+        let mut max_normal: f64 = 0.0;
+        let mut max_axial: f64 = 0.0;
+        let mut pose = self.robot.probe_in_base(&self.controller.joints());
+        let mut fresh = false;
+        for _ in 0..n {
+            let q = self.controller.servo(self.axial_force_n, &self.robot);
+            pose = self.robot.probe_in_base(&q);
+            let state = self.contact.step(&base_to_world(&pose), dt);
+            self.axial_force_n = axial_force_n(&state.measured_wrench, &self.ft_in_probe);
+            max_normal = max_normal.max(state.normal_force_n);
+            max_axial = max_axial.max(axial_force_n(&state.true_wrench, &self.ft_in_probe));
+            self.tick += 1;
+            fresh = false;
+            if self.tick % self.ticks_per_sample == 0 {
+                self.measure_and_render(&pose)?;
+                fresh = true;
+                let record = self.sample_record(&q, &pose, &state, outcome.executed);
+                on_sample(&record, &self.image);
+                samples.push(record);
+                self.last_sample_pose = pose;
+            }
+        }
+        if !fresh {
+            self.measure_and_render(&pose)?;
+        }
+        Ok(StepResult {
+            observation: self.observation(),
+            samples,
+            errors: self.errors,
+            acceptable: self.acceptable,
+            outcome,
+            counters: *self.controller.counters(),
+            contact: *self.contact.last_state(),
+            max_normal_force_n: max_normal,
+            max_axial_force_n: max_axial,
+            done: self.time_s() >= self.cfg.sim.max_episode_s - 0.5 * dt,
+        })
+    }
+
+    /// Computes the ground truth and renders the image at the current time and `pose` (in `base`).
+    fn measure_and_render(&mut self, pose: &Isometry3<f64>) -> Result<(), EnvError> {
+        let t = self.time_s();
+        let world = base_to_world(pose);
+        self.errors = self.ground_truth.errors(&self.phantom, &world, t);
+        let c = self.contact.last_state();
+        let contact_ok = c.contact_fraction >= CONTACT_OK_FRACTION && c.normal_force_n >= CONTACT_OK_FORCE_N;
+        self.acceptable = is_acceptable(&self.errors, contact_ok);
+        if self.render_images {
+            let coupling = *c;
+            self.renderer
+                .render(&self.phantom, &world, t, coupling.coupling(), &mut self.image)?;
+        }
+        Ok(())
+    }
+
+    fn sample_record(
+        &self,
+        q: &Joints,
+        pose: &Isometry3<f64>,
+        state: &ContactState,
+        commanded: Action,
+    ) -> SampleRecord {
+        let o = quat::to_wxyz(&pose.rotation);
+        let o_prev = quat::to_wxyz(&self.last_sample_pose.rotation);
+        let dp = pose.translation.vector - self.last_sample_pose.translation.vector;
+        SampleRecord {
+            time_ns: self.time_ns(),
+            joints: *q,
+            position: [pose.translation.x, pose.translation.y, pose.translation.z],
+            orientation: o,
+            wrench: state.measured_wrench.to_array(),
+            true_wrench: state.true_wrench.to_array(),
+            normal_force_n: state.normal_force_n,
+            motion_since_previous: Action {
+                dp: [dp.x, dp.y, dp.z],
+                d_o: quat::delta(o_prev, o),
+            },
+            commanded,
+            errors: self.errors,
+            acceptable: self.acceptable,
+        }
+    }
+
+    /// The observation now (a copy of the last rendered image).
+    pub fn observation(&self) -> Observation {
+        let pose = self.probe_in_base();
+        Observation {
+            time_ns: self.time_ns(),
+            image: self.image.clone(),
+            orientation: quat::to_wxyz(&pose.rotation),
+            wrench: self.contact.last_state().measured_wrench.to_array(),
+            position: [pose.translation.x, pose.translation.y, pose.translation.z],
+        }
+    }
+
+    /// Sim time since reset, ns.
+    pub fn time_ns(&self) -> u64 {
+        // Exact for servo rates that divide 1e9 ns (500 Hz: 2 ms per tick).
+        (self.tick as f64 * 1e9 / self.cfg.sim.servo_rate_hz).round() as u64
+    }
+
+    /// Sim time since reset, s.
+    pub fn time_s(&self) -> f64 {
+        self.tick as f64 / self.cfg.sim.servo_rate_hz
+    }
+
+    /// Joint positions, rad.
+    pub fn joints(&self) -> Joints {
+        self.controller.joints()
+    }
+
+    /// Probe frame in `base`.
+    pub fn probe_in_base(&self) -> Isometry3<f64> {
+        self.robot.probe_in_base(&self.controller.joints())
+    }
+
+    /// Probe frame in `world`.
+    pub fn probe_in_world(&self) -> Isometry3<f64> {
+        base_to_world(&self.probe_in_base())
+    }
+
+    /// The patient.
+    pub fn phantom(&self) -> &Phantom {
+        &self.phantom
+    }
+
+    /// The robot model.
+    pub fn robot(&self) -> &Robot {
+        &self.robot
+    }
+
+    /// Ground truth of the current phantom.
+    pub fn ground_truth(&self) -> &GroundTruth {
+        &self.ground_truth
+    }
+
+    /// The standard-plane probe pose in `world` now (it moves with breathing).
+    pub fn standard_plane_in_world(&self) -> Isometry3<f64> {
+        standard_plane(&self.phantom, self.time_s())
+    }
+
+    /// The standard-plane probe pose in `base` now.
+    pub fn standard_plane_in_base(&self) -> Isometry3<f64> {
+        world_to_base(&self.standard_plane_in_world())
+    }
+
+    /// Ground-truth errors of the current pose.
+    pub fn errors(&self) -> Errors {
+        self.errors
+    }
+
+    /// Ground-truth label of the current pose.
+    pub fn acceptable(&self) -> bool {
+        self.acceptable
+    }
+
+    /// The last contact state.
+    pub fn contact_state(&self) -> &ContactState {
+        self.contact.last_state()
+    }
+
+    /// The controller (counters, setpoint, rates).
+    pub fn controller(&self) -> &CartesianController {
+        &self.controller
+    }
+
+    /// The last rendered image (row-major `IMAGE_SIZE` x `IMAGE_SIZE`).
+    pub fn image(&self) -> &[u8] {
+        debug_assert_eq!(self.image.len(), IMAGE_SIZE * IMAGE_SIZE);
+        &self.image
+    }
+
+    /// Everything needed to continue this episode bit-identically.
+    pub fn snapshot(&self) -> EnvSnapshot {
+        EnvSnapshot {
+            phantom_seed: self.phantom.seed(),
+            controller: self.controller.state(),
+            control_rate_hz: self.controller.control_rate_hz(),
+            contact: self.contact.snapshot(),
+            tick: self.tick,
+            axial_force_n: self.axial_force_n,
+            last_sample_pose: self.last_sample_pose,
+            image: self.image.clone(),
+            errors: self.errors,
+            acceptable: self.acceptable,
+            last_outcome: self.last_outcome,
+        }
+    }
+
+    /// Continues from `snap` (reloading its phantom if another one is loaded).
+    pub fn restore(&mut self, snap: &EnvSnapshot) -> Result<(), EnvError> {
+        if snap.phantom_seed != self.phantom.seed() {
+            self.load_phantom(snap.phantom_seed)?;
+        }
+        self.controller.set_control_rate_hz(snap.control_rate_hz)?;
+        self.controller.restore(&snap.controller);
+        self.contact.restore(&snap.contact)?;
+        self.tick = snap.tick;
+        self.axial_force_n = snap.axial_force_n;
+        self.last_sample_pose = snap.last_sample_pose;
+        self.image.clone_from(&snap.image);
+        self.errors = snap.errors;
+        self.acceptable = snap.acceptable;
+        self.last_outcome = snap.last_outcome;
+        self.has_episode = true;
+        Ok(())
+    }
+}
