@@ -19,6 +19,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 # (name, command) pairs; Rust benchmarks are release builds of examples.
 BENCHMARKS: list[tuple[str, list[str]]] = [
+    ("kinematics", ["cargo", "run", "-q", "--release", "-p", "us_core", "--example", "bench_kinematics", "--", "--json"]),
     ("render", ["cargo", "run", "-q", "--release", "-p", "us_sim", "--example", "bench_render", "--", "--json"]),
     ("contact", ["cargo", "run", "-q", "--release", "-p", "us_sim", "--example", "bench_contact", "--", "--json"]),
     ("env", ["cargo", "run", "-q", "--release", "-p", "us_sim", "--example", "bench_env", "--", "--json"]),

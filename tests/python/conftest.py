@@ -11,6 +11,7 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 import torch  # noqa: E402
+from us_train.data import save_episode_npz  # noqa: E402
 
 # Two cores on CI: keep torch from oversubscribing them.
 torch.set_num_threads(2)
@@ -62,8 +63,6 @@ def synthetic_episode(seed: int, n: int = 60) -> dict:
 @pytest.fixture(scope="session")
 def synthetic_dir(tmp_path_factory):
     """Directory of 10 synthetic .npz episodes (600 samples)."""
-    from us_train.data import save_episode_npz
-
     d = tmp_path_factory.mktemp("synthetic")
     for s in range(10):
         save_episode_npz(d / f"ep{s:03d}.npz", synthetic_episode(s))
@@ -75,8 +74,44 @@ def demo_log(tmp_path_factory):
     """A small MCAP log of sonographer demonstrations recorded by the real simulator."""
     us_py = pytest.importorskip("us_py")  # stopgap until the bindings are required
     d = tmp_path_factory.mktemp("demos")
-    return us_py.record_demos(str(d / "demos.mcap"), 8, SHORT_SCANS, 0)
+    if hasattr(us_py, "record_demos"):
+        return us_py.record_demos(str(d / "demos.mcap"), NUM_DEMOS, SHORT_SCANS, 0)
+    # Stopgap while the Rust recorder is not bound: the same loop through us_py.Env.
+    for i in range(NUM_DEMOS):
+        save_episode_npz(d / f"demo{i:02d}.npz", record_with_env(us_py, i, 1000 * i + 1))
+    return str(d)
 
 
-#: Simulator config of the tests: 12 s scans keep recording and exploring cheap.
-SHORT_SCANS = "[sim]\nmax_episode_s = 12.0\n"
+def record_with_env(us_py, phantom_seed: int, start_seed: int) -> dict:
+    """One sonographer demonstration recorded through ``us_py.Env`` at the sample rate.
+
+    As in the recorder, the hand-guiding sonographer acts every sample (control rate =
+    sample rate) and the logged action of sample i is the one executed from sample i to i+1
+    (DESIGN.md: "the logged action is always the one that was executed").
+    """
+    env = us_py.Env(config_toml=SHORT_SCANS)
+    env.set_control_rate_hz(env.sample_rate_hz)
+    obs = env.reset(phantom_seed, start_seed)
+    keys = ("images", "orientation", "wrench", "position", "label", "time_ns", "action")
+    rec: dict[str, list] = {k: [] for k in keys}
+    while True:
+        rec["images"].append(obs["image"])
+        for k in ("orientation", "wrench", "position", "time_ns"):
+            rec[k].append(obs[k])
+        rec["label"].append(int(env.ground_truth()["acceptable"]))
+        obs, info = env.step(env.sonographer_action())
+        rec["action"].append(info["executed_action"])
+        if info["done"]:
+            break
+    ep = {k: np.array(v) for k, v in rec.items()}
+    n = len(ep["images"])
+    ep["joints"] = np.full((n, 6), np.nan)
+    ep["phantom_seed"] = phantom_seed
+    return ep
+
+
+#: Simulator config of the tests: 5 s scans (50 samples) keep recording cheap, and most of
+#: a short scan is the approach, not the hold at the target, so actions carry information.
+SHORT_SCANS = "[sim]\nmax_episode_s = 5.0\n"
+#: Demonstrations of the pipeline tests (16 x 50 samples; 3 held out by the 8:2 split).
+NUM_DEMOS = 16

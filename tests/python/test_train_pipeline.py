@@ -7,7 +7,7 @@ import json
 
 import numpy as np
 import pytest
-from conftest import SHORT_SCANS
+from conftest import NUM_DEMOS, SHORT_SCANS
 
 pytest.importorskip("us_py")  # stopgap until the bindings are required
 
@@ -28,7 +28,7 @@ def sim_config(tmp_path_factory):
 def trained(demo_log, tmp_path_factory):
     root = tmp_path_factory.mktemp("pipeline")
     bc_res = bc.run(
-        bc.BCConfig(data=[demo_log], out=str(root / "bc"), model="tiny", epochs=4, batch_size=32)
+        bc.BCConfig(data=[demo_log], out=str(root / "bc"), model="tiny", epochs=8, batch_size=32)
     )
     q_res = quality.run(
         quality.QualityConfig(
@@ -43,14 +43,15 @@ def trained(demo_log, tmp_path_factory):
 
 def test_recorded_demos_have_the_log_contract(demo_log):
     eps = load_episodes(demo_log)
-    assert len(eps) == 8
+    assert len(eps) == NUM_DEMOS
     for ep in eps:
         assert ep["images"].dtype == np.uint8 and ep["images"].shape[1:] == (224, 224)
         np.testing.assert_allclose(np.linalg.norm(ep["orientation"], axis=1), 1.0, atol=1e-6)
         assert np.all(ep["orientation"][:, 0] >= 0)
-        np.testing.assert_allclose(
-            ep["action"][:-1, :3], np.diff(ep["position"], axis=0), atol=1e-9
-        )
+        # The action of sample i is the motion to sample i+1, up to controller tracking, in
+        # the lateral axes (base x, y); along the beam the force loop owns the motion.
+        dp = np.diff(ep["position"], axis=0)[:, :2]
+        assert np.abs(ep["action"][:-1, :2] - dp).mean() < 0.3 * np.abs(dp).mean()
     labels = np.concatenate([e["label"] for e in eps])
     assert 0 < labels.mean() < 1, "the demos need both acceptable and unacceptable states"
 

@@ -214,6 +214,8 @@ pub struct ControllerConfig {
     pub workspace_min_m: [f64; 3],
     /// Upper corner of the box in `base` that the probe origin must stay in, metres.
     pub workspace_max_m: [f64; 3],
+    /// Largest angle between the beam (probe +z) and straight down (-z of `base`), radians.
+    pub max_tilt_rad: f64,
 }
 
 impl Default for ControllerConfig {
@@ -231,8 +233,11 @@ impl Default for ControllerConfig {
             max_linear_speed_m_s: 0.05,
             max_angular_speed_rad_s: 0.5,
             force_nudge_n_per_m: 600.0,
-            workspace_min_m: [0.15, -0.35, -0.10],
-            workspace_max_m: [0.75, 0.35, 0.50],
+            // Keeps the probe over the phantom's skin patch (world x +-0.2 m, y +-0.15 m)
+            // with room for the 50 mm face: base x = world y + 0.45, base y = -world x.
+            workspace_min_m: [0.33, -0.17, 0.0],
+            workspace_max_m: [0.57, 0.17, 0.40],
+            max_tilt_rad: 0.6,
         }
     }
 }
@@ -450,6 +455,7 @@ impl Config {
             check_range(&lo_key, k.workspace_min_m[i], -1.0, 1.0)?;
             check_range(&hi_key, k.workspace_max_m[i], k.workspace_min_m[i] + 1e-3, 1.0)?;
         }
+        check_range("controller.max_tilt_rad", k.max_tilt_rad, 0.05, 1.5)?;
         let so = &self.sonographer;
         check_range("sonographer.position_noise_m", so.position_noise_m, 0.0, 0.01)?;
         check_range("sonographer.rotation_noise_rad", so.rotation_noise_rad, 0.0, 0.2)?;

@@ -17,7 +17,7 @@
 //!   clamped into the workspace box;
 //! - the orientation target `normalize(O + dO)` (w >= 0) is clamped to
 //!   `max_rotation_rad` (and the angular speed limit) from the current
-//!   orientation.
+//!   orientation, and its beam to `max_tilt_rad` from straight down.
 //!
 //! Per servo tick ([`CartesianController::servo`]):
 //! 1. minimum-jerk interpolation from the pose at the action to the goal over
@@ -29,8 +29,14 @@
 //!    acceleration limits;
 //! 4. last, the hard force limit: above `force_limit_n` the output is replaced
 //!    by a retraction along the probe axis.
+//!
+//! The protective band and the hard limit look at the magnitude of the
+//! measured force (not only its axial part). With the default limits the
+//! probe moves at most `max_linear_speed_m_s / servo_rate_hz` = 0.1 mm per
+//! tick, i.e. a fraction of a newton on 0.6-2.4 N/mm tissue, so the force
+//! cannot jump from below the band across the 2.5 N between band and limit.
 
-use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::config::ControllerConfig;
@@ -117,6 +123,8 @@ pub struct ControllerCounters {
     pub clamped_translation: u64,
     /// Actions whose rotation was clamped.
     pub clamped_rotation: u64,
+    /// Actions whose orientation goal was tilted back inside `max_tilt_rad`.
+    pub clamped_tilt: u64,
     /// Actions whose axial part would have left the force band (setpoint saturated).
     pub clamped_setpoint: u64,
     /// Actions whose goal was moved back into the workspace box.
@@ -162,13 +170,40 @@ pub struct ControllerState {
     pub counters: ControllerCounters,
 }
 
+/// The force of the wrench (measured in `ft_sensor`) in the `probe` frame.
+pub fn force_in_probe(
+    wrench_in_ft: &Wrench,
+    ft_sensor_in_probe: &UnitQuaternion<f64>,
+) -> Vector3<f64> {
+    ft_sensor_in_probe * wrench_in_ft.force
+}
+
 /// Compressive contact force along the probe axis, newtons (positive = tissue
 /// pushing the probe back), from the wrench in `ft_sensor`.
 ///
 /// The wrench is what the tissue applies to the probe; the tissue pushes
 /// towards -z of the probe frame (z is the beam, into the tissue), hence the sign.
 pub fn axial_force_n(wrench_in_ft: &Wrench, ft_sensor_in_probe: &UnitQuaternion<f64>) -> f64 {
-    -(ft_sensor_in_probe * wrench_in_ft.force).z
+    -force_in_probe(wrench_in_ft, ft_sensor_in_probe).z
+}
+
+/// `normalize(o + d_o)` (DESIGN.md), robust to finite but huge `d_o`
+/// (1e300 would overflow the norm): the sum is scaled by its largest entry
+/// first. `None` when the sum is (near) zero and names no orientation.
+fn orientation_target(o: [f64; 4], d_o: [f64; 4]) -> Option<UnitQuaternion<f64>> {
+    let sum: [f64; 4] = std::array::from_fn(|i| o[i] + d_o[i]);
+    let sum = if sum.iter().all(|v| v.is_finite()) {
+        sum
+    } else {
+        // o is unit and negligible next to a d_o whose sum overflows.
+        d_o
+    };
+    let big = sum.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+    if big < 1e-9 || !big.is_finite() {
+        return None;
+    }
+    let q = quat::from_wxyz(sum.map(|v| v / big))?;
+    quat::from_wxyz(quat::to_wxyz(&q))
 }
 
 /// Minimum-jerk time scaling s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5 (Flash & Hogan 1985):
@@ -360,7 +395,7 @@ impl CartesianController {
             return hold(self, ActionStatus::RejectedNonFinite);
         }
         let o_now = quat::to_wxyz(&now.rotation);
-        let Some(target_wxyz) = quat::apply_delta(o_now, action.d_o) else {
+        let Some(target) = orientation_target(o_now, action.d_o) else {
             self.state.counters.rejected_degenerate += 1;
             return hold(self, ActionStatus::RejectedDegenerate);
         };
@@ -405,7 +440,6 @@ impl CartesianController {
             clamped = true;
         }
 
-        let target = quat::from_wxyz(target_wxyz).expect("apply_delta returns a unit quaternion");
         let max_r = self
             .cfg
             .max_rotation_rad
@@ -425,6 +459,7 @@ impl CartesianController {
         } else {
             target
         };
+        let goal_r = self.limit_tilt(goal_r, &mut clamped);
 
         let goal = Isometry3::from_parts(Translation3::from(goal_p), goal_r);
         self.state.start = now;
@@ -447,19 +482,36 @@ impl CartesianController {
         }
     }
 
-    /// One servo tick: takes the measured compressive force along the probe
-    /// axis (N, see [`axial_force_n`]) and returns the joint targets.
-    pub fn servo(&mut self, axial_force_n: f64, kin: &impl ProbeKinematics) -> Joints {
+    /// Turns `r` back so that its beam is at most `max_tilt_rad` from straight down.
+    fn limit_tilt(&mut self, r: UnitQuaternion<f64>, clamped: &mut bool) -> UnitQuaternion<f64> {
+        let beam = r * Vector3::z();
+        let down = -Vector3::z();
+        let tilt = beam.angle(&down);
+        if tilt <= self.cfg.max_tilt_rad {
+            return r;
+        }
+        self.state.counters.clamped_tilt += 1;
+        *clamped = true;
+        let axis = Unit::try_new(beam.cross(&down), 1e-12).unwrap_or(Vector3::x_axis());
+        UnitQuaternion::from_axis_angle(&axis, tilt - self.cfg.max_tilt_rad) * r
+    }
+
+    /// One servo tick: takes the measured force of the tissue on the probe,
+    /// in the `probe` frame (N, see [`force_in_probe`]), and returns the joint
+    /// targets. The force loop regulates its compressive part along the beam
+    /// (`-z`); the protective band and the hard limit act on its magnitude,
+    /// so a tilted or rubbing probe cannot hide force from them.
+    pub fn servo(&mut self, force_in_probe: &Vector3<f64>, kin: &impl ProbeKinematics) -> Joints {
         let dt = 1.0 / self.servo_rate_hz;
         let cfg = &self.cfg;
-        let f = if axial_force_n.is_finite() {
-            axial_force_n
+        let (f, f_total) = if force_in_probe.iter().all(|v| v.is_finite()) {
+            (-force_in_probe.z, force_in_probe.norm())
         } else {
             // An unreadable sensor is treated as the worst case: retract.
             self.state.counters.bad_force_readings += 1;
-            f64::INFINITY
+            (f64::INFINITY, f64::INFINITY)
         };
-        let over = f > cfg.force_limit_n;
+        let over = f_total > cfg.force_limit_n;
         if over {
             if !self.state.over_limit {
                 self.state.counters.force_limit_trips += 1;
@@ -469,7 +521,8 @@ impl CartesianController {
         self.state.over_limit = over;
 
         // 1. Interpolation, frozen in the protective band.
-        if f > self.hold_threshold_n() {
+        let in_band = f_total > self.hold_threshold_n();
+        if in_band {
             self.state.counters.force_hold_ticks += 1;
         } else if self.state.tick < self.ticks_per_action {
             self.state.tick += 1;
@@ -482,7 +535,7 @@ impl CartesianController {
 
         // 2. Admittance along the probe axis (positive offset = deeper).
         let v_max = cfg.max_linear_speed_m_s;
-        let v_ax = if f > self.hold_threshold_n() {
+        let v_ax = if in_band {
             // In the protective band and above the limit: back off at full speed.
             -v_max
         } else {

@@ -15,6 +15,11 @@ use us_core::{Action, Wrench};
 
 const SERVO_HZ: f64 = 500.0;
 
+/// The tissue pushing the probe back along its beam with `f` newtons, in the probe frame.
+fn push(f: f64) -> Vector3<f64> {
+    Vector3::new(0.0, 0.0, -f)
+}
+
 /// Probe pointing straight down (+z of the probe = -z of `base`) at `p`.
 fn down_pose(p: [f64; 3]) -> Isometry3<f64> {
     Isometry3::from_parts(
@@ -94,7 +99,7 @@ fn step_response_reaches_the_commanded_translation_within_one_control_period() {
     let mut max_across: f64 = 0.0;
     for _ in 0..c.ticks_per_action() {
         // Force at the setpoint: the admittance loop stays still.
-        c.servo(cfg.force_setpoint_n, &robot);
+        c.servo(&push(cfg.force_setpoint_n), &robot);
         let moved = robot.probe_in_base(&c.joints()).translation.vector - p0;
         max_along = max_along.max(moved.dot(&dir));
         max_across = max_across.max((moved - dir * moved.dot(&dir)).norm());
@@ -129,7 +134,7 @@ fn rotation_step_reaches_normalize_o_plus_do_within_one_control_period() {
     assert_eq!(out.status, ActionStatus::Accepted);
     let p0 = robot.probe_in_base(&c.joints()).translation.vector;
     for _ in 0..c.ticks_per_action() {
-        c.servo(cfg.force_setpoint_n, &robot);
+        c.servo(&push(cfg.force_setpoint_n), &robot);
     }
     let end = robot.probe_in_base(&c.joints());
     assert!(end.rotation.angle_to(&target) < 1e-3);
@@ -156,7 +161,7 @@ fn admittance_holds_the_setpoint_on_a_flat_spring_within_one_newton() {
             };
             c.set_action(&a, &robot);
         }
-        let q = c.servo(f, &robot);
+        let q = c.servo(&push(f), &robot);
         f = tissue.force(robot.probe_in_base(&q).translation.z);
         if k as f64 > 3.0 * SERVO_HZ {
             worst_after_settling = worst_after_settling.max((f - cfg.force_setpoint_n).abs());
@@ -188,7 +193,7 @@ fn axial_part_of_an_action_moves_the_setpoint_not_the_probe() {
     assert!(out.executed.dp.iter().all(|v| v.abs() < 1e-12));
     for _ in 0..c.ticks_per_action() {
         // Force already at the new setpoint: the probe must not move at all.
-        c.servo(expected, &robot);
+        c.servo(&push(expected), &robot);
     }
     let z1 = robot.probe_in_base(&c.joints()).translation.z;
     assert!((z1 - z0).abs() < 1e-9, "moved {} m", z1 - z0);
@@ -236,7 +241,7 @@ fn non_finite_and_degenerate_actions_are_rejected_counted_and_the_probe_holds() 
         ]
     );
     for _ in 0..c.ticks_per_action() {
-        let q = c.servo(cfg.force_setpoint_n, &robot);
+        let q = c.servo(&push(cfg.force_setpoint_n), &robot);
         assert!(q.iter().all(|v| v.is_finite()));
     }
     let moved = (robot.probe_in_base(&c.joints()).translation.vector
@@ -278,6 +283,18 @@ fn oversized_translation_and_rotation_are_clamped_and_counted() {
     let from = quat::from_wxyz(o).unwrap();
     assert!((from.angle_to(&got) - cfg.max_rotation_rad).abs() < 1e-9);
     assert_eq!(c.counters().clamped_rotation, 1);
+
+    // Finite but overflowing: 1e300 squared is infinite; still a clamped rotation, not a panic.
+    let out = c.set_action(
+        &Action {
+            dp: [0.0; 3],
+            d_o: [1e300, -1e308, 1e308, 3e299],
+        },
+        &robot,
+    );
+    assert_eq!(out.status, ActionStatus::Clamped);
+    assert!(out.executed.d_o.iter().all(|v| v.is_finite()));
+    assert_eq!(c.counters().clamped_rotation, 2);
 }
 
 #[test]
@@ -299,7 +316,7 @@ fn goals_outside_the_workspace_box_are_pulled_back_in() {
     assert!((out.executed.dp[0] - 0.002).abs() < 1e-9);
     assert_eq!(c.counters().clamped_workspace, 1);
     for _ in 0..c.ticks_per_action() {
-        c.servo(cfg.force_setpoint_n, &robot);
+        c.servo(&push(cfg.force_setpoint_n), &robot);
     }
     assert!(robot.probe_in_base(&c.joints()).translation.x <= 0.452 + 1e-9);
 }
@@ -320,7 +337,7 @@ fn above_the_hard_limit_the_probe_retracts_along_its_axis() {
     let mut z = robot.probe_in_base(&c.joints()).translation.z;
     let x0 = robot.probe_in_base(&c.joints()).translation.x;
     for _ in 0..50 {
-        let q = c.servo(cfg.force_limit_n + 5.0, &robot);
+        let q = c.servo(&push(cfg.force_limit_n + 5.0), &robot);
         let p = robot.probe_in_base(&q).translation;
         assert!(p.z >= z - 1e-12, "went deeper while over the limit");
         z = p.z;
@@ -335,8 +352,8 @@ fn above_the_hard_limit_the_probe_retracts_along_its_axis() {
     assert_eq!(c.counters().force_limit_ticks, 50);
     // A NaN reading is treated as the worst case.
     let before = robot.probe_in_base(&c.joints()).translation.z;
-    c.servo(f64::NAN, &robot);
-    c.servo(f64::NAN, &robot);
+    c.servo(&push(f64::NAN), &robot);
+    c.servo(&push(f64::NAN), &robot);
     assert!(robot.probe_in_base(&c.joints()).translation.z >= before);
     assert_eq!(c.counters().bad_force_readings, 2);
 }
@@ -361,7 +378,7 @@ fn joint_speed_and_acceleration_limits_hold_on_every_tick() {
     let mut q_prev = c.joints();
     let mut v_prev = [0.0; 6];
     for _ in 0..1000 {
-        let q = c.servo(cfg.force_setpoint_n, &robot);
+        let q = c.servo(&push(cfg.force_setpoint_n), &robot);
         for i in 0..6 {
             let v = (q[i] - q_prev[i]) / dt;
             assert!(
@@ -400,7 +417,7 @@ fn state_restore_continues_bit_identically() {
                     &robot,
                 );
             }
-            let q = c.servo(f, &robot);
+            let q = c.servo(&push(f), &robot);
             f = tissue.force(robot.probe_in_base(&q).translation.z);
             bits.extend(q.iter().map(|v| v.to_bits()));
         }
@@ -465,7 +482,7 @@ fn ten_thousand_adversarial_actions_never_exceed_the_force_limit_on_a_spring() {
         };
         c.set_action(&a, &robot);
         for _ in 0..c.ticks_per_action() {
-            let q = c.servo(f, &robot);
+            let q = c.servo(&push(f), &robot);
             f = tissue.force(robot.probe_in_base(&q).translation.z);
             worst = worst.max(f);
         }
@@ -486,4 +503,32 @@ fn axial_force_reads_the_compressive_force_along_the_beam() {
         torque: Vector3::zeros(),
     };
     assert!((axial_force_n(&w, &ft_in_probe) - 6.0).abs() < 1e-12);
+}
+
+#[test]
+fn orientation_goals_beyond_the_tilt_limit_are_turned_back() {
+    let robot = Robot::ur5e_probe();
+    let cfg = ControllerConfig {
+        max_tilt_rad: 0.05,
+        ..ControllerConfig::default()
+    };
+    let mut c = controller(&robot, &cfg, 2.0, [0.45, 0.0, 0.15]);
+    let r0 = robot.probe_in_base(&c.joints()).rotation;
+    let target = r0 * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 0.08);
+    let o0 = quat::to_wxyz(&r0);
+    let out = c.set_action(
+        &Action {
+            dp: [0.0; 3],
+            d_o: quat::delta(o0, quat::to_wxyz(&target)),
+        },
+        &robot,
+    );
+    assert_eq!(out.status, ActionStatus::Clamped);
+    assert_eq!(c.counters().clamped_tilt, 1);
+    for _ in 0..c.ticks_per_action() {
+        c.servo(&push(cfg.force_setpoint_n), &robot);
+    }
+    let beam = robot.probe_in_base(&c.joints()).rotation * Vector3::z();
+    let tilt = beam.angle(&-Vector3::z());
+    assert!((tilt - 0.05).abs() < 1e-3, "tilt {tilt}");
 }

@@ -228,7 +228,7 @@ fn elbow_flip(q: &[f64]) -> Vec<f64> {
 #[test]
 fn ik_returns_the_solution_closest_to_the_seed() {
     let robot = Robot::ur5e_probe();
-    let up = [0.4, -1.3, 1.6, -1.9, -1.5708, 0.3];
+    let up = [0.4, -1.3, 1.6, -1.9, -FRAC_PI_2, 0.3];
     let target = robot.fk(&up, "probe").unwrap();
     let down = elbow_flip(&up);
     // The flip really is a second solution of the same pose ...

@@ -86,8 +86,7 @@ enum Msg {
 
 fn decode(c: &ChannelInfo, _t: u64, data: &[u8]) -> Msg {
     fn parse<'a, T: Deserialize<'a>>(c: &ChannelInfo, data: &'a [u8]) -> Result<T, String> {
-        serde_json::from_slice(data)
-            .map_err(|e| format!("{} ({}): {e}", c.topic, c.schema_name))
+        serde_json::from_slice(data).map_err(|e| format!("{} ({}): {e}", c.topic, c.schema_name))
     }
     let r = match c.topic.as_str() {
         t if t == schemas::IMAGE.topic => parse::<schemas::RawImage>(c, data).and_then(|m| {
@@ -122,7 +121,9 @@ fn decode(c: &ChannelInfo, _t: u64, data: &[u8]) -> Msg {
             Msg::Action([p[0], p[1], p[2], o[0], o[1], o[2], o[3]], m.executed)
         }),
         t if t == schemas::LABEL.topic => parse(c, data).map(Msg::Label),
-        t if t == schemas::QUALITY.topic => parse::<schemas::Quality>(c, data).map(|m| Msg::Quality(m.q)),
+        t if t == schemas::QUALITY.topic => {
+            parse::<schemas::Quality>(c, data).map(|m| Msg::Quality(m.q))
+        }
         t if t == schemas::EPISODE.topic => parse(c, data).map(Msg::Episode),
         _ => Ok(Msg::Other),
     };
@@ -164,8 +165,14 @@ impl Builder {
             self.outside_episode += 1;
             return;
         };
-        let (Some((w, h, img)), Some((pos, ori)), Some(joints), Some(wrench), Some((act, exe)), Some(label)) =
-            (p.image, p.pose, p.joints, p.wrench, p.action, p.label)
+        let (
+            Some((w, h, img)),
+            Some((pos, ori)),
+            Some(joints),
+            Some(wrench),
+            Some((act, exe)),
+            Some(label),
+        ) = (p.image, p.pose, p.joints, p.wrench, p.action, p.label)
         else {
             self.incomplete_samples += 1;
             return;
@@ -259,13 +266,15 @@ impl Builder {
                 }
                 other => {
                     self.open = other;
-                    self.bad_messages
-                        .push(format!("end of episode {} at t={t} ns without its start", e.index));
+                    self.bad_messages.push(format!(
+                        "end of episode {} at t={t} ns without its start",
+                        e.index
+                    ));
                 }
             },
-            other => self
-                .bad_messages
-                .push(format!("/us/episode event {other:?}: expected \"start\" or \"end\"")),
+            other => self.bad_messages.push(format!(
+                "/us/episode event {other:?}: expected \"start\" or \"end\""
+            )),
         }
     }
 
@@ -333,7 +342,12 @@ pub fn read_episodes(path: impl AsRef<Path>) -> Result<Vec<EpisodeData>, LogErro
     let path = path.as_ref();
     let r = read_episodes_with_report(path)?;
     if r.report.messages == 0 && !r.report.problems.is_empty() {
-        let why: Vec<&str> = r.report.problems.iter().map(|p| p.message.as_str()).collect();
+        let why: Vec<&str> = r
+            .report
+            .problems
+            .iter()
+            .map(|p| p.message.as_str())
+            .collect();
         return Err(LogError::Unreadable(format!(
             "{}: nothing readable: {}",
             path.display(),

@@ -235,8 +235,10 @@ impl Acc {
                 }
                 other => {
                     self.open = other;
-                    self.bad
-                        .push(format!("end of episode {} at t={s:.3} s without its start", e.index));
+                    self.bad.push(format!(
+                        "end of episode {} at t={s:.3} s without its start",
+                        e.index
+                    ));
                 }
             },
             Msg::Image => {
@@ -281,7 +283,10 @@ pub fn inspect(path: impl AsRef<Path>) -> Result<InspectReport, LogError> {
         scan.problems.push(Problem {
             kind: ProblemKind::BadMessage,
             offset: 0,
-            message: format!("{} messages do not parse, the first: {first}", acc.bad.len()),
+            message: format!(
+                "{} messages do not parse, the first: {first}",
+                acc.bad.len()
+            ),
         });
     }
     let config = scan.metadata_value(schemas::CONFIG_METADATA_NAME, schemas::CONFIG_METADATA_KEY);
@@ -318,7 +323,16 @@ pub fn inspect(path: impl AsRef<Path>) -> Result<InspectReport, LogError> {
     let compression = scan
         .compression
         .iter()
-        .map(|(k, v)| (if k.is_empty() { "none".to_string() } else { k.clone() }, *v))
+        .map(|(k, v)| {
+            (
+                if k.is_empty() {
+                    "none".to_string()
+                } else {
+                    k.clone()
+                },
+                *v,
+            )
+        })
         .collect();
     Ok(InspectReport {
         path: path.display().to_string(),

@@ -447,8 +447,7 @@ where
             break;
         }
         let mut body = vec![0u8; len as usize];
-        r.read_exact(&mut body)
-            .map_err(|e| LogError::io(path, e))?;
+        r.read_exact(&mut body).map_err(|e| LogError::io(path, e))?;
         let here = offset;
         offset += 9 + len;
         match opcode {
@@ -484,7 +483,9 @@ where
                         s.report.profile = h.profile;
                         s.report.library = h.library;
                     }
-                    Ok(records::Record::Metadata(m)) => s.report.metadata.push((m.name, m.metadata)),
+                    Ok(records::Record::Metadata(m)) => {
+                        s.report.metadata.push((m.name, m.metadata))
+                    }
                     Ok(records::Record::Statistics(st)) => {
                         s.report.summary_message_count = Some(st.message_count)
                     }

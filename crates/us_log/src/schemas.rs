@@ -359,8 +359,8 @@ mod tests {
     #[test]
     fn every_schema_is_json_with_its_name_as_title() {
         for c in CHANNELS {
-            let v: serde_json::Value = serde_json::from_str(c.schema)
-                .unwrap_or_else(|e| panic!("{}: {e}", c.schema_name));
+            let v: serde_json::Value =
+                serde_json::from_str(c.schema).unwrap_or_else(|e| panic!("{}: {e}", c.schema_name));
             assert_eq!(v["title"], c.schema_name);
             assert_eq!(v["type"], "object");
         }
@@ -369,7 +369,13 @@ mod tests {
     #[test]
     fn time_splits_and_joins() {
         let t = Time::from_ns(12_345_678_901);
-        assert_eq!(t, Time { sec: 12, nsec: 345_678_901 });
+        assert_eq!(
+            t,
+            Time {
+                sec: 12,
+                nsec: 345_678_901
+            }
+        );
         assert_eq!(t.to_ns(), 12_345_678_901);
     }
 

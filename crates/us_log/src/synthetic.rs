@@ -39,6 +39,9 @@ pub struct SyntheticSpec {
     pub image_size: u32,
     /// Log q(s) on `/us/quality`.
     pub with_quality: bool,
+    /// Fill images with log-compressed Rayleigh speckle (as incompressible as
+    /// real B-mode; for benchmarks) instead of the closed-form pattern.
+    pub speckle: bool,
 }
 
 impl Default for SyntheticSpec {
@@ -48,6 +51,7 @@ impl Default for SyntheticSpec {
             samples: 20,
             image_size: 224,
             with_quality: true,
+            speckle: false,
         }
     }
 }
@@ -90,6 +94,33 @@ pub fn pixel(e: u32, i: u32, r: u32, c: u32) -> u8 {
     ((7 * r + 13 * c + 31 * i + 101 * e + ((2_654_435_761 * r * c + 40_503 * i) >> 7)) % 256) as u8
 }
 
+/// splitmix64: a fast, well-mixed deterministic stream (Steele et al. 2014).
+fn splitmix64(state: &mut u64) -> u64 {
+    *state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
+    let mut z = *state;
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}
+
+/// Fully developed speckle over a smooth brightness map: the envelope is
+/// Rayleigh distributed (shared/reference/ultrasound-physics.md), then log
+/// compressed over a 40 dB window into 8 bits, as a B-mode image is.
+fn speckle_image(e: u32, i: u32, n: u32) -> Vec<u8> {
+    let mut state = (u64::from(e) << 32) | u64::from(i);
+    let mut image = Vec::with_capacity((n * n) as usize);
+    for r in 0..n {
+        for c in 0..n {
+            let u = ((splitmix64(&mut state) >> 11) as f64 + 0.5) / (1u64 << 53) as f64;
+            let rayleigh = (-2.0 * u.ln()).sqrt();
+            let tissue = 0.6 + 0.4 * (f64::from(r) / 20.0).sin() * (f64::from(c) / 30.0).cos();
+            let db = 20.0 * (rayleigh * tissue).log10();
+            image.push(((db + 30.0) / 40.0 * 255.0).clamp(0.0, 255.0) as u8);
+        }
+    }
+    image
+}
+
 /// Orientation of sample `i` of episode `e`: a small tilt about x and y.
 fn orientation(e: u32, i: u32) -> [f64; 4] {
     let q = UnitQuaternion::from_euler_angles(
@@ -103,12 +134,17 @@ fn orientation(e: u32, i: u32) -> [f64; 4] {
 /// Sample `i` of episode `e`.
 pub fn sample(spec: &SyntheticSpec, e: u32, i: u32) -> OwnedSample {
     let n = spec.image_size;
-    let mut image = Vec::with_capacity((n * n) as usize);
-    for r in 0..n {
-        for c in 0..n {
-            image.push(pixel(e, i, r, c));
+    let image = if spec.speckle {
+        speckle_image(e, i, n)
+    } else {
+        let mut image = Vec::with_capacity((n * n) as usize);
+        for r in 0..n {
+            for c in 0..n {
+                image.push(pixel(e, i, r, c));
+            }
         }
-    }
+        image
+    };
     let fi = f64::from(i);
     let fe = f64::from(e);
     let mut joint_positions = [0.0; 6];
@@ -136,7 +172,15 @@ pub fn sample(spec: &SyntheticSpec, e: u32, i: u32) -> OwnedSample {
             1e-4 * fe,
         ],
         action: ActionRecord {
-            action: [0.001, -0.0005 * fe, 1e-4, o_next[0] - o[0], o_next[1] - o[1], o_next[2] - o[2], o_next[3] - o[3]],
+            action: [
+                0.001,
+                -0.0005 * fe,
+                1e-4,
+                o_next[0] - o[0],
+                o_next[1] - o[1],
+                o_next[2] - o[2],
+                o_next[3] - o[3],
+            ],
             executed: i % 7 != 0,
             translation_clamps: u32::from(i % 7 == 0),
             rotation_clamps: 0,
@@ -147,7 +191,9 @@ pub fn sample(spec: &SyntheticSpec, e: u32, i: u32) -> OwnedSample {
             angle_rad: 0.01 * f64::from(i % 5),
             centroid_offset_mm: 0.5 * f64::from(i % 4),
         },
-        quality: spec.with_quality.then(|| f64::from(i) / f64::from(spec.samples.max(1))),
+        quality: spec
+            .with_quality
+            .then(|| f64::from(i) / f64::from(spec.samples.max(1))),
     }
 }
 
@@ -190,9 +236,44 @@ pub fn options(compression: crate::Compression, chunk_size_bytes: u64) -> LogOpt
     }
 }
 
+/// Writes one owned sample with its link transforms.
+pub fn write_sample(
+    w: &mut LogWriter,
+    s: &OwnedSample,
+    tf: &[(String, String, Isometry3<f64>)],
+) -> Result<(), LogError> {
+    let links: Vec<LinkTransform<'_>> = tf
+        .iter()
+        .map(|(p, c, iso)| LinkTransform {
+            parent: p,
+            child: c,
+            transform: *iso,
+        })
+        .collect();
+    w.write_sample(&SampleRecord {
+        time_ns: s.time_ns,
+        image: &s.image,
+        width: s.size,
+        height: s.size,
+        position: s.position,
+        orientation: s.orientation,
+        joint_positions: &s.joint_positions,
+        joint_velocities: &s.joint_velocities,
+        transforms: &links,
+        wrench: s.wrench,
+        action: s.action,
+        label: s.label,
+        quality: s.quality,
+    })
+}
+
 /// Writes the episodes of `spec` into an open writer; with `end_last = false`
 /// the last episode is left open (as a crashed recorder would).
-pub fn write_episodes(w: &mut LogWriter, spec: &SyntheticSpec, end_last: bool) -> Result<(), LogError> {
+pub fn write_episodes(
+    w: &mut LogWriter,
+    spec: &SyntheticSpec,
+    end_last: bool,
+) -> Result<(), LogError> {
     for e in 0..spec.episodes {
         let first = sample(spec, e, 0);
         w.begin_episode(EpisodeStart {
@@ -203,31 +284,7 @@ pub fn write_episodes(w: &mut LogWriter, spec: &SyntheticSpec, end_last: bool) -
             start_orientation: first.orientation,
         })?;
         for i in 0..spec.samples {
-            let s = sample(spec, e, i);
-            let tf = transforms(i);
-            let links: Vec<LinkTransform<'_>> = tf
-                .iter()
-                .map(|(p, c, iso)| LinkTransform {
-                    parent: p,
-                    child: c,
-                    transform: *iso,
-                })
-                .collect();
-            w.write_sample(&SampleRecord {
-                time_ns: s.time_ns,
-                image: &s.image,
-                width: s.size,
-                height: s.size,
-                position: s.position,
-                orientation: s.orientation,
-                joint_positions: &s.joint_positions,
-                joint_velocities: &s.joint_velocities,
-                transforms: &links,
-                wrench: s.wrench,
-                action: s.action,
-                label: s.label,
-                quality: s.quality,
-            })?;
+            write_sample(w, &sample(spec, e, i), &transforms(i))?;
         }
         if end_last || e + 1 < spec.episodes {
             let end = episode_start_ns(spec, e) + (u64::from(spec.samples) + 1) * SAMPLE_PERIOD_NS;
@@ -246,4 +303,31 @@ pub fn write_synthetic(
     let mut w = LogWriter::create(path, options)?;
     write_episodes(&mut w, spec, true)?;
     w.finish()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn speckle_is_deterministic_and_changes_between_samples() {
+        let a = speckle_image(1, 2, 64);
+        assert_eq!(a, speckle_image(1, 2, 64));
+        assert_ne!(a, speckle_image(1, 3, 64));
+        // Log-compressed Rayleigh speckle: std 5.57 dB (DESIGN.md) = 35.5 levels
+        // of the 40 dB window; the brightness map and clipping widen it a little.
+        let m = a.iter().map(|&v| f64::from(v)).sum::<f64>() / a.len() as f64;
+        let sd =
+            (a.iter().map(|&v| (f64::from(v) - m).powi(2)).sum::<f64>() / a.len() as f64).sqrt();
+        assert!((30.0..50.0).contains(&sd), "std {sd}");
+    }
+
+    #[test]
+    fn pixel_formula_matches_the_documented_one() {
+        assert_eq!(pixel(0, 0, 0, 0), 0);
+        assert_eq!(
+            pixel(1, 2, 3, 4),
+            ((21 + 52 + 62 + 101 + ((2_654_435_761u64 * 12 + 81_006) >> 7)) % 256) as u8
+        );
+    }
 }

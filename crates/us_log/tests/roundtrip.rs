@@ -14,6 +14,7 @@ fn spec() -> SyntheticSpec {
         samples: 12,
         image_size: 224,
         with_quality: true,
+        speckle: false,
     }
 }
 
@@ -35,13 +36,32 @@ fn assert_sample_matches(ep: &us_log::EpisodeData, spec: &SyntheticSpec, e: u32,
     let s = synthetic::sample(spec, e, i as u32);
     let px = (s.size * s.size) as usize;
     assert_eq!(ep.time_ns[i], s.time_ns, "time of e{e} s{i}");
-    assert!(ep.images[i * px..(i + 1) * px] == s.image[..], "image of e{e} s{i}");
-    assert_eq!(ep.position[i * 3..i * 3 + 3], s.position, "position e{e} s{i}");
-    assert_eq!(ep.orientation[i * 4..i * 4 + 4], s.orientation, "orientation e{e} s{i}");
+    assert!(
+        ep.images[i * px..(i + 1) * px] == s.image[..],
+        "image of e{e} s{i}"
+    );
+    assert_eq!(
+        ep.position[i * 3..i * 3 + 3],
+        s.position,
+        "position e{e} s{i}"
+    );
+    assert_eq!(
+        ep.orientation[i * 4..i * 4 + 4],
+        s.orientation,
+        "orientation e{e} s{i}"
+    );
     assert_eq!(ep.wrench[i * 6..i * 6 + 6], s.wrench, "wrench e{e} s{i}");
-    assert_eq!(ep.action[i * 7..i * 7 + 7], s.action.action, "action e{e} s{i}");
+    assert_eq!(
+        ep.action[i * 7..i * 7 + 7],
+        s.action.action,
+        "action e{e} s{i}"
+    );
     assert_eq!(ep.action_executed[i], s.action.executed);
-    assert_eq!(ep.joints[i * 6..i * 6 + 6], s.joint_positions, "joints e{e} s{i}");
+    assert_eq!(
+        ep.joints[i * 6..i * 6 + 6],
+        s.joint_positions,
+        "joints e{e} s{i}"
+    );
     assert_eq!(ep.joint_velocities[i * 6..i * 6 + 6], s.joint_velocities);
     assert_eq!(ep.label[i], s.label.acceptable);
     assert_eq!(ep.label_distance_m[i], s.label.distance_m);
@@ -119,7 +139,10 @@ fn validate(schema: &serde_json::Value, v: &serde_json::Value, at: &str) {
     if let Some(req) = schema.get("required").and_then(Value::as_array) {
         for r in req {
             let r = r.as_str().unwrap();
-            assert!(v.get(r).is_some(), "{at}: required field {r} missing in {v}");
+            assert!(
+                v.get(r).is_some(),
+                "{at}: required field {r} missing in {v}"
+            );
         }
     }
     if let (Some(props), Some(obj)) = (
@@ -177,7 +200,12 @@ fn official_reader_sees_foxglove_schemas_and_valid_json() {
         let m = m.unwrap();
         let ch = &m.channel;
         let schema = ch.schema.as_ref().expect("every channel has a schema");
-        assert_eq!(expected[ch.topic.as_str()], schema.name, "schema of {}", ch.topic);
+        assert_eq!(
+            expected[ch.topic.as_str()],
+            schema.name,
+            "schema of {}",
+            ch.topic
+        );
         assert_eq!(schema.encoding, "jsonschema");
         assert_eq!(ch.message_encoding, "json");
         assert_eq!(m.log_time, m.publish_time);
@@ -185,7 +213,9 @@ fn official_reader_sees_foxglove_schemas_and_valid_json() {
         let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
         validate(&schema_json, &v, &ch.topic);
         // Every message carries its log time as its timestamp.
-        let ts = v.get("timestamp").or_else(|| v["transforms"][0].get("timestamp"));
+        let ts = v
+            .get("timestamp")
+            .or_else(|| v["transforms"][0].get("timestamp"));
         let ts = ts.unwrap_or_else(|| panic!("{}: no timestamp", ch.topic));
         let ns = ts["sec"].as_u64().unwrap() * 1_000_000_000 + ts["nsec"].as_u64().unwrap();
         assert_eq!(ns, m.log_time, "{}", ch.topic);
@@ -193,12 +223,18 @@ fn official_reader_sees_foxglove_schemas_and_valid_json() {
             "/us/image" => {
                 assert_eq!(v["encoding"], "mono8");
                 assert_eq!(v["frame_id"], "probe");
-                assert_eq!((v["width"].as_u64(), v["step"].as_u64()), (Some(224), Some(224)));
+                assert_eq!(
+                    (v["width"].as_u64(), v["step"].as_u64()),
+                    (Some(224), Some(224))
+                );
             }
             "/us/probe_pose" => {
                 assert_eq!(v["frame_id"], "base");
                 let q = &v["pose"]["orientation"];
-                let n: f64 = ["x", "y", "z", "w"].iter().map(|k| q[k].as_f64().unwrap().powi(2)).sum();
+                let n: f64 = ["x", "y", "z", "w"]
+                    .iter()
+                    .map(|k| q[k].as_f64().unwrap().powi(2))
+                    .sum();
                 assert!((n - 1.0).abs() < 1e-12 && q["w"].as_f64().unwrap() >= 0.0);
             }
             "/tf" => {
@@ -213,7 +249,13 @@ fn official_reader_sees_foxglove_schemas_and_valid_json() {
         *counts.entry(ch.topic.clone()).or_insert(0) += 1;
     }
     let samples = u64::from(spec.episodes * spec.samples);
-    for topic in ["/us/image", "/us/probe_pose", "/tf", "/us/joint_state", "/us/wrench"] {
+    for topic in [
+        "/us/image",
+        "/us/probe_pose",
+        "/tf",
+        "/us/joint_state",
+        "/us/wrench",
+    ] {
         assert_eq!(counts[topic], samples, "{topic}");
     }
     assert_eq!(counts["/us/episode"], 2 * u64::from(spec.episodes));
@@ -231,11 +273,22 @@ fn header_metadata_and_compression_are_as_configured() {
             _ => None,
         })
         .unwrap();
-    assert!(header.library.starts_with("us-runtime "), "{}", header.library);
+    assert!(
+        header.library.starts_with("us-runtime "),
+        "{}",
+        header.library
+    );
     assert_eq!(header.profile, "");
     let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
-    assert!(summary.chunk_indexes.len() > 5, "{} chunks", summary.chunk_indexes.len());
-    assert!(summary.chunk_indexes.iter().all(|c| c.compression == "zstd"));
+    assert!(
+        summary.chunk_indexes.len() > 5,
+        "{} chunks",
+        summary.chunk_indexes.len()
+    );
+    assert!(summary
+        .chunk_indexes
+        .iter()
+        .all(|c| c.compression == "zstd"));
     let idx = summary
         .metadata_indexes
         .iter()
@@ -264,13 +317,24 @@ fn inspect_counts_a_good_log() {
     for (e, ep) in r.episodes.iter().enumerate() {
         assert_eq!(ep.samples, n);
         assert_eq!(ep.phantom_seed, 100 + e as u64);
-        assert!((ep.duration_s - (n as f64 + 1.0) * 0.1).abs() < 1e-9, "{}", ep.duration_s);
+        assert!(
+            (ep.duration_s - (n as f64 + 1.0) * 0.1).abs() < 1e-9,
+            "{}",
+            ep.duration_s
+        );
     }
     let count = |t: &str| r.channels.iter().find(|c| c.topic == t).unwrap().count;
     assert_eq!(count("/us/image"), 3 * n);
     assert_eq!(count("/us/quality"), 3 * n);
     assert_eq!(count("/us/episode"), 6);
-    assert_eq!(r.channels.iter().find(|c| c.topic == "/us/image").unwrap().schema, "foxglove.RawImage");
+    assert_eq!(
+        r.channels
+            .iter()
+            .find(|c| c.topic == "/us/image")
+            .unwrap()
+            .schema,
+        "foxglove.RawImage"
+    );
     // Labels: acceptable when i % 3 == 0, i in 0..12 -> 4 per episode.
     assert_eq!(r.labels.acceptable, 12);
     assert_eq!(r.labels.not_acceptable, 24);
@@ -283,7 +347,10 @@ fn inspect_counts_a_good_log() {
     // not executed when i % 7 == 0: i = 0, 7 -> 2 per episode.
     assert_eq!(r.actions.not_executed_as_asked, 6);
     let text = r.to_text();
-    assert!(text.contains("foxglove.RawImage") && text.contains("reached"), "{text}");
+    assert!(
+        text.contains("foxglove.RawImage") && text.contains("reached"),
+        "{text}"
+    );
     let json = serde_json::to_value(&r).unwrap();
     assert_eq!(json["status"], "complete");
     assert_eq!(json["episodes"].as_array().unwrap().len(), 3);
@@ -294,7 +361,8 @@ fn unfinished_file_is_read_up_to_its_last_flushed_chunk() {
     let dir = tempfile::tempdir().unwrap();
     let spec = spec();
     let path = dir.path().join("u.mcap");
-    let mut w = us_log::LogWriter::create(&path, &synthetic::options(Compression::Zstd, 200_000)).unwrap();
+    let mut w =
+        us_log::LogWriter::create(&path, &synthetic::options(Compression::Zstd, 200_000)).unwrap();
     synthetic::write_episodes(&mut w, &spec, false).unwrap();
     w.flush().unwrap();
     // A writer that is never finished: what a crash leaves (no summary, no footer).
@@ -302,7 +370,11 @@ fn unfinished_file_is_read_up_to_its_last_flushed_chunk() {
     let r = us_log::episodes::read_episodes_with_report(&path).unwrap();
     assert!(!r.report.has_footer);
     assert_eq!(r.report.problems[0].kind, ProblemKind::NoFooter);
-    assert!(r.report.problems[0].message.contains("no footer"), "{:?}", r.report.problems);
+    assert!(
+        r.report.problems[0].message.contains("no footer"),
+        "{:?}",
+        r.report.problems
+    );
     assert_eq!(r.episodes.len(), 3);
     assert_eq!(r.episodes[2].outcome, None);
     assert_eq!(r.episodes[2].n, spec.samples as usize);
@@ -333,9 +405,19 @@ fn file_truncated_inside_a_chunk_keeps_the_chunks_before_it() {
         .find(|p| p.kind == ProblemKind::Truncated)
         .expect("a truncation problem");
     assert_eq!(truncated.offset, cut.chunk_start_offset);
-    assert!(truncated.message.contains(&format!("chunk at offset {}", cut.chunk_start_offset)), "{}", truncated.message);
+    assert!(
+        truncated
+            .message
+            .contains(&format!("chunk at offset {}", cut.chunk_start_offset)),
+        "{}",
+        truncated.message
+    );
     // The summary indexes every chunk, the first (schemas and channels) included.
-    assert_eq!(r.report.chunks_ok as usize, idx.len() / 2, "chunks before the cut");
+    assert_eq!(
+        r.report.chunks_ok as usize,
+        idx.len() / 2,
+        "chunks before the cut"
+    );
     // What was recovered is exactly the beginning of the recording.
     let mut total = 0;
     for (e, ep) in r.episodes.iter().enumerate() {
@@ -344,7 +426,10 @@ fn file_truncated_inside_a_chunk_keeps_the_chunks_before_it() {
         }
         total += ep.n;
     }
-    assert!(total > 0 && total < (spec.episodes * spec.samples) as usize, "{total}");
+    assert!(
+        total > 0 && total < (spec.episodes * spec.samples) as usize,
+        "{total}"
+    );
     let report = us_log::inspect(&path).unwrap();
     assert_eq!(report.status, Status::Partial);
     assert!(report.to_text().contains("no footer"));
@@ -373,7 +458,12 @@ fn flipped_bytes_name_the_chunk_and_the_rest_is_recovered() {
         .find(|p| matches!(p.kind, ProblemKind::CrcMismatch | ProblemKind::BadChunk))
         .expect("the damaged chunk is reported");
     assert_eq!(p.offset, bad.chunk_start_offset);
-    assert!(p.message.starts_with(&format!("chunk at offset {}", bad.chunk_start_offset)), "{}", p.message);
+    assert!(
+        p.message
+            .starts_with(&format!("chunk at offset {}", bad.chunk_start_offset)),
+        "{}",
+        p.message
+    );
     // Samples of every other chunk survive; the last episode is whole.
     let last = &r.episodes[2];
     assert_eq!(last.n, spec.samples as usize);
@@ -388,7 +478,11 @@ fn flipped_bytes_name_the_chunk_and_the_rest_is_recovered() {
 #[test]
 fn crc_mismatch_in_an_uncompressed_chunk_is_named() {
     let dir = tempfile::tempdir().unwrap();
-    let spec = SyntheticSpec { episodes: 1, samples: 8, ..spec() };
+    let spec = SyntheticSpec {
+        episodes: 1,
+        samples: 8,
+        ..spec()
+    };
     let path = write(dir.path(), "c.mcap", &spec, Compression::None);
     let idx = chunks(&path);
     let bad = &idx[1];
@@ -398,8 +492,17 @@ fn crc_mismatch_in_an_uncompressed_chunk_is_named() {
     bytes[mid] = if bytes[mid] == b'A' { b'B' } else { b'A' };
     std::fs::write(&path, &bytes).unwrap();
     let r = us_log::inspect(&path).unwrap();
-    let p = r.problems.iter().find(|p| p.kind == ProblemKind::CrcMismatch).expect("CRC mismatch");
-    assert!(p.message.contains("CRC mismatch") && p.message.contains(&bad.chunk_start_offset.to_string()), "{}", p.message);
+    let p = r
+        .problems
+        .iter()
+        .find(|p| p.kind == ProblemKind::CrcMismatch)
+        .expect("CRC mismatch");
+    assert!(
+        p.message.contains("CRC mismatch")
+            && p.message.contains(&bad.chunk_start_offset.to_string()),
+        "{}",
+        p.message
+    );
 }
 
 #[test]
@@ -411,10 +514,17 @@ fn damaged_record_header_stops_with_a_clear_error() {
     bytes[idx[4].chunk_start_offset as usize] = 0x42;
     std::fs::write(&path, &bytes).unwrap();
     let r = us_log::inspect(&path).unwrap();
-    let p = r.problems.iter().find(|p| p.kind == ProblemKind::BadRecord).expect("bad record");
+    let p = r
+        .problems
+        .iter()
+        .find(|p| p.kind == ProblemKind::BadRecord)
+        .expect("bad record");
     assert_eq!(p.offset, idx[4].chunk_start_offset);
     assert!(p.message.contains("opcode 0x42"), "{}", p.message);
-    assert_eq!(r.chunks, 4, "the 4 chunks before it (the first holds the schemas)");
+    assert_eq!(
+        r.chunks, 4,
+        "the 4 chunks before it (the first holds the schemas)"
+    );
     assert_eq!(r.status, Status::Partial);
 }
 
@@ -447,7 +557,8 @@ fn header_only_file_is_unreadable() {
 fn bad_writer_input_names_the_field() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("w.mcap");
-    let mut w = us_log::LogWriter::create(&path, &synthetic::options(Compression::Zstd, 100_000)).unwrap();
+    let mut w =
+        us_log::LogWriter::create(&path, &synthetic::options(Compression::Zstd, 100_000)).unwrap();
     let s = synthetic::sample(&spec(), 0, 0);
     let mk = |image: &'static [u8]| us_log::SampleRecord {
         time_ns: 10,
@@ -487,7 +598,11 @@ fn bad_writer_input_names_the_field() {
     assert!(err.to_string().contains("goes back in time"), "{err}");
     let mut bad = mk(img);
     bad.quality = Some(1.5);
-    assert!(w.write_sample(&bad).unwrap_err().to_string().contains("[0, 1]"));
+    assert!(w
+        .write_sample(&bad)
+        .unwrap_err()
+        .to_string()
+        .contains("[0, 1]"));
     let err = Compression::parse("gzip").unwrap_err();
     assert!(err.to_string().contains("\"zstd\""), "{err}");
     w.write_sample(&mk(img)).unwrap();

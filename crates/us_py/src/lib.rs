@@ -12,6 +12,7 @@ pub mod convert;
 pub mod env;
 pub mod errors;
 pub mod log;
+pub mod record;
 pub mod robot;
 
 /// Robotic-ultrasound simulator, UR5e robot model, sonographer and MCAP log
@@ -25,5 +26,6 @@ fn us_py(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<env::PyVecEnv>()?;
     m.add_function(wrap_pyfunction!(log::read_log, m)?)?;
     m.add_function(wrap_pyfunction!(log::write_synthetic_log, m)?)?;
+    m.add_function(wrap_pyfunction!(log::record_demos, m)?)?;
     Ok(())
 }

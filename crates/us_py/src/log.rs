@@ -130,3 +130,42 @@ pub fn write_synthetic_log(
         .map_err(log_error)?;
     Ok(path.display().to_string())
 }
+
+/// Records `num_demos` simulated-sonographer demonstrations into the MCAP
+/// file `out_path` (the sonographer acts every sample; actions logged are the
+/// executed per-sample motions) and returns the path. `config_toml` is the
+/// run config as TOML text (defaults when None); `seed` draws start poses and
+/// sonographers; demo k scans phantom (phantom.seed + k) mod 1000.
+#[pyfunction]
+#[pyo3(signature = (out_path, num_demos, config_toml = None, seed = 0))]
+pub fn record_demos(
+    py: Python<'_>,
+    out_path: PathBuf,
+    num_demos: u32,
+    config_toml: Option<&str>,
+    seed: u64,
+) -> PyResult<String> {
+    let cfg = crate::env::load_config(config_toml, None)?;
+    if let Some(dir) = out_path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        if !dir.is_dir() {
+            return Err(io_error(
+                &format!("output directory {}", dir.display()),
+                &std::io::Error::from(std::io::ErrorKind::NotFound),
+            ));
+        }
+    }
+    let stats = py
+        .detach(|| crate::record::record_demos(&cfg, &out_path, num_demos, seed))
+        .map_err(record_error)?;
+    Ok(stats.path.display().to_string())
+}
+
+/// Maps a recording error to the exception of its cause.
+fn record_error(e: crate::record::RecordError) -> PyErr {
+    use crate::record::RecordError;
+    match e {
+        RecordError::Log(l) => log_error(l),
+        RecordError::Env { source, .. } => crate::env::env_error(source),
+        RecordError::InvalidInput(m) => value_error(m),
+    }
+}

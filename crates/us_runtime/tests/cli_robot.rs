@@ -54,18 +54,17 @@ fn dh_flange(q: &[f64; 6]) -> (Vector3<f64>, UnitQuaternion<f64>) {
     (Vector3::new(t[(0, 3)], t[(1, 3)], t[(2, 3)]), r)
 }
 
-const Q: [f64; 6] = [0.0, -1.5708, 1.5708, 0.0, 1.5708, 0.0];
+/// The joint vector of the README example, exactly as typed on the command line.
+const JOINTS: &str = "0,-1.5708,1.5708,0,1.5708,0";
+
+fn parse_joints(s: &str) -> [f64; 6] {
+    let v: Vec<f64> = s.split(',').map(|x| x.parse().unwrap()).collect();
+    v.try_into().unwrap()
+}
 
 #[test]
 fn fk_flange_prints_the_dh_pose_as_json() {
-    let out = us_runtime(&[
-        "robot",
-        "fk",
-        "--joints",
-        "0,-1.5708,1.5708,0,1.5708,0",
-        "--link",
-        "flange",
-    ]);
+    let out = us_runtime(&["robot", "fk", "--joints", JOINTS, "--link", "flange"]);
     let v = json_stdout(&out);
     assert_eq!(v["frame"], "base");
     assert_eq!(v["link"], "flange");
@@ -73,7 +72,7 @@ fn fk_flange_prints_the_dh_pose_as_json() {
     let o = floats(&v["orientation"]);
     assert_eq!((p.len(), o.len()), (3, 4));
     assert!(o[0] >= 0.0, "w must be >= 0: {o:?}");
-    let (p_dh, r_dh) = dh_flange(&Q);
+    let (p_dh, r_dh) = dh_flange(&parse_joints(JOINTS));
     assert!(
         (Vector3::new(p[0], p[1], p[2]) - p_dh).norm() < 1e-9,
         "{p:?} vs {p_dh:?}"

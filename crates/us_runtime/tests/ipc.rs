@@ -106,7 +106,10 @@ impl Proc {
                 Ok(v) => out.push(v),
                 Err(RecvTimeoutError::Disconnected) => break,
                 Err(RecvTimeoutError::Timeout) => {
-                    assert!(start.elapsed() < timeout, "child did not finish in {timeout:?}");
+                    assert!(
+                        start.elapsed() < timeout,
+                        "child did not finish in {timeout:?}"
+                    );
                 }
             }
         }
@@ -218,7 +221,12 @@ fn slow_subscriber_never_stalls_the_publisher() {
     let echo = Proc::spawn(
         &cfg,
         "ipc-echo",
-        &["--sleep-ms", &SLEEP_MS.to_string(), "--idle-exit-ms", "1500"],
+        &[
+            "--sleep-ms",
+            &SLEEP_MS.to_string(),
+            "--idle-exit-ms",
+            "1500",
+        ],
     );
     echo.wait_ready();
     publisher
@@ -237,8 +245,14 @@ fn slow_subscriber_never_stalls_the_publisher() {
 
     let (lines, ok) = echo.finish(Duration::from_secs(20));
     assert!(ok);
-    let frames: Vec<&Value> = lines.iter().filter(|v| v.get("sequence").is_some()).collect();
-    let seqs: Vec<u64> = frames.iter().map(|v| v["sequence"].as_u64().unwrap()).collect();
+    let frames: Vec<&Value> = lines
+        .iter()
+        .filter(|v| v.get("sequence").is_some())
+        .collect();
+    let seqs: Vec<u64> = frames
+        .iter()
+        .map(|v| v["sequence"].as_u64().unwrap())
+        .collect();
     assert!(
         (seqs.len() as u64) < N,
         "a slow subscriber must lose frames, got all"
@@ -283,12 +297,20 @@ fn killed_subscriber_never_stalls_the_publisher_and_is_cleaned_up() {
         after_kill < not_stalled_bound(unloaded),
         "{N} frames took {after_kill:?} after a subscriber was killed vs {unloaded:?} unloaded"
     );
-    assert_eq!(publisher.subscriber_count(), 1, "dead port still registered");
+    assert_eq!(
+        publisher.subscriber_count(),
+        1,
+        "dead port still registered"
+    );
 
     let report = cleanup_stale_nodes(&cfg).unwrap();
     let removed: Vec<_> = report.removed().filter_map(|d| d.pid).collect();
     assert_eq!(removed, vec![dead_pid], "report: {report:?}");
-    assert_eq!(publisher.subscriber_count(), 0, "dead subscriber port removed");
+    assert_eq!(
+        publisher.subscriber_count(),
+        0,
+        "dead subscriber port removed"
+    );
 
     // The publisher keeps running: a new subscriber gets new frames intact.
     let sub = node.image_subscriber().unwrap();
@@ -343,7 +365,10 @@ fn stale_publisher_killed_with_sigkill_is_cleaned_at_start() {
         .filter_map(|d| d.pid)
         .collect();
     assert_eq!(removed, vec![dead_pid], "{:?}", node.cleanup_report());
-    assert!(cleanup_stale_nodes(&cfg).unwrap().dead.is_empty(), "nothing left");
+    assert!(
+        cleanup_stale_nodes(&cfg).unwrap().dead.is_empty(),
+        "nothing left"
+    );
     assert_eq!(
         cleanup_stale_nodes(&cfg).unwrap().alive,
         1,
@@ -369,7 +394,11 @@ fn stale_publisher_killed_with_sigkill_is_cleaned_at_start() {
         .iter()
         .filter_map(|v| v.get("sequence")?.as_u64())
         .collect();
-    assert_eq!(seqs, vec![0, 1, 2], "fresh publisher starts its own sequence");
+    assert_eq!(
+        seqs,
+        vec![0, 1, 2],
+        "fresh publisher starts its own sequence"
+    );
     for v in &lines[..3] {
         assert_eq!(
             v["checksum"],
@@ -378,7 +407,10 @@ fn stale_publisher_killed_with_sigkill_is_cleaned_at_start() {
     }
     drop(publisher);
     drop(node);
-    assert!(shm_files(&domain).is_empty(), "test leaves no shared memory");
+    assert!(
+        shm_files(&domain).is_empty(),
+        "test leaves no shared memory"
+    );
 }
 
 #[test]
@@ -461,7 +493,7 @@ fn sensor_topics_carry_their_values_and_late_subscribers_get_the_latest() {
     let js = JointStateMsg {
         time_ns: 1,
         sequence: 0,
-        position: [0.0, -1.5708, 1.5708, 0.0, 1.5708, 0.0],
+        position: [0.0, -1.2, 1.4, 0.1, 1.3, -0.2],
         velocity: [0.1; 6],
     };
     js_pub.publish(js).unwrap();

@@ -32,16 +32,38 @@ fn probe_at(x: f64, y: f64, depth: f64, tilt: f64) -> Isometry3<f64> {
     )
 }
 
-fn run(model: &mut ContactModel, n: usize, pose: impl Fn(usize) -> Isometry3<f64>) -> (f64, f64) {
+/// CPU seconds this process has used (user + system, from /proc/self/stat):
+/// on a shared machine wall time also counts other processes' turns.
+fn cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the parenthesised command name; utime and stime are the 12th and 13th.
+    let rest = stat.rsplit_once(')')?.1;
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: f64 = fields.get(11)?.parse::<f64>().ok()? + fields.get(12)?.parse::<f64>().ok()?;
+    // USER_HZ is 100 on every mainstream Linux configuration.
+    Some(ticks / 100.0)
+}
+
+/// Steps along `pose`; returns (steps/s wall, ns/step wall, ns/step CPU).
+fn run(
+    model: &mut ContactModel,
+    n: usize,
+    pose: impl Fn(usize) -> Isometry3<f64>,
+) -> (f64, f64, f64) {
     let poses: Vec<_> = (0..n).map(pose).collect();
+    let cpu0 = cpu_seconds();
     let start = Instant::now();
     let mut acc = 0.0;
     for p in &poses {
         acc += model.step(black_box(p), DT).normal_force_n;
     }
     let secs = start.elapsed().as_secs_f64();
+    let cpu = match (cpu0, cpu_seconds()) {
+        (Some(a), Some(b)) => b - a,
+        _ => f64::NAN,
+    };
     black_box(acc);
-    (n as f64 / secs, secs / n as f64 * 1e9)
+    (n as f64 / secs, secs / n as f64 * 1e9, cpu / n as f64 * 1e9)
 }
 
 fn main() {
@@ -63,24 +85,37 @@ fn main() {
     .expect("contact model");
     let build_ms = build.elapsed().as_secs_f64() * 1e3;
 
-    let n = 200_000;
+    let n = 300_000;
     // Warm-up.
-    run(&mut model, 10_000, |k| probe_at(0.0, 0.0, 0.01, 0.0 * k as f64));
-    let (lift_sps, lift_ns) = run(&mut model, n, |k| probe_at(0.0, 0.0, -0.05 - 1e-7 * k as f64, 0.0));
+    run(&mut model, 10_000, |k| {
+        probe_at(0.0, 0.0, 0.01, 0.0 * k as f64)
+    });
+    let (lift_sps, lift_ns, lift_cpu) = run(&mut model, n, |k| {
+        probe_at(0.0, 0.0, -0.05 - 1e-7 * k as f64, 0.0)
+    });
     model.reset();
-    let (slide_sps, slide_ns) = run(&mut model, n, |k| {
+    let (slide_sps, slide_ns, slide_cpu) = run(&mut model, n, |k| {
         probe_at(-0.05 + 0.01 * DT * k as f64 % 0.1, 0.02, 0.012, 0.0)
     });
     model.reset();
-    let (scan_sps, scan_ns) = run(&mut model, n, |k| {
+    let (scan_sps, scan_ns, scan_cpu) = run(&mut model, n, |k| {
         let t = k as f64 * DT;
-        probe_at(0.04 * (0.5 * t).sin(), 0.03 * (0.3 * t).sin(), 0.012 + 0.004 * (2.0 * t).sin(), 0.15 * (0.7 * t).sin())
+        probe_at(
+            0.04 * (0.5 * t).sin(),
+            0.03 * (0.3 * t).sin(),
+            0.012 + 0.004 * (2.0 * t).sin(),
+            0.15 * (0.7 * t).sin(),
+        )
     });
-    let profile = if cfg!(debug_assertions) { "dev" } else { "release" };
+    let profile = if cfg!(debug_assertions) {
+        "dev"
+    } else {
+        "release"
+    };
     println!(
         "{{\"bench\": \"contact_step\", \"profile\": \"{profile}\", \"skin_triangles\": {triangles}, \"face_points\": {points}, \"build_ms\": {build_ms:.2}, \"steps\": {n}, \
-\"lifted_off\": {{\"steps_per_s\": {lift_sps:.0}, \"ns_per_step\": {lift_ns:.0}}}, \
-\"pressed_sliding\": {{\"steps_per_s\": {slide_sps:.0}, \"ns_per_step\": {slide_ns:.0}}}, \
-\"scan\": {{\"steps_per_s\": {scan_sps:.0}, \"ns_per_step\": {scan_ns:.0}}}}}"
+\"lifted_off\": {{\"steps_per_s\": {lift_sps:.0}, \"ns_per_step\": {lift_ns:.0}, \"cpu_ns_per_step\": {lift_cpu:.0}}}, \
+\"pressed_sliding\": {{\"steps_per_s\": {slide_sps:.0}, \"ns_per_step\": {slide_ns:.0}, \"cpu_ns_per_step\": {slide_cpu:.0}}}, \
+\"scan\": {{\"steps_per_s\": {scan_sps:.0}, \"ns_per_step\": {scan_ns:.0}, \"cpu_ns_per_step\": {scan_cpu:.0}}}}}"
     );
 }

@@ -7,8 +7,11 @@
 //! contact model returns the wrench and the gel coupling. At every sample tick
 //! (`sim.sample_rate_hz`) a [`SampleRecord`] is taken for logging, with the
 //! ground-truth errors and label, and the B-mode image is rendered into the
-//! env's one reusable buffer; the observation at the end of the period uses
-//! the last render. The servo is ideal: the arm is where its joint targets are.
+//! env's one reusable buffer. The observation at the end of the period has
+//! the current pose and wrench and the image of the last sample tick, and the
+//! step's errors and label are those of that tick too: like a frame grabber,
+//! imaging runs at the sample rate, however fast the control. The servo is
+//! ideal: the arm is where its joint targets are.
 //!
 //! Deterministic given the config, the phantom seed, the start and the
 //! actions; [`Env::snapshot`] / [`Env::restore`] continue bit-identically
@@ -19,8 +22,8 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use us_core::config::{Config, ConfigError};
 use us_core::controller::{
-    axial_force_n, ActionOutcome, CartesianController, ControllerCounters, ControllerError,
-    ControllerState, Joints, ProbeKinematics,
+    axial_force_n, force_in_probe, ActionOutcome, CartesianController, ControllerCounters,
+    ControllerError, ControllerState, Joints, ProbeKinematics,
 };
 use us_core::quat;
 use us_core::robot::Robot;
@@ -39,7 +42,10 @@ use crate::ultrasound::{RenderError, Renderer, IMAGE_PIXELS};
 /// (the reference method starts 1-3 cm from the target).
 pub const START_ANNULUS_M: (f64, f64) = (0.01, 0.03);
 /// Range of the start's orientation perturbation from the standard plane, rad (1-5 deg).
-pub const START_TILT_RAD: (f64, f64) = (1.0 * std::f64::consts::PI / 180.0, 5.0 * std::f64::consts::PI / 180.0);
+pub const START_TILT_RAD: (f64, f64) = (
+    1.0 * std::f64::consts::PI / 180.0,
+    5.0 * std::f64::consts::PI / 180.0,
+);
 /// Smallest face fraction in contact for a usable image (label needs it).
 pub const CONTACT_OK_FRACTION: f64 = 0.5;
 /// Smallest normal force for a usable image (label needs it), N.
@@ -128,13 +134,13 @@ pub struct SampleRecord {
 /// What one [`Env::step`] returns.
 #[derive(Clone, Debug)]
 pub struct StepResult {
-    /// Observation at the end of the control period.
+    /// Observation at the end of the control period (image of the last sample tick).
     pub observation: Observation,
     /// Sample records taken inside the period (at the sample rate).
     pub samples: Vec<SampleRecord>,
-    /// Ground-truth errors at the end of the period.
+    /// Ground-truth errors at the last sample tick.
     pub errors: Errors,
-    /// Acceptable standard plane at the end of the period.
+    /// Acceptable standard plane at the last sample tick.
     pub acceptable: bool,
     /// What the controller did with the action (executed, clamped action).
     pub outcome: ActionOutcome,
@@ -158,7 +164,7 @@ pub struct EnvSnapshot {
     control_rate_hz: f64,
     contact: ContactSnapshot,
     tick: u64,
-    axial_force_n: f64,
+    force_in_probe: Vector3<f64>,
     last_sample_pose: Isometry3<f64>,
     image: Vec<u8>,
     errors: Errors,
@@ -179,7 +185,7 @@ pub struct Env {
     render_images: bool,
     ticks_per_sample: u64,
     tick: u64,
-    axial_force_n: f64,
+    force_in_probe: Vector3<f64>,
     last_sample_pose: Isometry3<f64>,
     image: Vec<u8>,
     errors: Errors,
@@ -249,7 +255,7 @@ impl Env {
             render_images: true,
             ticks_per_sample: (cfg.sim.servo_rate_hz / cfg.sim.sample_rate_hz).round() as u64,
             tick: 0,
-            axial_force_n: 0.0,
+            force_in_probe: Vector3::zeros(),
             last_sample_pose: pose,
             image: vec![0; IMAGE_PIXELS],
             errors,
@@ -319,7 +325,10 @@ impl Env {
         for _ in 0..SETTLE_TICKS {
             self.contact.step(&world, dt);
         }
-        self.axial_force_n = axial_force_n(&self.contact.last_state().measured_wrench, &self.ft_in_probe);
+        self.force_in_probe = force_in_probe(
+            &self.contact.last_state().measured_wrench,
+            &self.ft_in_probe,
+        );
         self.tick = 0;
         self.last_sample_pose = pose;
         self.has_episode = true;
@@ -333,9 +342,20 @@ impl Env {
     }
 
     fn load_phantom(&mut self, seed: u64) -> Result<(), EnvError> {
-        self.phantom = Phantom::from_seed(seed, Breathing::from_config(&self.cfg.phantom)?);
-        self.ground_truth = GroundTruth::new(&self.phantom, &self.cfg.probe);
-        self.contact.replace_skin(skin_of(&self.phantom)?)?;
+        self.set_phantom(Phantom::from_seed(
+            seed,
+            Breathing::from_config(&self.cfg.phantom)?,
+        ))
+    }
+
+    /// Loads a custom patient (e.g. `Phantom::homogeneous`, flat skin); a
+    /// following `reset(phantom.seed(), ..)` keeps it. Snapshots name the
+    /// phantom by seed, so restore them only while it is loaded.
+    pub fn set_phantom(&mut self, phantom: Phantom) -> Result<(), EnvError> {
+        self.contact.replace_skin(skin_of(&phantom)?)?;
+        self.ground_truth = GroundTruth::new(&phantom, &self.cfg.probe);
+        self.phantom = phantom;
+        self.has_episode = false;
         Ok(())
     }
 
@@ -367,7 +387,8 @@ impl Env {
         let tilt = rng.random_range(START_TILT_RAD.0..START_TILT_RAD.1);
         let rot = UnitQuaternion::from_axis_angle(&axis, tilt) * std.rotation;
         // Pressed in along the beam to the indentation of the force setpoint.
-        let depth = indentation_for_force_m(self.cfg.controller.force_setpoint_n, &self.cfg.contact);
+        let depth =
+            indentation_for_force_m(self.cfg.controller.force_setpoint_n, &self.cfg.contact);
         let p = p + (rot * Vector3::z()) * depth;
         Isometry3::from_parts(Translation3::from(p), rot)
     }
@@ -405,28 +426,21 @@ impl Env {
         let mut samples = Vec::new();
         let mut max_normal: f64 = 0.0;
         let mut max_axial: f64 = 0.0;
-        let mut pose = self.robot.probe_in_base(&self.controller.joints());
-        let mut fresh = false;
         for _ in 0..n {
-            let q = self.controller.servo(self.axial_force_n, &self.robot);
-            pose = self.robot.probe_in_base(&q);
+            let q = self.controller.servo(&self.force_in_probe, &self.robot);
+            let pose = self.robot.probe_in_base(&q);
             let state = self.contact.step(&base_to_world(&pose), dt);
-            self.axial_force_n = axial_force_n(&state.measured_wrench, &self.ft_in_probe);
+            self.force_in_probe = force_in_probe(&state.measured_wrench, &self.ft_in_probe);
             max_normal = max_normal.max(state.normal_force_n);
             max_axial = max_axial.max(axial_force_n(&state.true_wrench, &self.ft_in_probe));
             self.tick += 1;
-            fresh = false;
             if self.tick % self.ticks_per_sample == 0 {
                 self.measure_and_render(&pose)?;
-                fresh = true;
                 let record = self.sample_record(&q, &pose, &state, outcome.executed);
                 on_sample(&record, &self.image);
                 samples.push(record);
                 self.last_sample_pose = pose;
             }
-        }
-        if !fresh {
-            self.measure_and_render(&pose)?;
         }
         Ok(StepResult {
             observation: self.observation(),
@@ -448,12 +462,18 @@ impl Env {
         let world = base_to_world(pose);
         self.errors = self.ground_truth.errors(&self.phantom, &world, t);
         let c = self.contact.last_state();
-        let contact_ok = c.contact_fraction >= CONTACT_OK_FRACTION && c.normal_force_n >= CONTACT_OK_FORCE_N;
+        let contact_ok =
+            c.contact_fraction >= CONTACT_OK_FRACTION && c.normal_force_n >= CONTACT_OK_FORCE_N;
         self.acceptable = is_acceptable(&self.errors, contact_ok);
         if self.render_images {
             let coupling = *c;
-            self.renderer
-                .render(&self.phantom, &world, t, coupling.coupling(), &mut self.image)?;
+            self.renderer.render(
+                &self.phantom,
+                &world,
+                t,
+                coupling.coupling(),
+                &mut self.image,
+            )?;
         }
         Ok(())
     }
@@ -583,7 +603,7 @@ impl Env {
             control_rate_hz: self.controller.control_rate_hz(),
             contact: self.contact.snapshot(),
             tick: self.tick,
-            axial_force_n: self.axial_force_n,
+            force_in_probe: self.force_in_probe,
             last_sample_pose: self.last_sample_pose,
             image: self.image.clone(),
             errors: self.errors,
@@ -601,7 +621,7 @@ impl Env {
         self.controller.restore(&snap.controller);
         self.contact.restore(&snap.contact)?;
         self.tick = snap.tick;
-        self.axial_force_n = snap.axial_force_n;
+        self.force_in_probe = snap.force_in_probe;
         self.last_sample_pose = snap.last_sample_pose;
         self.image.clone_from(&snap.image);
         self.errors = snap.errors;

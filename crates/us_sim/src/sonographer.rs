@@ -105,7 +105,10 @@ fn turn_towards(
 pub fn pose_error(probe: &Isometry3<f64>, target: &Isometry3<f64>) -> (f64, f64) {
     let axis = probe.rotation * Vector3::z();
     let e = target.translation.vector - probe.translation.vector;
-    ((e - axis * e.dot(&axis)).norm(), probe.rotation.angle_to(&target.rotation))
+    (
+        (e - axis * e.dot(&axis)).norm(),
+        probe.rotation.angle_to(&target.rotation),
+    )
 }
 
 /// Within this lateral error (m) and angle (rad) the sonographer stops and holds.

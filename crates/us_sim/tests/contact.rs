@@ -88,9 +88,17 @@ fn flat_face_follows_the_configured_stiffness_curve_and_rises_monotonically() {
             "d = {d}: {} N vs F(d) = {expected} N",
             f.z
         );
-        assert!(f.z > previous, "not monotonic at d = {d}: {} <= {previous}", f.z);
+        assert!(
+            f.z > previous,
+            "not monotonic at d = {d}: {} <= {previous}",
+            f.z
+        );
         assert!((s.normal_force_n - f.z).abs() < 1e-9);
-        assert!((s.max_penetration_m - d).abs() < 1e-6, "{}", s.max_penetration_m);
+        assert!(
+            (s.max_penetration_m - d).abs() < 1e-6,
+            "{}",
+            s.max_penetration_m
+        );
         assert_eq!(s.contact_fraction, 1.0);
         previous = f.z;
     }
@@ -167,11 +175,20 @@ fn tilting_about_probe_y_gives_the_torque_physics_predicts() {
         for face in [flat_face(), convex_face()] {
             let plus = tilt_torque_y(face.clone(), at_face, 0.010, alpha);
             let minus = tilt_torque_y(face.clone(), at_face, 0.010, -alpha);
-            assert!(plus < -1e-3, "alpha = {alpha}: tau_y about the face = {plus}");
-            assert!((plus + minus).abs() < 1e-3 * plus.abs(), "not antisymmetric: {plus} {minus}");
+            assert!(
+                plus < -1e-3,
+                "alpha = {alpha}: tau_y about the face = {plus}"
+            );
+            assert!(
+                (plus + minus).abs() < 1e-3 * plus.abs(),
+                "not antisymmetric: {plus} {minus}"
+            );
             for sensor in [sensor_aligned(), sensor_rotated()] {
                 let behind = tilt_torque_y(face.clone(), sensor, 0.010, alpha);
-                assert!(behind > 1e-3, "alpha = {alpha}: tau_y at the sensor = {behind}");
+                assert!(
+                    behind > 1e-3,
+                    "alpha = {alpha}: tau_y at the sensor = {behind}"
+                );
             }
         }
     }
@@ -189,7 +206,10 @@ fn tilting_about_probe_y_gives_the_torque_physics_predicts() {
         .sum::<f64>()
         * a.cos();
     let got = tilt_torque_y(flat_face(), at_face, d, a);
-    assert!((got - expected).abs() < 1e-3 * expected.abs(), "{got} vs {expected}");
+    assert!(
+        (got - expected).abs() < 1e-3 * expected.abs(),
+        "{got} vs {expected}"
+    );
 
     // Moving the reference point h behind the face adds h F sin a (moment transport).
     let mut m = ContactModel::new(flat_skin(), flat_face(), sensor_aligned(), &cfg, 1).unwrap();
@@ -197,15 +217,24 @@ fn tilting_about_probe_y_gives_the_torque_physics_predicts() {
     let f_up = s.normal_force_n;
     let transported = expected + 0.12 * f_up * a.sin();
     let at_sensor = tilt_torque_y(flat_face(), sensor_aligned(), d, a);
-    assert!((at_sensor - transported).abs() < 1e-3 * transported, "{at_sensor} vs {transported}");
+    assert!(
+        (at_sensor - transported).abs() < 1e-3 * transported,
+        "{at_sensor} vs {transported}"
+    );
 
     // The -x end presses deeper: its coupling is at least the +x end's.
     let mut m = ContactModel::new(flat_skin(), convex_face(), sensor_aligned(), &cfg, 1).unwrap();
-    let c = quasi_static(&mut m, &tilted(0.0, 0.0, 0.005, 0.1)).coupling().to_vec();
+    let c = quasi_static(&mut m, &tilted(0.0, 0.0, 0.005, 0.1))
+        .coupling()
+        .to_vec();
     assert!(c[0] > c[c.len() - 1], "{c:?}");
     // Untilted: no torque at all.
     let level = quasi_static(&mut m, &pressed(0.0, 0.0, 0.010));
-    assert!(level.true_wrench.torque.norm() < 1e-6, "{:?}", level.true_wrench);
+    assert!(
+        level.true_wrench.torque.norm() < 1e-6,
+        "{:?}",
+        level.true_wrench
+    );
 }
 
 #[test]
@@ -265,14 +294,23 @@ fn friction_opposes_sliding_and_saturates_at_mu_n() {
         let f = world_force(&probe, &m, &s.true_wrench);
         let n = f.z;
         let ft = Vector3::new(f.x, f.y, 0.0);
-        assert!(ft.norm() <= mu * n * (1.0 + 1e-9), "k = {k}: |Ft| = {} > mu N = {}", ft.norm(), mu * n);
+        assert!(
+            ft.norm() <= mu * n * (1.0 + 1e-9),
+            "k = {k}: |Ft| = {} > mu N = {}",
+            ft.norm(),
+            mu * n
+        );
         assert!(f.x < 0.0, "friction must oppose +x sliding: {f:?}");
         assert!(f.y.abs() < 1e-6 * n);
         if x < 0.5 * PRESLIDING_DISPLACEMENT_M {
             // Still stuck: the bristle spring is stretched x / delta of the way.
             assert_eq!(s.sliding_fraction, 0.0);
             let expected = mu * n * x / PRESLIDING_DISPLACEMENT_M;
-            assert!((ft.norm() - expected).abs() < 1e-3 * mu * n, "{} vs {expected}", ft.norm());
+            assert!(
+                (ft.norm() - expected).abs() < 1e-3 * mu * n,
+                "{} vs {expected}",
+                ft.norm()
+            );
             saw_stick = true;
         }
         last = Some((s, n, ft));
@@ -280,7 +318,12 @@ fn friction_opposes_sliding_and_saturates_at_mu_n() {
     assert!(saw_stick);
     let (s, n, ft) = last.unwrap();
     assert_eq!(s.sliding_fraction, 1.0);
-    assert!((ft.norm() - mu * n).abs() < 1e-3 * mu * n, "{} vs mu N = {}", ft.norm(), mu * n);
+    assert!(
+        (ft.norm() - mu * n).abs() < 1e-3 * mu * n,
+        "{} vs mu N = {}",
+        ft.norm(),
+        mu * n
+    );
     assert!((s.friction_force_n - ft.norm()).abs() < 1e-6);
     // Normal force unchanged by sliding at constant depth.
     assert!((n - tissue_force_n(depth, &cfg)).abs() < 1e-3 * n);
@@ -317,7 +360,10 @@ fn damping_adds_force_pressing_in_and_subtracts_releasing() {
         let fz = world_force(&probe, &m, &w).z;
         // Every element indents at v: the face feels F(d) + c v exactly.
         let expected = tissue_force_n(d, &cfg) + c * v;
-        assert!((fz - expected).abs() < 5e-3, "pressing d = {d}: {fz} vs {expected}");
+        assert!(
+            (fz - expected).abs() < 5e-3,
+            "pressing d = {d}: {fz} vs {expected}"
+        );
         assert!(fz > tissue_force_n(d, &cfg) + 0.5 * c * v);
     }
     for _ in 0..200 {
@@ -326,7 +372,10 @@ fn damping_adds_force_pressing_in_and_subtracts_releasing() {
         let w = m.step(&probe, DT).true_wrench;
         let fz = world_force(&probe, &m, &w).z;
         let expected = tissue_force_n(d, &cfg) - c * v;
-        assert!((fz - expected).abs() < 5e-3, "releasing d = {d}: {fz} vs {expected}");
+        assert!(
+            (fz - expected).abs() < 5e-3,
+            "releasing d = {d}: {fz} vs {expected}"
+        );
         assert!(fz < tissue_force_n(d, &cfg) - 0.5 * c * v);
     }
     // Releasing faster than the tissue recovers: it cannot pull on the probe.
@@ -352,8 +401,12 @@ fn snapshot_restore_continues_bit_identically() {
     let snap = m.snapshot();
     assert_eq!(snap.steps(), 300);
     let reference: Vec<_> = (300..700).map(|k| m.step(&trajectory(k), DT)).collect();
-    assert!(reference.iter().any(|s| s.sliding_fraction > 0.0 && s.normal_force_n > 1.0));
-    assert!(reference.iter().any(|s| s.sliding_fraction < 1.0 && s.normal_force_n > 1.0));
+    assert!(reference
+        .iter()
+        .any(|s| s.sliding_fraction > 0.0 && s.normal_force_n > 1.0));
+    assert!(reference
+        .iter()
+        .any(|s| s.sliding_fraction < 1.0 && s.normal_force_n > 1.0));
 
     // The same model, rewound.
     m.restore(&snap).unwrap();
@@ -370,15 +423,21 @@ fn snapshot_restore_continues_bit_identically() {
     // Reset replays from the start with the construction seed.
     m.reset();
     let first: Vec<_> = (0..10).map(|k| m.step(&trajectory(k), DT)).collect();
-    let mut replay = ContactModel::new(flat_skin(), convex_face(), sensor_rotated(), &cfg, 42).unwrap();
+    let mut replay =
+        ContactModel::new(flat_skin(), convex_face(), sensor_rotated(), &cfg, 42).unwrap();
     let second: Vec<_> = (0..10).map(|k| replay.step(&trajectory(k), DT)).collect();
     assert_eq!(first, second);
 
     // A snapshot of a model with another face does not fit.
     let mut flat = ContactModel::new(flat_skin(), flat_face(), sensor_rotated(), &cfg, 7).unwrap();
     let small = ProbeFace::flat(0.05, 0.018, 8, 3).unwrap();
-    let snap_small = ContactModel::new(flat_skin(), small, sensor_rotated(), &cfg, 7).unwrap().snapshot();
-    assert!(matches!(flat.restore(&snap_small), Err(ContactError::SnapshotMismatch(_))));
+    let snap_small = ContactModel::new(flat_skin(), small, sensor_rotated(), &cfg, 7)
+        .unwrap()
+        .snapshot();
+    assert!(matches!(
+        flat.restore(&snap_small),
+        Err(ContactError::SnapshotMismatch(_))
+    ));
 }
 
 #[test]
@@ -412,15 +471,24 @@ fn sensor_noise_and_bias_match_the_config() {
         } else {
             (cfg.torque_noise_nm, 0.0)
         };
-        assert!((std - sigma).abs() < 0.1 * sigma, "axis {a}: std {std} vs {sigma}");
+        assert!(
+            (std - sigma).abs() < 0.1 * sigma,
+            "axis {a}: std {std} vs {sigma}"
+        );
         // 5 standard errors of the mean.
-        assert!((mean - bias).abs() < 5.0 * sigma / (n as f64).sqrt(), "axis {a}: mean {mean} vs bias {bias}");
+        assert!(
+            (mean - bias).abs() < 5.0 * sigma / (n as f64).sqrt(),
+            "axis {a}: mean {mean} vs bias {bias}"
+        );
     }
 
     // Same seed -> same noise; another seed -> different noise.
     let run = |seed| {
-        let mut m = ContactModel::new(flat_skin(), convex_face(), sensor_aligned(), &cfg, seed).unwrap();
-        (0..5).map(|_| m.step(&probe, DT).measured_wrench).collect::<Vec<_>>()
+        let mut m =
+            ContactModel::new(flat_skin(), convex_face(), sensor_aligned(), &cfg, seed).unwrap();
+        (0..5)
+            .map(|_| m.step(&probe, DT).measured_wrench)
+            .collect::<Vec<_>>()
     };
     assert_eq!(run(5), run(5));
     assert_ne!(run(5), run(6));
@@ -449,7 +517,8 @@ fn cylinder_skin(r: f64) -> SkinSurface {
 fn force_on_a_curved_skin_follows_the_local_normal() {
     let r = 0.15;
     let cfg = quiet();
-    let mut m = ContactModel::new(cylinder_skin(r), convex_face(), sensor_rotated(), &cfg, 1).unwrap();
+    let mut m =
+        ContactModel::new(cylinder_skin(r), convex_face(), sensor_rotated(), &cfg, 1).unwrap();
     for phi_deg in [0.0f64, 20.0, 35.0] {
         let phi = phi_deg.to_radians();
         let normal = Vector3::new(0.0, phi.sin(), phi.cos());
@@ -459,7 +528,8 @@ fn force_on_a_curved_skin_follows_the_local_normal() {
         for x_axis in [Vector3::x(), tangent] {
             let z_axis = -normal;
             let y_axis = z_axis.cross(&x_axis);
-            let rot = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x_axis, y_axis, z_axis]));
+            let rot =
+                Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x_axis, y_axis, z_axis]));
             let probe = Isometry3::from_parts(
                 Translation3::from((surface - normal * 0.010).coords),
                 UnitQuaternion::from_rotation_matrix(&rot),
@@ -468,7 +538,10 @@ fn force_on_a_curved_skin_follows_the_local_normal() {
             let f = world_force(&probe, &m, &s.true_wrench);
             let angle = f.angle(&normal).to_degrees();
             assert!(f.norm() > 1.0, "phi = {phi_deg}: {f:?}");
-            assert!(angle < 0.5, "phi = {phi_deg}, array {x_axis:?}: force {f:?} is {angle} deg off the normal");
+            assert!(
+                angle < 0.5,
+                "phi = {phi_deg}, array {x_axis:?}: force {f:?} is {angle} deg off the normal"
+            );
             if phi_deg > 10.0 {
                 // Not simply vertical: the skin normal is tilted by phi.
                 assert!((f.angle(&Vector3::z()).to_degrees() - phi_deg).abs() < 0.5);
@@ -476,8 +549,13 @@ fn force_on_a_curved_skin_follows_the_local_normal() {
         }
     }
     // The skin query used for depth agrees with the cylinder geometry.
-    let (d, n) = m.skin_penetration(&Point3::new(0.0, 0.0, r - 0.01)).unwrap();
-    assert!((d - 0.01).abs() < 1e-5 && (n - Vector3::z()).norm() < 1e-3, "{d} {n:?}");
+    let (d, n) = m
+        .skin_penetration(&Point3::new(0.0, 0.0, r - 0.01))
+        .unwrap();
+    assert!(
+        (d - 0.01).abs() < 1e-5 && (n - Vector3::z()).norm() < 1e-3,
+        "{d} {n:?}"
+    );
 }
 
 #[test]
@@ -504,10 +582,18 @@ fn coupling_needs_contact_pressure_and_grows_from_the_centre() {
         tissue_force_n(0.003 - 0.05 * (1.0 - theta.cos()), &cfg) / m.face().area_m2(),
     );
     assert!(centre_pressure < law::COUPLING_FULL_PRESSURE_PA);
-    assert!((c[n / 2] - expected).abs() < 1e-3, "{} vs {expected}", c[n / 2]);
+    assert!(
+        (c[n / 2] - expected).abs() < 1e-3,
+        "{} vs {expected}",
+        c[n / 2]
+    );
     // Pressed firmly, the whole array couples.
     let firm = quasi_static(&mut m, &pressed(0.0, 0.0, 0.015));
-    assert!(firm.coupling().iter().all(|&c| c == 1.0), "{:?}", firm.coupling());
+    assert!(
+        firm.coupling().iter().all(|&c| c == 1.0),
+        "{:?}",
+        firm.coupling()
+    );
     assert_eq!(sample_coupling(firm.coupling(), 0.5), 1.0);
     assert_eq!(sample_coupling(c, 0.0), 0.0);
 }
@@ -524,13 +610,21 @@ fn housing_contact_flags_indentation_beyond_the_face() {
 fn bad_input_is_rejected_with_a_named_reason() {
     let cfg = quiet();
     let err = SkinSurface::from_mesh(
-        vec![Point3::origin(), Point3::new(1.0, 0.0, 0.0), Point3::new(0.0, 1.0, 0.0)],
+        vec![
+            Point3::origin(),
+            Point3::new(1.0, 0.0, 0.0),
+            Point3::new(0.0, 1.0, 0.0),
+        ],
         vec![[0, 1, 3]],
     )
     .unwrap_err();
     assert!(err.to_string().contains("vertex index 3"), "{err}");
     let err = SkinSurface::from_mesh(
-        vec![Point3::origin(), Point3::new(1.0, 0.0, 0.0), Point3::new(2.0, 0.0, 0.0)],
+        vec![
+            Point3::origin(),
+            Point3::new(1.0, 0.0, 0.0),
+            Point3::new(2.0, 0.0, 0.0),
+        ],
         vec![[0, 1, 2]],
     )
     .unwrap_err();
@@ -544,11 +638,19 @@ fn bad_input_is_rejected_with_a_named_reason() {
         stiffness_n_per_m: -1.0,
         ..cfg.clone()
     };
-    let err = ContactModel::new(flat_skin(), flat_face(), sensor_aligned(), &bad, 1).err().unwrap();
-    assert!(err.to_string().contains("contact.stiffness_n_per_m"), "{err}");
+    let err = ContactModel::new(flat_skin(), flat_face(), sensor_aligned(), &bad, 1)
+        .err()
+        .unwrap();
+    assert!(
+        err.to_string().contains("contact.stiffness_n_per_m"),
+        "{err}"
+    );
 
     let mut m = ContactModel::new(flat_skin(), flat_face(), sensor_aligned(), &cfg, 1).unwrap();
-    assert_eq!(m.try_step(&pressed(0.0, 0.0, 0.01), 0.0).unwrap_err(), ContactError::InvalidDt(0.0));
+    assert_eq!(
+        m.try_step(&pressed(0.0, 0.0, 0.01), 0.0).unwrap_err(),
+        ContactError::InvalidDt(0.0)
+    );
     let nan_pose = Isometry3::translation(f64::NAN, 0.0, 0.0);
     let err = m.try_step(&nan_pose, DT).unwrap_err();
     assert!(err.to_string().contains("probe_in_world"), "{err}");

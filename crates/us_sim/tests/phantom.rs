@@ -33,8 +33,13 @@ fn seeds_vary_the_kidney_within_the_stated_ranges() {
         assert!(c.x.abs() <= 0.02 + 1e-12 && c.y.abs() <= 0.02 + 1e-12, "seed {seed}: centre {c}");
         let d = p.kidney_depth();
         assert!((0.06..=0.11).contains(&d), "seed {seed}: depth {d}");
-        // The kidney's top clears the abdominal wall.
-        assert!(d - p.kidney_semi_axes().max() > p.wall_thickness() - 0.04);
+        // The kidney's top clears the abdominal wall (straight above its centre).
+        let top = p.skin_height(c.x, c.y);
+        let first = (0..1500)
+            .map(|i| i as f64 * 1e-4)
+            .find(|dd| p.is_in_kidney(&Point3::new(c.x, c.y, top - dd), 0.0))
+            .unwrap();
+        assert!(first > p.wall_thickness(), "seed {seed}: kidney at {first}, wall {}", p.wall_thickness());
         let s = p.kidney_semi_axes();
         for i in 0..3 {
             let r = s[i] / n[i];

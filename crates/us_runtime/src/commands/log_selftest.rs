@@ -44,13 +44,17 @@ pub fn run(args: &LogSelftestArgs) -> anyhow::Result<()> {
         samples: args.samples,
         image_size: us_core::IMAGE_SIZE as u32,
         with_quality: !args.no_quality,
+        speckle: false,
     };
     let options = synthetic::options(log::Compression::parse(&args.compression)?, args.chunk_size);
     let mut w = log::LogWriter::create(&args.out, &options)?;
     synthetic::write_episodes(&mut w, &spec, !args.hang)?;
     if args.hang {
         let stats = w.stats();
-        println!("ready {} samples {} messages", stats.samples, stats.messages);
+        println!(
+            "ready {} samples {} messages",
+            stats.samples, stats.messages
+        );
         std::io::stdout().flush()?;
         // Keep the writer (and its unwritten last chunk) alive until SIGKILL.
         loop {
@@ -58,6 +62,9 @@ pub fn run(args: &LogSelftestArgs) -> anyhow::Result<()> {
         }
     }
     let stats = w.finish()?;
-    println!("{}", serde_json::json!({"samples": stats.samples, "messages": stats.messages, "episodes": stats.episodes}));
+    println!(
+        "{}",
+        serde_json::json!({"samples": stats.samples, "messages": stats.messages, "episodes": stats.episodes})
+    );
     Ok(())
 }

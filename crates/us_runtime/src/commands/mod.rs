@@ -2,5 +2,6 @@
 
 pub mod inspect;
 pub mod log_selftest;
+pub mod render;
 pub mod robot;
 pub mod session;

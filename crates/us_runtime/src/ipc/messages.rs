@@ -335,7 +335,9 @@ mod tests {
             parent: "world".into(),
             ..pose
         };
-        let err = ProbePoseMsg::from_pose(7, 1, &wrong).unwrap_err().to_string();
+        let err = ProbePoseMsg::from_pose(7, 1, &wrong)
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("`base`") && err.contains("`world`"), "{err}");
     }
 
@@ -353,7 +355,10 @@ mod tests {
             d_o: [0.0; 4],
         };
         let err = ActionMsg::new(0, 0, &nan).unwrap_err().to_string();
-        assert!(err.contains("action") && err.contains("non-finite"), "{err}");
+        assert!(
+            err.contains("action") && err.contains("non-finite"),
+            "{err}"
+        );
         assert!(QualityMsg::new(0, 0, 1.5, None).is_err());
         let q = QualityMsg::new(0, 0, 0.8, None).unwrap();
         assert_eq!(q.label(), None);

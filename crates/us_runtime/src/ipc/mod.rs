@@ -21,8 +21,13 @@
 //! behind; [`IpcNode::open`] first runs [`cleanup_stale_nodes`], which finds
 //! dead nodes by iceoryx2's node monitoring and removes their resources.
 //!
-//! Ports use the single-threaded `ipc::Service` flavour (no locks on the hot
-//! path): open one [`IpcNode`] per thread and keep its ports on that thread.
+//! iceoryx2 also scans for dead nodes whenever a node is created; running the
+//! scan ourselves first is what lets [`IpcNode::cleanup_report`] say what was
+//! removed.
+//!
+//! Ports use the `ipc::Service` flavour, which takes no locks on the hot path
+//! and is not meant to be shared between threads: open one [`IpcNode`] per
+//! thread and keep its ports there.
 
 pub mod cli;
 pub mod messages;
@@ -61,6 +66,9 @@ pub const MAX_PUBLISHERS: usize = 2;
 pub const MAX_NODES: usize = 16;
 /// Samples a publisher may hold loaned at once (one being rendered, one spare).
 pub const PUBLISHER_MAX_LOANED: usize = 2;
+
+/// Port factory of the image service: `[u8]` pixels behind an [`ImageHeader`].
+type ImageFactory = PubSubFactory<ipc::Service, [u8], ImageHeader>;
 
 /// Failure of the IPC layer; each variant says what was wrong.
 #[derive(Debug, thiserror::Error)]
@@ -306,9 +314,7 @@ impl IpcNode {
         Ok((name, sn))
     }
 
-    fn image_service(
-        &self,
-    ) -> Result<(String, PubSubFactory<ipc::Service, [u8], ImageHeader>), IpcError> {
+    fn image_service(&self) -> Result<(String, ImageFactory), IpcError> {
         let (name, sn) = self.service_name(IMAGE_TOPIC)?;
         let factory = self
             .node
@@ -457,7 +463,7 @@ pub enum PublishError<E> {
 /// Publishes images rendered in place into shared memory.
 pub struct ImagePublisher {
     name: String,
-    factory: PubSubFactory<ipc::Service, [u8], ImageHeader>,
+    factory: ImageFactory,
     publisher: Publisher<ipc::Service, [u8], ImageHeader>,
     sequence: u64,
 }
@@ -525,9 +531,7 @@ impl ImagePublisher {
         // SAFETY: every element was initialised by the loop above.
         let mut sample = unsafe { sample.assume_init() };
         render(sample.payload_mut()).map_err(PublishError::Render)?;
-        let delivered = sample
-            .send()
-            .map_err(|e| iox_err("send", &self.name, e))?;
+        let delivered = sample.send().map_err(|e| iox_err("send", &self.name, e))?;
         let sequence = self.sequence;
         self.sequence += 1;
         Ok(Published {
@@ -574,7 +578,7 @@ impl ImageSample {
 /// Receives images published on `<prefix>/image`.
 pub struct ImageSubscriber {
     name: String,
-    factory: PubSubFactory<ipc::Service, [u8], ImageHeader>,
+    factory: ImageFactory,
     subscriber: Subscriber<ipc::Service, [u8], ImageHeader>,
 }
 
@@ -739,10 +743,7 @@ mod tests {
     fn service_names_derive_from_the_prefix() {
         let c = IpcConfig::new("us/run-1");
         assert_eq!(c.service_name("image").unwrap(), "us/run-1/image");
-        assert_eq!(
-            c.service_name(WrenchMsg::TOPIC).unwrap(),
-            "us/run-1/wrench"
-        );
+        assert_eq!(c.service_name(WrenchMsg::TOPIC).unwrap(), "us/run-1/wrench");
     }
 
     #[test]

@@ -144,7 +144,11 @@ impl ProbeFace {
             let x = -0.5 * length_x_m + (i as f64 + 0.5) * length_x_m / n_lateral as f64;
             lateral_x.push(x);
             for j in 0..n_elevation {
-                points.push(Point3::new(x, elevation_offset(j, n_elevation, width_y_m), 0.0));
+                points.push(Point3::new(
+                    x,
+                    elevation_offset(j, n_elevation, width_y_m),
+                    0.0,
+                ));
             }
         }
         Ok(Self::with_handle(

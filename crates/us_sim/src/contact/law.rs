@@ -48,7 +48,8 @@ pub fn tissue_force_n(depth_m: f64, cfg: &ContactConfig) -> f64 {
 pub fn tissue_stiffness_n_per_m(depth_m: f64, cfg: &ContactConfig) -> f64 {
     let d = depth_m.max(0.0);
     let ratio = d / cfg.stiffening_depth_m;
-    cfg.stiffness_n_per_m * (1.0 + (1.0 + cfg.stiffening_exponent) * ratio.powf(cfg.stiffening_exponent))
+    cfg.stiffness_n_per_m
+        * (1.0 + (1.0 + cfg.stiffening_exponent) * ratio.powf(cfg.stiffening_exponent))
 }
 
 /// Indentation (m) at which [`tissue_force_n`] equals `force_n` (bisection; 0 for `force_n <= 0`).
@@ -101,7 +102,10 @@ mod tests {
         for d in [0.001, 0.008, 0.02, 0.035] {
             let h = 1e-7;
             let fd = (tissue_force_n(d + h, &cfg) - tissue_force_n(d - h, &cfg)) / (2.0 * h);
-            assert!((fd - tissue_stiffness_n_per_m(d, &cfg)).abs() < 1e-4 * fd, "d = {d}");
+            assert!(
+                (fd - tissue_stiffness_n_per_m(d, &cfg)).abs() < 1e-4 * fd,
+                "d = {d}"
+            );
         }
         // Small-indentation stiffness is the configured k (0.6 N/mm).
         assert!((tissue_stiffness_n_per_m(0.0, &cfg) - 600.0).abs() < 1e-12);
@@ -124,6 +128,9 @@ mod tests {
         assert_eq!(coupling_from_pressure(0.0), 0.0);
         assert_eq!(coupling_from_pressure(-5.0), 0.0);
         assert!((coupling_from_pressure(0.5 * COUPLING_FULL_PRESSURE_PA) - 0.5).abs() < 1e-6);
-        assert_eq!(coupling_from_pressure(10.0 * COUPLING_FULL_PRESSURE_PA), 1.0);
+        assert_eq!(
+            coupling_from_pressure(10.0 * COUPLING_FULL_PRESSURE_PA),
+            1.0
+        );
     }
 }

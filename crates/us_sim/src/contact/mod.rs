@@ -37,6 +37,7 @@
 //! A step costs a few microseconds and allocates nothing.
 
 pub mod face;
+mod geometry;
 pub mod law;
 pub mod skin;
 
@@ -44,8 +45,9 @@ use nalgebra::{Isometry3, Point3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
-use rapier3d::parry::query::PointQueryWithLocation;
-use rapier3d::parry::shape::{Cuboid, TriMesh, TrianglePointLocation};
+use rapier3d::parry::shape::Cuboid;
+
+use geometry::{SkinGeometry, NO_TRIANGLE};
 use rapier3d::prelude::{
     ColliderBuilder, ColliderHandle, ColliderSet, Pose, RigidBodyBuilder, RigidBodyHandle,
     RigidBodySet, SharedShape,
@@ -154,6 +156,8 @@ struct ElementState {
     in_contact: bool,
     /// Slipping at the previous step.
     sliding: bool,
+    /// Nearest skin triangle at the previous step (where the next search starts).
+    triangle: u32,
 }
 
 const FREE_ELEMENT: ElementState = ElementState {
@@ -161,6 +165,7 @@ const FREE_ELEMENT: ElementState = ElementState {
     anchor: Vector3::new(0.0, 0.0, 0.0),
     in_contact: false,
     sliding: false,
+    triangle: NO_TRIANGLE,
 };
 
 /// Everything a [`ContactModel`] carries from step to step: restoring it
@@ -169,6 +174,8 @@ const FREE_ELEMENT: ElementState = ElementState {
 pub struct ContactSnapshot {
     elements: Vec<ElementState>,
     rng: ChaCha8Rng,
+    centre_triangle: u32,
+    housing_triangles: [u32; 8],
     has_previous: bool,
     steps: u64,
     last: ContactState,
@@ -188,8 +195,7 @@ pub struct ContactModel {
     skin_collider: ColliderHandle,
     probe_body: RigidBodyHandle,
     probe_collider: ColliderHandle,
-    handle: Cuboid,
-    handle_offset_z: f64,
+    housing_corners: [Point3<f64>; 8],
     handle_reach: f64,
     face: ProbeFace,
     face_reach: f64,
@@ -217,10 +223,25 @@ fn check_param(key: &str, v: f64, lo: f64, hi: f64) -> Result<(), ContactError> 
 /// because a `ContactConfig` can be built without going through a file.
 fn check_config(c: &ContactConfig) -> Result<(), ContactError> {
     check_param("contact.stiffness_n_per_m", c.stiffness_n_per_m, 1.0, 1e6)?;
-    check_param("contact.stiffening_exponent", c.stiffening_exponent, 0.0, 10.0)?;
-    check_param("contact.stiffening_depth_m", c.stiffening_depth_m, 1e-4, 1.0)?;
+    check_param(
+        "contact.stiffening_exponent",
+        c.stiffening_exponent,
+        0.0,
+        10.0,
+    )?;
+    check_param(
+        "contact.stiffening_depth_m",
+        c.stiffening_depth_m,
+        1e-4,
+        1.0,
+    )?;
     check_param("contact.damping_n_s_per_m", c.damping_n_s_per_m, 0.0, 1e5)?;
-    check_param("contact.friction_coefficient", c.friction_coefficient, 0.0, 10.0)?;
+    check_param(
+        "contact.friction_coefficient",
+        c.friction_coefficient,
+        0.0,
+        10.0,
+    )?;
     check_param("contact.force_noise_n", c.force_noise_n, 0.0, 100.0)?;
     check_param("contact.torque_noise_nm", c.torque_noise_nm, 0.0, 10.0)?;
     check_param("contact.force_bias_n", c.force_bias_n, -100.0, 100.0)?;
@@ -260,90 +281,6 @@ fn to_pose(iso: &Isometry3<f64>) -> Pose {
 
 fn to_glam(p: &Point3<f64>) -> rapier3d::math::Vector {
     rapier3d::math::Vector::new(p.x as f32, p.y as f32, p.z as f32)
-}
-
-fn to_na(v: rapier3d::math::Vector) -> Vector3<f64> {
-    Vector3::new(v.x as f64, v.y as f64, v.z as f64)
-}
-
-/// The skin in f64 with smoothed vertex normals, beside parry's f32 mesh.
-///
-/// parry finds the nearest triangle; depth and normal are then evaluated in
-/// f64 on the original vertices, so the f32 mesh costs no precision, and the
-/// normal is interpolated across triangles (Phong) so a probe sliding over a
-/// faceted skin feels no facet-to-facet jumps in force direction.
-#[derive(Clone, Debug)]
-struct SkinGeometry {
-    vertices: Vec<Point3<f64>>,
-    indices: Vec<[u32; 3]>,
-    vertex_normals: Vec<Vector3<f64>>,
-}
-
-impl SkinGeometry {
-    fn new(skin: &SkinSurface) -> Self {
-        let vertices = skin.vertices().to_vec();
-        let indices = skin.indices().to_vec();
-        let mut vertex_normals = vec![Vector3::zeros(); vertices.len()];
-        for tri in &indices {
-            let [a, b, c] = tri.map(|k| vertices[k as usize]);
-            // Area-weighted: the unnormalised cross product is twice the area.
-            let n = (b - a).cross(&(c - a));
-            for &k in tri {
-                vertex_normals[k as usize] += n;
-            }
-        }
-        for n in &mut vertex_normals {
-            *n = n.try_normalize(0.0).unwrap_or_else(Vector3::z);
-        }
-        Self {
-            vertices,
-            indices,
-            vertex_normals,
-        }
-    }
-
-    /// Signed distance of `p` to the skin (positive inside the tissue) and the
-    /// outward unit normal there; `None` when the skin is further than `max_dist`.
-    #[inline]
-    fn penetration(
-        &self,
-        mesh: &TriMesh,
-        p: &Point3<f64>,
-        max_dist: f32,
-    ) -> Option<(f64, Vector3<f64>)> {
-        let (proj, (tri, location)) =
-            mesh.project_local_point_and_get_location_with_max_dist(to_glam(p), false, max_dist)?;
-        let idx = self.indices[tri as usize];
-        let [a, b, c] = idx.map(|k| self.vertices[k as usize]);
-        let face_normal = (b - a).cross(&(c - a)).normalize();
-        let depth = match location {
-            // Nearest point inside the face: the exact distance to its plane.
-            TrianglePointLocation::OnFace(..) | TrianglePointLocation::OnSolid => {
-                (a - p).dot(&face_normal)
-            }
-            // Nearest point on an edge or vertex: distance to it, inside when
-            // behind the face's outward normal.
-            _ => {
-                let to_surface = to_na(proj.point) - p.coords;
-                let dist = to_surface.norm();
-                if to_surface.dot(&face_normal) > 0.0 {
-                    dist
-                } else {
-                    -dist
-                }
-            }
-        };
-        let normal = match location.barycentric_coordinates() {
-            Some(w) => {
-                let n = self.vertex_normals[idx[0] as usize] * w[0] as f64
-                    + self.vertex_normals[idx[1] as usize] * w[1] as f64
-                    + self.vertex_normals[idx[2] as usize] * w[2] as f64;
-                n.try_normalize(1e-12).unwrap_or(face_normal)
-            }
-            None => face_normal,
-        };
-        Some((depth, normal))
-    }
 }
 
 impl ContactModel {
@@ -400,8 +337,10 @@ impl ContactModel {
             skin_collider,
             probe_body,
             probe_collider,
-            handle,
-            handle_offset_z: hz,
+            housing_corners: std::array::from_fn(|k| {
+                let sign = |bit: usize| if k & bit == 0 { -1.0 } else { 1.0 };
+                Point3::new(sign(1) * he.x, sign(2) * he.y, hz + sign(4) * he.z)
+            }),
             handle_reach: hz.abs() + he.norm(),
             face: probe_face,
             face_reach,
@@ -413,6 +352,8 @@ impl ContactModel {
             state: ContactSnapshot {
                 elements: vec![FREE_ELEMENT; n],
                 rng: ChaCha8Rng::seed_from_u64(seed),
+                centre_triangle: NO_TRIANGLE,
+                housing_triangles: [NO_TRIANGLE; 8],
                 has_previous: false,
                 steps: 0,
                 last: ContactState::zero(n_lateral),
@@ -448,6 +389,8 @@ impl ContactModel {
         self.seed = seed;
         self.state.elements.fill(FREE_ELEMENT);
         self.state.rng = ChaCha8Rng::seed_from_u64(seed);
+        self.state.centre_triangle = NO_TRIANGLE;
+        self.state.housing_triangles = [NO_TRIANGLE; 8];
         self.state.has_previous = false;
         self.state.steps = 0;
         self.state.last = ContactState::zero(self.face.n_lateral());
@@ -521,9 +464,26 @@ impl ContactModel {
         // further outside the skin than any face sample is from the centre,
         // no sample can be inside the tissue.
         let centre = Point3::from(probe_in_world.translation.vector);
-        let centre_depth = self.geometry.penetration(skin, &centre, f32::MAX).map_or(f64::NEG_INFINITY, |p| p.0);
+        let centre_depth =
+            match self
+                .geometry
+                .penetration(skin, &centre, st.centre_triangle, f32::MAX)
+            {
+                Some((d, _, tri)) => {
+                    st.centre_triangle = tri;
+                    d
+                }
+                None => f64::NEG_INFINITY,
+            };
         if centre_depth < -(self.face_reach + 1e-4) {
-            st.elements.fill(FREE_ELEMENT);
+            // Out of contact, but keep the nearest triangles: they are still
+            // the best place to start searching when the probe comes back.
+            for e in &mut st.elements {
+                *e = ElementState {
+                    triangle: e.triangle,
+                    ..FREE_ELEMENT
+                };
+            }
         } else {
             // Every sample is within |centre_depth| + reach of the skin: a
             // bounded search prunes the mesh's BVH.
@@ -539,12 +499,19 @@ impl ContactModel {
                     let i = col * n_elevation + row;
                     let p = probe_in_world * self.face.points()[i];
                     let e = &mut st.elements[i];
-                    let Some((depth, normal)) =
-                        self.geometry.penetration(skin, &p, max_dist).filter(|(d, _)| *d > 0.0)
+                    let Some((depth, normal, tri)) =
+                        self.geometry.penetration(skin, &p, e.triangle, max_dist)
                     else {
                         *e = FREE_ELEMENT;
                         continue;
                     };
+                    if depth <= 0.0 {
+                        *e = ElementState {
+                            triangle: tri,
+                            ..FREE_ELEMENT
+                        };
+                        continue;
+                    }
                     // Indentation rate by finite difference; unknown on the
                     // first step after a reset (no previous pose), so zero.
                     let rate = if st.has_previous {
@@ -580,6 +547,7 @@ impl ContactModel {
                     n_sliding += sliding as usize;
                     out.max_penetration_m = out.max_penetration_m.max(depth);
                     e.depth = depth;
+                    e.triangle = tri;
                     e.in_contact = true;
                     e.sliding = sliding;
                 }
@@ -599,16 +567,16 @@ impl ContactModel {
                 0.0
             };
             if centre_depth > -(self.handle_reach + 1e-4) {
-                let handle_pose = to_pose(
-                    &(probe_in_world * nalgebra::Translation3::new(0.0, 0.0, self.handle_offset_z)),
-                );
-                out.housing_contact = rapier3d::parry::query::intersection_test(
-                    &handle_pose,
-                    &self.handle,
-                    &Pose::IDENTITY,
-                    skin,
-                )
-                .is_ok_and(|hit| hit.intersecting);
+                // The deepest point of a box below a (locally flat) skin is
+                // one of its corners: the housing touches when a corner does.
+                for (corner, tri) in self.housing_corners.iter().zip(&mut st.housing_triangles) {
+                    let p = probe_in_world * corner;
+                    if let Some((depth, _, t)) = self.geometry.penetration(skin, &p, *tri, f32::MAX)
+                    {
+                        *tri = t;
+                        out.housing_contact |= depth > 0.0;
+                    }
+                }
             }
         }
 
@@ -622,7 +590,8 @@ impl ContactModel {
         out.measured_wrench = Wrench {
             force: out.true_wrench.force
                 + Vector3::new(b + fs * noise[0], b + fs * noise[1], b + fs * noise[2]),
-            torque: out.true_wrench.torque + Vector3::new(ts * noise[3], ts * noise[4], ts * noise[5]),
+            torque: out.true_wrench.torque
+                + Vector3::new(ts * noise[3], ts * noise[4], ts * noise[5]),
         };
         st.has_previous = true;
         st.steps += 1;
@@ -693,7 +662,9 @@ impl ContactModel {
     /// Signed penetration (m, positive inside the tissue) of a `world` point and the outward skin normal there.
     pub fn skin_penetration(&self, point_in_world: &Point3<f64>) -> Option<(f64, Vector3<f64>)> {
         let skin = self.colliders[self.skin_collider].shape().as_trimesh()?;
-        self.geometry.penetration(skin, point_in_world, f32::MAX)
+        self.geometry
+            .penetration(skin, point_in_world, NO_TRIANGLE, f32::MAX)
+            .map(|(d, n, _)| (d, n))
     }
 }
 

@@ -207,6 +207,19 @@ pub struct SkinHeightfield {
     pub heights: Vec<f64>,
 }
 
+/// `sin(x)` to ~1e-3 (parabolic approximation with one refinement step):
+/// texture only, and libm's `sin` was a sixth of the render time.
+#[inline]
+fn fast_sin(x: f64) -> f64 {
+    const INV_TAU: f64 = 1.0 / std::f64::consts::TAU;
+    // Wrap to [-pi, pi) without calling libm's floor (truncation of a shifted value).
+    let turns = x * INV_TAU + 0.5 + 65536.0;
+    let f = turns - (turns as i64) as f64 - 0.5;
+    let y = f * std::f64::consts::TAU;
+    let p = y * (4.0 / std::f64::consts::PI) - y * y.abs() * (4.0 / (std::f64::consts::PI * std::f64::consts::PI));
+    p + 0.225 * (p * p.abs() - p)
+}
+
 fn uniform(rng: &mut ChaCha8Rng, lo: f64, hi: f64) -> f64 {
     lo + (hi - lo) * rng.random::<f64>()
 }
@@ -556,11 +569,12 @@ impl Phantom {
         }
         if d < fat_end {
             let sp = &self.septa_phase;
-            let wav = 0.0025 * (p.x * 60.0 + sp[0]).sin() * (p.y * 45.0 + sp[1]).sin()
-                + 0.0012 * (p.x * 150.0 + sp[2]).sin()
-                + 0.0008 * (p.y * 170.0 + sp[3]).sin();
+            let wav = 0.0025 * fast_sin(p.x * 60.0 + sp[0]) * fast_sin(p.y * 45.0 + sp[1])
+                + 0.0012 * fast_sin(p.x * 150.0 + sp[2])
+                + 0.0008 * fast_sin(p.y * 170.0 + sp[3]);
             let s = (d + wav) / self.septa_spacing_m;
-            let f = s - s.floor();
+            let sp4 = s + 4096.0;
+            let f = sp4 - (sp4 as i64) as f64;
             return if f < 0.11 {
                 still(Tissue::Septum, 1.0)
             } else {
@@ -569,8 +583,8 @@ impl Phantom {
         }
         if d < wall {
             // Fibre bundles roughly parallel to the skin give the striated look.
-            let s = (d + 0.0006 * (p.x * 400.0).sin()) * (std::f64::consts::TAU / 0.0018);
-            return still(Tissue::Muscle, (1.0 + 0.55 * s.sin()) as f32);
+            let s = (d + 0.0006 * fast_sin(p.x * 400.0)) * (std::f64::consts::TAU / 0.0018);
+            return still(Tissue::Muscle, (1.0 + 0.55 * fast_sin(s)) as f32);
         }
         let moving = |tissue: Tissue, scatter_scale: f32| TissueSample {
             tissue,
@@ -602,7 +616,7 @@ impl Phantom {
                     return moving(Tissue::Blood, 1.0);
                 }
                 // Sinus fat is lobulated: a slow texture keeps it from being uniform.
-                let tex = 1.0 + 0.35 * ((u.x * 700.0).sin() * (u.z * 900.0 + u.y * 300.0).sin());
+                let tex = 1.0 + 0.35 * (fast_sin(u.x * 700.0) * fast_sin(u.z * 900.0 + u.y * 300.0));
                 return moving(Tissue::Sinus, tex as f32);
             }
             let r2p = self.pyramid_radius_m * self.pyramid_radius_m;
@@ -619,11 +633,11 @@ impl Phantom {
             return moving(Tissue::Liver, 1.0);
         }
         if d > self.deep_muscle_depth {
-            let s = (d + 0.0008 * (p.x * 300.0).sin()) * (std::f64::consts::TAU / 0.0022);
-            return still(Tissue::Muscle, (1.0 + 0.5 * s.sin()) as f32);
+            let s = (d + 0.0008 * fast_sin(p.x * 300.0)) * (std::f64::consts::TAU / 0.0022);
+            return still(Tissue::Muscle, (1.0 + 0.5 * fast_sin(s)) as f32);
         }
         // Perirenal fat: fibrous strands give it a coarse texture.
-        let tex = 1.0 + 0.4 * ((p.x * 250.0).sin() * (p.y * 310.0 + d * 200.0).sin());
+        let tex = 1.0 + 0.4 * (fast_sin(p.x * 250.0) * fast_sin(p.y * 310.0 + d * 200.0));
         still(Tissue::PerirenalFat, tex as f32)
     }
 
@@ -690,5 +704,18 @@ impl SkinHeightfield {
             self.x_range.0 + fx * (self.x_range.1 - self.x_range.0),
             self.y_range.0 + fy * (self.y_range.1 - self.y_range.0),
         )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::fast_sin;
+
+    #[test]
+    fn fast_sin_is_close_to_sin() {
+        for i in -2000..2000 {
+            let x = i as f64 * 0.0137;
+            assert!((fast_sin(x) - x.sin()).abs() < 2e-3, "sin({x})");
+        }
     }
 }

@@ -48,6 +48,11 @@ const LATERAL_FWHM_SLOPE: f64 = 0.028;
 /// Receiver noise amplitude before TGC, relative to a unit liver echo at the
 /// face: about -40 dB below liver at 16 cm after TGC.
 const NOISE_AMPLITUDE: f32 = 2.0e-6;
+/// Residual power of the PSF-filtered field over the separable correlation
+/// model below (measured: 1.40 +- 0.05 at every depth, homogeneous liver):
+/// the model treats the lattice correlation as isotropic and separable, which
+/// the normalised trilinear field is only approximately.
+const FIELD_POWER_RESIDUAL: f64 = 1.40;
 /// Display level of a unit-power (liver, fully compensated) echo: dB below white.
 const UNIT_ECHO_DB_BELOW_WHITE: f32 = 24.0;
 
@@ -214,7 +219,7 @@ impl Core {
                 lateral[j * ns + k] = (wj / n2) as f32 / ax_norm;
             }
             // E|s|^2 = 2 for unit variance per component.
-            let norm = 1.0 / (2.0 * p_ax * p_el * p_lat).sqrt();
+            let norm = 1.0 / (2.0 * p_ax * p_el * p_lat * FIELD_POWER_RESIDUAL).sqrt();
             let tgc = 10f64.powf(TGC_DB_PER_CM_MHZ * g.frequency_mhz * depth * 100.0 / 10.0);
             let gain = 10f64.powf(probe.gain_db / 20.0);
             gain_tgc[k] = (norm * tgc * gain) as f32;

@@ -31,9 +31,36 @@ const MASK: usize = LATTICE_N - 1;
 /// Quantisation scale of the stored i8 values (standard deviation 32 levels).
 const QUANT: f32 = 32.0;
 
+/// Spreads the 7 low bits of `v` to every third bit (Morton order).
+const fn spread3(v: usize) -> u32 {
+    let mut out = 0u32;
+    let mut b = 0;
+    while b < 7 {
+        out |= (((v >> b) & 1) as u32) << (3 * b);
+        b += 1;
+    }
+    out
+}
+
+/// `SPREAD[i]` = bits of i interleaved for Morton indexing.
+const SPREAD: [u32; LATTICE_N] = {
+    let mut t = [0u32; LATTICE_N];
+    let mut i = 0;
+    while i < LATTICE_N {
+        t[i] = spread3(i);
+        i += 1;
+    }
+    t
+};
+
+/// Added to lattice coordinates so that truncation is flooring (a multiple
+/// of the period, so the field is unchanged).
+const POSITIVE_SHIFT: f64 = (LATTICE_N * 8192) as f64;
+
 /// The periodic complex Gaussian lattice.
 pub struct ScattererField {
-    /// Interleaved (re, im) per node, index `((iz * N) + iy) * N + ix`.
+    /// Interleaved (re, im) per node, in Morton (Z-curve) order so that the 8
+    /// corners of a cell mostly share one 64-byte cache line.
     values: Vec<[i8; 2]>,
 }
 
@@ -62,7 +89,8 @@ impl ScattererField {
         FIELD.get_or_init(Self::build)
     }
 
-    /// Raw node value (re, im), unit variance per component on average.
+    /// Raw node value (re, im) by storage index, unit variance per component
+    /// (used as a table of independent Gaussian pairs).
     #[inline]
     pub fn node(&self, index: usize) -> [f32; 2] {
         let v = self.values[index & (LATTICE_N * LATTICE_N * LATTICE_N - 1)];
@@ -73,29 +101,32 @@ impl ScattererField {
     /// sign), normalised to unit variance per component.
     #[inline]
     pub fn sample(&self, g: [f64; 3]) -> [f32; 2] {
-        let fx = g[0].floor();
-        let fy = g[1].floor();
-        let fz = g[2].floor();
-        let tx = (g[0] - fx) as f32;
-        let ty = (g[1] - fy) as f32;
-        let tz = (g[2] - fz) as f32;
-        let ix = (fx as i64) as usize & MASK;
-        let iy = (fy as i64) as usize & MASK;
-        let iz = (fz as i64) as usize & MASK;
-        let ix1 = (ix + 1) & MASK;
-        let iy1 = (iy + 1) & MASK;
-        let iz1 = (iz + 1) & MASK;
-        let n = LATTICE_N;
+        let gx = g[0] + POSITIVE_SHIFT;
+        let gy = g[1] + POSITIVE_SHIFT;
+        let gz = g[2] + POSITIVE_SHIFT;
+        let ix = gx as i64;
+        let iy = gy as i64;
+        let iz = gz as i64;
+        let tx = (gx - ix as f64) as f32;
+        let ty = (gy - iy as f64) as f32;
+        let tz = (gz - iz as f64) as f32;
+        let (ix, iy, iz) = (ix as usize & MASK, iy as usize & MASK, iz as usize & MASK);
+        let x0 = SPREAD[ix];
+        let x1 = SPREAD[(ix + 1) & MASK];
+        let y0 = SPREAD[iy] << 1;
+        let y1 = SPREAD[(iy + 1) & MASK] << 1;
+        let z0 = SPREAD[iz] << 2;
+        let z1 = SPREAD[(iz + 1) & MASK] << 2;
         let v = &self.values;
-        let at = |x: usize, y: usize, z: usize| {
-            let e = v[(z * n + y) * n + x];
+        let at = |m: u32| {
+            let e = v[m as usize];
             [e[0] as f32, e[1] as f32]
         };
         let lerp = |a: [f32; 2], b: [f32; 2], t: f32| [a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t];
-        let c00 = lerp(at(ix, iy, iz), at(ix1, iy, iz), tx);
-        let c10 = lerp(at(ix, iy1, iz), at(ix1, iy1, iz), tx);
-        let c01 = lerp(at(ix, iy, iz1), at(ix1, iy, iz1), tx);
-        let c11 = lerp(at(ix, iy1, iz1), at(ix1, iy1, iz1), tx);
+        let c00 = lerp(at(x0 | y0 | z0), at(x1 | y0 | z0), tx);
+        let c10 = lerp(at(x0 | y1 | z0), at(x1 | y1 | z0), tx);
+        let c01 = lerp(at(x0 | y0 | z1), at(x1 | y0 | z1), tx);
+        let c11 = lerp(at(x0 | y1 | z1), at(x1 | y1 | z1), tx);
         let c0 = lerp(c00, c10, ty);
         let c1 = lerp(c01, c11, ty);
         let c = lerp(c0, c1, tz);

@@ -184,7 +184,7 @@ def train_epochs(
         steps = len(loader) if max_steps_per_epoch <= 0 else min(len(loader), max_steps_per_epoch)
         bar = tqdm(
             loader, total=steps, desc=f"{desc} {epoch + 1}/{epochs}", disable=not info.is_main,
-            leave=False,
+            leave=False, mininterval=1.0,
         )  # fmt: skip
         for step, batch in enumerate(bar):
             if step >= steps:

@@ -1,0 +1,360 @@
+//! Recording sonographer demonstrations into an MCAP log (what
+//! `us_py.record_demos` runs).
+//!
+//! Plain Rust on `us_sim` and `us_log` only, no Python, so it can move to a
+//! shared library crate as it is (the `us-runtime record` CLI must write the
+//! same files; nothing may depend on `us_py` or `us_runtime`).
+//!
+//! Per demonstration `k`: a fresh env on phantom `(phantom.seed + k) mod
+//! 1000` (training patients; seeds >= 1000 are kept for evaluation), a start
+//! pose and a sonographer drawn from `(seed, k)`. The hand acts at every
+//! sample (the env's control rate is set to the sample rate, as hand-guided
+//! demonstrations are), so each step yields exactly one sample. Sample `i`
+//! logs the state at `t_i` and, as its action, the motion actually executed
+//! to the next sample, `(P[i+1] - P[i], O[i+1] - O[i])` (the reference
+//! method's action; the force loop's depth changes are in it). The last state
+//! has no next one and is not logged. An episode ends once the sonographer
+//! has held still at the target for `HOLD_END_S` (outcome `reached`) or at
+//! `sim.max_episode_s` (outcome `timeout`).
+//!
+//! Log time is monotonic over the file: episode `k` starts one sample period
+//! after episode `k - 1` ended, and its samples are at that offset plus the
+//! env's time since reset. Demonstrations are simulated in parallel (rayon,
+//! one batch per core at a time, so memory stays bounded) and written in order.
+
+use std::path::{Path, PathBuf};
+
+use rayon::prelude::*;
+use us_core::config::Config;
+use us_core::controller::{ActionStatus, ControllerCounters};
+use us_core::IMAGE_SIZE;
+use us_log::{
+    ActionRecord, EpisodeStart, LabelRecord, LinkTransform, LogError, LogOptions, LogWriter,
+    SampleRecord,
+};
+use us_sim::env::{Env, EnvError, StartPose};
+use us_sim::sonographer::{ExpertParams, Sonographer};
+
+/// Time the sonographer holds still at the target before a demonstration ends, s.
+pub const HOLD_END_S: f64 = 2.0;
+/// Phantom seeds below this are training patients (config docs: >= 1000 are evaluation).
+pub const TRAINING_PHANTOMS: u64 = 1000;
+
+/// Why a recording failed.
+#[derive(Debug, thiserror::Error)]
+pub enum RecordError {
+    /// The env could not be built, reset or stepped.
+    #[error("demonstration {demo}: {source}")]
+    Env {
+        /// Which demonstration.
+        demo: u32,
+        /// The env's error.
+        source: EnvError,
+    },
+    /// The log could not be written.
+    #[error(transparent)]
+    Log(#[from] LogError),
+    /// Bad arguments.
+    #[error("{0}")]
+    InvalidInput(String),
+}
+
+/// What a recording wrote.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RecordStats {
+    /// The file.
+    pub path: PathBuf,
+    /// Demonstrations (episodes).
+    pub episodes: u32,
+    /// Samples over all episodes.
+    pub samples: u64,
+    /// Episodes that ended with the sonographer holding at the target.
+    pub reached: u32,
+}
+
+/// SplitMix64 finaliser: independent seeds for each demonstration and role.
+pub fn mix(a: u64, b: u64) -> u64 {
+    let mut z = a ^ b.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// Seeds of demonstration `k`: (phantom, start pose, sonographer).
+pub fn demo_seeds(cfg: &Config, seed: u64, k: u32) -> (u64, u64, u64) {
+    let phantom = (cfg.phantom.seed + u64::from(k)) % TRAINING_PHANTOMS;
+    let start = mix(mix(seed, 0x7374_6172_7473), u64::from(k));
+    let hand = mix(mix(seed, 0x736f_6e6f), u64::from(k));
+    (phantom, start, hand)
+}
+
+/// The state at one sample, owned (before its action is known).
+#[derive(Clone, Debug)]
+struct State {
+    time_ns: u64,
+    image: Vec<u8>,
+    position: [f64; 3],
+    orientation: [f64; 4],
+    joints: [f64; 6],
+    joint_velocities: [f64; 6],
+    wrench: [f64; 6],
+    label: LabelRecord,
+}
+
+/// A logged sample: a state and the action executed from it.
+#[derive(Clone, Debug)]
+struct Sample {
+    state: State,
+    action: ActionRecord,
+}
+
+/// One simulated demonstration, in memory.
+#[derive(Clone, Debug)]
+struct Demo {
+    phantom_seed: u64,
+    start_position: [f64; 3],
+    start_orientation: [f64; 4],
+    samples: Vec<Sample>,
+    end_time_ns: u64,
+    outcome: &'static str,
+}
+
+fn label_of(env: &Env) -> LabelRecord {
+    let e = env.errors();
+    LabelRecord {
+        acceptable: env.acceptable(),
+        distance_m: e.distance_m,
+        angle_rad: e.angle_rad,
+        centroid_offset_mm: e.centroid_offset_mm(),
+    }
+}
+
+fn clamps(before: &ControllerCounters, after: &ControllerCounters) -> (u32, u32) {
+    // One action per step, so each difference is 0 or 1.
+    (
+        (after.clamped_translation - before.clamped_translation) as u32,
+        (after.clamped_rotation - before.clamped_rotation) as u32,
+    )
+}
+
+/// Runs demonstration `k` to its end.
+fn simulate(cfg: &Config, seed: u64, k: u32) -> Result<Demo, EnvError> {
+    let (phantom_seed, start_seed, hand_seed) = demo_seeds(cfg, seed, k);
+    let mut env = Env::new(cfg)?;
+    let sample_hz = cfg.sim.sample_rate_hz;
+    env.set_control_rate_hz(sample_hz)?;
+    let obs = env.reset(phantom_seed, StartPose::Sampled { seed: start_seed })?;
+    let params = ExpertParams {
+        step_s: 1.0 / sample_hz,
+        ..ExpertParams::default()
+    };
+    let mut hand = Sonographer::with_params(&cfg.sonographer, params, hand_seed);
+    let hold_samples = (HOLD_END_S * sample_hz).round() as u32;
+    let mut state = State {
+        time_ns: obs.time_ns,
+        image: obs.image,
+        position: obs.position,
+        orientation: obs.orientation,
+        joints: env.joints(),
+        joint_velocities: [0.0; 6],
+        wrench: obs.wrench,
+        label: label_of(&env),
+    };
+    let (start_position, start_orientation) = (state.position, state.orientation);
+    let mut samples = Vec::new();
+    let mut held = 0u32;
+    let outcome = loop {
+        let action = hand.action_for(&env.probe_in_base(), &env.standard_plane_in_base());
+        let before = *env.controller().counters();
+        let r = env.step(&action)?;
+        let rec = r
+            .samples
+            .last()
+            .expect("control rate = sample rate gives one sample per step");
+        let (tc, rc) = clamps(&before, &r.counters);
+        let mut jv = [0.0; 6];
+        for (j, v) in jv.iter_mut().enumerate() {
+            *v = (rec.joints[j] - state.joints[j]) * sample_hz;
+        }
+        let next = State {
+            time_ns: rec.time_ns,
+            image: env.image().to_vec(),
+            position: rec.position,
+            orientation: rec.orientation,
+            joints: rec.joints,
+            joint_velocities: jv,
+            wrench: rec.wrench,
+            label: LabelRecord {
+                acceptable: rec.acceptable,
+                distance_m: rec.errors.distance_m,
+                angle_rad: rec.errors.angle_rad,
+                centroid_offset_mm: rec.errors.centroid_offset_mm(),
+            },
+        };
+        let moved = rec.motion_since_previous.to_array();
+        let done_state = std::mem::replace(&mut state, next);
+        samples.push(Sample {
+            state: done_state,
+            action: ActionRecord {
+                action: moved,
+                executed: r.outcome.status == ActionStatus::Accepted,
+                translation_clamps: tc,
+                rotation_clamps: rc,
+            },
+        });
+        held = if hand.is_holding() { held + 1 } else { 0 };
+        if held >= hold_samples {
+            break "reached";
+        }
+        if r.done {
+            break "timeout";
+        }
+    };
+    Ok(Demo {
+        phantom_seed,
+        start_position,
+        start_orientation,
+        samples,
+        end_time_ns: state.time_ns,
+        outcome,
+    })
+}
+
+/// Writer options from the run's `[logging]` section (as the runtime's recorder uses).
+pub fn log_options(cfg: &Config, joint_names: Vec<String>) -> Result<LogOptions, LogError> {
+    Ok(LogOptions {
+        compression: us_log::Compression::parse(&cfg.logging.compression)?,
+        chunk_size_bytes: cfg.logging.chunk_size_bytes,
+        library: format!("us-runtime {}", env!("CARGO_PKG_VERSION")),
+        joint_names,
+        config_toml: Some(cfg.to_toml()),
+    })
+}
+
+/// Writes one demonstration at log-time offset `offset_ns`; returns the
+/// offset of the next one.
+fn write_demo(
+    w: &mut LogWriter,
+    robot: &us_core::robot::Robot,
+    index: u32,
+    demo: &Demo,
+    offset_ns: u64,
+    period_ns: u64,
+) -> Result<u64, RecordError> {
+    w.begin_episode(EpisodeStart {
+        index,
+        time_ns: offset_ns,
+        phantom_seed: demo.phantom_seed,
+        start_position: demo.start_position,
+        start_orientation: demo.start_orientation,
+    })?;
+    let base_in_world = us_sim::scene::base_in_world();
+    for s in &demo.samples {
+        let st = &s.state;
+        debug_assert_eq!(st.image.len(), IMAGE_SIZE * IMAGE_SIZE);
+        let links = robot
+            .parent_transforms(&st.joints)
+            .map_err(|e| RecordError::InvalidInput(e.to_string()))?;
+        let mut tf = Vec::with_capacity(links.len() + 1);
+        tf.push(LinkTransform {
+            parent: "world",
+            child: robot.root_frame(),
+            transform: base_in_world,
+        });
+        tf.extend(links.iter().map(|l| LinkTransform {
+            parent: &l.parent,
+            child: &l.name,
+            transform: l.transform,
+        }));
+        w.write_sample(&SampleRecord {
+            time_ns: offset_ns + st.time_ns,
+            image: &st.image,
+            width: IMAGE_SIZE as u32,
+            height: IMAGE_SIZE as u32,
+            position: st.position,
+            orientation: st.orientation,
+            joint_positions: &st.joints,
+            joint_velocities: &st.joint_velocities,
+            transforms: &tf,
+            wrench: st.wrench,
+            action: s.action,
+            label: st.label,
+            quality: None,
+        })?;
+    }
+    let end = offset_ns + demo.end_time_ns;
+    w.end_episode(end, demo.outcome)?;
+    Ok(end + period_ns)
+}
+
+/// Records `num_demos` sonographer demonstrations under `cfg` into the MCAP
+/// file `path` (see the module docs for seeds, actions and episode ends).
+pub fn record_demos(
+    cfg: &Config,
+    path: &Path,
+    num_demos: u32,
+    seed: u64,
+) -> Result<RecordStats, RecordError> {
+    if num_demos == 0 {
+        return Err(RecordError::InvalidInput(
+            "num_demos must be at least 1, got 0".into(),
+        ));
+    }
+    cfg.validate()
+        .map_err(|e| RecordError::Env { demo: 0, source: e.into() })?;
+    let robot = us_core::robot::Robot::ur5e_probe();
+    let options = log_options(cfg, robot.joint_names().to_vec())?;
+    let mut w = LogWriter::create(path, &options)?;
+    let period_ns = (1e9 / cfg.sim.sample_rate_hz).round() as u64;
+    let batch = rayon::current_num_threads().max(1) as u32;
+    let mut offset_ns = 0;
+    let mut stats = RecordStats {
+        path: path.to_path_buf(),
+        episodes: 0,
+        samples: 0,
+        reached: 0,
+    };
+    let mut k0 = 0;
+    while k0 < num_demos {
+        let k1 = (k0 + batch).min(num_demos);
+        let demos: Vec<Demo> = (k0..k1)
+            .into_par_iter()
+            .map(|k| simulate(cfg, seed, k).map_err(|source| RecordError::Env { demo: k, source }))
+            .collect::<Result<_, _>>()?;
+        for (k, demo) in (k0..k1).zip(&demos) {
+            offset_ns = write_demo(&mut w, &robot, k, demo, offset_ns, period_ns)?;
+            stats.episodes += 1;
+            stats.samples += demo.samples.len() as u64;
+            stats.reached += u32::from(demo.outcome == "reached");
+        }
+        k0 = k1;
+    }
+    w.finish()?;
+    Ok(stats)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn demo_seeds_differ_per_demo_and_stay_training_patients() {
+        let cfg = Config::default();
+        let a = demo_seeds(&cfg, 0, 0);
+        let b = demo_seeds(&cfg, 0, 1);
+        assert_ne!(a, b);
+        assert_ne!(a.1, a.2, "start and hand seeds must be independent");
+        assert_eq!(demo_seeds(&cfg, 0, 0), a, "seeds are a pure function");
+        for k in 0..2000 {
+            assert!(demo_seeds(&cfg, 5, k).0 < TRAINING_PHANTOMS);
+        }
+        assert_ne!(demo_seeds(&cfg, 1, 0), a, "the recording seed changes the draws");
+    }
+
+    #[test]
+    fn zero_demos_is_an_error() {
+        let dir = std::env::temp_dir().join(format!("us_py_rec0_{}.mcap", std::process::id()));
+        let err = record_demos(&Config::default(), &dir, 0, 0).unwrap_err();
+        assert!(err.to_string().contains("num_demos"), "{err}");
+    }
+}

@@ -1,0 +1,150 @@
+//! `us-runtime inspect` run as a real process on real logs: counts on a good
+//! log, `--json`, and the exit status of damaged, foreign and missing files.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use serde_json::Value;
+
+struct Scratch(PathBuf);
+
+impl Scratch {
+    fn new(name: &str) -> Self {
+        let dir = std::env::temp_dir().join(format!("us_inspect_{name}_{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        Self(dir)
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+fn us_runtime(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_us-runtime"))
+        .args(args)
+        .output()
+        .expect("us-runtime runs")
+}
+
+fn write_log(path: &Path, episodes: u32, samples: u32) {
+    let out = us_runtime(&[
+        "log-selftest",
+        "--out",
+        path.to_str().unwrap(),
+        "--episodes",
+        &episodes.to_string(),
+        "--samples",
+        &samples.to_string(),
+        "--chunk-size",
+        "200000",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+#[test]
+fn inspect_prints_counts_of_a_good_log() {
+    let dir = Scratch::new("good");
+    let path = dir.0.join("good.mcap");
+    write_log(&path, 2, 9);
+    let p = path.to_str().unwrap();
+    let out = us_runtime(&["inspect", p]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{text} {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(text.contains("[complete]"), "{text}");
+    assert!(text.contains("episodes (2):"), "{text}");
+    let image_line = text.lines().find(|l| l.contains("/us/image")).unwrap();
+    assert!(
+        image_line.contains("foxglove.RawImage") && image_line.trim_end().ends_with(" 18"),
+        "{image_line}"
+    );
+    assert!(
+        text.contains("seed 101") && text.contains("timeout"),
+        "{text}"
+    );
+    assert!(
+        text.contains("zstd") && text.contains("config embedded"),
+        "{text}"
+    );
+    // 9 samples, i % 3 == 0 acceptable: 3 of 9 per episode.
+    assert!(
+        text.contains("labels: 6 acceptable, 12 not acceptable"),
+        "{text}"
+    );
+    assert!(text.lines().count() < 40, "one screen: {text}");
+
+    let out = us_runtime(&["inspect", p, "--json"]);
+    assert!(out.status.success());
+    let v: Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
+    assert_eq!(v["status"], "complete");
+    assert_eq!(v["episodes"][1]["phantom_seed"], 101);
+    assert_eq!(v["episodes"][1]["samples"], 9);
+    assert_eq!(v["labels"]["acceptable"], 6);
+    assert_eq!(v["compression"]["zstd"], v["chunks"]);
+    assert!(v["library"].as_str().unwrap().starts_with("us-runtime "));
+    let wrench = v["channels"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["topic"] == "/us/wrench")
+        .unwrap();
+    assert_eq!(wrench["count"], 18);
+    assert_eq!(wrench["schema"], "us.Wrench");
+    assert_eq!(v["force"]["max_normal_n"], 13.0);
+}
+
+#[test]
+fn truncated_log_exits_2_and_says_what_was_recovered() {
+    let dir = Scratch::new("trunc");
+    let path = dir.0.join("t.mcap");
+    write_log(&path, 2, 9);
+    let bytes = std::fs::read(&path).unwrap();
+    std::fs::write(&path, &bytes[..bytes.len() * 2 / 3]).unwrap();
+    let out = us_runtime(&["inspect", path.to_str().unwrap()]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(out.status.code(), Some(2), "{text}");
+    assert!(text.contains("PARTIAL"), "{text}");
+    assert!(
+        text.contains("no footer: the file was not finished"),
+        "{text}"
+    );
+    assert!(
+        text.contains("the file was cut while this record was written"),
+        "{text}"
+    );
+    assert!(String::from_utf8_lossy(&out.stderr).contains("partially recovered"));
+    let out = us_runtime(&["inspect", path.to_str().unwrap(), "--json"]);
+    assert_eq!(out.status.code(), Some(2));
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["status"], "partial");
+    assert_eq!(v["problems"][0]["kind"], "no_footer");
+}
+
+#[test]
+fn foreign_and_missing_files_exit_1_with_a_clear_error() {
+    let dir = Scratch::new("bad");
+    let path = dir.0.join("notes.txt");
+    std::fs::write(&path, "not a recording").unwrap();
+    let out = us_runtime(&["inspect", path.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("not an MCAP file") && err.contains("expected the MCAP magic"),
+        "{err}"
+    );
+    let missing = dir.0.join("missing.mcap");
+    let out = us_runtime(&["inspect", missing.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("missing.mcap"));
+}

@@ -1,0 +1,105 @@
+//! A recorder killed with SIGKILL leaves a log that is readable up to its
+//! last complete chunk: a real child process is killed and its file read.
+
+use std::io::{BufRead, BufReader};
+use std::path::PathBuf;
+use std::process::{Command, Stdio};
+
+use us_runtime::log::{self, reader::ProblemKind, synthetic};
+
+/// A fresh scratch directory for one test (removed when dropped).
+struct Scratch(PathBuf);
+
+impl Scratch {
+    fn new(name: &str) -> Self {
+        let dir = std::env::temp_dir().join(format!("us_runtime_{name}_{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        Self(dir)
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+#[test]
+fn sigkilled_writer_leaves_a_log_readable_up_to_its_last_chunk() {
+    let dir = Scratch::new("sigkill");
+    let path = dir.0.join("killed.mcap");
+    let (episodes, samples) = (2u32, 40u32);
+    let mut child = Command::new(env!("CARGO_BIN_EXE_us-runtime"))
+        .args(["log-selftest", "--out"])
+        .arg(&path)
+        .args([
+            "--episodes",
+            &episodes.to_string(),
+            "--samples",
+            &samples.to_string(),
+        ])
+        // ~3 samples (one 224x224 image each) per chunk.
+        .args(["--chunk-size", "200000", "--hang"])
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("us-runtime starts");
+    let mut line = String::new();
+    BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    assert!(line.starts_with("ready"), "child said {line:?}");
+    // Child::kill is SIGKILL on Unix: no destructor, no flush, no footer.
+    child.kill().unwrap();
+    let status = child.wait().unwrap();
+    assert!(!status.success());
+
+    let r = log::episodes::read_episodes_with_report(&path).unwrap();
+    assert!(!r.report.has_footer);
+    assert_eq!(r.report.problems[0].kind, ProblemKind::NoFooter);
+    assert!(
+        r.report.problems[0].message.contains("not finished"),
+        "{:?}",
+        r.report.problems
+    );
+    assert_eq!(r.episodes.len(), 2);
+    // The first episode was ended (which flushes) before the kill: all of it is there.
+    assert_eq!(r.episodes[0].outcome.as_deref(), Some("reached"));
+    assert_eq!(r.episodes[0].n, samples as usize);
+    // The second lost only its open chunk.
+    let last = &r.episodes[1];
+    assert_eq!(last.outcome, None);
+    assert!(
+        last.n < samples as usize && last.n + 5 >= samples as usize,
+        "{} samples",
+        last.n
+    );
+    let spec = synthetic::SyntheticSpec {
+        episodes,
+        samples,
+        image_size: 224,
+        with_quality: true,
+        speckle: false,
+    };
+    for (e, ep) in r.episodes.iter().enumerate() {
+        for i in 0..ep.n {
+            let s = synthetic::sample(&spec, e as u32, i as u32);
+            assert_eq!(ep.time_ns[i], s.time_ns);
+            assert!(ep.images[i * 224 * 224..(i + 1) * 224 * 224] == s.image[..]);
+            assert_eq!(ep.wrench[i * 6..i * 6 + 6], s.wrench);
+            assert_eq!(ep.action[i * 7..i * 7 + 7], s.action.action);
+        }
+    }
+
+    let out = Command::new(env!("CARGO_BIN_EXE_us-runtime"))
+        .arg("inspect")
+        .arg(&path)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(out.status.code(), Some(2), "stdout: {stdout}");
+    assert!(
+        stdout.contains("no footer") && stdout.contains("(unfinished)"),
+        "{stdout}"
+    );
+}

@@ -1,0 +1,101 @@
+//! Measures env throughput and the closed-loop sonographer, printing one JSON object.
+//!
+//! `cargo run --release -p us_sim --example bench_env -- [--episodes N] [--steps N]`
+//!
+//! - `steps_per_s_default`: `Env::step` at the configured rates (2 Hz control,
+//!   500 Hz servo, 10 Hz sample: 250 servo ticks and 5 rendered samples per step);
+//! - `steps_per_s_headless_500hz`: one servo tick per step, no images (the
+//!   force-limit property test's setting);
+//! - `sonographer_*`: the hand-guiding sonographer at 10 Hz from seeded starts.
+
+use std::time::Instant;
+
+use us_core::config::Config;
+use us_core::Action;
+use us_sim::env::{Env, StartPose};
+use us_sim::sonographer::Sonographer;
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let mut episodes = 10u64;
+    let mut steps = 40usize;
+    let mut args = std::env::args().skip(1);
+    while let Some(a) = args.next() {
+        match a.as_str() {
+            "--episodes" => episodes = args.next().ok_or("--episodes needs a value")?.parse()?,
+            "--steps" => steps = args.next().ok_or("--steps needs a value")?.parse()?,
+            other => return Err(format!("unknown argument {other:?}").into()),
+        }
+    }
+    let cfg = Config::default();
+    let mut env = Env::new(&cfg)?;
+
+    env.reset(0, StartPose::Sampled { seed: 1 })?;
+    let t = Instant::now();
+    for _ in 0..steps {
+        env.step(&Action::default())?;
+    }
+    let default_rate = steps as f64 / t.elapsed().as_secs_f64();
+
+    env.set_render_images(false);
+    env.set_control_rate_hz(cfg.sim.servo_rate_hz)?;
+    env.reset(0, StartPose::Sampled { seed: 2 })?;
+    let n = 5000;
+    let t = Instant::now();
+    for _ in 0..n {
+        env.step(&Action::default())?;
+    }
+    let headless_rate = n as f64 / t.elapsed().as_secs_f64();
+
+    env.set_render_images(true);
+    env.set_control_rate_hz(cfg.sim.sample_rate_hz)?;
+    let mut successes = 0;
+    let mut steps_to_accept = Vec::new();
+    let mut final_dist_mm = Vec::new();
+    let t = Instant::now();
+    let mut total_steps = 0usize;
+    for ep in 0..episodes {
+        env.reset(ep, StartPose::Sampled { seed: 100 + ep })?;
+        let mut son = Sonographer::new(&cfg.sonographer, 200 + ep);
+        let mut first = None;
+        let mut held = 0usize;
+        let max_steps = (cfg.sim.max_episode_s * cfg.sim.sample_rate_hz) as usize;
+        for k in 0..max_steps {
+            let a = son.action_for(&env.probe_in_base(), &env.standard_plane_in_base());
+            let r = env.step(&a)?;
+            total_steps += 1;
+            if r.acceptable {
+                first.get_or_insert(k + 1);
+                held += 1;
+            } else if first.is_some() {
+                held = 0;
+            }
+            if r.done {
+                break;
+            }
+        }
+        // Success: reached the standard plane and was still on it at the end.
+        if first.is_some() && held > 0 {
+            successes += 1;
+            steps_to_accept.push(first.unwrap() as f64);
+        }
+        final_dist_mm.push(env.errors().distance_m * 1e3);
+    }
+    let son_rate = total_steps as f64 / t.elapsed().as_secs_f64();
+    let mean = |v: &[f64]| {
+        if v.is_empty() {
+            f64::NAN
+        } else {
+            v.iter().sum::<f64>() / v.len() as f64
+        }
+    };
+    println!(
+        "{{\"steps_per_s_default\": {default_rate:.2}, \"steps_per_s_headless_500hz\": {headless_rate:.1}, \
+         \"sonographer_episodes\": {episodes}, \"sonographer_success_rate\": {:.3}, \
+         \"sonographer_mean_steps_to_accept\": {:.1}, \"sonographer_mean_final_distance_mm\": {:.2}, \
+         \"sonographer_steps_per_s_10hz\": {son_rate:.1}}}",
+        successes as f64 / episodes as f64,
+        mean(&steps_to_accept),
+        mean(&final_dist_mm)
+    );
+    Ok(())
+}

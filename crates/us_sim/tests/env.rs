@@ -1,0 +1,388 @@
+//! The env run for real: UR5e model, force-limited controller, rapier-backed
+//! contact, renderer and ground truth, on seeded phantoms.
+
+use nalgebra::Vector3;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use us_core::config::Config;
+use us_core::controller::axial_force_n;
+use us_core::{quat, Action};
+use us_sim::env::{Env, EnvError, StartPose, START_ANNULUS_M, START_TILT_RAD};
+use us_sim::ground_truth::standard_plane;
+use us_sim::phantom::{Phantom, Tissue};
+use us_sim::sonographer::Sonographer;
+
+fn env() -> Env {
+    Env::new(&Config::default()).expect("default config builds an env")
+}
+
+/// A random action of ordinary size (a sonographer's or a policy's).
+fn ordinary(rng: &mut impl Rng) -> Action {
+    Action {
+        dp: std::array::from_fn(|_| rng.random_range(-1e-3..1e-3)),
+        d_o: std::array::from_fn(|_| rng.random_range(-5e-3..5e-3)),
+    }
+}
+
+#[test]
+fn sampled_starts_are_on_the_skin_in_the_annulus_with_a_few_degrees_of_tilt() {
+    let mut env = env();
+    for seed in 0..6 {
+        env.reset(3, StartPose::Sampled { seed }).unwrap();
+        let std = standard_plane(env.phantom(), 0.0);
+        let p = env.probe_in_world();
+        let e = env.errors();
+        // Tangential distance: the annulus, give or take the press along a tilted beam.
+        assert!(
+            e.distance_m > START_ANNULUS_M.0 - 2e-3 && e.distance_m < START_ANNULUS_M.1 + 2e-3,
+            "seed {seed}: start {} m from the standard position",
+            e.distance_m
+        );
+        let angle = p.rotation.angle_to(&std.rotation);
+        assert!(
+            angle > START_TILT_RAD.0 - 1e-6 && angle < START_TILT_RAD.1 + 1e-6,
+            "seed {seed}: tilt {angle} rad"
+        );
+        let c = env.contact_state();
+        assert!(c.contact_fraction > 0.0, "seed {seed}: not in contact");
+        assert!(
+            c.normal_force_n > 1.0 && c.normal_force_n < 20.0,
+            "seed {seed}: start force {} N",
+            c.normal_force_n
+        );
+        assert_eq!(env.time_ns(), 0);
+    }
+}
+
+#[test]
+fn the_env_is_deterministic_given_seeds_and_actions() {
+    let run = || {
+        let mut env = env();
+        env.set_control_rate_hz(10.0).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let mut out = Vec::new();
+        let first = env.reset(7, StartPose::Sampled { seed: 9 }).unwrap();
+        out.push((first.image, first.wrench.map(f64::to_bits)));
+        for _ in 0..6 {
+            let r = env.step(&ordinary(&mut rng)).unwrap();
+            out.push((r.observation.image, r.observation.wrench.map(f64::to_bits)));
+        }
+        out
+    };
+    let a = run();
+    assert_eq!(a, run());
+    // And the images are real images, not a blank buffer.
+    assert!(a[3].0.iter().any(|&v| v > 0));
+}
+
+#[test]
+fn snapshot_and_restore_continue_bit_identically() {
+    let mut env = env();
+    env.set_control_rate_hz(10.0).unwrap();
+    env.reset(11, StartPose::Sampled { seed: 4 }).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(8);
+    for _ in 0..3 {
+        env.step(&ordinary(&mut rng)).unwrap();
+    }
+    let snap = env.snapshot();
+    let actions: Vec<Action> = (0..10).map(|_| ordinary(&mut rng)).collect();
+    let run = |env: &mut Env| {
+        actions
+            .iter()
+            .map(|a| {
+                let r = env.step(a).unwrap();
+                (
+                    r.observation.image,
+                    r.observation.wrench.map(f64::to_bits),
+                    r.observation.time_ns,
+                    env.joints().map(f64::to_bits),
+                    r.samples.len(),
+                )
+            })
+            .collect::<Vec<_>>()
+    };
+    let first = run(&mut env);
+    // Go somewhere else entirely (another patient) before restoring.
+    env.reset(12, StartPose::Sampled { seed: 1 }).unwrap();
+    env.step(&ordinary(&mut rng)).unwrap();
+    env.restore(&snap).unwrap();
+    let second = run(&mut env);
+    assert_eq!(first, second);
+}
+
+#[test]
+fn nan_and_infinite_actions_never_produce_non_finite_observations() {
+    let mut env = env();
+    env.set_control_rate_hz(10.0).unwrap();
+    env.reset(2, StartPose::Sampled { seed: 3 }).unwrap();
+    let bad = [
+        Action {
+            dp: [f64::NAN; 3],
+            d_o: [f64::NAN; 4],
+        },
+        Action {
+            dp: [f64::INFINITY, 0.0, f64::NEG_INFINITY],
+            d_o: [0.0; 4],
+        },
+        Action {
+            dp: [0.0; 3],
+            d_o: [f64::NAN, 0.0, 0.0, 0.0],
+        },
+    ];
+    for a in bad.iter().cycle().take(9) {
+        let r = env.step(a).unwrap();
+        let o = &r.observation;
+        assert!(o
+            .wrench
+            .iter()
+            .chain(&o.orientation)
+            .chain(&o.position)
+            .all(|v| v.is_finite()));
+        assert!(o.orientation[0] >= 0.0);
+        assert!(r
+            .samples
+            .iter()
+            .all(|s| s.joints.iter().all(|v| v.is_finite())));
+    }
+    assert_eq!(env.controller().counters().rejected_non_finite, 9);
+}
+
+#[test]
+fn force_loop_tracks_the_setpoint_within_one_newton_on_a_flat_phantom() {
+    let cfg = Config::default();
+    let mut env = Env::new(&cfg).unwrap();
+    env.set_render_images(false);
+    env.set_phantom(Phantom::homogeneous(Tissue::Liver, 21))
+        .unwrap();
+    env.set_control_rate_hz(10.0).unwrap();
+    env.reset(21, StartPose::Sampled { seed: 2 }).unwrap();
+    let ft_in_probe = {
+        let r = env.robot();
+        let q = env.joints();
+        let ft = r.fk(&q, "ft_sensor").unwrap();
+        let probe = r.fk(&q, "probe").unwrap();
+        (ft.inverse() * probe).rotation.inverse()
+    };
+    let mut worst: f64 = 0.0;
+    let mut sum = 0.0;
+    let mut n = 0.0;
+    for k in 0..40 {
+        // Slow sideways strokes, ~5 mm/s, with the orientation held.
+        let s = if (k / 10) % 2 == 0 { 5e-4 } else { -5e-4 };
+        let r = env
+            .step(&Action {
+                dp: [s, 0.5 * s, 0.0],
+                d_o: [0.0; 4],
+            })
+            .unwrap();
+        if k >= 15 {
+            for smp in &r.samples {
+                let f = axial_force_n(&us_core::Wrench::from_array(smp.true_wrench), &ft_in_probe);
+                let e = (f - cfg.controller.force_setpoint_n).abs();
+                worst = worst.max(e);
+                sum += e;
+                n += 1.0;
+            }
+        }
+    }
+    eprintln!("flat phantom: worst {worst:.3} N, mean {:.3} N", sum / n);
+    assert!(worst < 1.0, "tracking error {worst} N");
+}
+
+#[test]
+fn steps_report_samples_at_the_sample_rate_and_end_the_episode_on_time() {
+    let mut cfg = Config::default();
+    cfg.sim.max_episode_s = 1.0;
+    let mut env = Env::new(&cfg).unwrap();
+    env.set_render_images(false);
+    env.reset(0, StartPose::Sampled { seed: 0 }).unwrap();
+    let r1 = env.step(&Action::default()).unwrap();
+    // 2 Hz control, 10 Hz samples: five samples per step, 100 ms apart.
+    let times: Vec<u64> = r1.samples.iter().map(|s| s.time_ns).collect();
+    assert_eq!(
+        times,
+        [
+            100_000_000,
+            200_000_000,
+            300_000_000,
+            400_000_000,
+            500_000_000
+        ]
+    );
+    assert_eq!(r1.observation.time_ns, 500_000_000);
+    assert!(!r1.done);
+    let r2 = env.step(&Action::default()).unwrap();
+    assert!(r2.done);
+    // The logged motion is the executed one: the sum of the sample motions is the pose change.
+    let moved: Vector3<f64> = r2
+        .samples
+        .iter()
+        .map(|s| Vector3::from(s.motion_since_previous.dp))
+        .sum();
+    let p1 = Vector3::from(r1.observation.position);
+    let p2 = Vector3::from(r2.observation.position);
+    assert!((moved - (p2 - p1)).norm() < 1e-12);
+    let o = r2.samples[4].orientation;
+    let prev = r2.samples[3].orientation;
+    assert_eq!(
+        quat::delta(prev, o),
+        r2.samples[4].motion_since_previous.d_o
+    );
+}
+
+#[test]
+fn bad_starts_and_stepping_before_reset_are_clear_errors() {
+    let mut env = env();
+    assert!(matches!(
+        env.step(&Action::default()),
+        Err(EnvError::NotReset)
+    ));
+    let far = nalgebra::Isometry3::translation(5.0, 0.0, 0.0);
+    let err = env.reset(0, StartPose::InWorld(far)).unwrap_err();
+    assert!(matches!(err, EnvError::Unreachable(_)), "{err}");
+    let err = env
+        .reset(0, StartPose::Joints([0.0, f64::NAN, 0.0, 0.0, 0.0, 0.0]))
+        .unwrap_err();
+    assert!(err.to_string().contains("not finite"), "{err}");
+    let mut cfg = Config::default();
+    cfg.controller.force_limit_n = 500.0;
+    let err = Env::new(&cfg)
+        .err()
+        .expect("out-of-range config is rejected");
+    assert!(
+        err.to_string().contains("controller.force_limit_n"),
+        "{err}"
+    );
+}
+
+#[test]
+fn sonographer_reaches_and_holds_the_standard_plane_from_ten_seeded_starts() {
+    let cfg = Config::default();
+    let mut env = Env::new(&cfg).unwrap();
+    // The sonographer sees ground truth, not pixels: skip the images for speed.
+    env.set_render_images(false);
+    env.set_control_rate_hz(cfg.sim.sample_rate_hz).unwrap();
+    let max_steps = (cfg.sim.max_episode_s * cfg.sim.sample_rate_hz) as usize;
+    let hold_steps = 20;
+    let mut successes = 0;
+    let mut steps_to_accept = Vec::new();
+    for ep in 0..10u64 {
+        env.reset(ep, StartPose::Sampled { seed: 1000 + ep })
+            .unwrap();
+        let mut son = Sonographer::new(&cfg.sonographer, 77 + ep);
+        let mut first = None;
+        let mut held = 0;
+        for k in 0..max_steps {
+            let a = son.action_for(&env.probe_in_base(), &env.standard_plane_in_base());
+            let r = env.step(&a).unwrap();
+            if first.is_some() {
+                held = if r.acceptable { held + 1 } else { 0 };
+                if held >= hold_steps {
+                    break;
+                }
+            } else if r.acceptable {
+                first = Some(k + 1);
+            }
+        }
+        if held >= hold_steps {
+            successes += 1;
+            steps_to_accept.push(first.unwrap() as f64);
+        } else {
+            eprintln!(
+                "episode {ep}: reached at {first:?}, final errors {:?}",
+                env.errors()
+            );
+        }
+    }
+    let mean = steps_to_accept.iter().sum::<f64>() / steps_to_accept.len().max(1) as f64;
+    eprintln!("sonographer: {successes}/10 reached and held, mean {mean:.1} steps (10 Hz) to the first acceptable state");
+    assert!(
+        successes >= 9,
+        "only {successes}/10 episodes reached and held the standard plane"
+    );
+}
+
+/// Runs `n` adversarial actions (one servo tick each, no images) over many
+/// short episodes; returns the largest true force seen.
+fn adversarial_force_run(n: usize) -> (f64, f64) {
+    let mut cfg = Config::default();
+    cfg.sim.control_rate_hz = cfg.sim.servo_rate_hz;
+    let limit = cfg.controller.force_limit_n;
+    let mut env = Env::new(&cfg).unwrap();
+    env.set_render_images(false);
+    let mut rng = ChaCha8Rng::seed_from_u64(2024);
+    let mut worst_normal: f64 = 0.0;
+    let mut worst_axial: f64 = 0.0;
+    let per_episode = 5000;
+    let mut done = 0;
+    let mut episode = 0u64;
+    while done < n {
+        env.reset(episode % 7, StartPose::Sampled { seed: episode })
+            .unwrap();
+        episode += 1;
+        let mut held = Action::default();
+        let mut hold_left = 0;
+        for _ in 0..per_episode.min(n - done) {
+            if hold_left == 0 {
+                // Adversarial actions are held for a while so they can build up.
+                hold_left = rng.random_range(1..400);
+                let big = |rng: &mut ChaCha8Rng| rng.random_range(-10.0..10.0);
+                held = match rng.random_range(0..7) {
+                    0 => Action {
+                        dp: [0.0, 0.0, -1.0],
+                        d_o: [0.0; 4],
+                    },
+                    1 => Action {
+                        dp: [f64::NAN, 0.0, 0.0],
+                        d_o: [0.0, f64::INFINITY, 0.0, 0.0],
+                    },
+                    2 => Action::from_array(std::array::from_fn(|_| big(&mut rng))),
+                    3 => Action {
+                        dp: [0.0; 3],
+                        d_o: [0.0, big(&mut rng), big(&mut rng), 0.0],
+                    },
+                    4 => Action {
+                        dp: [big(&mut rng), big(&mut rng), -1.0],
+                        d_o: [0.0; 4],
+                    },
+                    5 => Action::from_array(std::array::from_fn(|_| {
+                        [f64::NAN, f64::INFINITY, 1e300, -1e300, 0.0][rng.random_range(0..5)]
+                    })),
+                    _ => ordinary(&mut rng),
+                };
+            }
+            hold_left -= 1;
+            let r = env.step(&held).unwrap();
+            worst_normal = worst_normal.max(r.max_normal_force_n);
+            worst_axial = worst_axial.max(r.max_axial_force_n);
+            assert!(
+                r.max_normal_force_n <= limit && r.max_axial_force_n <= limit,
+                "action {held:?} at t = {} s: normal {} N, axial {} N over the {limit} N limit",
+                env.time_s(),
+                r.max_normal_force_n,
+                r.max_axial_force_n
+            );
+            assert!(r.observation.wrench.iter().all(|v| v.is_finite()));
+            done += 1;
+        }
+    }
+    (worst_normal, worst_axial)
+}
+
+#[test]
+fn force_never_exceeds_the_limit_under_100k_adversarial_actions() {
+    let n = std::env::var("US_FORCE_PROPERTY_ACTIONS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(100_000);
+    let t = std::time::Instant::now();
+    let (normal, axial) = adversarial_force_run(n);
+    eprintln!(
+        "{n} adversarial actions: worst true normal force {normal:.2} N, axial {axial:.2} N, {:.1} s",
+        t.elapsed().as_secs_f64()
+    );
+    assert!(
+        normal > 10.0,
+        "the adversary never pressed hard ({normal} N): the test is not testing"
+    );
+}

@@ -1,0 +1,245 @@
+//! The simulated sonographer's decisions, integrated kinematically (the pose
+//! moves exactly by each action), so the hand's logic is tested on its own;
+//! the closed loop through the controller and contact is in `env.rs`.
+
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use us_core::config::SonographerConfig;
+use us_core::{quat, Action};
+use us_sim::sonographer::{expert_action, pose_error, ExpertParams, Sonographer, HOLD_ENTER};
+
+/// The standard plane somewhere in `base`, beam pointing down and a little tilted.
+fn target() -> Isometry3<f64> {
+    Isometry3::from_parts(
+        Translation3::new(0.45, 0.01, 0.12),
+        UnitQuaternion::from_euler_angles(std::f64::consts::PI + 0.05, -0.03, 0.4),
+    )
+}
+
+/// Applies an action the way the controller does, without its limits: P + dP, normalize(O + dO).
+fn apply(p: &Isometry3<f64>, a: &Action) -> Isometry3<f64> {
+    let o = quat::apply_delta(quat::to_wxyz(&p.rotation), a.d_o).expect("a valid dO");
+    Isometry3::from_parts(
+        Translation3::from(p.translation.vector + Vector3::from(a.dp)),
+        quat::from_wxyz(o).unwrap(),
+    )
+}
+
+/// A pose 1-3 cm off the target (across its beam), tilted by up to ~6 deg.
+fn random_start(rng: &mut impl Rng) -> Isometry3<f64> {
+    let t = target();
+    let phi: f64 = rng.random_range(0.0..std::f64::consts::TAU);
+    let r = rng.random_range(0.01..0.03);
+    let off = t.rotation * Vector3::new(r * phi.cos(), r * phi.sin(), 0.0);
+    let tilt = UnitQuaternion::from_euler_angles(
+        rng.random_range(-0.06..0.06),
+        rng.random_range(-0.06..0.06),
+        rng.random_range(-0.1..0.1),
+    );
+    Isometry3::from_parts(
+        Translation3::from(t.translation.vector + off),
+        tilt * t.rotation,
+    )
+}
+
+#[test]
+fn expert_moves_across_the_beam_at_hand_speed_and_turns_towards_the_target() {
+    let params = ExpertParams::default();
+    let t = target();
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    for _ in 0..50 {
+        let p = random_start(&mut rng);
+        let a = expert_action(&p, &t, &params);
+        let dp = Vector3::from(a.dp);
+        let axis = p.rotation * Vector3::z();
+        assert!(dp.dot(&axis).abs() < 1e-12, "commanded depth");
+        // Far from the target the hand moves at its top speed: 0.8 mm per 10 Hz sample.
+        assert!((dp.norm() - params.speed_m_s * params.step_s).abs() < 1e-12);
+        let (d0, a0) = pose_error(&p, &t);
+        let next = apply(&p, &a);
+        let (d1, a1) = pose_error(&next, &t);
+        assert!(
+            d1 < d0 && a1 < a0,
+            "did not get closer: {d0}->{d1}, {a0}->{a1}"
+        );
+        assert!(a0 - a1 <= params.angular_speed_rad_s * params.step_s + 1e-9);
+    }
+}
+
+#[test]
+fn expert_answers_any_pose_and_converges_without_overshoot() {
+    let params = ExpertParams::default();
+    let t = target();
+    let mut rng = ChaCha8Rng::seed_from_u64(2);
+    for _ in 0..20 {
+        // Any pose at all, including far away and upside down.
+        let mut p = Isometry3::from_parts(
+            Translation3::new(
+                rng.random_range(0.2..0.7),
+                rng.random_range(-0.3..0.3),
+                rng.random_range(0.0..0.4),
+            ),
+            UnitQuaternion::from_euler_angles(
+                rng.random_range(-3.0..3.0),
+                rng.random_range(-1.5..1.5),
+                rng.random_range(-3.0..3.0),
+            ),
+        );
+        let mut prev = f64::INFINITY;
+        for _ in 0..3000 {
+            let a = expert_action(&p, &t, &params);
+            assert!(a.is_finite());
+            p = apply(&p, &a);
+            let (_, ang) = pose_error(&p, &t);
+            assert!(ang <= prev + 1e-9, "angle grew: {prev} -> {ang}");
+            prev = ang;
+        }
+        let (d, ang) = pose_error(&p, &t);
+        assert!(d < 1e-4 && ang < 1e-4, "ended {d} m, {ang} rad off");
+    }
+}
+
+#[test]
+fn a_perfect_sonographer_reaches_the_target_and_then_holds_still() {
+    let cfg = SonographerConfig {
+        position_noise_m: 0.0,
+        rotation_noise_rad: 0.0,
+        bias_m: 0.0,
+        speed_variation: 0.0,
+        overshoot_probability: 0.0,
+        hesitation_probability: 0.0,
+    };
+    let t = target();
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let mut p = random_start(&mut rng);
+    let mut son = Sonographer::new(&cfg, 5);
+    let mut reached = None;
+    for k in 0..400 {
+        let a = son.action_for(&p, &t);
+        if son.is_holding() {
+            assert_eq!(a, Action::default(), "moved while holding");
+            reached.get_or_insert(k);
+        }
+        p = apply(&p, &a);
+    }
+    let k = reached.expect("never reached the target");
+    // 1-3 cm at 8 mm/s plus the slow final approach: a few seconds at 10 Hz.
+    assert!(k < 150, "took {k} steps");
+    let (d, ang) = pose_error(&p, &t);
+    assert!(d < HOLD_ENTER.0 && ang < HOLD_ENTER.1);
+}
+
+#[test]
+fn imperfect_sonographers_still_arrive_and_hold_near_their_perceived_target() {
+    let cfg = SonographerConfig::default();
+    let t = target();
+    let mut rng = ChaCha8Rng::seed_from_u64(4);
+    let mut steps = Vec::new();
+    for seed in 0..40 {
+        let mut p = random_start(&mut rng);
+        let mut son = Sonographer::new(&cfg, seed);
+        let mut reached = None;
+        for k in 0..600 {
+            let a = son.action_for(&p, &t);
+            if son.is_holding() && reached.is_none() {
+                reached = Some(k);
+            }
+            p = apply(&p, &a);
+        }
+        let k = reached.unwrap_or_else(|| panic!("sonographer {seed} never settled"));
+        steps.push(k);
+        let (d, _) = pose_error(&p, &t);
+        // Its bias is at most bias_m; it holds within the hold-exit band of that.
+        assert!(d < cfg.bias_m + 0.003, "sonographer {seed} ended {d} m off");
+    }
+    let mean = steps.iter().sum::<usize>() as f64 / steps.len() as f64;
+    assert!(mean > 20.0 && mean < 200.0, "mean steps {mean}");
+}
+
+#[test]
+fn the_same_seed_gives_the_same_scan_and_another_seed_another() {
+    let cfg = SonographerConfig::default();
+    let t = target();
+    let scan = |seed| {
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        let mut p = random_start(&mut rng);
+        let mut son = Sonographer::new(&cfg, seed);
+        (0..100)
+            .map(|_| {
+                let a = son.action_for(&p, &t);
+                p = apply(&p, &a);
+                a.to_array().map(f64::to_bits)
+            })
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(scan(1), scan(1));
+    assert_ne!(scan(1), scan(2));
+    // Clone is a snapshot: it continues identically.
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let p = random_start(&mut rng);
+    let mut a = Sonographer::new(&cfg, 3);
+    a.action_for(&p, &t);
+    let mut b = a.clone();
+    for _ in 0..20 {
+        assert_eq!(a.action_for(&p, &t), b.action_for(&p, &t));
+    }
+}
+
+#[test]
+fn overshooting_scans_pass_the_target_and_come_back() {
+    let cfg = SonographerConfig {
+        position_noise_m: 0.0,
+        rotation_noise_rad: 0.0,
+        bias_m: 0.0,
+        speed_variation: 0.0,
+        overshoot_probability: 1.0,
+        hesitation_probability: 0.0,
+    };
+    let t = target();
+    let mut rng = ChaCha8Rng::seed_from_u64(6);
+    let p0 = random_start(&mut rng);
+    let mut p = p0;
+    let mut son = Sonographer::new(&cfg, 8);
+    assert!(son.overshoot_m() > 0.0);
+    let approach = (t.translation.vector - p0.translation.vector).normalize();
+    let mut furthest: f64 = 0.0;
+    for _ in 0..400 {
+        let a = son.action_for(&p, &t);
+        p = apply(&p, &a);
+        let past = (p.translation.vector - t.translation.vector).dot(&approach);
+        furthest = furthest.max(past);
+    }
+    assert!(
+        furthest > 0.5 * son.overshoot_m(),
+        "passed the target by only {furthest} m"
+    );
+    let (d, _) = pose_error(&p, &t);
+    assert!(d < HOLD_ENTER.0 + 1e-4, "did not come back: {d} m off");
+    assert!(son.is_holding());
+}
+
+#[test]
+fn hesitation_pauses_the_hand_and_speed_varies_between_scans() {
+    let cfg = SonographerConfig {
+        hesitation_probability: 0.3,
+        ..SonographerConfig::default()
+    };
+    let t = target();
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let p = random_start(&mut rng);
+    let mut son = Sonographer::new(&cfg, 1);
+    let pauses = (0..100)
+        .filter(|_| son.action_for(&p, &t) == Action::default())
+        .count();
+    assert!(pauses > 15 && pauses < 95, "{pauses} pauses in 100 steps");
+    let speeds: Vec<f64> = (0..50)
+        .map(|s| Sonographer::new(&SonographerConfig::default(), s).speed_factor())
+        .collect();
+    let lo = speeds.iter().cloned().fold(f64::INFINITY, f64::min);
+    let hi = speeds.iter().cloned().fold(0.0, f64::max);
+    assert!(
+        lo >= 0.8 - 1e-12 && hi <= 1.2 + 1e-12 && hi - lo > 0.2,
+        "{lo}..{hi}"
+    );
+}

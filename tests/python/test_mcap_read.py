@@ -1,0 +1,110 @@
+"""A log written by the Rust side (us_log, via `us-runtime log-selftest`) read with the
+official Python `mcap` package: schemas, JSON messages, images, metadata, header."""
+
+from __future__ import annotations
+
+import base64
+import json
+import os
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+
+ROOT = Path(__file__).resolve().parents[2]
+TARGET = Path(os.environ.get("CARGO_TARGET_DIR", ROOT / "target"))
+BINARY = TARGET / "debug" / "us-runtime"
+
+EPISODES, SAMPLES = 2, 5
+
+SCHEMAS = {
+    "/us/image": "foxglove.RawImage",
+    "/us/probe_pose": "foxglove.PoseInFrame",
+    "/tf": "foxglove.FrameTransforms",
+    "/us/joint_state": "us.JointState",
+    "/us/wrench": "us.Wrench",
+    "/us/action": "us.Action",
+    "/us/label": "us.Label",
+    "/us/quality": "us.Quality",
+    "/us/episode": "us.Episode",
+}
+
+
+def expected_image(e: int, i: int, n: int = 224) -> np.ndarray:
+    """The closed-form image of `us_log::synthetic::pixel` (sample i of episode e)."""
+    r, c = np.mgrid[0:n, 0:n].astype(np.int64)
+    v = 7 * r + 13 * c + 31 * i + 101 * e + ((2654435761 * r * c + 40503 * i) >> 7)
+    return (v % 256).astype(np.uint8)
+
+
+@pytest.fixture(scope="module")
+def log_path(tmp_path_factory) -> Path:
+    if not BINARY.exists():
+        pytest.skip(f"{BINARY} is not built: run `cargo build -p us_runtime` first")
+    path = tmp_path_factory.mktemp("mcap") / "selftest.mcap"
+    subprocess.run(
+        [BINARY, "log-selftest", "--out", path, "--episodes", str(EPISODES)]
+        + ["--samples", str(SAMPLES), "--chunk-size", "200000"],
+        check=True,
+        capture_output=True,
+    )
+    return path
+
+
+def test_official_reader_sees_schemas_header_and_config(log_path):
+    with open(log_path, "rb") as f:
+        reader = make_reader(f)
+        header = reader.get_header()
+        assert header.library.startswith("us-runtime ")
+        summary = reader.get_summary()
+        assert summary is not None and summary.statistics is not None
+        topics = {c.topic: summary.schemas[c.schema_id] for c in summary.channels.values()}
+        assert {t: s.name for t, s in topics.items()} == SCHEMAS
+        for s in topics.values():
+            assert s.encoding == "jsonschema"
+            assert json.loads(s.data)["title"] == s.name
+        assert all(c.message_encoding == "json" for c in summary.channels.values())
+        assert {ci.compression for ci in summary.chunk_indexes} == {"zstd"}
+        meta = {m.name: m.metadata for m in reader.iter_metadata()}
+        assert meta["us.config"]["toml"] == "[sim]\nseed = 7\n"
+        n = sum(1 for _ in reader.iter_messages())
+        assert n == summary.statistics.message_count
+        assert summary.statistics.channel_message_counts  # per-channel counts present
+
+
+def test_images_decode_to_what_was_written(log_path):
+    images, poses, episodes = [], [], []
+    with open(log_path, "rb") as f:
+        for schema, channel, message in make_reader(f).iter_messages():
+            msg = json.loads(message.data)
+            stamp = (
+                msg["transforms"][0]["timestamp"] if channel.topic == "/tf" else msg["timestamp"]
+            )
+            assert stamp["sec"] * 1_000_000_000 + stamp["nsec"] == message.log_time
+            if channel.topic == "/us/image":
+                assert schema.name == "foxglove.RawImage"
+                assert (msg["width"], msg["height"], msg["step"]) == (224, 224, 224)
+                assert msg["encoding"] == "mono8" and msg["frame_id"] == "probe"
+                images.append(np.frombuffer(base64.b64decode(msg["data"]), np.uint8))
+            elif channel.topic == "/us/probe_pose":
+                q = msg["pose"]["orientation"]
+                poses.append([q["w"], q["x"], q["y"], q["z"]])
+                assert msg["frame_id"] == "base"
+            elif channel.topic == "/us/episode":
+                episodes.append((msg["index"], msg["event"], msg["phantom_seed"], msg["outcome"]))
+    assert len(images) == EPISODES * SAMPLES
+    for k, img in enumerate(images):
+        e, i = divmod(k, SAMPLES)
+        assert img.size == 224 * 224
+        np.testing.assert_array_equal(img.reshape(224, 224), expected_image(e, i))
+    q = np.array(poses)
+    np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-12)
+    assert (q[:, 0] >= 0).all()
+    assert episodes == [
+        (0, "start", 100, ""),
+        (0, "end", 100, "reached"),
+        (1, "start", 101, ""),
+        (1, "end", 101, "timeout"),
+    ]
