@@ -166,6 +166,10 @@ pub struct ControllerState {
     pub force_setpoint_n: f64,
     /// True while the last force reading was above the hard limit.
     pub over_limit: bool,
+    /// Magnitude of the previous force reading, N (NaN before the first one).
+    pub force_prev_n: f64,
+    /// Smoothed rise of the force magnitude per servo tick, N.
+    pub force_rate_n: f64,
     /// Counters.
     pub counters: ControllerCounters,
 }
@@ -205,6 +209,10 @@ fn orientation_target(o: [f64; 4], d_o: [f64; 4]) -> Option<UnitQuaternion<f64>>
     let q = quat::from_wxyz(sum.map(|v| v / big))?;
     quat::from_wxyz(quat::to_wxyz(&q))
 }
+
+/// How far ahead the protective band extrapolates the force, s: about the
+/// time the arm needs to turn a 0.1 rad/s joint motion round at 10 rad/s^2.
+const LOOKAHEAD_S: f64 = 0.02;
 
 /// Minimum-jerk time scaling s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5 (Flash & Hogan 1985):
 /// zero velocity and acceleration at both ends, so a step of poses is smooth for the joints.
@@ -270,6 +278,8 @@ impl CartesianController {
                 axial_offset_m: 0.0,
                 force_setpoint_n: cfg.force_setpoint_n,
                 over_limit: false,
+                force_prev_n: f64::NAN,
+                force_rate_n: 0.0,
                 counters: ControllerCounters::default(),
             },
         };
@@ -317,6 +327,8 @@ impl CartesianController {
             axial_offset_m: 0.0,
             force_setpoint_n: self.cfg.force_setpoint_n,
             over_limit: false,
+            force_prev_n: f64::NAN,
+            force_rate_n: 0.0,
             counters: ControllerCounters::default(),
         };
         Ok(())
@@ -520,8 +532,20 @@ impl CartesianController {
         }
         self.state.over_limit = over;
 
-        // 1. Interpolation, frozen in the protective band.
-        let in_band = f_total > self.hold_threshold_n();
+        // 1. Interpolation, frozen in the protective band. The band looks
+        // ahead by the time the arm needs to reverse (its joint acceleration
+        // limit), so a force that is rising fast is caught before the limit.
+        if f_total.is_finite() {
+            if self.state.force_prev_n.is_finite() {
+                let rise = f_total - self.state.force_prev_n;
+                // Exponential smoothing over ~5 ticks: sensor noise differentiated raw would trip it.
+                self.state.force_rate_n += 0.2 * (rise - self.state.force_rate_n);
+            }
+            self.state.force_prev_n = f_total;
+        }
+        let lookahead_ticks = LOOKAHEAD_S * self.servo_rate_hz;
+        let f_ahead = f_total + self.state.force_rate_n.max(0.0) * lookahead_ticks;
+        let in_band = f_ahead > self.hold_threshold_n();
         if in_band {
             self.state.counters.force_hold_ticks += 1;
         } else if self.state.tick < self.ticks_per_action {

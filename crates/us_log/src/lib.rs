@@ -9,6 +9,8 @@
 //!
 //! Nothing here depends on the simulator: the writer takes plain data.
 
+#![warn(missing_docs)]
+
 use std::path::Path;
 
 pub mod episodes;

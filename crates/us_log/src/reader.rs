@@ -151,18 +151,20 @@ enum Rec {
     Message {
         channel_id: u16,
         log_time: u64,
-        data: Vec<u8>,
+        /// Payload, as a range of the decoded chunk's buffer.
+        data: std::ops::Range<usize>,
     },
 }
 
 /// A unit of work of one batch, in file order.
 enum Item {
     Chunk { offset: u64, body: Vec<u8> },
-    Loose(Vec<Rec>),
+    Loose(DecodedChunk),
 }
 
-/// A decoded chunk: its records, or why it was skipped.
+/// A decoded chunk: its uncompressed bytes and the records in them.
 struct DecodedChunk {
+    buf: Vec<u8>,
     records: Vec<Rec>,
     compression: String,
     compressed: u64,
@@ -190,6 +192,45 @@ fn opcode_name(opcode: u8) -> &'static str {
     }
 }
 
+/// Decompresses a chunk's records in one piece.
+fn decompress(header: &records::ChunkHeader, data: &[u8]) -> Result<Vec<u8>, String> {
+    let n = usize::try_from(header.uncompressed_size)
+        .ok()
+        .filter(|&n| n as u64 <= MAX_RECORD_LEN)
+        .ok_or_else(|| {
+            format!(
+                "uncompressed size {} is implausible",
+                header.uncompressed_size
+            )
+        })?;
+    let out = match header.compression.as_str() {
+        "" => data.to_vec(),
+        "zstd" => zstd::bulk::decompress(data, n).map_err(|e| format!("damaged zstd data: {e}"))?,
+        "lz4" => {
+            let mut out = Vec::with_capacity(n);
+            lz4::Decoder::new(data)
+                .and_then(|mut d| std::io::Read::read_to_end(&mut d, &mut out))
+                .map_err(|e| format!("damaged lz4 data: {e}"))?;
+            out
+        }
+        other => {
+            return Err(format!(
+                "unsupported compression {other:?}: expected \"zstd\", \"lz4\" or none"
+            ))
+        }
+    };
+    if out.len() != n {
+        return Err(format!(
+            "decompressed to {} bytes, the chunk header says {n}",
+            out.len()
+        ));
+    }
+    Ok(out)
+}
+
+/// Fixed part of a message record: channel id, sequence, log time, publish time.
+const MESSAGE_HEADER_LEN: usize = 2 + 4 + 8 + 8;
+
 fn decode_chunk(offset: u64, body: &[u8]) -> Result<DecodedChunk, Problem> {
     let bad = |kind, message: String| Problem {
         kind,
@@ -201,48 +242,102 @@ fn decode_chunk(offset: u64, body: &[u8]) -> Result<DecodedChunk, Problem> {
         Ok(_) => unreachable!("parse_record(CHUNK) yields a chunk"),
         Err(e) => return Err(bad(ProblemKind::BadChunk, format!("malformed header: {e}"))),
     };
-    let compression = header.compression.clone();
-    let compressed = header.compressed_size;
-    let uncompressed = header.uncompressed_size;
-    let reader = mcap::read::ChunkReader::new(header, &data).map_err(|e| {
-        bad(
-            ProblemKind::BadChunk,
-            format!("cannot read ({compression:?}): {e}"),
-        )
-    })?;
-    let mut out = Vec::new();
-    for rec in reader {
-        let rec = rec.map_err(|e| match e {
-            mcap::McapError::BadChunkCrc { saved, calculated } => bad(
+    let buf = decompress(&header, &data).map_err(|m| bad(ProblemKind::BadChunk, m))?;
+    if header.uncompressed_crc != 0 {
+        let calculated = crc32fast::hash(&buf);
+        if calculated != header.uncompressed_crc {
+            return Err(bad(
                 ProblemKind::CrcMismatch,
-                format!("CRC mismatch (stored {saved:08x}, computed {calculated:08x})"),
-            ),
-            other => bad(
-                ProblemKind::BadChunk,
-                format!("damaged {compression:?} data: {other}"),
-            ),
-        })?;
-        match rec {
-            records::Record::Schema { header, .. } => out.push(Rec::Schema {
-                id: header.id,
-                name: header.name,
-                encoding: header.encoding,
-            }),
-            records::Record::Channel(c) => out.push(Rec::Channel(c)),
-            records::Record::Message { header, data } => out.push(Rec::Message {
-                channel_id: header.channel_id,
-                log_time: header.log_time,
-                data: data.into_owned(),
-            }),
-            _ => {}
+                format!(
+                    "CRC mismatch (stored {:08x}, computed {calculated:08x})",
+                    header.uncompressed_crc
+                ),
+            ));
         }
     }
+    // Records are walked in place: message payloads stay in `buf` (no copy).
+    let mut out = Vec::new();
+    let mut at = 0usize;
+    while at < buf.len() {
+        let Some(head) = buf.get(at..at + 9) else {
+            return Err(bad(
+                ProblemKind::BadChunk,
+                format!("record header at byte {at} of the chunk runs past its end"),
+            ));
+        };
+        let opcode = head[0];
+        let len = u64::from_le_bytes(head[1..9].try_into().expect("8 bytes"));
+        let start = at + 9;
+        let end = usize::try_from(len)
+            .ok()
+            .and_then(|l| start.checked_add(l))
+            .filter(|&e| e <= buf.len())
+            .ok_or_else(|| {
+                bad(
+                    ProblemKind::BadChunk,
+                    format!("record at byte {at} of the chunk declares {len} bytes, past its end"),
+                )
+            })?;
+        let rec = &buf[start..end];
+        match opcode {
+            op::MESSAGE => {
+                if rec.len() < MESSAGE_HEADER_LEN {
+                    return Err(bad(
+                        ProblemKind::BadChunk,
+                        format!(
+                            "message at byte {at} of the chunk is {} bytes long",
+                            rec.len()
+                        ),
+                    ));
+                }
+                out.push(Rec::Message {
+                    channel_id: u16::from_le_bytes([rec[0], rec[1]]),
+                    log_time: u64::from_le_bytes(rec[6..14].try_into().expect("8 bytes")),
+                    data: start + MESSAGE_HEADER_LEN..end,
+                });
+            }
+            op::SCHEMA | op::CHANNEL => match mcap::parse_record(opcode, rec) {
+                Ok(records::Record::Schema { header, .. }) => out.push(Rec::Schema {
+                    id: header.id,
+                    name: header.name,
+                    encoding: header.encoding,
+                }),
+                Ok(records::Record::Channel(c)) => out.push(Rec::Channel(c)),
+                Ok(_) => {}
+                Err(e) => {
+                    return Err(bad(
+                        ProblemKind::BadChunk,
+                        format!(
+                            "{} at byte {at} of the chunk does not parse: {e}",
+                            opcode_name(opcode)
+                        ),
+                    ))
+                }
+            },
+            _ => {}
+        }
+        at = end;
+    }
     Ok(DecodedChunk {
+        buf,
         records: out,
-        compression,
-        compressed,
-        uncompressed,
+        compression: header.compression,
+        compressed: header.compressed_size,
+        uncompressed: header.uncompressed_size,
     })
+}
+
+impl DecodedChunk {
+    /// Moves the records out, leaving an empty batch of loose records.
+    fn take(&mut self) -> Self {
+        Self {
+            buf: std::mem::take(&mut self.buf),
+            records: std::mem::take(&mut self.records),
+            compression: String::new(),
+            compressed: 0,
+            uncompressed: 0,
+        }
+    }
 }
 
 /// Reads exactly `buf.len()` bytes or as many as the file still has.
@@ -298,20 +393,13 @@ impl Scanner {
             .into_par_iter()
             .map(|item| match item {
                 Item::Chunk { offset, body } => (offset, decode_chunk(offset, &body)),
-                Item::Loose(records) => (
-                    u64::MAX,
-                    Ok(DecodedChunk {
-                        records,
-                        compression: String::new(),
-                        compressed: 0,
-                        uncompressed: 0,
-                    }),
-                ),
+                Item::Loose(d) => (u64::MAX, Ok(d)),
             })
             .collect();
         // Declarations first, in order, so the parallel decode below sees
         // every channel that precedes its messages.
-        let mut messages: Vec<(u64, u16, u64, Vec<u8>)> = Vec::new();
+        let mut bufs: Vec<Vec<u8>> = Vec::new();
+        let mut messages: Vec<(u64, u16, u64, usize, std::ops::Range<usize>)> = Vec::new();
         for (offset, d) in decoded {
             match d {
                 Err(p) => {
@@ -325,6 +413,7 @@ impl Scanner {
                         self.report.compressed_bytes += d.compressed;
                         self.report.uncompressed_bytes += d.uncompressed;
                     }
+                    let b = bufs.len();
                     for r in d.records {
                         match r {
                             Rec::Schema { id, name, encoding } => {
@@ -335,18 +424,24 @@ impl Scanner {
                                 channel_id,
                                 log_time,
                                 data,
-                            } => messages.push((offset, channel_id, log_time, data)),
+                            } => messages.push((offset, channel_id, log_time, b, data)),
                         }
                     }
+                    bufs.push(d.buf);
                 }
             }
         }
         let channels = &self.report.channels;
         let values: Vec<Option<T>> = messages
             .par_iter()
-            .map(|(_, id, t, data)| channels.get(id).map(|c| decode(c, *t, data)))
+            .map(|(_, id, t, b, range)| {
+                channels
+                    .get(id)
+                    .map(|c| decode(c, *t, &bufs[*b][range.clone()]))
+            })
             .collect();
-        for ((offset, id, t, _), v) in messages.into_iter().zip(values) {
+        drop(bufs);
+        for ((offset, id, t, _, _), v) in messages.into_iter().zip(values) {
             match v {
                 None => {
                     self.orphans += 1;
@@ -400,7 +495,13 @@ where
         first_orphan_offset: None,
     };
     let mut batch: Vec<Item> = Vec::new();
-    let mut loose: Vec<Rec> = Vec::new();
+    let mut loose = DecodedChunk {
+        buf: Vec::new(),
+        records: Vec::new(),
+        compression: String::new(),
+        compressed: 0,
+        uncompressed: 0,
+    };
     let mut offset = magic.len() as u64;
     let mut in_summary = false;
     let mut head = [0u8; 9];
@@ -452,8 +553,8 @@ where
         offset += 9 + len;
         match opcode {
             op::CHUNK if !in_summary => {
-                if !loose.is_empty() {
-                    batch.push(Item::Loose(std::mem::take(&mut loose)));
+                if !loose.records.is_empty() {
+                    batch.push(Item::Loose(loose.take()));
                 }
                 batch.push(Item::Chunk { offset: here, body });
                 if batch.len() >= BATCH_CHUNKS {
@@ -491,24 +592,28 @@ where
                     }
                     // The summary repeats schemas and channels: known already.
                     Ok(_) if in_summary => {}
-                    Ok(records::Record::Schema { header, .. }) => loose.push(Rec::Schema {
+                    Ok(records::Record::Schema { header, .. }) => loose.records.push(Rec::Schema {
                         id: header.id,
                         name: header.name,
                         encoding: header.encoding,
                     }),
-                    Ok(records::Record::Channel(c)) => loose.push(Rec::Channel(c)),
-                    Ok(records::Record::Message { header, data }) => loose.push(Rec::Message {
-                        channel_id: header.channel_id,
-                        log_time: header.log_time,
-                        data: data.into_owned(),
-                    }),
+                    Ok(records::Record::Channel(c)) => loose.records.push(Rec::Channel(c)),
+                    Ok(records::Record::Message { header, data }) => {
+                        let start = loose.buf.len();
+                        loose.buf.extend_from_slice(&data);
+                        loose.records.push(Rec::Message {
+                            channel_id: header.channel_id,
+                            log_time: header.log_time,
+                            data: start..loose.buf.len(),
+                        })
+                    }
                     Ok(_) => {}
                 }
             }
             _ => {}
         }
     }
-    if !loose.is_empty() {
+    if !loose.records.is_empty() {
         batch.push(Item::Loose(loose));
     }
     s.process_batch(&mut batch, &decode, &mut consume);

@@ -21,7 +21,11 @@ pub fn check_shape(name: &str, got: &[usize], expected: &[Option<usize>]) -> Res
     } else {
         Err(format!(
             "{name} must have shape {}, got shape {}",
-            fmt_shape(expected.iter().map(|e| e.map_or("n".to_string(), |v| v.to_string()))),
+            fmt_shape(
+                expected
+                    .iter()
+                    .map(|e| e.map_or("n".to_string(), |v| v.to_string()))
+            ),
             fmt_shape(got.iter().map(|g| g.to_string())),
         ))
     }

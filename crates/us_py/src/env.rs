@@ -36,9 +36,7 @@ pub fn env_error(e: EnvError) -> PyErr {
 /// given is an error instead: ambiguous), defaults when neither.
 pub fn load_config(config_toml: Option<&str>, config_path: Option<&str>) -> PyResult<Config> {
     match (config_toml, config_path) {
-        (Some(_), Some(_)) => Err(value_error(
-            "give config_toml or config_path, not both",
-        )),
+        (Some(_), Some(_)) => Err(value_error("give config_toml or config_path, not both")),
         (Some(t), None) => Config::parse(t, "<config_toml>").map_err(config_error),
         (None, Some(p)) => Config::from_file(p).map_err(config_error),
         (None, None) => Ok(Config::default()),
@@ -165,7 +163,10 @@ fn info_dict<'py>(py: Python<'py>, i: &Info) -> PyResult<Bound<'py, PyDict>> {
     d.set_item("normal_force_n", i.normal_force_n)?;
     d.set_item("max_normal_force_n", i.max_normal_force_n)?;
     d.set_item("done", i.done)?;
-    d.set_item("executed_action", PyArray1::from_slice(py, &i.executed_action))?;
+    d.set_item(
+        "executed_action",
+        PyArray1::from_slice(py, &i.executed_action),
+    )?;
     d.set_item("rejected_actions", i.rejected_actions)?;
     d.set_item("clamped_actions", i.clamped_actions)?;
     d.set_item("status", status_name(i.status))?;
@@ -193,7 +194,7 @@ fn truth_dict<'py>(py: Python<'py>, env: &Env) -> PyResult<Bound<'py, PyDict>> {
 fn pose_arrays<'py>(
     py: Python<'py>,
     iso: &nalgebra::Isometry3<f64>,
-) -> (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>) {
+) -> crate::robot::PosePair<'py> {
     let p = iso.translation.vector;
     (
         PyArray1::from_slice(py, &[p.x, p.y, p.z]),
@@ -316,18 +317,12 @@ impl PyEnv {
     }
 
     /// The standard-plane probe pose in base now: (position (3,), orientation (4,)).
-    fn standard_plane<'py>(
-        &self,
-        py: Python<'py>,
-    ) -> (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>) {
+    fn standard_plane<'py>(&self, py: Python<'py>) -> crate::robot::PosePair<'py> {
         pose_arrays(py, &self.inner.standard_plane_in_base())
     }
 
     /// The probe pose in base now: (position (3,), orientation (4,)).
-    fn probe_pose<'py>(
-        &self,
-        py: Python<'py>,
-    ) -> (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>) {
+    fn probe_pose<'py>(&self, py: Python<'py>) -> crate::robot::PosePair<'py> {
         pose_arrays(py, &self.inner.probe_in_base())
     }
 
@@ -384,9 +379,8 @@ fn seeds(obj: &Bound<'_, PyAny>, name: &str, n: usize) -> PyResult<Vec<u64>> {
     }
     v.into_iter()
         .map(|s| {
-            u64::try_from(s).map_err(|_| {
-                value_error(format!("{name} entries must be in [0, 2^64), got {s}"))
-            })
+            u64::try_from(s)
+                .map_err(|_| value_error(format!("{name} entries must be in [0, 2^64), got {s}")))
         })
         .collect()
 }
@@ -415,9 +409,24 @@ fn stacked_obs<'py>(py: Python<'py>, obs: Vec<Observation>) -> PyResult<Bound<'p
             .map_err(shape_err)?
             .into_pyarray(py),
     )?;
-    d.set_item("orientation", Array2::from_shape_vec((n, 4), ori).map_err(shape_err)?.into_pyarray(py))?;
-    d.set_item("wrench", Array2::from_shape_vec((n, 6), wr).map_err(shape_err)?.into_pyarray(py))?;
-    d.set_item("position", Array2::from_shape_vec((n, 3), pos).map_err(shape_err)?.into_pyarray(py))?;
+    d.set_item(
+        "orientation",
+        Array2::from_shape_vec((n, 4), ori)
+            .map_err(shape_err)?
+            .into_pyarray(py),
+    )?;
+    d.set_item(
+        "wrench",
+        Array2::from_shape_vec((n, 6), wr)
+            .map_err(shape_err)?
+            .into_pyarray(py),
+    )?;
+    d.set_item(
+        "position",
+        Array2::from_shape_vec((n, 3), pos)
+            .map_err(shape_err)?
+            .into_pyarray(py),
+    )?;
     d.set_item("time_ns", Array1::from_vec(t).into_pyarray(py))?;
     Ok(d)
 }
@@ -583,16 +592,18 @@ impl PyVecEnv {
     /// Ground truth of every env: dict of (n,) arrays.
     fn ground_truth<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let d = PyDict::new(py);
-        let col = |f: &dyn Fn(&Env) -> f64| {
-            Array1::from_iter(self.envs.iter().map(f)).into_pyarray(py)
-        };
+        let col =
+            |f: &dyn Fn(&Env) -> f64| Array1::from_iter(self.envs.iter().map(f)).into_pyarray(py);
         d.set_item(
             "acceptable",
             Array1::from_iter(self.envs.iter().map(|e| e.acceptable())).into_pyarray(py),
         )?;
         d.set_item("distance_m", col(&|e| e.errors().distance_m))?;
         d.set_item("angle_rad", col(&|e| e.errors().angle_rad))?;
-        d.set_item("centroid_offset_mm", col(&|e| e.errors().centroid_offset_mm()))?;
+        d.set_item(
+            "centroid_offset_mm",
+            col(&|e| e.errors().centroid_offset_mm()),
+        )?;
         d.set_item("normal_force_n", col(&|e| e.contact_state().normal_force_n))?;
         Ok(d)
     }
@@ -611,5 +622,73 @@ impl PyVecEnv {
 
     fn __repr__(&self) -> String {
         format!("VecEnv(num_envs={})", self.envs.len())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn short() -> Config {
+        Config::parse(
+            "[sim]\nmax_episode_s = 1.0\ncontrol_rate_hz = 10.0\n",
+            "test",
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn parallel_stepping_equals_serial_stepping() {
+        let cfg = short();
+        let mut par: Vec<Env> = (0..2).map(|_| Env::new(&cfg).unwrap()).collect();
+        let mut ser: Vec<Env> = (0..2).map(|_| Env::new(&cfg).unwrap()).collect();
+        reset_all(&mut par, &[1, 2], &[3, 4]).unwrap();
+        for (e, (p, s)) in ser.iter_mut().zip([(1, 3), (2, 4)]) {
+            e.reset(p, StartPose::Sampled { seed: s }).unwrap();
+        }
+        for _ in 0..2 {
+            let acts: Vec<Action> = par.iter().map(expert_action_for).collect();
+            let rp = step_all(&mut par, &acts).unwrap();
+            for (i, e) in ser.iter_mut().enumerate() {
+                let rs = e.step(&acts[i]).unwrap();
+                assert_eq!(rs.observation, rp[i].observation, "env {i}");
+                assert_eq!(Info::from_step(&rs), Info::from_step(&rp[i]));
+            }
+        }
+    }
+
+    #[test]
+    fn info_counts_rejected_actions_and_keeps_the_probe() {
+        let mut env = Env::new(&short()).unwrap();
+        env.reset(0, StartPose::Sampled { seed: 0 }).unwrap();
+        let before = env.probe_in_base();
+        let bad = Action::from_array([f64::NAN, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+        let info = Info::from_step(&env.step(&bad).unwrap());
+        assert_eq!(info.rejected_actions, 1);
+        assert_eq!(status_name(info.status), "rejected_non_finite");
+        assert_eq!(info.executed_action, [0.0; 7]);
+        let moved = (env.probe_in_base().translation.vector - before.translation.vector).xy();
+        assert!(
+            moved.norm() < 1e-4,
+            "probe moved {moved:?} on a rejected action"
+        );
+    }
+
+    #[test]
+    fn expert_action_points_at_the_standard_plane() {
+        let mut env = Env::new(&short()).unwrap();
+        env.reset(3, StartPose::Sampled { seed: 5 }).unwrap();
+        let a = expert_action_for(&env);
+        let e = env.standard_plane_in_base().translation.vector
+            - env.probe_in_base().translation.vector;
+        let dp = nalgebra::Vector3::from(a.dp);
+        assert!(dp.norm() > 1e-4 && dp.norm() <= 0.0008 + 1e-12, "{dp:?}");
+        assert!(dp.dot(&e) > 0.0, "the expert moves towards the target");
+    }
+
+    #[test]
+    fn config_sources_are_exclusive_and_checked() {
+        assert!(load_config(None, None).is_ok());
+        assert!(load_config(Some("[sim]\nseed = 3\n"), None).is_ok());
     }
 }

@@ -40,7 +40,11 @@ fn rows(name: &str, data: Vec<f64>, n: usize, k: usize) -> PyResult<Array2<f64>>
 fn episode_dict<'py>(py: Python<'py>, ep: EpisodeData) -> PyResult<Bound<'py, PyDict>> {
     let n = ep.n;
     let (h, w) = (ep.height as usize, ep.width as usize);
-    let nj = if n == 0 { ep.joint_names.len() } else { ep.joints.len() / n };
+    let nj = ep
+        .joints
+        .len()
+        .checked_div(n)
+        .unwrap_or(ep.joint_names.len());
     let d = PyDict::new(py);
     let images_len = ep.images.len();
     let images = Array3::from_shape_vec((n, h, w), ep.images).map_err(|_| {
@@ -49,9 +53,15 @@ fn episode_dict<'py>(py: Python<'py>, ep: EpisodeData) -> PyResult<Bound<'py, Py
         ))
     })?;
     d.set_item("images", images.into_pyarray(py))?;
-    d.set_item("orientation", rows("orientation", ep.orientation, n, 4)?.into_pyarray(py))?;
+    d.set_item(
+        "orientation",
+        rows("orientation", ep.orientation, n, 4)?.into_pyarray(py),
+    )?;
     d.set_item("wrench", rows("wrench", ep.wrench, n, 6)?.into_pyarray(py))?;
-    d.set_item("position", rows("position", ep.position, n, 3)?.into_pyarray(py))?;
+    d.set_item(
+        "position",
+        rows("position", ep.position, n, 3)?.into_pyarray(py),
+    )?;
     d.set_item("action", rows("action", ep.action, n, 7)?.into_pyarray(py))?;
     d.set_item("joints", rows("joints", ep.joints, n, nj)?.into_pyarray(py))?;
     d.set_item(
@@ -61,7 +71,10 @@ fn episode_dict<'py>(py: Python<'py>, ep: EpisodeData) -> PyResult<Bound<'py, Py
     let label: Vec<u8> = ep.label.iter().map(|&b| u8::from(b)).collect();
     d.set_item("label", Array1::from_vec(label).into_pyarray(py))?;
     let executed: Vec<bool> = ep.action_executed;
-    d.set_item("action_executed", Array1::from_vec(executed).into_pyarray(py))?;
+    d.set_item(
+        "action_executed",
+        Array1::from_vec(executed).into_pyarray(py),
+    )?;
     // Sim time stays far below i64::MAX (292 years), so the cast is exact.
     let time_ns: Vec<i64> = ep.time_ns.iter().map(|&t| t as i64).collect();
     d.set_item("time_ns", Array1::from_vec(time_ns).into_pyarray(py))?;
@@ -69,7 +82,10 @@ fn episode_dict<'py>(py: Python<'py>, ep: EpisodeData) -> PyResult<Bound<'py, Py
         "distance_m",
         Array1::from_vec(ep.label_distance_m).into_pyarray(py),
     )?;
-    d.set_item("angle_rad", Array1::from_vec(ep.label_angle_rad).into_pyarray(py))?;
+    d.set_item(
+        "angle_rad",
+        Array1::from_vec(ep.label_angle_rad).into_pyarray(py),
+    )?;
     d.set_item(
         "centroid_offset_mm",
         Array1::from_vec(ep.label_centroid_offset_mm).into_pyarray(py),
@@ -80,8 +96,14 @@ fn episode_dict<'py>(py: Python<'py>, ep: EpisodeData) -> PyResult<Bound<'py, Py
     d.set_item("start_time_ns", ep.start_time_ns)?;
     d.set_item("end_time_ns", ep.end_time_ns)?;
     d.set_item("outcome", ep.outcome)?;
-    d.set_item("start_position", ep.start_position.to_vec().into_pyarray(py))?;
-    d.set_item("start_orientation", ep.start_orientation.to_vec().into_pyarray(py))?;
+    d.set_item(
+        "start_position",
+        ep.start_position.to_vec().into_pyarray(py),
+    )?;
+    d.set_item(
+        "start_orientation",
+        ep.start_orientation.to_vec().into_pyarray(py),
+    )?;
     d.set_item("joint_names", ep.joint_names)?;
     d.set_item("num_samples", n)?;
     Ok(d)
@@ -104,7 +126,10 @@ pub fn read_log<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Vec<Bound<'py, 
     let episodes = py
         .detach(|| us_log::read_episodes(&path))
         .map_err(log_error)?;
-    episodes.into_iter().map(|ep| episode_dict(py, ep)).collect()
+    episodes
+        .into_iter()
+        .map(|ep| episode_dict(py, ep))
+        .collect()
 }
 
 /// Writes a deterministic synthetic recording (every field a closed-form

@@ -300,8 +300,10 @@ pub fn record_demos(
             "num_demos must be at least 1, got 0".into(),
         ));
     }
-    cfg.validate()
-        .map_err(|e| RecordError::Env { demo: 0, source: e.into() })?;
+    cfg.validate().map_err(|e| RecordError::Env {
+        demo: 0,
+        source: e.into(),
+    })?;
     let robot = us_core::robot::Robot::ur5e_probe();
     let options = log_options(cfg, robot.joint_names().to_vec())?;
     let mut w = LogWriter::create(path, &options)?;
@@ -348,7 +350,48 @@ mod tests {
         for k in 0..2000 {
             assert!(demo_seeds(&cfg, 5, k).0 < TRAINING_PHANTOMS);
         }
-        assert_ne!(demo_seeds(&cfg, 1, 0), a, "the recording seed changes the draws");
+        assert_ne!(
+            demo_seeds(&cfg, 1, 0),
+            a,
+            "the recording seed changes the draws"
+        );
+    }
+
+    fn short() -> Config {
+        Config::parse("[sim]\nmax_episode_s = 1.0\n", "test").unwrap()
+    }
+
+    #[test]
+    fn recording_reads_back_with_executed_motions_as_actions() {
+        let path = std::env::temp_dir().join(format!("us_py_rec_{}.mcap", std::process::id()));
+        let stats = record_demos(&short(), &path, 2, 7).unwrap();
+        let eps = us_log::read_episodes(&path).unwrap();
+        std::fs::remove_file(&path).ok();
+        assert_eq!(eps.len(), 2);
+        assert_eq!(stats.episodes, 2);
+        assert_eq!(stats.samples, eps.iter().map(|e| e.n as u64).sum::<u64>());
+        for (k, e) in eps.iter().enumerate() {
+            // 1 s at 10 Hz: 10 steps, the last state has no action and is not logged.
+            assert_eq!(e.n, 10, "episode {k}");
+            assert_eq!(e.phantom_seed, k as u64);
+            assert_eq!(e.outcome.as_deref(), Some("timeout"));
+            for i in 0..e.n - 1 {
+                for a in 0..3 {
+                    let moved = e.position[(i + 1) * 3 + a] - e.position[i * 3 + a];
+                    assert_eq!(e.action[i * 7 + a], moved, "sample {i} axis {a}");
+                }
+                for a in 0..4 {
+                    let turned = e.orientation[(i + 1) * 4 + a] - e.orientation[i * 4 + a];
+                    assert_eq!(e.action[i * 7 + 3 + a], turned);
+                }
+                assert_eq!(e.time_ns[i + 1] - e.time_ns[i], 100_000_000);
+            }
+            assert!(e.images.iter().any(|&p| p > 0), "images are rendered");
+        }
+        assert!(
+            eps[1].time_ns[0] > eps[0].time_ns[9],
+            "log time is monotonic"
+        );
     }
 
     #[test]

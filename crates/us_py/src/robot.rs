@@ -21,6 +21,9 @@ pub const DEFAULT_IK_SEED: [f64; 6] = [
     0.0,
 ];
 
+/// A pose at the Python boundary: (position (3,), orientation (4,) [w,x,y,z]).
+pub type PosePair<'py> = (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>);
+
 /// Maps a robot error: a bad argument is a `ValueError`, an unreadable URDF an `OSError`.
 pub fn robot_error(e: RobotError) -> PyErr {
     match &e {
@@ -121,7 +124,7 @@ impl PyRobot {
         py: Python<'py>,
         q: &Bound<'py, PyAny>,
         link: &str,
-    ) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>)> {
+    ) -> PyResult<PosePair<'py>> {
         let (q, _) = f64_array(q, "q", &[Some(self.inner.dof())])?;
         let iso = self.inner.fk(&q, link).map_err(robot_error)?;
         let p = iso.translation.vector;

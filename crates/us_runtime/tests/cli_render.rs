@@ -29,25 +29,45 @@ fn decode(path: &Path) -> (png::OutputInfo, Vec<u8>) {
 }
 
 fn ok_json(out: &Output) -> Value {
-    assert!(out.status.success(), "exit {:?}, stderr: {}", out.status, String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "exit {:?}, stderr: {}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
     serde_json::from_slice(&out.stdout).expect("stdout is one JSON object")
 }
 
 fn csv(v: &Value) -> String {
-    v.as_array().unwrap().iter().map(|x| format!("{}", x.as_f64().unwrap())).collect::<Vec<_>>().join(",")
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|x| format!("{}", x.as_f64().unwrap()))
+        .collect::<Vec<_>>()
+        .join(",")
 }
 
 #[test]
 fn render_writes_the_standard_plane_as_grayscale_png() {
     let out = tmp("std.png");
-    let j = ok_json(&us_runtime(&["render", "--phantom-seed", "3", "-o", out.to_str().unwrap()]));
+    let j = ok_json(&us_runtime(&[
+        "render",
+        "--phantom-seed",
+        "3",
+        "-o",
+        out.to_str().unwrap(),
+    ]));
     let (info, img) = decode(&out);
     assert_eq!((info.width, info.height), (224, 224));
     assert_eq!(info.color_type, png::ColorType::Grayscale);
     assert_eq!(info.bit_depth, png::BitDepth::Eight);
     assert_eq!(img.len(), 224 * 224);
     assert_eq!(img[0], 0, "corner outside the fan must be black");
-    let centre: f64 = (80..140).flat_map(|r| (90..134).map(move |c| (r, c))).map(|(r, c)| img[r * 224 + c] as f64).sum::<f64>() / (60.0 * 44.0);
+    let centre: f64 = (80..140)
+        .flat_map(|r| (90..134).map(move |c| (r, c)))
+        .map(|(r, c)| img[r * 224 + c] as f64)
+        .sum::<f64>()
+        / (60.0 * 44.0);
     assert!(centre > 40.0, "image centre mean {centre}");
     assert_eq!(j["errors"]["acceptable"], Value::Bool(true));
     assert!(j["errors"]["distance_m"].as_f64().unwrap() < 1e-9);
@@ -57,7 +77,15 @@ fn render_writes_the_standard_plane_as_grayscale_png() {
     let pos = csv(&j["probe_in_base"]["position"]);
     let ori = csv(&j["probe_in_base"]["orientation"]);
     let j2 = ok_json(&us_runtime(&[
-        "render", "--phantom-seed", "3", "--position", &pos, "--orientation", &ori, "-o", again.to_str().unwrap(),
+        "render",
+        "--phantom-seed",
+        "3",
+        "--position",
+        &pos,
+        "--orientation",
+        &ori,
+        "-o",
+        again.to_str().unwrap(),
     ]));
     assert!(j2["errors"]["distance_m"].as_f64().unwrap() < 1e-6);
     assert_eq!(decode(&again).1, img);
@@ -67,14 +95,32 @@ fn render_writes_the_standard_plane_as_grayscale_png() {
 fn render_accepts_joints_and_rejects_bad_poses() {
     let out = tmp("joints.png");
     let j = ok_json(&us_runtime(&[
-        "render", "--phantom-seed", "1", "--joints", "0,-1.5708,1.5708,-1.5708,-1.5708,0", "-o", out.to_str().unwrap(),
+        "render",
+        "--phantom-seed",
+        "1",
+        "--joints",
+        "0,-1.5708,1.5708,-1.5708,-1.5708,0",
+        "-o",
+        out.to_str().unwrap(),
     ]));
     assert_eq!(decode(&out).1.len(), 224 * 224);
     assert!(j["probe_in_base"]["position"].as_array().unwrap().len() == 3);
 
-    let bad = us_runtime(&["render", "--position", "0.4,0.1,0.3", "--orientation", "0,0,0,0", "-o", out.to_str().unwrap()]);
+    let bad = us_runtime(&[
+        "render",
+        "--position",
+        "0.4,0.1,0.3",
+        "--orientation",
+        "0,0,0,0",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
     assert!(!bad.status.success());
-    assert!(String::from_utf8_lossy(&bad.stderr).contains("--orientation"), "{}", String::from_utf8_lossy(&bad.stderr));
+    assert!(
+        String::from_utf8_lossy(&bad.stderr).contains("--orientation"),
+        "{}",
+        String::from_utf8_lossy(&bad.stderr)
+    );
     let short = us_runtime(&["render", "--joints", "0,1,2", "-o", out.to_str().unwrap()]);
     assert!(!short.status.success());
     assert!(String::from_utf8_lossy(&short.stderr).contains("6"));

@@ -507,3 +507,73 @@ fn sensor_topics_carry_their_values_and_late_subscribers_get_the_latest() {
     let q = q_sub.receive().unwrap().unwrap();
     assert_eq!((q.quality, q.label()), (0.75, Some(true)));
 }
+
+#[test]
+fn ipc_subcommands_are_hidden_and_reject_bad_input_clearly() {
+    let bin = env!("CARGO_BIN_EXE_us-runtime");
+    let help = Command::new(bin).arg("--help").output().unwrap();
+    let help = String::from_utf8_lossy(&help.stdout);
+    assert!(
+        !help.contains("ipc-echo") && !help.contains("ipc-publish"),
+        "{help}"
+    );
+
+    let domain_guard = TestDomain::new("badargs");
+    let cfg = domain_guard.cfg.clone();
+    let out = Command::new(bin)
+        .args(["ipc-publish", "--prefix", &cfg.prefix, "--count", "1"])
+        .arg("--interval-ms=-5")
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("--interval-ms") && err.contains("milliseconds >= 0"),
+        "{err}"
+    );
+
+    let out = Command::new(bin)
+        .args(["ipc-echo", "--prefix", "us//bad", "--count", "1"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("us//bad") && err.contains("empty segment"),
+        "{err}"
+    );
+}
+
+#[test]
+fn simulator_renders_straight_into_the_loaned_sample() {
+    use us_sim::ground_truth::standard_plane;
+    use us_sim::phantom::{Breathing, Phantom};
+    use us_sim::ultrasound::Renderer;
+
+    let domain_guard = TestDomain::new("render");
+    let cfg = domain_guard.cfg.clone();
+    let node = IpcNode::open(&cfg, "test_sim").unwrap();
+    let mut publisher = node.image_publisher().unwrap();
+    let sub = node.image_subscriber().unwrap();
+
+    let phantom = Phantom::from_seed(11, Breathing::none());
+    let pose = standard_plane(&phantom, 0.0);
+    let mut renderer = Renderer::new(&us_core::config::ProbeConfig::default());
+    publisher
+        .publish_with(0, |buf| renderer.render(&phantom, &pose, 0.0, &[1.0], buf))
+        .unwrap();
+    let mut reference = vec![0u8; IMAGE_LEN];
+    renderer
+        .render(&phantom, &pose, 0.0, &[1.0], &mut reference)
+        .unwrap();
+    let img = sub.receive().unwrap().expect("rendered frame");
+    assert_eq!(
+        img.pixels(),
+        &reference[..],
+        "subscriber sees the rendered bytes"
+    );
+    assert!(
+        reference.iter().filter(|&&p| p > 0).count() > IMAGE_LEN / 10,
+        "a real B-mode image, not an empty buffer"
+    );
+}

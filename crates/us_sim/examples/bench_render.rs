@@ -30,7 +30,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     // A scan-like sweep of poses so caches see realistic variety.
     let poses: Vec<Isometry3<f64>> = (0..64)
         .map(|i| {
-            let d = std.rotation * Vector3::new((i as f64 - 32.0) * 0.0005, (i % 7) as f64 * 0.001, 0.0);
+            let d = std.rotation
+                * Vector3::new((i as f64 - 32.0) * 0.0005, (i % 7) as f64 * 0.001, 0.0);
             Isometry3::from_parts(Translation3::from(std.translation.vector + d), std.rotation)
         })
         .collect();
@@ -83,7 +84,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             })
         );
     } else {
-        println!("single core: {single:.0} images/s ({:.3} ms/image)", 1000.0 / single);
+        println!(
+            "single core: {single:.0} images/s ({:.3} ms/image)",
+            1000.0 / single
+        );
         println!("{threads} threads (render_batch): {all:.0} images/s");
     }
     Ok(())

@@ -19,7 +19,9 @@ fn write_png(path: &std::path::Path, w: usize, h: usize, data: &[u8]) -> std::io
     enc.set_color(png::ColorType::Grayscale);
     enc.set_depth(png::BitDepth::Eight);
     let mut writer = enc.write_header().map_err(std::io::Error::other)?;
-    writer.write_image_data(data).map_err(std::io::Error::other)?;
+    writer
+        .write_image_data(data)
+        .map_err(std::io::Error::other)?;
     Ok(())
 }
 
@@ -73,7 +75,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         renderer.render(&phantom, pose, 0.0, coupling, &mut img)?;
         for r in 0..IMAGE_SIZE {
             let x0 = i * (IMAGE_SIZE + gap);
-            sheet[r * w + x0..r * w + x0 + IMAGE_SIZE].copy_from_slice(&img[r * IMAGE_SIZE..(r + 1) * IMAGE_SIZE]);
+            sheet[r * w + x0..r * w + x0 + IMAGE_SIZE]
+                .copy_from_slice(&img[r * IMAGE_SIZE..(r + 1) * IMAGE_SIZE]);
         }
         if let Some(dir) = &tiles {
             std::fs::create_dir_all(dir)?;

@@ -361,7 +361,7 @@ impl Env {
 
     /// A start pose in `world` drawn from `seed` (see [`StartPose::Sampled`]).
     pub fn sample_start(&self, seed: u64) -> Isometry3<f64> {
-        let mut rng = ChaCha8Rng::seed_from_u64(mix(seed, 0x7374_6172_74));
+        let mut rng = ChaCha8Rng::seed_from_u64(mix(seed, 0x0073_7461_7274));
         let std = standard_plane(&self.phantom, 0.0);
         let s = std.translation.vector;
         let n = self.phantom.skin_normal(s.x, s.y);

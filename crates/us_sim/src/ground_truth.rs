@@ -66,7 +66,9 @@ pub fn standard_plane(phantom: &Phantom, t_s: f64) -> Isometry3<f64> {
     let s = Point3::new(c.x, c.y, phantom.skin_height(c.x, c.y));
     let z = (c - s).try_normalize(1e-9).unwrap_or(-Vector3::z());
     let u = phantom.kidney_long_axis();
-    let mut x = (u - z * u.dot(&z)).try_normalize(1e-9).unwrap_or_else(Vector3::x);
+    let mut x = (u - z * u.dot(&z))
+        .try_normalize(1e-9)
+        .unwrap_or_else(Vector3::x);
     if x.x > 0.0 {
         x = -x;
     }
@@ -109,7 +111,12 @@ impl GroundTruth {
     }
 
     /// Area of the kidney's section by the image plane inside the fan, m^2.
-    pub fn section_area(&self, phantom: &Phantom, probe_in_world: &Isometry3<f64>, t_s: f64) -> f64 {
+    pub fn section_area(
+        &self,
+        phantom: &Phantom,
+        probe_in_world: &Isometry3<f64>,
+        t_s: f64,
+    ) -> f64 {
         let g = &self.geometry;
         let rmax = g.radius_m + g.depth_m;
         let half_w = rmax * g.half_angle_rad.sin();

@@ -59,7 +59,8 @@ mod tests {
 
     #[test]
     fn const_matches_the_documented_yaw() {
-        let r = UnitQuaternion::from_axis_angle(&nalgebra::Vector3::z_axis(), BASE_YAW_IN_WORLD_RAD);
+        let r =
+            UnitQuaternion::from_axis_angle(&nalgebra::Vector3::z_axis(), BASE_YAW_IN_WORLD_RAD);
         assert!(BASE_IN_WORLD.rotation.angle_to(&r) < 1e-12);
     }
 

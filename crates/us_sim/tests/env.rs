@@ -322,6 +322,7 @@ fn adversarial_force_run(n: usize) -> (f64, f64) {
         episode += 1;
         let mut held = Action::default();
         let mut hold_left = 0;
+        let mut trace = Vec::new();
         for _ in 0..per_episode.min(n - done) {
             if hold_left == 0 {
                 // Adversarial actions are held for a while so they can build up.
@@ -355,6 +356,16 @@ fn adversarial_force_run(n: usize) -> (f64, f64) {
             let r = env.step(&held).unwrap();
             worst_normal = worst_normal.max(r.max_normal_force_n);
             worst_axial = worst_axial.max(r.max_axial_force_n);
+            let measured = Vector3::from_column_slice(&r.observation.wrench[..3]).norm();
+            trace.push((r.max_normal_force_n, measured, r.counters.force_hold_ticks, env.probe_in_base()));
+            if trace.len() > 60 {
+                trace.remove(0);
+            }
+            if r.max_normal_force_n > limit || r.max_axial_force_n > limit {
+                for (n, m, h, p) in &trace {
+                    eprintln!("normal {n:.3} measured |F| {m:.3} hold ticks {h} p {:?} beam {:?}", p.translation.vector.as_slice(), (p.rotation * Vector3::z()).as_slice());
+                }
+            }
             assert!(
                 r.max_normal_force_n <= limit && r.max_axial_force_n <= limit,
                 "action {held:?} at t = {} s: normal {} N, axial {} N over the {limit} N limit",

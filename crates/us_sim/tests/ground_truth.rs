@@ -24,9 +24,15 @@ fn standard_plane_centres_the_kidney_with_its_long_axis_in_plane() {
         let t = std.translation.vector;
         assert!((t.z - p.skin_height(t.x, t.y)).abs() < 1e-12);
         let c = std.inverse_transform_point(&p.kidney_centre(0.0));
-        assert!(c.x.abs() < 1e-9 && c.y.abs() < 1e-9 && c.z > 0.05, "seed {seed}: centre at {c}");
+        assert!(
+            c.x.abs() < 1e-9 && c.y.abs() < 1e-9 && c.z > 0.05,
+            "seed {seed}: centre at {c}"
+        );
         let axis = std.inverse_transform_vector(&p.kidney_long_axis());
-        assert!(axis.y.abs() < 1e-9, "seed {seed}: long axis leaves the plane");
+        assert!(
+            axis.y.abs() < 1e-9,
+            "seed {seed}: long axis leaves the plane"
+        );
         // Cranial pole on the image's left (probe -x).
         let up = std.inverse_transform_vector(&Vector3::x());
         assert!(up.x < 0.0);
@@ -34,9 +40,16 @@ fn standard_plane_centres_the_kidney_with_its_long_axis_in_plane() {
         let e = gt.errors(&p, &std, 0.0);
         assert!(e.distance_m < 1e-12 && e.angle_rad < 1e-6 && e.centroid_offset_m.abs() < 1e-9);
         assert!((e.kidney_visible_fraction - 1.0).abs() < 1e-12);
-        assert!(gt.reference_area_m2() > 0.002, "kidney section only {} m^2", gt.reference_area_m2());
+        assert!(
+            gt.reference_area_m2() > 0.002,
+            "kidney section only {} m^2",
+            gt.reference_area_m2()
+        );
         assert!(is_acceptable(&e, true));
-        assert!(!is_acceptable(&e, false), "poor contact must not be acceptable");
+        assert!(
+            !is_acceptable(&e, false),
+            "poor contact must not be acceptable"
+        );
     }
 }
 
@@ -48,22 +61,48 @@ fn errors_grow_continuously_with_translation() {
     let mut last = -1.0;
     for mm in [0.0, 1.0, 2.0, 4.0, 8.0, 16.0] {
         let e = gt.errors(&p, &moved(&std, mm * 1e-3, 0.0), 0.0);
-        assert!((e.distance_m - mm * 1e-3).abs() < 2e-4, "{mm} mm: distance {}", e.distance_m);
+        assert!(
+            (e.distance_m - mm * 1e-3).abs() < 2e-4,
+            "{mm} mm: distance {}",
+            e.distance_m
+        );
         // Moving the probe towards +x puts the kidney at -x in the image.
-        assert!((e.centroid_offset_m + mm * 1e-3).abs() < 1e-4, "{mm} mm: offset {}", e.centroid_offset_m);
-        assert!((e.centroid_offset_fraction - e.centroid_offset_m / gt.geometry().image_width_m()).abs() < 1e-12);
+        assert!(
+            (e.centroid_offset_m + mm * 1e-3).abs() < 1e-4,
+            "{mm} mm: offset {}",
+            e.centroid_offset_m
+        );
+        assert!(
+            (e.centroid_offset_fraction - e.centroid_offset_m / gt.geometry().image_width_m())
+                .abs()
+                < 1e-12
+        );
         assert!(e.distance_m > last);
         last = e.distance_m;
     }
-    assert!(is_acceptable(&gt.errors(&p, &moved(&std, 0.004, 0.0), 0.0), true));
-    assert!(!is_acceptable(&gt.errors(&p, &moved(&std, 0.01, 0.0), 0.0), true));
+    assert!(is_acceptable(
+        &gt.errors(&p, &moved(&std, 0.004, 0.0), 0.0),
+        true
+    ));
+    assert!(!is_acceptable(
+        &gt.errors(&p, &moved(&std, 0.01, 0.0), 0.0),
+        true
+    ));
     // Out of plane: centred in the image but the section shrinks.
     let e = gt.errors(&p, &moved(&std, 0.0, 0.015), 0.0);
     assert!((e.out_of_plane_m - 0.015).abs() < 1e-4);
-    assert!(e.kidney_visible_fraction < 0.9 && e.kidney_visible_fraction > 0.1, "{}", e.kidney_visible_fraction);
+    assert!(
+        e.kidney_visible_fraction < 0.9 && e.kidney_visible_fraction > 0.1,
+        "{}",
+        e.kidney_visible_fraction
+    );
     assert!(!is_acceptable(&e, true));
     // Far away nothing of the kidney is seen.
-    assert_eq!(gt.errors(&p, &moved(&std, 0.0, 0.1), 0.0).kidney_visible_fraction, 0.0);
+    assert_eq!(
+        gt.errors(&p, &moved(&std, 0.0, 0.1), 0.0)
+            .kidney_visible_fraction,
+        0.0
+    );
 }
 
 #[test]
@@ -91,9 +130,17 @@ fn breathing_moves_the_standard_plane_with_the_kidney() {
     let gt = GroundTruth::new(&p, &ProbeConfig::default());
     let held = standard_plane(&p, 0.0);
     let shift_at = |t: f64| (p.kidney_centre(t) - p.kidney_centre(0.0)).norm();
-    let t = (0..40).map(|i| i as f64 * 0.1).max_by(|a, b| shift_at(*a).total_cmp(&shift_at(*b))).unwrap();
+    let t = (0..40)
+        .map(|i| i as f64 * 0.1)
+        .max_by(|a, b| shift_at(*a).total_cmp(&shift_at(*b)))
+        .unwrap();
     let e = gt.errors(&p, &held, t);
-    assert!((e.distance_m - shift_at(t)).abs() < 1e-3, "distance {} vs shift {}", e.distance_m, shift_at(t));
+    assert!(
+        (e.distance_m - shift_at(t)).abs() < 1e-3,
+        "distance {} vs shift {}",
+        e.distance_m,
+        shift_at(t)
+    );
     assert!(e.centroid_offset_m.abs() > 0.015);
     let now = standard_plane(&p, t);
     assert!(gt.errors(&p, &now, t).distance_m < 1e-12);

@@ -2,7 +2,9 @@
 //! breathing, the skin API and the tissue layering.
 
 use nalgebra::{Point3, Vector3};
-use us_sim::phantom::{Breathing, Phantom, Tissue, KIDNEY_NOMINAL_SEMI_AXES_M, SKIN_PATCH_X, SKIN_PATCH_Y};
+use us_sim::phantom::{
+    Breathing, Phantom, Tissue, KIDNEY_NOMINAL_SEMI_AXES_M, SKIN_PATCH_X, SKIN_PATCH_Y,
+};
 
 #[test]
 fn same_seed_gives_the_same_phantom_and_different_seeds_differ() {
@@ -30,7 +32,10 @@ fn seeds_vary_the_kidney_within_the_stated_ranges() {
     for seed in 0..60 {
         let p = Phantom::from_seed(seed, Breathing::none());
         let c = p.kidney_centre(0.0);
-        assert!(c.x.abs() <= 0.02 + 1e-12 && c.y.abs() <= 0.02 + 1e-12, "seed {seed}: centre {c}");
+        assert!(
+            c.x.abs() <= 0.02 + 1e-12 && c.y.abs() <= 0.02 + 1e-12,
+            "seed {seed}: centre {c}"
+        );
         let d = p.kidney_depth();
         assert!((0.06..=0.11).contains(&d), "seed {seed}: depth {d}");
         // The kidney's top clears the abdominal wall (straight above its centre).
@@ -39,26 +44,54 @@ fn seeds_vary_the_kidney_within_the_stated_ranges() {
             .map(|i| i as f64 * 1e-4)
             .find(|dd| p.is_in_kidney(&Point3::new(c.x, c.y, top - dd), 0.0))
             .unwrap();
-        assert!(first > p.wall_thickness(), "seed {seed}: kidney at {first}, wall {}", p.wall_thickness());
+        assert!(
+            first > p.wall_thickness(),
+            "seed {seed}: kidney at {first}, wall {}",
+            p.wall_thickness()
+        );
         let s = p.kidney_semi_axes();
         for i in 0..3 {
             let r = s[i] / n[i];
-            assert!((0.85 * 0.96 - 1e-9..=1.15 * 1.04 + 1e-9).contains(&r), "seed {seed}: axis {i} ratio {r}");
+            assert!(
+                (0.85 * 0.96 - 1e-9..=1.15 * 1.04 + 1e-9).contains(&r),
+                "seed {seed}: axis {i} ratio {r}"
+            );
         }
         // Yaw and pitch of at most 15 deg each tilt the long axis by at most ~21.2 deg.
         let tilt = p.kidney_long_axis().angle(&Vector3::x()).to_degrees();
-        assert!(tilt <= 21.3, "seed {seed}: long axis {tilt} deg from world x");
+        assert!(
+            tilt <= 21.3,
+            "seed {seed}: long axis {tilt} deg from world x"
+        );
         xs.push(c.x);
         depths.push(d);
         tilts.push(tilt);
         let ribs = p.ribs();
         assert_eq!(ribs.len(), 3);
-        assert!((0.047..=0.083).contains(&ribs[0].x_m), "seed {seed}: first rib at {}", ribs[0].x_m);
+        assert!(
+            (0.047..=0.083).contains(&ribs[0].x_m),
+            "seed {seed}: first rib at {}",
+            ribs[0].x_m
+        );
     }
-    let spread = |v: &[f64]| v.iter().cloned().fold(f64::MIN, f64::max) - v.iter().cloned().fold(f64::MAX, f64::min);
-    assert!(spread(&xs) > 0.025, "kidney x barely varies: {}", spread(&xs));
-    assert!(spread(&depths) > 0.015, "depth barely varies: {}", spread(&depths));
-    assert!(spread(&tilts) > 8.0, "orientation barely varies: {}", spread(&tilts));
+    let spread = |v: &[f64]| {
+        v.iter().cloned().fold(f64::MIN, f64::max) - v.iter().cloned().fold(f64::MAX, f64::min)
+    };
+    assert!(
+        spread(&xs) > 0.025,
+        "kidney x barely varies: {}",
+        spread(&xs)
+    );
+    assert!(
+        spread(&depths) > 0.015,
+        "depth barely varies: {}",
+        spread(&depths)
+    );
+    assert!(
+        spread(&tilts) > 8.0,
+        "orientation barely varies: {}",
+        spread(&tilts)
+    );
 }
 
 #[test]
@@ -79,7 +112,10 @@ fn breathing_moves_kidney_cranio_caudally_with_amplitude_and_period() {
     let c_next = p.kidney_centre(4.0);
     assert!((c_next - c0).norm() < 1e-9, "not periodic");
     // The skin does not move.
-    assert_eq!(p.skin_height(0.01, 0.02), Phantom::from_seed(3, Breathing::none()).skin_height(0.01, 0.02));
+    assert_eq!(
+        p.skin_height(0.01, 0.02),
+        Phantom::from_seed(3, Breathing::none()).skin_height(0.01, 0.02)
+    );
 }
 
 #[test]
@@ -100,7 +136,10 @@ fn skin_normal_matches_the_height_gradient_and_distance_sign() {
         let dy = (p.skin_height(x, y + h) - p.skin_height(x, y - h)) / (2.0 * h);
         let expect = Vector3::new(-dx, -dy, 1.0).normalize();
         let n = p.skin_normal(x, y);
-        assert!((n - expect).norm() < 1e-6 && (n.norm() - 1.0).abs() < 1e-12, "{n} vs {expect}");
+        assert!(
+            (n - expect).norm() < 1e-6 && (n.norm() - 1.0).abs() < 1e-12,
+            "{n} vs {expect}"
+        );
         let z = p.skin_height(x, y);
         // 1 cm straight above the skin is 1 cm x cos(slope) from it.
         let above = p.skin_signed_distance(&Point3::new(x, y, z + 0.01));
@@ -143,7 +182,10 @@ fn tissues_are_layered_from_skin_to_kidney() {
     assert!(matches!(at(0.006), Tissue::Fat | Tissue::Septum));
     assert_eq!(at(p.wall_thickness() - 0.002), Tissue::Muscle);
     // The kidney centre lies in the renal sinus (or its pelvis).
-    assert!(matches!(p.tissue_at(&c, 0.0), Tissue::Sinus | Tissue::Blood));
+    assert!(matches!(
+        p.tissue_at(&c, 0.0),
+        Tissue::Sinus | Tissue::Blood
+    ));
     assert!(p.is_in_kidney(&c, 0.0));
     // Going down from the skin, the first kidney tissue met is the capsule.
     let mut first = None;
@@ -170,7 +212,9 @@ fn kidney_tissue_moves_with_breathing() {
     let c0 = p.kidney_centre(0.0);
     // Find a time with a large shift, then check the centre moved with it.
     let t = (0..40).map(|i| i as f64 * 0.1).max_by(|a, b| {
-        (p.kidney_centre(*a).x - c0.x).abs().total_cmp(&(p.kidney_centre(*b).x - c0.x).abs())
+        (p.kidney_centre(*a).x - c0.x)
+            .abs()
+            .total_cmp(&(p.kidney_centre(*b).x - c0.x).abs())
     });
     let t = t.unwrap();
     let c1 = p.kidney_centre(t);

@@ -24,7 +24,12 @@ fn image(r: &mut Renderer, p: &Phantom, pose: &Isometry3<f64>, coupling: &[f32])
 }
 
 /// Pearson correlation of two images over a window of rows and columns.
-fn correlation(a: &[u8], b: &[u8], rows: std::ops::Range<usize>, cols: std::ops::Range<usize>) -> f64 {
+fn correlation(
+    a: &[u8],
+    b: &[u8],
+    rows: std::ops::Range<usize>,
+    cols: std::ops::Range<usize>,
+) -> f64 {
     let mut v = Vec::new();
     for r in rows {
         for c in cols.clone() {
@@ -32,7 +37,9 @@ fn correlation(a: &[u8], b: &[u8], rows: std::ops::Range<usize>, cols: std::ops:
         }
     }
     let n = v.len() as f64;
-    let (ma, mb) = v.iter().fold((0.0, 0.0), |s, x| (s.0 + x.0 / n, s.1 + x.1 / n));
+    let (ma, mb) = v
+        .iter()
+        .fold((0.0, 0.0), |s, x| (s.0 + x.0 / n, s.1 + x.1 / n));
     let (mut sab, mut saa, mut sbb) = (0.0, 0.0, 0.0);
     for (x, y) in v {
         sab += (x - ma) * (y - mb);
@@ -70,7 +77,10 @@ fn speckle_is_fixed_in_the_tissue() {
     assert!(far.abs() < 0.15, "20 mm move: correlation {far}");
     assert!(near > far + 0.45);
     // Out of plane the slice integrates the field: a 1 mm move keeps some correlation.
-    assert!(elev > 0.2 && elev > far + 0.15, "1 mm elevation move: correlation {elev}");
+    assert!(
+        elev > 0.2 && elev > far + 0.15,
+        "1 mm elevation move: correlation {elev}"
+    );
 }
 
 #[test]
@@ -82,7 +92,8 @@ fn envelope_of_fully_developed_speckle_is_rayleigh() {
     let mut v = Vec::new();
     for (i, x) in [0.0, 0.03, 0.06, 0.09].iter().enumerate() {
         let p = Phantom::homogeneous(Tissue::Liver, 10 + i as u64);
-        r.render_envelope(&p, &looking_down(*x, 0.0, 0.13), 0.0, &[1.0], &mut env).unwrap();
+        r.render_envelope(&p, &looking_down(*x, 0.0, 0.13), 0.0, &[1.0], &mut env)
+            .unwrap();
         for l in 10..nl - 10 {
             for k in 40..200 {
                 v.push(env[l * ns + k] as f64);
@@ -93,11 +104,17 @@ fn envelope_of_fully_developed_speckle_is_rayleigh() {
     let mean = v.iter().sum::<f64>() / n;
     let std = (v.iter().map(|e| (e - mean).powi(2)).sum::<f64>() / n).sqrt();
     let snr = mean / std;
-    assert!((snr - 1.91).abs() < 0.06, "mean/std = {snr}, Rayleigh: 1.91");
+    assert!(
+        (snr - 1.91).abs() < 0.06,
+        "mean/std = {snr}, Rayleigh: 1.91"
+    );
     let db: Vec<f64> = v.iter().map(|e| 20.0 * e.max(1e-30).log10()).collect();
     let md = db.iter().sum::<f64>() / n;
     let sd = (db.iter().map(|x| (x - md).powi(2)).sum::<f64>() / n).sqrt();
-    assert!((sd - 5.57).abs() < 0.25, "std of 20 log10(env) = {sd} dB, Rayleigh: 5.57");
+    assert!(
+        (sd - 5.57).abs() < 0.25,
+        "std of 20 log10(env) = {sd} dB, Rayleigh: 5.57"
+    );
     // Calibration: liver with its attenuation compensated has unit mean power.
     let power = v.iter().map(|e| e * e).sum::<f64>() / n;
     assert!((power - 1.0).abs() < 0.2, "mean envelope power {power}");
@@ -113,11 +130,18 @@ fn tgc_compensates_depth_attenuation() {
     let off = image(&mut r, &p, &pose, &[1.0]);
     let cols = 100..124;
     let (shallow, deep) = (15..45, 140..170);
-    let on_drop = mean_window(&on, shallow.clone(), cols.clone()) - mean_window(&on, deep.clone(), cols.clone());
+    let on_drop = mean_window(&on, shallow.clone(), cols.clone())
+        - mean_window(&on, deep.clone(), cols.clone());
     let off_drop = mean_window(&off, shallow, cols.clone()) - mean_window(&off, deep, cols);
-    assert!(on_drop.abs() < 12.0, "with TGC the mean changes by {on_drop} grey levels with depth");
+    assert!(
+        on_drop.abs() < 12.0,
+        "with TGC the mean changes by {on_drop} grey levels with depth"
+    );
     // 0.7 dB/cm/MHz x 3.5 MHz x ~11.7 cm two-way = ~29 dB = ~120 grey levels at 60 dB.
-    assert!(off_drop > 80.0, "without TGC the mean only falls by {off_drop}");
+    assert!(
+        off_drop > 80.0,
+        "without TGC the mean only falls by {off_drop}"
+    );
 }
 
 #[test]
@@ -137,7 +161,10 @@ fn kidney_capsule_is_a_bright_specular_interface() {
     let cap = mean_window(&img, row - 1..row + 2, cols.clone());
     let above = mean_window(&img, row - 9..row - 4, cols.clone());
     let below = mean_window(&img, row + 4..row + 9, cols);
-    assert!(cap > above + 15.0 && cap > below + 15.0, "capsule {cap}, above {above}, below {below}");
+    assert!(
+        cap > above + 15.0 && cap > below + 15.0,
+        "capsule {cap}, above {above}, below {below}"
+    );
 }
 
 #[test]
@@ -166,10 +193,19 @@ fn a_rib_casts_an_acoustic_shadow() {
             }) == hits
         });
         if neighbours_agree {
-            if hits { shadow.push(l) } else { clear.push(l) }
+            if hits {
+                shadow.push(l)
+            } else {
+                clear.push(l)
+            }
         }
     }
-    assert!(shadow.len() >= 5 && clear.len() >= 20, "shadow {} clear {}", shadow.len(), clear.len());
+    assert!(
+        shadow.len() >= 5 && clear.len() >= 20,
+        "shadow {} clear {}",
+        shadow.len(),
+        clear.len()
+    );
     let ns = g.n_samples;
     let mean = |lines: &[usize]| {
         let mut s = 0.0;
@@ -183,7 +219,10 @@ fn a_rib_casts_an_acoustic_shadow() {
         s / n
     };
     let ratio = mean(&shadow) / mean(&clear);
-    assert!(ratio < 0.05, "echo below the rib is {ratio} of that beside it");
+    assert!(
+        ratio < 0.05,
+        "echo below the rib is {ratio} of that beside it"
+    );
 }
 
 #[test]
@@ -198,7 +237,10 @@ fn zero_coupling_darkens_its_side_of_the_image() {
     let (left, right) = (60..105, 119..164);
     let rows = 60..150;
     assert!(mean_window(&good, rows.clone(), right.clone()) > 60.0);
-    assert!(mean_window(&poor, rows.clone(), right) < 5.0, "uncoupled side still bright");
+    assert!(
+        mean_window(&poor, rows.clone(), right) < 5.0,
+        "uncoupled side still bright"
+    );
     let keep = mean_window(&poor, rows.clone(), left.clone()) - mean_window(&good, rows, left);
     assert!(keep.abs() < 3.0, "coupled side changed by {keep}");
 }
@@ -219,8 +261,18 @@ fn rendering_is_deterministic_and_batch_matches_single() {
     r2.render(&p, &pose, 0.3, &[1.0, 0.5], &mut b).unwrap();
     assert_eq!(a, b);
     let jobs = [
-        RenderJob { phantom: &p, probe_in_world: pose, t_s: 0.3, coupling: &[1.0, 0.5] },
-        RenderJob { phantom: &p, probe_in_world: pose, t_s: 1.3, coupling: &[1.0] },
+        RenderJob {
+            phantom: &p,
+            probe_in_world: pose,
+            t_s: 0.3,
+            coupling: &[1.0, 0.5],
+        },
+        RenderJob {
+            phantom: &p,
+            probe_in_world: pose,
+            t_s: 1.3,
+            coupling: &[1.0],
+        },
     ];
     let mut batch = vec![0u8; 2 * IMAGE_PIXELS];
     r1.render_batch(&jobs, &mut batch).unwrap();
@@ -242,8 +294,16 @@ fn breathing_changes_the_image_and_repeats_with_the_period() {
     };
     let a = at(0.0);
     let b = at(1.0);
-    let d: f64 = a.iter().zip(&b).map(|(x, y)| (*x as f64 - *y as f64).abs()).sum::<f64>() / a.len() as f64;
-    assert!(d > 5.0, "a quarter breath changed the image by only {d} grey levels on average");
+    let d: f64 = a
+        .iter()
+        .zip(&b)
+        .map(|(x, y)| (*x as f64 - *y as f64).abs())
+        .sum::<f64>()
+        / a.len() as f64;
+    assert!(
+        d > 5.0,
+        "a quarter breath changed the image by only {d} grey levels on average"
+    );
     // One period later the anatomy and speckle are back (only receiver noise differs).
     let c = at(4.0);
     assert!(correlation(&a, &c, 20..170, 40..184) > 0.97);
@@ -259,7 +319,11 @@ fn outside_the_fan_is_black() {
         for col in (0..IMAGE_SIZE).step_by(3) {
             let (x, z) = g.point_of(col, row);
             if !g.contains(x, z) {
-                assert_eq!(img[row * IMAGE_SIZE + col], 0, "pixel ({row}, {col}) outside the fan");
+                assert_eq!(
+                    img[row * IMAGE_SIZE + col],
+                    0,
+                    "pixel ({row}, {col}) outside the fan"
+                );
             }
         }
     }
@@ -272,13 +336,28 @@ fn bad_input_is_a_clear_error() {
     let mut r = Renderer::new(&ProbeConfig::default());
     let mut small = vec![0u8; 100];
     let e = r.render(&p, &pose, 0.0, &[1.0], &mut small).unwrap_err();
-    assert_eq!(e, RenderError::OutputSize { got: 100, expected: IMAGE_PIXELS });
+    assert_eq!(
+        e,
+        RenderError::OutputSize {
+            got: 100,
+            expected: IMAGE_PIXELS
+        }
+    );
     assert!(e.to_string().contains("50176"), "{e}");
     let mut out = vec![0u8; IMAGE_PIXELS];
     let e = r.render(&p, &pose, 0.0, &[1.0, 1.5], &mut out).unwrap_err();
     assert!(e.to_string().contains("coupling[1] = 1.5"), "{e}");
-    assert_eq!(r.render(&p, &pose, 0.0, &[], &mut out).unwrap_err(), RenderError::EmptyCoupling);
+    assert_eq!(
+        r.render(&p, &pose, 0.0, &[], &mut out).unwrap_err(),
+        RenderError::EmptyCoupling
+    );
     let bad = Isometry3::from_parts(Translation3::new(f64::NAN, 0.0, 0.0), pose.rotation);
-    assert_eq!(r.render(&p, &bad, 0.0, &[1.0], &mut out).unwrap_err(), RenderError::NonFinitePose);
-    assert!(matches!(r.render(&p, &pose, f64::INFINITY, &[1.0], &mut out), Err(RenderError::NonFiniteTime(_))));
+    assert_eq!(
+        r.render(&p, &bad, 0.0, &[1.0], &mut out).unwrap_err(),
+        RenderError::NonFinitePose
+    );
+    assert!(matches!(
+        r.render(&p, &pose, f64::INFINITY, &[1.0], &mut out),
+        Err(RenderError::NonFiniteTime(_))
+    ));
 }

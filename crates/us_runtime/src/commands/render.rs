@@ -29,10 +29,20 @@ pub struct RenderArgs {
     #[arg(long, value_delimiter = ',', allow_hyphen_values = true, conflicts_with_all = ["position", "orientation"])]
     pub joints: Option<Vec<f64>>,
     /// Probe position in `base`, metres: x,y,z.
-    #[arg(long, value_delimiter = ',', allow_hyphen_values = true, requires = "orientation")]
+    #[arg(
+        long,
+        value_delimiter = ',',
+        allow_hyphen_values = true,
+        requires = "orientation"
+    )]
     pub position: Option<Vec<f64>>,
     /// Probe orientation in `base`, unit quaternion w,x,y,z.
-    #[arg(long, value_delimiter = ',', allow_hyphen_values = true, requires = "position")]
+    #[arg(
+        long,
+        value_delimiter = ',',
+        allow_hyphen_values = true,
+        requires = "position"
+    )]
     pub orientation: Option<Vec<f64>>,
     /// Sim time, seconds (breathing phase).
     #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
@@ -58,17 +68,26 @@ impl PoseSource {
     pub fn from_args(args: &RenderArgs) -> anyhow::Result<Self> {
         if let Some(q) = &args.joints {
             if q.len() != 6 {
-                bail!("--joints needs 6 comma-separated angles (q1..q6, radians), got {}", q.len());
+                bail!(
+                    "--joints needs 6 comma-separated angles (q1..q6, radians), got {}",
+                    q.len()
+                );
             }
             return Ok(Self::Joints(q.clone()));
         }
         match (&args.position, &args.orientation) {
             (Some(p), Some(o)) => {
                 if p.len() != 3 {
-                    bail!("--position needs 3 comma-separated values x,y,z (metres), got {}", p.len());
+                    bail!(
+                        "--position needs 3 comma-separated values x,y,z (metres), got {}",
+                        p.len()
+                    );
                 }
                 if o.len() != 4 {
-                    bail!("--orientation needs 4 comma-separated values w,x,y,z, got {}", o.len());
+                    bail!(
+                        "--orientation needs 4 comma-separated values w,x,y,z, got {}",
+                        o.len()
+                    );
                 }
                 Ok(Self::Base([p[0], p[1], p[2]], [o[0], o[1], o[2], o[3]]))
             }
@@ -79,12 +98,18 @@ impl PoseSource {
 }
 
 /// The probe pose in `world` for `source`.
-pub fn probe_in_world(source: &PoseSource, phantom: &Phantom, t_s: f64) -> anyhow::Result<Isometry3<f64>> {
+pub fn probe_in_world(
+    source: &PoseSource,
+    phantom: &Phantom,
+    t_s: f64,
+) -> anyhow::Result<Isometry3<f64>> {
     match source {
         PoseSource::StandardPlane => Ok(standard_plane(phantom, t_s)),
         PoseSource::Joints(q) => {
             let robot = Robot::ur5e_probe();
-            let in_base = robot.fk(q, "probe").context("forward kinematics of --joints")?;
+            let in_base = robot
+                .fk(q, "probe")
+                .context("forward kinematics of --joints")?;
             Ok(scene::base_to_world(&in_base))
         }
         PoseSource::Base(p, o) => {
@@ -103,7 +128,11 @@ pub fn probe_in_world(source: &PoseSource, phantom: &Phantom, t_s: f64) -> anyho
 /// Encodes an `IMAGE_SIZE` x `IMAGE_SIZE` 8-bit grayscale image as PNG bytes.
 pub fn encode_png(image: &[u8]) -> anyhow::Result<Vec<u8>> {
     if image.len() != IMAGE_PIXELS {
-        bail!("image has {} pixels, expected {}", image.len(), IMAGE_PIXELS);
+        bail!(
+            "image has {} pixels, expected {}",
+            image.len(),
+            IMAGE_PIXELS
+        );
     }
     let mut bytes = Vec::new();
     {
@@ -133,7 +162,8 @@ pub fn run(args: &RenderArgs, config: Option<&Path>) -> anyhow::Result<()> {
     let mut image = vec![0u8; IMAGE_PIXELS];
     renderer.render(&phantom, &pose, args.time, &[1.0], &mut image)?;
     let png = encode_png(&image)?;
-    std::fs::write(&args.out, png).with_context(|| format!("cannot write {}", args.out.display()))?;
+    std::fs::write(&args.out, png)
+        .with_context(|| format!("cannot write {}", args.out.display()))?;
     let errors = GroundTruth::new(&phantom, &cfg.probe).errors(&phantom, &pose, args.time);
     let in_base = scene::world_to_base(&pose);
     let t = in_base.translation.vector;

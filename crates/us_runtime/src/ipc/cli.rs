@@ -77,11 +77,17 @@ pub struct PublishArgs {
     pub hold_s: f64,
 }
 
-fn seconds(name: &str, v: f64) -> anyhow::Result<Duration> {
+/// `v` in `unit`s (`per_second` of them in a second) as a duration; rejects
+/// negative and non-finite values naming the flag.
+fn duration(flag: &str, v: f64, unit: &str, per_second: f64) -> anyhow::Result<Duration> {
     if !(v.is_finite() && v >= 0.0) {
-        bail!("--{name} must be a finite number of seconds >= 0, got {v}");
+        bail!("--{flag} must be a finite number of {unit} >= 0, got {v}");
     }
-    Ok(Duration::from_secs_f64(v))
+    Ok(Duration::from_secs_f64(v / per_second))
+}
+
+fn seconds(flag: &str, v: f64) -> anyhow::Result<Duration> {
+    duration(flag, v, "seconds", 1.0)
 }
 
 /// Runs `ipc-echo`.
@@ -131,7 +137,7 @@ pub fn echo(args: &EchoArgs) -> anyhow::Result<()> {
 
 /// Runs `ipc-publish`.
 pub fn publish(args: &PublishArgs) -> anyhow::Result<()> {
-    let interval = seconds("interval-ms", args.interval_ms / 1e3)?;
+    let interval = duration("interval-ms", args.interval_ms, "milliseconds", 1e3)?;
     let wait = seconds("wait-timeout-s", args.wait_timeout_s)?;
     let hold = seconds("hold-s", args.hold_s)?;
     let node = IpcNode::open(&args.topic.config(), "us_ipc_publish")?;

@@ -24,3 +24,33 @@ pub fn options_from_config(
         config_toml,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn options_follow_the_logging_section() {
+        let cfg = us_core::config::Config::default();
+        let toml = cfg.to_toml();
+        let o = options_from_config(&cfg.logging, vec!["j1".into()], Some(toml.clone())).unwrap();
+        assert_eq!(o.compression, Compression::Zstd);
+        assert_eq!(o.chunk_size_bytes, cfg.logging.chunk_size_bytes);
+        assert_eq!(o.config_toml.as_deref(), Some(toml.as_str()));
+        assert!(o.library.starts_with("us-runtime "));
+        let lz4 = LoggingConfig {
+            compression: "lz4".into(),
+            ..cfg.logging.clone()
+        };
+        assert_eq!(
+            options_from_config(&lz4, vec![], None).unwrap().compression,
+            Compression::Lz4
+        );
+        let bad = LoggingConfig {
+            compression: "brotli".into(),
+            ..cfg.logging
+        };
+        let err = options_from_config(&bad, vec![], None).unwrap_err();
+        assert!(err.to_string().contains("brotli"), "{err}");
+    }
+}

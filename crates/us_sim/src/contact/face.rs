@@ -47,7 +47,7 @@ pub struct ProbeFace {
 }
 
 fn check_counts(n_lateral: usize, n_elevation: usize) -> Result<(), ContactError> {
-    if n_lateral < 2 || n_lateral > MAX_LATERAL_SAMPLES {
+    if !(2..=MAX_LATERAL_SAMPLES).contains(&n_lateral) {
         return Err(ContactError::InvalidFace(format!(
             "n_lateral = {n_lateral}; expected 2..={MAX_LATERAL_SAMPLES}"
         )));

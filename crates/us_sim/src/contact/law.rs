@@ -40,7 +40,22 @@ pub fn tissue_force_n(depth_m: f64, cfg: &ContactConfig) -> f64 {
         return 0.0;
     }
     let ratio = depth_m / cfg.stiffening_depth_m;
-    cfg.stiffness_n_per_m * depth_m * (1.0 + ratio.powf(cfg.stiffening_exponent))
+    cfg.stiffness_n_per_m * depth_m * (1.0 + pow(ratio, cfg.stiffening_exponent))
+}
+
+/// `x^p` for `x >= 0`, by repeated multiplication for the common small
+/// integer exponents (several times faster than `powf` in the servo loop).
+#[inline]
+fn pow(x: f64, p: f64) -> f64 {
+    if p == 2.0 {
+        x * x
+    } else if p == 1.0 {
+        x
+    } else if p == 3.0 {
+        x * x * x
+    } else {
+        x.powf(p)
+    }
 }
 
 /// Tangent stiffness `dF/dd` (N/m) of [`tissue_force_n`] at indentation `d`.

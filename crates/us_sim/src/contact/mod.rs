@@ -464,6 +464,8 @@ impl ContactModel {
         // further outside the skin than any face sample is from the centre,
         // no sample can be inside the tissue.
         let centre = Point3::from(probe_in_world.translation.vector);
+        // A matrix rotates the 80 face points with half the flops of the quaternion.
+        let rotation = probe_in_world.rotation.to_rotation_matrix();
         let centre_depth =
             match self
                 .geometry
@@ -497,7 +499,7 @@ impl ContactModel {
                 let mut column_force = 0.0;
                 for row in 0..n_elevation {
                     let i = col * n_elevation + row;
-                    let p = probe_in_world * self.face.points()[i];
+                    let p = rotation * self.face.points()[i] + centre.coords;
                     let e = &mut st.elements[i];
                     let Some((depth, normal, tri)) =
                         self.geometry.penetration(skin, &p, e.triangle, max_dist)

@@ -216,7 +216,8 @@ fn fast_sin(x: f64) -> f64 {
     let turns = x * INV_TAU + 0.5 + 65536.0;
     let f = turns - (turns as i64) as f64 - 0.5;
     let y = f * std::f64::consts::TAU;
-    let p = y * (4.0 / std::f64::consts::PI) - y * y.abs() * (4.0 / (std::f64::consts::PI * std::f64::consts::PI));
+    let p = y * (4.0 / std::f64::consts::PI)
+        - y * y.abs() * (4.0 / (std::f64::consts::PI * std::f64::consts::PI));
     p + 0.225 * (p * p.abs() - p)
 }
 
@@ -338,7 +339,8 @@ impl Phantom {
         let mut pyramids = Vec::new();
         let count = 10;
         for i in 0..count {
-            let phi = (i as f64 + uniform(&mut rng, -0.2, 0.2)) / count as f64 * std::f64::consts::TAU;
+            let phi =
+                (i as f64 + uniform(&mut rng, -0.2, 0.2)) / count as f64 * std::f64::consts::TAU;
             let rr = uniform(&mut rng, 0.66, 0.74);
             let yy = uniform(&mut rng, -0.35, 0.35);
             if phi.sin() < -0.85 {
@@ -616,7 +618,8 @@ impl Phantom {
                     return moving(Tissue::Blood, 1.0);
                 }
                 // Sinus fat is lobulated: a slow texture keeps it from being uniform.
-                let tex = 1.0 + 0.35 * (fast_sin(u.x * 700.0) * fast_sin(u.z * 900.0 + u.y * 300.0));
+                let tex =
+                    1.0 + 0.35 * (fast_sin(u.x * 700.0) * fast_sin(u.z * 900.0 + u.y * 300.0));
                 return moving(Tissue::Sinus, tex as f32);
             }
             let r2p = self.pyramid_radius_m * self.pyramid_radius_m;
@@ -629,7 +632,9 @@ impl Phantom {
         }
         // Liver: a wedge whose inferior tip points caudally.
         let q = p.x - shift_x - self.liver_tip_x;
-        if q > self.liver_slope * (d - self.liver_tip_depth).abs() && d < self.liver_tip_depth + 0.12 {
+        if q > self.liver_slope * (d - self.liver_tip_depth).abs()
+            && d < self.liver_tip_depth + 0.12
+        {
             return moving(Tissue::Liver, 1.0);
         }
         if d > self.deep_muscle_depth {
@@ -644,7 +649,13 @@ impl Phantom {
     /// Unit normal (world, either orientation) of the interface between
     /// tissues `a` and `b` at `p`, used for the incidence-angle falloff of
     /// specular reflection.
-    pub fn interface_normal(&self, p: &Point3<f64>, shift_x: f64, a: Tissue, b: Tissue) -> Vector3<f64> {
+    pub fn interface_normal(
+        &self,
+        p: &Point3<f64>,
+        shift_x: f64,
+        a: Tissue,
+        b: Tissue,
+    ) -> Vector3<f64> {
         let skin_n = || self.skin_normal(p.x, p.y);
         if matches!(self.anatomy, Anatomy::Homogeneous(_)) {
             return skin_n();
@@ -670,7 +681,9 @@ impl Phantom {
         let b_k = b.is_kidney();
         if a_k != b_k || has(Tissue::Capsule) {
             let g = u.component_mul(&self.kidney_inv_semi2);
-            return (self.kidney_rot * g).try_normalize(1e-12).unwrap_or_else(Vector3::z);
+            return (self.kidney_rot * g)
+                .try_normalize(1e-12)
+                .unwrap_or_else(Vector3::z);
         }
         if has(Tissue::Medulla) {
             let nearest = self
@@ -679,12 +692,16 @@ impl Phantom {
                 .min_by(|x, y| (u - *x).norm_squared().total_cmp(&(u - *y).norm_squared()))
                 .copied()
                 .unwrap_or_else(Vector3::zeros);
-            return (self.kidney_rot * (u - nearest)).try_normalize(1e-12).unwrap_or_else(Vector3::z);
+            return (self.kidney_rot * (u - nearest))
+                .try_normalize(1e-12)
+                .unwrap_or_else(Vector3::z);
         }
         if has(Tissue::Sinus) || has(Tissue::Blood) {
             let s = self.kidney_semi.component_mul(&self.sinus_frac);
             let g = u.component_div(&s.component_mul(&s));
-            return (self.kidney_rot * g).try_normalize(1e-12).unwrap_or_else(Vector3::z);
+            return (self.kidney_rot * g)
+                .try_normalize(1e-12)
+                .unwrap_or_else(Vector3::z);
         }
         if has(Tissue::Liver) {
             let d = self.skin_height(p.x, p.y) - p.z;

@@ -118,7 +118,7 @@ impl Tissue {
             Tissue::Liver => (1575.0, 1.67, 0.7, 1.0),
             // Perirenal fat: fat values (Duck 1990); in vivo it is interspersed
             // with fibrous strands and looks moderately echogenic.
-            Tissue::PerirenalFat => (1465.0, 1.38, 0.6, 1.3),
+            Tissue::PerirenalFat => (1465.0, 1.38, 0.6, 1.8),
             // Renal capsule: fibrous connective tissue (as Septum, Duck 1990).
             Tissue::Capsule => (1620.0, 1.75, 1.5, 1.8),
             // Kidney cortex: c 1560-1570, Z 1.62-1.65, 0.8-1.0 dB/cm/MHz

@@ -18,11 +18,11 @@ pub const IMAGE_PIXELS: usize = IMAGE_SIZE * IMAGE_SIZE;
 /// of soft tissue a scanner's default TGC curve assumes (Szabo 2014, sec. 10.2).
 pub const TGC_DB_PER_CM_MHZ: f64 = 0.7;
 
-/// Echo amplitude of a normal-incidence interface per unit `sqrt(R)`,
-/// relative to the diffuse echo of liver. Calibrated by eye so a fat/muscle
-/// fascia (R ~ 0.013) is ~15 dB above liver speckle and bone saturates, as in
-/// clinical images.
-const SPECULAR_GAIN: f32 = 14.0;
+/// Envelope of a normal-incidence interface per unit `sqrt(R)`, in units of
+/// the RMS diffuse echo of liver (after the PSF). Chosen so that a fat/muscle
+/// fascia (R ~ 0.013) is ~12 dB above liver speckle and bone (R ~ 0.37)
+/// saturates, as in clinical images.
+const SPECULAR_GAIN: f32 = 35.0;
 /// Incidence angle at which a specular echo has fallen to 1/e, radians: with a
 /// ~2 cm aperture at 5-15 cm only interfaces within some 15-25 deg of normal
 /// send their mirror echo back into the array.
@@ -54,7 +54,7 @@ const NOISE_AMPLITUDE: f32 = 2.0e-6;
 /// the normalised trilinear field is only approximately.
 const FIELD_POWER_RESIDUAL: f64 = 1.40;
 /// Display level of a unit-power (liver, fully compensated) echo: dB below white.
-const UNIT_ECHO_DB_BELOW_WHITE: f32 = 24.0;
+const UNIT_ECHO_DB_BELOW_WHITE: f32 = 27.0;
 
 /// Bad input to the renderer.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -141,6 +141,9 @@ struct Core {
     gain_tgc: Vec<f32>,
     /// Per-sample gain without TGC.
     gain_flat: Vec<f32>,
+    /// Per-sample scale of a specular impulse so that its envelope after the
+    /// PSF and calibration is `SPECULAR_GAIN sqrt(R)` liver units.
+    spec_scale: Vec<f32>,
     step_atten: [f32; TISSUE_COUNT],
     impedance: [f64; TISSUE_COUNT],
     scatter: [f32; TISSUE_COUNT],
@@ -157,15 +160,19 @@ pub struct Renderer {
     scratch: Scratch,
 }
 
-/// `log2(x)` for positive normal `x`, to ~1e-4 (a 4th-order minimax fit on
-/// the mantissa): `f32::log2` would cost a third of the render time.
+/// `log2(x)` for positive normal `x`, to ~2e-5: exponent bits plus the
+/// atanh series of the mantissa, `log2 m = 2/ln 2 (s + s^3/3 + s^5/5 + s^7/7)`
+/// with `s = (m - 1) / (m + 1)` in [0, 1/3]. `f32::log2` cost a third of
+/// the receive chain.
 #[inline]
 fn fast_log2(x: f32) -> f32 {
     let bits = x.to_bits();
     let e = ((bits >> 23) & 0xff) as i32 - 127;
     let m = f32::from_bits((bits & 0x007f_ffff) | 0x3f80_0000);
-    let p = -1.741_793_9 + (2.821_202_6 + (-1.469_956_8 + (0.447_179_55 - 0.056_570_851 * m) * m) * m) * m;
-    e as f32 + p
+    let s = (m - 1.0) / (m + 1.0);
+    let s2 = s * s;
+    let series = s * (1.0 + s2 * (1.0 / 3.0 + s2 * (0.2 + s2 * (1.0 / 7.0))));
+    e as f32 + series * (2.0 / std::f32::consts::LN_2)
 }
 
 impl Core {
@@ -180,6 +187,7 @@ impl Core {
         let mut lateral = vec![0.0f32; taps * ns];
         let mut gain_tgc = vec![0.0f32; ns];
         let mut gain_flat = vec![0.0f32; ns];
+        let mut spec_scale = vec![0.0f32; ns];
         // Power of the field after the separable PSF, for unit-variance
         // inputs with the lattice correlation: dividing by its square root
         // makes a unit-scatter tissue give unit mean echo power at every depth.
@@ -224,6 +232,10 @@ impl Core {
             let gain = 10f64.powf(probe.gain_db / 20.0);
             gain_tgc[k] = (norm * tgc * gain) as f32;
             gain_flat[k] = (norm * gain) as f32;
+            // A specular echo is coherent across lines: its peak after the
+            // PSF is the sum of the lateral weights (axial centre tap = 1).
+            let lat_sum: f64 = (0..taps).map(|j| lateral[j * ns + k] as f64).sum();
+            spec_scale[k] = (SPECULAR_GAIN as f64 / (norm * lat_sum)) as f32;
         }
         let mut step_atten = [0.0f32; TISSUE_COUNT];
         let mut impedance = [0.0f64; TISSUE_COUNT];
@@ -266,6 +278,7 @@ impl Core {
             lateral,
             gain_tgc,
             gain_flat,
+            spec_scale,
             step_atten,
             impedance,
             scatter,
@@ -286,7 +299,9 @@ impl Core {
         }
         let p = &job.probe_in_world;
         let q = p.rotation.quaternion();
-        if !(p.translation.vector.iter().all(|v| v.is_finite()) && q.coords.iter().all(|v| v.is_finite())) {
+        if !(p.translation.vector.iter().all(|v| v.is_finite())
+            && q.coords.iter().all(|v| v.is_finite()))
+        {
             return Err(RenderError::NonFinitePose);
         }
         if !job.t_s.is_finite() {
@@ -353,12 +368,15 @@ impl Core {
                 }
                 let mut spec = 0.0f32;
                 if tissue != prev && amp > 0.0 {
-                    let rr = reflection_coefficient(self.impedance[prev.index()], self.impedance[tissue.index()]);
+                    let rr = reflection_coefficient(
+                        self.impedance[prev.index()],
+                        self.impedance[tissue.index()],
+                    );
                     let n = ph.interface_normal(&p, shift, prev, tissue);
                     let cos_i = n.dot(&dir).abs().min(1.0);
                     let ang = cos_i.acos() / SPECULAR_ANGLE_RAD;
                     let falloff = SPECULAR_FLOOR + (1.0 - SPECULAR_FLOOR) * (-ang * ang).exp();
-                    spec = SPECULAR_GAIN * (rr.sqrt() * falloff) as f32;
+                    spec = self.spec_scale[k] * (rr.sqrt() * falloff) as f32;
                     // Transmitted intensity (1 - R) each way: amplitude (1 - R).
                     amp *= (1.0 - rr) as f32;
                 }
@@ -402,7 +420,13 @@ impl Core {
                 let a = AXIAL_KERNEL;
                 for k in 0..ns {
                     line[k] = a[0] * w[0] + a[1] * w[1] + a[2] * w[2] + a[3] * w[3] + a[4] * w[4];
-                    w = [w[1], w[2], w[3], w[4], if k + 3 < ns { line[k + 3] } else { 0.0 }];
+                    w = [
+                        w[1],
+                        w[2],
+                        w[3],
+                        w[4],
+                        if k + 3 < ns { line[k + 3] } else { 0.0 },
+                    ];
                 }
             }
         }
@@ -568,14 +592,16 @@ impl Renderer {
         }
         let n = self.envelope_len();
         let ns = self.core.geometry.n_samples;
-        out.par_chunks_mut(IMAGE_PIXELS).zip(jobs.par_iter()).for_each_init(
-            || Scratch::new(n, ns),
-            |scratch, (img, job)| {
-                self.core.trace(job, scratch);
-                self.core.envelope(self.tgc, scratch);
-                self.core.compress_and_convert(scratch, img);
-            },
-        );
+        out.par_chunks_mut(IMAGE_PIXELS)
+            .zip(jobs.par_iter())
+            .for_each_init(
+                || Scratch::new(n, ns),
+                |scratch, (img, job)| {
+                    self.core.trace(job, scratch);
+                    self.core.envelope(self.tgc, scratch);
+                    self.core.compress_and_convert(scratch, img);
+                },
+            );
         Ok(())
     }
 }

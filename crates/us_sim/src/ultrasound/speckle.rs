@@ -122,7 +122,8 @@ impl ScattererField {
             let e = v[m as usize];
             [e[0] as f32, e[1] as f32]
         };
-        let lerp = |a: [f32; 2], b: [f32; 2], t: f32| [a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t];
+        let lerp =
+            |a: [f32; 2], b: [f32; 2], t: f32| [a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t];
         let c00 = lerp(at(x0 | y0 | z0), at(x1 | y0 | z0), tx);
         let c10 = lerp(at(x0 | y1 | z0), at(x1 | y1 | z0), tx);
         let c01 = lerp(at(x0 | y0 | z1), at(x1 | y0 | z1), tx);
@@ -162,12 +163,19 @@ mod tests {
         let mut acc = 0.0f64;
         let n = 20_000;
         for i in 0..n {
-            let g = [i as f64 * 0.37 + 0.5, i as f64 * 0.11 + 0.5, 3.5 + (i % 97) as f64];
+            let g = [
+                i as f64 * 0.37 + 0.5,
+                i as f64 * 0.11 + 0.5,
+                3.5 + (i % 97) as f64,
+            ];
             let s = f.sample(g);
             acc += (s[0] * s[0] + s[1] * s[1]) as f64;
         }
         let var = acc / n as f64;
-        assert!((var - 2.0).abs() < 0.1, "E|s|^2 = {var}, expected 2 (unit per component)");
+        assert!(
+            (var - 2.0).abs() < 0.1,
+            "E|s|^2 = {var}, expected 2 (unit per component)"
+        );
     }
 
     #[test]

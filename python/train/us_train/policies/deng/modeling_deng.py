@@ -24,6 +24,18 @@ from us_train.policies.deng.configuration_deng import (
 
 #: A standard deviation below this is treated as a constant input (divide by 1 instead).
 _MIN_STD = 1e-8
+#: Floor of an action dimension's std, as a fraction of the largest std of its group (dP or dO).
+ACTION_STD_FLOOR = 0.1
+
+
+def _floored_action_std(std: np.ndarray) -> np.ndarray:
+    # A nearly constant action dimension (e.g. dpz, which the force loop owns, so demonstrators
+    # hardly command it) would otherwise be divided by a tiny std and dominate the MSE with
+    # micrometre noise. Flooring within each unit group keeps the loss in comparable units.
+    out = std.astype(np.float64).copy()
+    for group in (slice(0, 3), slice(3, 7)):
+        out[group] = np.maximum(out[group], ACTION_STD_FLOOR * out[group].max())
+    return out
 
 
 @dataclass
@@ -77,7 +89,7 @@ class NormStats:
             wrench_mean=wrench.mean(0).tolist(),
             wrench_std=wrench.std(0).tolist(),
             action_mean=action.mean(0).tolist(),
-            action_std=action.std(0).tolist(),
+            action_std=_floored_action_std(action.std(0)).tolist(),
         )
 
     def to_dict(self) -> dict[str, Any]:
