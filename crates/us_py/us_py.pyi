@@ -3,29 +3,39 @@ sonographer and MCAP log reader. Arrays are numpy float64 unless noted;
 quaternions are [w, x, y, z] with w >= 0; poses are the probe in `base`."""
 
 from os import PathLike
-from typing import Any, TypedDict
+from typing import Any, TypedDict, final
 
 import numpy as np
 import numpy.typing as npt
 
+__all__ = [
+    "__version__",
+    "Robot",
+    "Env",
+    "EnvSnapshot",
+    "VecEnv",
+    "read_log",
+    "write_synthetic_log",
+    "record_demos",
+]
 __version__: str
 
-F64 = npt.NDArray[np.float64]
-U8 = npt.NDArray[np.uint8]
-I64 = npt.NDArray[np.int64]
-Bool = npt.NDArray[np.bool_]
-ArrayLike = npt.ArrayLike
+_F64 = npt.NDArray[np.float64]
+_U8 = npt.NDArray[np.uint8]
+_I64 = npt.NDArray[np.int64]
+_Bool = npt.NDArray[np.bool_]
+_ArrayLike = npt.ArrayLike
 
-class Observation(TypedDict):
+class _Observation(TypedDict):
     """What `Env.reset`/`Env.step` return; `position` is hidden from the policy."""
 
-    image: U8  # (224, 224), row 0 at the transducer face
-    orientation: F64  # (4,) [w, x, y, z], probe in base
-    wrench: F64  # (6,) [fx, fy, fz, tx, ty, tz] in ft_sensor
-    position: F64  # (3,) m, probe in base
+    image: _U8  # (224, 224), row 0 at the transducer face
+    orientation: _F64  # (4,) [w, x, y, z], probe in base
+    wrench: _F64  # (6,) [fx, fy, fz, tx, ty, tz] in ft_sensor
+    position: _F64  # (3,) m, probe in base
     time_ns: int
 
-class StepInfo(TypedDict):
+class _StepInfo(TypedDict):
     """Ground truth and controller bookkeeping of one `Env.step`."""
 
     acceptable: bool
@@ -35,14 +45,14 @@ class StepInfo(TypedDict):
     normal_force_n: float
     max_normal_force_n: float
     done: bool
-    executed_action: F64  # (7,)
+    executed_action: _F64  # (7,)
     rejected_actions: int  # since reset
     clamped_actions: int  # clamp events since reset
     status: str  # accepted | clamped | rejected_non_finite | rejected_degenerate
     force_setpoint_n: float
     time_ns: int
 
-class GroundTruth(TypedDict):
+class _GroundTruth(TypedDict):
     """`Env.ground_truth()`: errors of the current pose from the standard plane."""
 
     acceptable: bool
@@ -54,37 +64,38 @@ class GroundTruth(TypedDict):
     normal_force_n: float
     contact_fraction: float
 
-class Episode(TypedDict):
+class _Episode(TypedDict):
     """One episode of `read_log`; per-sample arrays have N rows, C-contiguous."""
 
-    images: U8  # (N, 224, 224)
-    orientation: F64  # (N, 4)
-    wrench: F64  # (N, 6)
-    position: F64  # (N, 3)
-    action: F64  # (N, 7) executed (P[i+1]-P[i], O[i+1]-O[i])
-    joints: F64  # (N, 6)
-    joint_velocities: F64  # (N, 6)
-    label: U8  # (N,) 1 = acceptable standard plane
-    action_executed: Bool  # (N,)
-    time_ns: I64  # (N,)
-    distance_m: F64  # (N,)
-    angle_rad: F64  # (N,)
-    centroid_offset_mm: F64  # (N,)
-    quality: F64  # (N,) NaN where not logged
+    images: _U8  # (N, 224, 224)
+    orientation: _F64  # (N, 4)
+    wrench: _F64  # (N, 6)
+    position: _F64  # (N, 3)
+    action: _F64  # (N, 7) executed (P[i+1]-P[i], O[i+1]-O[i])
+    joints: _F64  # (N, 6)
+    joint_velocities: _F64  # (N, 6)
+    label: _U8  # (N,) 1 = acceptable standard plane
+    action_executed: _Bool  # (N,)
+    time_ns: _I64  # (N,)
+    distance_m: _F64  # (N,)
+    angle_rad: _F64  # (N,)
+    centroid_offset_mm: _F64  # (N,)
+    quality: _F64  # (N,) NaN where not logged
     phantom_seed: int
     index: int
     start_time_ns: int
     end_time_ns: int | None
     outcome: str | None
-    start_position: F64  # (3,)
-    start_orientation: F64  # (4,)
+    start_position: _F64  # (3,)
+    start_orientation: _F64  # (4,)
     joint_names: list[str]
     num_samples: int
 
+@final
 class Robot:
     """The UR5e with F/T sensor and probe (or any serial-chain URDF); poses in base."""
 
-    def __init__(self, urdf_path: str | None = None) -> None: ...
+    def __new__(cls, urdf_path: str | None = None) -> Robot: ...
     @property
     def name(self) -> str: ...
     @property
@@ -96,47 +107,49 @@ class Robot:
     @property
     def root_frame(self) -> str: ...
     @property
-    def joint_limits(self) -> F64:
+    def joint_limits(self) -> _F64:
         """(dof, 2) [lower, upper], rad."""
-    def fk(self, q: ArrayLike, link: str = "probe") -> tuple[F64, F64]:
+    def fk(self, q: _ArrayLike, link: str = "probe") -> tuple[_F64, _F64]:
         """(position (3,), orientation (4,) [w,x,y,z]) of `link` in base."""
-    def jacobian(self, q: ArrayLike, link: str = "probe") -> F64:
+    def jacobian(self, q: _ArrayLike, link: str = "probe") -> _F64:
         """(6, dof) geometric Jacobian, rows vx, vy, vz, wx, wy, wz in base."""
-    def manipulability(self, q: ArrayLike, link: str = "probe") -> float: ...
+    def manipulability(self, q: _ArrayLike, link: str = "probe") -> float: ...
     def ik(
         self,
-        position: ArrayLike,
-        orientation: ArrayLike,
-        seed: ArrayLike | None = None,
+        position: _ArrayLike,
+        orientation: _ArrayLike,
+        seed: _ArrayLike | None = None,
         link: str = "probe",
-    ) -> F64:
+    ) -> _F64:
         """(dof,) joints within limits closest to `seed`; ValueError if unreachable."""
 
+@final
 class EnvSnapshot:
     """An opaque saved env state (see `Env.snapshot`)."""
 
+@final
 class Env:
     """One simulated patient, UR5e and probe."""
 
-    def __init__(self, config_toml: str | None = None, config_path: str | None = None) -> None: ...
-    def reset(self, phantom_seed: int, start_seed: int) -> Observation: ...
-    def step(self, action: ArrayLike) -> tuple[Observation, StepInfo]:
+    def __new__(cls, config_toml: str | None = None, config_path: str | None = None) -> Env: ...
+    def reset(self, phantom_seed: int, start_seed: int) -> _Observation: ...
+    def step(self, action: _ArrayLike) -> tuple[_Observation, _StepInfo]:
         """Executes a (7,) per-sample action [dpx,dpy,dpz,dow,dox,doy,doz] over one
         control period."""
     def set_control_rate_hz(self, hz: float) -> None: ...
     def set_render_images(self, on: bool) -> None: ...
     def snapshot(self) -> EnvSnapshot: ...
     def restore(self, snapshot: EnvSnapshot) -> None: ...
-    def sonographer_action(self) -> F64:
+    def sonographer_action(self) -> _F64:
         """(7,) the noise-free sonographer's per-sample action for the current state."""
-    def ground_truth(self) -> GroundTruth: ...
-    def observation(self) -> Observation: ...
-    def standard_plane(self) -> tuple[F64, F64]:
+    def ground_truth(self) -> _GroundTruth: ...
+    def observation(self) -> _Observation: ...
+    def standard_plane(self) -> tuple[_F64, _F64]:
         """(position (3,), orientation (4,)) of the standard plane in base now."""
-    def probe_pose(self) -> tuple[F64, F64]:
+    def probe_pose(self) -> tuple[_F64, _F64]:
         """(position (3,), orientation (4,)) of the probe in base now."""
     @property
-    def joints(self) -> F64: ...
+    def joints(self) -> _F64: ...
     @property
     def control_rate_hz(self) -> float: ...
     @property
@@ -146,21 +159,22 @@ class Env:
     @property
     def config_toml(self) -> str: ...
 
+@final
 class VecEnv:
     """`num_envs` envs stepped in parallel (rayon, GIL released); arrays stacked on axis 0."""
 
-    def __init__(
-        self, num_envs: int, config_toml: str | None = None, config_path: str | None = None
-    ) -> None: ...
+    def __new__(
+        cls, num_envs: int, config_toml: str | None = None, config_path: str | None = None
+    ) -> VecEnv: ...
     @property
     def num_envs(self) -> int: ...
     def __len__(self) -> int: ...
-    def reset(self, phantom_seeds: ArrayLike, start_seeds: ArrayLike) -> dict[str, Any]:
+    def reset(self, phantom_seeds: _ArrayLike, start_seeds: _ArrayLike) -> dict[str, Any]:
         """Stacked observation: image (n,224,224) uint8, orientation (n,4), wrench (n,6),
         position (n,3), time_ns (n,)."""
-    def step(self, actions: ArrayLike) -> tuple[dict[str, Any], dict[str, Any]]:
+    def step(self, actions: _ArrayLike) -> tuple[dict[str, Any], dict[str, Any]]:
         """actions (n, 7) -> (stacked observation, info dict of (n,) / (n, 7) arrays)."""
-    def sonographer_actions(self) -> F64:
+    def sonographer_actions(self) -> _F64:
         """(n, 7)."""
     def set_control_rate_hz(self, hz: float) -> None: ...
     def set_render_images(self, on: bool) -> None: ...
@@ -170,7 +184,7 @@ class VecEnv:
     @property
     def sample_rate_hz(self) -> float: ...
 
-def read_log(path: str | PathLike[str]) -> list[Episode]:
+def read_log(path: str | PathLike[str]) -> list[_Episode]:
     """One dict per episode of a `us` MCAP recording (recovers damaged files)."""
 
 def write_synthetic_log(

@@ -313,6 +313,12 @@ def test_env_bad_inputs_raise_clear_errors():
     env = us_py.Env(config_toml=SHORT)
     with pytest.raises(RuntimeError, match="reset"):
         env.step(np.zeros(7))
+    with pytest.raises(
+        ValueError, match=r"phantom_seed must be an integer in \[0, 2\^64\), got -1"
+    ):
+        env.reset(-1, 0)
+    with pytest.raises(TypeError, match="start_seed"):
+        env.reset(0, 1.5)
     env.reset(0, 0)
     with pytest.raises(ValueError, match=r"action must have shape \(7,\), got shape \(3,\)"):
         env.step(np.zeros(3))
@@ -407,5 +413,7 @@ def test_read_log_bad_inputs(tmp_path):
         us_py.write_synthetic_log(str(tmp_path / "x.mcap"), compression="gzip")
     with pytest.raises(ValueError, match="num_demos"):
         us_py.record_demos(str(tmp_path / "x.mcap"), 0, SHORT)
+    with pytest.raises(ValueError, match="seed must be an integer"):
+        us_py.record_demos(str(tmp_path / "x.mcap"), 1, SHORT, seed=-3)
     with pytest.raises(FileNotFoundError, match="output directory"):
         us_py.record_demos(str(tmp_path / "no" / "x.mcap"), 1, SHORT)

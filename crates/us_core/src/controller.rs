@@ -214,6 +214,10 @@ fn orientation_target(o: [f64; 4], d_o: [f64; 4]) -> Option<UnitQuaternion<f64>>
 /// time the arm needs to turn a 0.1 rad/s joint motion round at 10 rad/s^2.
 const LOOKAHEAD_S: f64 = 0.02;
 
+/// Largest lead of the depth command over the probe along the beam, m: at
+/// 0.6-2.4 N/mm tissue 0.5 mm is 0.3-1.2 N, caught well inside the protective band.
+const MAX_AXIAL_LEAD_M: f64 = 0.0005;
+
 /// Minimum-jerk time scaling s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5 (Flash & Hogan 1985):
 /// zero velocity and acceleration at both ends, so a step of poses is smooth for the joints.
 fn min_jerk(tau: f64) -> f64 {
@@ -396,6 +400,7 @@ impl CartesianController {
             c.state.goal = now;
             c.state.tick = c.ticks_per_action;
             c.state.axial_offset_m = 0.0;
+            c.state.q_ref = c.state.q;
             ActionOutcome {
                 executed: Action::default(),
                 status,
@@ -478,6 +483,10 @@ impl CartesianController {
         self.state.goal = goal;
         self.state.tick = 0;
         self.state.axial_offset_m = 0.0;
+        // The new reference starts where the arm is: its velocity is measured
+        // from here, or the arm's own momentum would be fed forward as if it
+        // were the reference's and sustain itself.
+        self.state.q_ref = self.state.q;
         let executed_dp = goal_p - now.translation.vector;
         let executed = Action {
             dp: [executed_dp.x, executed_dp.y, executed_dp.z],
@@ -568,11 +577,26 @@ impl CartesianController {
         self.state.axial_offset_m += v_ax * dt;
 
         // 3. Workspace, IK, joint limits.
-        let mut p_cmd = p_ref + axis * self.state.axial_offset_m;
+        let wanted = p_ref + axis * self.state.axial_offset_m;
+        let mut p_cmd = wanted;
         if clamp_to_box(&mut p_cmd, &cfg.workspace_min_m, &cfg.workspace_max_m) {
             self.state.counters.workspace_limited_ticks += 1;
-            // Keep the admittance from winding up against the box wall.
-            self.state.axial_offset_m = (p_cmd - p_ref).dot(&axis);
+            // A wall oblique to a tilted beam would push the probe deeper:
+            // the box never adds depth (backing out is always allowed).
+            let deeper = (p_cmd - wanted).dot(&axis);
+            if deeper > 0.0 {
+                p_cmd -= axis * deeper;
+            }
+            // Keep the admittance from winding up against the wall.
+            self.state.axial_offset_m = self.state.axial_offset_m.min((p_cmd - p_ref).dot(&axis));
+        }
+        // Anti-windup: while the arm lags (joint limits), the depth command
+        // may lead the probe into the tissue by at most MAX_AXIAL_LEAD_M.
+        let p_now = kin.probe_in_base(&self.state.q).translation.vector;
+        let lead = (p_cmd - p_now).dot(&axis);
+        if lead > MAX_AXIAL_LEAD_M {
+            p_cmd -= axis * (lead - MAX_AXIAL_LEAD_M);
+            self.state.axial_offset_m -= lead - MAX_AXIAL_LEAD_M;
         }
         let cmd = Isometry3::from_parts(Translation3::from(p_cmd), r_ref);
         let (mut q_new, mut q_ref) = self.track(&cmd, kin, dt);

@@ -8,7 +8,6 @@
 
 use std::path::Path;
 
-use base64::Engine;
 use serde::Deserialize;
 
 use crate::reader::{self, ChannelInfo, Problem, ProblemKind, ScanReport};
@@ -90,8 +89,8 @@ fn decode(c: &ChannelInfo, _t: u64, data: &[u8]) -> Msg {
     }
     let r = match c.topic.as_str() {
         t if t == schemas::IMAGE.topic => parse::<schemas::RawImage>(c, data).and_then(|m| {
-            let bytes = base64::engine::general_purpose::STANDARD
-                .decode(m.data.as_bytes())
+            let bytes = base64_simd::STANDARD
+                .decode_to_vec(m.data.as_bytes())
                 .map_err(|e| format!("{}: image data is not base64: {e}", c.topic))?;
             if m.encoding != "mono8" || bytes.len() != (m.width * m.height) as usize {
                 return Err(format!(

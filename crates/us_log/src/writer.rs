@@ -12,7 +12,6 @@ use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
-use base64::Engine;
 use nalgebra::Isometry3;
 
 use crate::schemas::{self, ChannelDef, Time};
@@ -415,9 +414,7 @@ impl LogWriter {
             height: s.height,
             encoding: "mono8".into(),
             step: s.width,
-            data: base64::engine::general_purpose::STANDARD
-                .encode(s.image)
-                .into(),
+            data: base64_simd::STANDARD.encode_to_string(s.image).into(),
         };
         self.write_json(&schemas::IMAGE, t, &image)?;
 

@@ -32,6 +32,21 @@ fn chunks(path: &Path) -> Vec<mcap::records::ChunkIndex> {
     summary.chunk_indexes.clone()
 }
 
+/// Messages the official crate recovers from a damaged file, the way its
+/// `recover` example does: no end magic required, stop at the first error.
+fn official_recovered_messages(path: &Path) -> u64 {
+    let file = std::io::BufReader::new(std::fs::File::open(path).unwrap());
+    let options = mcap::sans_io::LinearReaderOptions::default().with_skip_end_magic(true);
+    let mut n = 0;
+    for m in mcap::io::MessageReader::new_with_options(file, options) {
+        match m {
+            Ok(_) => n += 1,
+            Err(_) => break,
+        }
+    }
+    n
+}
+
 fn assert_sample_matches(ep: &us_log::EpisodeData, spec: &SyntheticSpec, e: u32, i: usize) {
     let s = synthetic::sample(spec, e, i as u32);
     let px = (s.size * s.size) as usize;
@@ -368,6 +383,7 @@ fn unfinished_file_is_read_up_to_its_last_flushed_chunk() {
     // A writer that is never finished: what a crash leaves (no summary, no footer).
     std::mem::forget(w);
     let r = us_log::episodes::read_episodes_with_report(&path).unwrap();
+    assert_eq!(r.report.messages, official_recovered_messages(&path));
     assert!(!r.report.has_footer);
     assert_eq!(r.report.problems[0].kind, ProblemKind::NoFooter);
     assert!(
@@ -398,6 +414,8 @@ fn file_truncated_inside_a_chunk_keeps_the_chunks_before_it() {
     let bytes = std::fs::read(&path).unwrap();
     std::fs::write(&path, &bytes[..cut_at as usize]).unwrap();
     let r = us_log::episodes::read_episodes_with_report(&path).unwrap();
+    // The official reader recovers the same messages (it stops inside the cut chunk too).
+    assert_eq!(r.report.messages, official_recovered_messages(&path));
     let truncated = r
         .report
         .problems
@@ -449,6 +467,8 @@ fn flipped_bytes_name_the_chunk_and_the_rest_is_recovered() {
     }
     std::fs::write(&path, &bytes).unwrap();
     let r = us_log::episodes::read_episodes_with_report(&path).unwrap();
+    // The official reader stops at the damaged chunk; this one goes on past it.
+    assert!(r.report.messages > official_recovered_messages(&path));
     assert_eq!(r.report.chunks_bad, 1);
     assert_eq!(r.report.chunks_ok as usize, idx.len() - 1);
     let p = r

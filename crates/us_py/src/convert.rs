@@ -87,6 +87,11 @@ pub fn f64_vector<const N: usize>(obj: &Bound<'_, PyAny>, name: &str) -> PyResul
     Ok(out)
 }
 
+/// Checks that an integer is a valid seed, `0 <= s < 2^64`.
+pub fn check_seed(name: &str, s: i128) -> Result<u64, String> {
+    u64::try_from(s).map_err(|_| format!("{name} must be an integer in [0, 2^64), got {s}"))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -105,6 +110,15 @@ mod tests {
         assert_eq!(e, "actions must have shape (n, 7), got shape (4, 6)");
         let e = check_shape("q", &[2, 3], &[Some(6)]).unwrap_err();
         assert!(e.contains("(2, 3)"), "{e}");
+    }
+
+    #[test]
+    fn seeds_must_fit_u64() {
+        assert_eq!(check_seed("s", 7), Ok(7));
+        assert_eq!(check_seed("s", u64::MAX as i128), Ok(u64::MAX));
+        let e = check_seed("phantom_seed", -1).unwrap_err();
+        assert_eq!(e, "phantom_seed must be an integer in [0, 2^64), got -1");
+        assert!(check_seed("s", 1i128 << 64).is_err());
     }
 
     #[test]

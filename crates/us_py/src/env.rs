@@ -17,7 +17,7 @@ use us_core::{Action, Observation, IMAGE_SIZE};
 use us_sim::env::{Env, EnvError, EnvSnapshot, StartPose, StepResult};
 use us_sim::sonographer::{expert_action, ExpertParams};
 
-use crate::convert::f64_array;
+use crate::convert::{check_seed, f64_array};
 use crate::errors::{config_error, runtime_error, value_error};
 
 /// Maps an env error: bad config or start is a `ValueError`, the rest (e.g.
@@ -190,7 +190,7 @@ fn truth_dict<'py>(py: Python<'py>, env: &Env) -> PyResult<Bound<'py, PyDict>> {
     Ok(d)
 }
 
-/// Position (3,) and orientation (4,) [w,x,y,z] of an isometry.
+/// Position (3,) and orientation (4,) `[w,x,y,z]` of an isometry.
 fn pose_arrays<'py>(
     py: Python<'py>,
     iso: &nalgebra::Isometry3<f64>,
@@ -225,7 +225,7 @@ impl PyEnvSnapshot {
 }
 
 /// One simulated patient, UR5e and probe. `step(action)` executes one
-/// per-sample action [dpx,dpy,dpz,dow,dox,doy,doz] (probe in base) over one
+/// per-sample action `[dpx,dpy,dpz,dow,dox,doy,doz]` (probe in base) over one
 /// control period.
 #[pyclass(name = "Env", module = "us_py")]
 pub struct PyEnv {
@@ -249,9 +249,11 @@ impl PyEnv {
     fn reset<'py>(
         &mut self,
         py: Python<'py>,
-        phantom_seed: u64,
-        start_seed: u64,
+        phantom_seed: i128,
+        start_seed: i128,
     ) -> PyResult<Bound<'py, PyDict>> {
+        let phantom_seed = check_seed("phantom_seed", phantom_seed).map_err(value_error)?;
+        let start_seed = check_seed("start_seed", start_seed).map_err(value_error)?;
         let env = &mut self.inner;
         let obs = py
             .detach(|| env.reset(phantom_seed, StartPose::Sampled { seed: start_seed }))
@@ -378,10 +380,7 @@ fn seeds(obj: &Bound<'_, PyAny>, name: &str, n: usize) -> PyResult<Vec<u64>> {
         )));
     }
     v.into_iter()
-        .map(|s| {
-            u64::try_from(s)
-                .map_err(|_| value_error(format!("{name} entries must be in [0, 2^64), got {s}")))
-        })
+        .map(|s| check_seed(&format!("{name} entry"), s).map_err(value_error))
         .collect()
 }
 

@@ -5,6 +5,15 @@
 //! wrapper that checks and converts arrays at the boundary (`convert`) and
 //! calls the Rust crates. Arrays cross as numpy `float64`/`uint8`;
 //! quaternions are `[w, x, y, z]` with `w >= 0`.
+//!
+//! - [`robot`]: `Robot` (FK, IK, Jacobian of the UR5e + probe URDF).
+//! - [`env`](mod@env): `Env`, `EnvSnapshot`, `VecEnv` (rayon, GIL released) and the
+//!   noise-free sonographer action for any state.
+//! - [`log`]: `read_log` (episodes as numpy arrays, no per-sample objects),
+//!   `write_synthetic_log`, `record_demos`.
+//! - [`record`]: the demonstration recorder in plain Rust (no pyo3), kept
+//!   movable to a shared library crate for `us-runtime record`.
+//! - [`convert`], [`errors`]: array checks and the Rust-error-to-exception map.
 
 use pyo3::prelude::*;
 

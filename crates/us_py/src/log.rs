@@ -110,7 +110,7 @@ fn episode_dict<'py>(py: Python<'py>, ep: EpisodeData) -> PyResult<Bound<'py, Py
 }
 
 /// Reads a `us` MCAP recording: one dict per episode with `images` uint8
-/// (N, H, W) C-contiguous, `orientation` (N, 4) [w,x,y,z], `wrench` (N, 6),
+/// (N, H, W) C-contiguous, `orientation` (N, 4) `[w,x,y,z]`, `wrench` (N, 6),
 /// `position` (N, 3), `action` (N, 7), `joints` (N, 6), `label` uint8 (N,),
 /// `time_ns` int64 (N,), `phantom_seed` int, and the label errors,
 /// `quality`, `joint_velocities`, `action_executed`, `outcome`, `index`.
@@ -168,8 +168,9 @@ pub fn record_demos(
     out_path: PathBuf,
     num_demos: u32,
     config_toml: Option<&str>,
-    seed: u64,
+    seed: i128,
 ) -> PyResult<String> {
+    let seed = crate::convert::check_seed("seed", seed).map_err(value_error)?;
     let cfg = crate::env::load_config(config_toml, None)?;
     if let Some(dir) = out_path.parent().filter(|d| !d.as_os_str().is_empty()) {
         if !dir.is_dir() {

@@ -21,7 +21,7 @@ pub const DEFAULT_IK_SEED: [f64; 6] = [
     0.0,
 ];
 
-/// A pose at the Python boundary: (position (3,), orientation (4,) [w,x,y,z]).
+/// A pose at the Python boundary: (position (3,), orientation (4,) `[w,x,y,z]`).
 pub type PosePair<'py> = (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>);
 
 /// Maps a robot error: a bad argument is a `ValueError`, an unreadable URDF an `OSError`.
@@ -105,7 +105,7 @@ impl PyRobot {
         self.inner.root_frame().to_string()
     }
 
-    /// Joint limits as an array (dof, 2) of [lower, upper], rad.
+    /// Joint limits as an array (dof, 2) of `[lower, upper]`, rad.
     #[getter]
     fn joint_limits<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let rows: Vec<Vec<f64>> = self
@@ -117,7 +117,7 @@ impl PyRobot {
         PyArray2::from_vec2(py, &rows).map_err(runtime_error)
     }
 
-    /// Pose of `link` at joints `q` (dof,): (position (3,) m, orientation (4,) [w,x,y,z], w >= 0) in base.
+    /// Pose of `link` at joints `q` (dof,): (position (3,) m, orientation (4,) `[w,x,y,z]`, w >= 0) in base.
     #[pyo3(signature = (q, link = "probe"))]
     fn fk<'py>(
         &self,
@@ -158,7 +158,7 @@ impl PyRobot {
     }
 
     /// Joints (dof,) that put `link` at `position` (3,) m and `orientation`
-    /// (4,) [w,x,y,z] in base, within limits and closest to `seed` (default:
+    /// (4,) `[w,x,y,z]` in base, within limits and closest to `seed` (default:
     /// tool-down ready posture). Raises ValueError when unreachable.
     #[pyo3(signature = (position, orientation, seed = None, link = "probe"))]
     fn ik<'py>(

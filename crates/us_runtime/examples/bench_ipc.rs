@@ -342,6 +342,8 @@ fn run(args: &Args) -> anyhow::Result<()> {
         SUBSCRIBER_BUFFER
     );
     let frames = reference_frames();
+    // Latency on a shared machine is only meaningful next to its load.
+    let loadavg = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
     let iox = bench_iox(args, &frames)?;
     let uds = bench_uds(args, &frames)?;
     let r = |a: &serde_json::Value, b: &serde_json::Value, k: &str, f: &str| {
@@ -353,6 +355,8 @@ fn run(args: &Args) -> anyhow::Result<()> {
         "setup": "publisher and subscriber in separate processes; both poll (spin, then sched_yield); \
                   round trip = image one way + 8-byte ack back",
         "profile": if cfg!(debug_assertions) { "dev" } else { "release" },
+        "cpus": std::thread::available_parallelism().map(|n| n.get()).unwrap_or(0),
+        "loadavg_1min_at_start": loadavg.split_whitespace().next().and_then(|v| v.parse::<f64>().ok()),
         "iceoryx2": iox,
         "uds": uds,
         "ratio": {

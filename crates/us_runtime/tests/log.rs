@@ -25,12 +25,22 @@ impl Drop for Scratch {
     }
 }
 
+/// Kills the child if the test fails before it does.
+struct KillOnDrop(std::process::Child);
+
+impl Drop for KillOnDrop {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
 #[test]
 fn sigkilled_writer_leaves_a_log_readable_up_to_its_last_chunk() {
     let dir = Scratch::new("sigkill");
     let path = dir.0.join("killed.mcap");
     let (episodes, samples) = (2u32, 40u32);
-    let mut child = Command::new(env!("CARGO_BIN_EXE_us-runtime"))
+    let child = Command::new(env!("CARGO_BIN_EXE_us-runtime"))
         .args(["log-selftest", "--out"])
         .arg(&path)
         .args([
@@ -44,14 +54,15 @@ fn sigkilled_writer_leaves_a_log_readable_up_to_its_last_chunk() {
         .stdout(Stdio::piped())
         .spawn()
         .expect("us-runtime starts");
+    let mut child = KillOnDrop(child);
     let mut line = String::new();
-    BufReader::new(child.stdout.take().unwrap())
+    BufReader::new(child.0.stdout.take().unwrap())
         .read_line(&mut line)
         .unwrap();
     assert!(line.starts_with("ready"), "child said {line:?}");
     // Child::kill is SIGKILL on Unix: no destructor, no flush, no footer.
-    child.kill().unwrap();
-    let status = child.wait().unwrap();
+    child.0.kill().unwrap();
+    let status = child.0.wait().unwrap();
     assert!(!status.success());
 
     let r = log::episodes::read_episodes_with_report(&path).unwrap();
@@ -101,5 +112,82 @@ fn sigkilled_writer_leaves_a_log_readable_up_to_its_last_chunk() {
     assert!(
         stdout.contains("no footer") && stdout.contains("(unfinished)"),
         "{stdout}"
+    );
+}
+
+#[test]
+fn writer_killed_while_writing_leaves_an_exact_prefix() {
+    let dir = Scratch::new("sigkill_busy");
+    let path = dir.0.join("busy.mcap");
+    let spec = synthetic::SyntheticSpec {
+        episodes: 1,
+        samples: 100_000,
+        image_size: 224,
+        with_quality: true,
+        speckle: false,
+    };
+    let child = Command::new(env!("CARGO_BIN_EXE_us-runtime"))
+        .args(["log-selftest", "--out"])
+        .arg(&path)
+        .args([
+            "--episodes",
+            "1",
+            "--samples",
+            "100000",
+            "--chunk-size",
+            "100000",
+        ])
+        .args(["--sample-delay-ms", "1", "--hang"])
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("us-runtime starts");
+    let mut child = KillOnDrop(child);
+    let mut line = String::new();
+    BufReader::new(child.0.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    assert_eq!(line.trim(), "started");
+    // Kill it mid-stream, wherever it is: between messages, inside a chunk write...
+    let start = std::time::Instant::now();
+    while std::fs::metadata(&path).map_or(0, |m| m.len()) < 1_000_000 {
+        assert!(
+            start.elapsed().as_secs() < 60,
+            "the writer makes no progress"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    child.0.kill().unwrap();
+    child.0.wait().unwrap();
+
+    let r = log::episodes::read_episodes_with_report(&path).unwrap();
+    assert!(!r.report.has_footer);
+    assert_eq!(r.episodes.len(), 1);
+    let ep = &r.episodes[0];
+    assert_eq!(ep.outcome, None);
+    assert!(
+        ep.n >= 5,
+        "{} samples recovered from {} bytes",
+        ep.n,
+        r.report.file_size
+    );
+    for i in 0..ep.n {
+        let s = synthetic::sample(&spec, 0, i as u32);
+        assert_eq!(ep.time_ns[i], s.time_ns, "sample {i}");
+        assert!(
+            ep.images[i * 224 * 224..(i + 1) * 224 * 224] == s.image[..],
+            "image {i}"
+        );
+        assert_eq!(ep.position[i * 3..i * 3 + 3], s.position);
+    }
+    let out = Command::new(env!("CARGO_BIN_EXE_us-runtime"))
+        .arg("inspect")
+        .arg(&path)
+        .output()
+        .unwrap();
+    assert_eq!(
+        out.status.code(),
+        Some(2),
+        "{}",
+        String::from_utf8_lossy(&out.stdout)
     );
 }

@@ -1,7 +1,9 @@
 //! Throughput of `ContactModel::step` at the servo rate, printed as JSON.
 //!
-//! `cargo run --release -p us_sim --example bench_contact` (or without
-//! `--release` for the dev profile). The skin is a flank-like cylinder patch
+//! `cargo run --release -p us_sim --example bench_contact [-- --json]` (or
+//! without `--release` for the dev profile). Prints a detail line, then (last
+//! line) the figure list that `bench/collect.py` merges; `--json` is accepted
+//! for that script and changes nothing. The skin is a flank-like cylinder patch
 //! meshed as finely as a phantom patch (200 x 200 vertices, ~80k triangles);
 //! the probe is the default 16 x 5 convex face. Three regimes: lifted off
 //! (early-out), pressed and sliding (the common case in an episode), and a
@@ -107,15 +109,49 @@ fn main() {
             0.15 * (0.7 * t).sin(),
         )
     });
+    // Baseline: the same sliding press with every query answered cold by
+    // parry's BVH (reset before each step drops the cached triangles).
+    let n_cold = 20_000;
+    let slide = |k: usize| probe_at(-0.05 + (0.01 * DT * k as f64) % 0.1, 0.02, 0.012, 0.0);
+    let poses: Vec<_> = (0..n_cold).map(slide).collect();
+    let cpu0 = cpu_seconds();
+    let start = Instant::now();
+    let mut acc = 0.0;
+    for p in &poses {
+        model.reset();
+        acc += model.step(black_box(p), DT).normal_force_n;
+    }
+    black_box(acc);
+    let cold_ns = start.elapsed().as_secs_f64() / n_cold as f64 * 1e9;
+    let cold_cpu = match (cpu0, cpu_seconds()) {
+        (Some(a), Some(b)) => (b - a) / n_cold as f64 * 1e9,
+        _ => f64::NAN,
+    };
+
     let profile = if cfg!(debug_assertions) {
         "dev"
     } else {
         "release"
     };
+    // Detail line, then the figure list bench/collect.py reads (last line).
     println!(
         "{{\"bench\": \"contact_step\", \"profile\": \"{profile}\", \"skin_triangles\": {triangles}, \"face_points\": {points}, \"build_ms\": {build_ms:.2}, \"steps\": {n}, \
 \"lifted_off\": {{\"steps_per_s\": {lift_sps:.0}, \"ns_per_step\": {lift_ns:.0}, \"cpu_ns_per_step\": {lift_cpu:.0}}}, \
 \"pressed_sliding\": {{\"steps_per_s\": {slide_sps:.0}, \"ns_per_step\": {slide_ns:.0}, \"cpu_ns_per_step\": {slide_cpu:.0}}}, \
-\"scan\": {{\"steps_per_s\": {scan_sps:.0}, \"ns_per_step\": {scan_ns:.0}, \"cpu_ns_per_step\": {scan_cpu:.0}}}}}"
+\"scan\": {{\"steps_per_s\": {scan_sps:.0}, \"ns_per_step\": {scan_ns:.0}, \"cpu_ns_per_step\": {scan_cpu:.0}}}, \
+\"cold_bvh_baseline\": {{\"ns_per_step\": {cold_ns:.0}, \"cpu_ns_per_step\": {cold_cpu:.0}}}}}"
+    );
+    let note = format!(
+        "{profile} build; {points} face samples on a {triangles}-triangle skin; CPU time (wall time also counts other processes on a shared machine)"
+    );
+    println!(
+        "[{{\"name\": \"contact_step_pressed_sliding\", \"value\": {slide_cpu:.0}, \"unit\": \"ns/step\", \
+\"baseline\": {{\"name\": \"contact_step_cold_bvh_queries\", \"value\": {cold_cpu:.0}, \"unit\": \"ns/step\"}}, \
+\"ratio\": {ratio:.2}, \"note\": \"{note}\"}}, \
+{{\"name\": \"contact_step_scan\", \"value\": {scan_cpu:.0}, \"unit\": \"ns/step\", \"note\": \"{note}\"}}, \
+{{\"name\": \"contact_step_lifted_off\", \"value\": {lift_cpu:.0}, \"unit\": \"ns/step\", \"note\": \"{note}\"}}, \
+{{\"name\": \"contact_steps_per_s_pressed\", \"value\": {sps:.0}, \"unit\": \"steps/s\", \"note\": \"{note}\"}}]",
+        ratio = cold_cpu / slide_cpu,
+        sps = 1e9 / slide_cpu,
     );
 }

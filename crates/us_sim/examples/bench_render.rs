@@ -11,6 +11,17 @@ use us_sim::ground_truth::standard_plane;
 use us_sim::phantom::{Breathing, Phantom};
 use us_sim::ultrasound::{RenderJob, Renderer, IMAGE_PIXELS, N_LINES, N_SAMPLES};
 
+/// CPU seconds this thread has used (Linux `/proc/thread-self/stat`, 10 ms
+/// ticks), so the single-core rate is per core even on a busy machine.
+fn thread_cpu_s() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/thread-self/stat").ok()?;
+    // Fields after the parenthesised command name; utime and stime are 14 and 15.
+    let rest = &stat[stat.rfind(')')? + 2..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: f64 = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
+    Some(ticks / 100.0)
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut json = false;
     let mut seconds = 2.0f64;
@@ -41,6 +52,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     for p in poses.iter().take(8) {
         renderer.render(&phantom, p, 0.0, &coupling, &mut out)?;
     }
+    let cpu0 = thread_cpu_s();
     let start = Instant::now();
     let mut n = 0usize;
     while start.elapsed().as_secs_f64() < seconds {
@@ -49,6 +61,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         n += 1;
     }
     let single = n as f64 / start.elapsed().as_secs_f64();
+    let per_cpu_s = match (cpu0, thread_cpu_s()) {
+        (Some(a), Some(b)) if b > a => Some(n as f64 / (b - a)),
+        _ => None,
+    };
 
     let threads = rayon::current_num_threads();
     let batch = 256usize;
@@ -78,6 +94,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 "polar_grid": [N_LINES, N_SAMPLES],
                 "single_core_images_per_s": single,
                 "single_core_ms_per_image": 1000.0 / single,
+                "images_per_cpu_second": per_cpu_s,
+                "load_average": std::fs::read_to_string("/proc/loadavg").ok().map(|l| l.trim().to_string()),
                 "threads": threads,
                 "all_cores_images_per_s": all,
                 "speedup": all / single,

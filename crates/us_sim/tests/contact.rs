@@ -6,6 +6,26 @@ use us_core::types::Wrench;
 use us_sim::contact::law::{self, tissue_force_n, PRESLIDING_DISPLACEMENT_M};
 use us_sim::contact::{sample_coupling, ContactError, ContactModel, ProbeFace, SkinSurface};
 
+/// Counts heap allocations of the current thread, to show a step makes none.
+struct CountingAlloc;
+
+thread_local! {
+    static ALLOCATIONS: std::cell::Cell<usize> = const { std::cell::Cell::new(0) };
+}
+
+unsafe impl std::alloc::GlobalAlloc for CountingAlloc {
+    unsafe fn alloc(&self, layout: std::alloc::Layout) -> *mut u8 {
+        ALLOCATIONS.with(|c| c.set(c.get() + 1));
+        unsafe { std::alloc::System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: std::alloc::Layout) {
+        unsafe { std::alloc::System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: CountingAlloc = CountingAlloc;
+
 /// Servo step (500 Hz, `sim.servo_rate_hz`).
 const DT: f64 = 0.002;
 
@@ -654,4 +674,73 @@ fn bad_input_is_rejected_with_a_named_reason() {
     let nan_pose = Isometry3::translation(f64::NAN, 0.0, 0.0);
     let err = m.try_step(&nan_pose, DT).unwrap_err();
     assert!(err.to_string().contains("probe_in_world"), "{err}");
+}
+
+#[test]
+fn a_step_allocates_nothing() {
+    let cfg = ContactConfig::default();
+    let mut m = ContactModel::new(
+        cylinder_skin(0.15),
+        convex_face(),
+        sensor_rotated(),
+        &cfg,
+        9,
+    )
+    .unwrap();
+    let poses: Vec<_> = (0..500)
+        .map(|k| {
+            let p = trajectory(k);
+            Isometry3::from_parts(
+                Translation3::new(p.translation.x, p.translation.y, p.translation.z + 0.15),
+                p.rotation,
+            )
+        })
+        .collect();
+    m.step(&poses[0], DT);
+    let before = ALLOCATIONS.with(|c| c.get());
+    let mut touched = 0;
+    for p in &poses[1..] {
+        touched += (m.step(p, DT).normal_force_n > 0.0) as usize;
+    }
+    let after = ALLOCATIONS.with(|c| c.get());
+    assert!(
+        touched > 100,
+        "the trajectory should press the skin: {touched}"
+    );
+    assert_eq!(after - before, 0, "allocations during 499 steps");
+}
+
+#[test]
+fn replacing_the_skin_and_reseeding_take_effect() {
+    let cfg = ContactConfig::default();
+    let mut m = ContactModel::new(flat_skin(), convex_face(), sensor_aligned(), &cfg, 1).unwrap();
+    let probe = pressed(0.0, 0.0, 0.0);
+    // Face centre on the skin plane: no indentation.
+    assert_eq!(m.step(&probe, DT).true_wrench, Wrench::default());
+    // The new patient's skin is 1 cm higher: the same pose now indents 10 mm.
+    m.replace_skin(SkinSurface::flat(0.01, 0.5).unwrap())
+        .unwrap();
+    assert_eq!(m.snapshot().steps(), 0);
+    m.step(&probe, DT);
+    let s = m.step(&probe, DT);
+    // Deepest samples: the two central columns, R (1 - cos 1.875 deg) behind the centre.
+    let sag = 0.05 * (1.0 - 1.875f64.to_radians().cos());
+    assert!(
+        (s.max_penetration_m - (0.01 - sag)).abs() < 1e-9,
+        "{}",
+        s.max_penetration_m
+    );
+    assert!(
+        (s.normal_force_n - 5.48313).abs() < 2e-3,
+        "{}",
+        s.normal_force_n
+    );
+    // Reseeding changes the noise stream, resetting to the same seed repeats it.
+    m.reset_with_seed(77);
+    let a = m.step(&probe, DT).measured_wrench;
+    m.reset_with_seed(78);
+    let b = m.step(&probe, DT).measured_wrench;
+    m.reset_with_seed(77);
+    assert_eq!(m.step(&probe, DT).measured_wrench, a);
+    assert_ne!(a, b);
 }

@@ -303,22 +303,33 @@ fn sonographer_reaches_and_holds_the_standard_plane_from_ten_seeded_starts() {
 }
 
 /// Runs `n` adversarial actions (one servo tick each, no images) over many
-/// short episodes; returns the largest true force seen.
+/// short episodes; returns the largest true normal and axial force seen.
+/// `US_FORCE_PROPERTY_ACTIONS` and `US_FORCE_PROPERTY_SEED` change the size
+/// and the draw; on a violation the last 60 ticks are printed.
 fn adversarial_force_run(n: usize) -> (f64, f64) {
     let mut cfg = Config::default();
     cfg.sim.control_rate_hz = cfg.sim.servo_rate_hz;
     let limit = cfg.controller.force_limit_n;
     let mut env = Env::new(&cfg).unwrap();
     env.set_render_images(false);
-    let mut rng = ChaCha8Rng::seed_from_u64(2024);
+    let seed = std::env::var("US_FORCE_PROPERTY_SEED")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(2024);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut worst_normal: f64 = 0.0;
     let mut worst_axial: f64 = 0.0;
     let per_episode = 5000;
     let mut done = 0;
     let mut episode = 0u64;
     while done < n {
-        env.reset(episode % 7, StartPose::Sampled { seed: episode })
-            .unwrap();
+        env.reset(
+            episode % 7,
+            StartPose::Sampled {
+                seed: seed ^ episode,
+            },
+        )
+        .unwrap();
         episode += 1;
         let mut held = Action::default();
         let mut hold_left = 0;
@@ -357,13 +368,22 @@ fn adversarial_force_run(n: usize) -> (f64, f64) {
             worst_normal = worst_normal.max(r.max_normal_force_n);
             worst_axial = worst_axial.max(r.max_axial_force_n);
             let measured = Vector3::from_column_slice(&r.observation.wrench[..3]).norm();
-            trace.push((r.max_normal_force_n, measured, r.counters.force_hold_ticks, env.probe_in_base()));
+            trace.push((
+                r.max_normal_force_n,
+                measured,
+                r.counters.force_hold_ticks,
+                env.probe_in_base(),
+            ));
             if trace.len() > 60 {
                 trace.remove(0);
             }
             if r.max_normal_force_n > limit || r.max_axial_force_n > limit {
                 for (n, m, h, p) in &trace {
-                    eprintln!("normal {n:.3} measured |F| {m:.3} hold ticks {h} p {:?} beam {:?}", p.translation.vector.as_slice(), (p.rotation * Vector3::z()).as_slice());
+                    eprintln!(
+                        "normal {n:.3} measured |F| {m:.3} hold ticks {h} p {:?} beam {:?}",
+                        p.translation.vector.as_slice(),
+                        (p.rotation * Vector3::z()).as_slice()
+                    );
                 }
             }
             assert!(

@@ -1,6 +1,6 @@
 //! Ground truth: the standard plane, continuous errors and the acceptance rule.
 
-use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use us_core::config::ProbeConfig;
 use us_sim::ground_truth::{is_acceptable, standard_plane, GroundTruth, ACCEPT_ANGLE_RAD};
 use us_sim::phantom::{Breathing, Phantom};
@@ -146,7 +146,6 @@ fn breathing_moves_the_standard_plane_with_the_kidney() {
     assert!(gt.errors(&p, &now, t).distance_m < 1e-12);
     let c = now.inverse_transform_point(&p.kidney_centre(t));
     assert!(c.x.abs() < 1e-9);
-    let _ = Point3::<f64>::origin();
 }
 
 #[test]

@@ -228,3 +228,29 @@ fn kidney_tissue_moves_with_breathing() {
     assert!(p.is_in_kidney(&edge, 0.0));
     assert!(!p.is_in_kidney(&edge, t));
 }
+
+#[test]
+fn liver_tip_lies_cranial_to_the_kidney_in_the_standard_plane() {
+    for seed in [0, 5, 12] {
+        let p = Phantom::from_seed(seed, Breathing::none());
+        let std = us_sim::ground_truth::standard_plane(&p, 0.0);
+        let mut liver_x = Vec::new();
+        for iz in 0..80 {
+            for ix in -50..50 {
+                let q = std * Point3::new(ix as f64 * 0.002, 0.0, iz as f64 * 0.002);
+                if p.tissue_at(&q, 0.0) == Tissue::Liver {
+                    liver_x.push(q.x);
+                }
+            }
+        }
+        assert!(
+            liver_x.len() > 20,
+            "seed {seed}: liver barely in the standard plane"
+        );
+        let mean = liver_x.iter().sum::<f64>() / liver_x.len() as f64;
+        assert!(
+            mean > p.kidney_centre(0.0).x,
+            "seed {seed}: liver not cranial"
+        );
+    }
+}

@@ -35,6 +35,39 @@ pub struct LogSelftestArgs {
     /// print `ready` and sleep until killed.
     #[arg(long)]
     pub hang: bool,
+    /// Sleep this long after every sample (with `--hang`: print `started`
+    /// first, so a test can kill the writer while it is writing).
+    #[arg(long, default_value_t = 0)]
+    pub sample_delay_ms: u64,
+}
+
+/// The synthetic episodes with a pause after every sample.
+fn write_slowly(
+    w: &mut log::LogWriter,
+    spec: &synthetic::SyntheticSpec,
+    args: &LogSelftestArgs,
+) -> anyhow::Result<()> {
+    let pause = std::time::Duration::from_millis(args.sample_delay_ms);
+    for e in 0..spec.episodes {
+        let first = synthetic::sample(spec, e, 0);
+        w.begin_episode(log::EpisodeStart {
+            index: e,
+            time_ns: synthetic::episode_start_ns(spec, e),
+            phantom_seed: 100 + u64::from(e),
+            start_position: first.position,
+            start_orientation: first.orientation,
+        })?;
+        for i in 0..spec.samples {
+            synthetic::write_sample(w, &synthetic::sample(spec, e, i), &synthetic::transforms(i))?;
+            std::thread::sleep(pause);
+        }
+        if !args.hang || e + 1 < spec.episodes {
+            let end = synthetic::episode_start_ns(spec, e)
+                + (u64::from(spec.samples) + 1) * synthetic::SAMPLE_PERIOD_NS;
+            w.end_episode(end, if e % 2 == 0 { "reached" } else { "timeout" })?;
+        }
+    }
+    Ok(())
 }
 
 /// Writes the recording (and with `--hang`, waits to be killed).
@@ -48,7 +81,13 @@ pub fn run(args: &LogSelftestArgs) -> anyhow::Result<()> {
     };
     let options = synthetic::options(log::Compression::parse(&args.compression)?, args.chunk_size);
     let mut w = log::LogWriter::create(&args.out, &options)?;
-    synthetic::write_episodes(&mut w, &spec, !args.hang)?;
+    if args.sample_delay_ms > 0 {
+        println!("started");
+        std::io::stdout().flush()?;
+        write_slowly(&mut w, &spec, args)?;
+    } else {
+        synthetic::write_episodes(&mut w, &spec, !args.hang)?;
+    }
     if args.hang {
         let stats = w.stats();
         println!(

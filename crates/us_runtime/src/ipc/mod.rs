@@ -14,8 +14,10 @@
 //! - The publisher's data segment is sized statically for the worst case
 //!   (all subscribers full and borrowing), so a loan never fails at run time.
 //! - A history of one sample lets a late subscriber start from the latest
-//!   value; a subscriber that needs *every* sample must connect before the
-//!   first one is sent ([`ImagePublisher::wait_for_subscribers`]).
+//!   value (handed over at the publisher's next send or
+//!   `update_connections`); a subscriber that needs *every* sample must
+//!   connect before the first one is sent
+//!   ([`ImagePublisher::wait_for_subscribers`]).
 //!
 //! A process killed with SIGKILL leaves its node, ports and shared memory
 //! behind; [`IpcNode::open`] first runs [`cleanup_stale_nodes`], which finds

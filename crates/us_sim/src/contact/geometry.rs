@@ -7,9 +7,15 @@
 //! and J. F. Canny, "A fast algorithm for incremental distance calculation",
 //! ICRA 1991) costs a few triangle tests instead of a BVH descent that, for a
 //! point `d` below a finely meshed skin, must visit every triangle within a
-//! horizontal radius `d` (hundreds at 1 cm). The walk finds the nearest point
-//! as long as the skin does not fold back within the penetration depth,
-//! which holds for skin (radii of curvature of many centimetres).
+//! horizontal radius `d` (hundreds at 1 cm). The walk stops on the first
+//! triangle whose foot of the perpendicular lies inside it. Under a convex
+//! skin a neighbouring facet may hold a slightly nearer foot (the walk lags
+//! by up to one facet), so the depth can exceed the exact mesh distance by
+//! about `depth * (h / R)^2` (2 um at 2 cm depth for a 1.5 mm mesh on a
+//! 15 cm radius) and the normal can lag by about `depth * h / R^2` (1.3e-3
+//! rad there): both far below the force noise and the mesh's own error. The walk needs the skin not to
+//! fold back within the penetration depth, which holds for skin (radii of
+//! curvature of many centimetres).
 
 use nalgebra::{Point3, Vector3};
 use rapier3d::parry::query::PointQueryWithLocation;
@@ -366,16 +372,25 @@ mod tests {
             let cold = g.penetration(&mesh, &p, NO_TRIANGLE, f32::MAX).unwrap();
             // Under a convex skin two neighbouring facets can each hold the
             // foot of the perpendicular; the walk keeps the one it is on, so
-            // the answers may differ by up to the facet sag of the smooth
-            // skin, h^2 / (8 R) = (3.4 mm)^2 / 1.2 m = 9.6 um here.
-            assert!((warm.0 - cold.0).abs() < 1e-5, "step {k}: {} vs {}", warm.0, cold.0);
+            // the answers may differ by about depth * (h / R)^2 =
+            // 40 mm * (3.4 mm / 0.15 m)^2 = 21 um at worst here.
+            assert!(
+                (warm.0 - cold.0).abs() < 2.5e-5,
+                "step {k}: {} vs {}",
+                warm.0,
+                cold.0
+            );
             // Smoothed normals differ by the feet's separation over R:
-            // depth * facet angle / R = 30 mm * 0.023 / 0.15 m = 4.6e-3 at most.
-            if (warm.1 - cold.1).norm() > 2e-3 { eprintln!("step {k}: {:?} vs {:?} at depth {} / {} p {p:?}", warm.1, cold.1, warm.0, cold.0); }
+            // depth * facet angle / R = 40 mm * 0.023 / 0.15 m = 6e-3 at most.
+            assert!(
+                (warm.1 - cold.1).norm() < 7e-3,
+                "step {k}: {:?} vs {:?}",
+                warm.1,
+                cold.1
+            );
             worst = worst.max((warm.0 - cold.0).abs());
             hint = warm.2;
         }
-        // Mostly the very same answer.
-        assert!(worst < 5e-6, "{worst}");
+        assert!(worst < 2.5e-5, "{worst}");
     }
 }

@@ -34,7 +34,12 @@
 //! wrench, expressed in `ft_sensor`. The sensor adds a constant force bias and
 //! seeded Gaussian noise (ChaCha8, deterministic given the seed).
 //!
-//! A step costs a few microseconds and allocates nothing.
+//! A step allocates nothing. Face samples track their nearest skin triangle
+//! from step to step (see `geometry.rs`); parry's BVH answers only cold
+//! queries (first contact, jumps). `examples/bench_contact.rs` measures about
+//! 12 us of CPU per in-contact step (release, 80 samples, 79k-triangle skin,
+//! shared 2-core VM) against 235 us with BVH queries every step, and 0.5 us
+//! lifted off.
 
 pub mod face;
 mod geometry;

@@ -595,8 +595,19 @@ impl Phantom {
         };
         // Kidney.
         let c = self.kidney_centre0 + Vector3::new(shift_x, 0.0, 0.0);
-        let u = self.kidney_rot_inv * (p.coords - c);
-        let rho2 = u.component_mul(&u).dot(&self.kidney_inv_semi2);
+        let rel = p.coords - c;
+        // Bounding sphere first: most samples are far from the kidney.
+        let near_kidney = rel.norm_squared() <= self.kidney_semi.max().powi(2);
+        let u = if near_kidney {
+            self.kidney_rot_inv * rel
+        } else {
+            rel
+        };
+        let rho2 = if near_kidney {
+            u.component_mul(&u).dot(&self.kidney_inv_semi2)
+        } else {
+            f64::INFINITY
+        };
         if rho2 <= 1.0 {
             let rho = rho2.sqrt();
             let capsule_frac = 0.0012 / self.kidney_semi.z;

@@ -53,6 +53,10 @@ const NOISE_AMPLITUDE: f32 = 2.0e-6;
 /// the model treats the lattice correlation as isotropic and separable, which
 /// the normalised trilinear field is only approximately.
 const FIELD_POWER_RESIDUAL: f64 = 1.40;
+/// Pre-PSF echo amplitude (after gain) below which speckle is not computed:
+/// ~-54 dB re liver, 20 dB under the -33 dB display floor even after the
+/// PSF's coherent gain.
+const SKIP_BELOW: f32 = 4.0e-4;
 /// Display level of a unit-power (liver, fully compensated) echo: dB below white.
 const UNIT_ECHO_DB_BELOW_WHITE: f32 = 27.0;
 
@@ -337,7 +341,6 @@ impl Core {
             ey * (ELEVATION_TAPS[0].0 * inv),
             ey * (ELEVATION_TAPS[1].0 * inv),
         ];
-        let ds = g.sample_spacing_m();
         // Receiver noise: a different stretch of the lattice for every time
         // and phantom, so frames differ but the same inputs give the same bytes.
         let mut h = job.t_s.to_bits() ^ ph.seed().wrapping_mul(0x9e37_79b9_7f4a_7c15);
@@ -383,7 +386,9 @@ impl Core {
                 prev = tissue;
                 let nz = field.node(noise_base.wrapping_add(l * ns + k));
                 let sc = self.scatter[tissue.index()] * smp.scatter_scale;
-                if sc > 0.0 && amp > 1e-9 {
+                // Echoes 20 dB below the display floor (shadows, beyond air)
+                // cannot change a pixel: skip their speckle.
+                if amp * sc * self.gain_tgc[k] > SKIP_BELOW {
                     let base = if smp.moves {
                         Point3::new(p.x - shift, p.y, p.z)
                     } else {
@@ -403,7 +408,6 @@ impl Core {
                 }
                 amp *= self.step_atten[tissue.index()];
             }
-            let _ = ds;
         }
     }
 
