@@ -6,7 +6,9 @@
 //!   500 Hz servo, 10 Hz sample: 250 servo ticks and 5 rendered samples per step);
 //! - `steps_per_s_headless_500hz`: one servo tick per step, no images (the
 //!   force-limit property test's setting);
-//! - `sonographer_*`: the hand-guiding sonographer at 10 Hz from seeded starts.
+//! - `sonographer_*`: the hand-guiding sonographer at 10 Hz (images rendered)
+//!   from seeded starts on phantoms 0..N: success = reached an acceptable state
+//!   and then held it for 20 consecutive samples.
 
 use std::time::Instant;
 
@@ -14,6 +16,9 @@ use us_core::config::Config;
 use us_core::Action;
 use us_sim::env::{Env, StartPose};
 use us_sim::sonographer::Sonographer;
+
+/// Consecutive acceptable samples (2 s at 10 Hz) that count as holding the standard plane.
+const HOLD_STEPS: usize = 20;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut episodes = 10u64;
@@ -63,20 +68,19 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             let a = son.action_for(&env.probe_in_base(), &env.standard_plane_in_base());
             let r = env.step(&a)?;
             total_steps += 1;
-            if r.acceptable {
-                first.get_or_insert(k + 1);
-                held += 1;
-            } else if first.is_some() {
-                held = 0;
-            }
-            if r.done {
-                break;
+            if first.is_some() {
+                held = if r.acceptable { held + 1 } else { 0 };
+                if held >= HOLD_STEPS {
+                    break;
+                }
+            } else if r.acceptable {
+                first = Some(k + 1);
             }
         }
-        // Success: reached the standard plane and was still on it at the end.
-        if first.is_some() && held > 0 {
+        // Success: reached the standard plane and then stayed on it for HOLD_STEPS samples.
+        if let (Some(k), true) = (first, held >= HOLD_STEPS) {
             successes += 1;
-            steps_to_accept.push(first.unwrap() as f64);
+            steps_to_accept.push(k as f64);
         }
         final_dist_mm.push(env.errors().distance_m * 1e3);
     }
