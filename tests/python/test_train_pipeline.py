@@ -90,6 +90,22 @@ def test_post_opt_eval_and_export(trained, sim_config, tmp_path):
     assert po["rounds"][1]["aggregated_states"] == 2 * po["rounds"][0]["labelled_states"]
     labelled = load_episodes(tmp_path / "po" / "round00")
     assert len(labelled) == 2 and labelled[0]["action"].shape[1] == 7
+    resumed = post_opt.run(
+        post_opt.PostOptConfig(
+            policy_checkpoint=str(root / "bc" / "best"),
+            quality_checkpoint=str(root / "q" / "best"),
+            out=str(tmp_path / "po"),
+            sim_config=sim_config,
+            rounds=3,
+            episodes_per_round=1,
+            max_steps=3,
+            epochs_per_round=1,
+            resume=True,
+        )
+    )
+    # Resuming keeps the two finished rounds and their labels, and adds the third.
+    assert [r["round"] for r in resumed["rounds"]] == [1, 2, 3]
+    assert resumed["rounds"][2]["aggregated_states"] == po["rounds"][1]["aggregated_states"] + 3
 
     ev = evaluate.run(
         evaluate.EvalConfig(

@@ -8,6 +8,10 @@
 //!
 //! Per action ([`CartesianController::set_action`], DESIGN.md "Actions and
 //! control"):
+//! - it applies to the current reference pose when the arm follows it (within
+//!   [`RESYNC_M`], [`RESYNC_RAD`]), else to the arm's pose; when resyncing to
+//!   the arm, the reference's velocity is measured from the arm, or the arm's
+//!   own momentum would be fed forward as if it were the reference's;
 //! - non-finite or degenerate actions are rejected (the probe holds) and counted;
 //! - `dP` is split along the beam axis (probe +z in `base`): the axial part
 //!   nudges the force setpoint inside `[force_min_n, force_max_n]`, it never
@@ -21,20 +25,26 @@
 //!
 //! Per servo tick ([`CartesianController::servo`]):
 //! 1. minimum-jerk interpolation from the pose at the action to the goal over
-//!    the control period (frozen while the force is in the protective band
-//!    between `force_max_n` and `force_limit_n`);
+//!    the control period, frozen while the force is in the protective band:
+//!    the force magnitude, extrapolated [`LOOKAHEAD_S`] ahead at its smoothed
+//!    rate of rise, above the midpoint of `force_max_n` and `force_limit_n`;
 //! 2. admittance along the probe axis: the depth offset moves at
-//!    `admittance_gain * (setpoint - measured force)`;
-//! 3. workspace box, IK (seeded with the current joints), joint speed and
-//!    acceleration limits;
+//!    `admittance_gain * (setpoint - measured axial force)`, capped at
+//!    `max_linear_speed_m_s`, and backs out at that speed in the band; it may
+//!    lead the probe into the tissue by at most [`MAX_AXIAL_LEAD_M`]
+//!    (anti-windup while the joints lag);
+//! 3. workspace box (which never adds depth: backing out is always allowed),
+//!    IK seeded with the current joints, joint speed and acceleration limits
+//!    applied to all joints together so the Cartesian path keeps its shape;
 //! 4. last, the hard force limit: above `force_limit_n` the output is replaced
 //!    by a retraction along the probe axis.
 //!
-//! The protective band and the hard limit look at the magnitude of the
-//! measured force (not only its axial part). With the default limits the
-//! probe moves at most `max_linear_speed_m_s / servo_rate_hz` = 0.1 mm per
-//! tick, i.e. a fraction of a newton on 0.6-2.4 N/mm tissue, so the force
-//! cannot jump from below the band across the 2.5 N between band and limit.
+//! The band and the hard limit look at the magnitude of the measured force,
+//! not only its axial part, so a tilted or rubbing probe cannot hide force
+//! from them. With the default limits the probe moves at most
+//! `max_linear_speed_m_s / servo_rate_hz` = 0.1 mm per tick, a fraction of a
+//! newton on 0.6-2.4 N/mm tissue. The force sensor's bias is not corrected
+//! here: a negative `contact.force_bias_n` hides that much force from the limit.
 
 use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
@@ -166,8 +176,8 @@ pub struct ControllerState {
     pub force_setpoint_n: f64,
     /// True while the last force reading was above the hard limit.
     pub over_limit: bool,
-    /// Magnitude of the previous force reading, N (NaN before the first one).
-    pub force_prev_n: f64,
+    /// Magnitude of the previous force reading, N (`None` before the first one).
+    pub force_prev_n: Option<f64>,
     /// Smoothed rise of the force magnitude per servo tick, N.
     pub force_rate_n: f64,
     /// Counters.
@@ -212,11 +222,17 @@ fn orientation_target(o: [f64; 4], d_o: [f64; 4]) -> Option<UnitQuaternion<f64>>
 
 /// How far ahead the protective band extrapolates the force, s: about the
 /// time the arm needs to turn a 0.1 rad/s joint motion round at 10 rad/s^2.
-const LOOKAHEAD_S: f64 = 0.02;
+pub const LOOKAHEAD_S: f64 = 0.02;
+
+/// Largest distance between the arm and its reference (m) at which a new
+/// action continues from the reference rather than from the arm.
+pub const RESYNC_M: f64 = 0.002;
+/// Largest angle between the arm and its reference (rad) at which a new action continues from the reference.
+pub const RESYNC_RAD: f64 = 0.03;
 
 /// Largest lead of the depth command over the probe along the beam, m: at
 /// 0.6-2.4 N/mm tissue 0.5 mm is 0.3-1.2 N, caught well inside the protective band.
-const MAX_AXIAL_LEAD_M: f64 = 0.0005;
+pub const MAX_AXIAL_LEAD_M: f64 = 0.0005;
 
 /// Minimum-jerk time scaling s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5 (Flash & Hogan 1985):
 /// zero velocity and acceleration at both ends, so a step of poses is smooth for the joints.
@@ -282,7 +298,7 @@ impl CartesianController {
                 axial_offset_m: 0.0,
                 force_setpoint_n: cfg.force_setpoint_n,
                 over_limit: false,
-                force_prev_n: f64::NAN,
+                force_prev_n: None,
                 force_rate_n: 0.0,
                 counters: ControllerCounters::default(),
             },
@@ -331,7 +347,7 @@ impl CartesianController {
             axial_offset_m: 0.0,
             force_setpoint_n: self.cfg.force_setpoint_n,
             over_limit: false,
-            force_prev_n: f64::NAN,
+            force_prev_n: None,
             force_rate_n: 0.0,
             counters: ControllerCounters::default(),
         };
@@ -394,13 +410,37 @@ impl CartesianController {
     /// the next control period, starting from where the probe is now.
     pub fn set_action(&mut self, action: &Action, kin: &impl ProbeKinematics) -> ActionOutcome {
         self.state.counters.actions += 1;
-        let now = kin.probe_in_base(&self.state.q);
+        let actual = kin.probe_in_base(&self.state.q);
+        // Continue from the reference where the arm is following it, so a
+        // stream of actions integrates exactly (P + dP, step after step) even
+        // while the arm lags; from the arm itself when it is not (after a
+        // hold, a limit or a reset), so nothing accumulates.
+        let s = min_jerk(self.state.tick as f64 / self.ticks_per_action as f64);
+        let ref_p = self
+            .state
+            .start
+            .translation
+            .vector
+            .lerp(&self.state.goal.translation.vector, s);
+        let ref_r = self
+            .state
+            .start
+            .rotation
+            .slerp(&self.state.goal.rotation, s);
+        let cmd_p = ref_p + (ref_r * Vector3::z()) * self.state.axial_offset_m;
+        let in_sync = (cmd_p - actual.translation.vector).norm() < RESYNC_M
+            && ref_r.angle_to(&actual.rotation) < RESYNC_RAD;
+        let now = if in_sync {
+            Isometry3::from_parts(Translation3::from(ref_p), ref_r)
+        } else {
+            self.state.axial_offset_m = 0.0;
+            self.state.q_ref = self.state.q;
+            actual
+        };
         let hold = |c: &mut Self, status| {
             c.state.start = now;
             c.state.goal = now;
             c.state.tick = c.ticks_per_action;
-            c.state.axial_offset_m = 0.0;
-            c.state.q_ref = c.state.q;
             ActionOutcome {
                 executed: Action::default(),
                 status,
@@ -482,11 +522,6 @@ impl CartesianController {
         self.state.start = now;
         self.state.goal = goal;
         self.state.tick = 0;
-        self.state.axial_offset_m = 0.0;
-        // The new reference starts where the arm is: its velocity is measured
-        // from here, or the arm's own momentum would be fed forward as if it
-        // were the reference's and sustain itself.
-        self.state.q_ref = self.state.q;
         let executed_dp = goal_p - now.translation.vector;
         let executed = Action {
             dp: [executed_dp.x, executed_dp.y, executed_dp.z],
@@ -545,12 +580,12 @@ impl CartesianController {
         // ahead by the time the arm needs to reverse (its joint acceleration
         // limit), so a force that is rising fast is caught before the limit.
         if f_total.is_finite() {
-            if self.state.force_prev_n.is_finite() {
-                let rise = f_total - self.state.force_prev_n;
+            if let Some(prev) = self.state.force_prev_n {
+                let rise = f_total - prev;
                 // Exponential smoothing over ~5 ticks: sensor noise differentiated raw would trip it.
                 self.state.force_rate_n += 0.2 * (rise - self.state.force_rate_n);
             }
-            self.state.force_prev_n = f_total;
+            self.state.force_prev_n = Some(f_total);
         }
         let lookahead_ticks = LOOKAHEAD_S * self.servo_rate_hz;
         let f_ahead = f_total + self.state.force_rate_n.max(0.0) * lookahead_ticks;

@@ -532,3 +532,29 @@ fn orientation_goals_beyond_the_tilt_limit_are_turned_back() {
     let tilt = beam.angle(&-Vector3::z());
     assert!((tilt - 0.05).abs() < 1e-3, "tilt {tilt}");
 }
+
+#[test]
+fn at_100_hz_a_stream_of_actions_is_tracked_at_the_commanded_speed() {
+    let robot = Robot::ur5e_probe();
+    let cfg = ControllerConfig::default();
+    let mut c = controller(&robot, &cfg, 100.0, [0.42, -0.02, 0.15]);
+    let p0 = robot.probe_in_base(&c.joints()).translation.vector;
+    // 0.2 mm per 10 ms = 20 mm/s along base +y, for one second.
+    for _ in 0..100 {
+        c.set_action(
+            &Action {
+                dp: [0.0, 2e-4, 0.0],
+                d_o: [0.0; 4],
+            },
+            &robot,
+        );
+        for _ in 0..c.ticks_per_action() {
+            c.servo(&push(cfg.force_setpoint_n), &robot);
+        }
+    }
+    let moved = robot.probe_in_base(&c.joints()).translation.vector - p0;
+    // Each action starts where the arm is, so lag at the start costs at most a few steps.
+    assert!((moved.y - 0.02).abs() < 1e-3, "moved {} m", moved.y);
+    assert!(moved.x.abs() < 1e-4 && moved.z.abs() < 1e-4, "{moved:?}");
+    assert_eq!(c.counters().clamped_translation, 0);
+}

@@ -6,8 +6,9 @@
 //! - [`episodes`]: [`read_episodes`], per-episode columnar arrays for training.
 //! - [`inspect`]: [`inspect()`](inspect::inspect), the report behind `us-runtime inspect`.
 //! - [`synthetic`]: deterministic synthetic recordings for tests and benchmarks.
+//! - [`record`]: sonographer demonstrations simulated and written to a log.
 //!
-//! Nothing here depends on the simulator: the writer takes plain data.
+//! The writer and reader take plain data; only [`record`] runs the simulator.
 
 #![warn(missing_docs)]
 
@@ -16,6 +17,7 @@ use std::path::Path;
 pub mod episodes;
 pub mod inspect;
 pub mod reader;
+pub mod record;
 pub mod schemas;
 pub mod synthetic;
 pub mod writer;

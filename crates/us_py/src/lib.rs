@@ -11,8 +11,6 @@
 //!   noise-free sonographer action for any state.
 //! - [`log`]: `read_log` (episodes as numpy arrays, no per-sample objects),
 //!   `write_synthetic_log`, `record_demos`.
-//! - [`record`]: the demonstration recorder in plain Rust (no pyo3), kept
-//!   movable to a shared library crate for `us-runtime record`.
 //! - [`convert`], [`errors`]: array checks and the Rust-error-to-exception map.
 
 use pyo3::prelude::*;
@@ -21,7 +19,6 @@ pub mod convert;
 pub mod env;
 pub mod errors;
 pub mod log;
-pub mod record;
 pub mod robot;
 
 /// Robotic-ultrasound simulator, UR5e robot model, sonographer and MCAP log

@@ -35,6 +35,8 @@ pub enum Command {
     /// Summarise an MCAP recording: episodes, channels, force, labels, damage
     /// (exit 0 complete, 2 partially recovered, 1 unreadable).
     Inspect(commands::inspect::InspectArgs),
+    /// Record sonographer demonstrations into one MCAP file (with a progress bar).
+    Record(commands::record::RecordArgs),
     /// Render one B-mode image of a phantom to a PNG (standard plane if no pose is given).
     Render(commands::render::RenderArgs),
     /// Write a synthetic recording of known content (log tests).
@@ -66,6 +68,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Some(Command::IpcEcho(args)) => crate::ipc::cli::echo(&args),
         Some(Command::IpcPublish(args)) => crate::ipc::cli::publish(&args),
         Some(Command::Inspect(args)) => commands::inspect::run(&args),
+        Some(Command::Record(args)) => commands::record::run(&args, cli.config.as_deref()),
         Some(Command::Render(args)) => commands::render::run(&args, cli.config.as_deref()),
         Some(Command::LogSelftest(args)) => commands::log_selftest::run(&args),
         None => commands::session::run(cli.config.as_deref()),

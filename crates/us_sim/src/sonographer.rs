@@ -16,13 +16,13 @@
 //! owns the probe axis, so the expert moves the probe only across its axis
 //! (an axial `dP` would nudge the force setpoint instead).
 //!
-//! Hand speed: free-hand abdominal scanning sweeps at roughly 5-10 mm/s
-//! (freehand 3-D ultrasound protocols ask for a steady ~1 cm/s sweep, e.g.
-//! Prager et al., "Three-dimensional ultrasound imaging", Proc. IMechE H 224,
-//! 2010); the default 8 mm/s gives 0.8 mm per 10 Hz sample. Approaching the
-//! target the hand slows down in proportion to the remaining error, which is
-//! why the reference data set averages ~21 s per 1-3 cm scan
-//! (21,221 samples / 100 demonstrations at 10 Hz).
+//! Hand speed: free-hand abdominal sweeps run at roughly 5-10 mm/s (the
+//! project's design brief); the default 8 mm/s gives 0.8 mm per 10 Hz sample.
+//! Approaching the target the hand slows down in proportion to the remaining
+//! error, which is consistent with the reference data set averaging ~21 s per
+//! scan over 1-3 cm (21,221 samples / 100 demonstrations at 10 Hz, Deng et
+//! al. 2021), most of it spent on the fine approach and the hold. The
+//! rotation speed (10 deg/s) is an assumption of the same order.
 
 use nalgebra::{Isometry3, Unit, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
@@ -39,7 +39,7 @@ pub struct ExpertParams {
     pub step_s: f64,
     /// Top hand speed across the probe axis, m/s.
     pub speed_m_s: f64,
-    /// Top hand rotation speed, rad/s (~10 deg/s when rotating a probe by hand).
+    /// Top hand rotation speed, rad/s (assumed ~10 deg/s for a hand turning a probe).
     pub angular_speed_rad_s: f64,
     /// Fraction of the remaining error corrected per step near the target
     /// (a proportional approach: it slows down as it arrives, no overshoot).

@@ -1,9 +1,6 @@
-//! Recording sonographer demonstrations into an MCAP log (what
-//! `us_py.record_demos` runs).
-//!
-//! Plain Rust on `us_sim` and `us_log` only, no Python, so it can move to a
-//! shared library crate as it is (the `us-runtime record` CLI must write the
-//! same files; nothing may depend on `us_py` or `us_runtime`).
+//! Recording sonographer demonstrations into an MCAP log: what
+//! `us-runtime record` and `us_py.record_demos` both run, so they write the
+//! same files.
 //!
 //! Per demonstration `k`: a fresh env on phantom `(phantom.seed + k) mod
 //! 1000` (training patients; seeds >= 1000 are kept for evaluation), a start
@@ -28,7 +25,7 @@ use rayon::prelude::*;
 use us_core::config::Config;
 use us_core::controller::{ActionStatus, ControllerCounters};
 use us_core::IMAGE_SIZE;
-use us_log::{
+use crate::{
     ActionRecord, EpisodeStart, LabelRecord, LinkTransform, LogError, LogOptions, LogWriter,
     SampleRecord,
 };
@@ -223,7 +220,7 @@ fn simulate(cfg: &Config, seed: u64, k: u32) -> Result<Demo, EnvError> {
 /// Writer options from the run's `[logging]` section (as the runtime's recorder uses).
 pub fn log_options(cfg: &Config, joint_names: Vec<String>) -> Result<LogOptions, LogError> {
     Ok(LogOptions {
-        compression: us_log::Compression::parse(&cfg.logging.compression)?,
+        compression: crate::Compression::parse(&cfg.logging.compression)?,
         chunk_size_bytes: cfg.logging.chunk_size_bytes,
         library: format!("us-runtime {}", env!("CARGO_PKG_VERSION")),
         joint_names,
@@ -287,6 +284,17 @@ fn write_demo(
     Ok(end + period_ns)
 }
 
+/// What one finished demonstration contributed, reported as it is written.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DemoSummary {
+    /// Index of the demonstration in the file.
+    pub index: u32,
+    /// Samples it logged.
+    pub samples: u64,
+    /// Whether the sonographer reached and held the standard plane.
+    pub reached: bool,
+}
+
 /// Records `num_demos` sonographer demonstrations under `cfg` into the MCAP
 /// file `path` (see the module docs for seeds, actions and episode ends).
 pub fn record_demos(
@@ -294,6 +302,17 @@ pub fn record_demos(
     path: &Path,
     num_demos: u32,
     seed: u64,
+) -> Result<RecordStats, RecordError> {
+    record_demos_with_progress(cfg, path, num_demos, seed, &mut |_| {})
+}
+
+/// [`record_demos`], calling `progress` after each demonstration is written.
+pub fn record_demos_with_progress(
+    cfg: &Config,
+    path: &Path,
+    num_demos: u32,
+    seed: u64,
+    progress: &mut dyn FnMut(&DemoSummary),
 ) -> Result<RecordStats, RecordError> {
     if num_demos == 0 {
         return Err(RecordError::InvalidInput(
@@ -328,6 +347,11 @@ pub fn record_demos(
             stats.episodes += 1;
             stats.samples += demo.samples.len() as u64;
             stats.reached += u32::from(demo.outcome == "reached");
+            progress(&DemoSummary {
+                index: k,
+                samples: demo.samples.len() as u64,
+                reached: demo.outcome == "reached",
+            });
         }
         k0 = k1;
     }
@@ -363,9 +387,9 @@ mod tests {
 
     #[test]
     fn recording_reads_back_with_executed_motions_as_actions() {
-        let path = std::env::temp_dir().join(format!("us_py_rec_{}.mcap", std::process::id()));
+        let path = std::env::temp_dir().join(format!("us_log_rec_{}.mcap", std::process::id()));
         let stats = record_demos(&short(), &path, 2, 7).unwrap();
-        let eps = us_log::read_episodes(&path).unwrap();
+        let eps = crate::read_episodes(&path).unwrap();
         std::fs::remove_file(&path).ok();
         assert_eq!(eps.len(), 2);
         assert_eq!(stats.episodes, 2);
@@ -396,7 +420,7 @@ mod tests {
 
     #[test]
     fn zero_demos_is_an_error() {
-        let dir = std::env::temp_dir().join(format!("us_py_rec0_{}.mcap", std::process::id()));
+        let dir = std::env::temp_dir().join(format!("us_log_rec0_{}.mcap", std::process::id()));
         let err = record_demos(&Config::default(), &dir, 0, 0).unwrap_err();
         assert!(err.to_string().contains("num_demos"), "{err}");
     }
