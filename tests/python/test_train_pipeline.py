@@ -84,6 +84,7 @@ def test_post_opt_eval_and_export(trained, sim_config, tmp_path):
     assert [r["round"] for r in po["rounds"]] == [1, 2]
     for r in po["rounds"]:
         assert 0.0 <= r["human_win_rate"] <= 1.0
+        assert 0.0 <= r["tie_rate"] <= r["human_win_rate"]  # ties are labelled with a'
         assert (
             r["mean_reward_label"] >= max(r["mean_reward_policy"], r["mean_reward_human"]) - 1e-12
         )

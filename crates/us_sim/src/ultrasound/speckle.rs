@@ -56,11 +56,24 @@ const SPREAD: [u32; LATTICE_N] = {
 /// Added to lattice coordinates so that truncation is flooring (a multiple
 /// of the period, so the field is unchanged).
 const POSITIVE_SHIFT: f64 = (LATTICE_N * 8192) as f64;
+/// The same for the single-precision path, whose coordinates the caller keeps
+/// within +-`F32_COORD_LIMIT` of zero.
+const POSITIVE_SHIFT_F32: f32 = (LATTICE_N * 8) as f32;
+/// Largest magnitude of a lattice coordinate [`ScattererField::sample_f32`]
+/// accepts (beyond it the shift above no longer makes truncation a floor).
+pub const F32_COORD_LIMIT: f32 = (LATTICE_N * 7) as f32;
+/// Nodes per axis of the padded storage: one extra plane repeats the first,
+/// so the 8 corners of every cell sit at fixed offsets from its first corner.
+const P: usize = LATTICE_N + 1;
+/// Offsets of the 8 cell corners from corner (0, 0, 0) in the padded storage.
+const CORNER: [usize; 8] = [0, 1, P, P + 1, P * P, P * P + 1, P * P + P, P * P + P + 1];
 
 /// The periodic complex Gaussian lattice.
 pub struct ScattererField {
-    /// Interleaved (re, im) per node, in Morton (Z-curve) order so that the 8
-    /// corners of a cell mostly share one 64-byte cache line.
+    /// Interleaved (re, im) per node, node (ix, iy, iz) at `(iz P + iy) P + ix`
+    /// for indices 0..=LATTICE_N (index LATTICE_N repeats 0): a cell's corners
+    /// are then one base index plus constants, with no wrapping or Morton
+    /// tables in the inner loop (the renderer reads 16 corners per sample).
     values: Vec<[i8; 2]>,
 }
 
@@ -69,7 +82,9 @@ impl ScattererField {
     fn build() -> Self {
         let mut rng = ChaCha8Rng::seed_from_u64(0x7370_6563_6b6c_6521);
         let n = LATTICE_N * LATTICE_N * LATTICE_N;
-        let mut values = Vec::with_capacity(n);
+        // Generation order is the Morton order of the node (the layout of
+        // earlier versions), so every node keeps its value.
+        let mut morton = Vec::with_capacity(n);
         // Box-Muller: each pair of uniforms gives one complex Gaussian with
         // unit variance per component (the scale cancels in the renderer).
         for _ in 0..n {
@@ -78,7 +93,16 @@ impl ScattererField {
             let r = (-2.0 * u1.ln()).sqrt();
             let (s, c) = (std::f32::consts::TAU * u2).sin_cos();
             let q = |v: f32| (v * QUANT).round().clamp(-127.0, 127.0) as i8;
-            values.push([q(r * c), q(r * s)]);
+            morton.push([q(r * c), q(r * s)]);
+        }
+        let mut values = vec![[0i8; 2]; P * P * P];
+        for iz in 0..P {
+            for iy in 0..P {
+                for ix in 0..P {
+                    let m = SPREAD[ix & MASK] | SPREAD[iy & MASK] << 1 | SPREAD[iz & MASK] << 2;
+                    values[(iz * P + iy) * P + ix] = morton[m as usize];
+                }
+            }
         }
         Self { values }
     }
@@ -89,12 +113,42 @@ impl ScattererField {
         FIELD.get_or_init(Self::build)
     }
 
-    /// Raw node value (re, im) by storage index, unit variance per component
-    /// (used as a table of independent Gaussian pairs).
+    /// Raw node value (re, im) by node number (any `usize`, wrapped to the
+    /// `LATTICE_N^3` distinct nodes), unit variance per component (used as a
+    /// table of independent Gaussian pairs).
     #[inline]
     pub fn node(&self, index: usize) -> [f32; 2] {
-        let v = self.values[index & (LATTICE_N * LATTICE_N * LATTICE_N - 1)];
+        const BITS: u32 = LATTICE_N.trailing_zeros();
+        let ix = index & MASK;
+        let iy = (index >> BITS) & MASK;
+        let iz = (index >> (2 * BITS)) & MASK;
+        let v = self.values[(iz * P + iy) * P + ix];
         [v[0] as f32 / QUANT, v[1] as f32 / QUANT]
+    }
+
+    /// Trilinear interpolation in cell `(ix, iy, iz)` (each in 0..LATTICE_N)
+    /// at fractions `t`, normalised to unit variance per component.
+    #[inline(always)]
+    fn interpolate(&self, ix: usize, iy: usize, iz: usize, tx: f32, ty: f32, tz: f32) -> [f32; 2] {
+        let base = (iz * P + iy) * P + ix;
+        // One bounds check for the whole cell.
+        let cell = &self.values[base..base + CORNER[7] + 1];
+        let at = |c: usize| {
+            let e = cell[CORNER[c]];
+            [e[0] as f32, e[1] as f32]
+        };
+        let lerp =
+            |a: [f32; 2], b: [f32; 2], t: f32| [a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t];
+        let c00 = lerp(at(0), at(1), tx);
+        let c10 = lerp(at(2), at(3), tx);
+        let c01 = lerp(at(4), at(5), tx);
+        let c11 = lerp(at(6), at(7), tx);
+        let c0 = lerp(c00, c10, ty);
+        let c1 = lerp(c01, c11, ty);
+        let c = lerp(c0, c1, tz);
+        let w2 = |t: f32| t * t + (1.0 - t) * (1.0 - t);
+        let norm = 1.0 / (QUANT * (w2(tx) * w2(ty) * w2(tz)).sqrt());
+        [c[0] * norm, c[1] * norm]
     }
 
     /// Field at continuous lattice coordinates `g` (metres / spacing, any
@@ -110,30 +164,35 @@ impl ScattererField {
         let tx = (gx - ix as f64) as f32;
         let ty = (gy - iy as f64) as f32;
         let tz = (gz - iz as f64) as f32;
-        let (ix, iy, iz) = (ix as usize & MASK, iy as usize & MASK, iz as usize & MASK);
-        let x0 = SPREAD[ix];
-        let x1 = SPREAD[(ix + 1) & MASK];
-        let y0 = SPREAD[iy] << 1;
-        let y1 = SPREAD[(iy + 1) & MASK] << 1;
-        let z0 = SPREAD[iz] << 2;
-        let z1 = SPREAD[(iz + 1) & MASK] << 2;
-        let v = &self.values;
-        let at = |m: u32| {
-            let e = v[m as usize];
-            [e[0] as f32, e[1] as f32]
-        };
-        let lerp =
-            |a: [f32; 2], b: [f32; 2], t: f32| [a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t];
-        let c00 = lerp(at(x0 | y0 | z0), at(x1 | y0 | z0), tx);
-        let c10 = lerp(at(x0 | y1 | z0), at(x1 | y1 | z0), tx);
-        let c01 = lerp(at(x0 | y0 | z1), at(x1 | y0 | z1), tx);
-        let c11 = lerp(at(x0 | y1 | z1), at(x1 | y1 | z1), tx);
-        let c0 = lerp(c00, c10, ty);
-        let c1 = lerp(c01, c11, ty);
-        let c = lerp(c0, c1, tz);
-        let w2 = |t: f32| t * t + (1.0 - t) * (1.0 - t);
-        let norm = 1.0 / (QUANT * (w2(tx) * w2(ty) * w2(tz)).sqrt());
-        [c[0] * norm, c[1] * norm]
+        self.interpolate(
+            ix as usize & MASK,
+            iy as usize & MASK,
+            iz as usize & MASK,
+            tx,
+            ty,
+            tz,
+        )
+    }
+
+    /// As [`ScattererField::sample`] in single precision, for coordinates
+    /// within +-[`F32_COORD_LIMIT`] (the renderer reduces each scan line's
+    /// origin modulo the period, so its samples stay within a few hundred).
+    #[inline(always)]
+    pub fn sample_f32(&self, g: [f32; 3]) -> [f32; 2] {
+        let gx = g[0] + POSITIVE_SHIFT_F32;
+        let gy = g[1] + POSITIVE_SHIFT_F32;
+        let gz = g[2] + POSITIVE_SHIFT_F32;
+        let ix = gx as i32;
+        let iy = gy as i32;
+        let iz = gz as i32;
+        self.interpolate(
+            ix as usize & MASK,
+            iy as usize & MASK,
+            iz as usize & MASK,
+            gx - ix as f32,
+            gy - iy as f32,
+            gz - iz as f32,
+        )
     }
 }
 
@@ -176,6 +235,40 @@ mod tests {
             (var - 2.0).abs() < 0.1,
             "E|s|^2 = {var}, expected 2 (unit per component)"
         );
+    }
+
+    #[test]
+    fn single_precision_sample_matches_double() {
+        let f = ScattererField::global();
+        for i in 0..2000 {
+            let g = [
+                i as f64 * 0.173 - 150.0,
+                i as f64 * 0.051 + 3.3,
+                300.0 - i as f64 * 0.29,
+            ];
+            let a = f.sample(g);
+            let b = f.sample_f32([g[0] as f32, g[1] as f32, g[2] as f32]);
+            assert!(
+                (a[0] - b[0]).abs() < 1e-3 && (a[1] - b[1]).abs() < 1e-3,
+                "at {g:?}: {a:?} vs {b:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn nodes_cover_the_lattice_once() {
+        // Node numbers 0..N^3 are distinct nodes: their values are not periodic
+        // with a short stride (a wrapped padding plane would repeat values).
+        let f = ScattererField::global();
+        let n = LATTICE_N * LATTICE_N * LATTICE_N;
+        assert_eq!(f.node(5), f.node(5 + n));
+        let mut same = 0;
+        for i in 0..n / 64 {
+            if f.node(i * 64) == f.node(i * 64 + LATTICE_N) {
+                same += 1;
+            }
+        }
+        assert!(same < n / 64 / 50, "{same} repeated node values");
     }
 
     #[test]

@@ -5,9 +5,12 @@ simulated sonographer proposes an action a' (``env.sonographer_action()``) besid
 policy's a. Both are tried from the same state through ``env.snapshot()`` / ``restore()``:
 the reward of each is r(s, x) = q(f_p(s, x)) - q(s), with q the frozen state-quality network
 and f_p the simulator's transition over one control period. The state is labelled with the
-action of higher reward (ties go to the sonographer). Labels are aggregated over rounds
-(DAgger-like, optionally together with the original demonstrations) and the policy is
-retrained on them with MSE (reference: 200 epochs, lr 1e-3).
+action of higher reward; ties go to the sonographer, and so do near-ties: where q is flat
+(far from the target, q ~ 0 after both actions) the difference of the two rewards is the
+quality network's noise, not evidence, so ``tie_margin`` (default 0.01) counts
+|r(s, a) - r(s, a')| <= tie_margin as a tie (0 = the reference's strict argmax). Labels are
+aggregated over rounds (DAgger-like, optionally together with the original demonstrations)
+and the policy is retrained on them with MSE (reference: 200 epochs, lr 1e-3).
 
 Which action continues the scan (``execute``): ``policy`` (default) executes the policy's own
 action, as the reference lets the policy scan under supervision; this is what makes the
@@ -56,6 +59,8 @@ class PostOptConfig:
     max_steps: int = 40
     #: policy (reference: the policy scans under supervision) or winner.
     execute: str = "policy"
+    #: Reward differences up to this are ties, labelled with the sonographer's action.
+    tie_margin: float = 0.01
     #: Retraining epochs after each round (reference: 200 in all, lr 1e-3).
     epochs_per_round: int = 50
     batch_size: int = 64
@@ -78,6 +83,8 @@ class PostOptConfig:
                 f"PostOptConfig.phantom_seed_max = {self.phantom_seed_max}: expected 1..1000 "
                 "(seeds >= 1000 are held out for evaluation)"
             )
+        if not 0.0 <= self.tie_margin < 1.0:
+            raise ValueError(f"PostOptConfig.tie_margin = {self.tie_margin}: expected [0, 1)")
         for k in ("rounds", "episodes_per_round", "max_steps", "epochs_per_round", "batch_size"):
             if getattr(self, k) < 1:
                 raise ValueError(f"PostOptConfig.{k} = {getattr(self, k)}: expected >= 1")
@@ -91,12 +98,19 @@ def make_env(sim_config: str = ""):
 
 
 def explore_episode(
-    env, policy, quality, phantom_seed: int, start_seed: int, max_steps: int, execute: str
+    env,
+    policy,
+    quality,
+    phantom_seed: int,
+    start_seed: int,
+    max_steps: int,
+    execute: str,
+    tie_margin: float = 0.0,
 ) -> tuple[dict[str, Any], dict[str, Any]]:
     """One guided exploration: (labelled episode in read_log form, its statistics)."""
     obs = env.reset(phantom_seed, start_seed)
     rec: dict[str, list] = {k: [] for k in ("images", "orientation", "wrench", "position")}
-    labels, acceptable, human_won, r_pol, r_hum, q_trace = [], [], [], [], [], []
+    labels, acceptable, human_won, r_pol, r_hum, q_trace, ties = [], [], [], [], [], [], []
     time_ns = []
     for _ in range(max_steps):
         gt = env.ground_truth()
@@ -111,7 +125,8 @@ def explore_episode(
         obs_h, info_h = env.step(a_h)
         q_h = quality_of(quality, obs_h)
         ra, rh = q_a - q_s, q_h - q_s
-        human = rh >= ra  # ties go to the sonographer
+        tie = abs(ra - rh) <= tie_margin
+        human = tie or rh > ra
         for k, src in (("images", "image"), ("orientation", "orientation"), ("wrench", "wrench")):
             rec[k].append(np.asarray(obs[src]))
         rec["position"].append(np.asarray(obs["position"]))
@@ -119,6 +134,7 @@ def explore_episode(
         labels.append(a_h if human else a)
         acceptable.append(bool(gt["acceptable"]))
         human_won.append(human)
+        ties.append(tie)
         r_pol.append(ra)
         r_hum.append(rh)
         q_trace.append(q_s)
@@ -147,6 +163,7 @@ def explore_episode(
         "start_seed": start_seed,
         "steps": n,
         "human_win_rate": float(np.mean(human_won)),
+        "tie_rate": float(np.mean(ties)),
         "mean_reward_policy": float(np.mean(r_pol)),
         "mean_reward_human": float(np.mean(r_hum)),
         "mean_reward_label": float(np.mean(np.maximum(r_pol, r_hum))),
@@ -188,7 +205,9 @@ def run(cfg: PostOptConfig) -> dict[str, Any]:
         round_eps, round_stats = [], []
         for e in tqdm(range(cfg.episodes_per_round), desc=f"explore round {r + 1}", leave=False):
             ph, st = (int(v) for v in seeds[r, e])
-            ep, stats = explore_episode(env, policy, quality, ph, st, cfg.max_steps, cfg.execute)
+            ep, stats = explore_episode(
+                env, policy, quality, ph, st, cfg.max_steps, cfg.execute, cfg.tie_margin
+            )
             save_episode_npz(out / f"round{r:02d}" / f"ep{e:03d}.npz", ep)
             round_eps.append(ep)
             round_stats.append(stats)
@@ -206,6 +225,7 @@ def run(cfg: PostOptConfig) -> dict[str, Any]:
             "labelled_states": sum(len(e["action"]) for e in round_eps),
             "aggregated_states": sum(len(e["action"]) for e in aggregated),
             "human_win_rate": float(np.mean([s["human_win_rate"] for s in round_stats])),
+            "tie_rate": float(np.mean([s["tie_rate"] for s in round_stats])),
             "mean_reward_policy": float(np.mean([s["mean_reward_policy"] for s in round_stats])),
             "mean_reward_human": float(np.mean([s["mean_reward_human"] for s in round_stats])),
             "mean_reward_label": float(np.mean([s["mean_reward_label"] for s in round_stats])),
@@ -248,6 +268,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     p.add_argument("--max-steps", dest="max_steps", type=int)
     p.add_argument("--epochs-per-round", dest="epochs_per_round", type=int)
     p.add_argument("--execute", choices=["policy", "winner"])
+    p.add_argument("--tie-margin", dest="tie_margin", type=float)
     p.add_argument("--seed", type=int)
     p.add_argument("--resume", action="store_true", default=None)
     a = vars(p.parse_args(argv))
