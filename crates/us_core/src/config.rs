@@ -307,6 +307,9 @@ pub struct PolicyConfig {
     pub quality_onnx: String,
     /// Episodes to run.
     pub episodes: u32,
+    /// Consecutive control steps with an acceptable state (label or q >= 0.5) and
+    /// a small executed action after which an episode counts as converged.
+    pub converge_steps: u32,
 }
 
 impl Default for PolicyConfig {
@@ -316,6 +319,7 @@ impl Default for PolicyConfig {
             policy_onnx: "models/policy.onnx".into(),
             quality_onnx: "models/quality.onnx".into(),
             episodes: 1,
+            converge_steps: 4,
         }
     }
 }
@@ -484,6 +488,7 @@ impl Config {
         let po = &self.policy;
         check_one_of("policy.kind", &po.kind, &["sonographer", "onnx"])?;
         check_range("policy.episodes", po.episodes as f64, 1.0, 100_000.0)?;
+        check_range("policy.converge_steps", po.converge_steps as f64, 1.0, 10_000.0)?;
         Ok(())
     }
 

@@ -1,7 +1,16 @@
-//! Rendering throughput: images/s on one core (`Renderer::render`) and on all
-//! cores (`Renderer::render_batch`, rayon), at 224x224.
+//! Rendering throughput at 224x224: images per CPU-second and per wall-second
+//! on one thread (`Renderer::render`), and images/s of `Renderer::render_batch`
+//! on all rayon threads.
 //!
-//! `cargo run --release -p us_sim --example bench_render -- [--json] [--seconds S]`
+//! `cargo run --release -p us_sim --example bench_render -- [--json] [--seconds S] [--reps R] [--images N]`
+//!
+//! The machine this runs on is often shared, so the single-thread figure that
+//! matters is CPU time per image (from `/proc/thread-self/schedstat`, in ns;
+//! wall time counts other processes' time slices too). Each of `--reps`
+//! repetitions runs for `--seconds`; medians are reported. `--images N`
+//! renders exactly N images once on one thread and skips the batch (for
+//! instruction counts under `valgrind --tool=callgrind`). With `--json` the
+//! last stdout line is a JSON list of `{"name", "value", "unit"}`.
 
 use std::time::Instant;
 
@@ -11,9 +20,18 @@ use us_sim::ground_truth::standard_plane;
 use us_sim::phantom::{Breathing, Phantom};
 use us_sim::ultrasound::{RenderJob, Renderer, IMAGE_PIXELS, N_LINES, N_SAMPLES};
 
-/// CPU seconds this thread has used (Linux `/proc/thread-self/stat`, 10 ms
-/// ticks), so the single-core rate is per core even on a busy machine.
+/// CPU seconds this thread has used: `/proc/thread-self/schedstat` (ns run
+/// time), else `/proc/thread-self/stat` (10 ms ticks); None off Linux.
 fn thread_cpu_s() -> Option<f64> {
+    if let Ok(s) = std::fs::read_to_string("/proc/thread-self/schedstat") {
+        if let Some(ns) = s
+            .split_whitespace()
+            .next()
+            .and_then(|v| v.parse::<f64>().ok())
+        {
+            return Some(ns * 1e-9);
+        }
+    }
     let stat = std::fs::read_to_string("/proc/thread-self/stat").ok()?;
     // Fields after the parenthesised command name; utime and stime are 14 and 15.
     let rest = &stat[stat.rfind(')')? + 2..];
@@ -22,17 +40,37 @@ fn thread_cpu_s() -> Option<f64> {
     Some(ticks / 100.0)
 }
 
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut json = false;
     let mut seconds = 2.0f64;
+    let mut reps = 3usize;
+    let mut images: Option<usize> = None;
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
         match a.as_str() {
             "--json" => json = true,
             "--seconds" => seconds = args.next().ok_or("--seconds needs a value")?.parse()?,
+            "--reps" => reps = args.next().ok_or("--reps needs a value")?.parse()?,
+            "--images" => images = Some(args.next().ok_or("--images needs a value")?.parse()?),
             "--bench" => {}
-            other => return Err(format!("unknown argument {other:?}").into()),
+            other => return Err(format!(
+                "unknown argument {other:?}: expected --json, --seconds S, --reps R or --images N"
+            )
+            .into()),
         }
+    }
+    if !(seconds.is_finite() && seconds > 0.0) || reps == 0 {
+        return Err("--seconds must be > 0 and --reps >= 1".into());
     }
     let phantom = Phantom::from_seed(0, Breathing::new(0.01, 4.0)?);
     let cfg = ProbeConfig::default();
@@ -48,23 +86,37 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .collect();
     let coupling = [1.0f32; 8];
     let mut out = vec![0u8; IMAGE_PIXELS];
+    if let Some(n) = images {
+        for i in 0..n {
+            let p = &poses[i % poses.len()];
+            renderer.render(&phantom, p, i as f64 * 0.1, &coupling, &mut out)?;
+        }
+        println!("rendered {n} images");
+        return Ok(());
+    }
     // Warm-up (builds the lattice, touches the tables).
     for p in poses.iter().take(8) {
         renderer.render(&phantom, p, 0.0, &coupling, &mut out)?;
     }
-    let cpu0 = thread_cpu_s();
-    let start = Instant::now();
-    let mut n = 0usize;
-    while start.elapsed().as_secs_f64() < seconds {
-        let p = &poses[n % poses.len()];
-        renderer.render(&phantom, p, n as f64 * 0.1, &coupling, &mut out)?;
-        n += 1;
+    let (mut per_cpu, mut per_wall) = (Vec::new(), Vec::new());
+    for _ in 0..reps {
+        let cpu0 = thread_cpu_s();
+        let start = Instant::now();
+        let mut n = 0usize;
+        while start.elapsed().as_secs_f64() < seconds {
+            let p = &poses[n % poses.len()];
+            renderer.render(&phantom, p, n as f64 * 0.1, &coupling, &mut out)?;
+            n += 1;
+        }
+        per_wall.push(n as f64 / start.elapsed().as_secs_f64());
+        if let (Some(a), Some(b)) = (cpu0, thread_cpu_s()) {
+            if b > a {
+                per_cpu.push(n as f64 / (b - a));
+            }
+        }
     }
-    let single = n as f64 / start.elapsed().as_secs_f64();
-    let per_cpu_s = match (cpu0, thread_cpu_s()) {
-        (Some(a), Some(b)) if b > a => Some(n as f64 / (b - a)),
-        _ => None,
-    };
+    let wall = median(&mut per_wall);
+    let cpu = (!per_cpu.is_empty()).then(|| median(&mut per_cpu));
 
     let threads = rayon::current_num_threads();
     let batch = 256usize;
@@ -78,35 +130,44 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .collect();
     let mut outs = vec![0u8; batch * IMAGE_PIXELS];
     renderer.render_batch(&jobs, &mut outs)?;
-    let start = Instant::now();
-    let mut m = 0usize;
-    while start.elapsed().as_secs_f64() < seconds {
-        renderer.render_batch(&jobs, &mut outs)?;
-        m += batch;
+    let mut per_batch = Vec::new();
+    for _ in 0..reps {
+        let start = Instant::now();
+        let mut m = 0usize;
+        while start.elapsed().as_secs_f64() < seconds {
+            renderer.render_batch(&jobs, &mut outs)?;
+            m += batch;
+        }
+        per_batch.push(m as f64 / start.elapsed().as_secs_f64());
     }
-    let all = m as f64 / start.elapsed().as_secs_f64();
+    let all = median(&mut per_batch);
+    let load = std::fs::read_to_string("/proc/loadavg")
+        .ok()
+        .map(|l| l.trim().to_string());
     if json {
-        println!(
-            "{}",
-            serde_json::json!({
-                "benchmark": "us_sim.render",
-                "image": [224, 224],
-                "polar_grid": [N_LINES, N_SAMPLES],
-                "single_core_images_per_s": single,
-                "single_core_ms_per_image": 1000.0 / single,
-                "images_per_cpu_second": per_cpu_s,
-                "load_average": std::fs::read_to_string("/proc/loadavg").ok().map(|l| l.trim().to_string()),
-                "threads": threads,
-                "all_cores_images_per_s": all,
-                "speedup": all / single,
-            })
-        );
+        let mut list = vec![
+            serde_json::json!({"name": "render_single_thread_images_per_cpu_s", "value": cpu, "unit": "images/s"}),
+            serde_json::json!({"name": "render_single_thread_cpu_ms_per_image", "value": cpu.map(|c| 1000.0 / c), "unit": "ms"}),
+            serde_json::json!({"name": "render_single_thread_images_per_wall_s", "value": wall, "unit": "images/s"}),
+            serde_json::json!({"name": "render_batch_images_per_wall_s", "value": all, "unit": "images/s"}),
+            serde_json::json!({"name": "render_batch_threads", "value": threads, "unit": "threads"}),
+        ];
+        list.push(serde_json::json!({"name": "image_size", "value": 224, "unit": "px"}));
+        list.push(serde_json::json!({"name": "polar_grid", "value": [N_LINES, N_SAMPLES], "unit": "lines x samples"}));
+        list.push(serde_json::json!({"name": "load_average", "value": load, "unit": "1/5/15 min"}));
+        println!("{}", serde_json::Value::Array(list));
     } else {
-        println!(
-            "single core: {single:.0} images/s ({:.3} ms/image)",
-            1000.0 / single
-        );
-        println!("{threads} threads (render_batch): {all:.0} images/s");
+        match cpu {
+            Some(c) => println!(
+                "one thread: {c:.0} images per CPU-second ({:.3} ms CPU/image), {wall:.0} images/s wall",
+                1000.0 / c
+            ),
+            None => println!("one thread: {wall:.0} images/s wall"),
+        }
+        println!("{threads} threads (render_batch): {all:.0} images/s wall");
+        if let Some(l) = load {
+            println!("load average: {l}");
+        }
     }
     Ok(())
 }

@@ -156,6 +156,19 @@ pub struct StepResult {
     pub done: bool,
 }
 
+/// One sample tick's image inside [`Env::step_rendering_into`]: renders it
+/// into a caller's buffer; nothing else of the env is reachable through it.
+pub struct SampleImage<'a> {
+    env: &'a mut Env,
+}
+
+impl SampleImage<'_> {
+    /// Renders this tick's B-mode image into `out` (`IMAGE_SIZE * IMAGE_SIZE` bytes, row 0 at the face).
+    pub fn render_into(&mut self, out: &mut [u8]) -> Result<(), EnvError> {
+        self.env.render_into(out)
+    }
+}
+
 /// Everything needed to continue an episode bit-identically.
 #[derive(Clone, Debug)]
 pub struct EnvSnapshot {
@@ -416,6 +429,42 @@ impl Env {
         action: &Action,
         mut on_sample: impl FnMut(&SampleRecord, &[u8]),
     ) -> Result<StepResult, EnvError> {
+        let render = self.render_images;
+        self.step_inner(action, render, |env, record| on_sample(record, &env.image))
+    }
+
+    /// [`Env::step`] that renders nothing itself: at every sample tick
+    /// `on_sample` gets the record and a [`SampleImage`] that renders that
+    /// tick's image straight into the caller's buffer (e.g. a loaned
+    /// shared-memory sample), so no env-side image and no copy exist. The
+    /// env's own image buffer (and so `Observation::image`) is left untouched.
+    pub fn step_rendering_into(
+        &mut self,
+        action: &Action,
+        mut on_sample: impl FnMut(&SampleRecord, &mut SampleImage<'_>),
+    ) -> Result<StepResult, EnvError> {
+        self.step_inner(action, false, |env, record| {
+            on_sample(record, &mut SampleImage { env })
+        })
+    }
+
+    /// Renders the probe plane at the current pose, time and coupling into
+    /// `out` (`IMAGE_SIZE * IMAGE_SIZE` bytes), without touching the env's buffer.
+    pub fn render_into(&mut self, out: &mut [u8]) -> Result<(), EnvError> {
+        let world = self.probe_in_world();
+        let t = self.time_s();
+        let coupling = *self.contact.last_state();
+        self.renderer
+            .render(&self.phantom, &world, t, coupling.coupling(), out)?;
+        Ok(())
+    }
+
+    fn step_inner(
+        &mut self,
+        action: &Action,
+        render_internal: bool,
+        mut on_sample: impl FnMut(&mut Env, &SampleRecord),
+    ) -> Result<StepResult, EnvError> {
         if !self.has_episode {
             return Err(EnvError::NotReset);
         }
@@ -435,9 +484,9 @@ impl Env {
             max_axial = max_axial.max(axial_force_n(&state.true_wrench, &self.ft_in_probe));
             self.tick += 1;
             if self.tick % self.ticks_per_sample == 0 {
-                self.measure_and_render(&pose)?;
+                self.measure(&pose, render_internal)?;
                 let record = self.sample_record(&q, &pose, &state, outcome.executed);
-                on_sample(&record, &self.image);
+                on_sample(self, &record);
                 samples.push(record);
                 self.last_sample_pose = pose;
             }
@@ -458,6 +507,11 @@ impl Env {
 
     /// Computes the ground truth and renders the image at the current time and `pose` (in `base`).
     fn measure_and_render(&mut self, pose: &Isometry3<f64>) -> Result<(), EnvError> {
+        self.measure(pose, self.render_images)
+    }
+
+    /// Ground truth at the current time and `pose` (in `base`); renders into the env's buffer if `render`.
+    fn measure(&mut self, pose: &Isometry3<f64>, render: bool) -> Result<(), EnvError> {
         let t = self.time_s();
         let world = base_to_world(pose);
         self.errors = self.ground_truth.errors(&self.phantom, &world, t);
@@ -465,7 +519,7 @@ impl Env {
         let contact_ok =
             c.contact_fraction >= CONTACT_OK_FRACTION && c.normal_force_n >= CONTACT_OK_FORCE_N;
         self.acceptable = is_acceptable(&self.errors, contact_ok);
-        if self.render_images {
+        if render {
             let coupling = *c;
             self.renderer.render(
                 &self.phantom,

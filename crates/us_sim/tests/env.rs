@@ -306,9 +306,9 @@ fn sonographer_reaches_and_holds_the_standard_plane_from_ten_seeded_starts() {
 /// short episodes; returns the largest true normal and axial force seen.
 /// `US_FORCE_PROPERTY_ACTIONS` and `US_FORCE_PROPERTY_SEED` change the size
 /// and the draw; on a violation the last 60 ticks are printed.
-fn adversarial_force_run(n: usize) -> (f64, f64) {
+fn adversarial_force_run(n: usize, control_rate_hz: f64, hold_max: usize) -> (f64, f64) {
     let mut cfg = Config::default();
-    cfg.sim.control_rate_hz = cfg.sim.servo_rate_hz;
+    cfg.sim.control_rate_hz = control_rate_hz;
     let limit = cfg.controller.force_limit_n;
     let mut env = Env::new(&cfg).unwrap();
     env.set_render_images(false);
@@ -319,7 +319,7 @@ fn adversarial_force_run(n: usize) -> (f64, f64) {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut worst_normal: f64 = 0.0;
     let mut worst_axial: f64 = 0.0;
-    let per_episode = 5000;
+    let per_episode = (10.0 * control_rate_hz) as usize;
     let mut done = 0;
     let mut episode = 0u64;
     while done < n {
@@ -337,7 +337,7 @@ fn adversarial_force_run(n: usize) -> (f64, f64) {
         for _ in 0..per_episode.min(n - done) {
             if hold_left == 0 {
                 // Adversarial actions are held for a while so they can build up.
-                hold_left = rng.random_range(1..400);
+                hold_left = rng.random_range(1..hold_max);
                 let big = |rng: &mut ChaCha8Rng| rng.random_range(-10.0..10.0);
                 held = match rng.random_range(0..7) {
                     0 => Action {
@@ -407,7 +407,7 @@ fn force_never_exceeds_the_limit_under_100k_adversarial_actions() {
         .and_then(|v| v.parse().ok())
         .unwrap_or(100_000);
     let t = std::time::Instant::now();
-    let (normal, axial) = adversarial_force_run(n);
+    let (normal, axial) = adversarial_force_run(n, 500.0, 400);
     eprintln!(
         "{n} adversarial actions: worst true normal force {normal:.2} N, axial {axial:.2} N, {:.1} s",
         t.elapsed().as_secs_f64()
@@ -415,5 +415,17 @@ fn force_never_exceeds_the_limit_under_100k_adversarial_actions() {
     assert!(
         normal > 10.0,
         "the adversary never pressed hard ({normal} N): the test is not testing"
+    );
+}
+
+#[test]
+fn force_never_exceeds_the_limit_under_adversarial_actions_at_10_hz_control() {
+    // 50 servo ticks per action: the interpolation and the admittance carry
+    // each action over a whole control period.
+    let (normal, axial) = adversarial_force_run(2000, 10.0, 20);
+    eprintln!("2000 adversarial actions at 10 Hz: worst true normal force {normal:.2} N, axial {axial:.2} N");
+    assert!(
+        normal > 10.0,
+        "the adversary never pressed hard ({normal} N)"
     );
 }

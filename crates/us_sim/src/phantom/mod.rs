@@ -212,9 +212,11 @@ pub struct SkinHeightfield {
 #[inline]
 fn fast_sin(x: f64) -> f64 {
     const INV_TAU: f64 = 1.0 / std::f64::consts::TAU;
-    // Wrap to [-pi, pi) without calling libm's floor (truncation of a shifted value).
-    let turns = x * INV_TAU + 0.5 + 65536.0;
-    let f = turns - (turns as i64) as f64 - 0.5;
+    // Wrap to [-pi, pi] without libm's round or a saturating float-to-int
+    // cast: adding 1.5 * 2^52 rounds to an integer (|turns| < 2^51).
+    const MAGIC: f64 = 6_755_399_441_055_744.0;
+    let turns = x * INV_TAU;
+    let f = turns - ((turns + MAGIC) - MAGIC);
     let y = f * std::f64::consts::TAU;
     let p = y * (4.0 / std::f64::consts::PI)
         - y * y.abs() * (4.0 / (std::f64::consts::PI * std::f64::consts::PI));
@@ -541,13 +543,26 @@ impl Phantom {
     /// As [`Phantom::sample`], with the breathing shift along x given (the
     /// renderer computes it once per image).
     pub fn sample_with_shift(&self, p: &Point3<f64>, shift_x: f64) -> TissueSample {
+        let d = self.skin_height(p.x, p.y) - p.z;
+        self.classify(p, d, shift_x, true)
+    }
+
+    /// The tissue at `p`, `d` below the skin (`skin_height - p.z`), with the
+    /// kidney tests skipped when `kidney_possible` is false (the caller has
+    /// shown that `p` is outside the kidney's bounding sphere).
+    #[inline(always)]
+    fn classify(
+        &self,
+        p: &Point3<f64>,
+        d: f64,
+        shift_x: f64,
+        kidney_possible: bool,
+    ) -> TissueSample {
         let still = |tissue: Tissue, scatter_scale: f32| TissueSample {
             tissue,
             scatter_scale,
             moves: false,
         };
-        let h = self.skin_height(p.x, p.y);
-        let d = h - p.z;
         if d < 0.0 {
             return still(Tissue::Air, 1.0);
         }
@@ -597,7 +612,7 @@ impl Phantom {
         let c = self.kidney_centre0 + Vector3::new(shift_x, 0.0, 0.0);
         let rel = p.coords - c;
         // Bounding sphere first: most samples are far from the kidney.
-        let near_kidney = rel.norm_squared() <= self.kidney_semi.max().powi(2);
+        let near_kidney = kidney_possible && rel.norm_squared() <= self.kidney_semi.max().powi(2);
         let u = if near_kidney {
             self.kidney_rot_inv * rel
         } else {
@@ -655,6 +670,47 @@ impl Phantom {
         // Perirenal fat: fibrous strands give it a coarse texture.
         let tex = 1.0 + 0.4 * (fast_sin(p.x * 250.0) * fast_sin(p.y * 310.0 + d * 200.0));
         still(Tissue::PerirenalFat, tex as f32)
+    }
+
+    /// The tissue at `apex + dir * ranges[k]` for every `k` into `out[k]`
+    /// (equal to [`Phantom::sample_with_shift`] at each point), for a scan
+    /// line of the renderer.
+    ///
+    /// # Panics
+    /// When `out` is shorter than `ranges`.
+    pub fn sample_line(
+        &self,
+        apex: &Point3<f64>,
+        dir: &Vector3<f64>,
+        ranges: &[f64],
+        shift_x: f64,
+        out: &mut [TissueSample],
+    ) {
+        assert!(
+            out.len() >= ranges.len(),
+            "sample_line: out has {} entries, expected at least {}",
+            out.len(),
+            ranges.len()
+        );
+        // Ranges where the line is inside the kidney's bounding sphere (a
+        // quadratic in r), widened by 1 um so that rounding can never make the
+        // per-point test disagree: outside them the kidney tests are skipped.
+        let c = self.kidney_centre0 + Vector3::new(shift_x, 0.0, 0.0);
+        let o = apex.coords - c;
+        let rad = self.kidney_semi.max() + 1e-6;
+        let (qa, qb, qc) = (dir.dot(dir), o.dot(dir), o.dot(&o) - rad * rad);
+        let disc = qb * qb - qa * qc;
+        let (r_in, r_out) = if disc > 0.0 && qa > 0.0 {
+            let sq = disc.sqrt();
+            ((-qb - sq) / qa, (-qb + sq) / qa)
+        } else {
+            (f64::INFINITY, f64::NEG_INFINITY)
+        };
+        for (o, &r) in out.iter_mut().zip(ranges) {
+            let p = apex + dir * r;
+            let d = self.skin_height(p.x, p.y) - p.z;
+            *o = self.classify(&p, d, shift_x, r >= r_in && r <= r_out);
+        }
     }
 
     /// Unit normal (world, either orientation) of the interface between

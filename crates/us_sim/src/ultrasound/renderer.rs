@@ -7,8 +7,8 @@ use us_core::config::ProbeConfig;
 use us_core::IMAGE_SIZE;
 
 use super::geometry::FanGeometry;
-use super::speckle::{field_correlation, ScattererField, LATTICE_N, LATTICE_SPACING_M};
-use crate::phantom::{reflection_coefficient, Phantom, Tissue, TISSUE_COUNT};
+use super::speckle::{field_correlation, ScattererField, LATTICE_N, LATTICE_SPACING_M, NODE_QUANT};
+use crate::phantom::{reflection_coefficient, Phantom, Tissue, TissueSample, TISSUE_COUNT};
 
 /// Pixels of one image (`IMAGE_SIZE * IMAGE_SIZE`).
 pub const IMAGE_PIXELS: usize = IMAGE_SIZE * IMAGE_SIZE;
@@ -120,6 +120,22 @@ struct Scratch {
     env: Vec<f32>,
     acc_re: Vec<f32>,
     acc_im: Vec<f32>,
+    /// One line with two zero samples at each end (axial PSF).
+    pad: Vec<f32>,
+    /// Tissue along the current line.
+    line: Vec<TissueSample>,
+    /// Speckle weight (echo amplitude times scatter) along the current line,
+    /// 0 where the speckle is skipped.
+    weight: Vec<f32>,
+    /// Compacted speckle work of one line: lattice coordinates, weight,
+    /// sample index and result.
+    gx: Vec<f32>,
+    gy: Vec<f32>,
+    gz: Vec<f32>,
+    gw: Vec<f32>,
+    gk: Vec<u32>,
+    gre: Vec<f32>,
+    gim: Vec<f32>,
 }
 
 impl Scratch {
@@ -130,6 +146,23 @@ impl Scratch {
             env: vec![0.0; n],
             acc_re: vec![0.0; ns],
             acc_im: vec![0.0; ns],
+            pad: vec![0.0; ns + 4],
+            line: vec![
+                TissueSample {
+                    tissue: Tissue::Air,
+                    scatter_scale: 0.0,
+                    moves: false,
+                };
+                ns
+            ],
+            weight: vec![0.0; ns],
+            gx: vec![0.0; ns],
+            gy: vec![0.0; ns],
+            gz: vec![0.0; ns],
+            gw: vec![0.0; ns],
+            gk: vec![0; ns],
+            gre: vec![0.0; ns],
+            gim: vec![0.0; ns],
         }
     }
 }
@@ -139,6 +172,9 @@ impl Scratch {
 struct Core {
     geometry: FanGeometry,
     line_dirs: Vec<(f64, f64)>,
+    /// Range from the apex of every sample, metres (f64 and f32).
+    ranges: Vec<f64>,
+    ranges32: Vec<f32>,
     /// Lateral PSF weights, `lateral[j * ns + k]` for tap j in 0..2*LATERAL_HALF+1.
     lateral: Vec<f32>,
     /// Per-sample gain with TGC (calibration included).
@@ -276,9 +312,13 @@ impl Core {
             }
         }
         let dr = probe.dynamic_range_db as f32;
+        let ranges: Vec<f64> = (0..ns).map(|k| g.sample_range(k)).collect();
+        let ranges32 = ranges.iter().map(|&r| r as f32).collect();
         Self {
             geometry: g,
             line_dirs,
+            ranges,
+            ranges32,
             lateral,
             gain_tgc,
             gain_flat,
@@ -348,23 +388,42 @@ impl Core {
         h = h.wrapping_mul(0xbf58_476d_1ce4_e5b9);
         h ^= h >> 29;
         let noise_base = h as usize;
+        let period = LATTICE_N as f64;
+        // Breathing shift of moving tissue in lattice units (modulo the period).
+        let shift_g = (shift * inv).rem_euclid(period) as f32;
+        let taps = [
+            (
+                [elev[0].x as f32, elev[0].y as f32, elev[0].z as f32],
+                ELEVATION_TAPS[0].1,
+            ),
+            (
+                [elev[1].x as f32, elev[1].y as f32, elev[1].z as f32],
+                ELEVATION_TAPS[1].1,
+            ),
+        ];
         for (l, &(sin_t, cos_t)) in self.line_dirs.iter().enumerate() {
             let dir = pose.rotation * Vector3::new(sin_t, 0.0, cos_t);
+            // Lattice coordinates along the line, `g0 + gdir * r`: the origin
+            // reduced modulo the period keeps them small enough for f32
+            // (|g| < 600 lattice units, resolution ~1e-4 of a cell).
+            let g0 = (apex.coords * inv + off).map(|v| v.rem_euclid(period) as f32);
+            let gdir = (dir * inv).map(|v| v as f32);
             let re = &mut s.re[l * ns..(l + 1) * ns];
             let im = &mut s.im[l * ns..(l + 1) * ns];
+            ph.sample_line(&apex, &dir, &self.ranges, shift, &mut s.line);
+            // Sequential part: coupling, interfaces and attenuation. The echo
+            // amplitude before each sample's attenuation goes to `weight`.
             let mut amp = self.line_coupling(job.coupling, l);
             let mut prev = Tissue::Gel;
             let mut entered = false;
             for k in 0..ns {
-                let r = g.sample_range(k);
-                let p = apex + dir * r;
-                let smp = ph.sample_with_shift(&p, shift);
-                let mut tissue = smp.tissue;
+                let mut tissue = s.line[k].tissue;
                 if !entered {
                     // Where the contact model reports coupling, the skin
                     // conforms to the face: air under the face is gel.
                     if tissue == Tissue::Air {
                         tissue = Tissue::Gel;
+                        s.line[k].tissue = tissue;
                     } else {
                         entered = true;
                     }
@@ -375,6 +434,7 @@ impl Core {
                         self.impedance[prev.index()],
                         self.impedance[tissue.index()],
                     );
+                    let p = apex + dir * self.ranges[k];
                     let n = ph.interface_normal(&p, shift, prev, tissue);
                     let cos_i = n.dot(&dir).abs().min(1.0);
                     let ang = cos_i.acos() / SPECULAR_ANGLE_RAD;
@@ -384,61 +444,88 @@ impl Core {
                     amp *= (1.0 - rr) as f32;
                 }
                 prev = tissue;
-                let nz = field.node(noise_base.wrapping_add(l * ns + k));
-                let sc = self.scatter[tissue.index()] * smp.scatter_scale;
+                re[k] = amp * spec;
+                s.weight[k] = amp;
+                amp *= self.step_atten[tissue.index()];
+            }
+            // Independent per sample: receiver noise and the speckle weight.
+            let noise = field.node_run(noise_base.wrapping_add(l * ns), ns);
+            let nq = NOISE_AMPLITUDE / NODE_QUANT;
+            for k in 0..ns {
+                let nz = noise[k];
+                re[k] += nq * nz[0] as f32;
+                im[k] = nq * nz[1] as f32;
+                let smp = &s.line[k];
+                let a_sc = s.weight[k] * (self.scatter[smp.tissue.index()] * smp.scatter_scale);
                 // Echoes 20 dB below the display floor (shadows, beyond air)
                 // cannot change a pixel: skip their speckle.
-                if amp * sc * self.gain_tgc[k] > SKIP_BELOW {
-                    let base = if smp.moves {
-                        Point3::new(p.x - shift, p.y, p.z)
-                    } else {
-                        p
-                    };
-                    let gc = base.coords * inv + off;
-                    let a = field.sample([gc.x + elev[0].x, gc.y + elev[0].y, gc.z + elev[0].z]);
-                    let b = field.sample([gc.x + elev[1].x, gc.y + elev[1].y, gc.z + elev[1].z]);
-                    let w0 = ELEVATION_TAPS[0].1;
-                    let w1 = ELEVATION_TAPS[1].1;
-                    let a_sc = amp * sc;
-                    re[k] = a_sc * (w0 * a[0] + w1 * b[0]) + amp * spec + NOISE_AMPLITUDE * nz[0];
-                    im[k] = a_sc * (w0 * a[1] + w1 * b[1]) + NOISE_AMPLITUDE * nz[1];
+                s.weight[k] = if a_sc * self.gain_tgc[k] > SKIP_BELOW {
+                    a_sc
                 } else {
-                    re[k] = amp * spec + NOISE_AMPLITUDE * nz[0];
-                    im[k] = NOISE_AMPLITUDE * nz[1];
+                    0.0
+                };
+            }
+            // Speckle: gather the samples that need it, then read the lattice
+            // for all of them in SIMD batches.
+            let mut n = 0;
+            for k in 0..ns {
+                let a_sc = s.weight[k];
+                if a_sc == 0.0 {
+                    continue;
                 }
-                amp *= self.step_atten[tissue.index()];
+                let r32 = self.ranges32[k];
+                let gx = g0[0] + gdir[0] * r32;
+                s.gx[n] = if s.line[k].moves { gx - shift_g } else { gx };
+                s.gy[n] = g0[1] + gdir[1] * r32;
+                s.gz[n] = g0[2] + gdir[2] * r32;
+                s.gw[n] = a_sc;
+                s.gk[n] = k as u32;
+                s.gre[n] = 0.0;
+                s.gim[n] = 0.0;
+                n += 1;
+            }
+            field.accumulate(
+                &s.gx[..n],
+                &s.gy[..n],
+                &s.gz[..n],
+                &s.gw[..n],
+                &taps,
+                &mut s.gre[..n],
+                &mut s.gim[..n],
+            );
+            for i in 0..n {
+                let k = s.gk[i] as usize;
+                re[k] += s.gre[i];
+                im[k] += s.gim[i];
             }
         }
     }
 
-    /// Applies the PSF and receive gain: envelope into `s.env`.
+    /// Applies the PSF and receive gain: envelope into `s.env`. Written as
+    /// plain slice loops over the samples of a line so that they vectorise.
     fn envelope(&self, tgc: bool, s: &mut Scratch) {
         let ns = self.geometry.n_samples;
         let nl = self.geometry.n_lines;
-        // Axial PSF in place, per line (5 taps).
+        let a = AXIAL_KERNEL;
+        // Axial PSF in place, per line (5 taps), through a zero-padded copy.
         for l in 0..nl {
             for buf in [&mut s.re, &mut s.im] {
                 let line = &mut buf[l * ns..(l + 1) * ns];
-                // Sliding window of the 5 input samples around k (zero outside).
-                let mut w = [0.0f32, 0.0, line[0], line[1], line[2]];
-                let a = AXIAL_KERNEL;
-                for k in 0..ns {
-                    line[k] = a[0] * w[0] + a[1] * w[1] + a[2] * w[2] + a[3] * w[3] + a[4] * w[4];
-                    w = [
-                        w[1],
-                        w[2],
-                        w[3],
-                        w[4],
-                        if k + 3 < ns { line[k + 3] } else { 0.0 },
-                    ];
+                s.pad[2..ns + 2].copy_from_slice(line);
+                let pad = &s.pad[..ns + 4];
+                for (k, v) in line.iter_mut().enumerate() {
+                    let w = &pad[k..k + 5];
+                    *v = a[0] * w[0] + a[1] * w[1] + a[2] * w[2] + a[3] * w[3] + a[4] * w[4];
                 }
             }
         }
-        let gain = if tgc { &self.gain_tgc } else { &self.gain_flat };
+        let gain = &(if tgc { &self.gain_tgc } else { &self.gain_flat })[..ns];
         let taps = 2 * LATERAL_HALF + 1;
         for l in 0..nl {
-            s.acc_re.fill(0.0);
-            s.acc_im.fill(0.0);
+            let acc_re = &mut s.acc_re[..ns];
+            let acc_im = &mut s.acc_im[..ns];
+            acc_re.fill(0.0);
+            acc_im.fill(0.0);
             for j in 0..taps {
                 let src = l as isize + j as isize - LATERAL_HALF as isize;
                 if src < 0 || src >= nl as isize {
@@ -448,16 +535,19 @@ impl Core {
                 let w = &self.lateral[j * ns..(j + 1) * ns];
                 let re = &s.re[src * ns..(src + 1) * ns];
                 let im = &s.im[src * ns..(src + 1) * ns];
-                for k in 0..ns {
-                    s.acc_re[k] += w[k] * re[k];
-                    s.acc_im[k] += w[k] * im[k];
+                for (((ar, ai), &wk), (&r, &i)) in acc_re
+                    .iter_mut()
+                    .zip(acc_im.iter_mut())
+                    .zip(w)
+                    .zip(re.iter().zip(im))
+                {
+                    *ar += wk * r;
+                    *ai += wk * i;
                 }
             }
             let env = &mut s.env[l * ns..(l + 1) * ns];
-            for k in 0..ns {
-                let a = s.acc_re[k];
-                let b = s.acc_im[k];
-                env[k] = (a * a + b * b).sqrt() * gain[k];
+            for (((e, &x), &y), &gk) in env.iter_mut().zip(&*acc_re).zip(&*acc_im).zip(gain) {
+                *e = (x * x + y * y).sqrt() * gk;
             }
         }
     }

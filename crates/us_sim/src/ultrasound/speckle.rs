@@ -30,6 +30,8 @@ pub const LATTICE_SPACING_M: f64 = 0.0008;
 const MASK: usize = LATTICE_N - 1;
 /// Quantisation scale of the stored i8 values (standard deviation 32 levels).
 const QUANT: f32 = 32.0;
+/// Stored levels per unit of a node value (see `ScattererField::node_run`).
+pub(crate) const NODE_QUANT: f32 = QUANT;
 
 /// Spreads the 7 low bits of `v` to every third bit (Morton order).
 const fn spread3(v: usize) -> u32 {
@@ -95,7 +97,8 @@ impl ScattererField {
             let q = |v: f32| (v * QUANT).round().clamp(-127.0, 127.0) as i8;
             morton.push([q(r * c), q(r * s)]);
         }
-        let mut values = vec![[0i8; 2]; P * P * P];
+        // One spare node at the end: the AVX2 path reads 4 bytes per node.
+        let mut values = vec![[0i8; 2]; P * P * P + 1];
         for iz in 0..P {
             for iy in 0..P {
                 for ix in 0..P {
@@ -124,6 +127,17 @@ impl ScattererField {
         let iz = (index >> (2 * BITS)) & MASK;
         let v = self.values[(iz * P + iy) * P + ix];
         [v[0] as f32 / QUANT, v[1] as f32 / QUANT]
+    }
+
+    /// `len` consecutive stored node values (re, im), in units of
+    /// 1 / [`NODE_QUANT`] (unit variance per component), from storage
+    /// position `start` wrapped into the table: a run of independent Gaussian
+    /// pairs for receiver noise (the padding planes repeat 2 % of the nodes,
+    /// far apart along the run).
+    pub(crate) fn node_run(&self, start: usize, len: usize) -> &[[i8; 2]] {
+        let n = self.values.len() - len;
+        let s = start % n;
+        &self.values[s..s + len]
     }
 
     /// Trilinear interpolation in cell `(ix, iy, iz)` (each in 0..LATTICE_N)
@@ -179,22 +193,297 @@ impl ScattererField {
     /// origin modulo the period, so its samples stay within a few hundred).
     #[inline(always)]
     pub fn sample_f32(&self, g: [f32; 3]) -> [f32; 2] {
-        let gx = g[0] + POSITIVE_SHIFT_F32;
-        let gy = g[1] + POSITIVE_SHIFT_F32;
-        let gz = g[2] + POSITIVE_SHIFT_F32;
-        let ix = gx as i32;
-        let iy = gy as i32;
-        let iz = gz as i32;
-        self.interpolate(
-            ix as usize & MASK,
-            iy as usize & MASK,
-            iz as usize & MASK,
-            gx - ix as f32,
-            gy - iy as f32,
-            gz - iz as f32,
-        )
+        let (ix, tx) = floor_frac(g[0] + POSITIVE_SHIFT_F32);
+        let (iy, ty) = floor_frac(g[1] + POSITIVE_SHIFT_F32);
+        let (iz, tz) = floor_frac(g[2] + POSITIVE_SHIFT_F32);
+        self.interpolate(ix as usize, iy as usize, iz as usize, tx, ty, tz)
+    }
+
+    /// Adds `w[i] * sum_t tap_w[t] * field(g[i] + tap_off[t])` to `(re[i],
+    /// im[i])` for every `i`, with `g[i] = (x[i], y[i], z[i])` within
+    /// +-[`F32_COORD_LIMIT`] minus the tap offsets. The same values as
+    /// [`ScattererField::sample_f32`] per point, eight points at a time so
+    /// the arithmetic runs in SIMD lanes (AVX2 when the CPU has it; the
+    /// results are bit-identical either way, as no operation is fused).
+    ///
+    /// # Panics
+    /// When the slices differ in length.
+    #[allow(clippy::too_many_arguments)]
+    pub fn accumulate(
+        &self,
+        x: &[f32],
+        y: &[f32],
+        z: &[f32],
+        w: &[f32],
+        taps: &[([f32; 3], f32); 2],
+        re: &mut [f32],
+        im: &mut [f32],
+    ) {
+        let n = x.len();
+        assert!(
+            y.len() == n && z.len() == n && w.len() == n && re.len() == n && im.len() == n,
+            "accumulate: slices of different lengths"
+        );
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU supports AVX2 (checked just above).
+                unsafe { self.accumulate_avx2(x, y, z, w, taps, re, im) };
+                return;
+            }
+        }
+        self.accumulate_portable(x, y, z, w, taps, re, im);
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[allow(clippy::too_many_arguments)]
+    fn accumulate_avx2(
+        &self,
+        x: &[f32],
+        y: &[f32],
+        z: &[f32],
+        w: &[f32],
+        taps: &[([f32; 3], f32); 2],
+        re: &mut [f32],
+        im: &mut [f32],
+    ) {
+        // The closure inherits this function's AVX2 target feature.
+        self.accumulate_with(x, y, z, w, taps, re, im, |cx, cy, cz, off| {
+            self.chunk_avx2(cx, cy, cz, off)
+        });
+    }
+
+    /// [`ScattererField::chunk`] in AVX2 intrinsics: the same operations in
+    /// the same order (so the same bits), with hardware gathers.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn chunk_avx2(
+        &self,
+        x: &[f32; LANES],
+        y: &[f32; LANES],
+        z: &[f32; LANES],
+        off: &[f32; 3],
+    ) -> ([f32; LANES], [f32; LANES]) {
+        use std::arch::x86_64::*;
+        // SAFETY: `values` holds P^3 + 1 nodes of 2 bytes and every index is
+        // at most (P^3 - 1) - (P^2 + P + 1) + CORNER[7] = P^3 - 1, so each
+        // 4-byte read ends within the buffer; loads and stores of the arrays
+        // are unaligned-safe intrinsics on [f32; 8].
+        unsafe {
+            let shift = _mm256_set1_ps(POSITIVE_SHIFT_F32);
+            let half = _mm256_set1_ps(0.5);
+            let magic = _mm256_set1_ps(8_388_608.0);
+            let magic_bits = _mm256_set1_epi32(8_388_608.0f32.to_bits() as i32);
+            let mask = _mm256_set1_epi32(MASK as i32);
+            let ff = |v: &[f32; LANES], o: f32| {
+                let g = _mm256_add_ps(
+                    _mm256_add_ps(_mm256_loadu_ps(v.as_ptr()), _mm256_set1_ps(o)),
+                    shift,
+                );
+                let r = _mm256_add_ps(_mm256_sub_ps(g, half), magic);
+                let cell =
+                    _mm256_and_si256(_mm256_sub_epi32(_mm256_castps_si256(r), magic_bits), mask);
+                (cell, _mm256_sub_ps(g, _mm256_sub_ps(r, magic)))
+            };
+            let (ix, tx) = ff(x, off[0]);
+            let (iy, ty) = ff(y, off[1]);
+            let (iz, tz) = ff(z, off[2]);
+            let p = _mm256_set1_epi32(P as i32);
+            let base = _mm256_add_epi32(
+                _mm256_mullo_epi32(_mm256_add_epi32(_mm256_mullo_epi32(iz, p), iy), p),
+                ix,
+            );
+            let ptr = self.values.as_ptr() as *const i32;
+            let corner = |c: usize| {
+                let idx = _mm256_add_epi32(base, _mm256_set1_epi32(CORNER[c] as i32));
+                let v = _mm256_i32gather_epi32::<2>(ptr, idx);
+                (
+                    _mm256_cvtepi32_ps(_mm256_srai_epi32::<24>(_mm256_slli_epi32::<24>(v))),
+                    _mm256_cvtepi32_ps(_mm256_srai_epi32::<24>(_mm256_slli_epi32::<16>(v))),
+                )
+            };
+            let l = |a: __m256, b: __m256, t: __m256| {
+                _mm256_add_ps(a, _mm256_mul_ps(_mm256_sub_ps(b, a), t))
+            };
+            let (c0r, c0i) = corner(0);
+            let (c1r, c1i) = corner(1);
+            let (c2r, c2i) = corner(2);
+            let (c3r, c3i) = corner(3);
+            let (c4r, c4i) = corner(4);
+            let (c5r, c5i) = corner(5);
+            let (c6r, c6i) = corner(6);
+            let (c7r, c7i) = corner(7);
+            let r0 = l(l(c0r, c1r, tx), l(c2r, c3r, tx), ty);
+            let r1 = l(l(c4r, c5r, tx), l(c6r, c7r, tx), ty);
+            let i0 = l(l(c0i, c1i, tx), l(c2i, c3i, tx), ty);
+            let i1 = l(l(c4i, c5i, tx), l(c6i, c7i, tx), ty);
+            let one = _mm256_set1_ps(1.0);
+            let w2 = |t: __m256| {
+                let u = _mm256_sub_ps(one, t);
+                _mm256_add_ps(_mm256_mul_ps(t, t), _mm256_mul_ps(u, u))
+            };
+            let prod = _mm256_mul_ps(_mm256_mul_ps(w2(tx), w2(ty)), w2(tz));
+            let norm = _mm256_div_ps(
+                one,
+                _mm256_mul_ps(_mm256_set1_ps(QUANT), _mm256_sqrt_ps(prod)),
+            );
+            let mut outr = [0.0f32; LANES];
+            let mut outi = [0.0f32; LANES];
+            _mm256_storeu_ps(outr.as_mut_ptr(), _mm256_mul_ps(l(r0, r1, tz), norm));
+            _mm256_storeu_ps(outi.as_mut_ptr(), _mm256_mul_ps(l(i0, i1, tz), norm));
+            (outr, outi)
+        }
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn accumulate_portable(
+        &self,
+        x: &[f32],
+        y: &[f32],
+        z: &[f32],
+        w: &[f32],
+        taps: &[([f32; 3], f32); 2],
+        re: &mut [f32],
+        im: &mut [f32],
+    ) {
+        self.accumulate_with(x, y, z, w, taps, re, im, |cx, cy, cz, off| {
+            self.chunk(cx, cy, cz, off)
+        });
+    }
+
+    /// The batching of [`ScattererField::accumulate`] around a `chunk`
+    /// implementation (portable or AVX2).
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn accumulate_with<F>(
+        &self,
+        x: &[f32],
+        y: &[f32],
+        z: &[f32],
+        w: &[f32],
+        taps: &[([f32; 3], f32); 2],
+        re: &mut [f32],
+        im: &mut [f32],
+        chunk: F,
+    ) where
+        F: Fn(
+            &[f32; LANES],
+            &[f32; LANES],
+            &[f32; LANES],
+            &[f32; 3],
+        ) -> ([f32; LANES], [f32; LANES]),
+    {
+        let n = x.len();
+        let mut i = 0;
+        while i < n {
+            let m = (n - i).min(LANES);
+            let mut cx = [0.0f32; LANES];
+            let mut cy = [0.0f32; LANES];
+            let mut cz = [0.0f32; LANES];
+            let mut cw = [0.0f32; LANES];
+            cx[..m].copy_from_slice(&x[i..i + m]);
+            cy[..m].copy_from_slice(&y[i..i + m]);
+            cz[..m].copy_from_slice(&z[i..i + m]);
+            cw[..m].copy_from_slice(&w[i..i + m]);
+            let mut ar = [0.0f32; LANES];
+            let mut ai = [0.0f32; LANES];
+            for (off, tw) in taps {
+                let (vr, vi) = chunk(&cx, &cy, &cz, off);
+                for j in 0..LANES {
+                    ar[j] += tw * vr[j];
+                    ai[j] += tw * vi[j];
+                }
+            }
+            for j in 0..m {
+                re[i + j] += cw[j] * ar[j];
+                im[i + j] += cw[j] * ai[j];
+            }
+            i += m;
+        }
+    }
+
+    /// Field at `LANES` points offset by `off`: the body of `sample_f32`
+    /// written lane-wise.
+    #[inline(always)]
+    fn chunk(
+        &self,
+        x: &[f32; LANES],
+        y: &[f32; LANES],
+        z: &[f32; LANES],
+        off: &[f32; 3],
+    ) -> ([f32; LANES], [f32; LANES]) {
+        let mut t = [[0.0f32; LANES]; 3];
+        let mut base = [0u32; LANES];
+        for j in 0..LANES {
+            let (ix, tx) = floor_frac(x[j] + off[0] + POSITIVE_SHIFT_F32);
+            let (iy, ty) = floor_frac(y[j] + off[1] + POSITIVE_SHIFT_F32);
+            let (iz, tz) = floor_frac(z[j] + off[2] + POSITIVE_SHIFT_F32);
+            t[0][j] = tx;
+            t[1][j] = ty;
+            t[2][j] = tz;
+            base[j] = (iz * P as u32 + iy) * P as u32 + ix;
+        }
+        // Gather the 8 corners' (re, im) byte pairs, then widen lane-wise.
+        let mut raw = [[0i32; LANES]; 8];
+        for j in 0..LANES {
+            let b = base[j] as usize;
+            let cell = &self.values[b..b + CORNER[7] + 1];
+            for (c, r) in raw.iter_mut().enumerate() {
+                let e = cell[CORNER[c]];
+                r[j] = i32::from(u16::from_le_bytes([e[0] as u8, e[1] as u8]));
+            }
+        }
+        let mut vr = [[0.0f32; LANES]; 8];
+        let mut vi = [[0.0f32; LANES]; 8];
+        for c in 0..8 {
+            for j in 0..LANES {
+                let v = raw[c][j];
+                vr[c][j] = ((v << 24) >> 24) as f32;
+                vi[c][j] = ((v << 16) >> 24) as f32;
+            }
+        }
+        let mut outr = [0.0f32; LANES];
+        let mut outi = [0.0f32; LANES];
+        for j in 0..LANES {
+            let (tx, ty, tz) = (t[0][j], t[1][j], t[2][j]);
+            let l = |a: f32, b: f32, t: f32| a + (b - a) * t;
+            let r00 = l(vr[0][j], vr[1][j], tx);
+            let r10 = l(vr[2][j], vr[3][j], tx);
+            let r01 = l(vr[4][j], vr[5][j], tx);
+            let r11 = l(vr[6][j], vr[7][j], tx);
+            let i00 = l(vi[0][j], vi[1][j], tx);
+            let i10 = l(vi[2][j], vi[3][j], tx);
+            let i01 = l(vi[4][j], vi[5][j], tx);
+            let i11 = l(vi[6][j], vi[7][j], tx);
+            let r0 = l(r00, r10, ty);
+            let r1 = l(r01, r11, ty);
+            let i0 = l(i00, i10, ty);
+            let i1 = l(i01, i11, ty);
+            let w2 = |t: f32| t * t + (1.0 - t) * (1.0 - t);
+            let norm = 1.0 / (QUANT * (w2(tx) * w2(ty) * w2(tz)).sqrt());
+            outr[j] = l(r0, r1, tz) * norm;
+            outi[j] = l(i0, i1, tz) * norm;
+        }
+        (outr, outi)
     }
 }
+
+/// Lattice cell (wrapped to 0..LATTICE_N) and fraction in [0, 1] of a
+/// coordinate `g` in (0.5, 2^22): rounding `g - 0.5` to an integer by adding
+/// 2^23 is a floor that vectorises (a float-to-int `as` cast is a saturating
+/// scalar sequence). At an exact integer it may give the cell below with
+/// fraction 1, the same point of the same continuous field.
+#[inline(always)]
+fn floor_frac(g: f32) -> (u32, f32) {
+    const MAGIC: f32 = 8_388_608.0;
+    let r = (g - 0.5) + MAGIC;
+    let cell = r.to_bits().wrapping_sub(MAGIC.to_bits());
+    (cell & MASK as u32, g - (r - MAGIC))
+}
+
+/// Points per SIMD batch of [`ScattererField::accumulate`].
+const LANES: usize = 8;
 
 /// Correlation of the normalised interpolated field between two points `u`
 /// lattice spacings apart along one axis, averaged over positions: for linear
@@ -253,6 +542,48 @@ mod tests {
                 "at {g:?}: {a:?} vs {b:?}"
             );
         }
+    }
+
+    #[test]
+    fn batched_accumulation_matches_single_samples() {
+        let f = ScattererField::global();
+        let n = 37;
+        let x: Vec<f32> = (0..n).map(|i| i as f32 * 0.71 - 9.0).collect();
+        let y: Vec<f32> = (0..n).map(|i| 50.0 - i as f32 * 0.33).collect();
+        let z: Vec<f32> = (0..n).map(|i| i as f32 * 1.9 + 0.2).collect();
+        let w: Vec<f32> = (0..n).map(|i| 0.5 + i as f32 * 0.1).collect();
+        let taps = [([0.1, -0.7, 0.2], 0.6f32), ([-0.1, 0.7, -0.2], 0.8f32)];
+        let mut re = vec![1.0f32; n];
+        let mut im = vec![-1.0f32; n];
+        f.accumulate(&x, &y, &z, &w, &taps, &mut re, &mut im);
+        for i in 0..n {
+            let mut er = 0.0f32;
+            let mut ei = 0.0f32;
+            for (o, tw) in &taps {
+                let s = f.sample_f32([x[i] + o[0], y[i] + o[1], z[i] + o[2]]);
+                er += tw * s[0];
+                ei += tw * s[1];
+            }
+            assert!((re[i] - (1.0 + w[i] * er)).abs() < 1e-5, "re[{i}]");
+            assert!((im[i] - (-1.0 + w[i] * ei)).abs() < 1e-5, "im[{i}]");
+        }
+    }
+
+    #[test]
+    fn simd_and_portable_paths_give_the_same_bits() {
+        let f = ScattererField::global();
+        let n = 203;
+        let x: Vec<f32> = (0..n).map(|i| i as f32 * 0.93 - 90.0).collect();
+        let y: Vec<f32> = (0..n).map(|i| 127.5 - i as f32 * 0.61).collect();
+        let z: Vec<f32> = (0..n).map(|i| (i as f32 * 2.7) % 300.0).collect();
+        let w: Vec<f32> = (0..n).map(|i| 0.1 + i as f32).collect();
+        let taps = [([0.3, -0.5, 0.1], 0.7f32), ([-0.3, 0.5, -0.1], 0.7f32)];
+        let (mut r1, mut i1) = (vec![0.0f32; n], vec![0.0f32; n]);
+        let (mut r2, mut i2) = (vec![0.0f32; n], vec![0.0f32; n]);
+        f.accumulate(&x, &y, &z, &w, &taps, &mut r1, &mut i1);
+        f.accumulate_portable(&x, &y, &z, &w, &taps, &mut r2, &mut i2);
+        assert_eq!(r1, r2);
+        assert_eq!(i1, i2);
     }
 
     #[test]

@@ -269,6 +269,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     p.add_argument("--epochs-per-round", dest="epochs_per_round", type=int)
     p.add_argument("--execute", choices=["policy", "winner"])
     p.add_argument("--tie-margin", dest="tie_margin", type=float)
+    p.add_argument("--lr", type=float)
     p.add_argument("--seed", type=int)
     p.add_argument("--resume", action="store_true", default=None)
     a = vars(p.parse_args(argv))

@@ -1,0 +1,433 @@
+//! Loading a checked ONNX graph into tract and running one observation through it.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use sha2::{Digest, Sha256};
+use tract_onnx::prelude::*;
+use tract_onnx::tract_hir::infer::{Factoid, GenericFactoid};
+use us_core::{Action, Observation, IMAGE_SIZE};
+
+use crate::error::{InferError, Result};
+use crate::sidecar::{shape_string, Dim, Dtype, Kind, Sidecar};
+
+/// Pixels of one image.
+const PIXELS: usize = IMAGE_SIZE * IMAGE_SIZE;
+/// Largest allowed deviation of the orientation's norm from 1: the boundary convention is a
+/// unit quaternion; f64 renormalisation keeps real observations within ~1e-15.
+const UNIT_NORM_TOLERANCE: f64 = 1e-3;
+
+type Plan = Arc<TypedRunnableModel>;
+
+/// One exported network (policy or quality), checked against its sidecar, ready to run
+/// single observations (batch 1) on the calling thread.
+#[derive(Debug)]
+pub struct Network {
+    kind: Kind,
+    onnx_path: PathBuf,
+    sidecar: Sidecar,
+    image_dtype: Dtype,
+    state: TypedSimpleState,
+    // Inputs live across steps: each step writes into them in place (no allocation) and hands
+    // tract a reference-counted clone.
+    image: Arc<Tensor>,
+    orientation: Arc<Tensor>,
+    wrench: Arc<Tensor>,
+    output: [f32; 7],
+}
+
+fn read(what: &'static str, path: &Path) -> Result<Vec<u8>> {
+    if !path.is_file() {
+        return Err(InferError::Missing { what, path: path.to_path_buf() });
+    }
+    std::fs::read(path).map_err(|source| InferError::Io { path: path.to_path_buf(), source })
+}
+
+/// Lower-case hex SHA-256 of `bytes`.
+pub fn sha256_hex(bytes: &[u8]) -> String {
+    Sha256::digest(bytes).iter().map(|b| format!("{b:02x}")).collect()
+}
+
+fn dtype_of(dt: DatumType) -> Option<Dtype> {
+    match dt {
+        DatumType::F32 => Some(Dtype::F32),
+        DatumType::U8 => Some(Dtype::U8),
+        _ => None,
+    }
+}
+
+fn datum(dt: Dtype) -> DatumType {
+    match dt {
+        Dtype::F32 => DatumType::F32,
+        Dtype::U8 => DatumType::U8,
+    }
+}
+
+fn dims_of(fact: &InferenceFact) -> Vec<Dim> {
+    fact.shape
+        .dims()
+        .map(|d| match d {
+            GenericFactoid::Only(d) => match d.to_i64() {
+                Ok(n) if n >= 0 => Dim::Fixed(n as u64),
+                _ => Dim::Symbol(d.to_string()),
+            },
+            GenericFactoid::Any => Dim::Symbol("?".into()),
+        })
+        .collect()
+}
+
+fn dtype_string(fact: &InferenceFact) -> String {
+    match fact.datum_type.concretize() {
+        Some(dt) => dtype_of(dt).map_or_else(|| format!("{dt:?}"), |d| d.as_str().to_string()),
+        None => "unknown".into(),
+    }
+}
+
+fn mismatch(src: &str, tensor: &str, property: &'static str, e: String, f: String) -> InferError {
+    InferError::Mismatch {
+        source_of_truth: src.to_string(),
+        tensor: tensor.to_string(),
+        property,
+        expected: e,
+        found: f,
+    }
+}
+
+/// Checks the parsed (untyped) ONNX graph's inputs and output against the sidecar.
+fn check_graph(model: &InferenceModel, sidecar: &Sidecar, path: &Path) -> Result<()> {
+    let src = format!("ONNX graph {}", path.display());
+    let terr = |e: TractError| InferError::Model { path: path.to_path_buf(), msg: format!("{e:#}") };
+    let inputs = model.input_outlets().map_err(terr)?;
+    if inputs.len() != sidecar.inputs.len() {
+        let names: Vec<&str> = inputs.iter().map(|o| model.node(o.node).name.as_str()).collect();
+        return Err(mismatch(
+            &src,
+            "<inputs>",
+            "count",
+            format!("{} (sidecar)", sidecar.inputs.len()),
+            format!("{} {names:?}", inputs.len()),
+        ));
+    }
+    for (i, (outlet, spec)) in inputs.iter().zip(&sidecar.inputs).enumerate() {
+        let name = &model.node(outlet.node).name;
+        if *name != spec.name {
+            return Err(mismatch(&src, &spec.name, "name", format!("{:?} at input {i}", spec.name), format!("{name:?}")));
+        }
+        let fact = model.input_fact(i).map_err(terr)?;
+        let dims = dims_of(fact);
+        let same = !fact.shape.is_open()
+            && dims.len() == spec.shape.len()
+            && dims.iter().zip(&spec.shape).all(|(g, w)| match (g, w) {
+                (Dim::Fixed(a), Dim::Fixed(b)) => a == b,
+                (Dim::Symbol(_), Dim::Symbol(_)) => true,
+                _ => false,
+            });
+        if !same {
+            return Err(mismatch(&src, name, "shape", shape_string(&spec.shape), shape_string(&dims)));
+        }
+        let found = dtype_string(fact);
+        if found != spec.dtype {
+            return Err(mismatch(&src, name, "dtype", spec.dtype.clone(), found));
+        }
+    }
+    let outputs = model.output_outlets().map_err(terr)?;
+    let want = &sidecar.outputs[0];
+    let [out] = outputs else {
+        return Err(mismatch(&src, &want.name, "count", "1 output".into(), outputs.len().to_string()));
+    };
+    let label = model.outlet_label(*out).unwrap_or(&model.node(out.node).name);
+    if label != want.name {
+        return Err(mismatch(&src, &want.name, "name", format!("{:?}", want.name), format!("{label:?}")));
+    }
+    Ok(())
+}
+
+impl Network {
+    /// Loads `onnx_path` with its sidecar, whatever kind the sidecar declares.
+    pub fn load(onnx_path: impl AsRef<Path>, sidecar_path: impl AsRef<Path>) -> Result<Network> {
+        Self::load_inner(onnx_path.as_ref(), sidecar_path.as_ref(), None)
+    }
+
+    /// Loads a network that must be of `kind`.
+    pub fn load_kind(
+        onnx_path: impl AsRef<Path>,
+        sidecar_path: impl AsRef<Path>,
+        kind: Kind,
+    ) -> Result<Network> {
+        Self::load_inner(onnx_path.as_ref(), sidecar_path.as_ref(), Some(kind))
+    }
+
+    fn load_inner(onnx_path: &Path, sidecar_path: &Path, want: Option<Kind>) -> Result<Network> {
+        let onnx_bytes = read("ONNX model", onnx_path)?;
+        let text = read("sidecar", sidecar_path)?;
+        let side_err = |msg: String| InferError::Sidecar { path: sidecar_path.to_path_buf(), msg };
+        let text = String::from_utf8(text).map_err(|e| side_err(format!("not UTF-8 text: {e}")))?;
+        let sidecar = Sidecar::parse(&text).map_err(side_err)?;
+        let kind = match want {
+            Some(k) => k,
+            None => Kind::parse(&sidecar.kind).ok_or_else(|| {
+                side_err(format!("kind {:?}: expected \"policy\" or \"quality\"", sidecar.kind))
+            })?,
+        };
+        let src = format!("sidecar {}", sidecar_path.display());
+        sidecar
+            .check_contract(kind)
+            .map_err(|(t, p, e, f)| mismatch(&src, &t, p, e, f))?;
+        let found = sha256_hex(&onnx_bytes);
+        if !found.eq_ignore_ascii_case(&sidecar.onnx_sha256) {
+            return Err(InferError::HashMismatch {
+                onnx: onnx_path.to_path_buf(),
+                sidecar: sidecar_path.to_path_buf(),
+                expected: sidecar.onnx_sha256.clone(),
+                found,
+            });
+        }
+        let image_dtype = sidecar.image_dtype().expect("checked by check_contract");
+        let plan = build_plan(&onnx_bytes, &sidecar, onnx_path, image_dtype, kind)?;
+        let terr = |e: TractError| InferError::Model { path: onnx_path.to_path_buf(), msg: format!("{e:#}") };
+        let state = plan.spawn().map_err(terr)?;
+        let mut net = Network {
+            kind,
+            onnx_path: onnx_path.to_path_buf(),
+            sidecar,
+            image_dtype,
+            state,
+            image: Arc::new(
+                Tensor::zero_dt(datum(image_dtype), &[1, 1, IMAGE_SIZE, IMAGE_SIZE]).map_err(terr)?,
+            ),
+            orientation: Arc::new(Tensor::zero::<f32>(&[1, 4]).map_err(terr)?),
+            wrench: Arc::new(Tensor::zero::<f32>(&[1, 6]).map_err(terr)?),
+            output: [0.0; 7],
+        };
+        // One step at load: checks what the runtime really produces and does tract's
+        // first-run work here rather than in the first control period.
+        let width = net.step_raw()?;
+        debug_assert_eq!(width, kind.output_width());
+        Ok(net)
+    }
+
+    /// Which graph this is.
+    pub fn kind(&self) -> Kind {
+        self.kind
+    }
+
+    /// The sidecar this network was checked against.
+    pub fn sidecar(&self) -> &Sidecar {
+        &self.sidecar
+    }
+
+    /// The ONNX file this network was loaded from.
+    pub fn onnx_path(&self) -> &Path {
+        &self.onnx_path
+    }
+
+    /// Runs one observation; the raw, finite output (7 action components or 1 probability).
+    pub fn run(&mut self, obs: &Observation) -> Result<&[f32]> {
+        self.run_parts(&obs.image, &obs.orientation, &obs.wrench)
+    }
+
+    /// As [`Network::run`], from borrowed parts (e.g. an image in a shared-memory sample).
+    pub fn run_parts(
+        &mut self,
+        image: &[u8],
+        orientation: &[f64; 4],
+        wrench: &[f64; 6],
+    ) -> Result<&[f32]> {
+        let (o, w) = check_inputs(image, orientation, wrench)?;
+        let t = Arc::make_mut(&mut self.image);
+        let terr = |e: TractError| InferError::Runtime { path: PathBuf::new(), msg: format!("{e:#}") };
+        let mut view = t.try_as_plain_ram_mut().map_err(terr)?;
+        match self.image_dtype {
+            Dtype::F32 => {
+                let dst = view.as_slice_mut::<f32>().map_err(terr)?;
+                for (d, &s) in dst.iter_mut().zip(image) {
+                    *d = f32::from(s);
+                }
+            }
+            Dtype::U8 => view.as_slice_mut::<u8>().map_err(terr)?.copy_from_slice(image),
+        }
+        write_f32(&mut self.orientation, &o).map_err(terr)?;
+        write_f32(&mut self.wrench, &w).map_err(terr)?;
+        let n = self.step_raw()?;
+        let out = &self.output[..n];
+        if out.iter().any(|v| !v.is_finite()) {
+            return Err(InferError::NonFinite { tensor: self.kind.output_name(), values: out.to_vec() });
+        }
+        Ok(out)
+    }
+
+    /// Runs tract on the current input tensors; copies the output into `self.output`.
+    fn step_raw(&mut self) -> Result<usize> {
+        let path = &self.onnx_path;
+        let terr = |e: TractError| InferError::Runtime { path: path.clone(), msg: format!("{e:#}") };
+        let outputs = self
+            .state
+            .run(tvec![
+                self.image.clone().into_tvalue(),
+                self.orientation.clone().into_tvalue(),
+                self.wrench.clone().into_tvalue(),
+            ])
+            .map_err(terr)?;
+        let width = self.kind.output_width();
+        let name = self.kind.output_name();
+        let [out] = outputs.as_slice() else {
+            return Err(mismatch("runtime output", name, "count", "1".into(), outputs.len().to_string()));
+        };
+        if out.shape() != [1, width] || out.datum_type() != DatumType::F32 {
+            return Err(mismatch(
+                "runtime output",
+                name,
+                "shape",
+                format!("float32 [1, {width}]"),
+                format!("{:?} {:?}", out.datum_type(), out.shape()),
+            ));
+        }
+        let view = out.try_as_plain_ram().map_err(terr)?;
+        self.output[..width].copy_from_slice(view.as_slice::<f32>().map_err(terr)?);
+        Ok(width)
+    }
+}
+
+fn write_f32<const N: usize>(t: &mut Arc<Tensor>, v: &[f32; N]) -> TractResult<()> {
+    Arc::make_mut(t).try_as_plain_ram_mut()?.as_slice_mut::<f32>()?.copy_from_slice(v);
+    Ok(())
+}
+
+/// Parses, checks, types (batch 1) and optimises the graph.
+fn build_plan(bytes: &[u8], sidecar: &Sidecar, path: &Path, image: Dtype, kind: Kind) -> Result<Plan> {
+    let terr = |e: TractError| InferError::Model { path: path.to_path_buf(), msg: format!("{e:#}") };
+    let model = tract_onnx::onnx().model_for_read(&mut &bytes[..]).map_err(terr)?;
+    check_graph(&model, sidecar, path)?;
+    let typed = model
+        .with_input_fact(0, InferenceFact::dt_shape(datum(image), [1, 1, IMAGE_SIZE, IMAGE_SIZE]))
+        .and_then(|m| m.with_input_fact(1, InferenceFact::dt_shape(DatumType::F32, [1, 4])))
+        .and_then(|m| m.with_input_fact(2, InferenceFact::dt_shape(DatumType::F32, [1, 6])))
+        .and_then(|m| m.into_optimized())
+        .map_err(terr)?;
+    let fact = typed.output_fact(0).map_err(terr)?;
+    let width = kind.output_width();
+    if fact.shape.as_concrete() != Some(&[1, width][..]) || fact.datum_type != DatumType::F32 {
+        return Err(mismatch(
+            &format!("ONNX graph {} (typed for batch 1)", path.display()),
+            kind.output_name(),
+            "shape",
+            format!("float32 [1, {width}]"),
+            format!("{:?} {:?}", fact.datum_type, fact.shape),
+        ));
+    }
+    typed.into_runnable().map_err(terr)
+}
+
+/// Checks an observation against the boundary conventions; its orientation and wrench as f32.
+pub fn check_inputs(
+    image: &[u8],
+    orientation: &[f64; 4],
+    wrench: &[f64; 6],
+) -> Result<([f32; 4], [f32; 6])> {
+    if image.len() != PIXELS {
+        return Err(InferError::InvalidInput {
+            field: "image",
+            msg: format!(
+                "{} bytes: expected {IMAGE_SIZE}x{IMAGE_SIZE} = {PIXELS} (row-major, row 0 at the transducer face)",
+                image.len()
+            ),
+        });
+    }
+    let fits = |v: f64| v.is_finite() && v.abs() <= f64::from(f32::MAX);
+    if !orientation.iter().all(|&v| fits(v)) {
+        return Err(InferError::InvalidInput {
+            field: "orientation",
+            msg: format!("{orientation:?}: expected finite [w, x, y, z]"),
+        });
+    }
+    let norm = orientation.iter().map(|v| v * v).sum::<f64>().sqrt();
+    if (norm - 1.0).abs() > UNIT_NORM_TOLERANCE || orientation[0] < 0.0 {
+        return Err(InferError::InvalidInput {
+            field: "orientation",
+            msg: format!(
+                "{orientation:?} (norm {norm:.6}): expected a unit quaternion [w, x, y, z] with w >= 0 \
+                 (us_core::quat::to_wxyz)"
+            ),
+        });
+    }
+    if !wrench.iter().all(|&v| fits(v)) {
+        return Err(InferError::InvalidInput {
+            field: "wrench",
+            msg: format!("{wrench:?}: expected finite [fx, fy, fz, tx, ty, tz] in N and N m within f32 range"),
+        });
+    }
+    Ok((orientation.map(|v| v as f32), wrench.map(|v| v as f32)))
+}
+
+/// The policy pi(s) -> a.
+#[derive(Debug)]
+pub struct PolicyNetwork(Network);
+
+impl PolicyNetwork {
+    /// Loads a policy graph; a sidecar of another kind is an error.
+    pub fn load(onnx_path: impl AsRef<Path>, sidecar_path: impl AsRef<Path>) -> Result<Self> {
+        Network::load_kind(onnx_path, sidecar_path, Kind::Policy).map(PolicyNetwork)
+    }
+
+    /// Loads `dir/policy.onnx` with `dir/policy.json` (the layout `us-train export` writes).
+    pub fn from_dir(dir: impl AsRef<Path>) -> Result<Self> {
+        let d = dir.as_ref();
+        Self::load(d.join("policy.onnx"), d.join("policy.json"))
+    }
+
+    /// The action for one observation; `NonFinite` if the network produced NaN or infinity.
+    pub fn act(&mut self, obs: &Observation) -> Result<Action> {
+        self.act_parts(&obs.image, &obs.orientation, &obs.wrench)
+    }
+
+    /// As [`PolicyNetwork::act`], from borrowed parts.
+    pub fn act_parts(&mut self, image: &[u8], orientation: &[f64; 4], wrench: &[f64; 6]) -> Result<Action> {
+        let out = self.0.run_parts(image, orientation, wrench)?;
+        let mut a = [0.0; 7];
+        for (d, &s) in a.iter_mut().zip(out) {
+            *d = f64::from(s);
+        }
+        Ok(Action::from_array(a))
+    }
+
+    /// The underlying network.
+    pub fn network(&self) -> &Network {
+        &self.0
+    }
+}
+
+/// The state-quality network q(s) in [0, 1].
+#[derive(Debug)]
+pub struct QualityNetwork(Network);
+
+impl QualityNetwork {
+    /// Loads a quality graph; a sidecar of another kind is an error.
+    pub fn load(onnx_path: impl AsRef<Path>, sidecar_path: impl AsRef<Path>) -> Result<Self> {
+        Network::load_kind(onnx_path, sidecar_path, Kind::Quality).map(QualityNetwork)
+    }
+
+    /// Loads `dir/quality.onnx` with `dir/quality.json`.
+    pub fn from_dir(dir: impl AsRef<Path>) -> Result<Self> {
+        let d = dir.as_ref();
+        Self::load(d.join("quality.onnx"), d.join("quality.json"))
+    }
+
+    /// q(s) for one observation; `NonFinite` for NaN/inf, `OutOfRange` outside [0, 1].
+    pub fn score(&mut self, obs: &Observation) -> Result<f64> {
+        self.score_parts(&obs.image, &obs.orientation, &obs.wrench)
+    }
+
+    /// As [`QualityNetwork::score`], from borrowed parts.
+    pub fn score_parts(&mut self, image: &[u8], orientation: &[f64; 4], wrench: &[f64; 6]) -> Result<f64> {
+        let q = self.0.run_parts(image, orientation, wrench)?[0];
+        if !(0.0..=1.0).contains(&q) {
+            return Err(InferError::OutOfRange { value: q });
+        }
+        Ok(f64::from(q))
+    }
+
+    /// The underlying network.
+    pub fn network(&self) -> &Network {
+        &self.0
+    }
+}

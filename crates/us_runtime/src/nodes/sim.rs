@@ -1,0 +1,544 @@
+//! The sim node: owns the [`Env`] (physics, servo-rate force-limited
+//! controller, renderer) and publishes every sample tick's sensors; per
+//! control period it executes the controller node's command.
+//!
+//! Images are rendered by the env straight into a loaned iceoryx2 sample
+//! ([`Env::step_rendering_into`] + [`ImagePublisher::publish_with`]): the env
+//! keeps no image of its own, nothing is copied between the renderer and
+//! any subscriber.
+
+use std::time::Instant;
+
+use anyhow::{bail, Context};
+use us_core::config::Config;
+use us_core::controller::{ActionStatus, ControllerCounters, Joints};
+use us_core::{quat, Action, Pose, Wrench};
+use us_sim::env::{Env, EnvError, SampleRecord, StartPose};
+use us_sim::ground_truth::Errors;
+
+use super::{
+    sample_period_ns, CommandMsg, EpisodeEvent, EpisodeMsg, Outcome,
+    SampleMetaMsg, StopFlag, TickMsg, PEER_TIMEOUT, QUALITY_ACCEPTABLE, SMALL_ROTATION_RAD,
+    SMALL_TRANSLATION_M,
+};
+use crate::ipc::{
+    ImagePublisher, IpcConfig, IpcNode, JointStateMsg, ProbePoseMsg, PublishError, QualityMsg,
+    TopicPublisher, TopicSubscriber, WrenchMsg,
+};
+
+/// Nodes that must subscribe to the episode topic before the sim starts
+/// (policy, controller, logger; each opens that subscriber last, so its
+/// other ports exist by then).
+pub const PEERS: usize = 3;
+
+/// How one episode went, as the sim saw it.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct EpisodeReport {
+    /// Episode index.
+    pub index: u32,
+    /// Phantom seed.
+    pub phantom_seed: u64,
+    /// `converged` or `timeout`.
+    pub outcome: String,
+    /// Control steps executed.
+    pub steps: u64,
+    /// Samples published (the first at reset included).
+    pub samples: u64,
+    /// Sim time of the episode, s.
+    pub sim_s: f64,
+    /// Final distance from the standard plane, m.
+    pub final_distance_m: f64,
+    /// Final angle from the standard plane, rad.
+    pub final_angle_rad: f64,
+    /// Largest true normal force on any servo tick, N.
+    pub peak_force_n: f64,
+    /// Servo ticks during which the hard force limit overrode the controller.
+    pub force_limit_ticks: u64,
+}
+
+/// What the sim did over the session.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
+pub struct SimReport {
+    /// Per episode.
+    pub episodes: Vec<EpisodeReport>,
+    /// Messages published on all topics.
+    pub messages: u64,
+    /// Commands received by kind: fresh, hold (late), hold (rejected), retract.
+    pub commands: [u64; 4],
+    /// Wall time of the episodes, s.
+    pub wall_s: f64,
+    /// Sim time over wall time.
+    pub real_time_factor: f64,
+}
+
+/// One sample's data, from a [`SampleRecord`] or from the env right after reset.
+struct SampleData {
+    time_ns: u64,
+    joints: Joints,
+    position: [f64; 3],
+    orientation: [f64; 4],
+    wrench: [f64; 6],
+    motion: Action,
+    errors: Errors,
+    acceptable: bool,
+    normal_force_n: f64,
+}
+
+impl SampleData {
+    fn from_record(r: &SampleRecord) -> Self {
+        Self {
+            time_ns: r.time_ns,
+            joints: r.joints,
+            position: r.position,
+            orientation: r.orientation,
+            wrench: r.wrench,
+            motion: r.motion_since_previous,
+            errors: r.errors,
+            acceptable: r.acceptable,
+            normal_force_n: r.normal_force_n,
+        }
+    }
+
+    fn from_env(env: &Env) -> Self {
+        let pose = env.probe_in_base();
+        let c = env.contact_state();
+        Self {
+            time_ns: env.time_ns(),
+            joints: env.joints(),
+            position: [pose.translation.x, pose.translation.y, pose.translation.z],
+            orientation: quat::to_wxyz(&pose.rotation),
+            wrench: c.measured_wrench.to_array(),
+            motion: Action::default(),
+            errors: env.errors(),
+            acceptable: env.acceptable(),
+            normal_force_n: c.normal_force_n,
+        }
+    }
+}
+
+/// The per-sample publishers.
+struct Outputs {
+    images: ImagePublisher,
+    poses: TopicPublisher<ProbePoseMsg>,
+    wrenches: TopicPublisher<WrenchMsg>,
+    joints: TopicPublisher<JointStateMsg>,
+    meta: TopicPublisher<SampleMetaMsg>,
+    sequence: u64,
+    messages: u64,
+}
+
+/// Step-level facts every sample of a control period shares.
+#[derive(Clone, Copy)]
+struct StepFacts {
+    episode: u64,
+    offset_ns: u64,
+    executed: bool,
+    translation_clamps: u64,
+    rotation_clamps: u64,
+}
+
+impl Outputs {
+    /// Publishes one sample's sensors (the image rendered by `render` into
+    /// the loan, then pose, wrench, joints); returns its sequence number.
+    fn publish_sensors(
+        &mut self,
+        s: &SampleData,
+        joint_velocity: [f64; 6],
+        offset_ns: u64,
+        render: impl FnOnce(&mut [u8]) -> Result<(), EnvError>,
+    ) -> anyhow::Result<u64> {
+        let t = offset_ns + s.time_ns;
+        let seq = self.sequence;
+        self.images.publish_with(t, render).map_err(|e| match e {
+            PublishError::Render(e) => anyhow::Error::new(e).context("rendering into the loan"),
+            PublishError::Ipc(e) => anyhow::Error::new(e),
+        })?;
+        let orientation = quat::from_wxyz(s.orientation).with_context(|| {
+            format!(
+                "probe orientation {:?} is not a unit quaternion",
+                s.orientation
+            )
+        })?;
+        let pose = Pose {
+            parent: "base".into(),
+            position: s.position.into(),
+            orientation,
+        };
+        self.poses.publish(ProbePoseMsg::from_pose(t, seq, &pose)?)?;
+        self.wrenches
+            .publish(WrenchMsg::new(t, seq, &Wrench::from_array(s.wrench)))?;
+        self.joints.publish(JointStateMsg {
+            time_ns: t,
+            sequence: seq,
+            position: s.joints,
+            velocity: joint_velocity,
+        })?;
+        self.sequence += 1;
+        self.messages += 4;
+        Ok(seq)
+    }
+
+    /// Publishes the executed motion and ground truth of sample `seq`.
+    fn publish_meta(&mut self, s: &SampleData, seq: u64, facts: StepFacts) -> anyhow::Result<()> {
+        self.meta.publish(SampleMetaMsg {
+            time_ns: facts.offset_ns + s.time_ns,
+            sequence: seq,
+            episode: facts.episode,
+            motion_since_previous: s.motion.to_array(),
+            executed: u64::from(facts.executed),
+            translation_clamps: facts.translation_clamps,
+            rotation_clamps: facts.rotation_clamps,
+            acceptable: u64::from(s.acceptable),
+            distance_m: s.errors.distance_m,
+            angle_rad: s.errors.angle_rad,
+            centroid_offset_mm: s.errors.centroid_offset_mm(),
+            normal_force_n: s.normal_force_n,
+        })?;
+        self.messages += 1;
+        Ok(())
+    }
+}
+
+/// The running episode.
+struct Episode {
+    index: u32,
+    phantom_seed: u64,
+    start_position: [f64; 3],
+    start_orientation: [f64; 4],
+    offset_ns: u64,
+    steps: u64,
+    samples: u64,
+    peak_force_n: f64,
+    settled: u32,
+    last_joints: Joints,
+    last_sample_ns: u64,
+}
+
+/// The sim node (see the module docs).
+pub struct SimNode {
+    cfg: Config,
+    env: Env,
+    out: Outputs,
+    ticks: TopicPublisher<TickMsg>,
+    episodes: TopicPublisher<EpisodeMsg>,
+    commands: TopicSubscriber<CommandMsg>,
+    quality: TopicSubscriber<QualityMsg>,
+    period: u64,
+    next_offset_ns: u64,
+    latest_q: Option<(u64, f64)>,
+    episode: Option<Episode>,
+    report: SimReport,
+    // Last: the ports above must be dropped before their node.
+    _node: IpcNode,
+}
+
+/// True when the executed action is small enough to count as holding still.
+pub fn is_small(a: &Action, orientation: [f64; 4]) -> bool {
+    let dp = nalgebra::Vector3::from(a.dp).norm();
+    let angle = match (
+        quat::from_wxyz(orientation),
+        quat::apply_delta(orientation, a.d_o).and_then(quat::from_wxyz),
+    ) {
+        (Some(o), Some(o2)) => o.angle_to(&o2),
+        _ => f64::INFINITY,
+    };
+    dp <= SMALL_TRANSLATION_M && angle <= SMALL_ROTATION_RAD
+}
+
+impl SimNode {
+    /// Builds the env for `cfg` and opens the sim's ports under `ipc`.
+    pub fn new(cfg: &Config, ipc: &IpcConfig) -> anyhow::Result<Self> {
+        let mut env = Env::new(cfg).context("building the env")?;
+        // The env renders only into loaned samples (step_rendering_into / render_into).
+        env.set_render_images(false);
+        let node = IpcNode::open(ipc, "us_sim")?;
+        let out = Outputs {
+            images: node.image_publisher()?,
+            poses: node.publisher()?,
+            wrenches: node.publisher()?,
+            joints: node.publisher()?,
+            meta: node.publisher()?,
+            sequence: 0,
+            messages: 0,
+        };
+        Ok(Self {
+            cfg: cfg.clone(),
+            env,
+            out,
+            ticks: node.publisher()?,
+            episodes: node.publisher()?,
+            commands: node.subscriber()?,
+            quality: node.subscriber()?,
+            period: 0,
+            next_offset_ns: 0,
+            latest_q: None,
+            episode: None,
+            report: SimReport::default(),
+            _node: node,
+        })
+    }
+
+    /// Waits until the other nodes have opened their ports.
+    pub fn wait_for_peers(&self, peers: usize) -> anyhow::Result<()> {
+        self.episodes
+            .wait_for_subscribers(peers, PEER_TIMEOUT)
+            .context("waiting for the policy, controller and logger nodes")?;
+        Ok(())
+    }
+
+    /// The control period whose command the sim waits for.
+    pub fn period(&self) -> u64 {
+        self.period
+    }
+
+    /// The env (read-only: pose, errors, controller counters).
+    pub fn env(&self) -> &Env {
+        &self.env
+    }
+
+    /// Starts episode `index`: reset, announce, publish the first sample and ask for an action.
+    pub fn begin_episode(&mut self, index: u32) -> anyhow::Result<()> {
+        let (phantom_seed, start_seed, _) =
+            us_log::record::demo_seeds(&self.cfg, self.cfg.sim.seed, index);
+        let obs = self
+            .env
+            .reset(phantom_seed, StartPose::Sampled { seed: start_seed })
+            .with_context(|| format!("resetting episode {index}"))?;
+        let offset_ns = self.next_offset_ns;
+        self.publish_episode(EpisodeMsg {
+            event: EpisodeEvent::Begin as u64,
+            index: u64::from(index),
+            time_ns: offset_ns + obs.time_ns,
+            phantom_seed,
+            start_position: obs.position,
+            start_orientation: obs.orientation,
+            ..EpisodeMsg::default()
+        })?;
+        let data = SampleData::from_env(&self.env);
+        let facts = StepFacts {
+            episode: u64::from(index),
+            offset_ns,
+            executed: true,
+            translation_clamps: 0,
+            rotation_clamps: 0,
+        };
+        let env = &mut self.env;
+        let seq = self
+            .out
+            .publish_sensors(&data, [0.0; 6], offset_ns, |buf| env.render_into(buf))?;
+        self.out.publish_meta(&data, seq, facts)?;
+        self.episode = Some(Episode {
+            index,
+            phantom_seed,
+            start_position: obs.position,
+            start_orientation: obs.orientation,
+            offset_ns,
+            steps: 0,
+            samples: 1,
+            peak_force_n: data.normal_force_n,
+            settled: 0,
+            last_joints: data.joints,
+            last_sample_ns: offset_ns + data.time_ns,
+        });
+        self.latest_q = None;
+        self.publish_tick()
+    }
+
+    fn publish_episode(&mut self, msg: EpisodeMsg) -> anyhow::Result<()> {
+        self.episodes.publish(msg)?;
+        self.out.messages += 1;
+        Ok(())
+    }
+
+    fn publish_tick(&mut self) -> anyhow::Result<()> {
+        let ep = self.episode.as_ref().context("no episode is running")?;
+        self.ticks.publish(TickMsg {
+            time_ns: ep.last_sample_ns,
+            period: self.period,
+            episode: u64::from(ep.index),
+            episode_start_ns: ep.offset_ns,
+            phantom_seed: ep.phantom_seed,
+        })?;
+        self.out.messages += 1;
+        Ok(())
+    }
+
+    /// Waits for the controller's command for the current period.
+    pub fn wait_command(&mut self, stop: &StopFlag) -> anyhow::Result<CommandMsg> {
+        let start = Instant::now();
+        loop {
+            while let Some(c) = self.commands.receive()? {
+                if c.period == self.period {
+                    return Ok(c);
+                }
+            }
+            if stop.is_stopped() {
+                bail!("stopped while waiting for the command of period {}", self.period);
+            }
+            if start.elapsed() > PEER_TIMEOUT {
+                bail!(
+                    "no command for control period {} from the controller node within {:?}: \
+                     is `us-runtime node controller` running on the same prefix?",
+                    self.period,
+                    PEER_TIMEOUT
+                );
+            }
+            std::thread::sleep(super::POLL);
+        }
+    }
+
+    /// Executes `cmd` over one control period, publishing every sample;
+    /// returns the episode's report when it ended (converged or timeout).
+    pub fn step(&mut self, cmd: &CommandMsg) -> anyhow::Result<Option<EpisodeReport>> {
+        if cmd.period != self.period {
+            bail!(
+                "command for period {} arrived while period {} runs",
+                cmd.period,
+                self.period
+            );
+        }
+        let kind = super::CommandKind::from_wire(cmd.kind)?;
+        self.report.commands[kind as usize] += 1;
+        let action = Action::from_array(cmd.action);
+        let Self {
+            env, out, episode, ..
+        } = self;
+        let ep = episode.as_mut().context("step without an episode")?;
+        let before: ControllerCounters = *env.controller().counters();
+        let sample_hz = self.cfg.sim.sample_rate_hz;
+        let orientation_before = quat::to_wxyz(&env.probe_in_base().rotation);
+        let mut failure: Option<anyhow::Error> = None;
+        // The sensors go out inside the step, as each tick is rendered; the
+        // meta (executed status, clamps) only once the step has said what it did.
+        let mut published: Vec<(SampleData, u64)> = Vec::new();
+        let r = env
+            .step_rendering_into(&action, |rec, img| {
+                if failure.is_some() {
+                    return;
+                }
+                let data = SampleData::from_record(rec);
+                let mut jv = [0.0; 6];
+                for (j, v) in jv.iter_mut().enumerate() {
+                    *v = (data.joints[j] - ep.last_joints[j]) * sample_hz;
+                }
+                ep.last_joints = data.joints;
+                match out.publish_sensors(&data, jv, ep.offset_ns, |buf| img.render_into(buf)) {
+                    Ok(seq) => {
+                        ep.last_sample_ns = ep.offset_ns + data.time_ns;
+                        ep.samples += 1;
+                        published.push((data, seq));
+                    }
+                    Err(e) => failure = Some(e),
+                }
+            })
+            .context("stepping the env")?;
+        if let Some(e) = failure {
+            return Err(e);
+        }
+        let after = r.counters;
+        let facts = StepFacts {
+            episode: u64::from(ep.index),
+            offset_ns: ep.offset_ns,
+            executed: r.outcome.status == ActionStatus::Accepted,
+            translation_clamps: after.clamped_translation - before.clamped_translation,
+            rotation_clamps: after.clamped_rotation - before.clamped_rotation,
+        };
+        for (data, seq) in &published {
+            out.publish_meta(data, *seq, facts)?;
+        }
+        self.period += 1;
+        ep.steps += 1;
+        ep.peak_force_n = ep.peak_force_n.max(r.max_normal_force_n);
+        while let Some(q) = self.quality.receive()? {
+            self.latest_q = Some((q.time_ns, q.quality));
+        }
+        let q_ok = self
+            .latest_q
+            .is_some_and(|(t, q)| t == cmd.time_ns && q >= QUALITY_ACCEPTABLE);
+        let small = is_small(&r.outcome.executed, orientation_before);
+        let accepted = r.outcome.status == ActionStatus::Accepted
+            || r.outcome.status == ActionStatus::Clamped;
+        ep.settled = if (r.acceptable || q_ok) && small && accepted {
+            ep.settled + 1
+        } else {
+            0
+        };
+        let outcome = if ep.settled >= self.cfg.policy.converge_steps {
+            Outcome::Converged
+        } else if r.done {
+            Outcome::Timeout
+        } else {
+            return self.publish_tick().map(|()| None);
+        };
+        let ep = self.episode.take().expect("checked above");
+        let counters = *self.env.controller().counters();
+        let report = EpisodeReport {
+            index: ep.index,
+            phantom_seed: ep.phantom_seed,
+            outcome: outcome.as_str().into(),
+            steps: ep.steps,
+            samples: ep.samples,
+            sim_s: self.env.time_s(),
+            final_distance_m: r.errors.distance_m,
+            final_angle_rad: r.errors.angle_rad,
+            peak_force_n: ep.peak_force_n,
+            force_limit_ticks: counters.force_limit_ticks,
+        };
+        self.publish_episode(EpisodeMsg {
+            event: EpisodeEvent::End as u64,
+            index: u64::from(ep.index),
+            time_ns: ep.last_sample_ns,
+            phantom_seed: ep.phantom_seed,
+            start_position: ep.start_position,
+            start_orientation: ep.start_orientation,
+            outcome: outcome as u64,
+            steps: ep.steps,
+            samples: ep.samples,
+            peak_force_n: ep.peak_force_n,
+            final_distance_m: r.errors.distance_m,
+            final_angle_rad: r.errors.angle_rad,
+            force_limit_ticks: counters.force_limit_ticks,
+        })?;
+        // As the recorder: the next episode starts one sample period after this one's last state.
+        self.next_offset_ns = ep.last_sample_ns + sample_period_ns(&self.cfg);
+        self.report.episodes.push(report.clone());
+        Ok(Some(report))
+    }
+
+    /// Announces the end of the session to every node.
+    pub fn end_session(&mut self) -> anyhow::Result<()> {
+        self.publish_episode(EpisodeMsg {
+            event: EpisodeEvent::SessionEnd as u64,
+            time_ns: self.next_offset_ns,
+            ..EpisodeMsg::default()
+        })
+    }
+
+    /// Runs `policy.episodes` episodes in lockstep with the controller, then ends the session.
+    pub fn run(mut self, stop: &StopFlag, peers: usize) -> anyhow::Result<SimReport> {
+        self.wait_for_peers(peers)?;
+        let started = Instant::now();
+        let mut sim_s = 0.0;
+        let result = (|| -> anyhow::Result<()> {
+            for k in 0..self.cfg.policy.episodes {
+                self.begin_episode(k)?;
+                loop {
+                    let cmd = self.wait_command(stop)?;
+                    if let Some(r) = self.step(&cmd)? {
+                        sim_s += r.sim_s;
+                        break;
+                    }
+                }
+            }
+            Ok(())
+        })();
+        // Ending the session also on failure lets the other nodes finish instead of timing out.
+        let ended = self.end_session();
+        result?;
+        ended?;
+        self.report.wall_s = started.elapsed().as_secs_f64();
+        self.report.real_time_factor = sim_s / self.report.wall_s.max(1e-9);
+        self.report.messages = self.out.messages;
+        Ok(self.report)
+    }
+}

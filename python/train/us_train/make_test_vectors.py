@@ -1,0 +1,132 @@
+"""Regenerates the Rust inference parity vectors in tests/data/infer/.
+
+``python -m us_train.make_test_vectors [--out tests/data/infer]`` builds a small seeded
+``DengPolicy`` (the ``tiny`` preset) with non-trivial normalisation statistics and batch-norm
+running statistics, exports it through the project's exporter (legacy, opset 17) and writes:
+
+    policy.onnx, policy.json, quality.onnx, quality.json   the graphs and their sidecars
+    image.npy (N,224,224) uint8, orientation.npy (N,4) f32, wrench.npy (N,6) f32   inputs
+    action.npy (N,7) f32, quality.npy (N,1) f32            torch's outputs on those inputs
+    nan/policy.onnx, nan/policy.json, nan/quality.onnx, nan/quality.json
+        a micro network whose head biases are NaN: every output is NaN for any input, the way a
+        diverged training run would export; crates/us_infer checks it reports NonFinite.
+
+The Rust test ``crates/us_infer/tests/parity.rs`` checks tract's outputs against these.
+Everything is deterministic given the seed (torch CPU kernels, fixed numpy generator).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from us_train import common
+from us_train.policies.deng import DengConfig, DengPolicy, NormStats
+from us_train.train import export
+
+#: Repository root (this file is python/train/us_train/make_test_vectors.py).
+ROOT = Path(__file__).resolve().parents[3]
+
+#: Plausible training-split statistics: probe pointing down into the flank (orientation near
+#: a 180 deg turn about base x), ~8 N of contact along the beam (DESIGN.md: clinical probe
+#: forces are typically 5-10 N), mm-scale position steps per 0.1 s sample.
+STATS = NormStats(
+    image_mean=0.31,
+    image_std=0.22,
+    orientation_mean=[0.08, 0.99, 0.05, 0.02],
+    orientation_std=[0.05, 0.01, 0.06, 0.04],
+    wrench_mean=[0.3, -0.2, -8.0, 0.01, 0.02, 0.0],
+    wrench_std=[1.2, 1.1, 2.5, 0.05, 0.06, 0.01],
+    action_mean=[1e-4, -2e-4, 0.0, 1e-5, 0.0, -2e-5, 1e-5],
+    action_std=[2e-3, 2e-3, 5e-4, 4e-3, 1e-3, 5e-3, 3e-3],
+)
+
+
+def build(config: DengConfig, seed: int) -> DengPolicy:
+    """Seeded model in eval mode with randomised batch-norm running statistics.
+
+    Freshly initialised batch norm is the identity in eval mode (mean 0, var 1), which would
+    leave the exported BatchNormalization untested; random running stats exercise it.
+    """
+    torch.manual_seed(seed)
+    model = DengPolicy(config, STATS)
+    g = torch.Generator().manual_seed(seed + 1)
+    for m in model.modules():
+        if isinstance(m, torch.nn.BatchNorm2d):
+            n = m.num_features
+            m.running_mean.copy_(torch.randn(n, generator=g) * 0.2)
+            m.running_var.copy_(torch.rand(n, generator=g) * 1.5 + 0.5)
+            m.weight.data.copy_(torch.rand(n, generator=g) + 0.5)
+            m.bias.data.copy_(torch.randn(n, generator=g) * 0.1)
+    return model.eval()
+
+
+def micro_config() -> DengConfig:
+    """A few thousand parameters: enough structure to be a real graph, a few KB on disk."""
+    return DengConfig(
+        image_convs=[[4, 3, 2, 0], [4, 3, 2, 0]],
+        feature_dim=16,
+        state_hidden=8,
+        action_hidden=[16],
+        quality_hidden=[8],
+    )
+
+
+def write_pair(model: DengPolicy, out: Path, seed: int, allow_nan: bool = False) -> None:
+    """Exports policy and quality of ``model`` into ``out`` with their sidecars."""
+    cfg = export.ExportConfig(out=str(out), seed=seed)
+    for kind in ("policy", "quality"):
+        path = export.export_model(model, kind, out / f"{kind}.onnx", cfg.opset, cfg.image_dtype)
+        if allow_nan:
+            diff = 0.0  # every output is NaN by construction; nothing finite to compare
+        else:
+            diff = export.onnx_parity(model, kind, path, cfg.check_samples, seed, cfg.image_dtype)
+            if not diff <= cfg.tolerance:
+                raise AssertionError(f"{path}: onnxruntime differs from torch by {diff:.3g}")
+        meta = export.sidecar(model, kind, path, cfg, diff, f"make_test_vectors seed {seed}")
+        common.write_json(out / f"{kind}.json", meta)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Writes every file listed in the module docstring."""
+    p = argparse.ArgumentParser(prog="python -m us_train.make_test_vectors", description=__doc__)
+    p.add_argument("--out", default=str(ROOT / "tests" / "data" / "infer"))
+    p.add_argument("--samples", type=int, default=4)
+    p.add_argument("--seed", type=int, default=20210)
+    a = p.parse_args(argv)
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    torch.set_num_threads(1)
+
+    model = build(DengConfig.tiny(), a.seed)
+    write_pair(model, out, a.seed)
+    feeds = export.sample_inputs(model, a.samples, a.seed + 2)
+    # Make one sample an edge case: a black frame and an unloaded sensor (probe off the skin).
+    feeds["image"][0] = 0.0
+    feeds["wrench"][0] = 0.0
+    image = feeds["image"][:, 0].astype(np.uint8)
+    with torch.no_grad():
+        t = [torch.from_numpy(feeds[k]) for k in export.INPUT_NAMES]
+        action = model(*t).numpy().astype(np.float32)
+        quality = model.quality(*t).numpy().astype(np.float32)
+    np.save(out / "image.npy", image)
+    np.save(out / "orientation.npy", feeds["orientation"].astype(np.float32))
+    np.save(out / "wrench.npy", feeds["wrench"].astype(np.float32))
+    np.save(out / "action.npy", action)
+    np.save(out / "quality.npy", quality)
+
+    nan_model = build(micro_config(), a.seed + 10)
+    with torch.no_grad():
+        nan_model.action_head[-1].bias[0] = float("nan")
+        nan_model.quality_head[-1].bias[0] = float("nan")
+    write_pair(nan_model, out / "nan", a.seed, allow_nan=True)
+
+    total = sum(f.stat().st_size for f in out.rglob("*") if f.is_file())
+    print(f"wrote {out} ({total / 1e6:.2f} MB); action[0] = {action[0].tolist()}")
+
+
+if __name__ == "__main__":
+    main()
