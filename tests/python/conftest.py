@@ -72,42 +72,10 @@ def synthetic_dir(tmp_path_factory):
 @pytest.fixture(scope="session")
 def demo_log(tmp_path_factory):
     """A small MCAP log of sonographer demonstrations recorded by the real simulator."""
-    us_py = pytest.importorskip("us_py")  # stopgap until the bindings are required
+    import us_py
+
     d = tmp_path_factory.mktemp("demos")
-    if hasattr(us_py, "record_demos"):
-        return us_py.record_demos(str(d / "demos.mcap"), NUM_DEMOS, SHORT_SCANS, 0)
-    # Stopgap while the Rust recorder is not bound: the same loop through us_py.Env.
-    for i in range(NUM_DEMOS):
-        save_episode_npz(d / f"demo{i:02d}.npz", record_with_env(us_py, i, 1000 * i + 1))
-    return str(d)
-
-
-def record_with_env(us_py, phantom_seed: int, start_seed: int) -> dict:
-    """One sonographer demonstration recorded through ``us_py.Env`` at the sample rate.
-
-    As in the recorder, the hand-guiding sonographer acts every sample (control rate =
-    sample rate) and the logged action of sample i is the one executed from sample i to i+1
-    (DESIGN.md: "the logged action is always the one that was executed").
-    """
-    env = us_py.Env(config_toml=SHORT_SCANS)
-    env.set_control_rate_hz(env.sample_rate_hz)
-    obs = env.reset(phantom_seed, start_seed)
-    keys = ("images", "orientation", "wrench", "position", "label", "time_ns", "action")
-    rec: dict[str, list] = {k: [] for k in keys}
-    while True:
-        rec["images"].append(obs["image"])
-        for k in ("orientation", "wrench", "position", "time_ns"):
-            rec[k].append(obs[k])
-        rec["label"].append(int(env.ground_truth()["acceptable"]))
-        obs, info = env.step(env.sonographer_action())
-        rec["action"].append(info["executed_action"])
-        if info["done"]:
-            break
-    ep = {k: np.array(v) for k, v in rec.items()}
-    n = len(ep["images"])
-    ep["joints"] = np.full((n, 6), np.nan)
-    ep["phantom_seed"] = phantom_seed
-    return ep
+    return us_py.record_demos(str(d / "demos.mcap"), NUM_DEMOS, SHORT_SCANS, 0)
 
 
 #: Simulator config of the tests: 5 s scans (50 samples) keep recording cheap, and most of

@@ -5,10 +5,8 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import pytest
+import us_py  # noqa: E402  (required: make py-bindings builds it)
 from gymnasium.utils.env_checker import check_env
-
-us_py = pytest.importorskip("us_py")  # stopgap until the bindings are required
-
 from us_train.envs import ENV_ID, KidneyScanEnv  # noqa: E402
 from us_train.envs.kidney_scan import ACTION_HIGH  # noqa: E402
 

@@ -13,8 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-us_py = pytest.importorskip("us_py")
+import us_py  # noqa: E402  (the bindings are required: make py-bindings builds them)
 
 ROOT = Path(__file__).resolve().parents[2]
 
