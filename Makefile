@@ -49,9 +49,9 @@ test: lint cargo-test pytest
 bench: setup
 	$(PY) bench/collect.py
 
-## demo: the main job, end to end
+## demo: the main job, end to end (record -> train -> evaluate -> report/index.md); SCALE=default|paper
 demo: setup
-	@echo "make demo: the end-to-end pipeline is not built yet (see issue 7)"; exit 1
+	$(PY) -m us_train.demo --scale $(SCALE)
 
 clean:
 	cargo clean

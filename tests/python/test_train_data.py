@@ -79,3 +79,24 @@ def test_augmentation_is_deterministic_bounded_and_keeps_speckle():
     assert r > 0.95
     dark = np.zeros_like(frame)
     assert augment_image(dark, np.random.default_rng(0), AugmentConfig(0, 60, 0, 0.2)).max() == 0
+
+
+def test_default_augmentation_shifts_depth_but_keeps_the_lateral_cue():
+    # A bright column stands for the kidney's lateral position (the cue of the lateral
+    # action): the default shifts rows only, so that column never moves.
+    frame = np.zeros((224, 224), np.uint8)
+    frame[:, 150] = 200
+    frame[60, :] = 120
+    cfg = AugmentConfig(gain_db=0.0, max_shift_px=4, speckle_sigma=0.0)
+    rows_moved = 0
+    for seed in range(20):
+        out = augment_image(frame, np.random.default_rng(seed), cfg)
+        assert int(np.argmax(out.sum(axis=0))) == 150
+        rows_moved += int(np.argmax(out[:, 10])) != 60
+    assert rows_moved > 10
+    lateral = AugmentConfig(gain_db=0.0, max_shift_px=0, speckle_sigma=0.0, max_lateral_shift_px=4)
+    cols = {int(np.argmax(augment_image(frame, np.random.default_rng(s), lateral).sum(axis=0)))
+            for s in range(20)}
+    assert len(cols) > 3 and all(abs(c - 150) <= 4 for c in cols)
+    with pytest.raises(ValueError, match=">= 0"):
+        AugmentConfig(max_lateral_shift_px=-1)

@@ -19,7 +19,12 @@ fn usage() -> ! {
 fn read_input(path: &str) -> Observation {
     let b = std::fs::read(path).unwrap_or_else(|e| panic!("--input {path}: {e}"));
     let px = IMAGE_SIZE * IMAGE_SIZE;
-    assert_eq!(b.len(), px + 40, "--input {path}: expected {} bytes (image u8, 4+6 f32)", px + 40);
+    assert_eq!(
+        b.len(),
+        px + 40,
+        "--input {path}: expected {} bytes (image u8, 4+6 f32)",
+        px + 40
+    );
     let f = |i: usize| {
         let o = px + 4 * i;
         f64::from(f32::from_le_bytes([b[o], b[o + 1], b[o + 2], b[o + 3]]))
@@ -62,7 +67,12 @@ fn main() {
     while let Some(a) = args.next() {
         match a.as_str() {
             "--json" => json = true,
-            "--runs" => runs = args.next().and_then(|v| v.parse().ok()).unwrap_or_else(|| usage()),
+            "--runs" => {
+                runs = args
+                    .next()
+                    .and_then(|v| v.parse().ok())
+                    .unwrap_or_else(|| usage())
+            }
             "--input" => input = Some(args.next().unwrap_or_else(|| usage())),
             _ if a.starts_with("--") => usage(),
             _ => dir = Some(a),

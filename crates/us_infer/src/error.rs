@@ -81,13 +81,13 @@ pub enum InferError {
         /// `action` or `quality`.
         tensor: &'static str,
         /// The raw output.
-        values: Vec<f32>,
+        values: Vec<f64>,
     },
     /// The quality output is finite but outside the probability range [0, 1].
     #[error("quality output {value} is outside [0, 1]: expected a probability (sigmoid output)")]
     OutOfRange {
         /// The raw output.
-        value: f32,
+        value: f64,
     },
     /// tract failed while running a step.
     #[error("running {path}: {msg}")]

@@ -33,19 +33,31 @@ pub struct Network {
     image: Arc<Tensor>,
     orientation: Arc<Tensor>,
     wrench: Arc<Tensor>,
-    output: [f32; 7],
+    output: [f64; 7],
+    // The quality graph was cut before its Sigmoid (see `build_plan`): `output` is a logit
+    // until `step_raw` applies the sigmoid.
+    logit_output: bool,
 }
 
 fn read(what: &'static str, path: &Path) -> Result<Vec<u8>> {
     if !path.is_file() {
-        return Err(InferError::Missing { what, path: path.to_path_buf() });
+        return Err(InferError::Missing {
+            what,
+            path: path.to_path_buf(),
+        });
     }
-    std::fs::read(path).map_err(|source| InferError::Io { path: path.to_path_buf(), source })
+    std::fs::read(path).map_err(|source| InferError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
 }
 
 /// Lower-case hex SHA-256 of `bytes`.
 pub fn sha256_hex(bytes: &[u8]) -> String {
-    Sha256::digest(bytes).iter().map(|b| format!("{b:02x}")).collect()
+    Sha256::digest(bytes)
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
 }
 
 fn dtype_of(dt: DatumType) -> Option<Dtype> {
@@ -96,10 +108,16 @@ fn mismatch(src: &str, tensor: &str, property: &'static str, e: String, f: Strin
 /// Checks the parsed (untyped) ONNX graph's inputs and output against the sidecar.
 fn check_graph(model: &InferenceModel, sidecar: &Sidecar, path: &Path) -> Result<()> {
     let src = format!("ONNX graph {}", path.display());
-    let terr = |e: TractError| InferError::Model { path: path.to_path_buf(), msg: format!("{e:#}") };
+    let terr = |e: TractError| InferError::Model {
+        path: path.to_path_buf(),
+        msg: format!("{e:#}"),
+    };
     let inputs = model.input_outlets().map_err(terr)?;
     if inputs.len() != sidecar.inputs.len() {
-        let names: Vec<&str> = inputs.iter().map(|o| model.node(o.node).name.as_str()).collect();
+        let names: Vec<&str> = inputs
+            .iter()
+            .map(|o| model.node(o.node).name.as_str())
+            .collect();
         return Err(mismatch(
             &src,
             "<inputs>",
@@ -111,7 +129,13 @@ fn check_graph(model: &InferenceModel, sidecar: &Sidecar, path: &Path) -> Result
     for (i, (outlet, spec)) in inputs.iter().zip(&sidecar.inputs).enumerate() {
         let name = &model.node(outlet.node).name;
         if *name != spec.name {
-            return Err(mismatch(&src, &spec.name, "name", format!("{:?} at input {i}", spec.name), format!("{name:?}")));
+            return Err(mismatch(
+                &src,
+                &spec.name,
+                "name",
+                format!("{:?} at input {i}", spec.name),
+                format!("{name:?}"),
+            ));
         }
         let fact = model.input_fact(i).map_err(terr)?;
         let dims = dims_of(fact);
@@ -123,7 +147,13 @@ fn check_graph(model: &InferenceModel, sidecar: &Sidecar, path: &Path) -> Result
                 _ => false,
             });
         if !same {
-            return Err(mismatch(&src, name, "shape", shape_string(&spec.shape), shape_string(&dims)));
+            return Err(mismatch(
+                &src,
+                name,
+                "shape",
+                shape_string(&spec.shape),
+                shape_string(&dims),
+            ));
         }
         let found = dtype_string(fact);
         if found != spec.dtype {
@@ -133,11 +163,25 @@ fn check_graph(model: &InferenceModel, sidecar: &Sidecar, path: &Path) -> Result
     let outputs = model.output_outlets().map_err(terr)?;
     let want = &sidecar.outputs[0];
     let [out] = outputs else {
-        return Err(mismatch(&src, &want.name, "count", "1 output".into(), outputs.len().to_string()));
+        return Err(mismatch(
+            &src,
+            &want.name,
+            "count",
+            "1 output".into(),
+            outputs.len().to_string(),
+        ));
     };
-    let label = model.outlet_label(*out).unwrap_or(&model.node(out.node).name);
+    let label = model
+        .outlet_label(*out)
+        .unwrap_or(&model.node(out.node).name);
     if label != want.name {
-        return Err(mismatch(&src, &want.name, "name", format!("{:?}", want.name), format!("{label:?}")));
+        return Err(mismatch(
+            &src,
+            &want.name,
+            "name",
+            format!("{:?}", want.name),
+            format!("{label:?}"),
+        ));
     }
     Ok(())
 }
@@ -160,13 +204,19 @@ impl Network {
     fn load_inner(onnx_path: &Path, sidecar_path: &Path, want: Option<Kind>) -> Result<Network> {
         let onnx_bytes = read("ONNX model", onnx_path)?;
         let text = read("sidecar", sidecar_path)?;
-        let side_err = |msg: String| InferError::Sidecar { path: sidecar_path.to_path_buf(), msg };
+        let side_err = |msg: String| InferError::Sidecar {
+            path: sidecar_path.to_path_buf(),
+            msg,
+        };
         let text = String::from_utf8(text).map_err(|e| side_err(format!("not UTF-8 text: {e}")))?;
         let sidecar = Sidecar::parse(&text).map_err(side_err)?;
         let kind = match want {
             Some(k) => k,
             None => Kind::parse(&sidecar.kind).ok_or_else(|| {
-                side_err(format!("kind {:?}: expected \"policy\" or \"quality\"", sidecar.kind))
+                side_err(format!(
+                    "kind {:?}: expected \"policy\" or \"quality\"",
+                    sidecar.kind
+                ))
             })?,
         };
         let src = format!("sidecar {}", sidecar_path.display());
@@ -183,8 +233,11 @@ impl Network {
             });
         }
         let image_dtype = sidecar.image_dtype().expect("checked by check_contract");
-        let plan = build_plan(&onnx_bytes, &sidecar, onnx_path, image_dtype, kind)?;
-        let terr = |e: TractError| InferError::Model { path: onnx_path.to_path_buf(), msg: format!("{e:#}") };
+        let (plan, logit_output) = build_plan(&onnx_bytes, &sidecar, onnx_path, image_dtype, kind)?;
+        let terr = |e: TractError| InferError::Model {
+            path: onnx_path.to_path_buf(),
+            msg: format!("{e:#}"),
+        };
         let state = plan.spawn().map_err(terr)?;
         let mut net = Network {
             kind,
@@ -193,11 +246,13 @@ impl Network {
             image_dtype,
             state,
             image: Arc::new(
-                Tensor::zero_dt(datum(image_dtype), &[1, 1, IMAGE_SIZE, IMAGE_SIZE]).map_err(terr)?,
+                Tensor::zero_dt(datum(image_dtype), &[1, 1, IMAGE_SIZE, IMAGE_SIZE])
+                    .map_err(terr)?,
             ),
             orientation: Arc::new(Tensor::zero::<f32>(&[1, 4]).map_err(terr)?),
             wrench: Arc::new(Tensor::zero::<f32>(&[1, 6]).map_err(terr)?),
             output: [0.0; 7],
+            logit_output,
         };
         // One step at load: checks what the runtime really produces and does tract's
         // first-run work here rather than in the first control period.
@@ -222,7 +277,7 @@ impl Network {
     }
 
     /// Runs one observation; the raw, finite output (7 action components or 1 probability).
-    pub fn run(&mut self, obs: &Observation) -> Result<&[f32]> {
+    pub fn run(&mut self, obs: &Observation) -> Result<&[f64]> {
         self.run_parts(&obs.image, &obs.orientation, &obs.wrench)
     }
 
@@ -232,10 +287,13 @@ impl Network {
         image: &[u8],
         orientation: &[f64; 4],
         wrench: &[f64; 6],
-    ) -> Result<&[f32]> {
+    ) -> Result<&[f64]> {
         let (o, w) = check_inputs(image, orientation, wrench)?;
         let t = Arc::make_mut(&mut self.image);
-        let terr = |e: TractError| InferError::Runtime { path: PathBuf::new(), msg: format!("{e:#}") };
+        let terr = |e: TractError| InferError::Runtime {
+            path: PathBuf::new(),
+            msg: format!("{e:#}"),
+        };
         let mut view = t.try_as_plain_ram_mut().map_err(terr)?;
         match self.image_dtype {
             Dtype::F32 => {
@@ -244,14 +302,20 @@ impl Network {
                     *d = f32::from(s);
                 }
             }
-            Dtype::U8 => view.as_slice_mut::<u8>().map_err(terr)?.copy_from_slice(image),
+            Dtype::U8 => view
+                .as_slice_mut::<u8>()
+                .map_err(terr)?
+                .copy_from_slice(image),
         }
         write_f32(&mut self.orientation, &o).map_err(terr)?;
         write_f32(&mut self.wrench, &w).map_err(terr)?;
         let n = self.step_raw()?;
         let out = &self.output[..n];
         if out.iter().any(|v| !v.is_finite()) {
-            return Err(InferError::NonFinite { tensor: self.kind.output_name(), values: out.to_vec() });
+            return Err(InferError::NonFinite {
+                tensor: self.kind.output_name(),
+                values: out.to_vec(),
+            });
         }
         Ok(out)
     }
@@ -259,7 +323,10 @@ impl Network {
     /// Runs tract on the current input tensors; copies the output into `self.output`.
     fn step_raw(&mut self) -> Result<usize> {
         let path = &self.onnx_path;
-        let terr = |e: TractError| InferError::Runtime { path: path.clone(), msg: format!("{e:#}") };
+        let terr = |e: TractError| InferError::Runtime {
+            path: path.clone(),
+            msg: format!("{e:#}"),
+        };
         let outputs = self
             .state
             .run(tvec![
@@ -271,7 +338,13 @@ impl Network {
         let width = self.kind.output_width();
         let name = self.kind.output_name();
         let [out] = outputs.as_slice() else {
-            return Err(mismatch("runtime output", name, "count", "1".into(), outputs.len().to_string()));
+            return Err(mismatch(
+                "runtime output",
+                name,
+                "count",
+                "1".into(),
+                outputs.len().to_string(),
+            ));
         };
         if out.shape() != [1, width] || out.datum_type() != DatumType::F32 {
             return Err(mismatch(
@@ -283,23 +356,75 @@ impl Network {
             ));
         }
         let view = out.try_as_plain_ram().map_err(terr)?;
-        self.output[..width].copy_from_slice(view.as_slice::<f32>().map_err(terr)?);
+        for (d, &s) in self
+            .output
+            .iter_mut()
+            .zip(view.as_slice::<f32>().map_err(terr)?)
+        {
+            *d = if self.logit_output {
+                sigmoid(f64::from(s))
+            } else {
+                f64::from(s)
+            };
+        }
         Ok(width)
     }
 }
 
 fn write_f32<const N: usize>(t: &mut Arc<Tensor>, v: &[f32; N]) -> TractResult<()> {
-    Arc::make_mut(t).try_as_plain_ram_mut()?.as_slice_mut::<f32>()?.copy_from_slice(v);
+    Arc::make_mut(t)
+        .try_as_plain_ram_mut()?
+        .as_slice_mut::<f32>()?
+        .copy_from_slice(v);
     Ok(())
 }
 
-/// Parses, checks, types (batch 1) and optimises the graph.
-fn build_plan(bytes: &[u8], sidecar: &Sidecar, path: &Path, image: Dtype, kind: Kind) -> Result<Plan> {
-    let terr = |e: TractError| InferError::Model { path: path.to_path_buf(), msg: format!("{e:#}") };
-    let model = tract_onnx::onnx().model_for_read(&mut &bytes[..]).map_err(terr)?;
+/// The input of the graph's final Sigmoid, if the single output is one.
+fn sigmoid_input(model: &InferenceModel) -> Option<OutletId> {
+    let out = *model.output_outlets().ok()?.first()?;
+    let node = model.node(out.node);
+    (node.op.name() == "Sigmoid" && node.inputs.len() == 1).then(|| node.inputs[0])
+}
+
+/// The logistic function in f64: exact where f32 would round, and NaN in, NaN out.
+pub fn sigmoid(x: f64) -> f64 {
+    1.0 / (1.0 + (-x).exp())
+}
+
+/// Parses, checks, types (batch 1) and optimises the graph; whether the quality output is a
+/// logit that still needs the sigmoid.
+fn build_plan(
+    bytes: &[u8],
+    sidecar: &Sidecar,
+    path: &Path,
+    image: Dtype,
+    kind: Kind,
+) -> Result<(Plan, bool)> {
+    let terr = |e: TractError| InferError::Model {
+        path: path.to_path_buf(),
+        msg: format!("{e:#}"),
+    };
+    let mut model = tract_onnx::onnx()
+        .model_for_read(&mut &bytes[..])
+        .map_err(terr)?;
     check_graph(&model, sidecar, path)?;
+    let logit = if kind == Kind::Quality {
+        sigmoid_input(&model)
+    } else {
+        None
+    };
+    if let Some(logit) = logit {
+        // tract 0.23's Sigmoid is a clamped rational approximation that maps NaN to 4.8e-7
+        // (measured on tests/data/infer/nan; onnxruntime gives NaN), which would hide a
+        // diverged network behind a plausible "bad state" score. Run up to the logit instead
+        // and apply the sigmoid here, where NaN stays NaN.
+        model.select_output_outlets(&[logit]).map_err(terr)?;
+    }
     let typed = model
-        .with_input_fact(0, InferenceFact::dt_shape(datum(image), [1, 1, IMAGE_SIZE, IMAGE_SIZE]))
+        .with_input_fact(
+            0,
+            InferenceFact::dt_shape(datum(image), [1, 1, IMAGE_SIZE, IMAGE_SIZE]),
+        )
         .and_then(|m| m.with_input_fact(1, InferenceFact::dt_shape(DatumType::F32, [1, 4])))
         .and_then(|m| m.with_input_fact(2, InferenceFact::dt_shape(DatumType::F32, [1, 6])))
         .and_then(|m| m.into_optimized())
@@ -315,7 +440,7 @@ fn build_plan(bytes: &[u8], sidecar: &Sidecar, path: &Path, image: Dtype, kind: 
             format!("{:?} {:?}", fact.datum_type, fact.shape),
         ));
     }
-    typed.into_runnable().map_err(terr)
+    Ok((typed.into_runnable().map_err(terr)?, logit.is_some()))
 }
 
 /// Checks an observation against the boundary conventions; its orientation and wrench as f32.
@@ -381,13 +506,14 @@ impl PolicyNetwork {
     }
 
     /// As [`PolicyNetwork::act`], from borrowed parts.
-    pub fn act_parts(&mut self, image: &[u8], orientation: &[f64; 4], wrench: &[f64; 6]) -> Result<Action> {
+    pub fn act_parts(
+        &mut self,
+        image: &[u8],
+        orientation: &[f64; 4],
+        wrench: &[f64; 6],
+    ) -> Result<Action> {
         let out = self.0.run_parts(image, orientation, wrench)?;
-        let mut a = [0.0; 7];
-        for (d, &s) in a.iter_mut().zip(out) {
-            *d = f64::from(s);
-        }
-        Ok(Action::from_array(a))
+        Ok(Action::from_array(std::array::from_fn(|i| out[i])))
     }
 
     /// The underlying network.
@@ -418,12 +544,17 @@ impl QualityNetwork {
     }
 
     /// As [`QualityNetwork::score`], from borrowed parts.
-    pub fn score_parts(&mut self, image: &[u8], orientation: &[f64; 4], wrench: &[f64; 6]) -> Result<f64> {
+    pub fn score_parts(
+        &mut self,
+        image: &[u8],
+        orientation: &[f64; 4],
+        wrench: &[f64; 6],
+    ) -> Result<f64> {
         let q = self.0.run_parts(image, orientation, wrench)?[0];
         if !(0.0..=1.0).contains(&q) {
             return Err(InferError::OutOfRange { value: q });
         }
-        Ok(f64::from(q))
+        Ok(q)
     }
 
     /// The underlying network.

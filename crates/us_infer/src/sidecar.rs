@@ -174,7 +174,8 @@ pub type Violation = (String, &'static str, String, String);
 impl Sidecar {
     /// Parses sidecar JSON text; the error names the missing or malformed field.
     pub fn parse(text: &str) -> Result<Sidecar, String> {
-        serde_json::from_str(text).map_err(|e| format!("{e} (expected the JSON `us-train export` writes)"))
+        serde_json::from_str(text)
+            .map_err(|e| format!("{e} (expected the JSON `us-train export` writes)"))
     }
 
     /// The image input's element type (the exporter allows float32 or uint8).
@@ -186,10 +187,20 @@ impl Sidecar {
     pub fn check_contract(&self, kind: Kind) -> Result<(), Violation> {
         let v = |t: &str, p, e: String, f: String| Err((t.to_string(), p, e, f));
         if self.format != "onnx" {
-            return v("<file>", "format", "\"onnx\"".into(), format!("{:?}", self.format));
+            return v(
+                "<file>",
+                "format",
+                "\"onnx\"".into(),
+                format!("{:?}", self.format),
+            );
         }
         if self.kind != kind.as_str() {
-            return v("<file>", "kind", format!("{:?}", kind.as_str()), format!("{:?}", self.kind));
+            return v(
+                "<file>",
+                "kind",
+                format!("{:?}", kind.as_str()),
+                format!("{:?}", self.kind),
+            );
         }
         if self.onnx_sha256.len() != 64 || !self.onnx_sha256.bytes().all(|b| b.is_ascii_hexdigit())
         {
@@ -211,29 +222,51 @@ impl Sidecar {
         for (i, spec) in self.inputs.iter().enumerate() {
             let name = INPUT_NAMES[i];
             if spec.name != name {
-                return v(name, "name", format!("{name:?} at input {i}"), format!("{:?}", spec.name));
+                return v(
+                    name,
+                    "name",
+                    format!("{name:?} at input {i}"),
+                    format!("{:?}", spec.name),
+                );
             }
             let want = contract_input_shape(i);
             if !same_shape(&want, &spec.shape) {
-                return v(name, "shape", shape_string(&want), shape_string(&spec.shape));
+                return v(
+                    name,
+                    "shape",
+                    shape_string(&want),
+                    shape_string(&spec.shape),
+                );
             }
             let ok = match i {
                 0 => Dtype::parse(&spec.dtype).is_some(),
                 _ => spec.dtype == "float32",
             };
             if !ok {
-                let e = if i == 0 { "float32 or uint8" } else { "float32" };
+                let e = if i == 0 {
+                    "float32 or uint8"
+                } else {
+                    "float32"
+                };
                 return v(name, "dtype", e.into(), format!("{:?}", spec.dtype));
             }
         }
         let out = kind.output_name();
         let [spec] = self.outputs.as_slice() else {
-            return v("outputs", "count", format!("1 ({out:?})"), self.outputs.len().to_string());
+            return v(
+                "outputs",
+                "count",
+                format!("1 ({out:?})"),
+                self.outputs.len().to_string(),
+            );
         };
         if spec.name != out {
             return v(out, "name", format!("{out:?}"), format!("{:?}", spec.name));
         }
-        let want = [Dim::Symbol("N".into()), Dim::Fixed(kind.output_width() as u64)];
+        let want = [
+            Dim::Symbol("N".into()),
+            Dim::Fixed(kind.output_width() as u64),
+        ];
         if !same_shape(&want, &spec.shape) {
             return v(out, "shape", shape_string(&want), shape_string(&spec.shape));
         }
@@ -281,7 +314,10 @@ mod tests {
     #[test]
     fn wrong_wrench_width_is_named() {
         let text = good("policy", "action", 7).replace(r#"["N",6]"#, r#"["N",3]"#);
-        let (t, prop, e, f) = Sidecar::parse(&text).unwrap().check_contract(Kind::Policy).unwrap_err();
+        let (t, prop, e, f) = Sidecar::parse(&text)
+            .unwrap()
+            .check_contract(Kind::Policy)
+            .unwrap_err();
         assert_eq!((t.as_str(), prop), ("wrench", "shape"));
         assert_eq!((e.as_str(), f.as_str()), ("[N, 6]", "[N, 3]"));
     }
@@ -289,7 +325,10 @@ mod tests {
     #[test]
     fn wrong_output_width_is_named() {
         let text = good("policy", "action", 6);
-        let (t, prop, ..) = Sidecar::parse(&text).unwrap().check_contract(Kind::Policy).unwrap_err();
+        let (t, prop, ..) = Sidecar::parse(&text)
+            .unwrap()
+            .check_contract(Kind::Policy)
+            .unwrap_err();
         assert_eq!((t.as_str(), prop), ("action", "shape"));
     }
 
@@ -303,7 +342,10 @@ mod tests {
     #[test]
     fn fixed_batch_does_not_match_symbolic_batch() {
         let text = good("policy", "action", 7).replace(r#"["N",4]"#, r#"[1,4]"#);
-        let (t, prop, ..) = Sidecar::parse(&text).unwrap().check_contract(Kind::Policy).unwrap_err();
+        let (t, prop, ..) = Sidecar::parse(&text)
+            .unwrap()
+            .check_contract(Kind::Policy)
+            .unwrap_err();
         assert_eq!((t.as_str(), prop), ("orientation", "shape"));
     }
 }

@@ -18,13 +18,23 @@ static ALLOCS: AtomicUsize = AtomicUsize::new(0);
 static BYTES: AtomicUsize = AtomicUsize::new(0);
 static LIVE: AtomicUsize = AtomicUsize::new(0);
 static LARGEST: AtomicUsize = AtomicUsize::new(0);
+/// Allocations of at least one f32 image (224*224*4 bytes).
+static IMAGE_SIZED: AtomicUsize = AtomicUsize::new(0);
+const IMAGE_F32_BYTES: usize = IMAGE_SIZE * IMAGE_SIZE * 4;
+
+fn note(size: usize) {
+    ALLOCS.fetch_add(1, Relaxed);
+    BYTES.fetch_add(size, Relaxed);
+    LIVE.fetch_add(size, Relaxed);
+    LARGEST.fetch_max(size, Relaxed);
+    if size >= IMAGE_F32_BYTES {
+        IMAGE_SIZED.fetch_add(1, Relaxed);
+    }
+}
 
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Relaxed);
-        BYTES.fetch_add(l.size(), Relaxed);
-        LIVE.fetch_add(l.size(), Relaxed);
-        LARGEST.fetch_max(l.size(), Relaxed);
+        note(l.size());
         unsafe { System.alloc(l) }
     }
     unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
@@ -32,11 +42,8 @@ unsafe impl GlobalAlloc for Counting {
         unsafe { System.dealloc(p, l) }
     }
     unsafe fn realloc(&self, p: *mut u8, l: Layout, new: usize) -> *mut u8 {
-        ALLOCS.fetch_add(1, Relaxed);
-        BYTES.fetch_add(new, Relaxed);
-        LIVE.fetch_add(new, Relaxed);
+        note(new);
         LIVE.fetch_sub(l.size(), Relaxed);
-        LARGEST.fetch_max(new, Relaxed);
         unsafe { System.realloc(p, l, new) }
     }
 }
@@ -48,25 +55,45 @@ static GLOBAL: Counting = Counting;
 fn step_allocations_are_steady_and_inputs_are_reused() {
     let mut p = PolicyNetwork::from_dir(common::data_dir()).unwrap();
     let obs = common::observations();
-    for o in &obs {
-        p.act(o).unwrap();
+    for i in 0..16 {
+        p.act(&obs[i % obs.len()]).unwrap();
     }
-    let mut per_step = Vec::new();
+    let mut per_step = Vec::with_capacity(16);
     let live0 = LIVE.load(Relaxed);
-    for i in 0..8 {
-        let (a0, b0) = (ALLOCS.load(Relaxed), BYTES.load(Relaxed));
+    for i in 0..16 {
+        let (a0, b0, i0) = (
+            ALLOCS.load(Relaxed),
+            BYTES.load(Relaxed),
+            IMAGE_SIZED.load(Relaxed),
+        );
         LARGEST.store(0, Relaxed);
         let a = p.act(&obs[i % obs.len()]).unwrap();
         std::hint::black_box(a);
-        per_step.push((ALLOCS.load(Relaxed) - a0, BYTES.load(Relaxed) - b0, LARGEST.load(Relaxed)));
+        per_step.push((
+            ALLOCS.load(Relaxed) - a0,
+            BYTES.load(Relaxed) - b0,
+            LARGEST.load(Relaxed),
+            IMAGE_SIZED.load(Relaxed) - i0,
+        ));
     }
     let live1 = LIVE.load(Relaxed);
-    let (n, bytes, largest) = per_step[0];
-    eprintln!("policy step after warm-up: {n} allocations, {bytes} bytes, largest {largest} bytes");
-    assert!(per_step.iter().all(|s| s.0 == n && s.1 == bytes), "{per_step:?}");
-    assert_eq!(live1, live0, "a step leaked {} bytes", live1.wrapping_sub(live0));
-    // The f32 image input is 224*224*4 bytes: had it been re-allocated each step, an
-    // allocation at least that large would show. (The largest intermediate of the tiny
-    // network is its 56x56x8 or 28x28x8 f32 feature map, well below it.)
-    assert!(largest < IMAGE_SIZE * IMAGE_SIZE * 4, "largest allocation {largest} bytes");
+    let (n, bytes, largest, image_sized) = per_step[0];
+    eprintln!(
+        "policy step after warm-up: {n} allocations, {bytes} bytes, largest {largest} bytes, \
+         {image_sized} of f32-image size; live heap drift over 16 steps {} bytes",
+        live1 as isize - live0 as isize
+    );
+    assert!(
+        per_step.iter().all(|s| s.0 == n && s.1 == bytes),
+        "{per_step:?}"
+    );
+    assert_eq!(
+        live1,
+        live0,
+        "16 steps leaked {} bytes",
+        live1.wrapping_sub(live0)
+    );
+    // Exactly one image-sized allocation: the graph's own `image * scale - offset` output
+    // (tract allocates every op output). Re-allocating the input tensor would add a second.
+    assert!(per_step.iter().all(|s| s.3 == 1), "{per_step:?}");
 }

@@ -32,7 +32,10 @@ fn policy_matches_torch() {
         for k in 0..7 {
             let (g, w) = (got[k] as f32, want[i * 7 + k]);
             worst = worst.max((g - w).abs());
-            assert!(close(g, w), "sample {i} action[{k}]: tract {g:e}, torch {w:e}");
+            assert!(
+                close(g, w),
+                "sample {i} action[{k}]: tract {g:e}, torch {w:e}"
+            );
         }
     }
     eprintln!("policy: max |tract - torch| = {worst:e}");
@@ -46,11 +49,18 @@ fn quality_matches_torch() {
     for (i, o) in observations().iter().enumerate() {
         let got = q.score(o).unwrap();
         assert!((0.0..=1.0).contains(&got));
-        assert!(close(got as f32, want[i]), "sample {i}: tract {got}, torch {}", want[i]);
+        assert!(
+            close(got as f32, want[i]),
+            "sample {i}: tract {got}, torch {}",
+            want[i]
+        );
         distinct.push(got);
     }
     // Different states must get different scores, or the check above compares constants.
-    assert!(distinct.windows(2).any(|w| (w[0] - w[1]).abs() > 1e-6), "{distinct:?}");
+    assert!(
+        distinct.windows(2).any(|w| (w[0] - w[1]).abs() > 1e-6),
+        "{distinct:?}"
+    );
 }
 
 #[test]
@@ -82,11 +92,35 @@ fn err_string(r: Result<impl std::fmt::Debug, InferError>) -> (InferError, Strin
 #[test]
 fn missing_file_names_the_path() {
     let d = data_dir();
-    let (e, s) = err_string(PolicyNetwork::load(d.join("nope.onnx"), d.join("policy.json")));
-    assert!(matches!(e, InferError::Missing { what: "ONNX model", .. }), "{s}");
+    let (e, s) = err_string(PolicyNetwork::load(
+        d.join("nope.onnx"),
+        d.join("policy.json"),
+    ));
+    assert!(
+        matches!(
+            e,
+            InferError::Missing {
+                what: "ONNX model",
+                ..
+            }
+        ),
+        "{s}"
+    );
     assert!(s.contains("nope.onnx"), "{s}");
-    let (e, s) = err_string(PolicyNetwork::load(d.join("policy.onnx"), d.join("nope.json")));
-    assert!(matches!(e, InferError::Missing { what: "sidecar", .. }), "{s}");
+    let (e, s) = err_string(PolicyNetwork::load(
+        d.join("policy.onnx"),
+        d.join("nope.json"),
+    ));
+    assert!(
+        matches!(
+            e,
+            InferError::Missing {
+                what: "sidecar",
+                ..
+            }
+        ),
+        "{s}"
+    );
     assert!(s.contains("nope.json"), "{s}");
 }
 
@@ -126,16 +160,37 @@ fn truncated_onnx_is_a_model_error() {
 fn hash_mismatch_names_both_hashes() {
     let (_t, r) = tampered(|b| b.truncate(b.len() - 1), |_| {}, false);
     let (e, s) = err_string(r);
-    let InferError::HashMismatch { expected, found, .. } = &e else { panic!("{s}") };
+    let InferError::HashMismatch {
+        expected, found, ..
+    } = &e
+    else {
+        panic!("{s}")
+    };
     assert_ne!(expected, found);
-    assert!(s.contains(expected.as_str()) && s.contains(found.as_str()), "{s}");
+    assert!(
+        s.contains(expected.as_str()) && s.contains(found.as_str()),
+        "{s}"
+    );
 }
 
 #[test]
 fn wrong_input_shape_in_sidecar_is_named() {
-    let (_t, r) = tampered(|_| {}, |j| j["inputs"][2]["shape"] = serde_json::json!(["N", 3]), true);
+    let (_t, r) = tampered(
+        |_| {},
+        |j| j["inputs"][2]["shape"] = serde_json::json!(["N", 3]),
+        true,
+    );
     let (e, s) = err_string(r);
-    let InferError::Mismatch { tensor, property, expected, found, .. } = &e else { panic!("{s}") };
+    let InferError::Mismatch {
+        tensor,
+        property,
+        expected,
+        found,
+        ..
+    } = &e
+    else {
+        panic!("{s}")
+    };
     assert_eq!((tensor.as_str(), *property), ("wrench", "shape"));
     assert_eq!((expected.as_str(), found.as_str()), ("[N, 6]", "[N, 3]"));
 }
@@ -145,14 +200,26 @@ fn sidecar_disagreeing_with_graph_dtype_is_named() {
     // The contract allows a uint8 image, but this graph's image input is float32.
     let (_t, r) = tampered(|_| {}, |j| j["inputs"][0]["dtype"] = "uint8".into(), true);
     let (e, s) = err_string(r);
-    let InferError::Mismatch { tensor, property, source_of_truth, .. } = &e else { panic!("{s}") };
+    let InferError::Mismatch {
+        tensor,
+        property,
+        source_of_truth,
+        ..
+    } = &e
+    else {
+        panic!("{s}")
+    };
     assert_eq!((tensor.as_str(), *property), ("image", "dtype"));
     assert!(source_of_truth.starts_with("ONNX graph"), "{s}");
 }
 
 #[test]
 fn sidecar_missing_field_is_named() {
-    let (_t, r) = tampered(|_| {}, |j| drop(j.as_object_mut().unwrap().remove("inputs")), true);
+    let (_t, r) = tampered(
+        |_| {},
+        |j| drop(j.as_object_mut().unwrap().remove("inputs")),
+        true,
+    );
     let (e, s) = err_string(r);
     assert!(matches!(e, InferError::Sidecar { .. }), "{s}");
     assert!(s.contains("missing field `inputs`"), "{s}");
@@ -161,8 +228,20 @@ fn sidecar_missing_field_is_named() {
 #[test]
 fn quality_sidecar_is_not_a_policy() {
     let d = data_dir();
-    let (e, s) = err_string(PolicyNetwork::load(d.join("quality.onnx"), d.join("quality.json")));
-    assert!(matches!(e, InferError::Mismatch { property: "kind", .. }), "{s}");
+    let (e, s) = err_string(PolicyNetwork::load(
+        d.join("quality.onnx"),
+        d.join("quality.json"),
+    ));
+    assert!(
+        matches!(
+            e,
+            InferError::Mismatch {
+                property: "kind",
+                ..
+            }
+        ),
+        "{s}"
+    );
 }
 
 fn nan_dir() -> std::path::PathBuf {
@@ -174,11 +253,23 @@ fn nan_output_is_non_finite_error() {
     let obs = &observations()[1];
     let mut p = PolicyNetwork::from_dir(nan_dir()).unwrap();
     let (e, s) = err_string(p.act(obs));
-    let InferError::NonFinite { tensor, values } = &e else { panic!("{s}") };
+    let InferError::NonFinite { tensor, values } = &e else {
+        panic!("{s}")
+    };
     assert_eq!(*tensor, "action");
     assert!(values[0].is_nan() && values.len() == 7, "{values:?}");
     let mut q = QualityNetwork::from_dir(nan_dir()).unwrap();
-    assert!(matches!(q.score(obs), Err(InferError::NonFinite { tensor: "quality", .. })));
+    let r = q.score(obs);
+    assert!(
+        matches!(
+            r,
+            Err(InferError::NonFinite {
+                tensor: "quality",
+                ..
+            })
+        ),
+        "{r:?}"
+    );
     // A healthy network after a failed step on another one still works: errors leave no state.
     let mut good = PolicyNetwork::from_dir(data_dir()).unwrap();
     assert!(good.act(obs).unwrap().is_finite());
@@ -190,9 +281,20 @@ fn bad_observations_are_rejected_before_running() {
     let base = observations()[1].clone();
     let mut o = base.clone();
     o.wrench[2] = f64::NAN;
-    assert!(matches!(p.act(&o), Err(InferError::InvalidInput { field: "wrench", .. })));
+    assert!(matches!(
+        p.act(&o),
+        Err(InferError::InvalidInput {
+            field: "wrench",
+            ..
+        })
+    ));
     let mut o = base.clone();
-    o.orientation = [-o.orientation[0], -o.orientation[1], -o.orientation[2], -o.orientation[3]];
+    o.orientation = [
+        -o.orientation[0],
+        -o.orientation[1],
+        -o.orientation[2],
+        -o.orientation[3],
+    ];
     let s = p.act(&o).unwrap_err().to_string();
     assert!(s.contains("w >= 0"), "{s}");
     let mut o = base.clone();
@@ -206,7 +308,10 @@ fn bad_observations_are_rejected_before_running() {
 #[test]
 fn committed_vectors_stay_small() {
     let total: u64 = walk(&data_dir());
-    assert!(total < 3_000_000, "tests/data/infer is {total} bytes: keep it under 3 MB");
+    assert!(
+        total < 3_000_000,
+        "tests/data/infer is {total} bytes: keep it under 3 MB"
+    );
 }
 
 fn walk(p: &Path) -> u64 {
@@ -214,7 +319,11 @@ fn walk(p: &Path) -> u64 {
         .unwrap()
         .map(|e| {
             let e = e.unwrap();
-            if e.file_type().unwrap().is_dir() { walk(&e.path()) } else { e.metadata().unwrap().len() }
+            if e.file_type().unwrap().is_dir() {
+                walk(&e.path())
+            } else {
+                e.metadata().unwrap().len()
+            }
         })
         .sum()
 }

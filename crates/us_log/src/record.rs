@@ -85,23 +85,82 @@ pub fn demo_seeds(cfg: &Config, seed: u64, k: u32) -> (u64, u64, u64) {
     (phantom, start, hand)
 }
 
-/// The state at one sample, owned (before its action is known).
+/// The state at one sample, owned (before its action is known): what the
+/// recorder and the runtime's logger node both write through [`write_state`].
 #[derive(Clone, Debug)]
-struct State {
+pub struct StateRecord {
+    /// Env time since reset, ns (the log time adds the episode's offset).
+    pub time_ns: u64,
+    /// B-mode image, `IMAGE_SIZE x IMAGE_SIZE`.
+    pub image: Vec<u8>,
+    /// Probe position in `base`, m.
+    pub position: [f64; 3],
+    /// Probe orientation in `base`, `[w, x, y, z]`.
+    pub orientation: [f64; 4],
+    /// Joint positions, rad.
+    pub joints: [f64; 6],
+    /// Joint velocities over the last sample interval, rad/s.
+    pub joint_velocities: [f64; 6],
+    /// Measured wrench in `ft_sensor`.
+    pub wrench: [f64; 6],
+    /// Ground-truth label.
+    pub label: LabelRecord,
+}
+
+/// Writes `st` at log time `time_ns` with the action executed from it:
+/// image, pose, joints, the tf tree (`world` -> robot root -> links, from
+/// `robot` at the state's joints), wrench, action, label and quality.
+pub fn write_state(
+    w: &mut LogWriter,
+    robot: &us_core::robot::Robot,
     time_ns: u64,
-    image: Vec<u8>,
-    position: [f64; 3],
-    orientation: [f64; 4],
-    joints: [f64; 6],
-    joint_velocities: [f64; 6],
-    wrench: [f64; 6],
-    label: LabelRecord,
+    st: &StateRecord,
+    action: ActionRecord,
+    quality: Option<f64>,
+) -> Result<(), RecordError> {
+    if st.image.len() != IMAGE_SIZE * IMAGE_SIZE {
+        return Err(RecordError::InvalidInput(format!(
+            "state image has {} bytes, expected {}",
+            st.image.len(),
+            IMAGE_SIZE * IMAGE_SIZE
+        )));
+    }
+    let links = robot
+        .parent_transforms(&st.joints)
+        .map_err(|e| RecordError::InvalidInput(e.to_string()))?;
+    let mut tf = Vec::with_capacity(links.len() + 1);
+    tf.push(LinkTransform {
+        parent: "world",
+        child: robot.root_frame(),
+        transform: us_sim::scene::base_in_world(),
+    });
+    tf.extend(links.iter().map(|l| LinkTransform {
+        parent: &l.parent,
+        child: &l.name,
+        transform: l.transform,
+    }));
+    w.write_sample(&SampleRecord {
+        time_ns,
+        image: &st.image,
+        width: IMAGE_SIZE as u32,
+        height: IMAGE_SIZE as u32,
+        position: st.position,
+        orientation: st.orientation,
+        joint_positions: &st.joints,
+        joint_velocities: &st.joint_velocities,
+        transforms: &tf,
+        wrench: st.wrench,
+        action,
+        label: st.label,
+        quality,
+    })?;
+    Ok(())
 }
 
 /// A logged sample: a state and the action executed from it.
 #[derive(Clone, Debug)]
 struct Sample {
-    state: State,
+    state: StateRecord,
     action: ActionRecord,
 }
 
@@ -147,7 +206,7 @@ fn simulate(cfg: &Config, seed: u64, k: u32) -> Result<Demo, EnvError> {
     };
     let mut hand = Sonographer::with_params(&cfg.sonographer, params, hand_seed);
     let hold_samples = (HOLD_END_S * sample_hz).round() as u32;
-    let mut state = State {
+    let mut state = StateRecord {
         time_ns: obs.time_ns,
         image: obs.image,
         position: obs.position,
@@ -173,7 +232,7 @@ fn simulate(cfg: &Config, seed: u64, k: u32) -> Result<Demo, EnvError> {
         for (j, v) in jv.iter_mut().enumerate() {
             *v = (rec.joints[j] - state.joints[j]) * sample_hz;
         }
-        let next = State {
+        let next = StateRecord {
             time_ns: rec.time_ns,
             image: env.image().to_vec(),
             position: rec.position,
@@ -245,39 +304,8 @@ fn write_demo(
         start_position: demo.start_position,
         start_orientation: demo.start_orientation,
     })?;
-    let base_in_world = us_sim::scene::base_in_world();
     for s in &demo.samples {
-        let st = &s.state;
-        debug_assert_eq!(st.image.len(), IMAGE_SIZE * IMAGE_SIZE);
-        let links = robot
-            .parent_transforms(&st.joints)
-            .map_err(|e| RecordError::InvalidInput(e.to_string()))?;
-        let mut tf = Vec::with_capacity(links.len() + 1);
-        tf.push(LinkTransform {
-            parent: "world",
-            child: robot.root_frame(),
-            transform: base_in_world,
-        });
-        tf.extend(links.iter().map(|l| LinkTransform {
-            parent: &l.parent,
-            child: &l.name,
-            transform: l.transform,
-        }));
-        w.write_sample(&SampleRecord {
-            time_ns: offset_ns + st.time_ns,
-            image: &st.image,
-            width: IMAGE_SIZE as u32,
-            height: IMAGE_SIZE as u32,
-            position: st.position,
-            orientation: st.orientation,
-            joint_positions: &st.joints,
-            joint_velocities: &st.joint_velocities,
-            transforms: &tf,
-            wrench: st.wrench,
-            action: s.action,
-            label: st.label,
-            quality: None,
-        })?;
+        write_state(w, robot, offset_ns + s.state.time_ns, &s.state, s.action, None)?;
     }
     let end = offset_ns + demo.end_time_ns;
     w.end_episode(end, demo.outcome)?;

@@ -39,6 +39,8 @@ pub enum Command {
     Record(commands::record::RecordArgs),
     /// Render one B-mode image of a phantom to a PNG (standard plane if no pose is given).
     Render(commands::render::RenderArgs),
+    /// Run one node of a session (sim, policy, controller, logger) as its own process.
+    Node(commands::node::NodeArgs),
     /// Write a synthetic recording of known content (log tests).
     #[command(hide = true)]
     LogSelftest(commands::log_selftest::LogSelftestArgs),
@@ -71,6 +73,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Some(Command::Record(args)) => commands::record::run(&args, cli.config.as_deref()),
         Some(Command::Render(args)) => commands::render::run(&args, cli.config.as_deref()),
         Some(Command::LogSelftest(args)) => commands::log_selftest::run(&args),
+        Some(Command::Node(args)) => commands::node::run(&args, cli.config.as_deref()),
         None => commands::session::run(cli.config.as_deref()),
     }
 }

@@ -429,3 +429,33 @@ fn force_never_exceeds_the_limit_under_adversarial_actions_at_10_hz_control() {
         "the adversary never pressed hard ({normal} N)"
     );
 }
+
+#[test]
+fn rendering_into_a_caller_buffer_gives_the_same_images_as_the_env_buffer() {
+    let run = |zero_copy: bool| {
+        let mut env = env();
+        env.reset(4, StartPose::Sampled { seed: 6 }).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let mut images = Vec::new();
+        for _ in 0..2 {
+            let a = ordinary(&mut rng);
+            if zero_copy {
+                env.step_rendering_into(&a, |_, img| {
+                    let mut out = vec![0u8; us_core::IMAGE_SIZE * us_core::IMAGE_SIZE];
+                    img.render_into(&mut out).unwrap();
+                    images.push(out);
+                })
+                .unwrap();
+            } else {
+                env.step_with(&a, |_, img| images.push(img.to_vec()))
+                    .unwrap();
+            }
+        }
+        (images, env.joints().map(f64::to_bits))
+    };
+    let (a, qa) = run(false);
+    let (b, qb) = run(true);
+    assert_eq!(a.len(), 10);
+    assert_eq!(qa, qb);
+    assert!(a == b, "zero-copy images differ from the env's");
+}

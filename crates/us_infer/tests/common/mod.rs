@@ -34,22 +34,44 @@ impl Npy {
             (u32::from_le_bytes([b[8], b[9], b[10], b[11]]) as usize, 12)
         };
         let header = std::str::from_utf8(&b[start..start + hlen]).unwrap();
-        assert!(header.contains("'fortran_order': False"), "{name}: {header}");
-        let descr = header.split("'descr': '").nth(1).unwrap().split('\'').next().unwrap();
-        let shape_s = header.split("'shape': (").nth(1).unwrap().split(')').next().unwrap();
+        assert!(
+            header.contains("'fortran_order': False"),
+            "{name}: {header}"
+        );
+        let descr = header
+            .split("'descr': '")
+            .nth(1)
+            .unwrap()
+            .split('\'')
+            .next()
+            .unwrap();
+        let shape_s = header
+            .split("'shape': (")
+            .nth(1)
+            .unwrap()
+            .split(')')
+            .next()
+            .unwrap();
         let shape = shape_s
             .split(',')
             .map(str::trim)
             .filter(|s| !s.is_empty())
             .map(|s| s.parse().unwrap())
             .collect();
-        Npy { shape, descr: descr.to_string(), data: b[start + hlen..].to_vec() }
+        Npy {
+            shape,
+            descr: descr.to_string(),
+            data: b[start + hlen..].to_vec(),
+        }
     }
 
     /// The data as f32 (`<f4` only).
     pub fn f32(&self) -> Vec<f32> {
         assert_eq!(self.descr, "<f4");
-        self.data.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect()
+        self.data
+            .chunks_exact(4)
+            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect()
     }
 }
 

@@ -2,6 +2,7 @@
 
 pub mod inspect;
 pub mod log_selftest;
+pub mod node;
 pub mod record;
 pub mod render;
 pub mod robot;

@@ -279,10 +279,22 @@ impl SimNode {
     }
 
     /// Waits until the other nodes have opened their ports.
-    pub fn wait_for_peers(&self, peers: usize) -> anyhow::Result<()> {
-        self.episodes
-            .wait_for_subscribers(peers, PEER_TIMEOUT)
-            .context("waiting for the policy, controller and logger nodes")?;
+    pub fn wait_for_peers(&self, peers: usize, stop: &StopFlag) -> anyhow::Result<()> {
+        let start = Instant::now();
+        while self.episodes.subscriber_count() < peers {
+            if stop.is_stopped() {
+                bail!("stopped while waiting for the other nodes");
+            }
+            if start.elapsed() > PEER_TIMEOUT {
+                bail!(
+                    "only {} of {peers} nodes (policy, controller, logger) subscribed to {} \
+                     within {PEER_TIMEOUT:?}: start them with `us-runtime node NAME` on the same prefix",
+                    self.episodes.subscriber_count(),
+                    self.episodes.service_name()
+                );
+            }
+            std::thread::sleep(super::POLL);
+        }
         Ok(())
     }
 
@@ -516,7 +528,7 @@ impl SimNode {
 
     /// Runs `policy.episodes` episodes in lockstep with the controller, then ends the session.
     pub fn run(mut self, stop: &StopFlag, peers: usize) -> anyhow::Result<SimReport> {
-        self.wait_for_peers(peers)?;
+        self.wait_for_peers(peers, stop)?;
         let started = Instant::now();
         let mut sim_s = 0.0;
         let result = (|| -> anyhow::Result<()> {

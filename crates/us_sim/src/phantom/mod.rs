@@ -678,6 +678,7 @@ impl Phantom {
     ///
     /// # Panics
     /// When `out` is shorter than `ranges`.
+    #[inline(always)]
     pub fn sample_line(
         &self,
         apex: &Point3<f64>,
@@ -793,7 +794,46 @@ impl SkinHeightfield {
 
 #[cfg(test)]
 mod tests {
-    use super::fast_sin;
+    use super::{fast_sin, Breathing, Phantom, Tissue, TissueSample};
+    use nalgebra::{Point3, Vector3};
+
+    #[test]
+    fn sample_line_agrees_with_sample_at_every_point() {
+        // Fans of lines from above the skin through the whole anatomy, some
+        // through the kidney (where the bounding-sphere interval matters).
+        let mut kidney = 0;
+        for seed in [0u64, 7, 31] {
+            let p = Phantom::from_seed(seed, Breathing::new(0.015, 4.0).unwrap());
+            let c = p.kidney_centre(0.0);
+            let ranges: Vec<f64> = (0..256).map(|k| 0.05 + k as f64 * 0.000625).collect();
+            let mut out = vec![
+                TissueSample {
+                    tissue: Tissue::Air,
+                    scatter_scale: 0.0,
+                    moves: false,
+                };
+                ranges.len()
+            ];
+            for i in 0..40 {
+                let a = (i as f64 - 20.0) * 0.02;
+                let dir = Vector3::new(a.sin(), 0.3 * a.cos() * a, -1.0).normalize();
+                let top = p.skin_height(c.x, c.y) + 0.01;
+                let apex = Point3::new(c.x - 0.02 + i as f64 * 0.001, c.y, top + 0.05);
+                let shift = p.breathing_offset(i as f64 * 0.37).x;
+                p.sample_line(&apex, &dir, &ranges, shift, &mut out);
+                for (k, &r) in ranges.iter().enumerate() {
+                    let q = apex + dir * r;
+                    assert_eq!(
+                        out[k],
+                        p.sample_with_shift(&q, shift),
+                        "seed {seed} line {i} sample {k}"
+                    );
+                    kidney += out[k].tissue.is_kidney() as usize;
+                }
+            }
+        }
+        assert!(kidney > 1000, "only {kidney} kidney samples tested");
+    }
 
     #[test]
     fn fast_sin_is_close_to_sin() {

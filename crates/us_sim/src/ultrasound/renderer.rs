@@ -366,6 +366,7 @@ impl Core {
     }
 
     /// Traces every scan line into `s.re/s.im` (pre-PSF complex echoes).
+    #[inline(always)]
     fn trace(&self, job: &RenderJob<'_>, s: &mut Scratch) {
         let g = &self.geometry;
         let ns = g.n_samples;
@@ -416,7 +417,7 @@ impl Core {
             let mut amp = self.line_coupling(job.coupling, l);
             let mut prev = Tissue::Gel;
             let mut entered = false;
-            for k in 0..ns {
+            for (k, rk) in re.iter_mut().enumerate() {
                 let mut tissue = s.line[k].tissue;
                 if !entered {
                     // Where the contact model reports coupling, the skin
@@ -444,26 +445,26 @@ impl Core {
                     amp *= (1.0 - rr) as f32;
                 }
                 prev = tissue;
-                re[k] = amp * spec;
+                *rk = amp * spec;
                 s.weight[k] = amp;
                 amp *= self.step_atten[tissue.index()];
             }
             // Independent per sample: receiver noise and the speckle weight.
             let noise = field.node_run(noise_base.wrapping_add(l * ns), ns);
             let nq = NOISE_AMPLITUDE / NODE_QUANT;
-            for k in 0..ns {
-                let nz = noise[k];
-                re[k] += nq * nz[0] as f32;
-                im[k] = nq * nz[1] as f32;
-                let smp = &s.line[k];
-                let a_sc = s.weight[k] * (self.scatter[smp.tissue.index()] * smp.scatter_scale);
+            let per_sample = re
+                .iter_mut()
+                .zip(im.iter_mut())
+                .zip(noise)
+                .zip(s.weight[..ns].iter_mut().zip(&s.line[..ns]))
+                .zip(&self.gain_tgc[..ns]);
+            for ((((r, i), nz), (w, smp)), &gain) in per_sample {
+                *r += nq * nz[0] as f32;
+                *i = nq * nz[1] as f32;
+                let a_sc = *w * (self.scatter[smp.tissue.index()] * smp.scatter_scale);
                 // Echoes 20 dB below the display floor (shadows, beyond air)
                 // cannot change a pixel: skip their speckle.
-                s.weight[k] = if a_sc * self.gain_tgc[k] > SKIP_BELOW {
-                    a_sc
-                } else {
-                    0.0
-                };
+                *w = if a_sc * gain > SKIP_BELOW { a_sc } else { 0.0 };
             }
             // Speckle: gather the samples that need it, then read the lattice
             // for all of them in SIMD batches.
@@ -503,6 +504,7 @@ impl Core {
 
     /// Applies the PSF and receive gain: envelope into `s.env`. Written as
     /// plain slice loops over the samples of a line so that they vectorise.
+    #[inline(always)]
     fn envelope(&self, tgc: bool, s: &mut Scratch) {
         let ns = self.geometry.n_samples;
         let nl = self.geometry.n_lines;
@@ -553,6 +555,7 @@ impl Core {
     }
 
     /// Log compression and scan conversion of `s.env` into `out`.
+    #[inline(always)]
     fn compress_and_convert(&self, s: &mut Scratch, out: &mut [u8]) {
         // 20 log10(x) = 20 log10(2) log2(x).
         const DB_PER_LOG2: f32 = 6.020_6;
@@ -570,6 +573,31 @@ impl Core {
             let v = top + (bot - top) * e.wl;
             out[e.pixel as usize] = (v + 0.5) as u8;
         }
+    }
+}
+
+impl Core {
+    /// Trace, PSF and receive chain into `s.env`, then (with `out`) log
+    /// compression and scan conversion into `out`.
+    #[inline(always)]
+    fn process_generic(
+        &self,
+        job: &RenderJob<'_>,
+        tgc: bool,
+        s: &mut Scratch,
+        out: Option<&mut [u8]>,
+    ) {
+        self.trace(job, s);
+        self.envelope(tgc, s);
+        if let Some(out) = out {
+            self.compress_and_convert(s, out);
+        }
+    }
+
+    /// The per-image pipeline (one non-inlined function around the inlined
+    /// stages).
+    fn process(&self, job: &RenderJob<'_>, tgc: bool, s: &mut Scratch, out: Option<&mut [u8]>) {
+        self.process_generic(job, tgc, s, out);
     }
 }
 
@@ -635,9 +663,8 @@ impl Renderer {
             coupling,
         };
         self.core.check(&job)?;
-        self.core.trace(&job, &mut self.scratch);
-        self.core.envelope(self.tgc, &mut self.scratch);
-        self.core.compress_and_convert(&mut self.scratch, out);
+        self.core
+            .process(&job, self.tgc, &mut self.scratch, Some(out));
         Ok(())
     }
 
@@ -666,8 +693,7 @@ impl Renderer {
             coupling,
         };
         self.core.check(&job)?;
-        self.core.trace(&job, &mut self.scratch);
-        self.core.envelope(self.tgc, &mut self.scratch);
+        self.core.process(&job, self.tgc, &mut self.scratch, None);
         out.copy_from_slice(&self.scratch.env);
         Ok(())
     }
@@ -691,9 +717,7 @@ impl Renderer {
             .for_each_init(
                 || Scratch::new(n, ns),
                 |scratch, (img, job)| {
-                    self.core.trace(job, scratch);
-                    self.core.envelope(self.tgc, scratch);
-                    self.core.compress_and_convert(scratch, img);
+                    self.core.process(job, self.tgc, scratch, Some(img));
                 },
             );
         Ok(())

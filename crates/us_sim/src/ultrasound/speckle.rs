@@ -13,6 +13,13 @@
 //! One lattice serves every phantom (built once per process); each phantom
 //! reads it at its own seeded offset. The period (128 x 0.8 mm = 10.2 cm
 //! along each axis) is larger than anything a single organ shows.
+//!
+//! Speed: the renderer reads the field at ~40 000 points per image, two
+//! elevation taps each. Nodes are stored in a padded linear layout (a cell's
+//! 8 corners are one base index plus constants) and
+//! [`ScattererField::accumulate`] evaluates eight points at a time in single
+//! precision (AVX2 gathers where the CPU has them, with a portable path that
+//! gives the same bits).
 
 use std::sync::OnceLock;
 

@@ -23,13 +23,19 @@ class AugmentConfig:
     gain_db: float = 3.0
     #: Log-compression range of the frames (configs/sim.toml probe.dynamic_range_db), dB.
     dynamic_range_db: float = 60.0
-    #: Largest shift along each image axis, pixels (integer shifts, zero fill).
+    #: Largest shift along the image rows (depth), pixels (integer shifts, zero fill).
     max_shift_px: int = 4
     #: Standard deviation of the log of the per-pixel multiplicative factor.
     speckle_sigma: float = 0.05
+    #: Largest shift along the image columns (the array, probe +x), pixels. Default 0: the
+    #: kidney's column is the policy's cue for the lateral action, so shifting the frame
+    #: without changing the action label teaches it to ignore that cue (measured: see
+    #: us_train.train.bc's module notes).
+    max_lateral_shift_px: int = 0
 
     def __post_init__(self) -> None:
-        if self.gain_db < 0 or self.max_shift_px < 0 or self.speckle_sigma < 0:
+        strengths = (self.gain_db, self.max_shift_px, self.speckle_sigma, self.max_lateral_shift_px)
+        if min(strengths) < 0:
             raise ValueError(f"AugmentConfig {self}: every strength must be >= 0")
         if self.dynamic_range_db <= 0:
             raise ValueError(
@@ -57,8 +63,9 @@ def augment_image(image: np.ndarray, rng: np.random.Generator, cfg: AugmentConfi
             f"augment_image: expected a uint8 (H, W) frame, got {image.dtype} {image.shape}"
         )
     out = image.astype(np.float32)
-    if cfg.max_shift_px > 0:
-        dx, dy = rng.integers(-cfg.max_shift_px, cfg.max_shift_px + 1, size=2)
+    if cfg.max_shift_px > 0 or cfg.max_lateral_shift_px > 0:
+        dy = rng.integers(-cfg.max_shift_px, cfg.max_shift_px + 1)
+        dx = rng.integers(-cfg.max_lateral_shift_px, cfg.max_lateral_shift_px + 1)
         if dx or dy:
             m = np.float32([[1, 0, dx], [0, 1, dy]])
             h, w = image.shape

@@ -56,6 +56,11 @@ class BCConfig:
     augment_gain_db: float = 3.0
     augment_shift_px: int = 4
     augment_speckle_sigma: float = 0.05
+    #: Column (lateral) shift of training frames, pixels; 0 keeps the lateral cue intact.
+    augment_lateral_shift_px: int = 0
+    #: Per-dimension weights of the normalised action MSE, [dpx,dpy,dpz,dow,dox,doy,doz]
+    #: (empty: all 1, the reference's plain MSE). Rescaled to mean 1.
+    action_loss_weights: list[float] = field(default_factory=list)
     #: auto, cpu, cuda or cuda:N.
     device: str = "auto"
     #: torch intra-op threads (0 = torch's default).
@@ -76,6 +81,7 @@ class BCConfig:
                 raise ValueError(f"BCConfig.{name} = {getattr(self, name)}: expected >= 1")
         if not self.lr > 0:
             raise ValueError(f"BCConfig.lr = {self.lr}: expected > 0")
+        loss_weights(self.action_loss_weights)  # validates early, with the key's name
 
     def model_config(self) -> DengConfig:
         """The DengConfig named or given by ``model``."""
@@ -95,7 +101,30 @@ class BCConfig:
             gain_db=self.augment_gain_db,
             max_shift_px=self.augment_shift_px,
             speckle_sigma=self.augment_speckle_sigma,
+            max_lateral_shift_px=self.augment_lateral_shift_px,
         )
+
+
+def loss_weights(weights: list[float] | None) -> torch.Tensor | None:
+    """The (7,) weights of the action MSE, rescaled to mean 1; None for the plain MSE."""
+    if not weights:
+        return None
+    w = torch.as_tensor([float(v) for v in weights], dtype=torch.float32)
+    if w.shape != (7,) or not bool(torch.all(w >= 0)) or not float(w.sum()) > 0:
+        raise ValueError(
+            f"action_loss_weights = {list(weights)}: expected 7 non-negative numbers "
+            "[dpx,dpy,dpz,dow,dox,doy,doz], not all zero"
+        )
+    return w * (7.0 / w.sum())
+
+
+def action_mse(
+    pred: torch.Tensor, target: torch.Tensor, weights: torch.Tensor | None
+) -> torch.Tensor:
+    """Mean squared error over samples and action dimensions, optionally weighted per dim."""
+    if weights is None:
+        return F.mse_loss(pred, target)
+    return (((pred - target) ** 2) * weights.to(pred.device)).mean()
 
 
 class _NormalizedPolicy(torch.nn.Module):
@@ -116,9 +145,14 @@ def _to(batch: dict[str, torch.Tensor], device: torch.device) -> dict[str, torch
 
 @torch.no_grad()
 def evaluate_policy(
-    model: DengPolicy, dataset: DemoDataset, device: torch.device, batch_size: int = 256
+    model: DengPolicy,
+    dataset: DemoDataset,
+    device: torch.device,
+    batch_size: int = 256,
+    weights: torch.Tensor | None = None,
 ) -> dict[str, Any]:
-    """Validation MSE (normalised units), zero-action and mean-action baselines, per-dim RMSE."""
+    """Validation MSE (normalised units, weighted as in training), zero-action baseline (same
+    weighting), the plain MSE, and per-dim RMSE in raw units and normalised units."""
     model.eval()
     sq = torch.zeros(7, dtype=torch.float64)
     sq_zero = torch.zeros(7, dtype=torch.float64)
@@ -133,9 +167,12 @@ def evaluate_policy(
         sq_zero += ((zero - target) ** 2).sum(0).double().cpu()
         sq_raw += ((model.denormalize_action(pred) - b["action"]) ** 2).sum(0).double().cpu()
         n += len(target)
+    w = torch.ones(7, dtype=torch.float64) if weights is None else weights.double().cpu()
     return {
-        "val_loss": float(sq.sum() / (7 * n)),
-        "zero_action_loss": float(sq_zero.sum() / (7 * n)),
+        "val_loss": float((sq * w).sum() / (7 * n)),
+        "zero_action_loss": float((sq_zero * w).sum() / (7 * n)),
+        "val_loss_unweighted": float(sq.sum() / (7 * n)),
+        "mse_normalized_per_dim": (sq / n).tolist(),
         "rmse_raw": (sq_raw / n).sqrt().tolist(),
         "samples": n,
     }
@@ -158,6 +195,7 @@ def train_epochs(
     history: list[dict] | None = None,
     on_epoch_end=None,
     desc: str = "bc",
+    weights: torch.Tensor | None = None,
 ) -> tuple[list[dict], torch.optim.Optimizer]:
     """The MSE training loop shared by behaviour cloning and post-optimization."""
     model.to(info.device)
@@ -191,7 +229,7 @@ def train_epochs(
                 break
             b = _to(batch, info.device)
             pred = net(b["image"], b["orientation"], b["wrench"])
-            loss = F.mse_loss(pred, model.normalize_action(b["action"]))
+            loss = action_mse(pred, model.normalize_action(b["action"]), weights)
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             optimizer.step()
@@ -205,7 +243,7 @@ def train_epochs(
             "samples_per_s": count * info.world_size / dt,
         }
         if val_ds is not None:
-            rec.update(evaluate_policy(model, val_ds, info.device))
+            rec.update(evaluate_policy(model, val_ds, info.device, weights=weights))
         history.append(rec)
         if info.is_main:
             tqdm.write(
@@ -257,6 +295,7 @@ def _run(cfg: BCConfig, info: DistInfo) -> dict[str, Any]:
     train_ds = DemoDataset(train_eps, cfg.augment_config(), seed=cfg.seed)
     val_ds = DemoDataset(val_eps)
     model = DengPolicy(cfg.model_config(), stats).to(info.device)
+    weights = loss_weights(cfg.action_loss_weights)
     history: list[dict] = []
     start_epoch = 0
     optimizer = None
@@ -271,7 +310,7 @@ def _run(cfg: BCConfig, info: DistInfo) -> dict[str, Any]:
         meta = common.load_train_state(out / "last", optimizer)
         start_epoch, history, initial = meta["epoch"], meta["history"], meta["initial"]
     else:
-        initial = evaluate_policy(model, val_ds, info.device)
+        initial = evaluate_policy(model, val_ds, info.device, weights=weights)
     run_meta = {
         "kind": "bc",
         "train_config": common.to_jsonable(cfg),
@@ -301,7 +340,7 @@ def _run(cfg: BCConfig, info: DistInfo) -> dict[str, Any]:
         epochs=cfg.epochs, batch_size=cfg.batch_size, lr=cfg.lr, seed=cfg.seed, info=info,
         weight_decay=cfg.weight_decay, max_steps_per_epoch=cfg.max_steps_per_epoch,
         start_epoch=start_epoch, optimizer=optimizer, history=history,
-        on_epoch_end=on_epoch_end,
+        on_epoch_end=on_epoch_end, weights=weights,
     )  # fmt: skip
     if cfg.dump_rank_params:
         state = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}

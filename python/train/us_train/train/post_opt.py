@@ -36,7 +36,7 @@ from tqdm import tqdm
 from us_train import common
 from us_train.data import DemoDataset, load_episodes, save_episode_npz
 from us_train.rollout import policy_action, quality_of
-from us_train.train.bc import train_epochs
+from us_train.train.bc import loss_weights, train_epochs
 from us_train.train.distributed import DistInfo
 
 
@@ -72,6 +72,8 @@ class PostOptConfig:
     num_threads: int = 0
     max_steps_per_epoch: int = 0
     resume: bool = False
+    #: Per-dimension weights of the retraining MSE (as BCConfig.action_loss_weights).
+    action_loss_weights: list[float] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         if isinstance(self.demos, str):
@@ -88,6 +90,7 @@ class PostOptConfig:
         for k in ("rounds", "episodes_per_round", "max_steps", "epochs_per_round", "batch_size"):
             if getattr(self, k) < 1:
                 raise ValueError(f"PostOptConfig.{k} = {getattr(self, k)}: expected >= 1")
+        loss_weights(self.action_loss_weights)
 
 
 def make_env(sim_config: str = ""):
@@ -218,6 +221,7 @@ def run(cfg: PostOptConfig) -> dict[str, Any]:
             epochs=cfg.epochs_per_round, batch_size=min(cfg.batch_size, len(train_ds)),
             lr=cfg.lr, seed=cfg.seed + r, info=info, optimizer=optimizer,
             max_steps_per_epoch=cfg.max_steps_per_epoch, desc=f"retrain {r + 1}",
+            weights=loss_weights(cfg.action_loss_weights),
         )  # fmt: skip
         entry = {
             "round": r + 1,

@@ -1,0 +1,317 @@
+//! The logger node: subscribes to every topic of the session and writes one
+//! MCAP file through [`us_log::LogWriter`], with the same channels, schemas
+//! and per-sample mapping as the offline recorder
+//! ([`us_log::record::write_state`]) and the config embedded.
+//!
+//! A sample is written once its five parts (image, pose, wrench, joint
+//! state, sample meta) have arrived and the *next* sample of the same
+//! episode has too: as in the recorder, a state's logged action is the
+//! motion actually executed to the next sample, and an episode's last state
+//! (which has no next one) is not logged. Topics are drained data first,
+//! episode events second: the sim announces an episode before its samples
+//! and ends it after them, so whatever data the logger holds, the events
+//! around it are already in.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::Context;
+use us_core::config::Config;
+use us_core::robot::Robot;
+use us_log::record::{log_options, write_state, StateRecord};
+use us_log::{ActionRecord, EpisodeStart, LabelRecord, LogWriter};
+
+use super::{
+    EpisodeEvent, EpisodeMsg, Outcome, SampleMetaMsg, StopFlag, PEER_TIMEOUT, POLL,
+};
+use crate::ipc::{
+    ImageSubscriber, IpcConfig, IpcNode, JointStateMsg, ProbePoseMsg, QualityMsg,
+    TopicSubscriber, WrenchMsg,
+};
+
+/// What the logger wrote.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
+pub struct LoggerReport {
+    /// The MCAP file.
+    pub path: PathBuf,
+    /// Episodes written.
+    pub episodes: u64,
+    /// Samples written.
+    pub samples: u64,
+    /// MCAP messages written.
+    pub messages: u64,
+    /// Samples that never became complete (a part was dropped): 0 in a healthy session.
+    pub incomplete: u64,
+    /// Gaps in the sim's sample sequence (samples lost before reaching the logger).
+    pub sequence_gaps: u64,
+}
+
+#[derive(Default)]
+struct Partial {
+    image: Option<Vec<u8>>,
+    pose: Option<ProbePoseMsg>,
+    wrench: Option<WrenchMsg>,
+    joints: Option<JointStateMsg>,
+    meta: Option<SampleMetaMsg>,
+}
+
+struct Complete {
+    time_ns: u64,
+    state: StateRecord,
+    meta: SampleMetaMsg,
+}
+
+impl Partial {
+    fn complete(&mut self, time_ns: u64) -> Option<Complete> {
+        if self.image.is_none()
+            || self.pose.is_none()
+            || self.wrench.is_none()
+            || self.joints.is_none()
+            || self.meta.is_none()
+        {
+            return None;
+        }
+        let (pose, wrench, joints, meta) = (self.pose?, self.wrench?, self.joints?, self.meta?);
+        Some(Complete {
+            time_ns,
+            state: StateRecord {
+                time_ns,
+                image: self.image.take()?,
+                position: pose.position,
+                orientation: pose.orientation,
+                joints: joints.position,
+                joint_velocities: joints.velocity,
+                wrench: wrench.wrench,
+                label: LabelRecord {
+                    acceptable: meta.acceptable != 0,
+                    distance_m: meta.distance_m,
+                    angle_rad: meta.angle_rad,
+                    centroid_offset_mm: meta.centroid_offset_mm,
+                },
+            },
+            meta,
+        })
+    }
+}
+
+/// The logger node (see the module docs).
+pub struct LoggerNode {
+    writer: Option<LogWriter>,
+    robot: Robot,
+    images: ImageSubscriber,
+    poses: TopicSubscriber<ProbePoseMsg>,
+    wrenches: TopicSubscriber<WrenchMsg>,
+    joints: TopicSubscriber<JointStateMsg>,
+    meta: TopicSubscriber<SampleMetaMsg>,
+    quality: TopicSubscriber<QualityMsg>,
+    episodes: TopicSubscriber<EpisodeMsg>,
+    pending: BTreeMap<u64, Partial>,
+    qualities: BTreeMap<u64, f64>,
+    events: BTreeMap<u64, (Option<EpisodeMsg>, Option<EpisodeMsg>)>,
+    open: Option<u64>,
+    held: Option<Complete>,
+    last_sequence: Option<u64>,
+    last_data: Instant,
+    report: LoggerReport,
+    _node: IpcNode,
+}
+
+impl LoggerNode {
+    /// Creates the MCAP file `path` (config embedded) and opens the logger's ports under `ipc`.
+    pub fn new(cfg: &Config, ipc: &IpcConfig, path: &Path) -> anyhow::Result<Self> {
+        let robot = Robot::ur5e_probe();
+        let options = log_options(cfg, robot.joint_names().to_vec())?;
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir)
+                .with_context(|| format!("cannot create log directory {}", dir.display()))?;
+        }
+        let writer = LogWriter::create(path, &options)
+            .with_context(|| format!("creating the session log {}", path.display()))?;
+        let node = IpcNode::open(ipc, "us_logger")?;
+        Ok(Self {
+            writer: Some(writer),
+            robot,
+            images: node.image_subscriber()?,
+            poses: node.subscriber()?,
+            wrenches: node.subscriber()?,
+            joints: node.subscriber()?,
+            meta: node.subscriber()?,
+            quality: node.subscriber()?,
+            // Last: the sim starts once this exists (see sim::PEERS).
+            episodes: node.subscriber()?,
+            pending: BTreeMap::new(),
+            qualities: BTreeMap::new(),
+            events: BTreeMap::new(),
+            open: None,
+            held: None,
+            last_sequence: None,
+            last_data: Instant::now(),
+            report: LoggerReport {
+                path: path.to_path_buf(),
+                ..LoggerReport::default()
+            },
+            _node: node,
+        })
+    }
+
+    fn drain_data(&mut self) -> anyhow::Result<bool> {
+        let mut any = false;
+        while let Some(s) = self.images.receive()? {
+            let t = s.header().time_ns;
+            self.pending.entry(t).or_default().image = Some(s.pixels().to_vec());
+            any = true;
+        }
+        while let Some(m) = self.poses.receive()? {
+            self.pending.entry(m.time_ns).or_default().pose = Some(m);
+            any = true;
+        }
+        while let Some(m) = self.wrenches.receive()? {
+            self.pending.entry(m.time_ns).or_default().wrench = Some(m);
+            any = true;
+        }
+        while let Some(m) = self.joints.receive()? {
+            self.pending.entry(m.time_ns).or_default().joints = Some(m);
+            any = true;
+        }
+        while let Some(m) = self.meta.receive()? {
+            if let Some(last) = self.last_sequence {
+                if m.sequence > last + 1 {
+                    self.report.sequence_gaps += m.sequence - last - 1;
+                }
+            }
+            self.last_sequence = Some(m.sequence);
+            self.pending.entry(m.time_ns).or_default().meta = Some(m);
+            any = true;
+        }
+        while let Some(q) = self.quality.receive()? {
+            self.qualities.insert(q.time_ns, q.quality);
+        }
+        if any {
+            self.last_data = Instant::now();
+        }
+        Ok(any)
+    }
+
+    /// Drains the episode topic; true once the session has ended.
+    fn drain_events(&mut self) -> anyhow::Result<bool> {
+        let mut ended = false;
+        while let Some(e) = self.episodes.receive()? {
+            match e.event()? {
+                EpisodeEvent::Begin => self.events.entry(e.index).or_default().0 = Some(e),
+                EpisodeEvent::End => self.events.entry(e.index).or_default().1 = Some(e),
+                EpisodeEvent::SessionEnd => ended = true,
+            }
+        }
+        Ok(ended)
+    }
+
+    fn writer(&mut self) -> anyhow::Result<&mut LogWriter> {
+        self.writer.as_mut().context("the log is already finished")
+    }
+
+    fn close_episode(&mut self, index: u64) -> anyhow::Result<()> {
+        let end = self.events.get(&index).and_then(|e| e.1).with_context(|| {
+            format!("episode {index} has samples of a later episode after it but no end event")
+        })?;
+        // The held (last) state has no next one: not logged, as in the recorder.
+        self.held = None;
+        let outcome = Outcome::from_wire(end.outcome).as_str();
+        self.writer()?.end_episode(end.time_ns, outcome)?;
+        self.events.remove(&index);
+        self.open = None;
+        self.report.episodes += 1;
+        Ok(())
+    }
+
+    fn process(&mut self) -> anyhow::Result<()> {
+        loop {
+            let Some(mut entry) = self.pending.first_entry() else {
+                return Ok(());
+            };
+            let t = *entry.key();
+            let Some(c) = entry.get_mut().complete(t) else {
+                return Ok(());
+            };
+            entry.remove();
+            let episode = c.meta.episode;
+            if self.open != Some(episode) {
+                if let Some(prev) = self.open {
+                    self.close_episode(prev)?;
+                }
+                let begin = self.events.get(&episode).and_then(|e| e.0).with_context(|| {
+                    format!("samples of episode {episode} arrived before its begin event")
+                })?;
+                let index = u32::try_from(begin.index).context("episode index exceeds u32")?;
+                self.writer()?.begin_episode(EpisodeStart {
+                    index,
+                    time_ns: begin.time_ns,
+                    phantom_seed: begin.phantom_seed,
+                    start_position: begin.start_position,
+                    start_orientation: begin.start_orientation,
+                })?;
+                self.open = Some(episode);
+            } else if let Some(prev) = self.held.take() {
+                let m = &c.meta;
+                let action = ActionRecord {
+                    action: m.motion_since_previous,
+                    executed: m.executed != 0,
+                    translation_clamps: m.translation_clamps as u32,
+                    rotation_clamps: m.rotation_clamps as u32,
+                };
+                let quality = self.qualities.get(&prev.time_ns).copied();
+                let w = self.writer.as_mut().context("the log is already finished")?;
+                write_state(w, &self.robot, prev.time_ns, &prev.state, action, quality)?;
+                self.qualities = self.qualities.split_off(&(prev.time_ns + 1));
+                self.report.samples += 1;
+            }
+            self.held = Some(c);
+        }
+    }
+
+    /// One pass: drains every topic and writes what became complete; true once the session ended.
+    pub fn step(&mut self) -> anyhow::Result<bool> {
+        self.drain_data()?;
+        let ended = self.drain_events()?;
+        if ended {
+            // Everything was published before the session end: one more drain gets the rest.
+            self.drain_data()?;
+        }
+        self.process()?;
+        Ok(ended)
+    }
+
+    /// Closes the last episode and finishes the file.
+    pub fn finish(mut self) -> anyhow::Result<LoggerReport> {
+        if let Some(open) = self.open {
+            self.close_episode(open)?;
+        }
+        self.report.incomplete = self.pending.len() as u64;
+        let w = self.writer.take().context("the log is already finished")?;
+        let stats = w.finish()?;
+        self.report.messages = stats.messages;
+        Ok(self.report)
+    }
+
+    /// Logs until the session ends (or `stop`), then finishes the file.
+    pub fn run(mut self, stop: &StopFlag) -> anyhow::Result<LoggerReport> {
+        loop {
+            if self.step()? {
+                return self.finish();
+            }
+            if stop.is_stopped() {
+                // Keep what was logged: a finished file beats a footer-less one.
+                let _ = self.finish();
+                anyhow::bail!("logger stopped before the session ended");
+            }
+            if self.last_data.elapsed() > PEER_TIMEOUT {
+                let _ = self.finish();
+                anyhow::bail!(
+                    "no data from the sim for {PEER_TIMEOUT:?}: is `us-runtime node sim` running \
+                     on the same prefix?"
+                );
+            }
+            std::thread::sleep(POLL);
+        }
+    }
+}

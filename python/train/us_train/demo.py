@@ -1,0 +1,327 @@
+"""``make demo``: the reference method end to end, then the report.
+
+Stages (each one a real CLI run, timed, its output kept in ``OUT/logs/<stage>.log``):
+record (``us-runtime record``) -> inspect (``us-runtime inspect --json``) -> bc -> quality ->
+post-opt -> export -> eval with breathing off and on (``us-train eval``, the same held-out
+phantoms and start poses for every policy) -> Rust closed loop (``us-runtime --config`` with
+``[policy] kind = "onnx"``, optional: reported as not available when it fails) -> report.
+
+Each stage's table of ``configs/demo/<scale>.toml`` is written as the JSON ``--config`` of that
+stage (``OUT/configs/<stage>.json``), with the paths that chain the stages filled in here, so
+the report can give the exact command of every stage. Seeds are fixed in the scale config.
+
+``python -m us_train.demo [--scale default|paper] [--config FILE] [--from STAGE]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shlex
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib
+
+#: The stages, in order; ``--from`` restarts at one of them (earlier outputs must exist).
+STAGES = ["record", "inspect", "bc", "quality", "post_opt", "export", "eval", "rust_eval"]
+#: Keys the scale config must have at its top level.
+REQUIRED = ["scale", "out", "report", "sim_config", "sim_config_breathing"]
+#: Tables of the scale config, one per stage that takes a config.
+TABLES = ["record", "bc", "quality", "post_opt", "export", "eval", "rust_eval"]
+
+
+def load_scale(path: str | os.PathLike) -> dict[str, Any]:
+    """Reads a scale config and checks it has every key and table the pipeline needs."""
+    with open(path, "rb") as f:
+        cfg = tomllib.load(f)
+    missing = [k for k in REQUIRED + TABLES if k not in cfg]
+    unknown = sorted(set(cfg) - set(REQUIRED) - set(TABLES))
+    if missing or unknown:
+        raise ValueError(
+            f"demo config {path}: missing keys/tables {missing}, unknown keys {unknown}; "
+            f"expected keys {REQUIRED} and tables {TABLES}"
+        )
+    if int(cfg["record"].get("demos", 0)) < 2:
+        raise ValueError(f"demo config {path}: record.demos must be >= 2 (train and val split)")
+    return cfg
+
+
+#: |dO| per component above this is a sign flip of the quaternion, not a hand motion: one
+#: demonstrated step turns the probe by at most max_rotation_rad = 0.1 rad (configs/sim.toml),
+#: i.e. changes a unit quaternion's components by at most ~0.05.
+FLIP_THRESHOLD = 0.5
+
+
+def action_stats(mcap: str | os.PathLike) -> dict[str, Any]:
+    """Size of the demonstrated actions, read back through the Rust reader (us_py.read_log)."""
+    import numpy as np
+    import us_py
+
+    eps = us_py.read_log(str(mcap))
+    a = np.concatenate([np.asarray(e["action"], dtype=np.float64) for e in eps])
+    o = np.concatenate([np.asarray(e["orientation"], dtype=np.float64) for e in eps])
+    flips = np.abs(a[:, 3:]).max(axis=1) > FLIP_THRESHOLD
+    return {
+        "samples": int(len(a)),
+        "mean_abs_dp_m": np.abs(a[:, :3]).mean(axis=0).tolist(),
+        "mean_abs_do": np.abs(a[:, 3:]).mean(axis=0).tolist(),
+        "quaternion_sign_flips": int(flips.sum()),
+        "min_abs_w": float(np.abs(o[:, 0]).min()),
+        "max_abs_w": float(np.abs(o[:, 0]).max()),
+    }
+
+
+def rust_session_config(sim_config: str, models: Path, logs: Path, rust: dict[str, Any]) -> str:
+    """Sim config of the Rust closed loop: the breathing-off sim plus the exported networks."""
+    # The phantom table is rewritten so the Rust run scans held-out phantoms only.
+    with open(sim_config, "rb") as f:
+        sim = tomllib.load(f)
+    ph = dict(sim.get("phantom", {}))
+    ph["seed"] = int(rust["phantom_seed"])
+    if ph["seed"] < 1000:
+        raise ValueError(f"rust_eval.phantom_seed = {ph['seed']}: held-out phantoms are >= 1000")
+    out = {k: v for k, v in sim.items() if k not in ("phantom", "policy", "logging")}
+    out["phantom"] = ph
+    out["policy"] = {
+        "kind": "onnx",
+        "policy_onnx": str(models / "policy.onnx"),
+        "quality_onnx": str(models / "quality.onnx"),
+        "episodes": int(rust["episodes"]),
+    }
+    out["logging"] = {"dir": str(logs)}
+    return _to_toml(out)
+
+
+def _to_toml(d: dict[str, Any]) -> str:
+    """TOML of a two-level table of scalars and lists (enough for a sim config)."""
+
+    def val(v: Any) -> str:
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, str):
+            return json.dumps(v)
+        if isinstance(v, list):
+            return "[" + ", ".join(val(x) for x in v) + "]"
+        return repr(v)
+
+    parts = []
+    for section, table in d.items():
+        parts.append(f"[{section}]")
+        parts += [f"{k} = {val(v)}" for k, v in table.items()]
+        parts.append("")
+    return "\n".join(parts)
+
+
+class Pipeline:
+    """Runs the stages of one scale config and records their commands and wall times."""
+
+    def __init__(self, cfg: dict[str, Any], root: Path) -> None:
+        self.cfg = cfg
+        self.root = root
+        self.out = Path(cfg["out"])
+        self.bin_dir = Path(sys.executable).parent
+        self.us_runtime = os.environ.get("US_RUNTIME", str(root / "target/debug/us-runtime"))
+        self.us_train = str(self.bin_dir / "us-train")
+        self.timings_path = self.out / "timings.json"
+        self.timings: dict[str, Any] = {"stages": {}, "commands": {}}
+        if self.timings_path.exists():
+            self.timings = json.loads(self.timings_path.read_text())
+
+    # -- helpers -----------------------------------------------------------------------------
+    def write_config(self, stage: str, table: dict[str, Any]) -> str:
+        """Writes a stage's config file and returns its path."""
+        path = self.out / "configs" / f"{stage}.json"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(table, indent=2) + "\n")
+        return str(path)
+
+    def sh(self, stage: str, argv: list[str], check: bool = True) -> tuple[int, str]:
+        """Runs one command, teeing its output to OUT/logs/<stage>.log; returns (rc, stdout)."""
+        log = self.out / "logs" / f"{stage}.log"
+        log.parent.mkdir(parents=True, exist_ok=True)
+        cmd = shlex.join(argv)
+        print(f"[demo] {stage}: {cmd}", flush=True)
+        self.timings["commands"].setdefault(stage, [])
+        if cmd not in self.timings["commands"][stage]:
+            self.timings["commands"][stage].append(cmd)
+        env = dict(os.environ, PYTHONHASHSEED="0")
+        with open(log, "a") as lf:
+            lf.write(f"$ {cmd}\n")
+            p = subprocess.run(argv, stdout=subprocess.PIPE, stderr=lf, text=True, env=env)
+            lf.write(p.stdout)
+        sys.stdout.write(p.stdout[-2000:])
+        if check and p.returncode != 0:
+            raise SystemExit(
+                f"[demo] stage {stage} failed (exit {p.returncode}): {cmd}\n  see {log}"
+            )
+        return p.returncode, p.stdout
+
+    def timed(self, stage: str, fn) -> None:
+        """Runs one stage and stores its wall time."""
+        t0 = time.perf_counter()
+        fn()
+        self.timings["stages"][stage] = round(time.perf_counter() - t0, 2)
+        self.save_timings()
+
+    def save_timings(self) -> None:
+        """Writes OUT/timings.json (stage wall times and exact commands)."""
+        self.timings["scale"] = self.cfg["scale"]
+        self.timings_path.parent.mkdir(parents=True, exist_ok=True)
+        self.timings_path.write_text(json.dumps(self.timings, indent=2) + "\n")
+
+    # -- paths -------------------------------------------------------------------------------
+    @property
+    def demos_path(self) -> Path:
+        r = self.cfg["record"]
+        return self.out / "logs" / f"demos-seed{int(r.get('seed', 0))}-n{int(r['demos'])}.mcap"
+
+    # -- stages ------------------------------------------------------------------------------
+    def record(self) -> None:
+        """Sonographer demonstrations -> one MCAP file."""
+        r = self.cfg["record"]
+        self.sh(
+            "record",
+            [
+                self.us_runtime, "record", "--demos", str(int(r["demos"])),
+                "--seed", str(int(r.get("seed", 0))), "--config", self.cfg["sim_config"],
+                "--out", str(self.demos_path),
+            ],
+        )  # fmt: skip
+
+    def inspect(self) -> None:
+        """Dataset statistics of the recording (validates the file too)."""
+        _, stdout = self.sh("inspect", [self.us_runtime, "inspect", str(self.demos_path), "--json"])
+        (self.out / "dataset.json").write_text(stdout)
+        stats = action_stats(self.demos_path)
+        (self.out / "dataset_actions.json").write_text(json.dumps(stats, indent=2) + "\n")
+
+    def bc(self) -> None:
+        """Behaviour cloning."""
+        c = {**self.cfg["bc"], "data": [str(self.demos_path)], "out": str(self.out / "bc")}
+        self.sh("bc", [self.us_train, "bc", "--config", self.write_config("bc", c)])
+
+    def quality(self) -> None:
+        """State-quality head on the frozen front network (same split as bc)."""
+        c = {
+            "val_fraction": self.cfg["bc"].get("val_fraction", 0.2),
+            **self.cfg["quality"],
+            "bc_checkpoint": str(self.out / "bc" / "best"),
+            "data": [str(self.demos_path)],
+            "out": str(self.out / "quality"),
+        }
+        self.sh("quality", [self.us_train, "quality", "--config", self.write_config("quality", c)])
+
+    def post_opt(self) -> None:
+        """Post-optimization with guided explorations."""
+        c = {
+            **self.cfg["post_opt"],
+            "policy_checkpoint": str(self.out / "bc" / "best"),
+            "quality_checkpoint": str(self.out / "quality" / "best"),
+            "demos": [str(self.demos_path)],
+            "sim_config": self.cfg["sim_config"],
+            "out": str(self.out / "post_opt"),
+        }
+        argv = [self.us_train, "post-opt", "--config", self.write_config("post_opt", c)]
+        self.sh("post_opt", argv)
+
+    def export(self) -> None:
+        """ONNX export of the optimized policy and the quality network."""
+        c = {
+            **self.cfg["export"],
+            "policy_checkpoint": str(self.out / "post_opt" / "final"),
+            "quality_checkpoint": str(self.out / "quality" / "best"),
+            "out": str(self.out / "models"),
+        }
+        self.sh("export", [self.us_train, "export", "--config", self.write_config("export", c)])
+
+    def eval(self) -> None:
+        """Closed-loop evaluation, breathing off and on, same phantoms and start poses."""
+        policies = {
+            "pre-trained": str(self.out / "bc" / "best"),
+            "optimized": str(self.out / "post_opt" / "final"),
+            "sonographer": "",
+        }
+        for tag, sim in (("off", "sim_config"), ("on", "sim_config_breathing")):
+            c = {
+                **self.cfg["eval"],
+                "policies": policies,
+                "quality_checkpoint": str(self.out / "quality" / "best"),
+                "sim_config": self.cfg[sim],
+                "out": str(self.out / f"eval_breathing_{tag}"),
+                "video": True,
+            }
+            name = f"eval_breathing_{tag}"
+            self.sh("eval", [self.us_train, "eval", "--config", self.write_config(name, c)])
+
+    def rust_eval(self) -> None:
+        """Rust closed loop with the exported networks; a failure is recorded, not fatal."""
+        logs = self.out / "rust_eval"
+        logs.mkdir(parents=True, exist_ok=True)
+        for old in logs.glob("*.mcap"):
+            old.unlink()
+        cfg_path = self.out / "configs" / "rust_eval.toml"
+        cfg_path.write_text(
+            rust_session_config(
+                self.cfg["sim_config"], self.out / "models", logs, self.cfg["rust_eval"]
+            )
+        )
+        result: dict[str, Any] = {"available": False, "config": str(cfg_path)}
+        rc, stdout = self.sh("rust_eval", [self.us_runtime, "--config", str(cfg_path)], False)
+        log_text = (self.out / "logs" / "rust_eval.log").read_text()
+        mcaps = sorted(logs.glob("*.mcap"))
+        if rc != 0 or not mcaps:
+            tail = [ln for ln in log_text.splitlines() if ln.strip()][-3:]
+            result["reason"] = f"us-runtime exited {rc}" + (": " + " | ".join(tail) if tail else "")
+        else:
+            rc2, js = self.sh("rust_eval", [self.us_runtime, "inspect", str(mcaps[-1]), "--json"])
+            result.update(available=True, log=str(mcaps[-1]), inspect=json.loads(js), stdout=stdout)
+        (logs / "rust_eval.json").write_text(json.dumps(result, indent=2) + "\n")
+
+    def report(self) -> None:
+        """report/index.md + index.html from the run's outputs."""
+        from us_train import report
+
+        report.generate(self.out, Path(self.cfg["report"]), timings=self.timings)
+
+    def run(self, start: str = "record") -> None:
+        """Runs the stages from ``start`` on, then the report."""
+        t0 = time.perf_counter()
+        if start == "record":
+            self.timings = {"stages": {}, "commands": {}}
+        todo = [] if start == "report" else STAGES[STAGES.index(start) :]
+        for stage in todo:
+            self.timed(stage, getattr(self, stage))
+        self.timings["total_s"] = round(  # every stage of the last full run, report excluded
+            sum(v for k, v in self.timings["stages"].items() if k != "report"), 2
+        )
+        self.timings["this_invocation_s"] = round(time.perf_counter() - t0, 2)
+        self.save_timings()
+        self.timed("report", self.report)
+        self.report()  # again, so the report's own time is in the report
+        print(f"[demo] report: {self.cfg['report']}/index.md ({self.timings['total_s']:.0f} s)")
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Entry point of ``python -m us_train.demo``."""
+    p = argparse.ArgumentParser(prog="us_train.demo", description=__doc__.split("\n\n")[0])
+    p.add_argument("--scale", default="default", help="configs/demo/<SCALE>.toml")
+    p.add_argument("--config", help="a scale config file (overrides --scale)")
+    p.add_argument("--from", dest="start", default="record", choices=[*STAGES, "report"])
+    a = p.parse_args(argv)
+    root = Path.cwd()
+    path = a.config or root / "configs" / "demo" / f"{a.scale}.toml"
+    if not Path(path).exists():
+        raise SystemExit(f"demo: no config {path}; expected configs/demo/{{default,paper}}.toml")
+    Pipeline(load_scale(path), root).run(a.start)
+
+
+if __name__ == "__main__":
+    main()

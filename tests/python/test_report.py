@@ -1,0 +1,213 @@
+"""The demo's report generator on tiny hand-made run directories, and the demo's config logic."""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+from us_train import demo, report
+from us_train.data.video import Mp4Writer
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _episode(phantom: int, success: bool, overshoot: bool, dist: float, q: list[float]) -> dict:
+    return {
+        "success": success,
+        "overshoot": overshoot,
+        "steps_to_target": 3 if success else None,
+        "final_distance_m": dist,
+        "final_angle_rad": 0.01,
+        "final_centroid_offset_mm": 1.0,
+        "peak_force_n": 9.0,
+        "steps": len(q) - 1,
+        "phantom_seed": phantom,
+        "start_seed": 7,
+        "q_trace": q,
+    }
+
+
+def _summary(eps: list[dict]) -> dict:
+    steps = [e["steps_to_target"] for e in eps if e["steps_to_target"] is not None]
+    return {
+        "episodes": len(eps),
+        "success_rate": float(np.mean([e["success"] for e in eps])),
+        "overshoot_rate": float(np.mean([e["overshoot"] for e in eps])),
+        "mean_final_distance_m": float(np.mean([e["final_distance_m"] for e in eps])),
+        "mean_final_angle_rad": 0.01,
+        "mean_steps_to_target": float(np.mean(steps)) if steps else None,
+        "max_peak_force_n": 9.0,
+        "mean_final_q": float(np.mean([e["q_trace"][-1] for e in eps])),
+    }
+
+
+def _write(path: Path, obj) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(obj))
+
+
+def make_run(tmp: Path, overshoot: bool = True) -> Path:
+    """A run directory with every file the report reads, breathing-on eval left out."""
+    run = tmp / "run"
+    _write(
+        run / "dataset.json",
+        {
+            "path": "logs/demos.mcap",
+            "status": "complete",
+            "file_size": 2_000_000,
+            "episodes": [
+                {"index": 0, "phantom_seed": 0, "outcome": "reached", "samples": 91},
+                {"index": 1, "phantom_seed": 1, "outcome": "reached", "samples": 42},
+            ],
+            "labels": {"acceptable": 75, "not_acceptable": 58},
+            "force": {"mean_normal_n": 7.8, "max_normal_n": 8.1},
+        },
+    )
+    _write(
+        run / "bc" / "results.json",
+        {"initial_val_loss": 0.9, "zero_action_val_loss": 1.0, "best_val_loss": 0.4321,
+         "best_epoch": 3, "train_samples": 100, "val_samples": 33, "num_parameters": 1234},
+    )  # fmt: skip
+    split = {"accuracy": 0.9, "balanced_accuracy": 0.85, "majority_rate": 0.55, "samples": 10}
+    _write(run / "quality" / "results.json", {"train": split, "val": {**split, "accuracy": 0.8}})
+    _write(
+        run / "post_opt" / "rounds.json",
+        [{"labelled_states": 40, "human_win_rate": 0.25, "tie_rate": 0.5,
+          "mean_reward_policy": 0.01, "mean_reward_human": 0.02,
+          "exploration_success_rate": 0.5, "mean_final_distance_m": 0.004}],
+    )  # fmt: skip
+    q_over = [0.1, 0.5, 0.9, 0.95, 0.1, 0.05]
+    q_stop = [0.1, 0.4, 0.85, 0.9, 0.92, 0.93]
+    pre = [
+        _episode(1000, False, overshoot, 0.02, q_over if overshoot else [0.1] * 6),
+        _episode(1001, False, False, 0.03, [0.1] * 6),
+    ]
+    opt = [
+        _episode(1000, True, False, 0.002, q_stop),
+        _episode(1001, False, False, 0.01, [0.2] * 6),
+    ]
+    ev = {
+        "config": {"phantom_seeds": [1000, 1001], "episodes_per_phantom": 1, "start_seed": 5,
+                   "max_steps": 5},
+        "policies": {
+            "pre-trained": {"summary": _summary(pre), "episodes": pre},
+            "optimized": {"summary": _summary(opt), "episodes": opt},
+        },
+    }  # fmt: skip
+    _write(run / "eval_breathing_off" / "eval.json", ev)
+    vids = run / "eval_breathing_off" / "videos"
+    for name, i, q in (("pre-trained", 0, q_over), ("optimized", 0, q_stop)):
+        with Mp4Writer(vids / f"{name}_phantom1000_{i}.mp4", fps=2.0) as w:
+            for t in range(len(q)):
+                w.write(np.full((32, 32), 40 * t, dtype=np.uint8))
+    _write(
+        run / "rust_eval" / "rust_eval.json",
+        {"available": False, "config": "x.toml", "reason": "us-runtime exited 1: not implemented"},
+    )
+    _write(
+        run / "timings.json",
+        {"scale": "default", "stages": {"record": 1.5, "bc": 10.25},
+         "commands": {"record": [f"{Path.cwd()}/target/debug/us-runtime record --demos 2"]}},
+    )  # fmt: skip
+    return run
+
+
+def test_report_tables_come_from_the_run(tmp_path):
+    """Every number in the tables is the one in the run's JSON; missing parts say so."""
+    run = make_run(tmp_path)
+    md = report.generate(run, tmp_path / "report").read_text()
+    # Dataset: episodes, summed samples and label counts of the inspect JSON.
+    assert "| demonstrations (episodes) | 2 |" in md
+    assert "| samples (10 Hz) | 133 |" in md
+    assert "| acceptable (standard plane) | 75 |" in md
+    # Quality accuracy beside the reference's numbers.
+    assert "| validation | 10 | 80.0 % | 85.0 % | 55.0 % | 95.04 % |" in md
+    # Comparison: 0/2 vs 1/2 successes, 1/2 vs 0/2 overshoots, mean distances 25.0 / 6.0 mm.
+    assert re.search(r"\| off \| behaviour-cloned \| 2 \| 0\.0 % \| 50\.0 % \| 25\.0 \|", md)
+    assert re.search(r"\| off \| post-optimized \| 2 \| 50\.0 % \| 0\.0 % \| 6\.0 \|", md)
+    assert "**better than**" in md
+    assert "Breathing on: not available" in md
+    # The Rust step failed: its reason is reported, not hidden.
+    assert "Not available: us-runtime exited 1: not implemented" in md
+    # Timings: per stage and the sum; commands without the machine's absolute path.
+    assert "| **whole demo** (record → report) | **11.8** |" in md
+    assert "\ntarget/debug/us-runtime record --demos 2\n" in md
+
+
+def test_report_strips_videos_and_html(tmp_path):
+    """Strips are drawn from the eval's MP4s, the MP4s are linked, HTML has the same tables."""
+    run = make_run(tmp_path)
+    out = tmp_path / "report"
+    md = report.generate(run, out).read_text()
+    for stem in ("bc_overshoot", "optimized_target"):
+        assert (out / f"{stem}.png").stat().st_size > 1000
+        assert (out / f"{stem}.mp4").stat().st_size > 0
+        assert f"]({stem}.mp4)" in md
+    page = (out / "index.html").read_text()
+    assert page.startswith("<!DOCTYPE html>")
+    n_md_rows = sum(1 for ln in md.splitlines() if ln.startswith("| ") and "---" not in ln)
+    assert page.count("<tr>") == n_md_rows
+    assert '<a href="bc_overshoot.mp4">' in page
+
+
+def test_report_says_when_nothing_overshoots(tmp_path):
+    """No overshooting behaviour-cloned scan: the report says so instead of showing one."""
+    run = make_run(tmp_path, overshoot=False)
+    out = tmp_path / "report"
+    md = report.generate(run, out).read_text()
+    assert "No behaviour-cloned scan that overshoots" in md
+    assert not (out / "bc_overshoot.png").exists()
+
+
+def test_verdict_says_when_optimized_is_not_better():
+    """Equal success, more overshoot: 'worse than', never a flattering default."""
+    pre = {"success_rate": 0.5, "overshoot_rate": 0.0, "mean_final_distance_m": 0.01}
+    opt = {"success_rate": 0.5, "overshoot_rate": 0.5, "mean_final_distance_m": 0.005}
+    assert "**worse than**" in report.verdict({"pre-trained": pre, "optimized": opt})
+    assert "**no different from**" in report.verdict({"pre-trained": pre, "optimized": pre})
+
+
+@pytest.mark.parametrize("scale", ["default", "paper"])
+def test_demo_scale_configs_load(scale):
+    """Both shipped scale configs have every table; paper scale records 100 demonstrations."""
+    cfg = demo.load_scale(ROOT / "configs" / "demo" / f"{scale}.toml")
+    assert all(int(s) >= 1000 for s in cfg["eval"]["phantom_seeds"])
+    if scale == "paper":
+        assert cfg["record"]["demos"] == 100
+
+
+def test_demo_config_errors_name_the_problem(tmp_path):
+    """A missing table and an unknown key are errors that name them."""
+    p = tmp_path / "bad.toml"
+    text = (ROOT / "configs" / "demo" / "default.toml").read_text()
+    p.write_text(text.replace("[post_opt]", "[post_optimisation]"))
+    with pytest.raises(
+        ValueError, match=r"missing .*'post_opt'.*unknown keys \['post_optimisation'\]"
+    ):
+        demo.load_scale(p)
+
+
+def test_rust_session_config_is_a_held_out_onnx_session(tmp_path):
+    """The Rust run's config keeps the sim, scans held-out phantoms, and uses the exports."""
+    sim = ROOT / "configs" / "demo" / "sim_breathing.toml"
+    text = demo.rust_session_config(
+        str(sim), tmp_path / "models", tmp_path / "logs", {"phantom_seed": 1003, "episodes": 2}
+    )
+    cfg = tomllib.loads(text)
+    assert cfg["policy"]["kind"] == "onnx"
+    assert cfg["policy"]["policy_onnx"].endswith("policy.onnx")
+    assert cfg["phantom"] == {
+        "seed": 1003,
+        "breathing_amplitude_m": 0.01,
+        "breathing_period_s": 4.0,
+    }
+    with pytest.raises(ValueError, match="held-out"):
+        demo.rust_session_config(str(sim), tmp_path, tmp_path, {"phantom_seed": 5, "episodes": 1})
