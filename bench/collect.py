@@ -26,6 +26,7 @@ BENCHMARKS: list[tuple[str, list[str]]] = [
     ("log", ["cargo", "run", "-q", "--release", "-p", "us_log", "--example", "bench_log", "--", "--json"]),
     ("ipc", ["cargo", "run", "-q", "--release", "-p", "us_runtime", "--example", "bench_ipc", "--", "--json"]),
     ("train", [sys.executable, "-m", "us_train.bench", "--json"]),
+    ("infer", [sys.executable, "-m", "us_train.bench_infer", "--json"]),
 ]
 
 

@@ -406,17 +406,47 @@ impl Config {
         check_range("probe.dynamic_range_db", pr.dynamic_range_db, 20.0, 100.0)?;
         check_range("probe.gain_db", pr.gain_db, -40.0, 40.0)?;
         let c = &self.contact;
-        check_range("contact.stiffness_n_per_m", c.stiffness_n_per_m, 50.0, 5000.0)?;
-        check_range("contact.stiffening_exponent", c.stiffening_exponent, 1.0, 4.0)?;
-        check_range("contact.stiffening_depth_m", c.stiffening_depth_m, 0.002, 0.1)?;
-        check_range("contact.damping_n_s_per_m", c.damping_n_s_per_m, 0.0, 1000.0)?;
-        check_range("contact.friction_coefficient", c.friction_coefficient, 0.0, 1.5)?;
+        check_range(
+            "contact.stiffness_n_per_m",
+            c.stiffness_n_per_m,
+            50.0,
+            5000.0,
+        )?;
+        check_range(
+            "contact.stiffening_exponent",
+            c.stiffening_exponent,
+            1.0,
+            4.0,
+        )?;
+        check_range(
+            "contact.stiffening_depth_m",
+            c.stiffening_depth_m,
+            0.002,
+            0.1,
+        )?;
+        check_range(
+            "contact.damping_n_s_per_m",
+            c.damping_n_s_per_m,
+            0.0,
+            1000.0,
+        )?;
+        check_range(
+            "contact.friction_coefficient",
+            c.friction_coefficient,
+            0.0,
+            1.5,
+        )?;
         check_range("contact.force_noise_n", c.force_noise_n, 0.0, 5.0)?;
         check_range("contact.torque_noise_nm", c.torque_noise_nm, 0.0, 0.5)?;
         check_range("contact.force_bias_n", c.force_bias_n, -5.0, 5.0)?;
         let k = &self.controller;
         check_range("controller.force_limit_n", k.force_limit_n, 1.0, 50.0)?;
-        check_range("controller.force_min_n", k.force_min_n, 0.0, k.force_limit_n)?;
+        check_range(
+            "controller.force_min_n",
+            k.force_min_n,
+            0.0,
+            k.force_limit_n,
+        )?;
         check_range(
             "controller.force_max_n",
             k.force_max_n,
@@ -429,7 +459,12 @@ impl Config {
             k.force_min_n,
             k.force_max_n,
         )?;
-        check_range("controller.max_translation_m", k.max_translation_m, 1e-5, 0.1)?;
+        check_range(
+            "controller.max_translation_m",
+            k.max_translation_m,
+            1e-5,
+            0.1,
+        )?;
         check_range("controller.max_rotation_rad", k.max_rotation_rad, 1e-4, 1.0)?;
         check_range("controller.admittance_gain", k.admittance_gain, 0.0, 0.1)?;
         check_range(
@@ -444,25 +479,50 @@ impl Config {
             0.1,
             100.0,
         )?;
-        check_range("controller.max_linear_speed_m_s", k.max_linear_speed_m_s, 1e-4, 0.5)?;
+        check_range(
+            "controller.max_linear_speed_m_s",
+            k.max_linear_speed_m_s,
+            1e-4,
+            0.5,
+        )?;
         check_range(
             "controller.max_angular_speed_rad_s",
             k.max_angular_speed_rad_s,
             1e-3,
             3.0,
         )?;
-        check_range("controller.force_nudge_n_per_m", k.force_nudge_n_per_m, 0.0, 1e5)?;
+        check_range(
+            "controller.force_nudge_n_per_m",
+            k.force_nudge_n_per_m,
+            0.0,
+            1e5,
+        )?;
         for (i, axis) in ["x", "y", "z"].iter().enumerate() {
             let lo_key = format!("controller.workspace_min_m[{i}] ({axis})");
             let hi_key = format!("controller.workspace_max_m[{i}] ({axis})");
             // UR5e reach is 0.85 m: a box beyond 1 m around the base cannot be reached anyway.
             check_range(&lo_key, k.workspace_min_m[i], -1.0, 1.0)?;
-            check_range(&hi_key, k.workspace_max_m[i], k.workspace_min_m[i] + 1e-3, 1.0)?;
+            check_range(
+                &hi_key,
+                k.workspace_max_m[i],
+                k.workspace_min_m[i] + 1e-3,
+                1.0,
+            )?;
         }
         check_range("controller.max_tilt_rad", k.max_tilt_rad, 0.05, 1.5)?;
         let so = &self.sonographer;
-        check_range("sonographer.position_noise_m", so.position_noise_m, 0.0, 0.01)?;
-        check_range("sonographer.rotation_noise_rad", so.rotation_noise_rad, 0.0, 0.2)?;
+        check_range(
+            "sonographer.position_noise_m",
+            so.position_noise_m,
+            0.0,
+            0.01,
+        )?;
+        check_range(
+            "sonographer.rotation_noise_rad",
+            so.rotation_noise_rad,
+            0.0,
+            0.2,
+        )?;
         check_range("sonographer.bias_m", so.bias_m, 0.0, 0.01)?;
         check_range("sonographer.speed_variation", so.speed_variation, 0.0, 0.9)?;
         check_range(
@@ -478,7 +538,11 @@ impl Config {
             0.9,
         )?;
         let l = &self.logging;
-        check_one_of("logging.compression", &l.compression, &["zstd", "lz4", "none"])?;
+        check_one_of(
+            "logging.compression",
+            &l.compression,
+            &["zstd", "lz4", "none"],
+        )?;
         check_range(
             "logging.chunk_size_bytes",
             l.chunk_size_bytes as f64,
@@ -488,7 +552,12 @@ impl Config {
         let po = &self.policy;
         check_one_of("policy.kind", &po.kind, &["sonographer", "onnx"])?;
         check_range("policy.episodes", po.episodes as f64, 1.0, 100_000.0)?;
-        check_range("policy.converge_steps", po.converge_steps as f64, 1.0, 10_000.0)?;
+        check_range(
+            "policy.converge_steps",
+            po.converge_steps as f64,
+            1.0,
+            10_000.0,
+        )?;
         Ok(())
     }
 
@@ -546,7 +615,10 @@ mod tests {
     #[test]
     fn setpoint_must_sit_inside_the_force_band() {
         let err = Config::parse("[controller]\nforce_setpoint_n = 18.0\n", "t").unwrap_err();
-        assert!(err.to_string().contains("controller.force_setpoint_n"), "{err}");
+        assert!(
+            err.to_string().contains("controller.force_setpoint_n"),
+            "{err}"
+        );
     }
 
     #[test]

@@ -21,14 +21,14 @@
 
 use std::path::{Path, PathBuf};
 
-use rayon::prelude::*;
-use us_core::config::Config;
-use us_core::controller::{ActionStatus, ControllerCounters};
-use us_core::IMAGE_SIZE;
 use crate::{
     ActionRecord, EpisodeStart, LabelRecord, LinkTransform, LogError, LogOptions, LogWriter,
     SampleRecord,
 };
+use rayon::prelude::*;
+use us_core::config::Config;
+use us_core::controller::{ActionStatus, ControllerCounters};
+use us_core::IMAGE_SIZE;
 use us_sim::env::{Env, EnvError, StartPose};
 use us_sim::sonographer::{ExpertParams, Sonographer};
 
@@ -305,7 +305,14 @@ fn write_demo(
         start_orientation: demo.start_orientation,
     })?;
     for s in &demo.samples {
-        write_state(w, robot, offset_ns + s.state.time_ns, &s.state, s.action, None)?;
+        write_state(
+            w,
+            robot,
+            offset_ns + s.state.time_ns,
+            &s.state,
+            s.action,
+            None,
+        )?;
     }
     let end = offset_ns + demo.end_time_ns;
     w.end_episode(end, demo.outcome)?;

@@ -78,7 +78,10 @@ fn check_log(e: &EpisodeData) {
     for i in 0..e.n - 1 {
         for a in 0..3 {
             let moved = e.position[(i + 1) * 3 + a] - e.position[i * 3 + a];
-            assert!((e.action[i * 7 + a] - moved).abs() < 1e-12, "sample {i} axis {a}");
+            assert!(
+                (e.action[i * 7 + a] - moved).abs() < 1e-12,
+                "sample {i} axis {a}"
+            );
         }
     }
 }
@@ -97,7 +100,11 @@ fn lateral_motion(e: &EpisodeData) -> (f64, f64) {
     let p0 = nalgebra::Vector3::new(e.position[0], e.position[1], e.position[2]);
     let (mut lat, mut rot): (f64, f64) = (0.0, 0.0);
     for i in 0..e.n {
-        let p = nalgebra::Vector3::new(e.position[i * 3], e.position[i * 3 + 1], e.position[i * 3 + 2]);
+        let p = nalgebra::Vector3::new(
+            e.position[i * 3],
+            e.position[i * 3 + 1],
+            e.position[i * 3 + 2],
+        );
         let d = p - p0;
         lat = lat.max((d - axis * d.dot(&axis)).norm());
         let o = quat::from_wxyz([
@@ -119,12 +126,14 @@ fn sonographer(cfg: &Config) -> Box<dyn PolicySource> {
 #[test]
 fn single_process_sonographer_session_logs_a_readable_episode() {
     let t = TestSession::new("single");
-    let cfg = config("[sim]\nmax_episode_s = 8.0\ncontrol_rate_hz = 10.0\n[policy]\nconverge_steps = 3\n");
+    let cfg = config(
+        "[sim]\nmax_episode_s = 8.0\ncontrol_rate_hz = 10.0\n[policy]\nconverge_steps = 3\n",
+    );
     let log = t.log("single.mcap");
     let r = run_session(&cfg, &t.ipc, &log, sonographer(&cfg)).unwrap();
     assert_eq!(r.sim.episodes.len(), 1);
     let ep = &r.sim.episodes[0];
-    let read = us_log::read_episodes_with_report(&log).unwrap();
+    let read = us_log::episodes::read_episodes_with_report(&log).unwrap();
     assert!(read.report.is_complete(), "the session log is finished");
     assert!(
         read.report.metadata_value("us.config", "toml").is_some(),
@@ -145,7 +154,10 @@ fn single_process_sonographer_session_logs_a_readable_episode() {
         assert_eq!(ep.outcome, "converged", "{ep:?}");
     }
     if ep.outcome == "converged" {
-        assert!(e.label[e.n - 2..].iter().all(|&l| l), "converged on acceptable labels");
+        assert!(
+            e.label[e.n - 2..].iter().all(|&l| l),
+            "converged on acceptable labels"
+        );
         assert!(ep.sim_s < cfg.sim.max_episode_s);
     } else {
         assert!((ep.sim_s - cfg.sim.max_episode_s).abs() < 1e-9);
@@ -185,12 +197,21 @@ impl Node {
                 assert!(status.success(), "node {} failed: {status}", self.name);
                 break;
             }
-            assert!(start.elapsed() < timeout, "node {} did not finish", self.name);
+            assert!(
+                start.elapsed() < timeout,
+                "node {} did not finish",
+                self.name
+            );
             std::thread::sleep(Duration::from_millis(20));
         }
         let mut out = String::new();
         use std::io::Read;
-        self.child.stdout.take().unwrap().read_to_string(&mut out).unwrap();
+        self.child
+            .stdout
+            .take()
+            .unwrap()
+            .read_to_string(&mut out)
+            .unwrap();
         let v: serde_json::Value = serde_json::from_str(out.trim()).expect("one JSON line");
         assert_eq!(v["node"], self.name);
         v["report"].clone()
@@ -211,7 +232,12 @@ fn multi_process_session_matches_the_single_process_one() {
     let cfg_path = t.log("sim.toml");
     std::fs::write(&cfg_path, SHORT).unwrap();
     let multi_log = t.log("multi.mcap");
-    let logger = Node::spawn(&t, &cfg_path, "logger", &["--log", multi_log.to_str().unwrap()]);
+    let logger = Node::spawn(
+        &t,
+        &cfg_path,
+        "logger",
+        &["--log", multi_log.to_str().unwrap()],
+    );
     let controller = Node::spawn(&t, &cfg_path, "controller", &[]);
     let sim = Node::spawn(&t, &cfg_path, "sim", &[]);
     // The policy is a library user in this (another) process.
@@ -240,6 +266,7 @@ fn multi_process_session_matches_the_single_process_one() {
     let single = episodes_of(&single_log);
     let fresh_multi = sim["commands"][0].as_u64().unwrap();
     if fresh_multi == steps && r.sim.commands[0] == steps {
+        eprintln!("no deadline missed in either run: comparing bit for bit");
         assert_eq!(single[0].position, multi[0].position);
         assert_eq!(single[0].images, multi[0].images);
     }
@@ -265,6 +292,7 @@ fn assert_held(r: &SessionReport, log: &Path, cfg: &Config) {
     let e = &episodes_of(log)[0];
     check_log(e);
     let (lat, rot) = lateral_motion(e);
+    eprintln!("held: {lat:.2e} m across the beam, {rot:.2e} rad");
     // A 5 mm lateral step per period would have moved it by centimetres.
     assert!(lat < 1e-4, "probe moved {lat} m across the beam while held");
     assert!(rot < 1e-3, "probe turned {rot} rad while held");
@@ -273,7 +301,10 @@ fn assert_held(r: &SessionReport, log: &Path, cfg: &Config) {
         "peak {} N above the limit",
         r.sim.episodes[0].peak_force_n
     );
-    assert!(e.action_executed.iter().all(|&x| x), "zero actions are executed unclamped");
+    assert!(
+        e.action_executed.iter().all(|&x| x),
+        "zero actions are executed unclamped"
+    );
 }
 
 #[test]

@@ -56,13 +56,14 @@ pub fn run(args: &RecordArgs, config: Option<&Path>) -> anyhow::Result<()> {
     bar.set_prefix("recording");
     let started = Instant::now();
     let (mut samples, mut reached) = (0u64, 0u32);
-    let stats = record_demos_with_progress(&cfg, &path, args.demos, seed, &mut |d: &DemoSummary| {
-        samples += d.samples;
-        reached += u32::from(d.reached);
-        bar.set_message(format!("{samples} samples, {reached} reached"));
-        bar.inc(1);
-    })
-    .with_context(|| format!("recording into {}", path.display()))?;
+    let stats =
+        record_demos_with_progress(&cfg, &path, args.demos, seed, &mut |d: &DemoSummary| {
+            samples += d.samples;
+            reached += u32::from(d.reached);
+            bar.set_message(format!("{samples} samples, {reached} reached"));
+            bar.inc(1);
+        })
+        .with_context(|| format!("recording into {}", path.display()))?;
     bar.finish();
     let wall_s = started.elapsed().as_secs_f64();
     let sim_s = stats.samples as f64 / cfg.sim.sample_rate_hz;

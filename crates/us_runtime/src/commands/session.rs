@@ -75,7 +75,12 @@ pub fn run_session(
     // Each node opens its own iceoryx2 node inside its thread (ipc::Service ports stay on one thread).
     let spawn = |name: &'static str| thread::Builder::new().name(format!("us-{name}"));
     let logger = {
-        let (cfg, ipc, path, stop) = (cfg.clone(), ipc.clone(), log_path.to_path_buf(), stop.clone());
+        let (cfg, ipc, path, stop) = (
+            cfg.clone(),
+            ipc.clone(),
+            log_path.to_path_buf(),
+            stop.clone(),
+        );
         spawn("logger").spawn(move || {
             let r = LoggerNode::new(&cfg, &ipc, &path).and_then(|n| n.run(&stop));
             if r.is_err() {
@@ -142,7 +147,9 @@ pub fn summary(r: &SessionReport) -> String {
         r.sim.wall_s,
         r.sim.real_time_factor
     ));
-    s.push_str("  ep  phantom  outcome     steps  samples  dist mm  angle deg  peak N  limit ticks\n");
+    s.push_str(
+        "  ep  phantom  outcome     steps  samples  dist mm  angle deg  peak N  limit ticks\n",
+    );
     for e in &r.sim.episodes {
         s.push_str(&format!(
             "  {:>2}  {:>7}  {:<10}  {:>5}  {:>7}  {:>7.1}  {:>9.2}  {:>6.1}  {:>11}\n",

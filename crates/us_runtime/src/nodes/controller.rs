@@ -285,7 +285,11 @@ mod tests {
         assert!((cmd.dp[2] - 0.01).abs() < 1e-12, "{cmd:?}");
         assert!(cmd.dp[0].abs() < 1e-12 && cmd.dp[1].abs() < 1e-12);
         let (_, kind) = g.decide(None, f64::NAN, DOWN);
-        assert_eq!(kind, CommandKind::Retract, "an unreadable force is treated as too high");
+        assert_eq!(
+            kind,
+            CommandKind::Retract,
+            "an unreadable force is treated as too high"
+        );
         let c = g.counters();
         assert_eq!((c.deadline_misses, c.retracts), (3, 2));
     }

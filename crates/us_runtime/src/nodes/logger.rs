@@ -22,12 +22,10 @@ use us_core::robot::Robot;
 use us_log::record::{log_options, write_state, StateRecord};
 use us_log::{ActionRecord, EpisodeStart, LabelRecord, LogWriter};
 
-use super::{
-    EpisodeEvent, EpisodeMsg, Outcome, SampleMetaMsg, StopFlag, PEER_TIMEOUT, POLL,
-};
+use super::{EpisodeEvent, EpisodeMsg, Outcome, SampleMetaMsg, StopFlag, PEER_TIMEOUT, POLL};
 use crate::ipc::{
-    ImageSubscriber, IpcConfig, IpcNode, JointStateMsg, ProbePoseMsg, QualityMsg,
-    TopicSubscriber, WrenchMsg,
+    ImageSubscriber, IpcConfig, IpcNode, JointStateMsg, ProbePoseMsg, QualityMsg, TopicSubscriber,
+    WrenchMsg,
 };
 
 /// What the logger wrote.
@@ -239,9 +237,13 @@ impl LoggerNode {
                 if let Some(prev) = self.open {
                     self.close_episode(prev)?;
                 }
-                let begin = self.events.get(&episode).and_then(|e| e.0).with_context(|| {
-                    format!("samples of episode {episode} arrived before its begin event")
-                })?;
+                let begin = self
+                    .events
+                    .get(&episode)
+                    .and_then(|e| e.0)
+                    .with_context(|| {
+                        format!("samples of episode {episode} arrived before its begin event")
+                    })?;
                 let index = u32::try_from(begin.index).context("episode index exceeds u32")?;
                 self.writer()?.begin_episode(EpisodeStart {
                     index,
@@ -260,7 +262,10 @@ impl LoggerNode {
                     rotation_clamps: m.rotation_clamps as u32,
                 };
                 let quality = self.qualities.get(&prev.time_ns).copied();
-                let w = self.writer.as_mut().context("the log is already finished")?;
+                let w = self
+                    .writer
+                    .as_mut()
+                    .context("the log is already finished")?;
                 write_state(w, &self.robot, prev.time_ns, &prev.state, action, quality)?;
                 self.qualities = self.qualities.split_off(&(prev.time_ns + 1));
                 self.report.samples += 1;

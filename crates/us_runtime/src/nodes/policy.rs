@@ -99,7 +99,9 @@ pub fn source_for(cfg: &Config) -> anyhow::Result<Box<dyn PolicySource>> {
             cfg.policy.policy_onnx,
             cfg.policy.quality_onnx
         ),
-        other => anyhow::bail!("policy.kind {other:?} is unknown: expected \"sonographer\" or \"onnx\""),
+        other => {
+            anyhow::bail!("policy.kind {other:?} is unknown: expected \"sonographer\" or \"onnx\"")
+        }
     }
 }
 
@@ -176,8 +178,7 @@ impl PolicyNode {
     /// The observation at `time_ns`, if all its sensors have arrived.
     fn observation(&self, time_ns: u64) -> Option<Observation> {
         let (img, pose, wrench) = (self.image.as_ref()?, self.pose?, self.wrench?);
-        if img.header().time_ns != time_ns || pose.time_ns != time_ns || wrench.time_ns != time_ns
-        {
+        if img.header().time_ns != time_ns || pose.time_ns != time_ns || wrench.time_ns != time_ns {
             return None;
         }
         Some(Observation {

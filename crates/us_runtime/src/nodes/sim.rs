@@ -17,9 +17,8 @@ use us_sim::env::{Env, EnvError, SampleRecord, StartPose};
 use us_sim::ground_truth::Errors;
 
 use super::{
-    sample_period_ns, CommandMsg, EpisodeEvent, EpisodeMsg, Outcome,
-    SampleMetaMsg, StopFlag, TickMsg, PEER_TIMEOUT, QUALITY_ACCEPTABLE, SMALL_ROTATION_RAD,
-    SMALL_TRANSLATION_M,
+    sample_period_ns, CommandMsg, EpisodeEvent, EpisodeMsg, Outcome, SampleMetaMsg, StopFlag,
+    TickMsg, PEER_TIMEOUT, QUALITY_ACCEPTABLE, SMALL_ROTATION_RAD, SMALL_TRANSLATION_M,
 };
 use crate::ipc::{
     ImagePublisher, IpcConfig, IpcNode, JointStateMsg, ProbePoseMsg, PublishError, QualityMsg,
@@ -164,7 +163,8 @@ impl Outputs {
             position: s.position.into(),
             orientation,
         };
-        self.poses.publish(ProbePoseMsg::from_pose(t, seq, &pose)?)?;
+        self.poses
+            .publish(ProbePoseMsg::from_pose(t, seq, &pose)?)?;
         self.wrenches
             .publish(WrenchMsg::new(t, seq, &Wrench::from_array(s.wrench)))?;
         self.joints.publish(JointStateMsg {
@@ -385,7 +385,10 @@ impl SimNode {
                 }
             }
             if stop.is_stopped() {
-                bail!("stopped while waiting for the command of period {}", self.period);
+                bail!(
+                    "stopped while waiting for the command of period {}",
+                    self.period
+                );
             }
             if start.elapsed() > PEER_TIMEOUT {
                 bail!(
@@ -468,8 +471,8 @@ impl SimNode {
             .latest_q
             .is_some_and(|(t, q)| t == cmd.time_ns && q >= QUALITY_ACCEPTABLE);
         let small = is_small(&r.outcome.executed, orientation_before);
-        let accepted = r.outcome.status == ActionStatus::Accepted
-            || r.outcome.status == ActionStatus::Clamped;
+        let accepted =
+            r.outcome.status == ActionStatus::Accepted || r.outcome.status == ActionStatus::Clamped;
         ep.settled = if (r.acceptable || q_ok) && small && accepted {
             ep.settled + 1
         } else {

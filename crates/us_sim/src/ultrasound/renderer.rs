@@ -7,7 +7,9 @@ use us_core::config::ProbeConfig;
 use us_core::IMAGE_SIZE;
 
 use super::geometry::FanGeometry;
-use super::speckle::{field_correlation, ScattererField, LATTICE_N, LATTICE_SPACING_M, NODE_QUANT};
+use super::speckle::{
+    field_correlation, ScattererField, F32_COORD_LIMIT, LATTICE_N, LATTICE_SPACING_M, NODE_QUANT,
+};
 use crate::phantom::{reflection_coefficient, Phantom, Tissue, TissueSample, TISSUE_COUNT};
 
 /// Pixels of one image (`IMAGE_SIZE * IMAGE_SIZE`).
@@ -313,6 +315,15 @@ impl Core {
         }
         let dr = probe.dynamic_range_db as f32;
         let ranges: Vec<f64> = (0..ns).map(|k| g.sample_range(k)).collect();
+        // Lattice coordinates along a line are origin (< one period) + range
+        // + breathing shift (< one period) + elevation tap: the f32 path needs
+        // them within F32_COORD_LIMIT (a validated probe reaches ~630 of 896).
+        let reach = (g.radius_m + g.depth_m) / LATTICE_SPACING_M + 2.0 * LATTICE_N as f64 + 2.0;
+        assert!(
+            reach < F32_COORD_LIMIT as f64,
+            "probe radius + depth {} m is too long for the speckle lattice's f32 coordinates",
+            g.radius_m + g.depth_m
+        );
         let ranges32 = ranges.iter().map(|&r| r as f32).collect();
         Self {
             geometry: g,
