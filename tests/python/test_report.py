@@ -168,11 +168,16 @@ def test_report_says_when_nothing_overshoots(tmp_path):
 
 
 def test_verdict_says_when_optimized_is_not_better():
-    """Equal success, more overshoot: 'worse than', never a flattering default."""
+    """Equal success: more overshoot and farther is 'worse', a trade-off is 'not clearly
+    better', never a flattering default."""
     pre = {"success_rate": 0.5, "overshoot_rate": 0.0, "mean_final_distance_m": 0.01}
-    opt = {"success_rate": 0.5, "overshoot_rate": 0.5, "mean_final_distance_m": 0.005}
-    assert "**worse than**" in report.verdict({"pre-trained": pre, "optimized": opt})
+    worse = {**pre, "overshoot_rate": 0.5, "mean_final_distance_m": 0.02}
+    mixed = {**pre, "overshoot_rate": 0.5, "mean_final_distance_m": 0.005}
+    assert "**worse than**" in report.verdict({"pre-trained": pre, "optimized": worse})
+    assert "**not clearly better than**" in report.verdict({"pre-trained": pre, "optimized": mixed})
     assert "**no different from**" in report.verdict({"pre-trained": pre, "optimized": pre})
+    none = {**pre, "success_rate": 0.0}
+    assert "neither reaches" in report.verdict({"pre-trained": none, "optimized": none})
 
 
 @pytest.mark.parametrize("scale", ["default", "paper"])
@@ -211,3 +216,34 @@ def test_rust_session_config_is_a_held_out_onnx_session(tmp_path):
     }
     with pytest.raises(ValueError, match="held-out"):
         demo.rust_session_config(str(sim), tmp_path, tmp_path, {"phantom_seed": 5, "episodes": 1})
+
+
+SESSION_STDOUT = """session us/run1-2: 2 episode(s), 36.0 s sim in 9.0 s wall (rtf 4.0)
+  ep  phantom  outcome     steps  samples  dist mm  angle deg  peak N  limit ticks
+   0     1000  reached        12       60      1.5       0.80     8.3            0
+   1     1001  timeout        60      300     21.0      12.50     9.1            0
+  commands: 72 fresh, 0 held (late), 0 held (rejected NaN/inf), 0 retract
+"""
+
+
+def test_report_rust_closed_loop_from_log_and_summary(tmp_path):
+    """A Rust run that worked: outcomes from its inspected log, errors from its summary."""
+    run = make_run(tmp_path)
+    inspect = {
+        "episodes": [
+            {"index": 0, "phantom_seed": 1000, "outcome": "reached", "samples": 60,
+             "duration_s": 6.0},
+            {"index": 1, "phantom_seed": 1001, "outcome": "timeout", "samples": 300,
+             "duration_s": 30.0},
+        ],
+        "force": {"max_normal_n": 9.05},
+    }  # fmt: skip
+    _write(
+        run / "rust_eval" / "rust_eval.json",
+        {"available": True, "log": "s.mcap", "inspect": inspect, "stdout": SESSION_STDOUT},
+    )
+    md = report.generate(run, tmp_path / "report").read_text()
+    assert "| 0 | 1000 | reached | 60 | 6.0 | 1.5 | 0.8 | 8.3 |" in md
+    assert "| 1 | 1001 | timeout | 300 | 30.0 | 21.0 | 12.5 | 9.1 |" in md
+    assert "1 of 2 episodes reached the target" in md
+    assert set(report.parse_session_summary(SESSION_STDOUT)) == {0, 1}

@@ -93,3 +93,21 @@ def test_example_configs_parse():
         cfg = common.load_config(cls, d / f"{name}.toml")
         assert isinstance(cfg, cls)
     assert bc.BCConfig(model="paper").model_config().image_fc == [4096, 4096]
+
+
+def test_action_loss_weights_rescale_to_mean_one_and_weight_the_mse():
+    import torch
+
+    assert bc.loss_weights([]) is None
+    w = bc.loss_weights([3, 3, 1, 1, 1, 1, 1])
+    assert float(w.mean()) == pytest.approx(1.0)
+    assert float(w[0] / w[2]) == pytest.approx(3.0)
+    pred = torch.zeros(4, 7)
+    target = torch.zeros(4, 7)
+    target[:, 0] = 1.0  # all the error sits in dpx
+    plain = float(bc.action_mse(pred, target, None))
+    assert plain == pytest.approx(1.0 / 7.0)
+    assert float(bc.action_mse(pred, target, w)) == pytest.approx(float(w[0]) / 7.0)
+    for bad in ([1, 2, 3], [1, 1, 1, 1, 1, 1, -1], [0] * 7):
+        with pytest.raises(ValueError, match="action_loss_weights"):
+            bc.BCConfig(data=["x"], action_loss_weights=bad)

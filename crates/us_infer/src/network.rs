@@ -289,11 +289,13 @@ impl Network {
         wrench: &[f64; 6],
     ) -> Result<&[f64]> {
         let (o, w) = check_inputs(image, orientation, wrench)?;
-        let t = Arc::make_mut(&mut self.image);
+        let path = &self.onnx_path;
         let terr = |e: TractError| InferError::Runtime {
-            path: PathBuf::new(),
+            path: path.clone(),
             msg: format!("{e:#}"),
         };
+        // Unshared after the previous step (tract dropped its clones), so no copy happens.
+        let t = Arc::make_mut(&mut self.image);
         let mut view = t.try_as_plain_ram_mut().map_err(terr)?;
         match self.image_dtype {
             Dtype::F32 => {

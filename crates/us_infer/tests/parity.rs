@@ -327,3 +327,24 @@ fn walk(p: &Path) -> u64 {
         })
         .sum()
 }
+
+#[test]
+fn uint8_image_graph_matches_torch() {
+    let d = data_dir().join("u8");
+    let mut p = PolicyNetwork::from_dir(&d).unwrap();
+    assert_eq!(
+        p.network().sidecar().image_dtype(),
+        Some(us_infer::Dtype::U8)
+    );
+    let want = Npy::read("u8/action.npy").f32();
+    for (i, o) in observations().iter().enumerate() {
+        let got = p.act(o).unwrap().to_array();
+        for k in 0..7 {
+            let (g, w) = (got[k] as f32, want[i * 7 + k]);
+            assert!(
+                close(g, w),
+                "sample {i} action[{k}]: tract {g:e}, torch {w:e}"
+            );
+        }
+    }
+}

@@ -278,8 +278,10 @@ class Pipeline:
         log_text = (self.out / "logs" / "rust_eval.log").read_text()
         mcaps = sorted(logs.glob("*.mcap"))
         if rc != 0 or not mcaps:
-            tail = [ln for ln in log_text.splitlines() if ln.strip()][-3:]
-            result["reason"] = f"us-runtime exited {rc}" + (": " + " | ".join(tail) if tail else "")
+            said = [ln for ln in log_text.splitlines() if ln.strip() and not ln.startswith("$ ")]
+            result["reason"] = f"us-runtime exited {rc}" + (
+                ": " + " ".join(said[-3:]) if said else ""
+            )
         else:
             rc2, js = self.sh("rust_eval", [self.us_runtime, "inspect", str(mcaps[-1]), "--json"])
             result.update(available=True, log=str(mcaps[-1]), inspect=json.loads(js), stdout=stdout)

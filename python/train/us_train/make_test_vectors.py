@@ -10,6 +10,8 @@ running statistics, exports it through the project's exporter (legacy, opset 17)
     nan/policy.onnx, nan/policy.json, nan/quality.onnx, nan/quality.json
         a micro network whose head biases are NaN: every output is NaN for any input, the way a
         diverged training run would export; crates/us_infer checks it reports NonFinite.
+    u8/policy.onnx, u8/policy.json, u8/quality.*, u8/action.npy
+        a micro network exported with a uint8 image input, and torch's actions on the inputs.
 
 The Rust test ``crates/us_infer/tests/parity.rs`` checks tract's outputs against these.
 Everything is deterministic given the seed (torch CPU kernels, fixed numpy generator).
@@ -75,9 +77,11 @@ def micro_config() -> DengConfig:
     )
 
 
-def write_pair(model: DengPolicy, out: Path, seed: int, allow_nan: bool = False) -> None:
+def write_pair(
+    model: DengPolicy, out: Path, seed: int, allow_nan: bool = False, image_dtype: str = "float32"
+) -> None:
     """Exports policy and quality of ``model`` into ``out`` with their sidecars."""
-    cfg = export.ExportConfig(out=str(out), seed=seed)
+    cfg = export.ExportConfig(out=str(out), seed=seed, image_dtype=image_dtype)
     for kind in ("policy", "quality"):
         path = export.export_model(model, kind, out / f"{kind}.onnx", cfg.opset, cfg.image_dtype)
         if allow_nan:
@@ -123,6 +127,16 @@ def main(argv: list[str] | None = None) -> None:
         nan_model.action_head[-1].bias[0] = float("nan")
         nan_model.quality_head[-1].bias[0] = float("nan")
     write_pair(nan_model, out / "nan", a.seed, allow_nan=True)
+
+    # The exporter's other image dtype: a uint8 input, on the micro network (a few KB).
+    u8_model = build(micro_config(), a.seed + 20)
+    write_pair(u8_model, out / "u8", a.seed, image_dtype="uint8")
+    with torch.no_grad():
+        t = [
+            torch.from_numpy(image[:, None]),
+            *(torch.from_numpy(feeds[k]) for k in export.INPUT_NAMES[1:]),
+        ]
+        np.save(out / "u8" / "action.npy", u8_model(*t).numpy().astype(np.float32))
 
     total = sum(f.stat().st_size for f in out.rglob("*") if f.is_file())
     print(f"wrote {out} ({total / 1e6:.2f} MB); action[0] = {action[0].tolist()}")

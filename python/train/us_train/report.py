@@ -17,7 +17,9 @@ from __future__ import annotations
 import argparse
 import html
 import json
+import re
 import shutil
+import textwrap
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -34,6 +36,8 @@ POLICY_LABEL = {
     "optimized": "post-optimized",
     "sonographer": "sonographer (reference)",
 }
+#: Files of the report directory this generator writes (and removes before writing).
+OWNED_PREFIXES = ("bc_", "confidence_", "optimized_")
 #: Frames in an image strip.
 STRIP_FRAMES = 8
 
@@ -102,8 +106,6 @@ def to_markdown(blocks: list[Block]) -> str:
 
 def _inline_html(text: str) -> str:
     """HTML of the inline Markdown the report uses: `code`, [text](href), **bold**."""
-    import re
-
     s = html.escape(text, quote=False)
     s = re.sub(r"`([^`]+)`", r"<code>\1</code>", s)
     s = re.sub(r"\*\*([^*]+)\*\*", r"<b>\1</b>", s)
@@ -335,15 +337,24 @@ def verdict(summaries: dict[str, dict[str, Any]]) -> str:
     ds = float(opt["success_rate"]) - float(pre["success_rate"])
     do = float(opt["overshoot_rate"]) - float(pre["overshoot_rate"])
     dd = float(opt["mean_final_distance_m"]) - float(pre["mean_final_distance_m"])
-    better = ds > 0 or (ds == 0 and (do < 0 or (do == 0 and dd < 0)))
-    worse = ds < 0 or (ds == 0 and (do > 0 or (do == 0 and dd > 0)))
-    word = "better than" if better else ("worse than" if worse else "no different from")
+    if ds != 0:
+        word = "better than" if ds > 0 else "worse than"
+    elif do == 0 and dd == 0:
+        word = "no different from"
+    elif do <= 0 and dd <= 0:
+        word = "better than"
+    elif do >= 0 and dd >= 0:
+        word = "worse than"
+    else:  # less overshoot but farther from the target, or the other way round
+        word = "not clearly better than"
+    neither = float(opt["success_rate"]) == 0 and float(pre["success_rate"]) == 0
     return (
         f"the post-optimized policy is **{word}** the behaviour-cloned one "
         f"(success {pct(opt['success_rate'])} vs {pct(pre['success_rate'])}, overshoot "
         f"{pct(opt['overshoot_rate'])} vs {pct(pre['overshoot_rate'])}, final distance "
         f"{num(opt['mean_final_distance_m'], '.1f', 1e3)} vs "
         f"{num(pre['mean_final_distance_m'], '.1f', 1e3)} mm)"
+        + ("; neither reaches and holds the target" if neither else "")
     )
 
 
@@ -414,13 +425,17 @@ def write_strip(path: Path, frames: list[np.ndarray], q: list[float], title: str
     peak = int(np.argmax(q[:n])) if q else 0
     if peak not in idx:  # the moment of highest confidence is the one the strip is about
         idx = sorted({*idx[:-1], peak} | {idx[-1]})
-    fig, axes = plt.subplots(1, len(idx), figsize=(1.9 * len(idx), 2.4))
-    for ax, i in zip(np.atleast_1d(axes), idx, strict=True):
+    ncols = min(5, len(idx))
+    nrows = -(-len(idx) // ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(2.6 * ncols, 2.9 * nrows + 0.5), squeeze=False)
+    for ax in axes.flat[len(idx) :]:
+        ax.axis("off")
+    for ax, i in zip(axes.flat, idx, strict=False):
         ax.imshow(frames[i], cmap="gray", vmin=0, vmax=255)
         qi = f"q={q[i]:.2f}" if i < len(q) else ""
-        ax.set_title(f"step {i}\n{qi}", fontsize=8)
+        ax.set_title(f"step {i} ({i / 2:.1f} s)  {qi}", fontsize=9)
         ax.axis("off")
-    fig.suptitle(title, fontsize=9)
+    fig.suptitle(textwrap.fill(title, 110), fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
@@ -441,39 +456,67 @@ def pick_episode(
     return None
 
 
+def _strip_blocks(
+    run: Path, out: Path, policy: str, tag: str, i: int, e: dict[str, Any], stem: str, what: str
+) -> list[Block]:
+    """Strip PNG + linked MP4 of scan ``i`` of ``policy`` in the breathing-``tag`` eval."""
+    video = (
+        run / f"eval_breathing_{tag}" / "videos" / f"{policy}_phantom{e['phantom_seed']}_{i}.mp4"
+    )
+    frames = _frames(video) if video.exists() else []
+    desc = (
+        f"{what[0].upper() + what[1:]}: phantom {e['phantom_seed']}, breathing {tag}, "
+        f"{e['steps']} steps, success {e['success']}, overshoot {e['overshoot']}, final "
+        f"distance {1e3 * e['final_distance_m']:.1f} mm"
+    )
+    if not frames:
+        return [Para(desc + f" (video `{video}` not available, no strip).")]
+    write_strip(out / f"{stem}.png", frames, list(e["q_trace"]), desc)
+    shutil.copyfile(video, out / f"{stem}.mp4")
+    return [
+        Image(f"{stem}.png", desc),
+        Para(f"Video: [{stem}.mp4]({stem}.mp4) (2 frames/s, one per control step)."),
+    ]
+
+
 def strips_section(run: Path, out: Path, evals: dict[str, dict[str, Any] | None]) -> list[Block]:
-    """Image strips and videos of a behaviour-cloned overshoot and an optimized stop."""
+    """Image strips and videos of a behaviour-cloned overshoot and an optimized stop.
+
+    Without an optimized scan that stops at the target, the optimized scan of the same
+    phantom and start pose as the overshooting one is shown instead, labelled as such."""
     blocks: list[Block] = [Heading(2, "Scans: overshoot vs stopping at the target")]
-    for policy, want, stem, what in (
-        ("pre-trained", "overshoot", "bc_overshoot", "behaviour-cloned scan that overshoots"),
-        ("optimized", "target", "optimized_target", "post-optimized scan that stops at the target"),
-    ):
-        found = pick_episode(evals, policy, want)
-        if found is None:
-            blocks.append(
-                Para(f"No {what}: none of the {policy} scans (breathing off or on) did that.")
+    over = pick_episode(evals, "pre-trained", "overshoot")
+    if over is None:
+        blocks.append(
+            Para(
+                "No behaviour-cloned scan that overshoots: none of the pre-trained scans "
+                "(breathing off or on) did (q above 0.8, then below 0.2)."
+            )  # fmt: skip
+        )
+    else:
+        tag, i, e = over
+        what = "behaviour-cloned scan that overshoots"
+        blocks += _strip_blocks(run, out, "pre-trained", tag, i, e, "bc_overshoot", what)
+    stop = pick_episode(evals, "optimized", "target")
+    if stop is not None:
+        tag, i, e = stop
+        what = "post-optimized scan that stops at the target"
+        return blocks + _strip_blocks(run, out, "optimized", tag, i, e, "optimized_target", what)
+    blocks.append(
+        Para(
+            "No post-optimized scan that stops at the target: none of the optimized scans "
+            "(breathing off or on) reached an acceptable plane and held it to the end."
+        )  # fmt: skip
+    )
+    if over is not None:
+        tag, i, _ = over
+        ev = evals[tag]
+        eps = ev["policies"].get("optimized", {}).get("episodes", []) if ev else []
+        if i < len(eps):
+            what = "post-optimized scan of the same phantom and start pose (not at the target)"
+            blocks += _strip_blocks(
+                run, out, "optimized", tag, i, eps[i], "optimized_same_start", what
             )
-            continue
-        tag, i, e = found
-        video = (
-            run
-            / f"eval_breathing_{tag}"
-            / "videos"
-            / f"{policy}_phantom{e['phantom_seed']}_{i}.mp4"
-        )
-        frames = _frames(video) if video.exists() else []
-        desc = (
-            f"{what[0].upper() + what[1:]}: phantom {e['phantom_seed']}, breathing {tag}, "
-            f"{e['steps']} steps, success {e['success']}, overshoot {e['overshoot']}, final "
-            f"distance {1e3 * e['final_distance_m']:.1f} mm"
-        )
-        if not frames:
-            blocks.append(Para(desc + f" (video `{video}` not available, no strip)."))
-            continue
-        write_strip(out / f"{stem}.png", frames, list(e["q_trace"]), desc)
-        shutil.copyfile(video, out / f"{stem}.mp4")
-        blocks.append(Image(f"{stem}.png", desc))
-        blocks.append(Para(f"Video: [{stem}.mp4]({stem}.mp4) (2 frames/s, one per control step)."))
     return blocks
 
 
@@ -502,7 +545,7 @@ def rust_section(run: Path) -> list[Block]:
         return blocks + [Para("Not available: the step did not run.")]
     if not res.get("available"):
         return blocks + [
-            Para(f"Not available: {res.get('reason', 'no log was written')}."),
+            Para(f"Not available: {res.get('reason', 'no log was written')}"),
             Para(
                 f"The step ran `us-runtime --config {res.get('config')}`; it stays in the "
                 "pipeline and reports here once the Rust session runner works."
@@ -510,27 +553,62 @@ def rust_section(run: Path) -> list[Block]:
         ]
     ins = res["inspect"]
     eps = ins.get("episodes", [])
-    rows = [
-        [
-            str(e.get("index")),
-            str(e.get("phantom_seed")),
-            str(e.get("outcome")),
-            str(e.get("samples")),
-            num(e.get("duration_s"), ".1f"),
-        ]  # fmt: skip
-        for e in eps
-    ]
-    blocks.append(Table(["episode", "phantom", "outcome", "samples", "duration (s)"], rows))
+    summary = parse_session_summary(res.get("stdout", ""))
+    rows = []
+    for e in eps:
+        sm = summary.get(int(e.get("index", -1)), {})
+        rows.append(
+            [
+                str(e.get("index")),
+                str(e.get("phantom_seed")),
+                str(e.get("outcome")),
+                str(e.get("samples")),
+                num(e.get("duration_s"), ".1f"),
+                num(sm.get("distance_mm"), ".1f"),
+                num(sm.get("angle_deg"), ".1f"),
+                num(sm.get("peak_n"), ".1f"),
+            ]  # fmt: skip
+        )
+    header = ["episode", "phantom", "outcome", "samples", "duration (s)", "final distance (mm)",
+              "final angle (°)", "peak force (N)"]  # fmt: skip
+    blocks.append(Table(header, rows))
     reached = sum(1 for e in eps if e.get("outcome") == "reached")
     force = ins.get("force") or {}
     blocks.append(
         Para(
-            f"{reached} of {len(eps)} episodes reached the target; max normal force "
-            f"{num(force.get('max_normal_n'))} N. Log `{res.get('log')}` (read with "
-            "`us-runtime inspect --json`)."
+            f"{reached} of {len(eps)} episodes reached the target (the Rust runner's own "
+            f"outcome); max normal force in the log {num(force.get('max_normal_n'))} N. "
+            f"Outcomes and samples from the log `{res.get('log')}` (`us-runtime inspect "
+            "--json`); final errors and peak force from the runner's summary. Held-out "
+            "phantoms, but start poses from the runner's own seed stream, so the scans are "
+            "not the same ones as the Python evaluation above."
         )
     )
     return blocks
+
+
+#: One episode row of the ``us-runtime --config`` summary:
+#: ep, phantom, outcome, steps, samples, dist mm, angle deg, peak N, limit ticks.
+_SESSION_ROW = re.compile(
+    r"^\s*(\d+)\s+(\d+)\s+(\S+)\s+(\d+)\s+(\d+)\s+([-\d.]+)\s+([-\d.]+)\s+([-\d.]+)\s+(\d+)\s*$"
+)
+
+
+def parse_session_summary(text: str) -> dict[int, dict[str, Any]]:
+    """Episode rows of the Rust session summary, by episode index (empty if none parse)."""
+    rows = {}
+    for ln in text.splitlines():
+        m = _SESSION_ROW.match(ln)
+        if m:
+            rows[int(m.group(1))] = {
+                "phantom_seed": int(m.group(2)),
+                "outcome": m.group(3),
+                "steps": int(m.group(4)),
+                "distance_mm": float(m.group(6)),
+                "angle_deg": float(m.group(7)),
+                "peak_n": float(m.group(8)),
+            }
+    return rows
 
 
 def timing_section(run: Path, timings: dict[str, Any] | None) -> list[Block]:
@@ -559,6 +637,9 @@ def build(run: Path, out: Path, timings: dict[str, Any] | None = None) -> list[B
     """The report's blocks; writes the PNGs and MP4s it references into ``out``."""
     run, out = Path(run), Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    for old in [*out.glob("*.png"), *out.glob("*.mp4")]:
+        if old.name.startswith(OWNED_PREFIXES):  # a figure of an earlier run must not linger
+            old.unlink()
     if timings is None:
         timings = _read_json(run / "timings.json")
     evals = {tag: _read_json(run / f"eval_breathing_{tag}" / "eval.json") for tag in ("off", "on")}

@@ -289,7 +289,15 @@ impl LoggerNode {
     /// Closes the last episode and finishes the file.
     pub fn finish(mut self) -> anyhow::Result<LoggerReport> {
         if let Some(open) = self.open {
-            self.close_episode(open)?;
+            let has_end = self.events.get(&open).is_some_and(|e| e.1.is_some());
+            if has_end {
+                self.close_episode(open)?;
+            } else {
+                // The sim stopped mid-episode: keep its samples, marked as such.
+                let t = self.held.take().map_or(0, |h| h.time_ns);
+                self.writer()?.end_episode(t, "aborted")?;
+                self.report.episodes += 1;
+            }
         }
         self.report.incomplete = self.pending.len() as u64;
         let w = self.writer.take().context("the log is already finished")?;

@@ -323,3 +323,36 @@ pub fn control_period_ns(cfg: &Config) -> u64 {
 pub fn sample_period_ns(cfg: &Config) -> u64 {
     (1e9 / cfg.sim.sample_rate_hz).round() as u64
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wire_values_round_trip_and_unknown_ones_are_named() {
+        for k in [
+            CommandKind::Fresh,
+            CommandKind::HoldLate,
+            CommandKind::HoldRejected,
+            CommandKind::Retract,
+        ] {
+            assert_eq!(CommandKind::from_wire(k as u64).unwrap(), k);
+        }
+        let err = CommandKind::from_wire(7).unwrap_err().to_string();
+        assert!(err.contains('7'), "{err}");
+        let e = EpisodeMsg {
+            event: 9,
+            ..EpisodeMsg::default()
+        };
+        assert!(e.event().unwrap_err().to_string().contains('9'));
+        assert_eq!(Outcome::from_wire(1).as_str(), "converged");
+        assert_eq!(Outcome::from_wire(2).as_str(), "timeout");
+    }
+
+    #[test]
+    fn periods_follow_the_config_rates() {
+        let cfg = Config::default();
+        assert_eq!(control_period_ns(&cfg), 500_000_000);
+        assert_eq!(sample_period_ns(&cfg), 100_000_000);
+    }
+}

@@ -557,3 +557,33 @@ impl SimNode {
         Ok(self.report)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const DOWN: [f64; 4] = [0.0, 1.0, 0.0, 0.0];
+
+    #[test]
+    fn small_means_under_a_millimetre_and_a_degree() {
+        assert!(is_small(&Action::default(), DOWN));
+        let mut a = Action::default();
+        a.dp = [0.0009, 0.0, 0.0];
+        assert!(is_small(&a, DOWN));
+        a.dp = [0.0011, 0.0, 0.0];
+        assert!(!is_small(&a, DOWN));
+        // 2 deg about x, as an element-wise quaternion change.
+        let o = quat::from_wxyz(DOWN).unwrap();
+        let turned = nalgebra::UnitQuaternion::from_euler_angles(2f64.to_radians(), 0.0, 0.0) * o;
+        let b = Action {
+            dp: [0.0; 3],
+            d_o: quat::delta(DOWN, quat::to_wxyz(&turned)),
+        };
+        assert!(!is_small(&b, DOWN));
+        let nan = Action {
+            dp: [0.0; 3],
+            d_o: [f64::NAN; 4],
+        };
+        assert!(!is_small(&nan, DOWN), "an unreadable rotation is not small");
+    }
+}
