@@ -95,8 +95,10 @@ def test_default_augmentation_shifts_depth_but_keeps_the_lateral_cue():
         rows_moved += int(np.argmax(out[:, 10])) != 60
     assert rows_moved > 10
     lateral = AugmentConfig(gain_db=0.0, max_shift_px=0, speckle_sigma=0.0, max_lateral_shift_px=4)
-    cols = {int(np.argmax(augment_image(frame, np.random.default_rng(s), lateral).sum(axis=0)))
-            for s in range(20)}
+    cols = {
+        int(np.argmax(augment_image(frame, np.random.default_rng(s), lateral).sum(axis=0)))
+        for s in range(20)
+    }
     assert len(cols) > 3 and all(abs(c - 150) <= 4 for c in cols)
     with pytest.raises(ValueError, match=">= 0"):
         AugmentConfig(max_lateral_shift_px=-1)

@@ -100,7 +100,13 @@ impl Action {
     /// `[dpx, dpy, dpz, dow, dox, doy, doz]`, the order used in logs, Python and ONNX.
     pub fn to_array(&self) -> [f64; 7] {
         [
-            self.dp[0], self.dp[1], self.dp[2], self.d_o[0], self.d_o[1], self.d_o[2], self.d_o[3],
+            self.dp[0],
+            self.dp[1],
+            self.dp[2],
+            self.d_o[0],
+            self.d_o[1],
+            self.d_o[2],
+            self.d_o[3],
         ]
     }
 

@@ -63,10 +63,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             "--reps" => reps = args.next().ok_or("--reps needs a value")?.parse()?,
             "--images" => images = Some(args.next().ok_or("--images needs a value")?.parse()?),
             "--bench" => {}
-            other => return Err(format!(
+            other => {
+                return Err(format!(
                 "unknown argument {other:?}: expected --json, --seconds S, --reps R or --images N"
             )
-            .into()),
+                .into())
+            }
         }
     }
     if !(seconds.is_finite() && seconds > 0.0) || reps == 0 {

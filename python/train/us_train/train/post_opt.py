@@ -18,6 +18,15 @@ labels cover the states the policy itself reaches (its overshoots included), whi
 point of DAgger. ``winner`` executes the better action instead (faster, better-behaved
 exploration, but fewer of the policy's own mistakes get labelled).
 
+Loss weighting (``action_loss_weights``): the sonographer's labels on the policy's own states
+carry orientation corrections far outside the demonstrations' distribution (the demos mostly
+hold a settled orientation, so dO's normalisation std is small; measured ~55x the demos'
+normalised second moment in dox/doy). With the plain MSE they dominate retraining and the
+position skill degrades; the default down-weights dO 5x (success needs 5 mm but tolerates
+10 deg). Measured (120 demos, compact, 3 rounds x 8 scans x 40 steps, 2 epochs per round;
+16 held-out scans: phantoms 1000-1015, two start-seed streams, 60 steps at 2 Hz): pre-trained
+4/16 successes, mean final distance 25 mm; plain MSE 1/16, 23 mm; dO weight 0.2: 5/16, 17 mm.
+
 The quality network is a separate frozen copy (loaded from its own checkpoint), so
 retraining the policy's front network cannot move the reward.
 """
@@ -72,8 +81,11 @@ class PostOptConfig:
     num_threads: int = 0
     max_steps_per_epoch: int = 0
     resume: bool = False
-    #: Per-dimension weights of the retraining MSE (as BCConfig.action_loss_weights).
-    action_loss_weights: list[float] = field(default_factory=list)
+    #: Per-dimension weights of the retraining MSE (as BCConfig.action_loss_weights; empty =
+    #: the reference's plain MSE). Default: dO down-weighted 5x (see the module notes).
+    action_loss_weights: list[float] = field(
+        default_factory=lambda: [1.0, 1.0, 1.0, 0.2, 0.2, 0.2, 0.2]
+    )
 
     def __post_init__(self) -> None:
         if isinstance(self.demos, str):
@@ -276,6 +288,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     p.add_argument("--lr", type=float)
     p.add_argument("--seed", type=int)
     p.add_argument("--resume", action="store_true", default=None)
+    p.add_argument(
+        "--action-loss-weights", dest="action_loss_weights", type=float, nargs=7,
+        metavar="W", help="weights of the retraining MSE, [dpx,dpy,dpz,dow,dox,doy,doz]",
+    )  # fmt: skip
     a = vars(p.parse_args(argv))
     return run(common.load_config(PostOptConfig, a.pop("config"), a))
 
