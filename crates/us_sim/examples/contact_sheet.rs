@@ -1,17 +1,19 @@
-//! Writes `docs/images/contact_sheet.png`: standard plane, 1 cm and 2 cm off,
-//! a rib shadow, and poor contact (coupling zero on one half), side by side,
-//! plus each tile as its own PNG when `--tiles DIR` is given.
+//! Writes `docs/images/contact_sheet.png` from one sonographer
+//! demonstration in the env (real contact, real coupling): its start, halfway,
+//! at the standard plane; then a rib shadow (probe moved cranially over a rib)
+//! and poor contact (the probe rolled so one end of the array lifts off the
+//! skin). Each tile is also written as its own PNG with `--tiles DIR`.
 //!
 //! `cargo run --release -p us_sim --example contact_sheet -- [--seed S] [--out FILE] [--tiles DIR] [--zoom N]`
 
 use std::path::PathBuf;
 
-use nalgebra::{Isometry3, Translation3, Vector3};
-use us_core::config::ProbeConfig;
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use us_core::config::Config;
 use us_core::IMAGE_SIZE;
-use us_sim::ground_truth::standard_plane;
-use us_sim::phantom::{Breathing, Phantom};
-use us_sim::ultrasound::{Renderer, IMAGE_PIXELS};
+use us_sim::env::{Env, StartPose};
+use us_sim::sonographer::{ExpertParams, Sonographer};
+use us_sim::ultrasound::IMAGE_PIXELS;
 
 fn write_png(path: &std::path::Path, w: usize, h: usize, data: &[u8]) -> std::io::Result<()> {
     let file = std::fs::File::create(path)?;
@@ -23,12 +25,6 @@ fn write_png(path: &std::path::Path, w: usize, h: usize, data: &[u8]) -> std::io
         .write_image_data(data)
         .map_err(std::io::Error::other)?;
     Ok(())
-}
-
-/// The standard pose moved by `d` metres along its own probe x axis.
-fn shifted(p: &Isometry3<f64>, d: f64) -> Isometry3<f64> {
-    let dx = p.rotation * Vector3::new(d, 0.0, 0.0);
-    Isometry3::from_parts(Translation3::from(p.translation.vector + dx), p.rotation)
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -46,33 +42,79 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             other => return Err(format!("unknown argument {other:?}").into()),
         }
     }
-    let phantom = Phantom::from_seed(seed, Breathing::none());
-    let mut renderer = Renderer::new(&ProbeConfig::default());
-    let std = standard_plane(&phantom, 0.0);
+    let cfg = Config::default();
+    let mut env = Env::new(&cfg)?;
+    let hz = cfg.sim.sample_rate_hz;
+    env.set_control_rate_hz(hz)?;
+    env.reset(seed, StartPose::Sampled { seed: 7 })?;
+    let params = ExpertParams {
+        step_s: 1.0 / hz,
+        ..ExpertParams::default()
+    };
+    let mut hand = Sonographer::with_params(&cfg.sonographer, params, seed);
+    // The whole demonstration, then its start, middle and end.
+    let mut frames = vec![env.image().to_vec()];
+    let mut first_acceptable = None;
+    for _ in 0..(cfg.sim.max_episode_s * hz) as usize {
+        let a = hand.action_for(&env.probe_in_base(), &env.standard_plane_in_base());
+        let r = env.step(&a)?;
+        frames.push(env.image().to_vec());
+        if r.acceptable && first_acceptable.is_none() {
+            first_acceptable = Some(frames.len() - 1);
+        }
+        if hand.is_holding() || r.done {
+            break;
+        }
+    }
+    let reached = first_acceptable.unwrap_or(frames.len() - 1);
+    let at_plane = frames.last().expect("at least the start frame").clone();
+    let std = env.standard_plane_in_world();
     // Rib shadow: the standard orientation moved cranially over the first rib.
-    let rib = phantom.ribs()[0];
-    let c = phantom.kidney_centre(0.0);
+    let rib = env.phantom().ribs()[0];
+    let c = env.phantom().kidney_centre(0.0);
     let rx = rib.x_at(c.y) + 0.01;
-    let rib_pose = Isometry3::from_parts(
-        Translation3::new(rx, c.y, phantom.skin_height(rx, c.y)),
-        std.rotation,
+    // Pressed in along the beam by about the indentation of the 8 N setpoint.
+    let press = |p: Isometry3<f64>, d: f64| {
+        Isometry3::from_parts(
+            Translation3::from(p.translation.vector + p.rotation * Vector3::new(0.0, 0.0, d)),
+            p.rotation,
+        )
+    };
+    let rib_pose = press(
+        Isometry3::from_parts(
+            Translation3::new(rx, c.y, env.phantom().skin_height(rx, c.y)),
+            std.rotation,
+        ),
+        0.012,
     );
-    let mut half = vec![1.0f32; 16];
-    half[8..].fill(0.0);
-    let ones = [1.0f32];
-    let shots: [(&str, Isometry3<f64>, &[f32]); 5] = [
-        ("standard", std, &ones),
-        ("off_1cm", shifted(&std, 0.01), &ones),
-        ("off_2cm", shifted(&std, 0.02), &ones),
-        ("rib_shadow", rib_pose, &ones),
-        ("poor_contact", std, &half),
+    env.reset(seed, StartPose::InWorld(rib_pose))?;
+    let rib_img = env.image().to_vec();
+    // Poor contact: rolled 20 deg about the probe's y axis, so the +x end lifts off.
+    let rolled = press(
+        Isometry3::from_parts(
+            std.translation,
+            std.rotation * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), 20f64.to_radians()),
+        ),
+        0.003,
+    );
+    env.reset(seed, StartPose::InWorld(rolled))?;
+    let poor_img = env.image().to_vec();
+    println!(
+        "demonstration: {} samples, first acceptable at sample {reached}",
+        frames.len()
+    );
+    let shots: [(&str, &[u8]); 5] = [
+        ("start", &frames[0]),
+        ("halfway", &frames[reached / 2]),
+        ("standard_plane", &at_plane),
+        ("rib_shadow", &rib_img),
+        ("poor_contact", &poor_img),
     ];
     let gap = 4;
     let w = shots.len() * IMAGE_SIZE + (shots.len() - 1) * gap;
     let mut sheet = vec![0u8; w * IMAGE_SIZE];
-    let mut img = vec![0u8; IMAGE_PIXELS];
-    for (i, (name, pose, coupling)) in shots.iter().enumerate() {
-        renderer.render(&phantom, pose, 0.0, coupling, &mut img)?;
+    for (i, (name, img)) in shots.iter().enumerate() {
+        debug_assert_eq!(img.len(), IMAGE_PIXELS);
         for r in 0..IMAGE_SIZE {
             let x0 = i * (IMAGE_SIZE + gap);
             sheet[r * w + x0..r * w + x0 + IMAGE_SIZE]

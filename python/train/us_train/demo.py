@@ -278,7 +278,10 @@ class Pipeline:
         log_text = (self.out / "logs" / "rust_eval.log").read_text()
         mcaps = sorted(logs.glob("*.mcap"))
         if rc != 0 or not mcaps:
-            said = [ln for ln in log_text.splitlines() if ln.strip() and not ln.startswith("$ ")]
+            # What this invocation said: the lines after the last command echo of the log.
+            lines = log_text.splitlines()
+            last = max((k for k, ln in enumerate(lines) if ln.startswith("$ ")), default=-1)
+            said = [ln for ln in lines[last + 1 :] if ln.strip()]
             result["reason"] = f"us-runtime exited {rc}" + (
                 ": " + " ".join(said[-3:]) if said else ""
             )
@@ -298,6 +301,8 @@ class Pipeline:
         t0 = time.perf_counter()
         if start == "record":
             self.timings = {"stages": {}, "commands": {}}
+            for old in (self.out / "logs").glob("*.log"):  # logs of an earlier run
+                old.unlink()
         todo = [] if start == "report" else STAGES[STAGES.index(start) :]
         for stage in todo:
             self.timed(stage, getattr(self, stage))

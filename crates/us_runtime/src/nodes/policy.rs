@@ -6,6 +6,7 @@
 //! The node forwards whatever the source returns, NaN included: validating
 //! actions is the controller's job (one gate for every policy, trusted or not).
 
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::Context;
@@ -88,17 +89,74 @@ impl PolicySource for SonographerSource {
     }
 }
 
-/// The source `policy.kind` names.
+/// A trained policy network (and optionally the state-quality network), run by `us_infer`.
+pub struct OnnxSource {
+    policy: us_infer::PolicyNetwork,
+    quality: Option<us_infer::QualityNetwork>,
+}
+
+/// The sidecar `us-train export` writes next to a graph: `x.onnx` -> `x.json`.
+pub fn sidecar_of(onnx: &Path) -> PathBuf {
+    onnx.with_extension("json")
+}
+
+impl OnnxSource {
+    /// Loads `policy_onnx` and, unless `quality_onnx` is empty, the quality
+    /// network, each with its `.json` sidecar next to it.
+    pub fn load(policy_onnx: &Path, quality_onnx: Option<&Path>) -> anyhow::Result<Self> {
+        let policy = us_infer::PolicyNetwork::load(policy_onnx, sidecar_of(policy_onnx))
+            .with_context(|| format!("loading the policy network {}", policy_onnx.display()))?;
+        let quality = quality_onnx
+            .map(|q| {
+                us_infer::QualityNetwork::load(q, sidecar_of(q))
+                    .with_context(|| format!("loading the quality network {}", q.display()))
+            })
+            .transpose()?;
+        Ok(Self { policy, quality })
+    }
+}
+
+impl PolicySource for OnnxSource {
+    fn begin_episode(&mut self, _tick: &TickMsg) -> anyhow::Result<()> {
+        Ok(())
+    }
+
+    fn act(&mut self, obs: &Observation, _episode_s: f64) -> anyhow::Result<Action> {
+        match self.policy.act(obs) {
+            Ok(a) => Ok(a),
+            // A diverged output goes to the gate as NaN, to be rejected and counted there.
+            Err(us_infer::InferError::NonFinite { .. }) => Ok(Action::from_array([f64::NAN; 7])),
+            Err(e) => Err(e).context("running the policy network"),
+        }
+    }
+
+    fn quality(&mut self, obs: &Observation) -> anyhow::Result<Option<f64>> {
+        let Some(q) = &mut self.quality else {
+            return Ok(None);
+        };
+        match q.score(obs) {
+            Ok(v) => Ok(Some(v)),
+            // No usable q for this state: the sim then judges convergence by the label alone.
+            Err(us_infer::InferError::NonFinite { .. })
+            | Err(us_infer::InferError::OutOfRange { .. }) => Ok(None),
+            Err(e) => Err(e).context("running the quality network"),
+        }
+    }
+}
+
+/// The source `policy.kind` names (`onnx`: `policy.policy_onnx`, and
+/// `policy.quality_onnx` unless it is empty).
 pub fn source_for(cfg: &Config) -> anyhow::Result<Box<dyn PolicySource>> {
     match cfg.policy.kind.as_str() {
         "sonographer" => Ok(Box::new(SonographerSource::new(cfg))),
-        "onnx" => anyhow::bail!(
-            "policy.kind = \"onnx\" is not available in this build: the us_infer network \
-             runner (policy {:?}, quality {:?}) is not wired into us-runtime yet; use \
-             policy.kind = \"sonographer\"",
-            cfg.policy.policy_onnx,
-            cfg.policy.quality_onnx
-        ),
+        "onnx" => {
+            let quality =
+                (!cfg.policy.quality_onnx.is_empty()).then(|| Path::new(&cfg.policy.quality_onnx));
+            Ok(Box::new(OnnxSource::load(
+                Path::new(&cfg.policy.policy_onnx),
+                quality,
+            )?))
+        }
         other => {
             anyhow::bail!("policy.kind {other:?} is unknown: expected \"sonographer\" or \"onnx\"")
         }
