@@ -54,7 +54,9 @@ def main() -> int:
         for fig in got if isinstance(got, list) else [got]:
             fig.setdefault("benchmark", name)
             figures.append(fig)
-            print(f"    {fig['name']}: {fig['value']:.4g} {fig['unit']}")
+            value = fig.get("value")
+            shown = f"{value:.4g}" if isinstance(value, (int, float)) else json.dumps(value)
+            print(f"    {fig.get('name')}: {shown} {fig.get('unit', '')}")
         print(f"    ({time.perf_counter() - t0:.1f} s)")
     out = {
         "machine": {"platform": platform.platform(), "python": platform.python_version()},

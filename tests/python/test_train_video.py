@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from us_train.cli import main as cli_main
 from us_train.data import load_episodes, preprocess_frame, write_mp4
-from us_train.data.video import CSV_COLUMNS, DEFAULT_ROI
+from us_train.data.video import CSV_COLUMNS, DEFAULT_ROI, quaternion_deltas
 
 
 def _frame(value: int) -> np.ndarray:
@@ -68,7 +68,7 @@ def test_ingest_video_and_csv_into_an_episode(tmp_path):
     np.testing.assert_allclose(ep["orientation"][:, 3], np.sin(0.1 * t), atol=1e-4)
     assert np.all(ep["orientation"][:, 0] >= 0)
     np.testing.assert_allclose(ep["action"][:-1, :3], np.diff(ep["position"], axis=0))
-    np.testing.assert_allclose(ep["action"][:-1, 3:], np.diff(ep["orientation"], axis=0))
+    np.testing.assert_allclose(ep["action"][:-1, 3:], quaternion_deltas(ep["orientation"]))
     assert np.all(ep["action"][-1] == 0)
     np.testing.assert_array_equal(ep["label"], (t >= 1.0 - 1e-9).astype(np.uint8))
     # Lossy mp4v, but the left half of frame i is still about 10 i grey levels.

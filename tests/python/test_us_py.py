@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import us_py  # noqa: E402  (the bindings are required: make py-bindings builds them)
+from us_train.data.video import quaternion_deltas
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -375,7 +376,9 @@ def test_record_demos_then_read_log_round_trip(tmp_path):
         last_t = e["time_ns"][-1]
         # The logged action is the executed motion to the next sample.
         np.testing.assert_allclose(e["action"][:-1, :3], np.diff(e["position"], axis=0), atol=0)
-        np.testing.assert_allclose(e["action"][:-1, 3:], np.diff(e["orientation"], axis=0), atol=0)
+        np.testing.assert_allclose(
+            e["action"][:-1, 3:], quaternion_deltas(e["orientation"]), atol=1e-15
+        )
         assert np.all(np.linalg.norm(e["action"][:, :3], axis=1) < 0.002)
         # The sonographer approaches the standard plane.
         assert e["distance_m"][-1] < e["distance_m"][0]

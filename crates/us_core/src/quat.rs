@@ -30,8 +30,21 @@ pub fn apply_delta(o: [f64; 4], d_o: [f64; 4]) -> Option<[f64; 4]> {
 }
 
 /// Element-wise `b - a` of two boundary quaternions: the `dO` that takes `a` to `b`.
+///
+/// `b` is first put in `a`'s hemisphere (`-b` is the same rotation): a probe
+/// pointing down has `w` near 0, where the `w >= 0` sign rule flips the whole
+/// quaternion between two samples, and a raw difference would then be a
+/// jump of norm ~2 instead of the small hand motion it is.
+/// [`apply_delta`] gives `b` back either way.
 pub fn delta(a: [f64; 4], b: [f64; 4]) -> [f64; 4] {
-    [b[0] - a[0], b[1] - a[1], b[2] - a[2], b[3] - a[3]]
+    let dot: f64 = a.iter().zip(&b).map(|(x, y)| x * y).sum();
+    let s = if dot < 0.0 { -1.0 } else { 1.0 };
+    [
+        s * b[0] - a[0],
+        s * b[1] - a[1],
+        s * b[2] - a[2],
+        s * b[3] - a[3],
+    ]
 }
 
 #[cfg(test)]
@@ -55,6 +68,28 @@ mod tests {
         for i in 0..4 {
             assert!((got[i] - b[i]).abs() < 1e-12);
         }
+    }
+
+    #[test]
+    fn delta_across_the_sign_flip_is_small_and_recovers_the_target() {
+        // Probe pointing straight down: w ~ 0, and the w >= 0 rule flips the sign
+        // between two orientations 1 deg apart.
+        let down =
+            UnitQuaternion::from_axis_angle(&nalgebra::Vector3::x_axis(), std::f64::consts::PI);
+        let a = to_wxyz(&(down * UnitQuaternion::from_euler_angles(0.01, 0.0, 0.0)));
+        let b = to_wxyz(&(down * UnitQuaternion::from_euler_angles(-0.01, 0.0, 0.0)));
+        assert!(
+            a[1] * b[1] < 0.0,
+            "the sign rule flips between the two: {a:?} {b:?}"
+        );
+        let d = delta(a, b);
+        let norm = d.iter().map(|v| v * v).sum::<f64>().sqrt();
+        assert!(
+            norm < 0.02,
+            "a 1 deg turn must be a small dO, got |dO| = {norm}"
+        );
+        let got = from_wxyz(apply_delta(a, d).unwrap()).unwrap();
+        assert!(got.angle_to(&from_wxyz(b).unwrap()) < 1e-12);
     }
 
     #[test]

@@ -439,9 +439,11 @@ mod tests {
                     let moved = e.position[(i + 1) * 3 + a] - e.position[i * 3 + a];
                     assert_eq!(e.action[i * 7 + a], moved, "sample {i} axis {a}");
                 }
-                for a in 0..4 {
-                    let turned = e.orientation[(i + 1) * 4 + a] - e.orientation[i * 4 + a];
-                    assert_eq!(e.action[i * 7 + 3 + a], turned);
+                let o =
+                    |j: usize| -> [f64; 4] { std::array::from_fn(|a| e.orientation[j * 4 + a]) };
+                let turned = us_core::quat::delta(o(i), o(i + 1));
+                for (a, t) in turned.iter().enumerate() {
+                    assert_eq!(e.action[i * 7 + 3 + a], *t, "sample {i} dO[{a}]");
                 }
                 assert_eq!(e.time_ns[i + 1] - e.time_ns[i], 100_000_000);
             }

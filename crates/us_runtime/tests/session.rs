@@ -351,3 +351,69 @@ fn a_late_policy_misses_its_deadlines_and_the_probe_holds() {
     assert!(started.elapsed() >= Duration::from_millis(150 * steps));
     assert_held(&r, &log, &cfg);
 }
+
+/// A config running the exported test networks of `tests/data/infer/<sub>`.
+fn onnx_config(sub: &str) -> Config {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../tests/data/infer")
+        .join(sub);
+    let p = dir.join("policy.onnx");
+    let q = dir.join("quality.onnx");
+    config(&format!(
+        "{SHORT}[policy]\nkind = \"onnx\"\npolicy_onnx = {:?}\nquality_onnx = {:?}\n",
+        p.display().to_string(),
+        q.display().to_string()
+    ))
+}
+
+#[test]
+fn onnx_session_runs_the_networks_and_logs_quality_live() {
+    let t = TestSession::new("onnx");
+    let cfg = onnx_config("");
+    let log = t.log("onnx.mcap");
+    let source = us_runtime::nodes::policy::source_for(&cfg).unwrap();
+    let r = run_session(&cfg, &t.ipc, &log, source).unwrap();
+    let steps = r.sim.episodes[0].steps;
+    assert!(steps > 0);
+    assert_eq!(r.policy.actions, steps);
+    assert_eq!(r.policy.qualities, steps, "q published for every tick");
+    let e = &episodes_of(&log)[0];
+    check_log(e);
+    // Control rate = sample rate: every logged state was a tick, so every one has its q.
+    assert_eq!(e.quality.len(), e.n);
+    assert!(
+        e.quality.iter().all(|q| (0.0..=1.0).contains(q)),
+        "{:?}",
+        e.quality
+    );
+    let g = r.controller.gate;
+    assert_eq!(g.fresh + g.rejected_non_finite + g.deadline_misses, steps);
+    assert!(r.sim.episodes[0].peak_force_n <= cfg.controller.force_limit_n);
+}
+
+#[test]
+fn a_diverged_network_is_rejected_by_the_gate_and_the_probe_holds() {
+    let t = TestSession::new("onnx_nan");
+    let cfg = onnx_config("nan");
+    let log = t.log("nan.mcap");
+    let source = us_runtime::nodes::policy::source_for(&cfg).unwrap();
+    let r = run_session(&cfg, &t.ipc, &log, source).unwrap();
+    let g = r.controller.gate;
+    assert_eq!(g.fresh, 0);
+    assert!(g.rejected_non_finite > 0);
+    assert_eq!(
+        g.rejected_non_finite + g.deadline_misses,
+        r.sim.episodes[0].steps
+    );
+    assert_held(&r, &log, &cfg);
+}
+
+#[test]
+fn a_missing_network_is_a_clear_error() {
+    let cfg = config("[policy]\nkind = \"onnx\"\npolicy_onnx = \"/nonexistent/policy.onnx\"\n");
+    let err = us_runtime::nodes::policy::source_for(&cfg)
+        .err()
+        .expect("no such file");
+    let msg = format!("{err:#}");
+    assert!(msg.contains("/nonexistent/policy.onnx"), "{msg}");
+}

@@ -155,6 +155,7 @@ class Pipeline:
         env = dict(os.environ, PYTHONHASHSEED="0")
         with open(log, "a") as lf:
             lf.write(f"$ {cmd}\n")
+            lf.flush()  # before the child writes its stderr to the same file
             p = subprocess.run(argv, stdout=subprocess.PIPE, stderr=lf, text=True, env=env)
             lf.write(p.stdout)
         sys.stdout.write(p.stdout[-2000:])

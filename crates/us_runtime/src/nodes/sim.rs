@@ -567,8 +567,10 @@ mod tests {
     #[test]
     fn small_means_under_a_millimetre_and_a_degree() {
         assert!(is_small(&Action::default(), DOWN));
-        let mut a = Action::default();
-        a.dp = [0.0009, 0.0, 0.0];
+        let mut a = Action {
+            dp: [0.0009, 0.0, 0.0],
+            ..Action::default()
+        };
         assert!(is_small(&a, DOWN));
         a.dp = [0.0011, 0.0, 0.0];
         assert!(!is_small(&a, DOWN));

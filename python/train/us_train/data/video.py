@@ -105,6 +105,18 @@ def _interp_quat(t: np.ndarray, ts: np.ndarray, q: np.ndarray) -> np.ndarray:
     return out
 
 
+def quaternion_deltas(orientation: np.ndarray) -> np.ndarray:
+    """``dO[i] = O[i+1] - O[i]`` with ``O[i+1]`` first put in ``O[i]``'s hemisphere.
+
+    Same rule as the Rust side (``us_core::quat::delta``): near ``w = 0`` the ``w >= 0``
+    convention flips whole quaternions between samples, which a raw difference would turn
+    into a jump of norm ~2 instead of the small turn it is.
+    """
+    a, b = orientation[:-1], orientation[1:]
+    sign = np.where(np.sum(a * b, axis=1, keepdims=True) < 0.0, -1.0, 1.0)
+    return sign * b - a
+
+
 def ingest_video(
     video_path: str | os.PathLike,
     out_dir: str | os.PathLike,
@@ -152,7 +164,7 @@ def ingest_video(
     )
     action = np.zeros((len(t), 7))
     action[:-1, :3] = np.diff(position, axis=0)
-    action[:-1, 3:] = np.diff(orientation, axis=0)
+    action[:-1, 3:] = quaternion_deltas(orientation)
     if "label" in table:
         # A label is a state property: take the nearest CSV row, never interpolate it.
         hi = np.clip(np.searchsorted(ts, t), 1, len(ts) - 1)
