@@ -1,9 +1,12 @@
 """A log written by the Rust side (us_log, via `us-runtime log-selftest`) read with the
-official Python `mcap` package: schemas, JSON messages, images, metadata, header."""
+official Python `mcap` package: schemas, JSON messages, protobuf images, metadata, header.
+
+`/us/image` is protobuf with Foxglove's official `foxglove.RawImage` schema: the schema
+data is a serialized FileDescriptorSet, decoded here with the official `protobuf`
+package the way Foxglove and `mcap-protobuf-support` do it."""
 
 from __future__ import annotations
 
-import base64
 import json
 import os
 import subprocess
@@ -11,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 from mcap.reader import make_reader
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -39,6 +43,15 @@ def expected_image(e: int, i: int, n: int = 224) -> np.ndarray:
     return (v % 256).astype(np.uint8)
 
 
+def protobuf_class(schema):
+    """The message class of a protobuf MCAP schema (FileDescriptorSet, dependencies first)."""
+    fds = descriptor_pb2.FileDescriptorSet.FromString(schema.data)
+    pool = descriptor_pool.DescriptorPool()
+    for fd in fds.file:
+        pool.Add(fd)
+    return message_factory.GetMessageClass(pool.FindMessageTypeByName(schema.name))
+
+
 @pytest.fixture(scope="module")
 def log_path(tmp_path_factory) -> Path:
     if not BINARY.exists():
@@ -62,10 +75,30 @@ def test_official_reader_sees_schemas_header_and_config(log_path):
         assert summary is not None and summary.statistics is not None
         topics = {c.topic: summary.schemas[c.schema_id] for c in summary.channels.values()}
         assert {t: s.name for t, s in topics.items()} == SCHEMAS
-        for s in topics.values():
-            assert s.encoding == "jsonschema"
-            assert json.loads(s.data)["title"] == s.name
-        assert all(c.message_encoding == "json" for c in summary.channels.values())
+        for topic, s in topics.items():
+            if topic == "/us/image":
+                assert s.encoding == "protobuf"
+                fds = descriptor_pb2.FileDescriptorSet.FromString(s.data)
+                assert [f.name for f in fds.file] == [
+                    "google/protobuf/timestamp.proto",
+                    "foxglove/RawImage.proto",
+                ]
+                fields = {f.name: f.number for f in protobuf_class(s).DESCRIPTOR.fields}
+                assert fields == {
+                    "timestamp": 1,
+                    "frame_id": 7,
+                    "width": 2,
+                    "height": 3,
+                    "encoding": 4,
+                    "step": 5,
+                    "data": 6,
+                }
+            else:
+                assert s.encoding == "jsonschema"
+                assert json.loads(s.data)["title"] == s.name
+        encodings = {c.topic: c.message_encoding for c in summary.channels.values()}
+        assert encodings.pop("/us/image") == "protobuf"
+        assert set(encodings.values()) == {"json"}
         assert {ci.compression for ci in summary.chunk_indexes} == {"zstd"}
         meta = {m.name: m.metadata for m in reader.iter_metadata()}
         assert meta["us.config"]["toml"] == "[sim]\nseed = 7\n"
@@ -76,19 +109,25 @@ def test_official_reader_sees_schemas_header_and_config(log_path):
 
 def test_images_decode_to_what_was_written(log_path):
     images, poses, episodes = [], [], []
+    image_class = None
     with open(log_path, "rb") as f:
         for schema, channel, message in make_reader(f).iter_messages():
+            if channel.topic == "/us/image":
+                assert schema.name == "foxglove.RawImage"
+                image_class = image_class or protobuf_class(schema)
+                img = image_class.FromString(message.data)
+                stamp = img.timestamp.seconds * 1_000_000_000 + img.timestamp.nanos
+                assert stamp == message.log_time
+                assert (img.width, img.height, img.step) == (224, 224, 224)
+                assert img.encoding == "mono8" and img.frame_id == "probe"
+                images.append(np.frombuffer(img.data, np.uint8))
+                continue
             msg = json.loads(message.data)
             stamp = (
                 msg["transforms"][0]["timestamp"] if channel.topic == "/tf" else msg["timestamp"]
             )
             assert stamp["sec"] * 1_000_000_000 + stamp["nsec"] == message.log_time
-            if channel.topic == "/us/image":
-                assert schema.name == "foxglove.RawImage"
-                assert (msg["width"], msg["height"], msg["step"]) == (224, 224, 224)
-                assert msg["encoding"] == "mono8" and msg["frame_id"] == "probe"
-                images.append(np.frombuffer(base64.b64decode(msg["data"]), np.uint8))
-            elif channel.topic == "/us/probe_pose":
+            if channel.topic == "/us/probe_pose":
                 q = msg["pose"]["orientation"]
                 poses.append([q["w"], q["x"], q["y"], q["z"]])
                 assert msg["frame_id"] == "base"

@@ -231,19 +231,25 @@ def test_report_rust_closed_loop_from_log_and_summary(tmp_path):
     run = make_run(tmp_path)
     inspect = {
         "episodes": [
-            {"index": 0, "phantom_seed": 1000, "outcome": "reached", "samples": 60,
+            {"index": 0, "phantom_seed": 1000, "outcome": "converged", "samples": 60,
              "duration_s": 6.0},
             {"index": 1, "phantom_seed": 1001, "outcome": "timeout", "samples": 300,
              "duration_s": 30.0},
         ],
         "force": {"max_normal_n": 9.05},
     }  # fmt: skip
+    scans = [
+        {"success": True, "overshoot": False, "final_q": 0.93},
+        {"success": False, "overshoot": True, "final_q": 0.02},
+    ]
     _write(
         run / "rust_eval" / "rust_eval.json",
-        {"available": True, "log": "s.mcap", "inspect": inspect, "stdout": SESSION_STDOUT},
-    )
+        {"available": True, "log": "s.mcap", "inspect": inspect, "stdout": SESSION_STDOUT,
+         "scans": scans},
+    )  # fmt: skip
     md = report.generate(run, tmp_path / "report").read_text()
-    assert "| 0 | 1000 | reached | 60 | 6.0 | 1.5 | 0.8 | 8.3 |" in md
-    assert "| 1 | 1001 | timeout | 300 | 30.0 | 21.0 | 12.5 | 9.1 |" in md
-    assert "1 of 2 episodes reached the target" in md
+    assert "| 0 | 1000 | converged | 60 | 6.0 | yes | no | 1.5 | 0.8 | 0.93 | 8.3 |" in md
+    assert "| 1 | 1001 | timeout | 300 | 30.0 | no | yes | 21.0 | 12.5 | 0.02 | 9.1 |" in md
+    assert "1 of 2 scans ended on an acceptable plane" in md
+    assert "1 of 2 episodes ended as converged" in md
     assert set(report.parse_session_summary(SESSION_STDOUT)) == {0, 1}

@@ -70,3 +70,43 @@ def test_config_rejects_non_dividing_adaptive_pool():
     with pytest.raises(ValueError, match="unknown DengConfig keys"):
         DengConfig.from_dict({"imag_pool": 7})
     assert DengConfig.from_dict(DengConfig.paper().to_dict()) == DengConfig.paper()
+
+
+def _half_turn_stats() -> NormStats:
+    # Probe pointing down: a near half-turn about a horizontal axis, w ~ 0 (as in the env).
+    rng = np.random.default_rng(0)
+    q = np.array([0.01, 0.73, 0.68, 0.01]) + rng.normal(0, 0.02, (200, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    q[q[:, 0] < 0] *= -1  # the boundary convention w >= 0 flips about half of them
+    a = rng.normal(0, 1e-3, (200, 7))
+    img = rng.integers(0, 256, (10, 224, 224), dtype=np.uint8)
+    return NormStats.from_arrays(img, q, rng.normal(0, 1, (200, 6)), a), q, a
+
+
+def test_stats_put_orientations_in_one_hemisphere():
+    st, q, _ = _half_turn_stats()
+    ref = np.asarray(st.orientation_reference)
+    assert ref[0] >= 0 and np.linalg.norm(ref) == pytest.approx(1.0)
+    assert abs(ref @ np.array([0.01, 0.73, 0.68, 0.01])) > 0.99
+    # Raw samples straddle the w = 0 boundary (x flips sign); aligned ones do not.
+    assert np.std(q[:, 1]) > 0.5
+    assert max(st.orientation_std) < 0.1
+
+
+def test_sign_flipped_orientation_is_the_same_state():
+    """q and -q are one rotation: same features, same dP, and dO flipped with q."""
+    st, q, _ = _half_turn_stats()
+    m = DengPolicy(DengConfig.tiny(), st).eval()
+    img = torch.randint(0, 256, (4, 1, 224, 224), dtype=torch.uint8)
+    o = torch.as_tensor(q[:4], dtype=torch.float32)
+    w = torch.randn(4, 6)
+    with torch.no_grad():
+        a, a_flip = m(img, o, w), m(img, -o, w)
+        torch.testing.assert_close(m.features(img, o, w), m.features(img, -o, w))
+    torch.testing.assert_close(a_flip[:, :3], a[:, :3])
+    torch.testing.assert_close(a_flip[:, 3:], -a[:, 3:])
+    # The training target of a flipped sample is the same normalised action.
+    act = torch.randn(4, 7) * 1e-3
+    flipped = torch.cat([act[:, :3], -act[:, 3:]], dim=1)
+    torch.testing.assert_close(m.normalize_action(act, o), m.normalize_action(flipped, -o))
+    torch.testing.assert_close(m.denormalize_action(m.normalize_action(act, o), o), act)

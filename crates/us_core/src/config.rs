@@ -258,17 +258,27 @@ pub struct SonographerConfig {
     pub overshoot_probability: f64,
     /// Probability per step of hesitating (holding still).
     pub hesitation_probability: f64,
+    /// Top hand speed across the probe axis, m/s.
+    pub speed_m_s: f64,
+    /// How long a demonstration holds the standard plane before it ends, s.
+    pub hold_s: f64,
 }
 
 impl Default for SonographerConfig {
     fn default() -> Self {
         Self {
-            position_noise_m: 0.0005,
-            rotation_noise_rad: 0.005,
+            // Physiological hand tremor is ~0.04-0.2 mm RMS (Riviere, Rader & Khosla 1997,
+            // "Characteristics of hand motion of eye surgeons", IEEE EMBS: 38 um RMS per axis);
+            // a hand guiding a robot arm in freedrive is damped further by the arm's inertia.
+            position_noise_m: 0.0001,
+            rotation_noise_rad: 0.001,
             bias_m: 0.001,
             speed_variation: 0.2,
             overshoot_probability: 0.2,
             hesitation_probability: 0.05,
+            // Free-hand abdominal sweeps run at roughly 5-10 mm/s (DESIGN.md brief).
+            speed_m_s: 0.008,
+            hold_s: 2.0,
         }
     }
 }
@@ -537,6 +547,8 @@ impl Config {
             0.0,
             0.9,
         )?;
+        check_range("sonographer.speed_m_s", so.speed_m_s, 0.0005, 0.05)?;
+        check_range("sonographer.hold_s", so.hold_s, 0.0, 30.0)?;
         let l = &self.logging;
         check_one_of(
             "logging.compression",

@@ -1,13 +1,27 @@
-//! MCAP write throughput (zstd) and `read_episodes` speed on a synthetic
-//! recording of 224x224 images; prints one JSON object.
+//! MCAP write throughput (zstd), `read_episodes` speed and the recording
+//! real-time factor.
 //!
-//! `cargo run --release -p us_log --example bench_log -- [EPISODES] [SAMPLES]`
-//! writes and reads a synthetic speckle recording;
-//! `cargo run --release -p us_log --example bench_log -- read FILE.mcap`
-//! times `read_episodes` on an existing recording.
+//! `cargo run --release -p us_log --example bench_log -- [--json] [--episodes N] [--samples N] [--demos N]`
+//!
+//! 1. writes a synthetic speckle recording of `--episodes` x `--samples`
+//!    224x224 samples (default 20 x 200) and times the writer alone (the
+//!    samples are built before the clock starts), then `read_episodes` on it;
+//! 2. records `--demos` simulated sonographer demonstrations (default 20,
+//!    `us_log::record::record_demos`, what `us-runtime record` runs): the
+//!    real-time factor is sim seconds recorded per wall second; then times
+//!    `read_episodes` on that real recording.
+//!
+//! Without `--json` it prints one JSON object with every measurement; with
+//! `--json` the last stdout line is the figure list bench/collect.py merges.
+//! `--out DIR` keeps the two recordings in DIR (`synthetic.mcap`,
+//! `demos.mcap`). `bench_log read FILE.mcap` (or `--read FILE.mcap`) only times
+//! `read_episodes` on an existing recording. Reads are best of five; the
+//! figures per CPU second (all threads) are steadier on a shared machine.
 
+use std::path::Path;
 use std::time::Instant;
 
+use serde_json::json;
 use us_log::synthetic::{self, SyntheticSpec};
 use us_log::{Compression, EpisodeStart, LogWriter};
 
@@ -27,44 +41,61 @@ fn cpu_s() -> f64 {
     (ticks(11) + ticks(12)) / 100.0
 }
 
-/// Times `read_episodes` on an existing file (best of three).
-fn read_only(path: &str) -> Result<(), Box<dyn std::error::Error>> {
-    let mut best = f64::INFINITY;
-    let mut samples = 0;
-    let cpu0 = cpu_s();
-    for _ in 0..3 {
-        let t = Instant::now();
-        let eps = us_log::read_episodes(path)?;
-        best = best.min(t.elapsed().as_secs_f64());
-        samples = eps.iter().map(|e| e.n).sum::<usize>();
-    }
-    let cpu = (cpu_s() - cpu0) / 3.0;
-    let mb = std::fs::metadata(path)?.len() as f64 / 1e6;
-    println!(
-        "{}",
-        serde_json::json!({
-            "file": path,
-            "file_mb": mb,
-            "samples": samples,
-            "read_s": best,
-            "read_samples_per_s": samples as f64 / best,
-            "read_samples_per_cpu_s": samples as f64 / cpu,
-            "read_file_mb_per_s": mb / best,
-            "threads": rayon::current_num_threads(),
-        })
-    );
-    Ok(())
+/// `read_episodes` timings of one file.
+struct ReadTiming {
+    samples: usize,
+    best_s: f64,
+    cpu_s: f64,
+    file_mb: f64,
 }
 
-fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let argv: Vec<String> = std::env::args().collect();
-    if argv.get(1).map(String::as_str) == Some("read") {
-        let path = argv.get(2).ok_or("usage: bench_log read FILE.mcap")?;
-        return read_only(path);
+impl ReadTiming {
+    fn samples_per_s(&self) -> f64 {
+        self.samples as f64 / self.best_s
     }
-    let mut args = std::env::args().skip(1);
-    let episodes: u32 = args.next().map_or(Ok(10), |s| s.parse())?;
-    let samples: u32 = args.next().map_or(Ok(200), |s| s.parse())?;
+
+    fn samples_per_cpu_s(&self) -> f64 {
+        self.samples as f64 / self.cpu_s
+    }
+
+    fn json(&self) -> serde_json::Value {
+        json!({
+            "samples": self.samples,
+            "file_mb": self.file_mb,
+            "read_s": self.best_s,
+            "read_samples_per_s": self.samples_per_s(),
+            "read_samples_per_cpu_s": self.samples_per_cpu_s(),
+            "read_file_mb_per_s": self.file_mb / self.best_s,
+        })
+    }
+}
+
+/// Times `read_episodes` on `path`: best of `REPS` wall times, mean CPU time.
+fn time_read(path: &Path) -> Result<ReadTiming, Box<dyn std::error::Error>> {
+    const REPS: usize = 5;
+    let mut best_s = f64::INFINITY;
+    let mut samples = 0;
+    let cpu0 = cpu_s();
+    for _ in 0..REPS {
+        let t = Instant::now();
+        let eps = us_log::read_episodes(path)?;
+        best_s = best_s.min(t.elapsed().as_secs_f64());
+        samples = eps.iter().map(|e| e.n).sum::<usize>();
+    }
+    Ok(ReadTiming {
+        samples,
+        best_s,
+        cpu_s: (cpu_s() - cpu0) / REPS as f64,
+        file_mb: std::fs::metadata(path)?.len() as f64 / 1e6,
+    })
+}
+
+/// Synthetic write + read: (measurements, write file MB/s, write image MB/s, read).
+fn synthetic_bench(
+    dir: &Path,
+    episodes: u32,
+    samples: u32,
+) -> Result<(serde_json::Value, f64, f64, ReadTiming), Box<dyn std::error::Error>> {
     let spec = SyntheticSpec {
         episodes,
         samples,
@@ -72,9 +103,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         with_quality: true,
         speckle: true,
     };
-    let dir = std::env::temp_dir().join(format!("us_log_bench_{}", std::process::id()));
-    std::fs::create_dir_all(&dir)?;
-    let path = dir.join("bench.mcap");
+    let path = dir.join("synthetic.mcap");
     // The samples are built before the clock starts: only the writer is timed.
     let options = synthetic::options(Compression::Zstd, 4 * 1024 * 1024);
     let built: Vec<Vec<synthetic::OwnedSample>> = (0..episodes)
@@ -102,50 +131,234 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         w.end_episode(ep.last().unwrap().time_ns, "reached")?;
     }
     let stats = w.finish()?;
-    let write_only_s = t0.elapsed().as_secs_f64();
+    let write_s = t0.elapsed().as_secs_f64();
     let write_cpu_s = cpu_s() - wcpu0;
     drop(built);
     let n = stats.samples as f64;
-    let file_bytes = std::fs::metadata(&path)?.len() as f64;
-    let image_bytes = n * 224.0 * 224.0;
-
-    // Best of three: the machine may be shared, the fastest run is the least disturbed.
-    let mut read_s = f64::INFINITY;
-    let mut read_samples = 0;
-    let cpu0 = cpu_s();
-    for _ in 0..3 {
-        let t1 = Instant::now();
-        let eps = us_log::read_episodes(&path)?;
-        read_s = read_s.min(t1.elapsed().as_secs_f64());
-        read_samples = eps.iter().map(|e| e.n).sum::<usize>();
-    }
-    let read_cpu_s = (cpu_s() - cpu0) / 3.0;
-    assert_eq!(read_samples as u64, stats.samples);
-
+    let file_mb = std::fs::metadata(&path)?.len() as f64 / 1e6;
+    let image_mb = n * 224.0 * 224.0 / 1e6;
+    let read = time_read(&path)?;
+    assert_eq!(read.samples as u64, stats.samples);
     let t2 = Instant::now();
     let report = us_log::inspect(&path)?;
     let inspect_s = t2.elapsed().as_secs_f64();
-    std::fs::remove_dir_all(&dir)?;
-    println!(
-        "{}",
-        serde_json::json!({
-            "samples": stats.samples,
-            "messages": stats.messages,
-            "file_mb": file_bytes / 1e6,
-            "compression_ratio": report.compression_ratio,
-            "write_s": write_only_s,
-            "write_file_mb_per_s": file_bytes / 1e6 / write_only_s,
-            "write_image_mb_per_s": image_bytes / 1e6 / write_only_s,
-            "write_samples_per_s": n / write_only_s,
-            "write_cpu_s": write_cpu_s,
-            "read_s": read_s,
-            "read_samples_per_s": read_samples as f64 / read_s,
-            "read_file_mb_per_s": file_bytes / 1e6 / read_s,
-            "read_cpu_s": read_cpu_s,
-            "read_samples_per_cpu_s": read_samples as f64 / read_cpu_s,
-            "inspect_s": inspect_s,
-            "threads": rayon::current_num_threads(),
-        })
+    let (write_mb_s, write_image_mb_s) = (file_mb / write_s, image_mb / write_s);
+    let mut v = json!({
+        "samples": stats.samples,
+        "messages": stats.messages,
+        "file_mb": file_mb,
+        "compression_ratio": report.compression_ratio,
+        "write_s": write_s,
+        "write_file_mb_per_s": write_mb_s,
+        "write_image_mb_per_s": write_image_mb_s,
+        "write_samples_per_s": n / write_s,
+        "write_cpu_s": write_cpu_s,
+        "inspect_s": inspect_s,
+    });
+    if let (Some(o), serde_json::Value::Object(r)) = (v.as_object_mut(), read.json()) {
+        o.extend(r);
+    }
+    Ok((v, write_mb_s, write_image_mb_s, read))
+}
+
+/// Records `demos` demonstrations: (measurements, real-time factor, read of the file).
+fn record_bench(
+    dir: &Path,
+    demos: u32,
+) -> Result<(serde_json::Value, f64, ReadTiming), Box<dyn std::error::Error>> {
+    let cfg = us_core::config::Config::default();
+    let path = dir.join("demos.mcap");
+    let t = Instant::now();
+    let stats = us_log::record::record_demos(&cfg, &path, demos, cfg.sim.seed)?;
+    let wall_s = t.elapsed().as_secs_f64();
+    let sim_s = stats.samples as f64 / cfg.sim.sample_rate_hz;
+    let rtf = sim_s / wall_s;
+    let read = time_read(&path)?;
+    let mut v = json!({
+        "demos": demos,
+        "record_samples": stats.samples,
+        "record_sim_s": sim_s,
+        "record_wall_s": wall_s,
+        "record_real_time_factor": rtf,
+    });
+    if let (Some(o), serde_json::Value::Object(r)) = (v.as_object_mut(), read.json()) {
+        o.extend(r);
+    }
+    Ok((v, rtf, read))
+}
+
+fn figure(name: &str, value: f64, unit: &str, note: &str) -> serde_json::Value {
+    json!({"name": name, "value": value, "unit": unit, "note": note})
+}
+
+struct Args {
+    json: bool,
+    episodes: u32,
+    samples: u32,
+    demos: u32,
+    read: Option<String>,
+    out: Option<String>,
+}
+
+fn parse_args() -> Result<Args, String> {
+    let mut a = Args {
+        json: false,
+        episodes: 20,
+        samples: 200,
+        demos: 20,
+        read: None,
+        out: None,
+    };
+    let argv: Vec<String> = std::env::args().skip(1).collect();
+    let mut it = argv.iter();
+    let mut positional = Vec::new();
+    let num = |flag: &str, v: Option<&String>| -> Result<u32, String> {
+        let v = v.ok_or(format!("{flag} needs a value"))?;
+        v.parse()
+            .map_err(|_| format!("{flag} {v:?}: expected a whole number"))
+    };
+    while let Some(arg) = it.next() {
+        match arg.as_str() {
+            "--json" => a.json = true,
+            "--episodes" => a.episodes = num("--episodes", it.next())?,
+            "--samples" => a.samples = num("--samples", it.next())?,
+            "--demos" => a.demos = num("--demos", it.next())?,
+            "--out" => a.out = Some(it.next().ok_or("--out needs DIR")?.clone()),
+            "--read" | "read" => {
+                a.read = Some(it.next().ok_or("read needs FILE.mcap")?.clone());
+            }
+            "-h" | "--help" => return Err(
+                "usage: bench_log [--json] [--episodes N] [--samples N] [--demos N] [--out DIR] \
+                     | bench_log read FILE.mcap"
+                    .into(),
+            ),
+            s if s.starts_with('-') => return Err(format!("unknown option {s:?} (see --help)")),
+            s => positional.push(s.to_string()),
+        }
+    }
+    // The older positional form: `bench_log [EPISODES] [SAMPLES]`.
+    let mut pos = positional.iter();
+    if let Some(e) = pos.next() {
+        a.episodes = num("EPISODES", Some(e))?;
+    }
+    if let Some(s) = pos.next() {
+        a.samples = num("SAMPLES", Some(s))?;
+    }
+    if a.episodes == 0 || a.samples == 0 {
+        return Err("--episodes and --samples must be at least 1".into());
+    }
+    Ok(a)
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args = match parse_args() {
+        Ok(a) => a,
+        Err(e) => {
+            eprintln!("bench_log: {e}");
+            std::process::exit(2);
+        }
+    };
+    let threads = rayon::current_num_threads();
+    if let Some(path) = &args.read {
+        let r = time_read(Path::new(path))?;
+        let mut v = r.json();
+        v["file"] = json!(path);
+        v["threads"] = json!(threads);
+        if args.json {
+            eprintln!("{v}");
+            let figs = [
+                figure(
+                    "log_read_samples_per_s",
+                    r.samples_per_s(),
+                    "samples/s",
+                    path,
+                ),
+                figure(
+                    "log_read_samples_per_cpu_s",
+                    r.samples_per_cpu_s(),
+                    "samples/cpu-s",
+                    path,
+                ),
+            ];
+            println!("{}", serde_json::Value::from(figs.to_vec()));
+        } else {
+            println!("{v}");
+        }
+        return Ok(());
+    }
+    let dir = match &args.out {
+        Some(d) => std::path::PathBuf::from(d),
+        None => std::env::temp_dir().join(format!("us_log_bench_{}", std::process::id())),
+    };
+    std::fs::create_dir_all(&dir)?;
+    let result = (|| -> Result<_, Box<dyn std::error::Error>> {
+        let syn = synthetic_bench(&dir, args.episodes, args.samples)?;
+        let rec = if args.demos > 0 {
+            Some(record_bench(&dir, args.demos)?)
+        } else {
+            None
+        };
+        Ok((syn, rec))
+    })();
+    if args.out.is_none() {
+        std::fs::remove_dir_all(&dir)?;
+    }
+    let ((syn, write_mb_s, write_image_mb_s, syn_read), rec) = result?;
+    let all = json!({"synthetic": syn, "record": rec.as_ref().map(|r| &r.0), "threads": threads});
+    if !args.json {
+        println!("{all}");
+        return Ok(());
+    }
+    eprintln!("{all}");
+    let syn_note = format!(
+        "synthetic speckle recording, {} x {} samples of 224x224, zstd, {threads} threads",
+        args.episodes, args.samples
     );
+    let mut figs = vec![
+        figure("log_write_mb_per_s", write_mb_s, "MB/s", &syn_note),
+        figure(
+            "log_write_image_mb_per_s",
+            write_image_mb_s,
+            "MB/s",
+            &syn_note,
+        ),
+        figure(
+            "log_read_samples_per_s_synthetic",
+            syn_read.samples_per_s(),
+            "samples/s",
+            &syn_note,
+        ),
+        figure(
+            "log_read_samples_per_cpu_s_synthetic",
+            syn_read.samples_per_cpu_s(),
+            "samples/cpu-s",
+            &syn_note,
+        ),
+    ];
+    if let Some((_, rtf, read)) = &rec {
+        let note = format!(
+            "us_log::record::record_demos, {} demos, default config, {} samples, {threads} threads",
+            args.demos, read.samples
+        );
+        figs.push(figure(
+            "record_real_time_factor",
+            *rtf,
+            "sim s / wall s",
+            &note,
+        ));
+        figs.push(figure(
+            "log_read_samples_per_s",
+            read.samples_per_s(),
+            "samples/s",
+            &format!("read_episodes on the recording of {note} (issue target >= 20000)"),
+        ));
+        figs.push(figure(
+            "log_read_samples_per_cpu_s",
+            read.samples_per_cpu_s(),
+            "samples/cpu-s",
+            &note,
+        ));
+    }
+    println!("{}", serde_json::Value::from(figs));
     Ok(())
 }

@@ -72,7 +72,13 @@ pub struct EpisodeData {
 /// A message decoded into what the columns need.
 enum Msg {
     Episode(schemas::Episode),
-    Image { w: u32, h: u32, data: Vec<u8> },
+    /// An image: its size and where its pixels are in the message payload
+    /// (protobuf), or the pixels themselves (JSON, base64-decoded).
+    Image {
+        w: u32,
+        h: u32,
+        pixels: Pixels,
+    },
     Pose([f64; 3], [f64; 4]),
     Joints(schemas::JointState),
     Wrench([f64; 6]),
@@ -83,31 +89,67 @@ enum Msg {
     Bad(String),
 }
 
+/// Where an image's pixels are.
+enum Pixels {
+    /// A range of the message payload (protobuf `bytes`): copied once,
+    /// straight into the episode's image column.
+    InPayload(std::ops::Range<usize>),
+    /// Decoded already (JSON recordings, base64 text).
+    Owned(Vec<u8>),
+}
+
+/// `foxglove.RawImage` as JSON (recordings written before `/us/image` was
+/// protobuf): `data` is the base64 of the pixels.
+#[derive(Deserialize)]
+struct JsonRawImage<'a> {
+    width: u32,
+    height: u32,
+    #[serde(borrow)]
+    encoding: std::borrow::Cow<'a, str>,
+    #[serde(borrow)]
+    data: std::borrow::Cow<'a, str>,
+}
+
+fn check_image(c: &ChannelInfo, encoding: &str, len: usize, w: u32, h: u32) -> Result<(), String> {
+    if encoding != "mono8" || len != w as usize * h as usize {
+        return Err(format!(
+            "{}: {len} bytes of {encoding:?} for {w}x{h}: expected mono8 with width*height bytes",
+            c.topic
+        ));
+    }
+    Ok(())
+}
+
+fn decode_image(c: &ChannelInfo, data: &[u8]) -> Result<Msg, String> {
+    if c.message_encoding == schemas::PROTOBUF_ENCODING {
+        let m = crate::proto::decode_raw_image(data)
+            .map_err(|e| format!("{} ({}): {e}", c.topic, c.schema_name))?;
+        check_image(c, m.encoding, m.data.len(), m.width, m.height)?;
+        return Ok(Msg::Image {
+            w: m.width,
+            h: m.height,
+            pixels: Pixels::InPayload(m.data),
+        });
+    }
+    let m: JsonRawImage = serde_json::from_slice(data)
+        .map_err(|e| format!("{} ({}): {e}", c.topic, c.schema_name))?;
+    let bytes = base64_simd::STANDARD
+        .decode_to_vec(m.data.as_bytes())
+        .map_err(|e| format!("{}: image data is not base64: {e}", c.topic))?;
+    check_image(c, &m.encoding, bytes.len(), m.width, m.height)?;
+    Ok(Msg::Image {
+        w: m.width,
+        h: m.height,
+        pixels: Pixels::Owned(bytes),
+    })
+}
+
 fn decode(c: &ChannelInfo, _t: u64, data: &[u8]) -> Msg {
     fn parse<'a, T: Deserialize<'a>>(c: &ChannelInfo, data: &'a [u8]) -> Result<T, String> {
         serde_json::from_slice(data).map_err(|e| format!("{} ({}): {e}", c.topic, c.schema_name))
     }
     let r = match c.topic.as_str() {
-        t if t == schemas::IMAGE.topic => parse::<schemas::RawImage>(c, data).and_then(|m| {
-            let bytes = base64_simd::STANDARD
-                .decode_to_vec(m.data.as_bytes())
-                .map_err(|e| format!("{}: image data is not base64: {e}", c.topic))?;
-            if m.encoding != "mono8" || bytes.len() != (m.width * m.height) as usize {
-                return Err(format!(
-                    "{}: {} bytes of {:?} for {}x{}: expected mono8 with width*height bytes",
-                    c.topic,
-                    bytes.len(),
-                    m.encoding,
-                    m.width,
-                    m.height
-                ));
-            }
-            Ok(Msg::Image {
-                w: m.width,
-                h: m.height,
-                data: bytes,
-            })
-        }),
+        t if t == schemas::IMAGE.topic => decode_image(c, data),
         t if t == schemas::PROBE_POSE.topic => parse::<schemas::PoseInFrame>(c, data)
             .map(|m| Msg::Pose(m.pose.position.to_array(), m.pose.orientation.to_wxyz())),
         t if t == schemas::JOINT_STATE.topic => parse(c, data).map(Msg::Joints),
@@ -130,10 +172,16 @@ fn decode(c: &ChannelInfo, _t: u64, data: &[u8]) -> Msg {
 }
 
 /// The messages of one sample gathered so far.
+///
+/// The image's pixels are appended to the open episode's image column as
+/// soon as they arrive (the payload they live in is gone by the time the
+/// sample is complete); `image` remembers where, and an incomplete sample
+/// truncates them away again.
 #[derive(Default)]
 struct Pending {
     time_ns: u64,
-    image: Option<(u32, u32, Vec<u8>)>,
+    /// Width, height and the offset of the pixels in the episode's `images`.
+    image: Option<(u32, u32, usize)>,
     pose: Option<([f64; 3], [f64; 4])>,
     joints: Option<schemas::JointState>,
     wrench: Option<[f64; 6]>,
@@ -164,8 +212,14 @@ impl Builder {
             self.outside_episode += 1;
             return;
         };
+        // Drops the tentatively appended pixels of a sample that is not kept.
+        let drop_image = |ep: &mut EpisodeData| {
+            if let Some((_, _, at)) = p.image {
+                ep.images.truncate(at);
+            }
+        };
         let (
-            Some((w, h, img)),
+            Some((w, h, _)),
             Some((pos, ori)),
             Some(joints),
             Some(wrench),
@@ -173,6 +227,7 @@ impl Builder {
             Some(label),
         ) = (p.image, p.pose, p.joints, p.wrench, p.action, p.label)
         else {
+            drop_image(ep);
             self.incomplete_samples += 1;
             return;
         };
@@ -182,6 +237,7 @@ impl Builder {
             ep.joint_names = joints.name.clone();
         }
         if (w, h) != (ep.width, ep.height) || joints.position.len() != ep.joint_names.len() {
+            drop_image(ep);
             self.bad_messages.push(format!(
                 "episode {} sample at t={} ns: image {w}x{h} / {} joints differ from the episode's {}x{} / {}",
                 ep.index,
@@ -195,7 +251,6 @@ impl Builder {
         }
         ep.n += 1;
         ep.time_ns.push(p.time_ns);
-        ep.images.extend_from_slice(&img);
         ep.position.extend_from_slice(&pos);
         ep.orientation.extend_from_slice(&ori);
         ep.joints.extend_from_slice(&joints.position);
@@ -210,7 +265,7 @@ impl Builder {
         ep.quality.push(p.quality.unwrap_or(f64::NAN));
     }
 
-    fn push(&mut self, t: u64, m: Msg) {
+    fn push(&mut self, t: u64, payload: &[u8], m: Msg) {
         if self.pending.any && t != self.pending.time_ns {
             self.flush_sample();
         }
@@ -229,7 +284,24 @@ impl Builder {
         };
         let p = &mut self.pending;
         match m {
-            Msg::Image { w, h, data } => p.image = Some((w, h, data)),
+            Msg::Image { w, h, pixels } => {
+                if let Some(ep) = self.open.as_mut() {
+                    // A second image at the same time replaces the first.
+                    if let Some((_, _, at)) = p.image {
+                        ep.images.truncate(at);
+                    }
+                    let at = ep.images.len();
+                    let px = match &pixels {
+                        Pixels::InPayload(r) => &payload[r.clone()],
+                        Pixels::Owned(v) => &v[..],
+                    };
+                    ep.images.extend_from_slice(px);
+                    p.image = Some((w, h, at));
+                } else {
+                    // Outside any episode: counted by flush_sample, not kept.
+                    p.image = Some((w, h, 0));
+                }
+            }
             Msg::Pose(a, b) => p.pose = Some((a, b)),
             Msg::Joints(j) => p.joints = Some(j),
             Msg::Wrench(w) => p.wrench = Some(w),
@@ -300,7 +372,7 @@ pub struct EpisodesRead {
 pub fn read_episodes_with_report(path: impl AsRef<Path>) -> Result<EpisodesRead, LogError> {
     let path = path.as_ref();
     let mut b = Builder::default();
-    let mut report = reader::scan(path, decode, |_, t, m| b.push(t, m))?;
+    let mut report = reader::scan(path, decode, |_, t, payload, m| b.push(t, payload, m))?;
     let b = b.finish();
     if b.incomplete_samples > 0 {
         report.problems.push(Problem {
@@ -354,4 +426,154 @@ pub fn read_episodes(path: impl AsRef<Path>) -> Result<Vec<EpisodeData>, LogErro
         )));
     }
     Ok(r.episodes)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::schemas::{Time, CHANNELS};
+    use std::collections::BTreeMap;
+
+    /// A recording in the older layout, `/us/image` as JSON with base64
+    /// pixels, still reads (files recorded before the protobuf image channel).
+    #[test]
+    fn json_images_of_older_recordings_still_read() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("old.mcap");
+        let mut w = mcap::Writer::new(std::io::BufWriter::new(
+            std::fs::File::create(&path).unwrap(),
+        ))
+        .unwrap();
+        let mut ids = BTreeMap::new();
+        for c in CHANNELS {
+            let schema = if c.topic == schemas::IMAGE.topic {
+                "{}"
+            } else {
+                c.schema
+            };
+            let sid = w
+                .add_schema(c.schema_name, "jsonschema", schema.as_bytes())
+                .unwrap();
+            let id = w
+                .add_channel(sid, c.topic, "json", &BTreeMap::new())
+                .unwrap();
+            ids.insert(c.topic, id);
+        }
+        let ts = Time::from_ns(1_000);
+        let pixels: Vec<u8> = (0..12u8).collect();
+        let pose = schemas::Pose {
+            position: schemas::Vector3::from_array([0.1, 0.2, 0.3]),
+            orientation: schemas::Quaternion::from_wxyz([1.0, 0.0, 0.0, 0.0]),
+        };
+        let start = schemas::EpisodePose {
+            frame_id: "base".into(),
+            position: [0.1, 0.2, 0.3],
+            orientation: [1.0, 0.0, 0.0, 0.0],
+        };
+        let episode = |event: &str, t: u64| schemas::Episode {
+            timestamp: Time::from_ns(t),
+            index: 0,
+            event: event.into(),
+            phantom_seed: 7,
+            start_pose: start.clone(),
+            outcome: if event == "end" { "reached" } else { "" }.into(),
+        };
+        let msgs: Vec<(&str, u64, serde_json::Value)> = vec![
+            (
+                schemas::EPISODE.topic,
+                0,
+                serde_json::to_value(episode("start", 0)).unwrap(),
+            ),
+            (
+                schemas::IMAGE.topic,
+                1_000,
+                serde_json::json!({
+                    "timestamp": ts, "frame_id": "probe", "width": 4, "height": 3,
+                    "encoding": "mono8", "step": 4,
+                    "data": base64_simd::STANDARD.encode_to_string(&pixels),
+                }),
+            ),
+            (
+                schemas::PROBE_POSE.topic,
+                1_000,
+                serde_json::to_value(schemas::PoseInFrame {
+                    timestamp: ts,
+                    frame_id: "base".into(),
+                    pose,
+                })
+                .unwrap(),
+            ),
+            (
+                schemas::JOINT_STATE.topic,
+                1_000,
+                serde_json::to_value(schemas::JointState {
+                    timestamp: ts,
+                    name: vec!["j".into()],
+                    position: vec![0.5],
+                    velocity: vec![0.0],
+                })
+                .unwrap(),
+            ),
+            (
+                schemas::WRENCH.topic,
+                1_000,
+                serde_json::to_value(schemas::Wrench {
+                    timestamp: ts,
+                    frame_id: "ft_sensor".into(),
+                    force: [0.0, 0.0, 5.0],
+                    torque: [0.0; 3],
+                })
+                .unwrap(),
+            ),
+            (
+                schemas::ACTION.topic,
+                1_000,
+                serde_json::to_value(schemas::Action {
+                    timestamp: ts,
+                    frame_id: "base".into(),
+                    dp: [0.0; 3],
+                    d_o: [0.0; 4],
+                    executed: true,
+                    translation_clamps: 0,
+                    rotation_clamps: 0,
+                })
+                .unwrap(),
+            ),
+            (
+                schemas::LABEL.topic,
+                1_000,
+                serde_json::to_value(schemas::Label {
+                    timestamp: ts,
+                    acceptable: true,
+                    distance_m: 0.0,
+                    angle_rad: 0.0,
+                    centroid_offset_mm: 0.0,
+                })
+                .unwrap(),
+            ),
+            (
+                schemas::EPISODE.topic,
+                2_000,
+                serde_json::to_value(episode("end", 2_000)).unwrap(),
+            ),
+        ];
+        for (seq, (topic, t, v)) in msgs.into_iter().enumerate() {
+            let header = mcap::records::MessageHeader {
+                channel_id: ids[topic],
+                sequence: seq as u32,
+                log_time: t,
+                publish_time: t,
+            };
+            w.write_to_known_channel(&header, &serde_json::to_vec(&v).unwrap())
+                .unwrap();
+        }
+        w.finish().unwrap();
+        drop(w);
+        let r = read_episodes_with_report(&path).unwrap();
+        assert!(r.report.problems.is_empty(), "{:?}", r.report.problems);
+        let ep = &r.episodes[0];
+        assert_eq!((ep.n, ep.width, ep.height), (1, 4, 3));
+        assert_eq!(ep.images, pixels);
+        assert_eq!(ep.outcome.as_deref(), Some("reached"));
+    }
 }

@@ -278,7 +278,7 @@ impl Acc {
 pub fn inspect(path: impl AsRef<Path>) -> Result<InspectReport, LogError> {
     let path = path.as_ref();
     let mut acc = Acc::default();
-    let mut scan = reader::scan(path, decode, |c, t, m| acc.push(c, t, m))?;
+    let mut scan = reader::scan(path, decode, |c, t, _, m| acc.push(c, t, m))?;
     if let Some(first) = acc.bad.first() {
         scan.problems.push(Problem {
             kind: ProblemKind::BadMessage,

@@ -1,6 +1,7 @@
 //! `us_log`: MCAP schemas, writer and reader of `us` recordings.
 //!
 //! - [`schemas`]: topics, Foxglove and `us.*` JSON schemas, message types.
+//! - [`proto`]: `/us/image` as Foxglove's protobuf `foxglove.RawImage`.
 //! - [`writer`]: [`LogWriter`], one file per recording, episodes one after another.
 //! - [`reader`]: a recovering scanner (files without footer, truncated, damaged chunks).
 //! - [`episodes`]: [`read_episodes`], per-episode columnar arrays for training.
@@ -16,6 +17,7 @@ use std::path::Path;
 
 pub mod episodes;
 pub mod inspect;
+pub mod proto;
 pub mod reader;
 pub mod record;
 pub mod schemas;

@@ -192,8 +192,19 @@ fn opcode_name(opcode: u8) -> &'static str {
     }
 }
 
-/// Decompresses a chunk's records in one piece.
-fn decompress(header: &records::ChunkHeader, data: &[u8]) -> Result<Vec<u8>, String> {
+thread_local! {
+    /// One zstd decompression context per thread, reused for every chunk.
+    static ZSTD: std::cell::RefCell<Option<zstd::bulk::Decompressor<'static>>> =
+        const { std::cell::RefCell::new(None) };
+}
+
+/// Decompresses a chunk's records in one piece into `out` (a recycled
+/// buffer: its pages are mapped already, so big chunks cost no page faults).
+fn decompress(
+    header: &records::ChunkHeader,
+    data: &[u8],
+    mut out: Vec<u8>,
+) -> Result<Vec<u8>, String> {
     let n = usize::try_from(header.uncompressed_size)
         .ok()
         .filter(|&n| n as u64 <= MAX_RECORD_LEN)
@@ -203,22 +214,33 @@ fn decompress(header: &records::ChunkHeader, data: &[u8]) -> Result<Vec<u8>, Str
                 header.uncompressed_size
             )
         })?;
-    let out = match header.compression.as_str() {
-        "" => data.to_vec(),
-        "zstd" => zstd::bulk::decompress(data, n).map_err(|e| format!("damaged zstd data: {e}"))?,
+    out.clear();
+    match header.compression.as_str() {
+        "" => out.extend_from_slice(data),
+        "zstd" => {
+            out.reserve(n);
+            ZSTD.with(|z| {
+                let mut z = z.borrow_mut();
+                if z.is_none() {
+                    *z = Some(zstd::bulk::Decompressor::new()?);
+                }
+                let z = z.as_mut().expect("set above");
+                z.decompress_to_buffer(data, &mut out)
+            })
+            .map_err(|e| format!("damaged zstd data: {e}"))?;
+        }
         "lz4" => {
-            let mut out = Vec::with_capacity(n);
+            out.reserve(n);
             lz4::Decoder::new(data)
                 .and_then(|mut d| std::io::Read::read_to_end(&mut d, &mut out))
                 .map_err(|e| format!("damaged lz4 data: {e}"))?;
-            out
         }
         other => {
             return Err(format!(
                 "unsupported compression {other:?}: expected \"zstd\", \"lz4\" or none"
             ))
         }
-    };
+    }
     if out.len() != n {
         return Err(format!(
             "decompressed to {} bytes, the chunk header says {n}",
@@ -231,7 +253,7 @@ fn decompress(header: &records::ChunkHeader, data: &[u8]) -> Result<Vec<u8>, Str
 /// Fixed part of a message record: channel id, sequence, log time, publish time.
 const MESSAGE_HEADER_LEN: usize = 2 + 4 + 8 + 8;
 
-fn decode_chunk(offset: u64, body: &[u8]) -> Result<DecodedChunk, Problem> {
+fn decode_chunk(offset: u64, body: &[u8], buf: Vec<u8>) -> Result<DecodedChunk, Problem> {
     let bad = |kind, message: String| Problem {
         kind,
         offset,
@@ -242,7 +264,7 @@ fn decode_chunk(offset: u64, body: &[u8]) -> Result<DecodedChunk, Problem> {
         Ok(_) => unreachable!("parse_record(CHUNK) yields a chunk"),
         Err(e) => return Err(bad(ProblemKind::BadChunk, format!("malformed header: {e}"))),
     };
-    let buf = decompress(&header, &data).map_err(|m| bad(ProblemKind::BadChunk, m))?;
+    let buf = decompress(&header, &data, buf).map_err(|m| bad(ProblemKind::BadChunk, m))?;
     if header.uncompressed_crc != 0 {
         let calculated = crc32fast::hash(&buf);
         if calculated != header.uncompressed_crc {
@@ -360,6 +382,23 @@ struct Scanner {
     schemas: HashMap<u16, (String, String)>,
     orphans: u64,
     first_orphan_offset: Option<u64>,
+    /// Buffers of decompressed chunks and of record bodies, recycled.
+    pool: Vec<Vec<u8>>,
+}
+
+impl Scanner {
+    /// An empty buffer, recycled when one is free.
+    fn buffer(&mut self) -> Vec<u8> {
+        self.pool.pop().unwrap_or_default()
+    }
+
+    fn recycle(&mut self, mut b: Vec<u8>) {
+        // Bounded: a batch's chunks and bodies, plus the loose records.
+        if self.pool.len() < 2 * BATCH_CHUNKS + 2 && b.capacity() > 0 {
+            b.clear();
+            self.pool.push(b);
+        }
+    }
 }
 
 impl Scanner {
@@ -386,21 +425,32 @@ impl Scanner {
     where
         T: Send,
         D: Fn(&ChannelInfo, u64, &[u8]) -> T + Sync,
-        C: FnMut(&ChannelInfo, u64, T),
+        C: FnMut(&ChannelInfo, u64, &[u8], T),
     {
-        let items = std::mem::take(batch);
-        let decoded: Vec<(u64, Result<DecodedChunk, Problem>)> = items
+        let items: Vec<(Item, Vec<u8>)> = std::mem::take(batch)
+            .into_iter()
+            .map(|item| {
+                let buf = match item {
+                    Item::Chunk { .. } => self.buffer(),
+                    Item::Loose(_) => Vec::new(),
+                };
+                (item, buf)
+            })
+            .collect();
+        type Decoded = (u64, Result<DecodedChunk, Problem>, Vec<u8>);
+        let decoded: Vec<Decoded> = items
             .into_par_iter()
-            .map(|item| match item {
-                Item::Chunk { offset, body } => (offset, decode_chunk(offset, &body)),
-                Item::Loose(d) => (u64::MAX, Ok(d)),
+            .map(|(item, buf)| match item {
+                Item::Chunk { offset, body } => (offset, decode_chunk(offset, &body, buf), body),
+                Item::Loose(d) => (u64::MAX, Ok(d), Vec::new()),
             })
             .collect();
         // Declarations first, in order, so the parallel decode below sees
         // every channel that precedes its messages.
         let mut bufs: Vec<Vec<u8>> = Vec::new();
         let mut messages: Vec<(u64, u16, u64, usize, std::ops::Range<usize>)> = Vec::new();
-        for (offset, d) in decoded {
+        for (offset, d, body) in decoded {
+            self.recycle(body);
             match d {
                 Err(p) => {
                     self.report.chunks_bad += 1;
@@ -440,8 +490,7 @@ impl Scanner {
                     .map(|c| decode(c, *t, &bufs[*b][range.clone()]))
             })
             .collect();
-        drop(bufs);
-        for ((offset, id, t, _, _), v) in messages.into_iter().zip(values) {
+        for ((offset, id, t, b, range), v) in messages.into_iter().zip(values) {
             match v {
                 None => {
                     self.orphans += 1;
@@ -453,15 +502,20 @@ impl Scanner {
                     r.first_time_ns = Some(r.first_time_ns.map_or(t, |f| f.min(t)));
                     r.last_time_ns = Some(r.last_time_ns.map_or(t, |l| l.max(t)));
                     let c = &self.report.channels[&id];
-                    consume(c, t, v);
+                    consume(c, t, &bufs[b][range], v);
                 }
             }
+        }
+        for b in bufs {
+            self.recycle(b);
         }
     }
 }
 
 /// Scans `path`, decoding every message with `decode` (in parallel) and
-/// handing the results to `consume` in file order.
+/// handing the results to `consume` in file order, together with the
+/// message's payload (so large fields can be copied straight from the
+/// decompressed chunk into their final place).
 ///
 /// Errors only when nothing can be read at all (the file cannot be opened,
 /// or does not start with the MCAP magic); every other kind of damage is
@@ -470,7 +524,7 @@ pub fn scan<T, D, C>(path: &Path, decode: D, mut consume: C) -> Result<ScanRepor
 where
     T: Send,
     D: Fn(&ChannelInfo, u64, &[u8]) -> T + Sync,
-    C: FnMut(&ChannelInfo, u64, T),
+    C: FnMut(&ChannelInfo, u64, &[u8], T),
 {
     let file = File::open(path).map_err(|e| LogError::io(path, e))?;
     let file_size = file.metadata().map_err(|e| LogError::io(path, e))?.len();
@@ -493,6 +547,7 @@ where
         schemas: HashMap::new(),
         orphans: 0,
         first_orphan_offset: None,
+        pool: Vec::new(),
     };
     let mut batch: Vec<Item> = Vec::new();
     let mut loose = DecodedChunk {
@@ -547,8 +602,24 @@ where
             });
             break;
         }
-        let mut body = vec![0u8; len as usize];
-        r.read_exact(&mut body).map_err(|e| LogError::io(path, e))?;
+        let mut body = s.buffer();
+        // `len <= remaining` (checked above), so this reads the whole record.
+        (&mut r)
+            .take(len)
+            .read_to_end(&mut body)
+            .map_err(|e| LogError::io(path, e))?;
+        if body.len() as u64 != len {
+            s.report.problems.push(Problem {
+                kind: ProblemKind::Truncated,
+                offset,
+                message: format!(
+                    "{} at offset {offset}: the file ended after {} of its {len} bytes",
+                    opcode_name(opcode),
+                    body.len()
+                ),
+            });
+            break;
+        }
         let here = offset;
         offset += 9 + len;
         match opcode {
@@ -556,7 +627,10 @@ where
                 if !loose.records.is_empty() {
                     batch.push(Item::Loose(loose.take()));
                 }
-                batch.push(Item::Chunk { offset: here, body });
+                batch.push(Item::Chunk {
+                    offset: here,
+                    body: std::mem::take(&mut body),
+                });
                 if batch.len() >= BATCH_CHUNKS {
                     s.process_batch(&mut batch, &decode, &mut consume);
                 }
@@ -612,6 +686,7 @@ where
             }
             _ => {}
         }
+        s.recycle(body);
     }
     if !loose.records.is_empty() {
         batch.push(Item::Loose(loose));

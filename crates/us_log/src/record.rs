@@ -11,7 +11,7 @@
 //! to the next sample, `(P[i+1] - P[i], O[i+1] - O[i])` (the reference
 //! method's action; the force loop's depth changes are in it). The last state
 //! has no next one and is not logged. An episode ends once the sonographer
-//! has held still at the target for `HOLD_END_S` (outcome `reached`) or at
+//! has held still at the target for `sonographer.hold_s` (outcome `reached`) or at
 //! `sim.max_episode_s` (outcome `timeout`).
 //!
 //! Log time is monotonic over the file: episode `k` starts one sample period
@@ -32,8 +32,6 @@ use us_core::IMAGE_SIZE;
 use us_sim::env::{Env, EnvError, StartPose};
 use us_sim::sonographer::{ExpertParams, Sonographer};
 
-/// Time the sonographer holds still at the target before a demonstration ends, s.
-pub const HOLD_END_S: f64 = 2.0;
 /// Phantom seeds below this are training patients (config docs: >= 1000 are evaluation).
 pub const TRAINING_PHANTOMS: u64 = 1000;
 
@@ -77,9 +75,18 @@ pub fn mix(a: u64, b: u64) -> u64 {
     z ^ (z >> 31)
 }
 
-/// Seeds of demonstration `k`: (phantom, start pose, sonographer).
+/// Seeds of demonstration (or session episode) `k`: (phantom, start pose, sonographer).
+///
+/// Phantoms count up from `phantom.seed` and stay in its range: from a training seed
+/// they wrap within the training phantoms, from an evaluation seed (>= 1000) they go on
+/// through held-out phantoms and never reach a training one.
 pub fn demo_seeds(cfg: &Config, seed: u64, k: u32) -> (u64, u64, u64) {
-    let phantom = (cfg.phantom.seed + u64::from(k)) % TRAINING_PHANTOMS;
+    let base = cfg.phantom.seed;
+    let phantom = if base < TRAINING_PHANTOMS {
+        (base + u64::from(k)) % TRAINING_PHANTOMS
+    } else {
+        base + u64::from(k)
+    };
     let start = mix(mix(seed, 0x7374_6172_7473), u64::from(k));
     let hand = mix(mix(seed, 0x736f_6e6f), u64::from(k));
     (phantom, start, hand)
@@ -200,12 +207,9 @@ fn simulate(cfg: &Config, seed: u64, k: u32) -> Result<Demo, EnvError> {
     let sample_hz = cfg.sim.sample_rate_hz;
     env.set_control_rate_hz(sample_hz)?;
     let obs = env.reset(phantom_seed, StartPose::Sampled { seed: start_seed })?;
-    let params = ExpertParams {
-        step_s: 1.0 / sample_hz,
-        ..ExpertParams::default()
-    };
+    let params = ExpertParams::from_config(&cfg.sonographer, 1.0 / sample_hz);
     let mut hand = Sonographer::with_params(&cfg.sonographer, params, hand_seed);
-    let hold_samples = (HOLD_END_S * sample_hz).round() as u32;
+    let hold_samples = (cfg.sonographer.hold_s * sample_hz).round() as u32;
     let mut state = StateRecord {
         time_ns: obs.time_ns,
         image: obs.image,

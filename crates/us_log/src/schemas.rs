@@ -1,11 +1,14 @@
 //! Topics, schemas and JSON message types of a `us` recording.
 //!
-//! Every channel is JSON-encoded (`message_encoding = "json"`) with a JSON
-//! Schema (`schema encoding = "jsonschema"`). Where Foxglove has a well-known
-//! schema it is used under its exact name, so Foxglove's Image and 3D panels
-//! show the recording as is: `foxglove.RawImage`, `foxglove.PoseInFrame` and
-//! `foxglove.FrameTransforms`. The rest are `us.*` schemas documented in
-//! `crates/us_log/schemas/*.json`.
+//! `/us/image` is protobuf-encoded with Foxglove's official
+//! `foxglove.RawImage` protobuf schema (see [`crate::proto`]): the pixels are
+//! raw bytes in the message, which is what makes reading a recording fast.
+//! Every other channel is JSON-encoded (`message_encoding = "json"`) with a
+//! JSON Schema (`schema encoding = "jsonschema"`). Where Foxglove has a
+//! well-known schema it is used under its exact name, so Foxglove's Image
+//! and 3D panels show the recording as is: `foxglove.RawImage`,
+//! `foxglove.PoseInFrame` and `foxglove.FrameTransforms`. The rest are `us.*`
+//! schemas documented in `crates/us_log/schemas/*.json`.
 //!
 //! Quaternion convention: Foxglove messages (`/us/probe_pose`, `/tf`) carry
 //! quaternions as objects `{x, y, z, w}`, as Foxglove requires; the `us.*`
@@ -14,10 +17,21 @@
 
 use serde::{Deserialize, Serialize};
 
-/// Message encoding of every channel.
+/// Message encoding of the JSON channels.
 pub const MESSAGE_ENCODING: &str = "json";
-/// Schema encoding of every schema.
+/// Schema encoding of the JSON channels' schemas.
 pub const SCHEMA_ENCODING: &str = "jsonschema";
+/// Message encoding of the protobuf channels (`/us/image`).
+pub const PROTOBUF_ENCODING: &str = "protobuf";
+
+/// How a channel's messages are encoded.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Encoding {
+    /// JSON messages, JSON Schema schema.
+    Json,
+    /// Protobuf messages, `FileDescriptorSet` schema.
+    Protobuf,
+}
 
 /// Frame the image lives in.
 pub const PROBE_FRAME: &str = "probe";
@@ -31,69 +45,108 @@ pub const CONFIG_METADATA_NAME: &str = "us.config";
 /// Key of the TOML text inside [`CONFIG_METADATA_NAME`].
 pub const CONFIG_METADATA_KEY: &str = "toml";
 
-/// One logged channel: topic, schema name and the JSON Schema text.
+/// One logged channel: topic, schema name, encoding and (JSON) schema text.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct ChannelDef {
     /// Topic name.
     pub topic: &'static str,
     /// Schema name (Foxglove well-known or `us.*`).
     pub schema_name: &'static str,
-    /// JSON Schema of the messages.
+    /// Message encoding.
+    pub encoding: Encoding,
+    /// JSON Schema of the messages (empty for protobuf channels).
     pub schema: &'static str,
 }
 
-/// `/us/image`: the B-mode image, `foxglove.RawImage` mono8.
+impl ChannelDef {
+    /// MCAP channel message encoding (`json` or `protobuf`).
+    pub fn message_encoding(&self) -> &'static str {
+        match self.encoding {
+            Encoding::Json => MESSAGE_ENCODING,
+            Encoding::Protobuf => PROTOBUF_ENCODING,
+        }
+    }
+
+    /// MCAP schema encoding (`jsonschema` or `protobuf`).
+    pub fn schema_encoding(&self) -> &'static str {
+        match self.encoding {
+            Encoding::Json => SCHEMA_ENCODING,
+            Encoding::Protobuf => PROTOBUF_ENCODING,
+        }
+    }
+
+    /// MCAP schema data: the JSON Schema text, or the serialized
+    /// `FileDescriptorSet` of a protobuf schema.
+    pub fn schema_data(&self) -> Vec<u8> {
+        match self.encoding {
+            Encoding::Json => self.schema.as_bytes().to_vec(),
+            Encoding::Protobuf => crate::proto::raw_image_descriptor_set(),
+        }
+    }
+}
+
+/// `/us/image`: the B-mode image, `foxglove.RawImage` mono8, protobuf
+/// (Foxglove's official `foxglove/RawImage.proto`, see [`crate::proto`]).
 pub const IMAGE: ChannelDef = ChannelDef {
     topic: "/us/image",
     schema_name: "foxglove.RawImage",
-    schema: include_str!("../schemas/foxglove.RawImage.json"),
+    encoding: Encoding::Protobuf,
+    schema: "",
 };
 /// `/us/probe_pose`: probe pose in `base`, `foxglove.PoseInFrame`.
 pub const PROBE_POSE: ChannelDef = ChannelDef {
     topic: "/us/probe_pose",
     schema_name: "foxglove.PoseInFrame",
+    encoding: Encoding::Json,
     schema: include_str!("../schemas/foxglove.PoseInFrame.json"),
 };
 /// `/tf`: every link parent -> child (and world -> base), `foxglove.FrameTransforms`.
 pub const TF: ChannelDef = ChannelDef {
     topic: "/tf",
     schema_name: "foxglove.FrameTransforms",
+    encoding: Encoding::Json,
     schema: include_str!("../schemas/foxglove.FrameTransforms.json"),
 };
 /// `/us/joint_state`: joint angles and velocities, `us.JointState`.
 pub const JOINT_STATE: ChannelDef = ChannelDef {
     topic: "/us/joint_state",
     schema_name: "us.JointState",
+    encoding: Encoding::Json,
     schema: include_str!("../schemas/us.JointState.json"),
 };
 /// `/us/wrench`: tissue force/torque on the probe in `ft_sensor`, `us.Wrench`.
 pub const WRENCH: ChannelDef = ChannelDef {
     topic: "/us/wrench",
     schema_name: "us.Wrench",
+    encoding: Encoding::Json,
     schema: include_str!("../schemas/us.Wrench.json"),
 };
 /// `/us/action`: the executed action, `us.Action`.
 pub const ACTION: ChannelDef = ChannelDef {
     topic: "/us/action",
     schema_name: "us.Action",
+    encoding: Encoding::Json,
     schema: include_str!("../schemas/us.Action.json"),
 };
 /// `/us/label`: ground-truth standard-plane label, `us.Label`.
 pub const LABEL: ChannelDef = ChannelDef {
     topic: "/us/label",
     schema_name: "us.Label",
+    encoding: Encoding::Json,
     schema: include_str!("../schemas/us.Label.json"),
 };
 /// `/us/quality`: state quality q(s), `us.Quality` (only when a quality network runs).
 pub const QUALITY: ChannelDef = ChannelDef {
     topic: "/us/quality",
     schema_name: "us.Quality",
+    encoding: Encoding::Json,
     schema: include_str!("../schemas/us.Quality.json"),
 };
 /// `/us/episode`: episode start and end events, `us.Episode`.
 pub const EPISODE: ChannelDef = ChannelDef {
     topic: "/us/episode",
     schema_name: "us.Episode",
+    encoding: Encoding::Json,
     schema: include_str!("../schemas/us.Episode.json"),
 };
 
@@ -198,28 +251,6 @@ pub struct Pose {
     pub position: Vector3,
     /// Orientation of the frame.
     pub orientation: Quaternion,
-}
-
-/// `foxglove.RawImage` as written: `data` is the base64 of the pixels.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct RawImage<'a> {
-    /// Sample time.
-    pub timestamp: Time,
-    /// Image frame (`probe`).
-    #[serde(borrow)]
-    pub frame_id: std::borrow::Cow<'a, str>,
-    /// Columns.
-    pub width: u32,
-    /// Rows.
-    pub height: u32,
-    /// Pixel encoding (`mono8`).
-    #[serde(borrow)]
-    pub encoding: std::borrow::Cow<'a, str>,
-    /// Bytes per row.
-    pub step: u32,
-    /// Base64 (standard alphabet, padded) of `height * step` bytes.
-    #[serde(borrow)]
-    pub data: std::borrow::Cow<'a, str>,
 }
 
 /// `foxglove.PoseInFrame`.
@@ -358,7 +389,7 @@ mod tests {
 
     #[test]
     fn every_schema_is_json_with_its_name_as_title() {
-        for c in CHANNELS {
+        for c in CHANNELS.iter().filter(|c| c.encoding == Encoding::Json) {
             let v: serde_json::Value =
                 serde_json::from_str(c.schema).unwrap_or_else(|e| panic!("{}: {e}", c.schema_name));
             assert_eq!(v["title"], c.schema_name);

@@ -181,6 +181,7 @@ pub struct LogWriter {
     episode: Option<EpisodeStart>,
     last_time_ns: Option<u64>,
     stats: WriteStats,
+    /// Encoding buffer of one message (JSON or protobuf).
     json: Vec<u8>,
 }
 
@@ -225,15 +226,10 @@ impl LogWriter {
         let mut channel_ids = [0u16; schemas::CHANNELS.len()];
         for (i, c) in schemas::CHANNELS.iter().enumerate() {
             let schema_id = writer
-                .add_schema(c.schema_name, schemas::SCHEMA_ENCODING, c.schema.as_bytes())
+                .add_schema(c.schema_name, c.schema_encoding(), &c.schema_data())
                 .map_err(|e| LogError::mcap(&path, e))?;
             channel_ids[i] = writer
-                .add_channel(
-                    schema_id,
-                    c.topic,
-                    schemas::MESSAGE_ENCODING,
-                    &BTreeMap::new(),
-                )
+                .add_channel(schema_id, c.topic, c.message_encoding(), &BTreeMap::new())
                 .map_err(|e| LogError::mcap(&path, e))?;
         }
         // Metadata closes the chunk holding schemas and channels: a reader of
@@ -293,6 +289,11 @@ impl LogWriter {
         self.json.clear();
         serde_json::to_writer(&mut self.json, msg)
             .map_err(|e| LogError::InvalidInput(format!("{}: cannot encode: {e}", def.topic)))?;
+        self.write_encoded(def, time_ns)
+    }
+
+    /// Writes the message already encoded in `self.json` (JSON or protobuf).
+    fn write_encoded(&mut self, def: &ChannelDef, time_ns: u64) -> Result<(), LogError> {
         let i = channel_index(def);
         let header = mcap::records::MessageHeader {
             channel_id: self.channel_ids[i],
@@ -407,16 +408,18 @@ impl LogWriter {
         let t = s.time_ns;
         let ts = Time::from_ns(t);
 
-        let image = schemas::RawImage {
-            timestamp: ts,
-            frame_id: schemas::PROBE_FRAME.into(),
-            width: s.width,
-            height: s.height,
-            encoding: "mono8".into(),
-            step: s.width,
-            data: base64_simd::STANDARD.encode_to_string(s.image).into(),
-        };
-        self.write_json(&schemas::IMAGE, t, &image)?;
+        self.json.clear();
+        crate::proto::encode_raw_image(
+            &mut self.json,
+            t,
+            schemas::PROBE_FRAME,
+            s.width,
+            s.height,
+            "mono8",
+            s.width,
+            s.image,
+        );
+        self.write_encoded(&schemas::IMAGE, t)?;
 
         let pose = schemas::PoseInFrame {
             timestamp: ts,

@@ -197,7 +197,7 @@ fn validate(schema: &serde_json::Value, v: &serde_json::Value, at: &str) {
 }
 
 #[test]
-fn official_reader_sees_foxglove_schemas_and_valid_json() {
+fn official_reader_sees_foxglove_schemas_and_valid_messages() {
     let dir = tempfile::tempdir().unwrap();
     let spec = SyntheticSpec {
         episodes: 2,
@@ -221,9 +221,25 @@ fn official_reader_sees_foxglove_schemas_and_valid_json() {
             "schema of {}",
             ch.topic
         );
+        assert_eq!(m.log_time, m.publish_time);
+        if ch.topic == "/us/image" {
+            // Foxglove's protobuf foxglove.RawImage: a FileDescriptorSet schema.
+            assert_eq!(schema.encoding, "protobuf");
+            assert_eq!(ch.message_encoding, "protobuf");
+            assert_eq!(
+                &schema.data[..],
+                &us_log::proto::raw_image_descriptor_set()[..]
+            );
+            let img = us_log::proto::decode_raw_image(&m.data).unwrap();
+            assert_eq!(img.time_ns, m.log_time);
+            assert_eq!((img.encoding, img.frame_id), ("mono8", "probe"));
+            assert_eq!((img.width, img.height, img.step), (224, 224, 224));
+            assert_eq!(img.data.len(), 224 * 224);
+            *counts.entry(ch.topic.clone()).or_insert(0) += 1;
+            continue;
+        }
         assert_eq!(schema.encoding, "jsonschema");
         assert_eq!(ch.message_encoding, "json");
-        assert_eq!(m.log_time, m.publish_time);
         let schema_json: serde_json::Value = serde_json::from_slice(&schema.data).unwrap();
         let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
         validate(&schema_json, &v, &ch.topic);
@@ -235,14 +251,6 @@ fn official_reader_sees_foxglove_schemas_and_valid_json() {
         let ns = ts["sec"].as_u64().unwrap() * 1_000_000_000 + ts["nsec"].as_u64().unwrap();
         assert_eq!(ns, m.log_time, "{}", ch.topic);
         match ch.topic.as_str() {
-            "/us/image" => {
-                assert_eq!(v["encoding"], "mono8");
-                assert_eq!(v["frame_id"], "probe");
-                assert_eq!(
-                    (v["width"].as_u64(), v["step"].as_u64()),
-                    (Some(224), Some(224))
-                );
-            }
             "/us/probe_pose" => {
                 assert_eq!(v["frame_id"], "base");
                 let q = &v["pose"]["orientation"];
@@ -507,7 +515,7 @@ fn crc_mismatch_in_an_uncompressed_chunk_is_named() {
     let idx = chunks(&path);
     let bad = &idx[1];
     let mut bytes = std::fs::read(&path).unwrap();
-    // Inside a base64 image string: still valid JSON, only the CRC can tell.
+    // Inside the image's pixels: still a valid message, only the CRC can tell.
     let mid = (bad.chunk_start_offset + bad.chunk_length / 2) as usize;
     bytes[mid] = if bytes[mid] == b'A' { b'B' } else { b'A' };
     std::fs::write(&path, &bytes).unwrap();

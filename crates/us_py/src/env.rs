@@ -113,10 +113,10 @@ pub fn status_name(s: ActionStatus) -> &'static str {
 /// ideal hand's per-sample `(dP, dO)` from the probe towards the standard
 /// plane now (valid for any state, as post-optimization's guidance needs).
 pub fn expert_action_for(env: &Env) -> Action {
-    let params = ExpertParams {
-        step_s: 1.0 / env.config().sim.sample_rate_hz,
-        ..ExpertParams::default()
-    };
+    let params = ExpertParams::from_config(
+        &env.config().sonographer,
+        1.0 / env.config().sim.sample_rate_hz,
+    );
     expert_action(&env.probe_in_base(), &env.standard_plane_in_base(), &params)
 }
 

@@ -14,7 +14,8 @@
 //! for a few microseconds, then `sched_yield` between attempts, so neither
 //! pays for a scheduler wake-up the other avoids, and a loaded machine still
 //! runs the peer. Run:
-//! `cargo run -p us_runtime --example bench_ipc [-- --samples 5000]`; prints JSON.
+//! `cargo run -p us_runtime --example bench_ipc [-- --samples 5000] [--json]`; prints JSON
+//! (with `--json`, the last stdout line is the figure list bench/collect.py merges).
 
 use std::io::{ErrorKind, Read, Write};
 use std::os::unix::net::{UnixListener, UnixStream};
@@ -57,6 +58,10 @@ struct Args {
     /// Frames before measuring.
     #[arg(long, default_value_t = 300)]
     warmup: u64,
+    /// Print the full report on stderr and, as the last stdout line, the
+    /// figure list bench/collect.py merges.
+    #[arg(long)]
+    json: bool,
     /// Frames of the throughput run.
     #[arg(long, default_value_t = 5000)]
     frames: u64,
@@ -365,6 +370,56 @@ fn run(args: &Args) -> anyhow::Result<()> {
             "throughput_iceoryx2_over_uds": r(&iox, &uds, "throughput", "frames_per_s"),
         },
     });
-    println!("{}", serde_json::to_string_pretty(&out)?);
+    if !args.json {
+        println!("{}", serde_json::to_string_pretty(&out)?);
+        return Ok(());
+    }
+    eprintln!("{}", serde_json::to_string_pretty(&out)?);
+    let note = format!(
+        "224x224 mono8 image topic, publisher and subscriber processes, round trip = image + 8-byte ack; \
+         baseline: the same bytes copied through a Unix-domain socket in the same run; load {}",
+        out["loadavg_1min_at_start"]
+    );
+    let fig = |name: &str, k: &str, f: &str, unit: &str, ratio: f64| {
+        json!({
+            "name": name,
+            "value": iox[k][f],
+            "unit": unit,
+            "baseline": {"name": "unix_domain_socket", "value": uds[k][f], "unit": unit},
+            "ratio": ratio,
+            "note": note,
+        })
+    };
+    let figs = json!([
+        fig(
+            "ipc_image_round_trip_p50",
+            "round_trip_us",
+            "p50",
+            "us",
+            r(&uds, &iox, "round_trip_us", "p50")
+        ),
+        fig(
+            "ipc_image_round_trip_p99",
+            "round_trip_us",
+            "p99",
+            "us",
+            r(&uds, &iox, "round_trip_us", "p99")
+        ),
+        fig(
+            "ipc_image_throughput",
+            "throughput",
+            "frames_per_s",
+            "frames/s",
+            r(&iox, &uds, "throughput", "frames_per_s")
+        ),
+        fig(
+            "ipc_image_throughput_mb",
+            "throughput",
+            "mb_per_s",
+            "MB/s",
+            r(&iox, &uds, "throughput", "mb_per_s")
+        ),
+    ]);
+    println!("{figs}");
     Ok(())
 }

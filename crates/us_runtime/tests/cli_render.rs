@@ -1,23 +1,12 @@
 //! `us-runtime render` run as a real process: the PNG it writes decodes to a
 //! 224x224 8-bit grayscale B-mode image; the pose options agree.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::path::Path;
 
 use serde_json::Value;
 
-fn us_runtime(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_us-runtime"))
-        .args(args)
-        .output()
-        .expect("us-runtime runs")
-}
-
-fn tmp(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("us_cli_render_{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir.join(name)
-}
+mod common;
+use common::{json_stdout, scratch, us_runtime};
 
 fn decode(path: &Path) -> (png::OutputInfo, Vec<u8>) {
     let dec = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(path).unwrap()));
@@ -26,16 +15,6 @@ fn decode(path: &Path) -> (png::OutputInfo, Vec<u8>) {
     let info = reader.next_frame(&mut buf).unwrap();
     buf.truncate(info.buffer_size());
     (info, buf)
-}
-
-fn ok_json(out: &Output) -> Value {
-    assert!(
-        out.status.success(),
-        "exit {:?}, stderr: {}",
-        out.status,
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).expect("stdout is one JSON object")
 }
 
 fn csv(v: &Value) -> String {
@@ -49,8 +28,9 @@ fn csv(v: &Value) -> String {
 
 #[test]
 fn render_writes_the_standard_plane_as_grayscale_png() {
-    let out = tmp("std.png");
-    let j = ok_json(&us_runtime(&[
+    let dir = scratch();
+    let out = dir.path().join("std.png");
+    let j = json_stdout(&us_runtime(&[
         "render",
         "--phantom-seed",
         "3",
@@ -73,10 +53,10 @@ fn render_writes_the_standard_plane_as_grayscale_png() {
     assert!(j["errors"]["distance_m"].as_f64().unwrap() < 1e-9);
 
     // The same pose given in `base` renders the same bytes.
-    let again = tmp("std_again.png");
+    let again = dir.path().join("std_again.png");
     let pos = csv(&j["probe_in_base"]["position"]);
     let ori = csv(&j["probe_in_base"]["orientation"]);
-    let j2 = ok_json(&us_runtime(&[
+    let j2 = json_stdout(&us_runtime(&[
         "render",
         "--phantom-seed",
         "3",
@@ -93,8 +73,9 @@ fn render_writes_the_standard_plane_as_grayscale_png() {
 
 #[test]
 fn render_accepts_joints_and_rejects_bad_poses() {
-    let out = tmp("joints.png");
-    let j = ok_json(&us_runtime(&[
+    let dir = scratch();
+    let out = dir.path().join("joints.png");
+    let j = json_stdout(&us_runtime(&[
         "render",
         "--phantom-seed",
         "1",

@@ -2,27 +2,12 @@
 //! stderr with a non-zero exit status.
 
 use std::f64::consts::FRAC_PI_2;
-use std::process::{Command, Output};
 
 use nalgebra::{Matrix4, Quaternion, UnitQuaternion, Vector3};
 use serde_json::Value;
 
-fn us_runtime(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_us-runtime"))
-        .args(args)
-        .output()
-        .expect("us-runtime runs")
-}
-
-fn json_stdout(out: &Output) -> Value {
-    assert!(
-        out.status.success(),
-        "exit {:?}, stderr: {}",
-        out.status,
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).expect("stdout is one JSON object")
-}
+mod common;
+use common::{json_stdout, us_runtime};
 
 fn floats(v: &Value) -> Vec<f64> {
     v.as_array()

@@ -1,34 +1,12 @@
 //! `us-runtime inspect` run as a real process on real logs: counts on a good
 //! log, `--json`, and the exit status of damaged, foreign and missing files.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::path::Path;
 
 use serde_json::Value;
 
-struct Scratch(PathBuf);
-
-impl Scratch {
-    fn new(name: &str) -> Self {
-        let dir = std::env::temp_dir().join(format!("us_inspect_{name}_{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        Self(dir)
-    }
-}
-
-impl Drop for Scratch {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
-
-fn us_runtime(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_us-runtime"))
-        .args(args)
-        .output()
-        .expect("us-runtime runs")
-}
+mod common;
+use common::{scratch, us_runtime};
 
 fn write_log(path: &Path, episodes: u32, samples: u32) {
     let out = us_runtime(&[
@@ -51,8 +29,8 @@ fn write_log(path: &Path, episodes: u32, samples: u32) {
 
 #[test]
 fn inspect_prints_counts_of_a_good_log() {
-    let dir = Scratch::new("good");
-    let path = dir.0.join("good.mcap");
+    let dir = scratch();
+    let path = dir.path().join("good.mcap");
     write_log(&path, 2, 9);
     let p = path.to_str().unwrap();
     let out = us_runtime(&["inspect", p]);
@@ -106,8 +84,8 @@ fn inspect_prints_counts_of_a_good_log() {
 
 #[test]
 fn truncated_log_exits_2_and_says_what_was_recovered() {
-    let dir = Scratch::new("trunc");
-    let path = dir.0.join("t.mcap");
+    let dir = scratch();
+    let path = dir.path().join("t.mcap");
     write_log(&path, 2, 9);
     let bytes = std::fs::read(&path).unwrap();
     std::fs::write(&path, &bytes[..bytes.len() * 2 / 3]).unwrap();
@@ -133,8 +111,8 @@ fn truncated_log_exits_2_and_says_what_was_recovered() {
 
 #[test]
 fn foreign_and_missing_files_exit_1_with_a_clear_error() {
-    let dir = Scratch::new("bad");
-    let path = dir.0.join("notes.txt");
+    let dir = scratch();
+    let path = dir.path().join("notes.txt");
     std::fs::write(&path, "not a recording").unwrap();
     let out = us_runtime(&["inspect", path.to_str().unwrap()]);
     assert_eq!(out.status.code(), Some(1));
@@ -143,7 +121,7 @@ fn foreign_and_missing_files_exit_1_with_a_clear_error() {
         err.contains("not an MCAP file") && err.contains("expected the MCAP magic"),
         "{err}"
     );
-    let missing = dir.0.join("missing.mcap");
+    let missing = dir.path().join("missing.mcap");
     let out = us_runtime(&["inspect", missing.to_str().unwrap()]);
     assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("missing.mcap"));

@@ -2,28 +2,11 @@
 //! last complete chunk: a real child process is killed and its file read.
 
 use std::io::{BufRead, BufReader};
-use std::path::PathBuf;
 use std::process::{Command, Stdio};
 
+mod common;
+use common::scratch;
 use us_runtime::log::{self, reader::ProblemKind, synthetic};
-
-/// A fresh scratch directory for one test (removed when dropped).
-struct Scratch(PathBuf);
-
-impl Scratch {
-    fn new(name: &str) -> Self {
-        let dir = std::env::temp_dir().join(format!("us_runtime_{name}_{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        Self(dir)
-    }
-}
-
-impl Drop for Scratch {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
 
 /// Kills the child if the test fails before it does.
 struct KillOnDrop(std::process::Child);
@@ -37,8 +20,8 @@ impl Drop for KillOnDrop {
 
 #[test]
 fn sigkilled_writer_leaves_a_log_readable_up_to_its_last_chunk() {
-    let dir = Scratch::new("sigkill");
-    let path = dir.0.join("killed.mcap");
+    let dir = scratch();
+    let path = dir.path().join("killed.mcap");
     let (episodes, samples) = (2u32, 40u32);
     let child = Command::new(env!("CARGO_BIN_EXE_us-runtime"))
         .args(["log-selftest", "--out"])
@@ -117,8 +100,8 @@ fn sigkilled_writer_leaves_a_log_readable_up_to_its_last_chunk() {
 
 #[test]
 fn writer_killed_while_writing_leaves_an_exact_prefix() {
-    let dir = Scratch::new("sigkill_busy");
-    let path = dir.0.join("busy.mcap");
+    let dir = scratch();
+    let path = dir.path().join("busy.mcap");
     let spec = synthetic::SyntheticSpec {
         episodes: 1,
         samples: 100_000,

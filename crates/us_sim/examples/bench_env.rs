@@ -1,6 +1,10 @@
-//! Measures env throughput and the closed-loop sonographer, printing one JSON object.
+//! Measures env throughput and the closed-loop sonographer.
 //!
-//! `cargo run --release -p us_sim --example bench_env -- [--episodes N] [--steps N]`
+//! `cargo run --release -p us_sim --example bench_env -- [--json] [--episodes N] [--steps N]`
+//!
+//! Without `--json` it prints one JSON object of the figures below; with
+//! `--json` the last stdout line is a JSON list of `{"name", "value", "unit"}`
+//! (the format `bench/collect.py` merges).
 //!
 //! - `steps_per_s_default`: `Env::step` at the configured rates (2 Hz control,
 //!   500 Hz servo, 10 Hz sample: 250 servo ticks and 5 rendered samples per step);
@@ -23,12 +27,20 @@ const HOLD_STEPS: usize = 20;
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut episodes = 10u64;
     let mut steps = 40usize;
+    let mut json = false;
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
         match a.as_str() {
             "--episodes" => episodes = args.next().ok_or("--episodes needs a value")?.parse()?,
             "--steps" => steps = args.next().ok_or("--steps needs a value")?.parse()?,
-            other => return Err(format!("unknown argument {other:?}").into()),
+            "--json" => json = true,
+            "--bench" => {}
+            other => {
+                return Err(format!(
+                    "unknown argument {other:?}: expected --json, --episodes N or --steps N"
+                )
+                .into())
+            }
         }
     }
     let cfg = Config::default();
@@ -92,14 +104,31 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             v.iter().sum::<f64>() / v.len() as f64
         }
     };
-    println!(
-        "{{\"steps_per_s_default\": {default_rate:.2}, \"steps_per_s_headless_500hz\": {headless_rate:.1}, \
-         \"sonographer_episodes\": {episodes}, \"sonographer_success_rate\": {:.3}, \
-         \"sonographer_mean_steps_to_accept\": {:.1}, \"sonographer_mean_final_distance_mm\": {:.2}, \
-         \"sonographer_steps_per_s_10hz\": {son_rate:.1}}}",
-        successes as f64 / episodes as f64,
-        mean(&steps_to_accept),
-        mean(&final_dist_mm)
-    );
+    let success_rate = successes as f64 / episodes as f64;
+    let mean_steps = mean(&steps_to_accept);
+    let mean_dist = mean(&final_dist_mm);
+    if json {
+        // NaN (no success) is not JSON: report it as null.
+        let num = |v: f64| v.is_finite().then_some(v);
+        let list = serde_json::json!([
+            {"name": "env_steps_per_s_default", "value": num(default_rate), "unit": "steps/s",
+             "note": "2 Hz control, 500 Hz servo, 10 Hz images (250 servo ticks, 5 images per step)"},
+            {"name": "env_steps_per_s_headless_500hz", "value": num(headless_rate), "unit": "steps/s",
+             "note": "one servo tick per step, no images"},
+            {"name": "sonographer_episodes", "value": episodes, "unit": "episodes"},
+            {"name": "sonographer_success_rate", "value": num(success_rate), "unit": "fraction"},
+            {"name": "sonographer_mean_steps_to_accept", "value": num(mean_steps), "unit": "steps"},
+            {"name": "sonographer_mean_final_distance_mm", "value": num(mean_dist), "unit": "mm"},
+            {"name": "sonographer_steps_per_s_10hz", "value": num(son_rate), "unit": "steps/s"},
+        ]);
+        println!("{list}");
+    } else {
+        println!(
+            "{{\"steps_per_s_default\": {default_rate:.2}, \"steps_per_s_headless_500hz\": {headless_rate:.1}, \
+             \"sonographer_episodes\": {episodes}, \"sonographer_success_rate\": {success_rate:.3}, \
+             \"sonographer_mean_steps_to_accept\": {mean_steps:.1}, \"sonographer_mean_final_distance_mm\": {mean_dist:.2}, \
+             \"sonographer_steps_per_s_10hz\": {son_rate:.1}}}"
+        );
+    }
     Ok(())
 }

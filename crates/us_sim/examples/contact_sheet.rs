@@ -47,10 +47,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let hz = cfg.sim.sample_rate_hz;
     env.set_control_rate_hz(hz)?;
     env.reset(seed, StartPose::Sampled { seed: 7 })?;
-    let params = ExpertParams {
-        step_s: 1.0 / hz,
-        ..ExpertParams::default()
-    };
+    let params = ExpertParams::from_config(&cfg.sonographer, 1.0 / hz);
     let mut hand = Sonographer::with_params(&cfg.sonographer, params, seed);
     // The whole demonstration, then its start, middle and end.
     let mut frames = vec![env.image().to_vec()];

@@ -17,7 +17,8 @@
 //! (an axial `dP` would nudge the force setpoint instead).
 //!
 //! Hand speed: free-hand abdominal sweeps run at roughly 5-10 mm/s (the
-//! project's design brief); the default 8 mm/s gives 0.8 mm per 10 Hz sample.
+//! project's design brief); the default 8 mm/s (`sonographer.speed_m_s`)
+//! gives 0.8 mm per 10 Hz sample.
 //! Approaching the target the hand slows down in proportion to the remaining
 //! error, which is consistent with the reference data set averaging ~21 s per
 //! scan over 1-3 cm (21,221 samples / 100 demonstrations at 10 Hz, Deng et
@@ -44,6 +45,17 @@ pub struct ExpertParams {
     /// Fraction of the remaining error corrected per step near the target
     /// (a proportional approach: it slows down as it arrives, no overshoot).
     pub approach_gain: f64,
+}
+
+impl ExpertParams {
+    /// The configured hand, each action spanning `step_s` seconds (the sample period).
+    pub fn from_config(cfg: &SonographerConfig, step_s: f64) -> Self {
+        Self {
+            step_s,
+            speed_m_s: cfg.speed_m_s,
+            ..Self::default()
+        }
+    }
 }
 
 impl Default for ExpertParams {

@@ -109,6 +109,7 @@ fn a_perfect_sonographer_reaches_the_target_and_then_holds_still() {
         speed_variation: 0.0,
         overshoot_probability: 0.0,
         hesitation_probability: 0.0,
+        ..SonographerConfig::default()
     };
     let t = target();
     let mut rng = ChaCha8Rng::seed_from_u64(3);
@@ -195,6 +196,7 @@ fn overshooting_scans_pass_the_target_and_come_back() {
         speed_variation: 0.0,
         overshoot_probability: 1.0,
         hesitation_probability: 0.0,
+        ..SonographerConfig::default()
     };
     let t = target();
     let mut rng = ChaCha8Rng::seed_from_u64(6);

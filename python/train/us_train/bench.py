@@ -1,14 +1,18 @@
 """Micro benchmark: training samples/s of the compact and paper models, log/npz read samples/s.
 
-``python -m us_train.bench [--threads N] [--log PATH]`` prints one JSON object. The training
-number is forward + backward + Adam step of the policy path on random 224x224 inputs (no data
-loading), so it is the model's ceiling on this machine.
+``python -m us_train.bench [--threads N] [--log PATH] [--json]`` prints one JSON object (with
+``--json``: the full object on stderr and, as the last stdout line, the figure list that
+bench/collect.py merges). The training number is forward + backward + Adam step of the policy
+path on random 224x224 inputs (no data loading), so it is the model's ceiling on this machine.
+The read number is ``us_py.read_log`` (through ``load_episodes``) on ``--log`` or, by default,
+on a recording of ``--demos`` demonstrations made here; best of ``--read-runs``.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -46,9 +50,10 @@ def train_throughput(preset: str, batch: int, steps: int, warmup: int = 2) -> di
     }
 
 
-def read_throughput(path: str | None) -> dict:
-    """Samples/s of loading episodes: an MCAP log through us_py.read_log (one recorded here
-    when no path is given and us_py is installed), else a temporary npz."""
+def read_throughput(path: str | None, demos: int = 20, runs: int = 3) -> dict:
+    """Samples/s of loading episodes: an MCAP log through us_py.read_log (one of ``demos``
+    demonstrations recorded here when no path is given and us_py is installed), else a
+    temporary npz. Best of ``runs`` (the machine may be shared)."""
     from us_train.data import load_episodes, save_episode_npz
 
     if path is None:
@@ -56,7 +61,7 @@ def read_throughput(path: str | None) -> dict:
             import us_py
 
             tmp = tempfile.mkdtemp()
-            path = us_py.record_demos(str(Path(tmp) / "bench.mcap"), 2, None, 0)
+            path = us_py.record_demos(str(Path(tmp) / "bench.mcap"), demos, None, 0)
         except ImportError:
             pass
     if path is None:
@@ -75,11 +80,37 @@ def read_throughput(path: str | None) -> dict:
         }
         tmp = tempfile.mkdtemp()
         path = str(save_episode_npz(Path(tmp) / "bench.npz", ep))
-    t0 = time.perf_counter()
-    eps = load_episodes(path)
-    dt = time.perf_counter() - t0
+    dt = float("inf")
+    for _ in range(max(1, runs)):
+        t0 = time.perf_counter()
+        eps = load_episodes(path)
+        dt = min(dt, time.perf_counter() - t0)
     n = sum(len(e["images"]) for e in eps)
-    return {"source": path, "samples": n, "samples_per_s": n / dt}
+    return {"source": path, "samples": n, "episodes": len(eps), "samples_per_s": n / dt}
+
+
+def figures(result: dict) -> list[dict]:
+    """The figure list of bench/collect.py from the result object."""
+    figs = [
+        {
+            "name": f"train_{k}_samples_per_s",
+            "value": result[f"train_{k}"]["samples_per_s"],
+            "unit": "samples/s",
+            "note": f"batch {result[f'train_{k}']['batch']}, {result['threads']} torch threads",
+        }
+        for k in ("compact", "paper")
+    ]
+    r = result["read"]
+    figs.append(
+        {
+            "name": "read_log_samples_per_s",
+            "value": r["samples_per_s"],
+            "unit": "samples/s",
+            "note": f"us_py.read_log via load_episodes, {r['samples']} samples in "
+            f"{r['episodes']} episodes of {Path(r['source']).name} (issue target >= 20000)",
+        }
+    )
+    return figs
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -89,6 +120,9 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--log", help="MCAP log or npz to time reading (default: a temporary npz)")
     p.add_argument("--paper-steps", type=int, default=2)
     p.add_argument("--compact-steps", type=int, default=20)
+    p.add_argument("--demos", type=int, default=20, help="demonstrations of the default log")
+    p.add_argument("--read-runs", type=int, default=3, help="reads of the log, best taken")
+    p.add_argument("--json", action="store_true", help="last stdout line: the figure list")
     a = p.parse_args(argv)
     torch.set_num_threads(a.threads)
     result = {
@@ -96,9 +130,13 @@ def main(argv: list[str] | None = None) -> dict:
         "threads": a.threads,
         "train_compact": train_throughput("compact", 64, a.compact_steps),
         "train_paper": train_throughput("paper", 8, a.paper_steps, warmup=1),
-        "read": read_throughput(a.log),
+        "read": read_throughput(a.log, a.demos, a.read_runs),
     }
-    print(json.dumps(result, indent=2))
+    if a.json:
+        print(json.dumps(result, indent=2), file=sys.stderr)
+        print(json.dumps(figures(result)))
+    else:
+        print(json.dumps(result, indent=2))
     return result
 
 

@@ -25,6 +25,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 try:
     import tomllib
 except ModuleNotFoundError:  # Python 3.10
@@ -118,6 +120,36 @@ def _to_toml(d: dict[str, Any]) -> str:
         parts += [f"{k} = {val(v)}" for k, v in table.items()]
         parts.append("")
     return "\n".join(parts)
+
+
+def rust_scan_metrics(log: Path) -> list[dict[str, Any]]:
+    """Per episode of a Rust session log, the evaluation's metrics from its logged labels."""
+    import us_py
+
+    out = []
+    for ep in us_py.read_log(str(log)):
+        label = np.asarray(ep["label"], bool)
+        q = np.asarray(ep["quality"], float)
+        held = 0  # length of the final run of acceptable samples
+        for v in label[::-1]:
+            if not v:
+                break
+            held += 1
+        finite_q = q[np.isfinite(q)]
+        seen_high = np.maximum.accumulate(finite_q > 0.8) if len(finite_q) else finite_q
+        out.append(
+            {
+                "phantom_seed": int(ep["phantom_seed"]),
+                "outcome": str(ep["outcome"]),
+                "samples": int(len(label)),
+                "success": bool(held > 0),
+                "overshoot": bool(np.any(seen_high & (finite_q < 0.2))),
+                "final_distance_m": float(ep["distance_m"][-1]),
+                "final_angle_rad": float(ep["angle_rad"][-1]),
+                "final_q": float(finite_q[-1]) if len(finite_q) else None,
+            }
+        )
+    return out
 
 
 class Pipeline:
@@ -289,6 +321,7 @@ class Pipeline:
         else:
             rc2, js = self.sh("rust_eval", [self.us_runtime, "inspect", str(mcaps[-1]), "--json"])
             result.update(available=True, log=str(mcaps[-1]), inspect=json.loads(js), stdout=stdout)
+            result["scans"] = rust_scan_metrics(mcaps[-1])
         (logs / "rust_eval.json").write_text(json.dumps(result, indent=2) + "\n")
 
     def report(self) -> None:

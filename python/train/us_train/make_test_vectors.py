@@ -38,6 +38,7 @@ ROOT = Path(__file__).resolve().parents[3]
 STATS = NormStats(
     image_mean=0.31,
     image_std=0.22,
+    orientation_reference=[0.08, 0.99, 0.05, 0.02],
     orientation_mean=[0.08, 0.99, 0.05, 0.02],
     orientation_std=[0.05, 0.01, 0.06, 0.04],
     wrench_mean=[0.3, -0.2, -8.0, 0.01, 0.02, 0.0],
@@ -111,6 +112,11 @@ def main(argv: list[str] | None = None) -> None:
     # Make one sample an edge case: a black frame and an unloaded sensor (probe off the skin).
     feeds["image"][0] = 0.0
     feeds["wrench"][0] = 0.0
+    # And one orientation on the far side of w = 0 from the reference (w >= 0 still holds):
+    # the network's hemisphere flip (see modeling_deng) must run the same in every runtime.
+    far = -np.asarray(STATS.orientation_reference, dtype=np.float64)
+    far[0] = 0.0
+    feeds["orientation"][-1] = (far / np.linalg.norm(far)).astype(np.float32)
     image = feeds["image"][:, 0].astype(np.uint8)
     with torch.no_grad():
         t = [torch.from_numpy(feeds[k]) for k in export.INPUT_NAMES]

@@ -537,6 +537,11 @@ def confidence_section(run: Path, out: Path, tags: list[str]) -> list[Block]:
     return blocks
 
 
+def yes_no(v: Any) -> str:
+    """yes / no / — of an optional flag."""
+    return "—" if v is None else ("yes" if v else "no")
+
+
 def rust_section(run: Path) -> list[Block]:
     """The Rust closed loop (exported ONNX networks in us-runtime), if it ran."""
     blocks: list[Block] = [Heading(2, "Rust closed loop (ONNX in us-runtime)")]
@@ -554,9 +559,11 @@ def rust_section(run: Path) -> list[Block]:
     ins = res["inspect"]
     eps = ins.get("episodes", [])
     summary = parse_session_summary(res.get("stdout", ""))
+    scans = res.get("scans") or []
     rows = []
-    for e in eps:
+    for i, e in enumerate(eps):
         sm = summary.get(int(e.get("index", -1)), {})
+        sc = scans[i] if i < len(scans) else {}
         rows.append(
             [
                 str(e.get("index")),
@@ -564,24 +571,29 @@ def rust_section(run: Path) -> list[Block]:
                 str(e.get("outcome")),
                 str(e.get("samples")),
                 num(e.get("duration_s"), ".1f"),
+                yes_no(sc.get("success")),
+                yes_no(sc.get("overshoot")),
                 num(sm.get("distance_mm"), ".1f"),
                 num(sm.get("angle_deg"), ".1f"),
+                num(sc.get("final_q"), ".2f"),
                 num(sm.get("peak_n"), ".1f"),
             ]  # fmt: skip
         )
-    header = ["episode", "phantom", "outcome", "samples", "duration (s)", "final distance (mm)",
-              "final angle (°)", "peak force (N)"]  # fmt: skip
+    header = ["episode", "phantom", "outcome", "samples", "duration (s)", "success", "overshoot",
+              "final distance (mm)", "final angle (°)", "final q", "peak force (N)"]  # fmt: skip
     blocks.append(Table(header, rows))
-    reached = sum(1 for e in eps if e.get("outcome") == "reached")
+    converged = sum(1 for e in eps if e.get("outcome") == "converged")
+    successes = sum(1 for sc in scans if sc.get("success"))
     force = ins.get("force") or {}
     blocks.append(
         Para(
-            f"{reached} of {len(eps)} episodes reached the target (the Rust runner's own "
-            f"outcome); max normal force in the log {num(force.get('max_normal_n'))} N. "
-            f"Outcomes and samples from the log `{res.get('log')}` (`us-runtime inspect "
-            "--json`); final errors and peak force from the runner's summary. Held-out "
-            "phantoms, but start poses from the runner's own seed stream, so the scans are "
-            "not the same ones as the Python evaluation above."
+            f"{successes} of {len(scans)} scans ended on an acceptable plane held to the end "
+            f"(success as in the table above, from the logged labels); {converged} of "
+            f"{len(eps)} episodes ended as converged (q high and actions small, the runner's "
+            f"own stop). Max normal force in the log {num(force.get('max_normal_n'))} N. "
+            f"From the log `{res.get('log')}` (`us-runtime inspect --json`, `us_py.read_log`) "
+            "and the runner's summary. Held-out phantoms, but start poses from the runner's "
+            "own seed stream, so the scans are not the same ones as the Python evaluation."
         )
     )
     return blocks

@@ -54,8 +54,10 @@ use us_core::types::IMAGE_SIZE;
 /// Topic (last service-name segment) of the B-mode image.
 pub const IMAGE_TOPIC: &str = "image";
 
-/// Samples a subscriber queues before the oldest is dropped (images: 0.8 s at 10 Hz).
-pub const SUBSCRIBER_BUFFER: usize = 8;
+/// Samples a subscriber queues before the oldest is dropped: 3.2 s of images at 10 Hz
+/// sim time, which lets a logger absorb the bursts of a sim running ~10x faster than
+/// real time (about 14 MB of shared memory for the image topic's 8 subscribers).
+pub const SUBSCRIBER_BUFFER: usize = 32;
 /// Samples a subscriber may hold (borrow) at the same time.
 pub const SUBSCRIBER_MAX_BORROWED: usize = 2;
 /// Samples a publisher keeps for late subscribers.

@@ -39,7 +39,8 @@ pub struct LoggerReport {
     pub samples: u64,
     /// MCAP messages written.
     pub messages: u64,
-    /// Samples that never became complete (a part was dropped): 0 in a healthy session.
+    /// Samples not logged because a part of them (or of the next one) was dropped: 0 in a
+    /// healthy session.
     pub incomplete: u64,
     /// Gaps in the sim's sample sequence (samples lost before reaching the logger).
     pub sequence_gaps: u64,
@@ -61,13 +62,25 @@ struct Complete {
 }
 
 impl Partial {
+    /// True if `self` has some part that `earlier` lacks.
+    fn has_part_missing_in(&self, earlier: &Partial) -> bool {
+        (self.image.is_some() && earlier.image.is_none())
+            || (self.pose.is_some() && earlier.pose.is_none())
+            || (self.wrench.is_some() && earlier.wrench.is_none())
+            || (self.joints.is_some() && earlier.joints.is_none())
+            || (self.meta.is_some() && earlier.meta.is_none())
+    }
+
+    fn is_complete(&self) -> bool {
+        self.image.is_some()
+            && self.pose.is_some()
+            && self.wrench.is_some()
+            && self.joints.is_some()
+            && self.meta.is_some()
+    }
+
     fn complete(&mut self, time_ns: u64) -> Option<Complete> {
-        if self.image.is_none()
-            || self.pose.is_none()
-            || self.wrench.is_none()
-            || self.joints.is_none()
-            || self.meta.is_none()
-        {
+        if !self.is_complete() {
             return None;
         }
         let (pose, wrench, joints, meta) = (self.pose?, self.wrench?, self.joints?, self.meta?);
@@ -91,6 +104,16 @@ impl Partial {
             meta,
         })
     }
+}
+
+/// True if the earliest pending sample can never complete: a later sample already has a
+/// part it lacks (each topic arrives in time order, so that part was dropped).
+fn first_is_lost(pending: &BTreeMap<u64, Partial>) -> bool {
+    let mut it = pending.values();
+    let Some(first) = it.next() else {
+        return false;
+    };
+    !first.is_complete() && it.any(|p| p.has_part_missing_in(first))
 }
 
 /// The logger node (see the module docs).
@@ -224,14 +247,23 @@ impl LoggerNode {
 
     fn process(&mut self) -> anyhow::Result<()> {
         loop {
-            let Some(mut entry) = self.pending.first_entry() else {
+            let Some((&t, first)) = self.pending.iter().next() else {
                 return Ok(());
             };
-            let t = *entry.key();
-            let Some(c) = entry.get_mut().complete(t) else {
+            if !first.is_complete() {
+                // Each topic arrives in time order: a part that a later sample already has
+                // will never come for this one (a full buffer dropped it). Drop the sample,
+                // and the held state before it, whose action (motion to it) is now unknown.
+                if !first_is_lost(&self.pending) {
+                    return Ok(());
+                }
+                self.pending.remove(&t);
+                self.report.incomplete += 1 + u64::from(self.held.take().is_some());
+                continue;
+            }
+            let Some(c) = self.pending.remove(&t).and_then(|mut p| p.complete(t)) else {
                 return Ok(());
             };
-            entry.remove();
             let episode = c.meta.episode;
             if self.open != Some(episode) {
                 if let Some(prev) = self.open {
@@ -299,7 +331,7 @@ impl LoggerNode {
                 self.report.episodes += 1;
             }
         }
-        self.report.incomplete = self.pending.len() as u64;
+        self.report.incomplete += self.pending.len() as u64;
         let w = self.writer.take().context("the log is already finished")?;
         let stats = w.finish()?;
         self.report.messages = stats.messages;
@@ -326,5 +358,33 @@ impl LoggerNode {
             }
             std::thread::sleep(POLL);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn partial(image: bool, wrench: bool) -> Partial {
+        Partial {
+            image: image.then(Vec::new),
+            pose: Some(ProbePoseMsg::default()),
+            wrench: wrench.then(WrenchMsg::default),
+            joints: Some(JointStateMsg::default()),
+            meta: Some(SampleMetaMsg::default()),
+        }
+    }
+
+    #[test]
+    fn a_sample_missing_a_part_a_later_one_has_is_lost() {
+        let mut pending = BTreeMap::new();
+        pending.insert(1, partial(true, false)); // its wrench was dropped ...
+        assert!(!first_is_lost(&pending), "alone, it may still complete");
+        pending.insert(2, partial(false, false)); // ... or is merely late
+        assert!(!first_is_lost(&pending), "nothing later has a wrench yet");
+        pending.insert(3, partial(false, true)); // a later wrench: sample 1's never comes
+        assert!(first_is_lost(&pending));
+        pending.insert(1, partial(true, true));
+        assert!(!first_is_lost(&pending), "a complete sample is never lost");
     }
 }

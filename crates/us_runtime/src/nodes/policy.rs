@@ -64,10 +64,8 @@ impl PolicySource for SonographerSource {
         }
         // Its action spans one sample interval, as a trained policy's does
         // (executed over one control period by the controller).
-        let params = ExpertParams {
-            step_s: 1.0 / self.cfg.sim.sample_rate_hz,
-            ..ExpertParams::default()
-        };
+        let params =
+            ExpertParams::from_config(&self.cfg.sonographer, 1.0 / self.cfg.sim.sample_rate_hz);
         self.hand = Some(Sonographer::with_params(
             &self.cfg.sonographer,
             params,

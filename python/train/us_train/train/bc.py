@@ -171,12 +171,13 @@ def evaluate_policy(
     n = 0
     for start in range(0, len(dataset), batch_size):
         b = _to(dataset.__getitems__(range(start, min(len(dataset), start + batch_size))), device)
-        target = model.normalize_action(b["action"])
-        pred = model.action_normalized(model.features(b["image"], b["orientation"], b["wrench"]))
-        zero = model.normalize_action(torch.zeros_like(b["action"]))
+        o = b["orientation"]
+        target = model.normalize_action(b["action"], o)
+        pred = model.action_normalized(model.features(b["image"], o, b["wrench"]))
+        zero = model.normalize_action(torch.zeros_like(b["action"]), o)
         sq += ((pred - target) ** 2).sum(0).double().cpu()
         sq_zero += ((zero - target) ** 2).sum(0).double().cpu()
-        sq_raw += ((model.denormalize_action(pred) - b["action"]) ** 2).sum(0).double().cpu()
+        sq_raw += ((model.denormalize_action(pred, o) - b["action"]) ** 2).sum(0).double().cpu()
         n += len(target)
     w = torch.ones(7, dtype=torch.float64) if weights is None else weights.double().cpu()
     return {
@@ -240,7 +241,7 @@ def train_epochs(
                 break
             b = _to(batch, info.device)
             pred = net(b["image"], b["orientation"], b["wrench"])
-            loss = action_mse(pred, model.normalize_action(b["action"]), weights)
+            loss = action_mse(pred, model.normalize_action(b["action"], b["orientation"]), weights)
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             optimizer.step()

@@ -3,6 +3,13 @@
 Input normalisation lives inside the module as buffers, so an exported ONNX graph takes raw
 inputs (image pixels 0..255, orientation [w,x,y,z], wrench [fx,fy,fz,tx,ty,tz] in N and N m)
 and returns a raw action [dpx,dpy,dpz,dow,dox,doy,doz] (m, quaternion units per sample).
+
+Quaternion hemisphere: a probe pointing down into the patient is a near half-turn from
+``base``, so its quaternion has w ~ 0 and the boundary convention (w >= 0) flips the sign of
+all four components now and then between two nearly equal poses. Inside the network the
+orientation is put in the hemisphere of a fixed reference (``orientation_reference``, the
+training split's mean orientation), and dO is predicted in that hemisphere and flipped back
+with it on the way out, so neither the input nor the target jumps where the convention flips.
 """
 
 from __future__ import annotations
@@ -44,6 +51,8 @@ class NormStats:
 
     image_mean: float = 0.5
     image_std: float = 0.25
+    #: Unit quaternion [w,x,y,z] whose hemisphere orientations are put in (see module docs).
+    orientation_reference: list[float] = field(default_factory=lambda: [1.0, 0.0, 0.0, 0.0])
     orientation_mean: list[float] = field(default_factory=lambda: [1.0, 0.0, 0.0, 0.0])
     orientation_std: list[float] = field(default_factory=lambda: [1.0] * ORIENTATION_DIM)
     wrench_mean: list[float] = field(default_factory=lambda: [0.0] * WRENCH_DIM)
@@ -53,6 +62,7 @@ class NormStats:
 
     def __post_init__(self) -> None:
         dims = {
+            "orientation_reference": ORIENTATION_DIM,
             "orientation_mean": ORIENTATION_DIM,
             "orientation_std": ORIENTATION_DIM,
             "wrench_mean": WRENCH_DIM,
@@ -69,6 +79,12 @@ class NormStats:
             setattr(self, name, v)
         if not (np.isfinite(self.image_std) and self.image_std > _MIN_STD):
             self.image_std = 1.0
+        ref = np.asarray(self.orientation_reference)
+        if not np.linalg.norm(ref) > 0.5:
+            raise ValueError(
+                f"NormStats.orientation_reference = {ref.tolist()}: expected a unit quaternion"
+            )
+        self.orientation_reference = (ref / np.linalg.norm(ref)).tolist()
 
     @classmethod
     def from_arrays(
@@ -81,15 +97,21 @@ class NormStats:
         """Statistics of training-split arrays; ``images`` is uint8 (N, H, W), scaled to [0, 1]."""
         # Pixel moments over a strided subsample: exact enough and O(1) memory for 1e5 frames.
         sub = images[:: max(1, len(images) // 2000)].astype(np.float64) / 255.0
+        ref = mean_orientation(orientation)
+        sign = hemisphere_sign_np(orientation, ref)
+        o = orientation * sign
+        a = np.array(action, dtype=np.float64, copy=True)
+        a[:, 3:] *= sign
         return cls(
             image_mean=float(sub.mean()),
             image_std=float(sub.std()),
-            orientation_mean=orientation.mean(0).tolist(),
-            orientation_std=orientation.std(0).tolist(),
+            orientation_reference=ref.tolist(),
+            orientation_mean=o.mean(0).tolist(),
+            orientation_std=o.std(0).tolist(),
             wrench_mean=wrench.mean(0).tolist(),
             wrench_std=wrench.std(0).tolist(),
-            action_mean=action.mean(0).tolist(),
-            action_std=_floored_action_std(action.std(0)).tolist(),
+            action_mean=a.mean(0).tolist(),
+            action_std=_floored_action_std(a.std(0)).tolist(),
         )
 
     def to_dict(self) -> dict[str, Any]:
@@ -100,6 +122,21 @@ class NormStats:
     def from_dict(cls, d: dict[str, Any]) -> NormStats:
         """Inverse of :meth:`to_dict`."""
         return cls(**d)
+
+
+def hemisphere_sign_np(orientation: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    """(N, 1) of +1 / -1: the sign that puts each quaternion in ``reference``'s hemisphere."""
+    return np.where(np.asarray(orientation) @ np.asarray(reference) < 0.0, -1.0, 1.0)[:, None]
+
+
+def mean_orientation(orientation: np.ndarray) -> np.ndarray:
+    """Mean unit quaternion of (N, 4) [w,x,y,z] samples, signs aligned first, w >= 0."""
+    q = np.asarray(orientation, dtype=np.float64)
+    ref = q[0] / np.linalg.norm(q[0])
+    for _ in range(3):  # align to the running estimate, re-average: converges in one or two
+        m = (q * hemisphere_sign_np(q, ref)).mean(0)
+        ref = m / np.linalg.norm(m)
+    return ref if ref[0] >= 0.0 else -ref
 
 
 def _mlp(sizes: list[int], dropout: float, last_relu: bool) -> nn.Sequential:
@@ -153,6 +190,7 @@ class DengPolicy(nn.Module):
         self.action_head = _mlp([joint, *cfg.action_hidden, ACTION_DIM], cfg.dropout, False)
         self.quality_head = _mlp([joint, *cfg.quality_hidden, 1], cfg.dropout, False)
         for name, dim in (
+            ("orientation_reference", ORIENTATION_DIM),
             ("image_mean", 1),
             ("image_std", 1),
             ("orientation_mean", ORIENTATION_DIM),
@@ -183,6 +221,14 @@ class DengPolicy(nn.Module):
         """The shared front network (frozen while the quality head trains)."""
         return [self.image_branch, self.orientation_branch, self.wrench_branch]
 
+    def hemisphere_sign(self, orientation: torch.Tensor) -> torch.Tensor:
+        """(N, 1) of +1 / -1 putting each orientation in the reference's hemisphere."""
+        dot = (orientation.to(torch.float32) * self.orientation_reference).sum(1, keepdim=True)
+        return torch.where(dot < 0.0, -torch.ones_like(dot), torch.ones_like(dot))
+
+    def _flip_d_o(self, action: torch.Tensor, sign: torch.Tensor) -> torch.Tensor:
+        return torch.cat([action[:, :3], action[:, 3:] * sign], dim=1)
+
     def features(
         self, image: torch.Tensor, orientation: torch.Tensor, wrench: torch.Tensor
     ) -> torch.Tensor:
@@ -192,7 +238,8 @@ class DengPolicy(nn.Module):
         # One multiply-add per pixel: (x / 255 - mean) / std folded into scale and offset.
         scale = 1.0 / (255.0 * self.image_std)
         x = image.to(torch.float32) * scale - self.image_mean / self.image_std
-        o = (orientation.to(torch.float32) - self.orientation_mean) / self.orientation_std
+        o = orientation.to(torch.float32) * self.hemisphere_sign(orientation)
+        o = (o - self.orientation_mean) / self.orientation_std
         w = (wrench.to(torch.float32) - self.wrench_mean) / self.wrench_std
         return torch.cat(
             [self.image_branch(x), self.orientation_branch(o), self.wrench_branch(w)], dim=1
@@ -202,19 +249,22 @@ class DengPolicy(nn.Module):
         """The action head's output in normalised units (what the MSE is computed on)."""
         return self.action_head(features)
 
-    def normalize_action(self, action: torch.Tensor) -> torch.Tensor:
-        """Raw action -> normalised units of the training split."""
-        return (action.to(torch.float32) - self.action_mean) / self.action_std
+    def normalize_action(self, action: torch.Tensor, orientation: torch.Tensor) -> torch.Tensor:
+        """Raw action taken at ``orientation`` -> normalised units of the training split."""
+        a = self._flip_d_o(action.to(torch.float32), self.hemisphere_sign(orientation))
+        return (a - self.action_mean) / self.action_std
 
-    def denormalize_action(self, action_n: torch.Tensor) -> torch.Tensor:
-        """Normalised action -> raw action."""
-        return action_n * self.action_std + self.action_mean
+    def denormalize_action(self, action_n: torch.Tensor, orientation: torch.Tensor) -> torch.Tensor:
+        """Normalised action -> raw action to take at ``orientation``."""
+        a = action_n * self.action_std + self.action_mean
+        return self._flip_d_o(a, self.hemisphere_sign(orientation))
 
     def forward(
         self, image: torch.Tensor, orientation: torch.Tensor, wrench: torch.Tensor
     ) -> torch.Tensor:
         """Raw action (N, 7) for raw inputs."""
-        return self.denormalize_action(self.action_head(self.features(image, orientation, wrench)))
+        a_n = self.action_head(self.features(image, orientation, wrench))
+        return self.denormalize_action(a_n, orientation)
 
     def quality_logit(
         self, image: torch.Tensor, orientation: torch.Tensor, wrench: torch.Tensor
