@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import torch
 from conftest import synthetic_episode
 from us_train.data import (
     AugmentConfig,
     DemoDataset,
     augment_image,
+    augment_wrench,
     compute_stats,
     load_episodes,
     make_loader,
@@ -102,3 +104,26 @@ def test_default_augmentation_shifts_depth_but_keeps_the_lateral_cue():
     assert len(cols) > 3 and all(abs(c - 150) <= 4 for c in cols)
     with pytest.raises(ValueError, match=">= 0"):
         AugmentConfig(max_lateral_shift_px=-1)
+
+
+def test_wrench_noise_hides_lateral_friction_but_keeps_the_contact_force(synthetic_dir):
+    cfg = AugmentConfig()
+    w = np.array([1.5, -1.2, -8.0, 0.1, -0.1, 0.002])
+    draws = np.stack([augment_wrench(w, np.random.default_rng(k), cfg) for k in range(2000)])
+    # fz (coupling) and tz untouched; fx, fy, tx, ty noisy at the configured strength.
+    np.testing.assert_allclose(draws[:, [2, 5]], np.tile(w[[2, 5]], (2000, 1)), rtol=1e-6)
+    std = draws.std(0)
+    assert std[0] == pytest.approx(cfg.wrench_force_noise_n, rel=0.1)
+    assert std[3] == pytest.approx(cfg.wrench_torque_noise_nm, rel=0.1)
+    # Noise of the friction's size: the sign of fx no longer says which way the probe slides.
+    assert 0.2 < np.mean(draws[:, 0] < 0) < 0.4
+    # Same (seed, epoch, index), same noise; the dataset applies it only when augmenting.
+    eps = load_episodes(synthetic_dir)
+    ds = DemoDataset(eps[:1], augment=cfg, seed=3)
+    a, b = ds.__getitems__([4, 7]), ds.__getitems__([7])
+    torch.testing.assert_close(a["wrench"][1], b["wrench"][0])
+    assert not torch.equal(
+        a["wrench"][0], torch.as_tensor(eps[0]["wrench"][4], dtype=torch.float32)
+    )
+    plain = DemoDataset(eps[:1]).__getitems__([4])["wrench"][0]
+    torch.testing.assert_close(plain, torch.as_tensor(eps[0]["wrench"][4], dtype=torch.float32))

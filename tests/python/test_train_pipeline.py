@@ -77,6 +77,7 @@ def test_post_opt_eval_and_export(trained, sim_config, tmp_path):
             episodes_per_round=2,
             max_steps=5,
             epochs_per_round=2,
+            ties="sonographer",
         )
     )
     assert [r["round"] for r in po["rounds"]] == [1, 2]
@@ -100,11 +101,34 @@ def test_post_opt_eval_and_export(trained, sim_config, tmp_path):
             max_steps=3,
             epochs_per_round=1,
             resume=True,
+            ties="sonographer",
         )
     )
     # Resuming keeps the two finished rounds and their labels, and adds the third.
     assert [r["round"] for r in resumed["rounds"]] == [1, 2, 3]
     assert resumed["rounds"][2]["aggregated_states"] == po["rounds"][1]["aggregated_states"] + 3
+
+    # ties = "skip": only the states where the reward told the two actions apart get a label.
+    skip = post_opt.run(
+        post_opt.PostOptConfig(
+            policy_checkpoint=str(root / "bc" / "best"),
+            quality_checkpoint=str(root / "q" / "best"),
+            out=str(tmp_path / "po_skip"),
+            sim_config=sim_config,
+            rounds=1,
+            episodes_per_round=2,
+            max_steps=5,
+            epochs_per_round=1,
+            tie_margin=0.0,
+            ties="skip",
+        )
+    )["rounds"][0]
+    ties = sum(round(e["tie_rate"] * e["steps"]) for e in skip["episodes_detail"])
+    assert skip["labelled_states"] == skip["explored_states"] - ties
+    round_dir = tmp_path / "po_skip" / "round00"
+    has_files = any(round_dir.glob("*.npz"))
+    saved = sum(len(e["action"]) for e in load_episodes(round_dir)) if has_files else 0
+    assert saved == skip["labelled_states"]
 
     ev = evaluate.run(
         evaluate.EvalConfig(

@@ -2,14 +2,16 @@
 //! on one thread (`Renderer::render`), and images/s of `Renderer::render_batch`
 //! on all rayon threads.
 //!
-//! `cargo run --release -p us_sim --example bench_render -- [--json] [--seconds S] [--reps R] [--images N]`
+//! `cargo run --release -p us_sim --example bench_render -- [--json] [--seconds S] [--reps R] [--images N] [--stages]`
 //!
 //! The machine this runs on is often shared, so the single-thread figure that
 //! matters is CPU time per image (from `/proc/thread-self/schedstat`, in ns;
 //! wall time counts other processes' time slices too). Each of `--reps`
 //! repetitions runs for `--seconds`; medians are reported. `--images N`
 //! renders exactly N images once on one thread and skips the batch (for
-//! instruction counts under `valgrind --tool=callgrind`). With `--json` the
+//! instruction counts under `valgrind --tool=callgrind`). `--stages` prints
+//! the CPU time of the phantom's tissue classification (which the renderer
+//! calls for every sample) next to that of a whole render. With `--json` the
 //! last stdout line is a JSON list of `{"name", "value", "unit"}`.
 
 use std::time::Instant;
@@ -55,6 +57,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut seconds = 2.0f64;
     let mut reps = 3usize;
     let mut images: Option<usize> = None;
+    let mut stages = false;
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
         match a.as_str() {
@@ -63,9 +66,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             "--reps" => reps = args.next().ok_or("--reps needs a value")?.parse()?,
             "--images" => images = Some(args.next().ok_or("--images needs a value")?.parse()?),
             "--bench" => {}
+            "--stages" => stages = true,
             other => {
                 return Err(format!(
-                "unknown argument {other:?}: expected --json, --seconds S, --reps R or --images N"
+                "unknown argument {other:?}: expected --json, --seconds S, --reps R, --images N or --stages"
             )
                 .into())
             }
@@ -88,6 +92,41 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .collect();
     let coupling = [1.0f32; 8];
     let mut out = vec![0u8; IMAGE_PIXELS];
+    if stages {
+        // Cost of the phantom's tissue classification alone (every sample of
+        // the 160 lines, as the renderer asks for it), against a whole render.
+        let g = renderer.geometry().clone();
+        let ranges: Vec<f64> = (0..g.n_samples).map(|k| g.sample_range(k)).collect();
+        let mut line = vec![phantom.sample(&nalgebra::Point3::origin(), 0.0); g.n_samples];
+        let n = 300;
+        let cpu0 = thread_cpu_s().unwrap_or(0.0);
+        let mut acc = 0usize;
+        for i in 0..n {
+            let pose = &poses[i % poses.len()];
+            let apex = pose * nalgebra::Point3::new(0.0, 0.0, -g.radius_m);
+            for l in 0..g.n_lines {
+                let (s, c) = g.line_angle(l).sin_cos();
+                let dir = pose.rotation * Vector3::new(s, 0.0, c);
+                phantom.sample_line(&apex, &dir, &ranges, 0.0, &mut line);
+                acc += line[g.n_samples / 2].tissue as usize;
+            }
+        }
+        let cpu1 = thread_cpu_s().unwrap_or(0.0);
+        let classify_ms = (cpu1 - cpu0) * 1e3 / n as f64;
+        let cpu0 = thread_cpu_s().unwrap_or(0.0);
+        for i in 0..n {
+            let p = &poses[i % poses.len()];
+            renderer.render(&phantom, p, i as f64 * 0.1, &coupling, &mut out)?;
+        }
+        let cpu1 = thread_cpu_s().unwrap_or(0.0);
+        let render_ms = (cpu1 - cpu0) * 1e3 / n as f64;
+        println!(
+            "render {render_ms:.3} ms CPU per image, of which tissue classification \
+             (Phantom::sample_line, every sample) {classify_ms:.3} ms ({:.0} %; checksum {acc})",
+            100.0 * classify_ms / render_ms
+        );
+        return Ok(());
+    }
     if let Some(n) = images {
         for i in 0..n {
             let p = &poses[i % poses.len()];

@@ -177,6 +177,8 @@ pub struct Phantom {
     kidney_semi: Vector3<f64>,
     kidney_inv_semi2: Vector3<f64>,
     sinus_frac: Vector3<f64>,
+    /// `1 / (kidney_semi * sinus_frac)` per axis.
+    sinus_inv: Vector3<f64>,
     pyramids: Vec<Vector3<f64>>,
     pyramid_radius_m: f64,
     pelvis_radius_m: f64,
@@ -207,21 +209,77 @@ pub struct SkinHeightfield {
     pub heights: Vec<f64>,
 }
 
-/// `sin(x)` to ~1e-3 (parabolic approximation with one refinement step):
-/// texture only, and libm's `sin` was a sixth of the render time.
-#[inline]
-fn fast_sin(x: f64) -> f64 {
-    const INV_TAU: f64 = 1.0 / std::f64::consts::TAU;
+/// `sin(x)` to ~1e-3 (parabolic approximation with one refinement step), in
+/// single precision for `|x| < 2^24`: texture only (libm's `sin` was a sixth
+/// of the render time). Plain arithmetic, so loops of it vectorise and give
+/// the same bits as the scalar form.
+#[inline(always)]
+fn fast_sin(x: f32) -> f32 {
+    use std::f32::consts::{PI, TAU};
+    const INV_TAU: f32 = 1.0 / TAU;
     // Wrap to [-pi, pi] without libm's round or a saturating float-to-int
-    // cast: adding 1.5 * 2^52 rounds to an integer (|turns| < 2^51).
-    const MAGIC: f64 = 6_755_399_441_055_744.0;
+    // cast: adding 1.5 * 2^23 rounds to an integer (|turns| < 2^22).
+    const MAGIC: f32 = 12_582_912.0;
     let turns = x * INV_TAU;
     let f = turns - ((turns + MAGIC) - MAGIC);
-    let y = f * std::f64::consts::TAU;
-    let p = y * (4.0 / std::f64::consts::PI)
-        - y * y.abs() * (4.0 / (std::f64::consts::PI * std::f64::consts::PI));
+    let y = f * TAU;
+    let p = y * (4.0 / PI) - y * y.abs() * (4.0 / (PI * PI));
     p + 0.225 * (p * p.abs() - p)
 }
+
+/// `floor(x)` for `x` in [0, 2^22) (at an exact integer it may give `x - 1`):
+/// adding 2^23 rounds to an integer, so it vectorises without SSE4.1.
+#[inline(always)]
+fn floor_pos(x: f32) -> f32 {
+    const MAGIC: f32 = 8_388_608.0;
+    ((x - 0.5) + MAGIC) - MAGIC
+}
+
+/// Candidate bits of [`Phantom::kidney_chunk`]: the kidney, and all of it.
+const KIDNEY_BIT: u32 = 1 << 31;
+const KIDNEY_ALL: u32 = u32::MAX;
+/// Region codes of [`Phantom::classify_chunk`] (index into [`REGION_TABLE`]).
+const R_AIR: i32 = 0;
+const R_SKIN: i32 = 1;
+const R_BONE: i32 = 2;
+const R_FAT: i32 = 3;
+const R_WALL: i32 = 4;
+const R_LIVER: i32 = 5;
+const R_DEEP: i32 = 6;
+const R_PERIRENAL: i32 = 7;
+const R_HOMOG: i32 = 8;
+const R_CAPSULE: i32 = 9;
+const R_BLOOD: i32 = 10;
+const R_SINUS: i32 = 11;
+const R_MEDULLA: i32 = 12;
+const R_CORTEX: i32 = 13;
+/// Not a region (outside the kidney); also the number of regions other than `R_SEPTUM`.
+const R_COUNT: i32 = 14;
+const R_SEPTUM: i32 = 14;
+/// Tissue and whether it moves with breathing, per region (`R_HOMOG`'s
+/// tissue is the homogeneous phantom's).
+const REGION_TABLE: [(Tissue, bool); R_COUNT as usize + 1] = [
+    (Tissue::Air, false),
+    (Tissue::Skin, false),
+    (Tissue::Bone, false),
+    // Fat or septum (`R_SEPTUM`): decided by the septa texture.
+    (Tissue::Fat, false),
+    (Tissue::Muscle, false),
+    (Tissue::Liver, true),
+    (Tissue::Muscle, false),
+    (Tissue::PerirenalFat, false),
+    (Tissue::Air, false),
+    (Tissue::Capsule, true),
+    (Tissue::Blood, true),
+    (Tissue::Sinus, true),
+    (Tissue::Medulla, true),
+    (Tissue::Cortex, true),
+    (Tissue::Septum, false),
+];
+/// Pyramids [`ScanLine`] keeps intervals for (the phantom has at most 10).
+const MAX_PYRAMIDS: usize = 16;
+/// Samples classified together by [`Phantom::sample_line`].
+const CHUNK: usize = 32;
 
 fn uniform(rng: &mut ChaCha8Rng, lo: f64, hi: f64) -> f64 {
     lo + (hi - lo) * rng.random::<f64>()
@@ -320,6 +378,7 @@ impl Phantom {
                 uniform(&mut rng, 0.40, 0.50),
                 uniform(&mut rng, 0.30, 0.38),
             ),
+            sinus_inv: Vector3::zeros(),
             pyramids: Vec::new(),
             pyramid_radius_m: uniform(&mut rng, 0.007, 0.009) * scale,
             pelvis_radius_m: uniform(&mut rng, 0.003, 0.0045),
@@ -356,6 +415,9 @@ impl Phantom {
             ));
         }
         phantom.pyramids = pyramids;
+        phantom.sinus_inv = kidney_semi
+            .component_mul(&phantom.sinus_frac)
+            .map(|v| 1.0 / v);
         phantom
     }
 
@@ -398,6 +460,7 @@ impl Phantom {
     }
 
     /// World z of the skin above (x, y), metres.
+    #[inline]
     pub fn skin_height(&self, x: f64, y: f64) -> f64 {
         let u = (y / self.skin_a).clamp(-0.98, 0.98);
         self.skin_z0 + self.skin_b * (1.0 - u * u).sqrt() + self.skin_slope_x * x
@@ -543,138 +606,311 @@ impl Phantom {
     /// As [`Phantom::sample`], with the breathing shift along x given (the
     /// renderer computes it once per image).
     pub fn sample_with_shift(&self, p: &Point3<f64>, shift_x: f64) -> TissueSample {
-        let d = self.skin_height(p.x, p.y) - p.z;
-        self.classify(p, d, shift_x, true)
+        let mut out = [TissueSample {
+            tissue: Tissue::Air,
+            scatter_scale: 1.0,
+            moves: false,
+        }];
+        self.classify_chunk(&[p.x], &[p.y], &[p.z], &[KIDNEY_ALL], shift_x, &mut out);
+        out[0]
     }
 
-    /// The tissue at `p`, `d` below the skin (`skin_height - p.z`), with the
-    /// kidney tests skipped when `kidney_possible` is false (the caller has
-    /// shown that `p` is outside the kidney's bounding sphere).
+    /// The kidney parts at the points `(x[k], y[k], z[k])` (world): where
+    /// `reg[k]` is a region below the wall outside the kidney (liver, deep
+    /// muscle, perirenal fat) and the point lies in the kidney, `reg[k]`
+    /// becomes its kidney region (`R_CAPSULE..`). `kidney[k]` is a set of
+    /// candidates the caller has not ruled out: bit [`KIDNEY_BIT`] the
+    /// kidney, bit `j` below it pyramid `j` ([`KIDNEY_ALL`]: test
+    /// everything); `any` is their union. Branch-free over all points (the
+    /// loops vectorise); kidney-local coordinates (for the sinus texture) go
+    /// to `ux, uy, uz`.
     #[inline(always)]
-    fn classify(
+    #[allow(clippy::too_many_arguments)]
+    fn kidney_chunk(
         &self,
-        p: &Point3<f64>,
-        d: f64,
+        x: &[f64],
+        y: &[f64],
+        z: &[f64],
+        kidney: &[u32],
+        any: u32,
         shift_x: f64,
-        kidney_possible: bool,
-    ) -> TissueSample {
-        let still = |tissue: Tissue, scatter_scale: f32| TissueSample {
-            tissue,
-            scatter_scale,
-            moves: false,
-        };
-        if d < 0.0 {
-            return still(Tissue::Air, 1.0);
+        reg: &mut [i32; CHUNK],
+        (ux, uy, uz): (&mut [f32; CHUNK], &mut [f32; CHUNK], &mut [f32; CHUNK]),
+    ) {
+        let n = x.len().min(CHUNK);
+        let c = self.kidney_centre0 + Vector3::new(shift_x, 0.0, 0.0);
+        let m = self.kidney_rot_inv.matrix();
+        let w = &self.kidney_inv_semi2;
+        // Outer 1.2 mm (of the local z semi-axis) is capsule.
+        let inner = 1.0 - 0.0012 / self.kidney_semi.z;
+        let inner2 = inner * inner;
+        let si = &self.sinus_inv;
+        let pelvis2 = self.pelvis_radius_m * self.pelvis_radius_m;
+        let pelvis_z = 0.2 * self.kidney_semi.z;
+        let mut ua = [0.0f64; CHUNK];
+        let mut ub = [0.0f64; CHUNK];
+        let mut uc = [0.0f64; CHUNK];
+        let mut kr = [R_COUNT; CHUNK];
+        for k in 0..n {
+            let (rx, ry, rz) = (x[k] - c.x, y[k] - c.y, z[k] - c.z);
+            let a = m[(0, 0)] * rx + m[(0, 1)] * ry + m[(0, 2)] * rz;
+            let b = m[(1, 0)] * rx + m[(1, 1)] * ry + m[(1, 2)] * rz;
+            let cc = m[(2, 0)] * rx + m[(2, 1)] * ry + m[(2, 2)] * rz;
+            let rho2 = a * a * w.x + b * b * w.y + cc * cc * w.z;
+            let (sx, sy, sz) = (a * si.x, b * si.y, cc * si.z);
+            let in_sinus = (sx * sx + sy * sy + sz * sz < 1.0)
+                // The sinus opens medially (local -z, deep) at the hilum.
+                | ((cc < 0.0) & (sx.abs() < 0.35) & (sy.abs() < 0.6));
+            // Renal pelvis / vein: fluid tube from the centre to the hilum.
+            let blood = (cc < pelvis_z) & (a * a + b * b < pelvis2);
+            let mut r = R_CORTEX;
+            if in_sinus {
+                r = if blood { R_BLOOD } else { R_SINUS };
+            }
+            if rho2 > inner2 {
+                r = R_CAPSULE;
+            }
+            if rho2 > 1.0 {
+                r = R_COUNT;
+            }
+            kr[k] = r;
+            ua[k] = a;
+            ub[k] = b;
+            uc[k] = cc;
         }
-        if let Anatomy::Homogeneous(t) = self.anatomy {
-            return still(t, 1.0);
-        }
-        if d < self.dermis_m {
-            return still(Tissue::Skin, 1.0);
-        }
-        let fat_end = self.dermis_m + self.fat_m;
-        let wall = fat_end + self.muscle_m;
-        let rib_reach = self.ribs[0].depth_m + 0.008;
-        if d < rib_reach {
-            for rib in &self.ribs {
-                let dx = p.x - rib.x_at(p.y);
-                let dd = d - rib.depth_m;
-                if dx * dx + dd * dd < rib.radius_m * rib.radius_m {
-                    return still(Tissue::Bone, 1.0);
+        // Medullary pyramids: only those some point may lie in.
+        let r2p = self.pyramid_radius_m * self.pyramid_radius_m;
+        let all = (1u32 << self.pyramids.len().min(31)) - 1;
+        let mut pm = any & all;
+        while pm != 0 {
+            let j = pm.trailing_zeros();
+            pm &= pm - 1;
+            let p = self.pyramids[j as usize];
+            for k in 0..n {
+                let (da, db, dc) = (ua[k] - p.x, ub[k] - p.y, uc[k] - p.z);
+                let inside = (kidney[k] >> j) & 1 != 0 && da * da + db * db + dc * dc < r2p;
+                if inside && kr[k] == R_CORTEX {
+                    kr[k] = R_MEDULLA;
                 }
             }
         }
-        if d < fat_end {
-            let sp = &self.septa_phase;
-            let wav = 0.0025 * fast_sin(p.x * 60.0 + sp[0]) * fast_sin(p.y * 45.0 + sp[1])
-                + 0.0012 * fast_sin(p.x * 150.0 + sp[2])
-                + 0.0008 * fast_sin(p.y * 170.0 + sp[3]);
-            let s = (d + wav) / self.septa_spacing_m;
-            let sp4 = s + 4096.0;
-            let f = sp4 - (sp4 as i64) as f64;
-            return if f < 0.11 {
-                still(Tissue::Septum, 1.0)
-            } else {
-                still(Tissue::Fat, 1.0)
+        for k in 0..n {
+            let below_wall = (R_LIVER..=R_PERIRENAL).contains(&reg[k]);
+            if kidney[k] & KIDNEY_BIT != 0 && kr[k] != R_COUNT && below_wall {
+                reg[k] = kr[k];
+            }
+            ux[k] = ua[k] as f32;
+            uy[k] = ub[k] as f32;
+            uz[k] = uc[k] as f32;
+        }
+    }
+
+    /// The tissue at the points `(x[k], y[k], z[k])` into `out[k]`
+    /// (`kidney[k]`: the kidney parts not ruled out, as in
+    /// [`Phantom::kidney_chunk`]). The layers, ribs and liver are told apart
+    /// in branch-free single-precision passes over all points (plain slice
+    /// loops that vectorise), the kidney per point in f64 where it is
+    /// possible, then the texture terms over the run of samples of each
+    /// texture at once. The result of a point does not depend on the others.
+    #[inline(always)]
+    fn classify_chunk(
+        &self,
+        x: &[f64],
+        y: &[f64],
+        z: &[f64],
+        kidney: &[u32],
+        shift_x: f64,
+        out: &mut [TissueSample],
+    ) {
+        let n = x.len();
+        assert!(n <= CHUNK && y.len() == n && z.len() == n && kidney.len() == n && out.len() >= n);
+        let mut d = [0.0f64; CHUNK];
+        for k in 0..n {
+            d[k] = self.skin_height(x[k], y[k]) - z[k];
+        }
+        let mut x32 = [0.0f32; CHUNK];
+        let mut y32 = [0.0f32; CHUNK];
+        let mut d32 = [0.0f32; CHUNK];
+        for k in 0..n {
+            x32[k] = x[k] as f32;
+            y32[k] = y[k] as f32;
+            d32[k] = d[k] as f32;
+        }
+        let mut reg = [R_AIR; CHUNK];
+        let mut ux = [0.0f32; CHUNK];
+        let mut uy = [0.0f32; CHUNK];
+        let mut uz = [0.0f32; CHUNK];
+        let mut table = REGION_TABLE;
+        debug_assert!(self.pyramids.len() <= MAX_PYRAMIDS);
+        if let Anatomy::Homogeneous(t) = self.anatomy {
+            table[R_HOMOG as usize].0 = t;
+            for k in 0..n {
+                reg[k] = if d32[k] < 0.0 { R_AIR } else { R_HOMOG };
+            }
+        } else {
+            let dermis = self.dermis_m as f32;
+            let fat_end = (self.dermis_m + self.fat_m) as f32;
+            let wall = (self.dermis_m + self.fat_m + self.muscle_m) as f32;
+            let rib_reach = (self.ribs[0].depth_m + 0.008) as f32;
+            // Up to four ribs (a radius of 0 never contains a point).
+            let mut rib_x = [0.0f32; 4];
+            let mut rib_dxdy = [0.0f32; 4];
+            let mut rib_depth = [0.0f32; 4];
+            let mut rib_r2 = [0.0f32; 4];
+            for (j, rib) in self.ribs.iter().take(4).enumerate() {
+                rib_x[j] = rib.x_m as f32;
+                rib_dxdy[j] = rib.dx_dy as f32;
+                rib_depth[j] = rib.depth_m as f32;
+                rib_r2[j] = (rib.radius_m * rib.radius_m) as f32;
+            }
+            let liver_x = (shift_x + self.liver_tip_x) as f32;
+            let slope = self.liver_slope as f32;
+            let tip_d = self.liver_tip_depth as f32;
+            let liver_end = (self.liver_tip_depth + 0.12) as f32;
+            let deep = self.deep_muscle_depth as f32;
+            // Later tests take precedence (skin over bone over fat ...).
+            for k in 0..n {
+                let (px, py, dk) = (x32[k], y32[k], d32[k]);
+                let mut c = R_PERIRENAL;
+                if dk > deep {
+                    c = R_DEEP;
+                }
+                // Liver: a wedge whose inferior tip points caudally.
+                if px - liver_x > slope * (dk - tip_d).abs() && dk < liver_end {
+                    c = R_LIVER;
+                }
+                if dk < wall {
+                    c = R_WALL;
+                }
+                if dk < fat_end {
+                    c = R_FAT;
+                }
+                let mut bone = false;
+                for j in 0..4 {
+                    let dx = px - (rib_x[j] + rib_dxdy[j] * py);
+                    let dd = dk - rib_depth[j];
+                    bone |= dx * dx + dd * dd < rib_r2[j];
+                }
+                if bone && dk < rib_reach {
+                    c = R_BONE;
+                }
+                if dk < dermis {
+                    c = R_SKIN;
+                }
+                if dk < 0.0 {
+                    c = R_AIR;
+                }
+                reg[k] = c;
+            }
+            // The kidney lies below the wall, in front of liver and the rest.
+            let any = kidney[..n].iter().fold(0u32, |a, &m| a | m);
+            if any != 0 {
+                self.kidney_chunk(
+                    x,
+                    y,
+                    z,
+                    kidney,
+                    any,
+                    shift_x,
+                    &mut reg,
+                    (&mut ux, &mut uy, &mut uz),
+                );
+            }
+        }
+        // Regions present (bit per region code).
+        let mut present = 0u32;
+        for &c in &reg[..n] {
+            present |= 1 << c;
+        }
+        // The index range holding the samples of region `c`, if any: each
+        // texture is evaluated over its range only.
+        let span = |reg: &[i32; CHUNK], c: i32| {
+            if present & (1 << c) == 0 {
+                return None;
+            }
+            let lo = reg[..n].iter().position(|&r| r == c)?;
+            let hi = reg[..n].iter().rposition(|&r| r == c)?;
+            Some((lo, hi + 1))
+        };
+        let mut scale = [1.0f32; CHUNK];
+        let mut tex = [0.0f32; CHUNK];
+        // Sets `scale` to `tex` for the samples of region `c`.
+        let apply = |scale: &mut [f32; CHUNK],
+                     tex: &[f32; CHUNK],
+                     reg: &[i32; CHUNK],
+                     c: i32,
+                     (a, b): (usize, usize)| {
+            for k in a..b {
+                scale[k] = if reg[k] == c { tex[k] } else { scale[k] };
+            }
+        };
+        if let Some((a, b)) = span(&reg, R_FAT) {
+            let sp = self.septa_phase.map(|v| v as f32);
+            let inv = (1.0 / self.septa_spacing_m) as f32;
+            for k in a..b {
+                let (px, py) = (x32[k], y32[k]);
+                let wav = 0.0025 * fast_sin(px * 60.0 + sp[0]) * fast_sin(py * 45.0 + sp[1])
+                    + 0.0012 * fast_sin(px * 150.0 + sp[2])
+                    + 0.0008 * fast_sin(py * 170.0 + sp[3]);
+                // Offset keeps s positive in the fat (d >= dermis, |wav| < 4.5 mm);
+                // elsewhere the value is not used.
+                let s = ((d32[k] + wav) * inv + 16.0).max(0.0);
+                tex[k] = s - floor_pos(s);
+            }
+            for k in a..b {
+                reg[k] = if reg[k] == R_FAT && tex[k] < 0.11 {
+                    R_SEPTUM
+                } else {
+                    reg[k]
+                };
+            }
+        }
+        if let Some((a, b)) = span(&reg, R_WALL) {
+            // Fibre bundles roughly parallel to the skin give the striated look.
+            const K: f32 = (std::f64::consts::TAU / 0.0018) as f32;
+            for k in a..b {
+                let s = (d32[k] + 0.0006 * fast_sin(x32[k] * 400.0)) * K;
+                tex[k] = 1.0 + 0.55 * fast_sin(s);
+            }
+            apply(&mut scale, &tex, &reg, R_WALL, (a, b));
+        }
+        if let Some((a, b)) = span(&reg, R_SINUS) {
+            // Sinus fat is lobulated: a slow texture keeps it from being uniform.
+            for k in a..b {
+                tex[k] = 1.0
+                    + 0.35 * (fast_sin(ux[k] * 700.0) * fast_sin(uz[k] * 900.0 + uy[k] * 300.0));
+            }
+            apply(&mut scale, &tex, &reg, R_SINUS, (a, b));
+        }
+        if let Some((a, b)) = span(&reg, R_DEEP) {
+            const K: f32 = (std::f64::consts::TAU / 0.0022) as f32;
+            for k in a..b {
+                let s = (d32[k] + 0.0008 * fast_sin(x32[k] * 300.0)) * K;
+                tex[k] = 1.0 + 0.5 * fast_sin(s);
+            }
+            apply(&mut scale, &tex, &reg, R_DEEP, (a, b));
+        }
+        if let Some((a, b)) = span(&reg, R_PERIRENAL) {
+            for k in a..b {
+                tex[k] = 1.0
+                    + 0.4 * (fast_sin(x32[k] * 250.0) * fast_sin(y32[k] * 310.0 + d32[k] * 200.0));
+            }
+            apply(&mut scale, &tex, &reg, R_PERIRENAL, (a, b));
+        }
+        for k in 0..n {
+            let (tissue, moves) = table[reg[k] as usize];
+            out[k] = TissueSample {
+                tissue,
+                scatter_scale: scale[k],
+                moves,
             };
         }
-        if d < wall {
-            // Fibre bundles roughly parallel to the skin give the striated look.
-            let s = (d + 0.0006 * fast_sin(p.x * 400.0)) * (std::f64::consts::TAU / 0.0018);
-            return still(Tissue::Muscle, (1.0 + 0.55 * fast_sin(s)) as f32);
-        }
-        let moving = |tissue: Tissue, scatter_scale: f32| TissueSample {
-            tissue,
-            scatter_scale,
-            moves: true,
-        };
-        // Kidney.
-        let c = self.kidney_centre0 + Vector3::new(shift_x, 0.0, 0.0);
-        let rel = p.coords - c;
-        // Bounding sphere first: most samples are far from the kidney.
-        let near_kidney = kidney_possible && rel.norm_squared() <= self.kidney_semi.max().powi(2);
-        let u = if near_kidney {
-            self.kidney_rot_inv * rel
-        } else {
-            rel
-        };
-        let rho2 = if near_kidney {
-            u.component_mul(&u).dot(&self.kidney_inv_semi2)
-        } else {
-            f64::INFINITY
-        };
-        if rho2 <= 1.0 {
-            let rho = rho2.sqrt();
-            let capsule_frac = 0.0012 / self.kidney_semi.z;
-            if rho > 1.0 - capsule_frac {
-                return moving(Tissue::Capsule, 1.0);
-            }
-            let s = &self.kidney_semi;
-            let f = &self.sinus_frac;
-            let sx = u.x / (s.x * f.x);
-            let sy = u.y / (s.y * f.y);
-            let sz = u.z / (s.z * f.z);
-            let in_sinus = sx * sx + sy * sy + sz * sz < 1.0
-                // The sinus opens medially (local -z, deep) at the hilum.
-                || (u.z < 0.0 && sx.abs() < 0.35 && sy.abs() < 0.6);
-            if in_sinus {
-                // Renal pelvis / vein: fluid tube from the centre to the hilum.
-                let r2 = u.x * u.x + u.y * u.y;
-                if u.z < 0.2 * s.z && r2 < self.pelvis_radius_m * self.pelvis_radius_m {
-                    return moving(Tissue::Blood, 1.0);
-                }
-                // Sinus fat is lobulated: a slow texture keeps it from being uniform.
-                let tex =
-                    1.0 + 0.35 * (fast_sin(u.x * 700.0) * fast_sin(u.z * 900.0 + u.y * 300.0));
-                return moving(Tissue::Sinus, tex as f32);
-            }
-            let r2p = self.pyramid_radius_m * self.pyramid_radius_m;
-            for py in &self.pyramids {
-                if (u - py).norm_squared() < r2p {
-                    return moving(Tissue::Medulla, 1.0);
-                }
-            }
-            return moving(Tissue::Cortex, 1.0);
-        }
-        // Liver: a wedge whose inferior tip points caudally.
-        let q = p.x - shift_x - self.liver_tip_x;
-        if q > self.liver_slope * (d - self.liver_tip_depth).abs()
-            && d < self.liver_tip_depth + 0.12
-        {
-            return moving(Tissue::Liver, 1.0);
-        }
-        if d > self.deep_muscle_depth {
-            let s = (d + 0.0008 * fast_sin(p.x * 300.0)) * (std::f64::consts::TAU / 0.0022);
-            return still(Tissue::Muscle, (1.0 + 0.5 * fast_sin(s)) as f32);
-        }
-        // Perirenal fat: fibrous strands give it a coarse texture.
-        let tex = 1.0 + 0.4 * (fast_sin(p.x * 250.0) * fast_sin(p.y * 310.0 + d * 200.0));
-        still(Tissue::PerirenalFat, tex as f32)
     }
 
     /// The tissue at `apex + dir * ranges[k]` for every `k` into `out[k]`
     /// (equal to [`Phantom::sample_with_shift`] at each point), for a scan
-    /// line of the renderer.
+    /// line of the renderer. (For many calls along one line,
+    /// [`Phantom::scan_line`] does the per-line work once.)
     ///
     /// # Panics
     /// When `out` is shorter than `ranges`.
@@ -687,30 +923,56 @@ impl Phantom {
         shift_x: f64,
         out: &mut [TissueSample],
     ) {
-        assert!(
-            out.len() >= ranges.len(),
-            "sample_line: out has {} entries, expected at least {}",
-            out.len(),
-            ranges.len()
-        );
-        // Ranges where the line is inside the kidney's bounding sphere (a
-        // quadratic in r), widened by 1 um so that rounding can never make the
-        // per-point test disagree: outside them the kidney tests are skipped.
+        self.scan_line(apex, dir, shift_x).sample(ranges, out);
+    }
+
+    /// The line `apex + dir * r` (breathing shift `shift_x`) prepared for
+    /// [`ScanLine::sample`]: where along it the kidney and each pyramid can be.
+    #[inline(always)]
+    pub fn scan_line(&self, apex: &Point3<f64>, dir: &Vector3<f64>, shift_x: f64) -> ScanLine<'_> {
+        // Ranges of r where the line can be inside the kidney and inside each
+        // pyramid: the line is affine in kidney-local coordinates, so each is
+        // a quadratic in r. Widened (1e-6 of rho^2 and 1 um of range) so that
+        // rounding can never make the per-point test disagree: outside them
+        // the kidney (or pyramid) tests are skipped.
         let c = self.kidney_centre0 + Vector3::new(shift_x, 0.0, 0.0);
-        let o = apex.coords - c;
-        let rad = self.kidney_semi.max() + 1e-6;
-        let (qa, qb, qc) = (dir.dot(dir), o.dot(dir), o.dot(&o) - rad * rad);
-        let disc = qb * qb - qa * qc;
-        let (r_in, r_out) = if disc > 0.0 && qa > 0.0 {
-            let sq = disc.sqrt();
-            ((-qb - sq) / qa, (-qb + sq) / qa)
-        } else {
-            (f64::INFINITY, f64::NEG_INFINITY)
+        let u0 = self.kidney_rot_inv * (apex.coords - c);
+        let ud = self.kidney_rot_inv * dir;
+        let interval = |qa: f64, qb: f64, qc: f64| {
+            let disc = qb * qb - qa * qc;
+            if disc > 0.0 && qa > 0.0 {
+                let sq = disc.sqrt();
+                ((-qb - sq) / qa - 1e-6, (-qb + sq) / qa + 1e-6)
+            } else {
+                (f64::INFINITY, f64::NEG_INFINITY)
+            }
         };
-        for (o, &r) in out.iter_mut().zip(ranges) {
-            let p = apex + dir * r;
-            let d = self.skin_height(p.x, p.y) - p.z;
-            *o = self.classify(&p, d, shift_x, r >= r_in && r <= r_out);
+        let w = &self.kidney_inv_semi2;
+        let kidney_r = interval(
+            ud.component_mul(&ud).dot(w),
+            u0.component_mul(&ud).dot(w),
+            u0.component_mul(&u0).dot(w) - (1.0 + 1e-6),
+        );
+        let r2p = self.pyramid_radius_m * self.pyramid_radius_m * (1.0 + 1e-6);
+        let mut pyramid_r = [(f64::INFINITY, f64::NEG_INFINITY); MAX_PYRAMIDS];
+        let mut pyramids = 0u32;
+        if kidney_r.0 <= kidney_r.1 {
+            for (j, py) in self.pyramids.iter().enumerate().take(MAX_PYRAMIDS) {
+                let o = u0 - py;
+                pyramid_r[j] = interval(ud.dot(&ud), o.dot(&ud), o.dot(&o) - r2p);
+                if pyramid_r[j].0 <= pyramid_r[j].1 {
+                    pyramids |= 1 << j;
+                }
+            }
+        }
+        ScanLine {
+            phantom: self,
+            apex: *apex,
+            dir: *dir,
+            shift_x,
+            kidney_r,
+            pyramid_r,
+            pyramids,
         }
     }
 
@@ -780,6 +1042,69 @@ impl Phantom {
     }
 }
 
+/// One scan line through a [`Phantom`], from [`Phantom::scan_line`].
+#[derive(Clone, Debug)]
+pub struct ScanLine<'a> {
+    phantom: &'a Phantom,
+    apex: Point3<f64>,
+    dir: Vector3<f64>,
+    shift_x: f64,
+    /// Ranges along the line that can be inside the kidney, and inside each
+    /// pyramid (bit `j` of `pyramids` set where pyramid `j`'s is not empty).
+    kidney_r: (f64, f64),
+    pyramid_r: [(f64, f64); MAX_PYRAMIDS],
+    pyramids: u32,
+}
+
+impl ScanLine<'_> {
+    /// The tissue at `apex + dir * ranges[k]` for every `k` into `out[k]`
+    /// (equal to [`Phantom::sample_with_shift`] at each point).
+    ///
+    /// # Panics
+    /// When `out` is shorter than `ranges`.
+    #[inline(always)]
+    pub fn sample(&self, ranges: &[f64], out: &mut [TissueSample]) {
+        assert!(
+            out.len() >= ranges.len(),
+            "sample_line: out has {} entries, expected at least {}",
+            out.len(),
+            ranges.len()
+        );
+        let (apex, dir) = (&self.apex, &self.dir);
+        for (rs, os) in ranges.chunks(CHUNK).zip(out.chunks_mut(CHUNK)) {
+            let n = rs.len();
+            let mut x = [0.0f64; CHUNK];
+            let mut y = [0.0f64; CHUNK];
+            let mut z = [0.0f64; CHUNK];
+            let mut kid = [0u32; CHUNK];
+            for (k, &r) in rs.iter().enumerate() {
+                // The same operations as `apex + dir * r`.
+                x[k] = apex.x + dir.x * r;
+                y[k] = apex.y + dir.y * r;
+                z[k] = apex.z + dir.z * r;
+            }
+            let (r_in, r_out) = self.kidney_r;
+            for (k, &r) in rs.iter().enumerate() {
+                if r >= r_in && r <= r_out {
+                    let mut m = KIDNEY_BIT;
+                    let mut a = self.pyramids;
+                    while a != 0 {
+                        let j = a.trailing_zeros() as usize;
+                        a &= a - 1;
+                        let (p_in, p_out) = self.pyramid_r[j];
+                        if r >= p_in && r <= p_out {
+                            m |= 1 << j;
+                        }
+                    }
+                    kid[k] = m;
+                }
+            }
+            self.phantom
+                .classify_chunk(&x[..n], &y[..n], &z[..n], &kid[..n], self.shift_x, os);
+        }
+    }
+}
+
 impl SkinHeightfield {
     /// `world` (x, y) of grid sample (ix, iy).
     pub fn grid_xy(&self, ix: usize, iy: usize) -> (f64, f64) {
@@ -838,7 +1163,7 @@ mod tests {
     #[test]
     fn fast_sin_is_close_to_sin() {
         for i in -2000..2000 {
-            let x = i as f64 * 0.0137;
+            let x = i as f32 * 0.0137;
             assert!((fast_sin(x) - x.sin()).abs() < 2e-3, "sin({x})");
         }
     }

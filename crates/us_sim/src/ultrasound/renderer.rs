@@ -59,6 +59,17 @@ const FIELD_POWER_RESIDUAL: f64 = 1.40;
 /// ~-54 dB re liver, 20 dB under the -33 dB display floor even after the
 /// PSF's coherent gain.
 const SKIP_BELOW: f32 = 4.0e-4;
+/// Samples classified per call of `ScanLine::sample`: after each block
+/// the tracer checks whether anything further down the line can still show.
+const TRACE_BLOCK: usize = 32;
+/// A line is cut off where even a perfect reflector or the strongest scatterer
+/// below would be this much under [`SKIP_BELOW`] (20 dB).
+const TAIL_MARGIN: f32 = 0.1;
+/// Bound on tissue scatter amplitude times its local texture scale (the
+/// largest table value is 2.6, textures stay below 1.6x).
+const MAX_SCATTER: f32 = 5.0;
+/// Entries of the specular falloff table over `cos(incidence)` in [0, 1].
+const FALLOFF_N: usize = 1024;
 /// Display level of a unit-power (liver, fully compensated) echo: dB below white.
 const UNIT_ECHO_DB_BELOW_WHITE: f32 = 27.0;
 
@@ -124,11 +135,12 @@ struct Scratch {
     acc_im: Vec<f32>,
     /// One line with two zero samples at each end (axial PSF).
     pad: Vec<f32>,
-    /// Tissue along the current line.
+    /// Axially filtered lines the lateral PSF of one line reads (a ring of
+    /// `2 * LATERAL_HALF + 1` lines).
+    ring_re: Vec<f32>,
+    ring_im: Vec<f32>,
+    /// Tissue along the current block of a line.
     line: Vec<TissueSample>,
-    /// Speckle weight (echo amplitude times scatter) along the current line,
-    /// 0 where the speckle is skipped.
-    weight: Vec<f32>,
     /// Compacted speckle work of one line: lattice coordinates, weight,
     /// sample index and result.
     gx: Vec<f32>,
@@ -149,6 +161,8 @@ impl Scratch {
             acc_re: vec![0.0; ns],
             acc_im: vec![0.0; ns],
             pad: vec![0.0; ns + 4],
+            ring_re: vec![0.0; (2 * LATERAL_HALF + 1) * ns],
+            ring_im: vec![0.0; (2 * LATERAL_HALF + 1) * ns],
             line: vec![
                 TissueSample {
                     tissue: Tissue::Air,
@@ -157,7 +171,6 @@ impl Scratch {
                 };
                 ns
             ],
-            weight: vec![0.0; ns],
             gx: vec![0.0; ns],
             gy: vec![0.0; ns],
             gz: vec![0.0; ns],
@@ -186,8 +199,18 @@ struct Core {
     /// Per-sample scale of a specular impulse so that its envelope after the
     /// PSF and calibration is `SPECULAR_GAIN sqrt(R)` liver units.
     spec_scale: Vec<f32>,
+    /// `tail_gain[k]`: the largest gain (with TGC) times echo scale (specular
+    /// or scatter) of any sample from `k` on (`tail_gain[ns] = 0`): an echo
+    /// amplitude below `SKIP_BELOW / tail_gain[k]` cannot show from `k` on.
+    tail_gain: Vec<f32>,
+    /// Specular falloff with incidence, tabulated over `cos(incidence)`
+    /// (`FALLOFF_N + 1` entries, linear interpolation).
+    falloff: Vec<f32>,
     step_atten: [f32; TISSUE_COUNT],
-    impedance: [f64; TISSUE_COUNT],
+    /// `sqrt(R)` and `1 - R` of the interface between tissues a and b (index
+    /// `a * TISSUE_COUNT + b`).
+    refl_amp: [f32; TISSUE_COUNT * TISSUE_COUNT],
+    trans_amp: [f32; TISSUE_COUNT * TISSUE_COUNT],
     scatter: [f32; TISSUE_COUNT],
     lut: Vec<LutEntry>,
     db_floor: f32,
@@ -279,6 +302,18 @@ impl Core {
             let lat_sum: f64 = (0..taps).map(|j| lateral[j * ns + k] as f64).sum();
             spec_scale[k] = (SPECULAR_GAIN as f64 / (norm * lat_sum)) as f32;
         }
+        let mut tail_gain = vec![0.0f32; ns + 1];
+        for k in (0..ns).rev() {
+            let scale = spec_scale[k].max(MAX_SCATTER);
+            tail_gain[k] = tail_gain[k + 1].max(gain_tgc[k] * scale);
+        }
+        let falloff = (0..=FALLOFF_N)
+            .map(|i| {
+                let cos_i = i as f64 / FALLOFF_N as f64;
+                let ang = cos_i.acos() / SPECULAR_ANGLE_RAD;
+                (SPECULAR_FLOOR + (1.0 - SPECULAR_FLOOR) * (-ang * ang).exp()) as f32
+            })
+            .collect();
         let mut step_atten = [0.0f32; TISSUE_COUNT];
         let mut impedance = [0.0f64; TISSUE_COUNT];
         let mut scatter = [0.0f32; TISSUE_COUNT];
@@ -290,6 +325,15 @@ impl Core {
                 10f64.powf(-p.attenuation_db_cm_mhz * g.frequency_mhz * ds * 100.0 / 10.0) as f32;
             impedance[t.index()] = p.impedance_mrayl;
             scatter[t.index()] = p.scatter as f32;
+        }
+        let mut refl_amp = [0.0f32; TISSUE_COUNT * TISSUE_COUNT];
+        let mut trans_amp = [0.0f32; TISSUE_COUNT * TISSUE_COUNT];
+        for a in Tissue::ALL {
+            for b in Tissue::ALL {
+                let rr = reflection_coefficient(impedance[a.index()], impedance[b.index()]);
+                refl_amp[a.index() * TISSUE_COUNT + b.index()] = rr.sqrt() as f32;
+                trans_amp[a.index() * TISSUE_COUNT + b.index()] = (1.0 - rr) as f32;
+            }
         }
         let mut lut = Vec::new();
         for row in 0..IMAGE_SIZE {
@@ -334,8 +378,11 @@ impl Core {
             gain_tgc,
             gain_flat,
             spec_scale,
+            tail_gain,
+            falloff,
             step_atten,
-            impedance,
+            refl_amp,
+            trans_amp,
             scatter,
             lut,
             db_floor: UNIT_ECHO_DB_BELOW_WHITE - dr,
@@ -363,6 +410,19 @@ impl Core {
             return Err(RenderError::NonFiniteTime(job.t_s));
         }
         Ok(())
+    }
+
+    /// Specular falloff at incidence `acos(cos_i)` (`cos_i` in [0, 1]):
+    /// `SPECULAR_FLOOR + (1 - SPECULAR_FLOOR) exp(-(angle / SPECULAR_ANGLE_RAD)^2)`
+    /// from the table (smooth in `cos_i`, so linear interpolation of 1024
+    /// steps is within ~1e-6).
+    #[inline(always)]
+    fn falloff(&self, cos_i: f64) -> f32 {
+        let u = (cos_i.clamp(0.0, 1.0) * FALLOFF_N as f64) as f32;
+        let i = (u as usize).min(FALLOFF_N - 1);
+        let t = u - i as f32;
+        let (a, b) = (self.falloff[i], self.falloff[i + 1]);
+        a + (b - a) * t
     }
 
     /// Coupling of line `l`, interpolated along the array.
@@ -413,102 +473,100 @@ impl Core {
                 ELEVATION_TAPS[1].1,
             ),
         ];
+        let nq = NOISE_AMPLITUDE / NODE_QUANT;
         for (l, &(sin_t, cos_t)) in self.line_dirs.iter().enumerate() {
+            let re = &mut s.re[l * ns..(l + 1) * ns];
+            let im = &mut s.im[l * ns..(l + 1) * ns];
+            // Receiver noise everywhere (echoes are added to it below).
+            let noise = field.node_run(noise_base.wrapping_add(l * ns), ns);
+            for ((r, i), nz) in re.iter_mut().zip(im.iter_mut()).zip(noise) {
+                *r = nq * nz[0] as f32;
+                *i = nq * nz[1] as f32;
+            }
+            let mut amp = self.line_coupling(job.coupling, l);
+            if amp <= 0.0 {
+                // An air gap under this part of the face: no echo at all.
+                continue;
+            }
             let dir = pose.rotation * Vector3::new(sin_t, 0.0, cos_t);
             // Lattice coordinates along the line, `g0 + gdir * r`: the origin
             // reduced modulo the period keeps them small enough for f32
             // (|g| < 600 lattice units, resolution ~1e-4 of a cell).
             let g0 = (apex.coords * inv + off).map(|v| v.rem_euclid(period) as f32);
             let gdir = (dir * inv).map(|v| v as f32);
-            let re = &mut s.re[l * ns..(l + 1) * ns];
-            let im = &mut s.im[l * ns..(l + 1) * ns];
-            ph.sample_line(&apex, &dir, &self.ranges, shift, &mut s.line);
-            // Sequential part: coupling, interfaces and attenuation. The echo
-            // amplitude before each sample's attenuation goes to `weight`.
-            let mut amp = self.line_coupling(job.coupling, l);
+            // Sequential along depth, one block of samples at a time:
+            // coupling, interfaces and attenuation, and the speckle work
+            // (lattice coordinates and weight of every sample whose echo can
+            // show) gathered for the SIMD lattice reads below. Once the echo
+            // amplitude is too small for anything further down the line to
+            // show (behind bone or air), the rest of the line is left to noise.
+            let scan = ph.scan_line(&apex, &dir, shift);
             let mut prev = Tissue::Gel;
             let mut entered = false;
-            for (k, rk) in re.iter_mut().enumerate() {
-                let mut tissue = s.line[k].tissue;
-                if !entered {
-                    // Where the contact model reports coupling, the skin
-                    // conforms to the face: air under the face is gel.
-                    if tissue == Tissue::Air {
-                        tissue = Tissue::Gel;
-                        s.line[k].tissue = tissue;
-                    } else {
-                        entered = true;
-                    }
-                }
-                let mut spec = 0.0f32;
-                if tissue != prev && amp > 0.0 {
-                    let rr = reflection_coefficient(
-                        self.impedance[prev.index()],
-                        self.impedance[tissue.index()],
-                    );
-                    let p = apex + dir * self.ranges[k];
-                    let n = ph.interface_normal(&p, shift, prev, tissue);
-                    let cos_i = n.dot(&dir).abs().min(1.0);
-                    let ang = cos_i.acos() / SPECULAR_ANGLE_RAD;
-                    let falloff = SPECULAR_FLOOR + (1.0 - SPECULAR_FLOOR) * (-ang * ang).exp();
-                    spec = self.spec_scale[k] * (rr.sqrt() * falloff) as f32;
-                    // Transmitted intensity (1 - R) each way: amplitude (1 - R).
-                    amp *= (1.0 - rr) as f32;
-                }
-                prev = tissue;
-                *rk = amp * spec;
-                s.weight[k] = amp;
-                amp *= self.step_atten[tissue.index()];
-            }
-            // Independent per sample: receiver noise and the speckle weight.
-            let noise = field.node_run(noise_base.wrapping_add(l * ns), ns);
-            let nq = NOISE_AMPLITUDE / NODE_QUANT;
-            let per_sample = re
-                .iter_mut()
-                .zip(im.iter_mut())
-                .zip(noise)
-                .zip(s.weight[..ns].iter_mut().zip(&s.line[..ns]))
-                .zip(&self.gain_tgc[..ns]);
-            for ((((r, i), nz), (w, smp)), &gain) in per_sample {
-                *r += nq * nz[0] as f32;
-                *i = nq * nz[1] as f32;
-                let a_sc = *w * (self.scatter[smp.tissue.index()] * smp.scatter_scale);
-                // Echoes 20 dB below the display floor (shadows, beyond air)
-                // cannot change a pixel: skip their speckle.
-                *w = if a_sc * gain > SKIP_BELOW { a_sc } else { 0.0 };
-            }
-            // Speckle: gather the samples that need it, then read the lattice
-            // for all of them in SIMD batches.
             let mut n = 0;
-            for k in 0..ns {
-                let a_sc = s.weight[k];
-                if a_sc == 0.0 {
-                    continue;
+            let mut k0 = 0;
+            while k0 < ns {
+                let k1 = (k0 + TRACE_BLOCK).min(ns);
+                let line = &mut s.line[..k1 - k0];
+                scan.sample(&self.ranges[k0..k1], line);
+                for (k, smp) in (k0..k1).zip(line.iter()) {
+                    let mut tissue = smp.tissue;
+                    if !entered {
+                        // Where the contact model reports coupling, the skin
+                        // conforms to the face: air under the face is gel.
+                        if tissue == Tissue::Air {
+                            tissue = Tissue::Gel;
+                        } else {
+                            entered = true;
+                        }
+                    }
+                    if tissue != prev && amp > 0.0 {
+                        let pair = prev.index() * TISSUE_COUNT + tissue.index();
+                        let p = apex + dir * self.ranges[k];
+                        let nrm = ph.interface_normal(&p, shift, prev, tissue);
+                        let cos_i = nrm.dot(&dir).abs().min(1.0);
+                        let spec = self.spec_scale[k] * (self.refl_amp[pair] * self.falloff(cos_i));
+                        // Transmitted intensity (1 - R) each way: amplitude (1 - R).
+                        amp *= self.trans_amp[pair];
+                        re[k] += amp * spec;
+                    }
+                    prev = tissue;
+                    let a_sc = amp * (self.scatter[tissue.index()] * smp.scatter_scale);
+                    // Echoes 20 dB below the display floor (shadows, beyond
+                    // air) cannot change a pixel: skip their speckle.
+                    if a_sc * self.gain_tgc[k] > SKIP_BELOW {
+                        let r32 = self.ranges32[k];
+                        let gx = g0[0] + gdir[0] * r32;
+                        s.gx[n] = if smp.moves { gx - shift_g } else { gx };
+                        s.gy[n] = g0[1] + gdir[1] * r32;
+                        s.gz[n] = g0[2] + gdir[2] * r32;
+                        s.gw[n] = a_sc;
+                        s.gk[n] = k as u32;
+                        n += 1;
+                    }
+                    amp *= self.step_atten[tissue.index()];
                 }
-                let r32 = self.ranges32[k];
-                let gx = g0[0] + gdir[0] * r32;
-                s.gx[n] = if s.line[k].moves { gx - shift_g } else { gx };
-                s.gy[n] = g0[1] + gdir[1] * r32;
-                s.gz[n] = g0[2] + gdir[2] * r32;
-                s.gw[n] = a_sc;
-                s.gk[n] = k as u32;
-                s.gre[n] = 0.0;
-                s.gim[n] = 0.0;
-                n += 1;
+                k0 = k1;
+                if amp * self.tail_gain[k0] < SKIP_BELOW * TAIL_MARGIN {
+                    break;
+                }
             }
+            // Speckle: read the lattice for the gathered samples in SIMD batches.
+            let (gre, gim) = (&mut s.gre[..n], &mut s.gim[..n]);
+            gre.fill(0.0);
+            gim.fill(0.0);
             field.accumulate(
                 &s.gx[..n],
                 &s.gy[..n],
                 &s.gz[..n],
                 &s.gw[..n],
                 &taps,
-                &mut s.gre[..n],
-                &mut s.gim[..n],
+                gre,
+                gim,
             );
-            for i in 0..n {
-                let k = s.gk[i] as usize;
-                re[k] += s.gre[i];
-                im[k] += s.gim[i];
+            for ((&k, &gr), &gi) in s.gk[..n].iter().zip(&*gre).zip(&*gim) {
+                re[k as usize] += gr;
+                im[k as usize] += gi;
             }
         }
     }
@@ -520,21 +578,50 @@ impl Core {
         let ns = self.geometry.n_samples;
         let nl = self.geometry.n_lines;
         let a = AXIAL_KERNEL;
-        // Axial PSF in place, per line (5 taps), through a zero-padded copy.
-        for l in 0..nl {
-            for buf in [&mut s.re, &mut s.im] {
-                let line = &mut buf[l * ns..(l + 1) * ns];
-                s.pad[2..ns + 2].copy_from_slice(line);
-                let pad = &s.pad[..ns + 4];
-                for (k, v) in line.iter_mut().enumerate() {
-                    let w = &pad[k..k + 5];
-                    *v = a[0] * w[0] + a[1] * w[1] + a[2] * w[2] + a[3] * w[3] + a[4] * w[4];
-                }
-            }
-        }
-        let gain = &(if tgc { &self.gain_tgc } else { &self.gain_flat })[..ns];
         let taps = 2 * LATERAL_HALF + 1;
+        // Axial PSF (5 taps) of one line into a slot of the ring of the
+        // `taps` lines the lateral PSF needs, through a zero-padded copy.
+        let axial = |src: &[f32], pad: &mut [f32], dst: &mut [f32]| {
+            pad[2..ns + 2].copy_from_slice(src);
+            let pad = &pad[..ns + 4];
+            for (k, v) in dst.iter_mut().enumerate() {
+                let w = &pad[k..k + 5];
+                *v = a[0] * w[0] + a[1] * w[1] + a[2] * w[2] + a[3] * w[3] + a[4] * w[4];
+            }
+        };
+        let gain = &(if tgc { &self.gain_tgc } else { &self.gain_flat })[..ns];
+        let ring_re = &mut s.ring_re[..taps * ns];
+        let ring_im = &mut s.ring_im[..taps * ns];
+        // Line `m` lives in ring slot `m % taps`; lines l + LATERAL_HALF are
+        // filtered just before line l needs them.
+        for m in 0..LATERAL_HALF.min(nl) {
+            let slot = (m % taps) * ns;
+            axial(
+                &s.re[m * ns..(m + 1) * ns],
+                &mut s.pad,
+                &mut ring_re[slot..slot + ns],
+            );
+            axial(
+                &s.im[m * ns..(m + 1) * ns],
+                &mut s.pad,
+                &mut ring_im[slot..slot + ns],
+            );
+        }
         for l in 0..nl {
+            let m = l + LATERAL_HALF;
+            if m < nl {
+                let slot = (m % taps) * ns;
+                axial(
+                    &s.re[m * ns..(m + 1) * ns],
+                    &mut s.pad,
+                    &mut ring_re[slot..slot + ns],
+                );
+                axial(
+                    &s.im[m * ns..(m + 1) * ns],
+                    &mut s.pad,
+                    &mut ring_im[slot..slot + ns],
+                );
+            }
             let acc_re = &mut s.acc_re[..ns];
             let acc_im = &mut s.acc_im[..ns];
             acc_re.fill(0.0);
@@ -544,10 +631,10 @@ impl Core {
                 if src < 0 || src >= nl as isize {
                     continue;
                 }
-                let src = src as usize;
+                let slot = (src as usize % taps) * ns;
                 let w = &self.lateral[j * ns..(j + 1) * ns];
-                let re = &s.re[src * ns..(src + 1) * ns];
-                let im = &s.im[src * ns..(src + 1) * ns];
+                let re = &ring_re[slot..slot + ns];
+                let im = &ring_im[slot..slot + ns];
                 for (((ar, ai), &wk), (&r, &i)) in acc_re
                     .iter_mut()
                     .zip(acc_im.iter_mut())
@@ -608,6 +695,29 @@ impl Core {
     /// The per-image pipeline (one non-inlined function around the inlined
     /// stages).
     fn process(&self, job: &RenderJob<'_>, tgc: bool, s: &mut Scratch, out: Option<&mut [u8]>) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU supports AVX2 (checked just above).
+                unsafe { self.process_avx2(job, tgc, s, out) };
+                return;
+            }
+        }
+        self.process_generic(job, tgc, s, out);
+    }
+
+    /// [`Core::process_generic`] compiled for AVX2 (wider vectors for the
+    /// per-sample loops). No operation is fused, so the results are the same
+    /// bits as the baseline build's.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn process_avx2(
+        &self,
+        job: &RenderJob<'_>,
+        tgc: bool,
+        s: &mut Scratch,
+        out: Option<&mut [u8]>,
+    ) {
         self.process_generic(job, tgc, s, out);
     }
 }

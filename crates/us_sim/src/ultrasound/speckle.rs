@@ -18,7 +18,7 @@
 //! elevation taps each. Nodes are stored in a padded linear layout (a cell's
 //! 8 corners are one base index plus constants) and
 //! [`ScattererField::accumulate`] evaluates eight points at a time in single
-//! precision (AVX2 gathers where the CPU has them, with a portable path that
+//! precision (AVX2 where the CPU has it, with a portable path that
 //! gives the same bits).
 
 use std::sync::OnceLock;
@@ -147,6 +147,14 @@ impl ScattererField {
         &self.values[s..s + len]
     }
 
+    /// Nodes `i` and `i + 1` as one little-endian word: (re, im) of `i` in
+    /// the low 16 bits, of `i + 1` in the high 16 bits.
+    #[inline(always)]
+    fn pair(&self, i: usize) -> i32 {
+        let v = &self.values[i..i + 2];
+        i32::from_le_bytes([v[0][0] as u8, v[0][1] as u8, v[1][0] as u8, v[1][1] as u8])
+    }
+
     /// Trilinear interpolation in cell `(ix, iy, iz)` (each in 0..LATTICE_N)
     /// at fractions `t`, normalised to unit variance per component.
     #[inline(always)]
@@ -262,7 +270,8 @@ impl ScattererField {
     }
 
     /// [`ScattererField::chunk`] in AVX2 intrinsics: the same operations in
-    /// the same order (so the same bits), with hardware gathers.
+    /// the same order (so the same bits). Each corner read is 4 bytes, the
+    /// corner and its +x neighbour, so a cell takes 4 reads per point.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     fn chunk_avx2(
@@ -302,25 +311,35 @@ impl ScattererField {
                 ix,
             );
             let ptr = self.values.as_ptr() as *const i32;
-            let corner = |c: usize| {
-                let idx = _mm256_add_epi32(base, _mm256_set1_epi32(CORNER[c] as i32));
-                let v = _mm256_i32gather_epi32::<2>(ptr, idx);
+            // One 4-byte read at a corner gives it and its +x neighbour:
+            // (re, im) of node b in the low half, of node b + 1 in the high.
+            let mut b = [0i32; LANES];
+            _mm256_storeu_si256(b.as_mut_ptr() as *mut __m256i, base);
+            let pair = |c: usize| {
+                // Eight plain loads: where gathers are microcoded (AMD Zen
+                // 1/2) this is cheaper than vpgatherdd (measured on Zen 1:
+                // ~4 % of a whole render).
+                let at = |j: usize| {
+                    (ptr as *const u8)
+                        .add(2 * (b[j] as usize + CORNER[c]))
+                        .cast::<i32>()
+                        .read_unaligned()
+                };
+                let v = _mm256_setr_epi32(at(0), at(1), at(2), at(3), at(4), at(5), at(6), at(7));
                 (
                     _mm256_cvtepi32_ps(_mm256_srai_epi32::<24>(_mm256_slli_epi32::<24>(v))),
                     _mm256_cvtepi32_ps(_mm256_srai_epi32::<24>(_mm256_slli_epi32::<16>(v))),
+                    _mm256_cvtepi32_ps(_mm256_srai_epi32::<24>(_mm256_slli_epi32::<8>(v))),
+                    _mm256_cvtepi32_ps(_mm256_srai_epi32::<24>(v)),
                 )
             };
             let l = |a: __m256, b: __m256, t: __m256| {
                 _mm256_add_ps(a, _mm256_mul_ps(_mm256_sub_ps(b, a), t))
             };
-            let (c0r, c0i) = corner(0);
-            let (c1r, c1i) = corner(1);
-            let (c2r, c2i) = corner(2);
-            let (c3r, c3i) = corner(3);
-            let (c4r, c4i) = corner(4);
-            let (c5r, c5i) = corner(5);
-            let (c6r, c6i) = corner(6);
-            let (c7r, c7i) = corner(7);
+            let (c0r, c0i, c1r, c1i) = pair(0);
+            let (c2r, c2i, c3r, c3i) = pair(2);
+            let (c4r, c4i, c5r, c5i) = pair(4);
+            let (c6r, c6i, c7r, c7i) = pair(6);
             let r0 = l(l(c0r, c1r, tx), l(c2r, c3r, tx), ty);
             let r1 = l(l(c4r, c5r, tx), l(c6r, c7r, tx), ty);
             let i0 = l(l(c0i, c1i, tx), l(c2i, c3i, tx), ty);
@@ -431,23 +450,24 @@ impl ScattererField {
             t[2][j] = tz;
             base[j] = (iz * P as u32 + iy) * P as u32 + ix;
         }
-        // Gather the 8 corners' (re, im) byte pairs, then widen lane-wise.
-        let mut raw = [[0i32; LANES]; 8];
+        // Read the 4 corner pairs along x (4 bytes each: the corner's
+        // (re, im) and its +x neighbour's), then widen lane-wise.
+        let mut raw = [[0i32; LANES]; 4];
         for j in 0..LANES {
             let b = base[j] as usize;
-            let cell = &self.values[b..b + CORNER[7] + 1];
             for (c, r) in raw.iter_mut().enumerate() {
-                let e = cell[CORNER[c]];
-                r[j] = i32::from(u16::from_le_bytes([e[0] as u8, e[1] as u8]));
+                r[j] = self.pair(b + CORNER[2 * c]);
             }
         }
         let mut vr = [[0.0f32; LANES]; 8];
         let mut vi = [[0.0f32; LANES]; 8];
-        for c in 0..8 {
+        for c in 0..4 {
             for j in 0..LANES {
                 let v = raw[c][j];
-                vr[c][j] = ((v << 24) >> 24) as f32;
-                vi[c][j] = ((v << 16) >> 24) as f32;
+                vr[2 * c][j] = ((v << 24) >> 24) as f32;
+                vi[2 * c][j] = ((v << 16) >> 24) as f32;
+                vr[2 * c + 1][j] = ((v << 8) >> 24) as f32;
+                vi[2 * c + 1][j] = (v >> 24) as f32;
             }
         }
         let mut outr = [0.0f32; LANES];

@@ -1,6 +1,6 @@
 """Datasets from demonstration logs, augmentation, and the reference setup's video preprocessing."""
 
-from us_train.data.augment import AugmentConfig, augment_image
+from us_train.data.augment import AugmentConfig, augment_image, augment_wrench
 from us_train.data.dataset import (
     DemoDataset,
     compute_stats,
@@ -17,6 +17,7 @@ __all__ = [
     "DemoDataset",
     "Mp4Writer",
     "augment_image",
+    "augment_wrench",
     "compute_stats",
     "ingest_video",
     "load_episodes",

@@ -1,9 +1,20 @@
-"""Image augmentation for B-mode frames (numpy/OpenCV): gain, small shifts, multiplicative noise.
+"""Training augmentation: B-mode frames (numpy/OpenCV: gain, small shifts, multiplicative
+noise) and the wrench (noise on its lateral components).
 
 The frames are 8-bit after log compression over ``dynamic_range_db``, so a receive-gain change
 of g dB is an additive offset of g / dynamic_range_db * 255 grey levels. Speckle is kept: the
 noise multiplies each pixel (bright grains scale, dark ones stay dark) instead of replacing or
 blurring the texture that the network localises from.
+
+Wrench noise fights a copycat policy. While the hand slides the probe, Coulomb friction
+(about mu * 8 N = 1.6 N) points against the motion, so the lateral force and the torques it
+makes tell the network which way the probe is already going. A behaviour-cloned policy then
+learns "keep going" instead of "go to the kidney": measured on held-out demonstrations (80
+demos, compact model), replacing the wrench by its mean dropped the cosine between predicted
+and demonstrated dP from 0.93 to 0.53, while shuffling the images only dropped it to 0.90,
+and in closed loop (2 Hz) the policy's direction on its own states had cosine 0.26 with the
+sonographer's. Noise of the friction's size on fx, fy, tx, ty during training hides the motion
+cue; the contact force fz, which says whether the probe couples, is left alone.
 """
 
 from __future__ import annotations
@@ -32,9 +43,16 @@ class AugmentConfig:
     #: without changing the action label teaches it to ignore that cue (measured: see
     #: us_train.train.bc's module notes).
     max_lateral_shift_px: int = 0
+    #: Standard deviation of the noise added to the lateral forces fx, fy, N.
+    wrench_force_noise_n: float = 2.0
+    #: Standard deviation of the noise added to the tilting torques tx, ty, N m.
+    wrench_torque_noise_nm: float = 0.3
 
     def __post_init__(self) -> None:
-        strengths = (self.gain_db, self.max_shift_px, self.speckle_sigma, self.max_lateral_shift_px)
+        strengths = (
+            self.gain_db, self.max_shift_px, self.speckle_sigma, self.max_lateral_shift_px,
+            self.wrench_force_noise_n, self.wrench_torque_noise_nm,
+        )  # fmt: skip
         if min(strengths) < 0:
             raise ValueError(f"AugmentConfig {self}: every strength must be >= 0")
         if self.dynamic_range_db <= 0:
@@ -82,3 +100,13 @@ def augment_image(image: np.ndarray, rng: np.random.Generator, cfg: AugmentConfi
     if cfg.gain_db > 0:
         out += np.float32(rng.uniform(-cfg.gain_db, cfg.gain_db) / cfg.dynamic_range_db * 255.0)
     return np.clip(out + 0.5, 0, 255).astype(np.uint8)
+
+
+def augment_wrench(wrench: np.ndarray, rng: np.random.Generator, cfg: AugmentConfig) -> np.ndarray:
+    """Returns a copy of one [fx,fy,fz,tx,ty,tz] wrench with noise on fx, fy, tx, ty."""
+    w = np.array(wrench, dtype=np.float32, copy=True)
+    if w.shape != (6,):
+        raise ValueError(f"augment_wrench: expected one (6,) wrench, got {w.shape}")
+    w[0:2] += rng.normal(0.0, cfg.wrench_force_noise_n, 2).astype(np.float32)
+    w[3:5] += rng.normal(0.0, cfg.wrench_torque_noise_nm, 2).astype(np.float32)
+    return w

@@ -20,7 +20,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset, DistributedSampler
 
-from us_train.data.augment import AugmentConfig, augment_image
+from us_train.data.augment import AugmentConfig, augment_image, augment_wrench
 from us_train.policies.deng import NormStats
 
 #: Per-sample array keys of an episode and their trailing shapes.
@@ -177,7 +177,21 @@ class DemoDataset(Dataset):
         """A whole batch at once (torch's DataLoader calls this instead of per-item fetches)."""
         idx = torch.as_tensor(list(indices), dtype=torch.long)
         images = self.images[idx]
+        wrench = self.wrench[idx]
         if self.augment is not None:
+            w = wrench.numpy()
+            wrench = torch.from_numpy(
+                np.stack(
+                    [
+                        augment_wrench(
+                            w[j],
+                            np.random.default_rng([self.seed, self.epoch, int(i), 1]),
+                            self.augment,
+                        )
+                        for j, i in enumerate(idx.tolist())
+                    ]
+                )
+            )
             frames = images.numpy()
             images = torch.from_numpy(
                 np.stack(
@@ -194,7 +208,7 @@ class DemoDataset(Dataset):
         return {
             "image": images.unsqueeze(1),
             "orientation": self.orientation[idx],
-            "wrench": self.wrench[idx],
+            "wrench": wrench,
             "action": self.action[idx],
             "label": self.label[idx],
             "episode": self.episode[idx],

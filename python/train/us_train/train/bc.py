@@ -69,6 +69,10 @@ class BCConfig:
     augment_speckle_sigma: float = 0.05
     #: Column (lateral) shift of training frames, pixels; 0 keeps the lateral cue intact.
     augment_lateral_shift_px: int = 0
+    #: Noise on the lateral forces / tilting torques of training wrenches (N / N m): hides the
+    #: friction's "already moving this way" cue (see us_train.data.augment).
+    augment_wrench_force_noise_n: float = 2.0
+    augment_wrench_torque_noise_nm: float = 0.3
     #: Per-dimension weights of the normalised action MSE, [dpx,dpy,dpz,dow,dox,doy,doz]
     #: (empty: all 1, the reference's plain MSE). Rescaled to mean 1.
     action_loss_weights: list[float] = field(default_factory=list)
@@ -113,6 +117,8 @@ class BCConfig:
             max_shift_px=self.augment_shift_px,
             speckle_sigma=self.augment_speckle_sigma,
             max_lateral_shift_px=self.augment_lateral_shift_px,
+            wrench_force_noise_n=self.augment_wrench_force_noise_n,
+            wrench_torque_noise_nm=self.augment_wrench_torque_noise_nm,
         )
 
 

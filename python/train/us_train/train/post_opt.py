@@ -5,12 +5,25 @@ simulated sonographer proposes an action a' (``env.sonographer_action()``) besid
 policy's a. Both are tried from the same state through ``env.snapshot()`` / ``restore()``:
 the reward of each is r(s, x) = q(f_p(s, x)) - q(s), with q the frozen state-quality network
 and f_p the simulator's transition over one control period. The state is labelled with the
-action of higher reward; ties go to the sonographer, and so do near-ties: where q is flat
-(far from the target, q ~ 0 after both actions) the difference of the two rewards is the
-quality network's noise, not evidence, so ``tie_margin`` (default 0.01) counts
-|r(s, a) - r(s, a')| <= tie_margin as a tie (0 = the reference's strict argmax). Labels are
-aggregated over rounds (DAgger-like, optionally together with the original demonstrations)
-and the policy is retrained on them with MSE (reference: 200 epochs, lr 1e-3).
+action of higher reward. Where q is flat (far from the target, q ~ 0 after both actions) the
+difference of the two rewards is the quality network's noise, not evidence: ``tie_margin``
+(default 0.01) counts |r(s, a) - r(s, a')| <= tie_margin as a tie (0 = the reference's strict
+argmax), and ``ties`` says what a tie labels: ``skip`` (default: nothing, the reward could
+not tell the actions apart) or ``sonographer`` (a', i.e. DAgger wherever q is flat). Labels
+are aggregated over rounds, together with the original demonstrations, and the policy is
+retrained on them with MSE (reference: 200 epochs, lr 1e-3) and the same augmentation as
+behaviour cloning.
+
+Measured (80 demos, compact, 3 rounds x 6 scans x 60 steps, 2 epochs per round at 3e-4;
+10 held-out scans, phantoms 1000-1009, 60 steps at 2 Hz, breathing off): with ties labelled
+by the sonographer (DAgger far from the target) the optimized policy fell from the
+pre-trained 20-40 % success to 0-10 % in four runs; retraining on the demonstrations alone
+kept it (30 %), so those labels were the harm: at the policy's own states its direction
+agreed with the sonographer's with cosine 0.26 (0.93 on held-out demonstration states), and
+the 18 explored scans fit to 0.85 but did not carry to new phantoms. Skipping ties (about
+half of the states were labelled) gave 40 % success and 10 % overshoot against the
+pre-trained 20 % and 30 %: the reference's effect, labels only where q discriminates, i.e.
+near the target, teaching the policy to stop there.
 
 Which action continues the scan (``execute``): ``policy`` (default) executes the policy's own
 action, as the reference lets the policy scan under supervision; this is what makes the
@@ -43,7 +56,7 @@ import torch
 from tqdm import tqdm
 
 from us_train import common
-from us_train.data import DemoDataset, load_episodes, save_episode_npz
+from us_train.data import AugmentConfig, DemoDataset, load_episodes, save_episode_npz
 from us_train.rollout import policy_action, quality_of
 from us_train.train.bc import loss_weights, train_epochs
 from us_train.train.distributed import DistInfo
@@ -68,8 +81,11 @@ class PostOptConfig:
     max_steps: int = 40
     #: policy (reference: the policy scans under supervision) or winner.
     execute: str = "policy"
-    #: Reward differences up to this are ties, labelled with the sonographer's action.
+    #: Reward differences up to this are ties.
     tie_margin: float = 0.01
+    #: What a tie labels: ``skip`` (no label: the reward saw no difference) or
+    #: ``sonographer`` (the human's action, i.e. DAgger wherever q is flat).
+    ties: str = "skip"
     #: Retraining epochs after each round (reference: 200 in all, lr 1e-3).
     epochs_per_round: int = 50
     batch_size: int = 64
@@ -80,6 +96,8 @@ class PostOptConfig:
     device: str = "auto"
     num_threads: int = 0
     max_steps_per_epoch: int = 0
+    #: Retrain with behaviour cloning's default augmentation (images and wrench noise).
+    augment: bool = True
     resume: bool = False
     #: Per-dimension weights of the retraining MSE (as BCConfig.action_loss_weights; empty =
     #: the reference's plain MSE). Default: dO down-weighted 5x (see the module notes).
@@ -97,6 +115,8 @@ class PostOptConfig:
                 f"PostOptConfig.phantom_seed_max = {self.phantom_seed_max}: expected 1..1000 "
                 "(seeds >= 1000 are held out for evaluation)"
             )
+        if self.ties not in ("skip", "sonographer"):
+            raise ValueError(f"PostOptConfig.ties = {self.ties!r}: expected skip|sonographer")
         if not 0.0 <= self.tie_margin < 1.0:
             raise ValueError(f"PostOptConfig.tie_margin = {self.tie_margin}: expected [0, 1)")
         for k in ("rounds", "episodes_per_round", "max_steps", "epochs_per_round", "batch_size"):
@@ -172,6 +192,7 @@ def explore_episode(
         "time_ns": np.array(time_ns, np.int64),
         "joints": np.full((n, 6), np.nan),
         "phantom_seed": phantom_seed,
+        "tie": np.array(ties, bool),
     }
     stats = {
         "phantom_seed": phantom_seed,
@@ -187,6 +208,12 @@ def explore_episode(
         "q_trace": q_trace,
     }
     return episode, stats
+
+
+def select_states(ep: dict[str, Any], keep: np.ndarray) -> dict[str, Any]:
+    """The episode restricted to the states where ``keep`` is true (per-state arrays only)."""
+    n = len(keep)
+    return {k: (v[keep] if isinstance(v, np.ndarray) and len(v) == n else v) for k, v in ep.items()}
 
 
 def run(cfg: PostOptConfig) -> dict[str, Any]:
@@ -209,7 +236,12 @@ def run(cfg: PostOptConfig) -> dict[str, Any]:
         start_round, log = meta["round"], meta["log"]
     else:
         policy = common.load_model(cfg.policy_checkpoint, device)
-    aggregated = [ep for r in range(start_round) for ep in load_episodes(out / f"round{r:02d}")]
+    aggregated = [
+        ep
+        for r in range(start_round)
+        if any((out / f"round{r:02d}").glob("*.npz"))  # a round may have labelled nothing
+        for ep in load_episodes(out / f"round{r:02d}")
+    ]
     env = make_env(cfg.sim_config)
     rng = np.random.default_rng([cfg.seed, 0x9057])
     seeds = rng.integers(
@@ -223,11 +255,18 @@ def run(cfg: PostOptConfig) -> dict[str, Any]:
             ep, stats = explore_episode(
                 env, policy, quality, ph, st, cfg.max_steps, cfg.execute, cfg.tie_margin
             )
-            save_episode_npz(out / f"round{r:02d}" / f"ep{e:03d}.npz", ep)
-            round_eps.append(ep)
+            tie = ep.pop("tie")
+            keep = ~tie if cfg.ties == "skip" else np.ones_like(tie)
+            stats["labelled_states"] = int(keep.sum())
             round_stats.append(stats)
+            if keep.any():
+                ep = select_states(ep, keep)
+                save_episode_npz(out / f"round{r:02d}" / f"ep{e:03d}.npz", ep)
+                round_eps.append(ep)
         aggregated += round_eps
-        train_ds = DemoDataset(demos + aggregated, seed=cfg.seed + r)
+        train_ds = DemoDataset(
+            demos + aggregated, augment=AugmentConfig() if cfg.augment else None, seed=cfg.seed + r
+        )
         hist, optimizer = train_epochs(
             policy, train_ds, None,
             epochs=cfg.epochs_per_round, batch_size=min(cfg.batch_size, len(train_ds)),
@@ -238,6 +277,7 @@ def run(cfg: PostOptConfig) -> dict[str, Any]:
         entry = {
             "round": r + 1,
             "episodes": len(round_eps),
+            "explored_states": sum(s["steps"] for s in round_stats),
             "labelled_states": sum(len(e["action"]) for e in round_eps),
             "aggregated_states": sum(len(e["action"]) for e in aggregated),
             "human_win_rate": float(np.mean([s["human_win_rate"] for s in round_stats])),
@@ -285,6 +325,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     p.add_argument("--epochs-per-round", dest="epochs_per_round", type=int)
     p.add_argument("--execute", choices=["policy", "winner"])
     p.add_argument("--tie-margin", dest="tie_margin", type=float)
+    p.add_argument("--ties", choices=["skip", "sonographer"])
     p.add_argument("--lr", type=float)
     p.add_argument("--seed", type=int)
     p.add_argument("--resume", action="store_true", default=None)
