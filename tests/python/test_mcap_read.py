@@ -147,3 +147,31 @@ def test_images_decode_to_what_was_written(log_path):
         (1, "start", 101, ""),
         (1, "end", 101, "timeout"),
     ]
+
+
+def test_ecosystem_decoders_read_the_images_with_foxglove_s_own_schema(log_path):
+    """mcap-protobuf-support decodes /us/image, whose schema is Foxglove's RawImage exactly."""
+    from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
+    from mcap_protobuf.decoder import DecoderFactory
+
+    official = {(f.name, f.number, f.type) for f in RawImage.DESCRIPTOR.fields}
+    seen = 0
+    with open(log_path, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        for schema, _, message, image in reader.iter_decoded_messages(topics=["/us/image"]):
+            ours = {(d.name, d.number, d.type) for d in protobuf_class(schema).DESCRIPTOR.fields}
+            assert ours == official
+            e, i = divmod(seen, SAMPLES)
+            assert (image.width, image.height, image.step, image.encoding) == (
+                224,
+                224,
+                224,
+                "mono8",
+            )
+            pixels = np.frombuffer(image.data, np.uint8).reshape(224, 224)
+            np.testing.assert_array_equal(pixels, expected_image(e, i))
+            assert image.timestamp.ToNanoseconds() == message.log_time
+            # The official class parses our bytes to the same message.
+            assert RawImage.FromString(message.data).data == image.data
+            seen += 1
+    assert seen == EPISODES * SAMPLES
