@@ -3,7 +3,8 @@
 Each benchmark is a command that prints, as its last line of stdout, a JSON
 list of figures: {"name", "value", "unit", optional "baseline": {"name",
 "value", "unit"}, optional "ratio", optional "note"}. This script only runs
-them and merges their figures; the measuring is done by the benchmarks.
+them and merges their figures; the measuring is done by the benchmarks. Given benchmark
+names (``collect.py log train``) it reruns only those and keeps the other figures.
 """
 
 from __future__ import annotations
@@ -19,12 +20,96 @@ ROOT = Path(__file__).resolve().parent.parent
 
 # (name, command) pairs; Rust benchmarks are release builds of examples.
 BENCHMARKS: list[tuple[str, list[str]]] = [
-    ("kinematics", ["cargo", "run", "-q", "--release", "-p", "us_core", "--example", "bench_kinematics", "--", "--json"]),
-    ("render", ["cargo", "run", "-q", "--release", "-p", "us_sim", "--example", "bench_render", "--", "--json"]),
-    ("contact", ["cargo", "run", "-q", "--release", "-p", "us_sim", "--example", "bench_contact", "--", "--json"]),
-    ("env", ["cargo", "run", "-q", "--release", "-p", "us_sim", "--example", "bench_env", "--", "--json"]),
-    ("log", ["cargo", "run", "-q", "--release", "-p", "us_log", "--example", "bench_log", "--", "--json"]),
-    ("ipc", ["cargo", "run", "-q", "--release", "-p", "us_runtime", "--example", "bench_ipc", "--", "--json"]),
+    (
+        "kinematics",
+        [
+            "cargo",
+            "run",
+            "-q",
+            "--release",
+            "-p",
+            "us_core",
+            "--example",
+            "bench_kinematics",
+            "--",
+            "--json",
+        ],
+    ),
+    (
+        "render",
+        [
+            "cargo",
+            "run",
+            "-q",
+            "--release",
+            "-p",
+            "us_sim",
+            "--example",
+            "bench_render",
+            "--",
+            "--json",
+        ],
+    ),
+    (
+        "contact",
+        [
+            "cargo",
+            "run",
+            "-q",
+            "--release",
+            "-p",
+            "us_sim",
+            "--example",
+            "bench_contact",
+            "--",
+            "--json",
+        ],
+    ),
+    (
+        "env",
+        [
+            "cargo",
+            "run",
+            "-q",
+            "--release",
+            "-p",
+            "us_sim",
+            "--example",
+            "bench_env",
+            "--",
+            "--json",
+        ],
+    ),
+    (
+        "log",
+        [
+            "cargo",
+            "run",
+            "-q",
+            "--release",
+            "-p",
+            "us_log",
+            "--example",
+            "bench_log",
+            "--",
+            "--json",
+        ],
+    ),
+    (
+        "ipc",
+        [
+            "cargo",
+            "run",
+            "-q",
+            "--release",
+            "-p",
+            "us_runtime",
+            "--example",
+            "bench_ipc",
+            "--",
+            "--json",
+        ],
+    ),
     ("train", [sys.executable, "-m", "us_train.bench", "--json"]),
     ("infer", [sys.executable, "-m", "us_train.bench_infer", "--json"]),
 ]
@@ -58,12 +143,18 @@ def main() -> int:
             shown = f"{value:.4g}" if isinstance(value, (int, float)) else json.dumps(value)
             print(f"    {fig.get('name')}: {shown} {fig.get('unit', '')}")
         print(f"    ({time.perf_counter() - t0:.1f} s)")
+    path = ROOT / "bench" / "results.json"
+    if only and path.exists():
+        # A partial rerun replaces the figures of the benchmarks it ran and keeps the rest.
+        kept = [
+            f for f in json.loads(path.read_text())["figures"] if f.get("benchmark") not in only
+        ]
+        figures = kept + figures
     out = {
         "machine": {"platform": platform.platform(), "python": platform.python_version()},
         "figures": figures,
         "failed": failures,
     }
-    path = ROOT / "bench" / "results.json"
     path.write_text(json.dumps(out, indent=2) + "\n")
     print(f"[bench] wrote {path} ({len(figures)} figures, {len(failures)} failed)")
     return 1 if failures else 0
