@@ -592,23 +592,9 @@ impl Core {
         let gain = &(if tgc { &self.gain_tgc } else { &self.gain_flat })[..ns];
         let ring_re = &mut s.ring_re[..taps * ns];
         let ring_im = &mut s.ring_im[..taps * ns];
-        // Line `m` lives in ring slot `m % taps`; lines l + LATERAL_HALF are
-        // filtered just before line l needs them.
-        for m in 0..LATERAL_HALF.min(nl) {
-            let slot = (m % taps) * ns;
-            axial(
-                &s.re[m * ns..(m + 1) * ns],
-                &mut s.pad,
-                &mut ring_re[slot..slot + ns],
-            );
-            axial(
-                &s.im[m * ns..(m + 1) * ns],
-                &mut s.pad,
-                &mut ring_im[slot..slot + ns],
-            );
-        }
-        for l in 0..nl {
-            let m = l + LATERAL_HALF;
+        // Line `m` lives in ring slot `m % taps`; line m is filtered just before
+        // line l = m - LATERAL_HALF, the first that needs it, is formed.
+        for m in 0..nl + LATERAL_HALF {
             if m < nl {
                 let slot = (m % taps) * ns;
                 axial(
@@ -622,6 +608,9 @@ impl Core {
                     &mut ring_im[slot..slot + ns],
                 );
             }
+            let Some(l) = m.checked_sub(LATERAL_HALF) else {
+                continue;
+            };
             let acc_re = &mut s.acc_re[..ns];
             let acc_im = &mut s.acc_im[..ns];
             acc_re.fill(0.0);
