@@ -18,98 +18,20 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 
+
+def cargo_example(package: str, example: str) -> list[str]:
+    """The command running a release build of one crate's benchmark example with --json."""
+    return ["cargo", "run", "-q", "--release", "-p", package, "--example", example, "--", "--json"]
+
+
 # (name, command) pairs; Rust benchmarks are release builds of examples.
 BENCHMARKS: list[tuple[str, list[str]]] = [
-    (
-        "kinematics",
-        [
-            "cargo",
-            "run",
-            "-q",
-            "--release",
-            "-p",
-            "us_core",
-            "--example",
-            "bench_kinematics",
-            "--",
-            "--json",
-        ],
-    ),
-    (
-        "render",
-        [
-            "cargo",
-            "run",
-            "-q",
-            "--release",
-            "-p",
-            "us_sim",
-            "--example",
-            "bench_render",
-            "--",
-            "--json",
-        ],
-    ),
-    (
-        "contact",
-        [
-            "cargo",
-            "run",
-            "-q",
-            "--release",
-            "-p",
-            "us_sim",
-            "--example",
-            "bench_contact",
-            "--",
-            "--json",
-        ],
-    ),
-    (
-        "env",
-        [
-            "cargo",
-            "run",
-            "-q",
-            "--release",
-            "-p",
-            "us_sim",
-            "--example",
-            "bench_env",
-            "--",
-            "--json",
-        ],
-    ),
-    (
-        "log",
-        [
-            "cargo",
-            "run",
-            "-q",
-            "--release",
-            "-p",
-            "us_log",
-            "--example",
-            "bench_log",
-            "--",
-            "--json",
-        ],
-    ),
-    (
-        "ipc",
-        [
-            "cargo",
-            "run",
-            "-q",
-            "--release",
-            "-p",
-            "us_runtime",
-            "--example",
-            "bench_ipc",
-            "--",
-            "--json",
-        ],
-    ),
+    ("kinematics", cargo_example("us_core", "bench_kinematics")),
+    ("render", cargo_example("us_sim", "bench_render")),
+    ("contact", cargo_example("us_sim", "bench_contact")),
+    ("env", cargo_example("us_sim", "bench_env")),
+    ("log", cargo_example("us_log", "bench_log")),
+    ("ipc", cargo_example("us_runtime", "bench_ipc")),
     ("train", [sys.executable, "-m", "us_train.bench", "--json"]),
     ("infer", [sys.executable, "-m", "us_train.bench_infer", "--json"]),
 ]
