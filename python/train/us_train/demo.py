@@ -126,27 +126,23 @@ def rust_scan_metrics(log: Path) -> list[dict[str, Any]]:
     """Per episode of a Rust session log, the evaluation's metrics from its logged labels."""
     import us_py
 
+    from us_train.train.eval import scan_metrics
+
     out = []
     for ep in us_py.read_log(str(log)):
-        label = np.asarray(ep["label"], bool)
-        q = np.asarray(ep["quality"], float)
-        held = 0  # length of the final run of acceptable samples
-        for v in label[::-1]:
-            if not v:
-                break
-            held += 1
-        finite_q = q[np.isfinite(q)]
-        seen_high = np.maximum.accumulate(finite_q > 0.8) if len(finite_q) else finite_q
+        q = [float(v) for v in ep["quality"] if np.isfinite(v)]
+        final = {k: float(ep[k][-1]) for k in ("distance_m", "angle_rad", "centroid_offset_mm")}
+        m = scan_metrics([bool(v) for v in ep["label"]], q, [], final)
         out.append(
             {
                 "phantom_seed": int(ep["phantom_seed"]),
                 "outcome": str(ep["outcome"]),
-                "samples": int(len(label)),
-                "success": bool(held > 0),
-                "overshoot": bool(np.any(seen_high & (finite_q < 0.2))),
-                "final_distance_m": float(ep["distance_m"][-1]),
-                "final_angle_rad": float(ep["angle_rad"][-1]),
-                "final_q": float(finite_q[-1]) if len(finite_q) else None,
+                "samples": m["steps"],
+                "success": m["success"],
+                "overshoot": m["overshoot"],
+                "final_distance_m": m["final_distance_m"],
+                "final_angle_rad": m["final_angle_rad"],
+                "final_q": q[-1] if q else None,
             }
         )
     return out
