@@ -15,6 +15,7 @@ use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
 use std::io::{BufReader, Read};
 use std::path::Path;
+use std::sync::Mutex;
 
 use mcap::records::{self, op};
 use rayon::prelude::*;
@@ -24,8 +25,10 @@ use crate::LogError;
 
 /// Largest record the scanner accepts, bytes; a longer length field means the header is damaged.
 const MAX_RECORD_LEN: u64 = 1 << 32;
-/// Chunks decoded in parallel per batch: bounds memory to a few chunk sizes per core.
-const BATCH_CHUNKS: usize = 16;
+/// Chunks per batch of the pipeline: one batch is consumed while the next
+/// is decompressed, so batches are small (overlap) but give every core a
+/// chunk or two (balance). Memory stays at a few chunk sizes.
+const BATCH_CHUNKS: usize = 4;
 
 /// A channel as declared in the file.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize)]
@@ -350,15 +353,20 @@ fn decode_chunk(offset: u64, body: &[u8], buf: Vec<u8>) -> Result<DecodedChunk, 
 }
 
 impl DecodedChunk {
-    /// Moves the records out, leaving an empty batch of loose records.
-    fn take(&mut self) -> Self {
+    /// No records (the loose records before any arrive).
+    fn empty() -> Self {
         Self {
-            buf: std::mem::take(&mut self.buf),
-            records: std::mem::take(&mut self.records),
+            buf: Vec::new(),
+            records: Vec::new(),
             compression: String::new(),
             compressed: 0,
             uncompressed: 0,
         }
+    }
+
+    /// Moves the records out, leaving an empty batch of loose records.
+    fn take(&mut self) -> Self {
+        std::mem::replace(self, Self::empty())
     }
 }
 
@@ -376,29 +384,245 @@ fn read_full(r: &mut impl Read, buf: &mut [u8]) -> std::io::Result<usize> {
     Ok(n)
 }
 
-/// The shared state of a scan while batches are processed.
+/// Buffers of decompressed chunks and of record bodies, recycled: both
+/// stages of the pipeline take and return them.
+#[derive(Default)]
+struct Pool(Mutex<Vec<Vec<u8>>>);
+
+impl Pool {
+    /// An empty buffer, recycled when one is free.
+    fn take(&self) -> Vec<u8> {
+        self.0
+            .lock()
+            .map(|mut p| p.pop())
+            .ok()
+            .flatten()
+            .unwrap_or_default()
+    }
+
+    fn give(&self, mut b: Vec<u8>) {
+        if b.capacity() == 0 {
+            return;
+        }
+        if let Ok(mut p) = self.0.lock() {
+            // Bounded: two batches of chunks and bodies in flight, plus the loose records.
+            if p.len() < 4 * BATCH_CHUNKS + 2 {
+                b.clear();
+                p.push(b);
+            }
+        }
+    }
+}
+
+/// The first stage: walks the top-level records of the file in order and
+/// hands out batches of chunks (decompressed in parallel), keeping what the
+/// records outside chunks say.
+struct RecordWalk<R> {
+    r: R,
+    file_size: u64,
+    offset: u64,
+    in_summary: bool,
+    /// Reading is over (end of file, footer, or damage nothing follows).
+    done: bool,
+    /// Schemas, channels and messages outside chunks since the last chunk.
+    loose: DecodedChunk,
+    profile: String,
+    library: String,
+    has_footer: bool,
+    metadata: Vec<(String, BTreeMap<String, String>)>,
+    summary_message_count: Option<u64>,
+    /// Damage found while walking, not yet reported.
+    problems: Vec<Problem>,
+}
+
+/// One decoded unit of a batch, in file order: a chunk (`offset`) or the
+/// loose records before it (`None`).
+type Decoded = (Option<u64>, Result<DecodedChunk, Problem>);
+
+impl<R: Read> RecordWalk<R> {
+    /// Reads up to [`BATCH_CHUNKS`] chunks and the records between them, then
+    /// decompresses the chunks on all cores.
+    fn next_batch(&mut self, pool: &Pool) -> Result<Vec<Decoded>, std::io::Error> {
+        let mut items: Vec<Item> = Vec::new();
+        let mut chunks = 0;
+        while !self.done && chunks < BATCH_CHUNKS {
+            chunks += usize::from(self.next_record(pool, &mut items)?);
+        }
+        if self.done && !self.loose.records.is_empty() {
+            items.push(Item::Loose(self.loose.take()));
+        }
+        let inputs: Vec<(Item, Vec<u8>)> = items
+            .into_iter()
+            .map(|item| {
+                let buf = match item {
+                    Item::Chunk { .. } => pool.take(),
+                    Item::Loose(_) => Vec::new(),
+                };
+                (item, buf)
+            })
+            .collect();
+        Ok(inputs
+            .into_par_iter()
+            .map(|(item, buf)| match item {
+                Item::Chunk { offset, body } => {
+                    let d = decode_chunk(offset, &body, buf);
+                    pool.give(body);
+                    (Some(offset), d)
+                }
+                Item::Loose(d) => (None, Ok(d)),
+            })
+            .collect())
+    }
+
+    /// Reads one top-level record: a chunk goes to `items` (after the loose
+    /// records before it, if any), anything else is taken in. True when it
+    /// was a chunk.
+    fn next_record(&mut self, pool: &Pool, items: &mut Vec<Item>) -> Result<bool, std::io::Error> {
+        let offset = self.offset;
+        let mut head = [0u8; 9];
+        let n = read_full(&mut self.r, &mut head)?;
+        if n == 0 {
+            self.done = true;
+            return Ok(false);
+        }
+        if n < head.len() {
+            self.stop(Problem {
+                kind: ProblemKind::Truncated,
+                offset,
+                message: format!(
+                    "file ends at offset {} inside a record header ({n} of 9 bytes)",
+                    offset + n as u64
+                ),
+            });
+            return Ok(false);
+        }
+        let opcode = head[0];
+        let len = u64::from_le_bytes(head[1..].try_into().expect("8 bytes"));
+        let remaining = self.file_size.saturating_sub(offset + 9);
+        if opcode == 0 || (0x10..0x80).contains(&opcode) || len > MAX_RECORD_LEN {
+            self.stop(Problem {
+                kind: ProblemKind::BadRecord,
+                offset,
+                message: format!(
+                    "record at offset {offset}: invalid header (opcode {opcode:#04x}, length {len}): \
+                     the file is damaged here and nothing after it can be located"
+                ),
+            });
+            return Ok(false);
+        }
+        if len > remaining {
+            self.stop(Problem {
+                kind: ProblemKind::Truncated,
+                offset,
+                message: format!(
+                    "{} at offset {offset} declares {len} bytes but the file ends after {remaining}: \
+                     the file was cut while this record was written",
+                    opcode_name(opcode)
+                ),
+            });
+            return Ok(false);
+        }
+        let mut body = pool.take();
+        // `len <= remaining` (checked above), so this reads the whole record.
+        (&mut self.r).take(len).read_to_end(&mut body)?;
+        if body.len() as u64 != len {
+            self.stop(Problem {
+                kind: ProblemKind::Truncated,
+                offset,
+                message: format!(
+                    "{} at offset {offset}: the file ended after {} of its {len} bytes",
+                    opcode_name(opcode),
+                    body.len()
+                ),
+            });
+            pool.give(body);
+            return Ok(false);
+        }
+        self.offset += 9 + len;
+        match opcode {
+            op::CHUNK if !self.in_summary => {
+                if !self.loose.records.is_empty() {
+                    items.push(Item::Loose(self.loose.take()));
+                }
+                items.push(Item::Chunk { offset, body });
+                return Ok(true);
+            }
+            op::DATA_END => self.in_summary = true,
+            op::FOOTER => {
+                self.has_footer = true;
+                self.done = true;
+            }
+            op::HEADER | op::SCHEMA | op::CHANNEL | op::MESSAGE | op::METADATA | op::STATISTICS => {
+                self.take_in(opcode, offset, &body)
+            }
+            _ => {}
+        }
+        pool.give(body);
+        Ok(false)
+    }
+
+    /// Ends the walk at damage nothing after can be located past.
+    fn stop(&mut self, p: Problem) {
+        self.problems.push(p);
+        self.done = true;
+    }
+
+    /// A top-level record outside chunks.
+    fn take_in(&mut self, opcode: u8, offset: u64, body: &[u8]) {
+        match mcap::parse_record(opcode, body) {
+            Err(e) => self.problems.push(Problem {
+                kind: ProblemKind::BadRecord,
+                offset,
+                message: format!(
+                    "{} record at offset {offset} does not parse: {e}",
+                    opcode_name(opcode)
+                ),
+            }),
+            Ok(records::Record::Header(h)) => {
+                self.profile = h.profile;
+                self.library = h.library;
+            }
+            Ok(records::Record::Metadata(m)) => self.metadata.push((m.name, m.metadata)),
+            Ok(records::Record::Statistics(st)) => {
+                self.summary_message_count = Some(st.message_count)
+            }
+            // The summary repeats schemas and channels: known already.
+            Ok(_) if self.in_summary => {}
+            Ok(records::Record::Schema { header, .. }) => self.loose.records.push(Rec::Schema {
+                id: header.id,
+                name: header.name,
+                encoding: header.encoding,
+            }),
+            Ok(records::Record::Channel(c)) => self.loose.records.push(Rec::Channel(c)),
+            Ok(records::Record::Message { header, data }) => {
+                let start = self.loose.buf.len();
+                self.loose.buf.extend_from_slice(&data);
+                self.loose.records.push(Rec::Message {
+                    channel_id: header.channel_id,
+                    log_time: header.log_time,
+                    data: start..self.loose.buf.len(),
+                })
+            }
+            Ok(_) => {}
+        }
+    }
+}
+
+/// One batch, decoded, waiting for the consumer: messages in file order
+/// (chunk offset, channel, log time, buffer, payload range) and the
+/// decompressed buffers their payloads live in.
+struct Ready<T> {
+    messages: Vec<(u64, u16, u64, usize, std::ops::Range<usize>)>,
+    values: Vec<Option<T>>,
+    bufs: Vec<Vec<u8>>,
+}
+
+/// The second stage: declarations, counts, and the ordered hand-over.
 struct Scanner {
     report: ScanReport,
     schemas: HashMap<u16, (String, String)>,
     orphans: u64,
     first_orphan_offset: Option<u64>,
-    /// Buffers of decompressed chunks and of record bodies, recycled.
-    pool: Vec<Vec<u8>>,
-}
-
-impl Scanner {
-    /// An empty buffer, recycled when one is free.
-    fn buffer(&mut self) -> Vec<u8> {
-        self.pool.pop().unwrap_or_default()
-    }
-
-    fn recycle(&mut self, mut b: Vec<u8>) {
-        // Bounded: a batch's chunks and bodies, plus the loose records.
-        if self.pool.len() < 2 * BATCH_CHUNKS + 2 && b.capacity() > 0 {
-            b.clear();
-            self.pool.push(b);
-        }
-    }
 }
 
 impl Scanner {
@@ -421,43 +645,24 @@ impl Scanner {
         );
     }
 
-    fn process_batch<T, D, C>(&mut self, batch: &mut Vec<Item>, decode: &D, consume: &mut C)
+    /// Takes in a decompressed batch in file order (declarations first, so
+    /// that every message sees the channels that precede it), then decodes
+    /// its messages on all cores.
+    fn register<T, D>(&mut self, decoded: Vec<Decoded>, decode: &D) -> Ready<T>
     where
         T: Send,
         D: Fn(&ChannelInfo, u64, &[u8]) -> T + Sync,
-        C: FnMut(&ChannelInfo, u64, &[u8], T),
     {
-        let items: Vec<(Item, Vec<u8>)> = std::mem::take(batch)
-            .into_iter()
-            .map(|item| {
-                let buf = match item {
-                    Item::Chunk { .. } => self.buffer(),
-                    Item::Loose(_) => Vec::new(),
-                };
-                (item, buf)
-            })
-            .collect();
-        type Decoded = (u64, Result<DecodedChunk, Problem>, Vec<u8>);
-        let decoded: Vec<Decoded> = items
-            .into_par_iter()
-            .map(|(item, buf)| match item {
-                Item::Chunk { offset, body } => (offset, decode_chunk(offset, &body, buf), body),
-                Item::Loose(d) => (u64::MAX, Ok(d), Vec::new()),
-            })
-            .collect();
-        // Declarations first, in order, so the parallel decode below sees
-        // every channel that precedes its messages.
         let mut bufs: Vec<Vec<u8>> = Vec::new();
-        let mut messages: Vec<(u64, u16, u64, usize, std::ops::Range<usize>)> = Vec::new();
-        for (offset, d, body) in decoded {
-            self.recycle(body);
+        let mut messages = Vec::new();
+        for (offset, d) in decoded {
             match d {
                 Err(p) => {
                     self.report.chunks_bad += 1;
                     self.report.problems.push(p);
                 }
                 Ok(d) => {
-                    if offset != u64::MAX {
+                    if offset.is_some() {
                         self.report.chunks_ok += 1;
                         *self.report.compression.entry(d.compression).or_insert(0) += 1;
                         self.report.compressed_bytes += d.compressed;
@@ -474,7 +679,13 @@ impl Scanner {
                                 channel_id,
                                 log_time,
                                 data,
-                            } => messages.push((offset, channel_id, log_time, b, data)),
+                            } => messages.push((
+                                offset.unwrap_or(u64::MAX),
+                                channel_id,
+                                log_time,
+                                b,
+                                data,
+                            )),
                         }
                     }
                     bufs.push(d.buf);
@@ -482,7 +693,7 @@ impl Scanner {
             }
         }
         let channels = &self.report.channels;
-        let values: Vec<Option<T>> = messages
+        let values = messages
             .par_iter()
             .map(|(_, id, t, b, range)| {
                 channels
@@ -490,6 +701,23 @@ impl Scanner {
                     .map(|c| decode(c, *t, &bufs[*b][range.clone()]))
             })
             .collect();
+        Ready {
+            messages,
+            values,
+            bufs,
+        }
+    }
+
+    /// Hands a decoded batch to `consume` in file order.
+    fn consume<T, C>(&mut self, ready: Ready<T>, consume: &mut C, pool: &Pool)
+    where
+        C: FnMut(&ChannelInfo, u64, &[u8], T),
+    {
+        let Ready {
+            messages,
+            values,
+            bufs,
+        } = ready;
         for ((offset, id, t, b, range), v) in messages.into_iter().zip(values) {
             match v {
                 None => {
@@ -507,7 +735,7 @@ impl Scanner {
             }
         }
         for b in bufs {
-            self.recycle(b);
+            pool.give(b);
         }
     }
 }
@@ -517,6 +745,9 @@ impl Scanner {
 /// message's payload (so large fields can be copied straight from the
 /// decompressed chunk into their final place).
 ///
+/// The work is a two-stage pipeline: while `consume` takes one batch of
+/// chunks, the next batch is read and decompressed on the other cores.
+///
 /// Errors only when nothing can be read at all (the file cannot be opened,
 /// or does not start with the MCAP magic); every other kind of damage is
 /// listed in [`ScanReport::problems`] and reading goes on where it can.
@@ -524,7 +755,7 @@ pub fn scan<T, D, C>(path: &Path, decode: D, mut consume: C) -> Result<ScanRepor
 where
     T: Send,
     D: Fn(&ChannelInfo, u64, &[u8]) -> T + Sync,
-    C: FnMut(&ChannelInfo, u64, &[u8], T),
+    C: FnMut(&ChannelInfo, u64, &[u8], T) + Send,
 {
     let file = File::open(path).map_err(|e| LogError::io(path, e))?;
     let file_size = file.metadata().map_err(|e| LogError::io(path, e))?.len();
@@ -539,6 +770,20 @@ where
             mcap::MAGIC
         )));
     }
+    let mut walk = RecordWalk {
+        r,
+        file_size,
+        offset: magic.len() as u64,
+        in_summary: false,
+        done: false,
+        loose: DecodedChunk::empty(),
+        profile: String::new(),
+        library: String::new(),
+        has_footer: false,
+        metadata: Vec::new(),
+        summary_message_count: None,
+        problems: Vec::new(),
+    };
     let mut s = Scanner {
         report: ScanReport {
             file_size,
@@ -547,184 +792,75 @@ where
         schemas: HashMap::new(),
         orphans: 0,
         first_orphan_offset: None,
-        pool: Vec::new(),
     };
-    let mut batch: Vec<Item> = Vec::new();
-    let mut loose = DecodedChunk {
-        buf: Vec::new(),
-        records: Vec::new(),
-        compression: String::new(),
-        compressed: 0,
-        uncompressed: 0,
-    };
-    let mut offset = magic.len() as u64;
-    let mut in_summary = false;
-    let mut head = [0u8; 9];
+    let pool = Pool::default();
+    let mut ready: Option<Ready<T>> = None;
     loop {
-        let n = read_full(&mut r, &mut head).map_err(|e| LogError::io(path, e))?;
-        if n == 0 {
-            break;
-        }
-        if n < head.len() {
-            s.report.problems.push(Problem {
-                kind: ProblemKind::Truncated,
-                offset,
-                message: format!(
-                    "file ends at offset {} inside a record header ({n} of 9 bytes)",
-                    offset + n as u64
-                ),
-            });
-            break;
-        }
-        let opcode = head[0];
-        let len = u64::from_le_bytes(head[1..].try_into().expect("8 bytes"));
-        let remaining = file_size.saturating_sub(offset + 9);
-        if opcode == 0 || (0x10..0x80).contains(&opcode) || len > MAX_RECORD_LEN {
-            s.report.problems.push(Problem {
-                kind: ProblemKind::BadRecord,
-                offset,
-                message: format!(
-                    "record at offset {offset}: invalid header (opcode {opcode:#04x}, length {len}): \
-                     the file is damaged here and nothing after it can be located"
-                ),
-            });
-            break;
-        }
-        if len > remaining {
-            s.report.problems.push(Problem {
-                kind: ProblemKind::Truncated,
-                offset,
-                message: format!(
-                    "{} at offset {offset} declares {len} bytes but the file ends after {remaining}: \
-                     the file was cut while this record was written",
-                    opcode_name(opcode)
-                ),
-            });
-            break;
-        }
-        let mut body = s.buffer();
-        // `len <= remaining` (checked above), so this reads the whole record.
-        (&mut r)
-            .take(len)
-            .read_to_end(&mut body)
-            .map_err(|e| LogError::io(path, e))?;
-        if body.len() as u64 != len {
-            s.report.problems.push(Problem {
-                kind: ProblemKind::Truncated,
-                offset,
-                message: format!(
-                    "{} at offset {offset}: the file ended after {} of its {len} bytes",
-                    opcode_name(opcode),
-                    body.len()
-                ),
-            });
-            break;
-        }
-        let here = offset;
-        offset += 9 + len;
-        match opcode {
-            op::CHUNK if !in_summary => {
-                if !loose.records.is_empty() {
-                    batch.push(Item::Loose(loose.take()));
+        let (batch, ()) = rayon::join(
+            || walk.next_batch(&pool),
+            || {
+                if let Some(b) = ready.take() {
+                    s.consume(b, &mut consume, &pool);
                 }
-                batch.push(Item::Chunk {
-                    offset: here,
-                    body: std::mem::take(&mut body),
-                });
-                if batch.len() >= BATCH_CHUNKS {
-                    s.process_batch(&mut batch, &decode, &mut consume);
-                }
-            }
-            op::DATA_END => {
-                in_summary = true;
-            }
-            op::FOOTER => {
-                s.report.has_footer = true;
-                break;
-            }
-            op::MESSAGE_INDEX | op::CHUNK_INDEX | op::ATTACHMENT | op::ATTACHMENT_INDEX => {}
-            op::METADATA_INDEX | op::SUMMARY_OFFSET => {}
-            op::HEADER | op::SCHEMA | op::CHANNEL | op::MESSAGE | op::METADATA | op::STATISTICS => {
-                match mcap::parse_record(opcode, &body) {
-                    Err(e) => s.report.problems.push(Problem {
-                        kind: ProblemKind::BadRecord,
-                        offset: here,
-                        message: format!(
-                            "{} record at offset {here} does not parse: {e}",
-                            opcode_name(opcode)
-                        ),
-                    }),
-                    Ok(records::Record::Header(h)) => {
-                        s.report.profile = h.profile;
-                        s.report.library = h.library;
-                    }
-                    Ok(records::Record::Metadata(m)) => {
-                        s.report.metadata.push((m.name, m.metadata))
-                    }
-                    Ok(records::Record::Statistics(st)) => {
-                        s.report.summary_message_count = Some(st.message_count)
-                    }
-                    // The summary repeats schemas and channels: known already.
-                    Ok(_) if in_summary => {}
-                    Ok(records::Record::Schema { header, .. }) => loose.records.push(Rec::Schema {
-                        id: header.id,
-                        name: header.name,
-                        encoding: header.encoding,
-                    }),
-                    Ok(records::Record::Channel(c)) => loose.records.push(Rec::Channel(c)),
-                    Ok(records::Record::Message { header, data }) => {
-                        let start = loose.buf.len();
-                        loose.buf.extend_from_slice(&data);
-                        loose.records.push(Rec::Message {
-                            channel_id: header.channel_id,
-                            log_time: header.log_time,
-                            data: start..loose.buf.len(),
-                        })
-                    }
-                    Ok(_) => {}
-                }
-            }
-            _ => {}
-        }
-        s.recycle(body);
-    }
-    if !loose.records.is_empty() {
-        batch.push(Item::Loose(loose));
-    }
-    s.process_batch(&mut batch, &decode, &mut consume);
-    if s.orphans > 0 {
-        let offset = s.first_orphan_offset.unwrap_or(0);
-        s.report.problems.push(Problem {
-            kind: ProblemKind::UnknownChannel,
-            offset,
-            message: format!(
-                "{} messages (first in the chunk at offset {offset}) refer to channels that are \
-                 not declared in any readable chunk: skipped",
-                s.orphans
-            ),
-        });
-    }
-    if !s.report.has_footer {
-        let summary = s.report.recovered_summary();
-        s.report.problems.insert(
-            0,
-            Problem {
-                kind: ProblemKind::NoFooter,
-                offset: file_size,
-                message: format!("no footer: the file was not finished (writer crashed or was killed); {summary}"),
             },
         );
-    } else if let Some(stated) = s.report.summary_message_count {
-        if stated != s.report.messages + s.orphans && s.report.chunks_bad == 0 {
-            s.report.problems.push(Problem {
-                kind: ProblemKind::SummaryMismatch,
-                offset: file_size,
+        let batch = batch.map_err(|e| LogError::io(path, e))?;
+        s.report.problems.append(&mut walk.problems);
+        ready = Some(s.register(batch, &decode));
+        if walk.done {
+            break;
+        }
+    }
+    if let Some(b) = ready.take() {
+        s.consume(b, &mut consume, &pool);
+    }
+    s.finish(walk)
+}
+
+impl Scanner {
+    /// The report, with what the walk learned and the problems only the
+    /// whole file shows.
+    fn finish<R>(mut self, walk: RecordWalk<R>) -> Result<ScanReport, LogError> {
+        let r = &mut self.report;
+        r.profile = walk.profile;
+        r.library = walk.library;
+        r.has_footer = walk.has_footer;
+        r.metadata = walk.metadata;
+        r.summary_message_count = walk.summary_message_count;
+        if self.orphans > 0 {
+            let offset = self.first_orphan_offset.unwrap_or(0);
+            r.problems.push(Problem {
+                kind: ProblemKind::UnknownChannel,
+                offset,
                 message: format!(
-                    "the summary states {stated} messages but {} were read",
-                    s.report.messages
+                    "{} messages (first in the chunk at offset {offset}) refer to channels that are \
+                     not declared in any readable chunk: skipped",
+                    self.orphans
                 ),
             });
         }
+        if !r.has_footer {
+            let summary = r.recovered_summary();
+            r.problems.insert(
+                0,
+                Problem {
+                    kind: ProblemKind::NoFooter,
+                    offset: r.file_size,
+                    message: format!("no footer: the file was not finished (writer crashed or was killed); {summary}"),
+                },
+            );
+        } else if let Some(stated) = r.summary_message_count {
+            if stated != r.messages + self.orphans && r.chunks_bad == 0 {
+                r.problems.push(Problem {
+                    kind: ProblemKind::SummaryMismatch,
+                    offset: r.file_size,
+                    message: format!(
+                        "the summary states {stated} messages but {} were read",
+                        r.messages
+                    ),
+                });
+            }
+        }
+        Ok(self.report)
     }
-    Ok(s.report)
 }
