@@ -285,6 +285,7 @@ pub fn log_options(cfg: &Config, joint_names: Vec<String>) -> Result<LogOptions,
     Ok(LogOptions {
         compression: crate::Compression::parse(&cfg.logging.compression)?,
         chunk_size_bytes: cfg.logging.chunk_size_bytes,
+        zstd_level: cfg.logging.zstd_level,
         library: format!("us-runtime {}", env!("CARGO_PKG_VERSION")),
         joint_names,
         config_toml: Some(cfg.to_toml()),

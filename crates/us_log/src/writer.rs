@@ -57,6 +57,8 @@ pub struct LogOptions {
     pub compression: Compression,
     /// Target uncompressed chunk size, bytes (a chunk is closed once it exceeds this).
     pub chunk_size_bytes: u64,
+    /// zstd level (negative: fast levels; 0: zstd's default, 3); unused by lz4 and none.
+    pub zstd_level: i32,
     /// MCAP header `library` field, e.g. `us-runtime 0.1.0`.
     pub library: String,
     /// Names of the arm joints, in the order of [`SampleRecord::joint_positions`].
@@ -70,6 +72,7 @@ impl Default for LogOptions {
         Self {
             compression: Compression::Zstd,
             chunk_size_bytes: 4 * 1024 * 1024,
+            zstd_level: -1,
             library: format!("us-runtime {}", env!("CARGO_PKG_VERSION")),
             joint_names: Vec::new(),
             config_toml: None,
@@ -202,6 +205,12 @@ fn check_finite(what: &str, values: &[f64]) -> Result<(), LogError> {
     }
 }
 
+/// The mcap crate takes the level as `u32` and hands it to zstd as
+/// `level as i32`: a negative (fast) level travels as its two's-complement bits.
+fn mcap_zstd_level(level: i32) -> u32 {
+    level as u32
+}
+
 impl LogWriter {
     /// Creates `path` (truncating it) and writes header, schemas, channels and config.
     pub fn create(path: impl AsRef<Path>, options: &LogOptions) -> Result<Self, LogError> {
@@ -216,6 +225,10 @@ impl LogWriter {
         let opts = mcap::WriteOptions::new()
             .compression(options.compression.to_mcap())
             .chunk_size(Some(options.chunk_size_bytes))
+            .compression_level(match options.compression {
+                Compression::Zstd => mcap_zstd_level(options.zstd_level),
+                _ => 0,
+            })
             .library(options.library.clone())
             .profile("")
             // Chunks are assembled in memory and written in one piece, so a

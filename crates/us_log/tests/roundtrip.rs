@@ -327,6 +327,41 @@ fn header_metadata_and_compression_are_as_configured() {
 }
 
 #[test]
+fn zstd_level_reaches_the_compressor_and_fast_levels_read_back_exactly() {
+    // Speckle images: the fast level skips entropy coding of literals, so its
+    // file is larger; both must read back to the same episodes.
+    let spec = SyntheticSpec {
+        speckle: true,
+        ..spec()
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let mut sizes = Vec::new();
+    let mut read = Vec::new();
+    for level in [-5, 9] {
+        let path = dir.path().join(format!("level{level}.mcap"));
+        let options = us_log::LogOptions {
+            zstd_level: level,
+            ..synthetic::options(Compression::Zstd, 200_000)
+        };
+        synthetic::write_synthetic(&path, &spec, &options).unwrap();
+        assert_eq!(official_recovered_messages(&path), {
+            let r = us_log::inspect(&path).unwrap();
+            assert_eq!(r.status, Status::Complete);
+            r.messages
+        });
+        sizes.push(std::fs::metadata(&path).unwrap().len());
+        read.push(us_log::read_episodes(&path).unwrap());
+    }
+    assert!(
+        sizes[0] as f64 > 1.05 * sizes[1] as f64,
+        "level -5 wrote {} bytes, level 9 {}: the level did not reach zstd",
+        sizes[0],
+        sizes[1]
+    );
+    assert_eq!(read[0], read[1]);
+}
+
+#[test]
 fn inspect_counts_a_good_log() {
     let dir = tempfile::tempdir().unwrap();
     let spec = spec();

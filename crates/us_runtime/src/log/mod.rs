@@ -19,6 +19,7 @@ pub fn options_from_config(
     Ok(LogOptions {
         compression: Compression::parse(&logging.compression)?,
         chunk_size_bytes: logging.chunk_size_bytes,
+        zstd_level: logging.zstd_level,
         library: format!("us-runtime {}", env!("CARGO_PKG_VERSION")),
         joint_names,
         config_toml,
