@@ -287,7 +287,7 @@ def test_vec_env_matches_single_envs():
 
 
 def test_vec_env_releases_the_gil_while_stepping():
-    vec = us_py.VecEnv(2)  # default 2 Hz: each step is 250 servo ticks and 5 renders
+    vec = us_py.VecEnv(2)  # default 2 Hz: each step is 250 servo ticks and one render
     vec.reset([0, 1], [0, 1])
     ticks = 0
     stop = threading.Event()

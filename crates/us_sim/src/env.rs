@@ -7,7 +7,10 @@
 //! contact model returns the wrench and the gel coupling. At every sample tick
 //! (`sim.sample_rate_hz`) a [`SampleRecord`] is taken for logging, with the
 //! ground-truth errors and label, and the B-mode image is rendered into the
-//! env's one reusable buffer. The observation at the end of the period has
+//! env's one reusable buffer ([`Env::step`] renders only the last sample
+//! tick's image, the one the observation shows: rendering is a pure function
+//! of pose, time and coupling, so skipping the others changes no byte; a
+//! caller of [`Env::step_with`] gets every tick's). The observation at the end of the period has
 //! the current pose and wrench and the image of the last sample tick, and the
 //! step's errors and label are those of that tick too: like a frame grabber,
 //! imaging runs at the sample rate, however fast the control. The servo is
@@ -167,6 +170,17 @@ impl SampleImage<'_> {
     pub fn render_into(&mut self, out: &mut [u8]) -> Result<(), EnvError> {
         self.env.render_into(out)
     }
+}
+
+/// Which sample ticks of a control period [`Env::step_inner`] renders into the env's buffer.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum RenderAt {
+    /// Every one (a per-sample consumer sees each image).
+    EverySample,
+    /// Only the last (the observation's image).
+    LastSample,
+    /// None (images off, or the caller renders into its own buffer).
+    Never,
 }
 
 /// Everything needed to continue an episode bit-identically.
@@ -418,7 +432,12 @@ impl Env {
 
     /// Executes `action` over one control period (see the module docs).
     pub fn step(&mut self, action: &Action) -> Result<StepResult, EnvError> {
-        self.step_with(action, |_, _| {})
+        let render = if self.render_images {
+            RenderAt::LastSample
+        } else {
+            RenderAt::Never
+        };
+        self.step_inner(action, render, |_, _| {})
     }
 
     /// [`Env::step`] that also hands every sample record with its image
@@ -429,7 +448,11 @@ impl Env {
         action: &Action,
         mut on_sample: impl FnMut(&SampleRecord, &[u8]),
     ) -> Result<StepResult, EnvError> {
-        let render = self.render_images;
+        let render = if self.render_images {
+            RenderAt::EverySample
+        } else {
+            RenderAt::Never
+        };
         self.step_inner(action, render, |env, record| on_sample(record, &env.image))
     }
 
@@ -443,7 +466,7 @@ impl Env {
         action: &Action,
         mut on_sample: impl FnMut(&SampleRecord, &mut SampleImage<'_>),
     ) -> Result<StepResult, EnvError> {
-        self.step_inner(action, false, |env, record| {
+        self.step_inner(action, RenderAt::Never, |env, record| {
             on_sample(record, &mut SampleImage { env })
         })
     }
@@ -462,7 +485,7 @@ impl Env {
     fn step_inner(
         &mut self,
         action: &Action,
-        render_internal: bool,
+        render: RenderAt,
         mut on_sample: impl FnMut(&mut Env, &SampleRecord),
     ) -> Result<StepResult, EnvError> {
         if !self.has_episode {
@@ -472,6 +495,7 @@ impl Env {
         self.last_outcome = outcome;
         let dt = 1.0 / self.cfg.sim.servo_rate_hz;
         let n = self.controller.ticks_per_action();
+        let end_tick = self.tick + u64::from(n);
         let mut samples = Vec::new();
         let mut max_normal: f64 = 0.0;
         let mut max_axial: f64 = 0.0;
@@ -484,7 +508,12 @@ impl Env {
             max_axial = max_axial.max(axial_force_n(&state.true_wrench, &self.ft_in_probe));
             self.tick += 1;
             if self.tick % self.ticks_per_sample == 0 {
-                self.measure(&pose, render_internal)?;
+                let rendered = match render {
+                    RenderAt::EverySample => true,
+                    RenderAt::LastSample => self.tick + self.ticks_per_sample > end_tick,
+                    RenderAt::Never => false,
+                };
+                self.measure(&pose, rendered)?;
                 let record = self.sample_record(&q, &pose, &state, outcome.executed);
                 on_sample(self, &record);
                 samples.push(record);

@@ -459,3 +459,27 @@ fn rendering_into_a_caller_buffer_gives_the_same_images_as_the_env_buffer() {
     assert_eq!(qa, qb);
     assert!(a == b, "zero-copy images differ from the env's");
 }
+
+#[test]
+fn step_renders_only_the_observed_image_and_it_is_the_last_tick_s() {
+    // `step` skips the images nobody sees; the one it keeps must be the byte
+    // copy of the last sample tick's image from `step_with`, which renders all.
+    let mut env = env();
+    env.reset(5, StartPose::Sampled { seed: 8 }).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(4);
+    for _ in 0..3 {
+        let a = ordinary(&mut rng);
+        let snap = env.snapshot();
+        let mut every = Vec::new();
+        let with = env
+            .step_with(&a, |_, img| every.push(img.to_vec()))
+            .unwrap();
+        env.restore(&snap).unwrap();
+        let plain = env.step(&a).unwrap();
+        assert_eq!(every.len(), 5, "five sample ticks per 2 Hz step");
+        assert!(every[0] != every[4], "the probe moved: ticks differ");
+        assert!(plain.observation.image == *every.last().unwrap());
+        assert!(plain.observation.image == with.observation.image);
+        assert_eq!(plain.samples, with.samples);
+    }
+}
