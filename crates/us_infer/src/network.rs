@@ -9,6 +9,7 @@ use tract_onnx::tract_hir::infer::{Factoid, GenericFactoid};
 use us_core::{Action, Observation, IMAGE_SIZE};
 
 use crate::error::{InferError, Result};
+use crate::recycle::{recycling, release_pool};
 use crate::sidecar::{shape_string, Dim, Dtype, Kind, Sidecar};
 
 /// Pixels of one image.
@@ -323,7 +324,16 @@ impl Network {
     }
 
     /// Runs tract on the current input tensors; copies the output into `self.output`.
+    ///
+    /// Inside a [`recycling`] scope: tract allocates every op's output on each run, and with
+    /// the recycling allocator installed those blocks come from this thread's pool after
+    /// warm-up, so a step makes no system allocation. The outputs are dropped in the scope
+    /// too, so their blocks are pooled for the next step.
     fn step_raw(&mut self) -> Result<usize> {
+        recycling(|| self.step_tract())
+    }
+
+    fn step_tract(&mut self) -> Result<usize> {
         let path = &self.onnx_path;
         let terr = |e: TractError| InferError::Runtime {
             path: path.clone(),
@@ -370,6 +380,15 @@ impl Network {
             };
         }
         Ok(width)
+    }
+}
+
+impl Drop for Network {
+    /// Gives this thread's pooled blocks back: a pool lives as long as its thread and frees
+    /// nothing when the thread ends, so a network done with is the point to return them (any
+    /// other network on the thread just warms up again).
+    fn drop(&mut self) {
+        release_pool();
     }
 }
 

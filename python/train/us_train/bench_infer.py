@@ -135,6 +135,23 @@ def figures(tract: dict, ort_s: dict, torch_s: dict, agree: float, params: int) 
     figs.append(
         {"name": "infer.policy_max_abs_diff.tract_vs_torch", "value": agree, "unit": "raw action"}
     )
+    plain = tract.get("without_recycling")
+    if plain is not None:
+        # tract allocates every op output; us_infer's recycling pool serves them after warm-up.
+        figs.append(
+            {"name": "infer.policy_step_system_allocations", "unit": "calls/step",
+             "value": tract["system_allocations_per_step"],
+             "baseline": {"name": "without the recycling pool", "unit": "calls/step",
+                          "value": plain["system_allocations_per_step"]},
+             "note": "calls reaching the system allocator per step after warm-up"}
+        )  # fmt: skip
+        figs.append(
+            {"name": "infer.policy_step_median.tract_without_recycling", "unit": "us",
+             "value": plain["median_s"] * us,
+             "baseline": {"name": "tract median (recycling)", "unit": "us",
+                          "value": tract["median_s"] * us},
+             "ratio": plain["median_s"] / tract["median_s"], "note": note}
+        )  # fmt: skip
     return figs
 
 

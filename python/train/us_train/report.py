@@ -303,11 +303,17 @@ def post_opt_section(run: Path) -> list[Block]:
     header = ["round", "labelled states", "sonographer won", "ties", "mean r(policy)",
               "mean r(sonographer)", "exploration success", "final distance (mm)"]  # fmt: skip
     blocks.append(Table(header, rows))
+    ties = (_read_json(run / "configs" / "post_opt.json") or {}).get("ties", "skip")
+    tie_rule = (
+        "states where the two rewards tie (q cannot tell the actions apart) get no label"
+        if ties == "skip"
+        else "ties go to the sonographer"
+    )
     blocks.append(
         Para(
             "Per state, the policy's action and the sonographer's were both tried from the "
             "same simulator snapshot; the label is the one of higher reward "
-            "r = q(s') − q(s) (ties go to the sonographer)."
+            f"r = q(s') − q(s); {tie_rule}."
         )
     )
     return blocks
