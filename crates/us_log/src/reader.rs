@@ -9,7 +9,8 @@
 //! walk, because nothing after it can be located.
 //!
 //! Chunks are decompressed and their messages decoded on all cores (rayon),
-//! then handed to the consumer in file order.
+//! then handed to the consumer in file order; while the consumer takes one
+//! batch of chunks, the next is read and decompressed ([`scan`]).
 
 use std::collections::{BTreeMap, HashMap};
 use std::fs::File;

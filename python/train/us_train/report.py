@@ -303,17 +303,22 @@ def post_opt_section(run: Path) -> list[Block]:
     header = ["round", "labelled states", "sonographer won", "ties", "mean r(policy)",
               "mean r(sonographer)", "exploration success", "final distance (mm)"]  # fmt: skip
     blocks.append(Table(header, rows))
-    ties = (_read_json(run / "configs" / "post_opt.json") or {}).get("ties", "skip")
+    po_cfg = _read_json(run / "configs" / "post_opt.json") or {}
     tie_rule = (
         "states where the two rewards tie (q cannot tell the actions apart) get no label"
-        if ties == "skip"
+        if po_cfg.get("ties", "skip") == "skip"
         else "ties go to the sonographer"
+    )
+    executed = (
+        "the scan went on with the winning action"
+        if po_cfg.get("execute") == "winner"
+        else "the scan went on with the policy's own action"
     )
     blocks.append(
         Para(
             "Per state, the policy's action and the sonographer's were both tried from the "
             "same simulator snapshot; the label is the one of higher reward "
-            f"r = q(s') − q(s); {tie_rule}."
+            f"r = q(s') − q(s); {tie_rule}; {executed}."
         )
     )
     return blocks
