@@ -81,15 +81,15 @@ def read_throughput(path: str | None, demos: int = 20, runs: int = 3) -> dict:
         tmp = tempfile.mkdtemp()
         path = str(save_episode_npz(Path(tmp) / "bench.npz", ep))
     dt = float("inf")
-    n = 0
+    n = n_eps = 0
     for _ in range(max(1, runs)):
         t0 = time.perf_counter()
         eps = load_episodes(path)
         dt = min(dt, time.perf_counter() - t0)
-        n = sum(len(e["images"]) for e in eps)
+        n, n_eps = sum(len(e["images"]) for e in eps), len(eps)
         # Freed outside the clock, as the Rust benchmark drops its result.
         del eps
-    return {"source": path, "samples": n, "episodes": len(eps), "samples_per_s": n / dt}
+    return {"source": path, "samples": n, "episodes": n_eps, "samples_per_s": n / dt}
 
 
 def figures(result: dict) -> list[dict]:
