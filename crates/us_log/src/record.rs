@@ -404,6 +404,28 @@ mod tests {
     use super::*;
 
     #[test]
+    fn log_options_follow_the_logging_section() {
+        let cfg = Config::default();
+        let o = log_options(&cfg, vec!["j1".into()]).unwrap();
+        assert_eq!(o.compression, crate::Compression::Zstd);
+        assert_eq!(o.chunk_size_bytes, cfg.logging.chunk_size_bytes);
+        assert_eq!(o.zstd_level, cfg.logging.zstd_level);
+        assert_eq!(o.config_toml.as_deref(), Some(cfg.to_toml().as_str()));
+        assert_eq!(o.joint_names, ["j1"]);
+        assert!(o.library.starts_with("us-runtime "));
+        let mut lz4 = cfg.clone();
+        lz4.logging.compression = "lz4".into();
+        assert_eq!(
+            log_options(&lz4, vec![]).unwrap().compression,
+            crate::Compression::Lz4
+        );
+        let mut bad = cfg;
+        bad.logging.compression = "brotli".into();
+        let err = log_options(&bad, vec![]).unwrap_err();
+        assert!(err.to_string().contains("brotli"), "{err}");
+    }
+
+    #[test]
     fn demo_seeds_differ_per_demo_and_stay_training_patients() {
         let cfg = Config::default();
         let a = demo_seeds(&cfg, 0, 0);

@@ -1,7 +1,7 @@
 //! The controller node: the action gate between the policy and the sim.
 //!
 //! Per control tick it waits (wall time) one control period plus
-//! [`DEADLINE_MARGIN`](super::DEADLINE_MARGIN) for the policy's action that
+//! [`DEADLINE_MARGIN`] for the policy's action that
 //! answers this tick's observation, validates it and commands the sim.
 //! Nothing the policy sends reaches the arm unchecked: a non-finite action
 //! is rejected and counted, a late one is replaced; in both cases the probe
