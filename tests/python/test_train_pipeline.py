@@ -67,18 +67,21 @@ def test_quality_beats_the_majority_class(trained):
 
 def test_post_opt_eval_and_export(trained, sim_config, tmp_path):
     root, _, _ = trained
-    po = post_opt.run(
-        post_opt.PostOptConfig(
-            policy_checkpoint=str(root / "bc" / "best"),
-            quality_checkpoint=str(root / "q" / "best"),
-            out=str(tmp_path / "po"),
-            sim_config=sim_config,
-            rounds=2,
-            episodes_per_round=2,
-            max_steps=5,
-            epochs_per_round=2,
-            ties="sonographer",
+
+    def run_post_opt(out: str, **kw):
+        """post_opt.run from the trained BC and quality checkpoints into tmp_path / out."""
+        return post_opt.run(
+            post_opt.PostOptConfig(
+                policy_checkpoint=str(root / "bc" / "best"),
+                quality_checkpoint=str(root / "q" / "best"),
+                out=str(tmp_path / out),
+                sim_config=sim_config,
+                **kw,
+            )
         )
+
+    po = run_post_opt(
+        "po", rounds=2, episodes_per_round=2, max_steps=5, epochs_per_round=2, ties="sonographer"
     )
     assert [r["round"] for r in po["rounds"]] == [1, 2]
     for r in po["rounds"]:
@@ -90,38 +93,28 @@ def test_post_opt_eval_and_export(trained, sim_config, tmp_path):
     assert po["rounds"][1]["aggregated_states"] == 2 * po["rounds"][0]["labelled_states"]
     labelled = load_episodes(tmp_path / "po" / "round00")
     assert len(labelled) == 2 and labelled[0]["action"].shape[1] == 7
-    resumed = post_opt.run(
-        post_opt.PostOptConfig(
-            policy_checkpoint=str(root / "bc" / "best"),
-            quality_checkpoint=str(root / "q" / "best"),
-            out=str(tmp_path / "po"),
-            sim_config=sim_config,
-            rounds=3,
-            episodes_per_round=1,
-            max_steps=3,
-            epochs_per_round=1,
-            resume=True,
-            ties="sonographer",
-        )
+    resumed = run_post_opt(
+        "po",
+        rounds=3,
+        episodes_per_round=1,
+        max_steps=3,
+        epochs_per_round=1,
+        resume=True,
+        ties="sonographer",
     )
     # Resuming keeps the two finished rounds and their labels, and adds the third.
     assert [r["round"] for r in resumed["rounds"]] == [1, 2, 3]
     assert resumed["rounds"][2]["aggregated_states"] == po["rounds"][1]["aggregated_states"] + 3
 
     # ties = "skip": only the states where the reward told the two actions apart get a label.
-    skip = post_opt.run(
-        post_opt.PostOptConfig(
-            policy_checkpoint=str(root / "bc" / "best"),
-            quality_checkpoint=str(root / "q" / "best"),
-            out=str(tmp_path / "po_skip"),
-            sim_config=sim_config,
-            rounds=1,
-            episodes_per_round=2,
-            max_steps=5,
-            epochs_per_round=1,
-            tie_margin=0.0,
-            ties="skip",
-        )
+    skip = run_post_opt(
+        "po_skip",
+        rounds=1,
+        episodes_per_round=2,
+        max_steps=5,
+        epochs_per_round=1,
+        tie_margin=0.0,
+        ties="skip",
     )["rounds"][0]
     ties = sum(round(e["tie_rate"] * e["steps"]) for e in skip["episodes_detail"])
     assert skip["labelled_states"] == skip["explored_states"] - ties
