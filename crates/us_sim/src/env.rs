@@ -432,11 +432,7 @@ impl Env {
 
     /// Executes `action` over one control period (see the module docs).
     pub fn step(&mut self, action: &Action) -> Result<StepResult, EnvError> {
-        let render = if self.render_images {
-            RenderAt::LastSample
-        } else {
-            RenderAt::Never
-        };
+        let render = self.render_at(RenderAt::LastSample);
         self.step_inner(action, render, |_, _| {})
     }
 
@@ -448,11 +444,7 @@ impl Env {
         action: &Action,
         mut on_sample: impl FnMut(&SampleRecord, &[u8]),
     ) -> Result<StepResult, EnvError> {
-        let render = if self.render_images {
-            RenderAt::EverySample
-        } else {
-            RenderAt::Never
-        };
+        let render = self.render_at(RenderAt::EverySample);
         self.step_inner(action, render, |env, record| on_sample(record, &env.image))
     }
 
@@ -480,6 +472,15 @@ impl Env {
         self.renderer
             .render(&self.phantom, &world, t, coupling.coupling(), out)?;
         Ok(())
+    }
+
+    /// `wanted`, or [`RenderAt::Never`] while images are off.
+    fn render_at(&self, wanted: RenderAt) -> RenderAt {
+        if self.render_images {
+            wanted
+        } else {
+            RenderAt::Never
+        }
     }
 
     fn step_inner(
