@@ -815,13 +815,13 @@ where
     if let Some(b) = ready.take() {
         s.consume(b, &mut consume, &pool);
     }
-    s.finish(walk)
+    Ok(s.finish(walk))
 }
 
 impl Scanner {
     /// The report, with what the walk learned and the problems only the
     /// whole file shows.
-    fn finish<R>(mut self, walk: RecordWalk<R>) -> Result<ScanReport, LogError> {
+    fn finish<R>(mut self, walk: RecordWalk<R>) -> ScanReport {
         let r = &mut self.report;
         r.profile = walk.profile;
         r.library = walk.library;
@@ -862,6 +862,6 @@ impl Scanner {
                 });
             }
         }
-        Ok(self.report)
+        self.report
     }
 }
