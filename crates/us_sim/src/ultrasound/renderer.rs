@@ -141,15 +141,14 @@ struct Scratch {
     ring_im: Vec<f32>,
     /// Tissue along the current block of a line.
     line: Vec<TissueSample>,
-    /// Compacted speckle work of one line: lattice coordinates, weight,
-    /// sample index and result.
+    /// Speckle work of one line, per sample: lattice coordinates, weight
+    /// (0 where the echo cannot show) and breathing shift (0 where the
+    /// tissue does not move).
     gx: Vec<f32>,
     gy: Vec<f32>,
     gz: Vec<f32>,
     gw: Vec<f32>,
-    gk: Vec<u32>,
-    gre: Vec<f32>,
-    gim: Vec<f32>,
+    gshift: Vec<f32>,
 }
 
 impl Scratch {
@@ -175,9 +174,7 @@ impl Scratch {
             gy: vec![0.0; ns],
             gz: vec![0.0; ns],
             gw: vec![0.0; ns],
-            gk: vec![0; ns],
-            gre: vec![0.0; ns],
-            gim: vec![0.0; ns],
+            gshift: vec![0.0; ns],
         }
     }
 }
@@ -495,15 +492,13 @@ impl Core {
             let g0 = (apex.coords * inv + off).map(|v| v.rem_euclid(period) as f32);
             let gdir = (dir * inv).map(|v| v as f32);
             // Sequential along depth, one block of samples at a time:
-            // coupling, interfaces and attenuation, and the speckle work
-            // (lattice coordinates and weight of every sample whose echo can
-            // show) gathered for the SIMD lattice reads below. Once the echo
+            // coupling, interfaces and attenuation, and the weight of every
+            // sample's speckle (0 where its echo cannot show). Once the echo
             // amplitude is too small for anything further down the line to
             // show (behind bone or air), the rest of the line is left to noise.
             let scan = ph.scan_line(&apex, &dir, shift);
             let mut prev = Tissue::Gel;
             let mut entered = false;
-            let mut n = 0;
             let mut k0 = 0;
             while k0 < ns {
                 let k1 = (k0 + TRACE_BLOCK).min(ns);
@@ -533,17 +528,13 @@ impl Core {
                     prev = tissue;
                     let a_sc = amp * (self.scatter[tissue.index()] * smp.scatter_scale);
                     // Echoes 20 dB below the display floor (shadows, beyond
-                    // air) cannot change a pixel: skip their speckle.
-                    if a_sc * self.gain_tgc[k] > SKIP_BELOW {
-                        let r32 = self.ranges32[k];
-                        let gx = g0[0] + gdir[0] * r32;
-                        s.gx[n] = if smp.moves { gx - shift_g } else { gx };
-                        s.gy[n] = g0[1] + gdir[1] * r32;
-                        s.gz[n] = g0[2] + gdir[2] * r32;
-                        s.gw[n] = a_sc;
-                        s.gk[n] = k as u32;
-                        n += 1;
-                    }
+                    // air) cannot change a pixel: no speckle for them.
+                    s.gw[k] = if a_sc * self.gain_tgc[k] > SKIP_BELOW {
+                        a_sc
+                    } else {
+                        0.0
+                    };
+                    s.gshift[k] = if smp.moves { shift_g } else { 0.0 };
                     amp *= self.step_atten[tissue.index()];
                 }
                 k0 = k1;
@@ -551,23 +542,23 @@ impl Core {
                     break;
                 }
             }
-            // Speckle: read the lattice for the gathered samples in SIMD batches.
-            let (gre, gim) = (&mut s.gre[..n], &mut s.gim[..n]);
-            gre.fill(0.0);
-            gim.fill(0.0);
+            // Speckle of the traced samples: lattice coordinates (moving
+            // tissue carries its speckle along), then SIMD lattice reads.
+            let n = k0;
+            for (k, &r32) in self.ranges32[..n].iter().enumerate() {
+                s.gx[k] = (g0[0] + gdir[0] * r32) - s.gshift[k];
+                s.gy[k] = g0[1] + gdir[1] * r32;
+                s.gz[k] = g0[2] + gdir[2] * r32;
+            }
             field.accumulate(
                 &s.gx[..n],
                 &s.gy[..n],
                 &s.gz[..n],
                 &s.gw[..n],
                 &taps,
-                gre,
-                gim,
+                &mut re[..n],
+                &mut im[..n],
             );
-            for ((&k, &gr), &gi) in s.gk[..n].iter().zip(&*gre).zip(&*gim) {
-                re[k as usize] += gr;
-                im[k as usize] += gi;
-            }
         }
     }
 

@@ -412,6 +412,11 @@ impl ScattererField {
             cy[..m].copy_from_slice(&y[i..i + m]);
             cz[..m].copy_from_slice(&z[i..i + m]);
             cw[..m].copy_from_slice(&w[i..i + m]);
+            if cw == [0.0; LANES] {
+                // Nothing to add (shadowed samples): skip the lattice reads.
+                i += m;
+                continue;
+            }
             let mut ar = [0.0f32; LANES];
             let mut ai = [0.0f32; LANES];
             for (off, tw) in taps {
