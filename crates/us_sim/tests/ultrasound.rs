@@ -153,25 +153,34 @@ fn tgc_compensates_depth_attenuation() {
 
 #[test]
 fn kidney_capsule_is_a_bright_specular_interface() {
-    let p = Phantom::from_seed(0, Breathing::none());
-    let pose = standard_plane(&p, 0.0);
+    // Averaged over phantoms: one speckle realisation of a 3 x 16 pixel
+    // window is too noisy a measure of the interface's brightness.
     let mut r = Renderer::new(&ProbeConfig::default());
-    let img = image(&mut r, &p, &pose, &[1.0]);
-    // Depth where the centre line enters the kidney, from the geometry.
-    let mut z = 0.0;
-    while !p.is_in_kidney(&(pose * Point3::new(0.0, 0.0, z)), 0.0) {
-        z += 0.0001;
+    let (mut cap, mut above, mut below) = (0.0, 0.0, 0.0);
+    let seeds = 0..6u64;
+    let n = seeds.clone().count() as f64;
+    for seed in seeds {
+        let p = Phantom::from_seed(seed, Breathing::none());
+        let pose = standard_plane(&p, 0.0);
+        let img = image(&mut r, &p, &pose, &[1.0]);
+        // Depth where the centre line enters the kidney, from the geometry.
+        let mut z = 0.0;
+        while !p.is_in_kidney(&(pose * Point3::new(0.0, 0.0, z)), 0.0) {
+            z += 0.0001;
+        }
+        let row = r.geometry().pixel_of(0.0, z).1 as usize;
+        let cols = 104..120;
+        let c = mean_window(&img, row - 1..row + 2, cols.clone());
+        let a = mean_window(&img, row - 9..row - 4, cols.clone());
+        let b = mean_window(&img, row + 4..row + 9, cols);
+        eprintln!("phantom {seed}: capsule {c:.1}, above {a:.1}, below {b:.1} grey");
+        cap += c / n;
+        above += a / n;
+        below += b / n;
     }
-    let g = r.geometry();
-    let row = g.pixel_of(0.0, z).1 as usize;
-    let cols = 104..120;
-    let cap = mean_window(&img, row - 1..row + 2, cols.clone());
-    let above = mean_window(&img, row - 9..row - 4, cols.clone());
-    let below = mean_window(&img, row + 4..row + 9, cols);
-    eprintln!("capsule {cap:.1}, above {above:.1}, below {below:.1} grey");
     assert!(
         cap > above + 15.0 && cap > below + 15.0,
-        "capsule {cap}, above {above}, below {below}"
+        "mean capsule {cap}, above {above}, below {below}"
     );
 }
 

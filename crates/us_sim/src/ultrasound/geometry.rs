@@ -19,8 +19,10 @@
 use us_core::config::ProbeConfig;
 use us_core::IMAGE_SIZE;
 
-/// Scan lines across the fan.
-pub const N_LINES: usize = 160;
+/// Scan lines across the fan: the line count of a 128-element convex array.
+/// The lateral PSF (1.2 mm FWHM at the face, 5.7 mm at 16 cm) spans about
+/// three lines at every depth, so the lines sample it without aliasing.
+pub const N_LINES: usize = 128;
 /// Samples along each scan line.
 pub const N_SAMPLES: usize = 256;
 

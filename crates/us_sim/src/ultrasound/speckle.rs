@@ -11,7 +11,7 @@
 //! envelope would be a mixture of Rayleigh laws with a lattice-periodic scale.
 //!
 //! One lattice serves every phantom (built once per process); each phantom
-//! reads it at its own seeded offset. The period (128 x 0.8 mm = 10.2 cm
+//! reads it at its own seeded offset. The period (128 x 1 mm = 12.8 cm
 //! along each axis) is larger than anything a single organ shows.
 //!
 //! Speed: the renderer reads the field at ~40 000 points per image, two
@@ -29,10 +29,11 @@ use rand_chacha::ChaCha8Rng;
 /// Lattice nodes per axis (power of two: wrapping is a mask).
 pub const LATTICE_N: usize = 128;
 /// Node spacing, metres. It must not be finer than the lateral spacing of
-/// scan lines at depth (1.4 mm at 16 cm with 160 lines) by much, or lines
-/// would sample unrelated values and a 1 mm move would decorrelate the image;
-/// 0.8 mm also sets the axial speckle size near the textbook 0.5-1 mm.
-pub const LATTICE_SPACING_M: f64 = 0.0008;
+/// scan lines at mid-depth (1.06 mm at 8 cm with 128 lines), or lines would
+/// sample unrelated values and a 1 mm move would decorrelate the image (with
+/// 0.8 mm the 1 mm correlation fell to 0.56); 1 mm also sets the axial
+/// speckle grain near the textbook 0.5-1 mm.
+pub const LATTICE_SPACING_M: f64 = 0.001;
 
 const MASK: usize = LATTICE_N - 1;
 /// Quantisation scale of the stored i8 values (standard deviation 32 levels).
@@ -205,13 +206,41 @@ impl ScattererField {
 
     /// As [`ScattererField::sample`] in single precision, for coordinates
     /// within +-[`F32_COORD_LIMIT`] (the renderer reduces each scan line's
-    /// origin modulo the period, so its samples stay within a few hundred).
+    /// origin modulo the period, so its samples stay within a few hundred),
+    /// interpolating in 16-bit fixed point as the batched path does: this is
+    /// its point-wise reference (within ~1e-3 of [`ScattererField::sample`]).
     #[inline(always)]
     pub fn sample_f32(&self, g: [f32; 3]) -> [f32; 2] {
         let (ix, tx) = floor_frac(g[0] + POSITIVE_SHIFT_F32);
         let (iy, ty) = floor_frac(g[1] + POSITIVE_SHIFT_F32);
         let (iz, tz) = floor_frac(g[2] + POSITIVE_SHIFT_F32);
-        self.interpolate(ix as usize, iy as usize, iz as usize, tx, ty, tz)
+        self.interpolate_q15(cell_base(ix, iy, iz), [tx, ty, tz])
+    }
+
+    /// Trilinear interpolation of the cell at storage index `base` at
+    /// fractions `t` (each in [0, 1)), in Q15 fixed point on node values
+    /// scaled by [`NODE_SCALE`], normalised to unit variance per component:
+    /// the arithmetic of [`ScattererField::chunk_avx2`], one lane.
+    #[inline(always)]
+    fn interpolate_q15(&self, base: u32, t: [f32; 3]) -> [f32; 2] {
+        let [qx, qy, qz] = t.map(q15);
+        let edge = |c: usize| {
+            let v = self.pair(base as usize + CORNER[2 * c]).to_le_bytes();
+            let node = |b: u8| (b as i8 as i16) * NODE_SCALE;
+            [
+                lerp_q15(node(v[0]), node(v[2]), qx),
+                lerp_q15(node(v[1]), node(v[3]), qx),
+            ]
+        };
+        let (e0, e1, e2, e3) = (edge(0), edge(1), edge(2), edge(3));
+        let mut out = [0.0f32; 2];
+        for (c, o) in out.iter_mut().enumerate() {
+            let f0 = lerp_q15(e0[c], e1[c], qy);
+            let f1 = lerp_q15(e2[c], e3[c], qy);
+            *o = lerp_q15(f0, f1, qz) as f32;
+        }
+        let norm = FIXED_NORM / ((weight_power(t[0]) * weight_power(t[1])) * weight_power(t[2])).sqrt();
+        [out[0] * norm, out[1] * norm]
     }
 
     /// Adds `w[i] * sum_t tap_w[t] * field(g[i] + tap_off[t])` to `(re[i],
@@ -271,7 +300,8 @@ impl ScattererField {
 
     /// [`ScattererField::chunk`] in AVX2 intrinsics: the same operations in
     /// the same order (so the same bits). Each corner read is 4 bytes, the
-    /// corner and its +x neighbour, so a cell takes 4 reads per point.
+    /// corner and its +x neighbour, so a cell takes 4 reads per point; the
+    /// interpolation runs in 16-bit lanes, (re, im) of eight points at once.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     fn chunk_avx2(
@@ -287,77 +317,77 @@ impl ScattererField {
         // 4-byte read ends within the buffer; loads and stores of the arrays
         // are unaligned-safe intrinsics on [f32; 8].
         unsafe {
-            let shift = _mm256_set1_ps(POSITIVE_SHIFT_F32);
-            let half = _mm256_set1_ps(0.5);
-            let magic = _mm256_set1_ps(8_388_608.0);
-            let magic_bits = _mm256_set1_epi32(8_388_608.0f32.to_bits() as i32);
             let mask = _mm256_set1_epi32(MASK as i32);
+            let q = _mm256_set1_ps(Q15_ONE);
+            // Cell and Q15 fraction of one axis (the fraction in both 16-bit
+            // halves of each lane, for the (re, im) pairs), and the fraction.
             let ff = |v: &[f32; LANES], o: f32| {
                 let g = _mm256_add_ps(
                     _mm256_add_ps(_mm256_loadu_ps(v.as_ptr()), _mm256_set1_ps(o)),
-                    shift,
+                    _mm256_set1_ps(POSITIVE_SHIFT_F32),
                 );
-                let r = _mm256_add_ps(_mm256_sub_ps(g, half), magic);
-                let cell =
-                    _mm256_and_si256(_mm256_sub_epi32(_mm256_castps_si256(r), magic_bits), mask);
-                (cell, _mm256_sub_ps(g, _mm256_sub_ps(r, magic)))
+                let f = _mm256_round_ps::<{ _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC }>(g);
+                let t = _mm256_sub_ps(g, f);
+                let tq = _mm256_cvttps_epi32(_mm256_mul_ps(t, q));
+                let cell = _mm256_and_si256(_mm256_cvttps_epi32(f), mask);
+                (cell, _mm256_or_si256(tq, _mm256_slli_epi32::<16>(tq)), t)
             };
-            let (ix, tx) = ff(x, off[0]);
-            let (iy, ty) = ff(y, off[1]);
-            let (iz, tz) = ff(z, off[2]);
-            let p = _mm256_set1_epi32(P as i32);
+            let (ix, qx, tx) = ff(x, off[0]);
+            let (iy, qy, ty) = ff(y, off[1]);
+            let (iz, qz, tz) = ff(z, off[2]);
+            // base = iz P^2 + iy P + ix: (iy, iz) as 16-bit halves, one madd.
             let base = _mm256_add_epi32(
-                _mm256_mullo_epi32(_mm256_add_epi32(_mm256_mullo_epi32(iz, p), iy), p),
+                _mm256_madd_epi16(
+                    _mm256_or_si256(iy, _mm256_slli_epi32::<16>(iz)),
+                    _mm256_set1_epi32((P as i32) | ((P * P) as i32) << 16),
+                ),
                 ix,
             );
-            let ptr = self.values.as_ptr() as *const i32;
-            // One 4-byte read at a corner gives it and its +x neighbour:
-            // (re, im) of node b in the low half, of node b + 1 in the high.
+            let ptr = self.values.as_ptr() as *const u8;
             let mut b = [0i32; LANES];
             _mm256_storeu_si256(b.as_mut_ptr() as *mut __m256i, base);
-            let pair = |c: usize| {
+            // Bytes (re, im) of a corner and of its +x neighbour, each moved
+            // to the high byte of a 16-bit lane then shifted down one bit:
+            // node value x NODE_SCALE (128).
+            let lo = _mm256_setr_epi8(
+                -128, 0, -128, 1, -128, 4, -128, 5, -128, 8, -128, 9, -128, 12, -128, 13, -128, 0,
+                -128, 1, -128, 4, -128, 5, -128, 8, -128, 9, -128, 12, -128, 13,
+            );
+            let hi = _mm256_setr_epi8(
+                -128, 2, -128, 3, -128, 6, -128, 7, -128, 10, -128, 11, -128, 14, -128, 15, -128,
+                2, -128, 3, -128, 6, -128, 7, -128, 10, -128, 11, -128, 14, -128, 15,
+            );
+            let lerp = |a: __m256i, b: __m256i, t: __m256i| {
+                _mm256_add_epi16(a, _mm256_mulhrs_epi16(_mm256_sub_epi16(b, a), t))
+            };
+            let edge = |c: usize| {
                 // Eight plain loads: where gathers are microcoded (AMD Zen
-                // 1/2) this is cheaper than vpgatherdd (measured on Zen 1:
-                // ~4 % of a whole render).
+                // 1/2) this is cheaper than vpgatherdd.
                 let at = |j: usize| {
-                    (ptr as *const u8)
-                        .add(2 * (b[j] as usize + CORNER[c]))
+                    ptr.add(2 * (b[j] as usize + CORNER[2 * c]))
                         .cast::<i32>()
                         .read_unaligned()
                 };
                 let v = _mm256_setr_epi32(at(0), at(1), at(2), at(3), at(4), at(5), at(6), at(7));
-                (
-                    _mm256_cvtepi32_ps(_mm256_srai_epi32::<24>(_mm256_slli_epi32::<24>(v))),
-                    _mm256_cvtepi32_ps(_mm256_srai_epi32::<24>(_mm256_slli_epi32::<16>(v))),
-                    _mm256_cvtepi32_ps(_mm256_srai_epi32::<24>(_mm256_slli_epi32::<8>(v))),
-                    _mm256_cvtepi32_ps(_mm256_srai_epi32::<24>(v)),
-                )
+                let a0 = _mm256_srai_epi16::<1>(_mm256_shuffle_epi8(v, lo));
+                let a1 = _mm256_srai_epi16::<1>(_mm256_shuffle_epi8(v, hi));
+                lerp(a0, a1, qx)
             };
-            let l = |a: __m256, b: __m256, t: __m256| {
-                _mm256_add_ps(a, _mm256_mul_ps(_mm256_sub_ps(b, a), t))
-            };
-            let (c0r, c0i, c1r, c1i) = pair(0);
-            let (c2r, c2i, c3r, c3i) = pair(2);
-            let (c4r, c4i, c5r, c5i) = pair(4);
-            let (c6r, c6i, c7r, c7i) = pair(6);
-            let r0 = l(l(c0r, c1r, tx), l(c2r, c3r, tx), ty);
-            let r1 = l(l(c4r, c5r, tx), l(c6r, c7r, tx), ty);
-            let i0 = l(l(c0i, c1i, tx), l(c2i, c3i, tx), ty);
-            let i1 = l(l(c4i, c5i, tx), l(c6i, c7i, tx), ty);
+            let (e0, e1, e2, e3) = (edge(0), edge(1), edge(2), edge(3));
+            let v = lerp(lerp(e0, e1, qy), lerp(e2, e3, qy), qz);
+            let re = _mm256_cvtepi32_ps(_mm256_srai_epi32::<16>(_mm256_slli_epi32::<16>(v)));
+            let im = _mm256_cvtepi32_ps(_mm256_srai_epi32::<16>(v));
             let one = _mm256_set1_ps(1.0);
             let w2 = |t: __m256| {
                 let u = _mm256_sub_ps(one, t);
                 _mm256_add_ps(_mm256_mul_ps(t, t), _mm256_mul_ps(u, u))
             };
             let prod = _mm256_mul_ps(_mm256_mul_ps(w2(tx), w2(ty)), w2(tz));
-            let norm = _mm256_div_ps(
-                one,
-                _mm256_mul_ps(_mm256_set1_ps(QUANT), _mm256_sqrt_ps(prod)),
-            );
+            let norm = _mm256_div_ps(_mm256_set1_ps(FIXED_NORM), _mm256_sqrt_ps(prod));
             let mut outr = [0.0f32; LANES];
             let mut outi = [0.0f32; LANES];
-            _mm256_storeu_ps(outr.as_mut_ptr(), _mm256_mul_ps(l(r0, r1, tz), norm));
-            _mm256_storeu_ps(outi.as_mut_ptr(), _mm256_mul_ps(l(i0, i1, tz), norm));
+            _mm256_storeu_ps(outr.as_mut_ptr(), _mm256_mul_ps(re, norm));
+            _mm256_storeu_ps(outi.as_mut_ptr(), _mm256_mul_ps(im, norm));
             (outr, outi)
         }
     }
@@ -444,74 +474,60 @@ impl ScattererField {
         z: &[f32; LANES],
         off: &[f32; 3],
     ) -> ([f32; LANES], [f32; LANES]) {
-        let mut t = [[0.0f32; LANES]; 3];
-        let mut base = [0u32; LANES];
-        for j in 0..LANES {
-            let (ix, tx) = floor_frac(x[j] + off[0] + POSITIVE_SHIFT_F32);
-            let (iy, ty) = floor_frac(y[j] + off[1] + POSITIVE_SHIFT_F32);
-            let (iz, tz) = floor_frac(z[j] + off[2] + POSITIVE_SHIFT_F32);
-            t[0][j] = tx;
-            t[1][j] = ty;
-            t[2][j] = tz;
-            base[j] = (iz * P as u32 + iy) * P as u32 + ix;
-        }
-        // Read the 4 corner pairs along x (4 bytes each: the corner's
-        // (re, im) and its +x neighbour's), then widen lane-wise.
-        let mut raw = [[0i32; LANES]; 4];
-        for j in 0..LANES {
-            let b = base[j] as usize;
-            for (c, r) in raw.iter_mut().enumerate() {
-                r[j] = self.pair(b + CORNER[2 * c]);
-            }
-        }
-        let mut vr = [[0.0f32; LANES]; 8];
-        let mut vi = [[0.0f32; LANES]; 8];
-        for c in 0..4 {
-            for j in 0..LANES {
-                let v = raw[c][j];
-                vr[2 * c][j] = ((v << 24) >> 24) as f32;
-                vi[2 * c][j] = ((v << 16) >> 24) as f32;
-                vr[2 * c + 1][j] = ((v << 8) >> 24) as f32;
-                vi[2 * c + 1][j] = (v >> 24) as f32;
-            }
-        }
         let mut outr = [0.0f32; LANES];
         let mut outi = [0.0f32; LANES];
         for j in 0..LANES {
-            let (tx, ty, tz) = (t[0][j], t[1][j], t[2][j]);
-            let l = |a: f32, b: f32, t: f32| a + (b - a) * t;
-            let r00 = l(vr[0][j], vr[1][j], tx);
-            let r10 = l(vr[2][j], vr[3][j], tx);
-            let r01 = l(vr[4][j], vr[5][j], tx);
-            let r11 = l(vr[6][j], vr[7][j], tx);
-            let i00 = l(vi[0][j], vi[1][j], tx);
-            let i10 = l(vi[2][j], vi[3][j], tx);
-            let i01 = l(vi[4][j], vi[5][j], tx);
-            let i11 = l(vi[6][j], vi[7][j], tx);
-            let r0 = l(r00, r10, ty);
-            let r1 = l(r01, r11, ty);
-            let i0 = l(i00, i10, ty);
-            let i1 = l(i01, i11, ty);
-            let w2 = |t: f32| t * t + (1.0 - t) * (1.0 - t);
-            let norm = 1.0 / (QUANT * (w2(tx) * w2(ty) * w2(tz)).sqrt());
-            outr[j] = l(r0, r1, tz) * norm;
-            outi[j] = l(i0, i1, tz) * norm;
+            let (ix, tx) = floor_frac((x[j] + off[0]) + POSITIVE_SHIFT_F32);
+            let (iy, ty) = floor_frac((y[j] + off[1]) + POSITIVE_SHIFT_F32);
+            let (iz, tz) = floor_frac((z[j] + off[2]) + POSITIVE_SHIFT_F32);
+            [outr[j], outi[j]] = self.interpolate_q15(cell_base(ix, iy, iz), [tx, ty, tz]);
         }
         (outr, outi)
     }
 }
 
-/// Lattice cell (wrapped to 0..LATTICE_N) and fraction in [0, 1] of a
-/// coordinate `g` in (0.5, 2^22): rounding `g - 0.5` to an integer by adding
-/// 2^23 is a floor that vectorises (a float-to-int `as` cast is a saturating
-/// scalar sequence). At an exact integer it may give the cell below with
-/// fraction 1, the same point of the same continuous field.
+/// Storage index of the first corner of cell `(ix, iy, iz)`.
+#[inline(always)]
+fn cell_base(ix: u32, iy: u32, iz: u32) -> u32 {
+    (iz * (P * P) as u32 + iy * P as u32) + ix
+}
+
+/// Scale of node values in the fixed-point interpolation: i8 x 128 keeps the
+/// difference of two nodes within i16.
+const NODE_SCALE: i16 = 128;
+/// Q15 unit: a fraction t in [0, 1) becomes `trunc(t * 2^15)` <= 32767.
+const Q15_ONE: f32 = 32768.0;
+/// Normalisation numerator of the fixed-point path: one unit of variance is
+/// `QUANT * NODE_SCALE` stored levels.
+const FIXED_NORM: f32 = 1.0 / (QUANT * NODE_SCALE as f32);
+
+/// `t` in [0, 1) as a Q15 integer.
+#[inline(always)]
+fn q15(t: f32) -> i16 {
+    (t * Q15_ONE) as i16
+}
+
+/// `a + (b - a) t` with `t` in Q15, rounding as `_mm256_mulhrs_epi16`:
+/// `(d t + 2^14) >> 15`.
+#[inline(always)]
+fn lerp_q15(a: i16, b: i16, t: i16) -> i16 {
+    let d = b.wrapping_sub(a) as i32;
+    a.wrapping_add(((d * t as i32 + 0x4000) >> 15) as i16)
+}
+
+/// Sum of the squared linear-interpolation weights, `t^2 + (1 - t)^2`.
+#[inline(always)]
+fn weight_power(t: f32) -> f32 {
+    let u = 1.0 - t;
+    t * t + u * u
+}
+
+/// Lattice cell (wrapped to 0..LATTICE_N) and fraction in [0, 1) of a
+/// coordinate `g` in [0, 2^23): the floor is exact, and so is `g - floor(g)`.
 #[inline(always)]
 fn floor_frac(g: f32) -> (u32, f32) {
-    const MAGIC: f32 = 8_388_608.0;
-    let r = (g - 0.5) + MAGIC;
-    let cell = r.to_bits().wrapping_sub(MAGIC.to_bits());
-    (cell & MASK as u32, g - (r - MAGIC))
+    let f = g.floor();
+    ((f as u32) & MASK as u32, g - f)
 }
 
 /// Points per SIMD batch of [`ScattererField::accumulate`].
