@@ -430,23 +430,28 @@ impl ScattererField {
             &[f32; 3],
         ) -> ([f32; LANES], [f32; LANES]),
     {
+        // Batches of LANES points (the last padded with zero weights), read
+        // as whole arrays: no copy loop on the full batches.
+        let load = |v: &[f32], i: usize, m: usize| -> [f32; LANES] {
+            if m == LANES {
+                v[i..i + LANES].try_into().expect("a whole batch")
+            } else {
+                let mut out = [0.0f32; LANES];
+                out[..m].copy_from_slice(&v[i..i + m]);
+                out
+            }
+        };
         let n = x.len();
         let mut i = 0;
         while i < n {
             let m = (n - i).min(LANES);
-            let mut cx = [0.0f32; LANES];
-            let mut cy = [0.0f32; LANES];
-            let mut cz = [0.0f32; LANES];
-            let mut cw = [0.0f32; LANES];
-            cx[..m].copy_from_slice(&x[i..i + m]);
-            cy[..m].copy_from_slice(&y[i..i + m]);
-            cz[..m].copy_from_slice(&z[i..i + m]);
-            cw[..m].copy_from_slice(&w[i..i + m]);
+            let cw = load(w, i, m);
             if cw == [0.0; LANES] {
                 // Nothing to add (shadowed samples): skip the lattice reads.
                 i += m;
                 continue;
             }
+            let (cx, cy, cz) = (load(x, i, m), load(y, i, m), load(z, i, m));
             let mut ar = [0.0f32; LANES];
             let mut ai = [0.0f32; LANES];
             for (off, tw) in taps {
@@ -456,10 +461,13 @@ impl ScattererField {
                     ai[j] += tw * vi[j];
                 }
             }
-            for j in 0..m {
-                re[i + j] += cw[j] * ar[j];
-                im[i + j] += cw[j] * ai[j];
+            let (mut r, mut q) = (load(re, i, m), load(im, i, m));
+            for j in 0..LANES {
+                r[j] += cw[j] * ar[j];
+                q[j] += cw[j] * ai[j];
             }
+            re[i..i + m].copy_from_slice(&r[..m]);
+            im[i..i + m].copy_from_slice(&q[..m]);
             i += m;
         }
     }
