@@ -37,9 +37,12 @@ const ELEVATION_TAPS: [(f64, f32); 2] = [
     (-0.6e-3, std::f32::consts::FRAC_1_SQRT_2),
     (0.6e-3, std::f32::consts::FRAC_1_SQRT_2),
 ];
-/// Axial PSF taps at the sample spacing (0.625 mm): a Gaussian of sigma 0.75
-/// samples (FWHM 1.1 mm, about half a 3.5 MHz three-cycle pulse).
-const AXIAL_KERNEL: [f32; 5] = [0.169, 0.641, 1.0, 0.641, 0.169];
+/// Axial PSF: a Gaussian envelope whose intensity FWHM is 1.1 mm (about half
+/// a 3.5 MHz three-cycle pulse), so the amplitude's sigma is
+/// `1.1 mm / 2.355 * sqrt(2)`; sampled at the sample spacing in 5 taps.
+const AXIAL_INTENSITY_FWHM_M: f64 = 1.1e-3;
+/// Taps of the axial PSF (centre tap 2).
+const AXIAL_TAPS: usize = 5;
 /// Half-width of the lateral PSF, in scan lines.
 const LATERAL_HALF: usize = 3;
 /// Lateral FWHM at the face, metres, and its growth per metre of depth:
@@ -189,6 +192,8 @@ struct Core {
     ranges32: Vec<f32>,
     /// Lateral PSF weights, `lateral[j * ns + k]` for tap j in 0..2*LATERAL_HALF+1.
     lateral: Vec<f32>,
+    /// Axial PSF taps at the sample spacing (centre 1).
+    axial: [f32; AXIAL_TAPS],
     /// Per-sample gain with TGC (calibration included).
     gain_tgc: Vec<f32>,
     /// Per-sample gain without TGC.
@@ -254,10 +259,15 @@ impl Core {
         // inputs with the lattice correlation: dividing by its square root
         // makes a unit-scatter tissue give unit mean echo power at every depth.
         let corr = |d_m: f64| field_correlation(d_m / LATTICE_SPACING_M);
-        let ax_norm: f32 = AXIAL_KERNEL.iter().map(|a| a * a).sum::<f32>().sqrt();
+        let sigma_samples = AXIAL_INTENSITY_FWHM_M / 2.354_82 * std::f64::consts::SQRT_2 / ds;
+        let axial: [f32; AXIAL_TAPS] = std::array::from_fn(|i| {
+            let x = (i as f64 - (AXIAL_TAPS / 2) as f64) / sigma_samples;
+            (-0.5 * x * x).exp() as f32
+        });
+        let ax_norm: f32 = axial.iter().map(|a| a * a).sum::<f32>().sqrt();
         let mut p_ax = 0.0;
-        for (i, a) in AXIAL_KERNEL.iter().enumerate() {
-            for (j, b) in AXIAL_KERNEL.iter().enumerate() {
+        for (i, a) in axial.iter().enumerate() {
+            for (j, b) in axial.iter().enumerate() {
                 p_ax += (a * b / (ax_norm * ax_norm)) as f64 * corr((i as f64 - j as f64) * ds);
             }
         }
@@ -372,6 +382,7 @@ impl Core {
             ranges,
             ranges32,
             lateral,
+            axial,
             gain_tgc,
             gain_flat,
             spec_scale,
@@ -568,7 +579,7 @@ impl Core {
     fn envelope(&self, tgc: bool, s: &mut Scratch) {
         let ns = self.geometry.n_samples;
         let nl = self.geometry.n_lines;
-        let a = AXIAL_KERNEL;
+        let a = self.axial;
         let taps = 2 * LATERAL_HALF + 1;
         // Axial PSF (5 taps) of one line into a slot of the ring of the
         // `taps` lines the lateral PSF needs, through a zero-padded copy.
