@@ -97,8 +97,9 @@ fn envelope_of_fully_developed_speckle_is_rayleigh() {
         let p = Phantom::homogeneous(Tissue::Liver, 10 + i as u64);
         r.render_envelope(&p, &looking_down(*x, 0.0, 0.13), 0.0, &[1.0], &mut env)
             .unwrap();
+        // 2.5-12.5 cm deep, clear of the skin interface and the line ends.
         for l in 10..nl - 10 {
-            for k in 40..200 {
+            for k in (ns * 5 / 32)..(ns * 25 / 32) {
                 v.push(env[l * ns + k] as f64);
             }
         }
@@ -224,11 +225,13 @@ fn a_rib_casts_an_acoustic_shadow() {
         clear.len()
     );
     let ns = g.n_samples;
+    // Samples 7.5-13.75 cm deep: well below the rib (~2-4 cm).
+    let deep = (ns * 15 / 32)..(ns * 55 / 64);
     let mean = |lines: &[usize]| {
         let mut s = 0.0;
         let mut n = 0.0;
         for &l in lines {
-            for k in 120..220 {
+            for k in deep.clone() {
                 s += env[l * ns + k] as f64;
                 n += 1.0;
             }

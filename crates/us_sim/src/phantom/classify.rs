@@ -80,6 +80,11 @@ const REGION_TABLE: [(Tissue, bool); R_COUNT as usize + 1] = [
     (Tissue::Cortex, true),
     (Tissue::Septum, false),
 ];
+/// Fraction of each septa period that is septum: 0.8-1.4 mm for the 4-7 mm
+/// spacing, about one axial sample (0.83 mm), so that every septum a line
+/// crosses is sampled (thinner ones would be hit on some lines and missed
+/// on the next, an aliasing pattern no scanner shows).
+const SEPTUM_FRACTION: f32 = 0.2;
 /// Pyramids [`ScanLine`] keeps intervals for (the phantom has at most 10).
 const MAX_PYRAMIDS: usize = 16;
 /// Samples classified together by [`ScanLine::sample`].
@@ -487,7 +492,7 @@ impl Classifier {
                 tex[k] = s - floor_pos(s);
             }
             for k in a..b {
-                reg[k] = if reg[k] == R_FAT && tex[k] < 0.11 {
+                reg[k] = if reg[k] == R_FAT && tex[k] < SEPTUM_FRACTION {
                     R_SEPTUM
                 } else {
                     reg[k]

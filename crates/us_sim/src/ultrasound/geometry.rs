@@ -23,8 +23,10 @@ use us_core::IMAGE_SIZE;
 /// The lateral PSF (1.2 mm FWHM at the face, 5.7 mm at 16 cm) spans about
 /// three lines at every depth, so the lines sample it without aliasing.
 pub const N_LINES: usize = 128;
-/// Samples along each scan line.
-pub const N_SAMPLES: usize = 256;
+/// Samples along each scan line: 0.83 mm apart over the default 16 cm, finer
+/// than the 0.94 mm pixel rows they are scan-converted to, and 0.8 sigma of
+/// the axial PSF's amplitude apart (sampled without aliasing).
+pub const N_SAMPLES: usize = 192;
 
 /// Fan and image geometry derived from a [`ProbeConfig`].
 #[derive(Clone, Debug, PartialEq)]
