@@ -94,7 +94,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut out = vec![0u8; IMAGE_PIXELS];
     if stages {
         // Cost of the phantom's tissue classification alone (every sample of
-        // the 160 lines, as the renderer asks for it), against a whole render.
+        // every line, as the renderer asks for it), against a whole render.
         let g = renderer.geometry().clone();
         let ranges: Vec<f64> = (0..g.n_samples).map(|k| g.sample_range(k)).collect();
         let mut line = vec![phantom.sample(&nalgebra::Point3::origin(), 0.0); g.n_samples];

@@ -109,6 +109,7 @@ struct Classifier {
     rib_dxdy: [f32; 4],
     rib_depth: [f32; 4],
     rib_r2: [f32; 4],
+    n_ribs: usize,
     rib_reach: f32,
     liver_x: f32,
     liver_slope: f32,
@@ -189,6 +190,7 @@ impl Phantom {
             rib_dxdy,
             rib_depth,
             rib_r2,
+            n_ribs: self.ribs.len().min(4),
             rib_reach,
             liver_x: f(shift_x + self.liver_tip_x),
             liver_slope: f(self.liver_slope),
@@ -271,6 +273,7 @@ impl Phantom {
                 }
             }
         }
+        let f3 = |v: &Vector3<f64>| [v.x as f32, v.y as f32, v.z as f32];
         ScanLine {
             classifier: self.classifier(shift_x),
             apex: *apex,
@@ -278,6 +281,10 @@ impl Phantom {
             kidney_r,
             pyramid_r,
             pyramids,
+            apex32: f3(&apex.coords),
+            dir32: f3(dir),
+            kidney_apex: f3(&u0),
+            kidney_dir: f3(&ud),
         }
     }
 }
@@ -553,9 +560,98 @@ pub struct ScanLine {
     kidney_r: (f64, f64),
     pyramid_r: [(f64, f64); MAX_PYRAMIDS],
     pyramids: u32,
+    /// The line in single precision: apex and direction in `world`, and in
+    /// kidney-local coordinates (`u = kidney_apex + kidney_dir * r`).
+    apex32: [f32; 3],
+    dir32: [f32; 3],
+    kidney_apex: [f32; 3],
+    kidney_dir: [f32; 3],
+}
+
+/// `|a . b| / |b|`, or `fallback` where `b` is (numerically) zero.
+#[inline(always)]
+fn abs_cos(a: [f32; 3], b: [f32; 3], fallback: f32) -> f32 {
+    let n2 = b[0] * b[0] + b[1] * b[1] + b[2] * b[2];
+    if n2 > 1e-24 {
+        (a[0] * b[0] + a[1] * b[1] + a[2] * b[2]).abs() / n2.sqrt()
+    } else {
+        fallback
+    }
 }
 
 impl ScanLine {
+    /// `|cos|` of the angle between the line and the interface between
+    /// tissues `a` and `b` at range `r`: `|Phantom::interface_normal . dir|`
+    /// computed in single precision from the line's own frames (the
+    /// renderer asks for it at every interface, ~2 000 per image).
+    #[inline]
+    pub fn interface_cos(&self, r: f64, a: Tissue, b: Tissue) -> f32 {
+        let c = &self.classifier;
+        let r = r as f32;
+        let d = self.dir32;
+        let p: [f32; 3] = std::array::from_fn(|i| self.apex32[i] + d[i] * r);
+        // The fallback of every degenerate normal is +z.
+        let fallback = d[2].abs();
+        let skin = || {
+            let u = (p[1] * c.inv_skin_a).clamp(-0.98, 0.98);
+            let dh_dy = -c.skin_b * c.inv_skin_a * u / (1.0 - u * u).sqrt();
+            abs_cos(d, [-c.skin_slope_x, -dh_dy, 1.0], fallback)
+        };
+        if c.homogeneous.is_some() {
+            return skin();
+        }
+        let has = |t: Tissue| a == t || b == t;
+        if has(Tissue::Bone) {
+            // Nearest rib: radial direction in the (x, depth) plane.
+            let u = (p[1] * c.inv_skin_a).clamp(-0.98, 0.98);
+            let depth =
+                c.skin_z0 + c.skin_b * (1.0 - u * u).sqrt() + c.skin_slope_x * p[0] - p[2];
+            let mut best = (f32::INFINITY, [0.0f32, 0.0, 1.0]);
+            for j in 0..c.n_ribs {
+                let dx = p[0] - (c.rib_x[j] + c.rib_dxdy[j] * p[1]);
+                let dd = depth - c.rib_depth[j];
+                let r2 = dx * dx + dd * dd;
+                if r2 < best.0 {
+                    best = (r2, [dx, 0.0, -dd]);
+                }
+            }
+            return abs_cos(d, best.1, fallback);
+        }
+        let u: [f32; 3] = std::array::from_fn(|i| self.kidney_apex[i] + self.kidney_dir[i] * r);
+        let ud = self.kidney_dir;
+        if a.is_kidney() != b.is_kidney() || has(Tissue::Capsule) {
+            let w = c.kidney_inv_semi2;
+            return abs_cos(ud, [u[0] * w[0], u[1] * w[1], u[2] * w[2]], fallback);
+        }
+        if has(Tissue::Medulla) {
+            let mut best = (f32::INFINITY, [0.0f32; 3]);
+            for py in &c.pyramids[..c.n_pyramids] {
+                let v = [u[0] - py[0], u[1] - py[1], u[2] - py[2]];
+                let d2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
+                if d2 < best.0 {
+                    best = (d2, v);
+                }
+            }
+            return abs_cos(ud, best.1, fallback);
+        }
+        if has(Tissue::Sinus) || has(Tissue::Blood) {
+            let s = c.sinus_inv;
+            return abs_cos(
+                ud,
+                [u[0] * s[0] * s[0], u[1] * s[1] * s[1], u[2] * s[2] * s[2]],
+                fallback,
+            );
+        }
+        if has(Tissue::Liver) {
+            let u = (p[1] * c.inv_skin_a).clamp(-0.98, 0.98);
+            let depth =
+                c.skin_z0 + c.skin_b * (1.0 - u * u).sqrt() + c.skin_slope_x * p[0] - p[2];
+            let sgn = if depth > c.liver_tip_depth { 1.0 } else { -1.0 };
+            return abs_cos(d, [1.0, 0.0, c.liver_slope * sgn], fallback);
+        }
+        skin()
+    }
+
     /// The tissue at `apex + dir * ranges[k]` for every `k` into `out[k]`
     /// (equal to [`Phantom::sample_with_shift`] at each point).
     ///
@@ -646,6 +742,58 @@ mod tests {
             }
         }
         assert!(kidney > 1000, "only {kidney} kidney samples tested");
+    }
+
+    #[test]
+    fn interface_cos_matches_the_interface_normal() {
+        // Every interface along fans of lines through the anatomy, of every
+        // kind (layers, septa, ribs, liver, capsule, pyramids, sinus).
+        let mut kinds = std::collections::HashSet::new();
+        for seed in [0u64, 7, 31] {
+            let p = Phantom::from_seed(seed, Breathing::new(0.015, 4.0).unwrap());
+            let c = p.kidney_centre(0.0);
+            let rib = p.ribs()[0];
+            let ranges: Vec<f64> = (0..2000).map(|k| 0.05 + k as f64 * 0.0001).collect();
+            let mut out = vec![p.sample(&Point3::origin(), 0.0); ranges.len()];
+            for i in 0..60 {
+                let a = (i as f64 - 30.0) * 0.012;
+                let dir = Vector3::new(a.sin(), 0.2 * a.cos() * a, -1.0).normalize();
+                // Half the lines over the kidney, half over the first rib.
+                let x = if i % 2 == 0 { c.x } else { rib.x_at(c.y) };
+                let top = p.skin_height(x, c.y) + 0.01;
+                let apex = Point3::new(x - 0.02 + i as f64 * 0.0007, c.y, top + 0.05);
+                let shift = p.breathing_offset(i as f64 * 0.37).x;
+                let line = p.scan_line(&apex, &dir, shift);
+                line.sample(&ranges, &mut out);
+                for k in 1..ranges.len() {
+                    let (ta, tb) = (out[k - 1].tissue, out[k].tissue);
+                    if ta == tb {
+                        continue;
+                    }
+                    let q = apex + dir * ranges[k];
+                    let want = p.interface_normal(&q, shift, ta, tb).dot(&dir).abs() as f32;
+                    let got = line.interface_cos(ranges[k], ta, tb);
+                    assert!(
+                        (got - want).abs() < 1e-3,
+                        "seed {seed} line {i} {ta:?}/{tb:?}: {got} vs {want}"
+                    );
+                    kinds.insert((ta.min(tb), ta.max(tb)));
+                }
+            }
+        }
+        for t in [
+            Tissue::Septum,
+            Tissue::Bone,
+            Tissue::Liver,
+            Tissue::Capsule,
+            Tissue::Medulla,
+            Tissue::Sinus,
+        ] {
+            assert!(
+                kinds.iter().any(|&(a, b)| a == t || b == t),
+                "no interface of {t:?} tested: {kinds:?}"
+            );
+        }
     }
 
     #[test]

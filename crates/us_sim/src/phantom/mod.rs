@@ -399,10 +399,12 @@ impl Phantom {
     }
 
     /// Outward unit normal of the skin above (x, y), `world`.
+    #[inline]
     pub fn skin_normal(&self, _x: f64, y: f64) -> Vector3<f64> {
         let u = (y / self.skin_a).clamp(-0.98, 0.98);
         let dh_dy = -self.skin_b * u / (self.skin_a * (1.0 - u * u).sqrt());
-        Vector3::new(-self.skin_slope_x, -dh_dy, 1.0).normalize()
+        let inv_norm = 1.0 / (self.skin_slope_x * self.skin_slope_x + dh_dy * dh_dy + 1.0).sqrt();
+        Vector3::new(-self.skin_slope_x, -dh_dy, 1.0) * inv_norm
     }
 
     /// Signed distance of `p` (world) from the skin: positive outside (air),
@@ -533,6 +535,7 @@ impl Phantom {
     /// Unit normal (world, either orientation) of the interface between
     /// tissues `a` and `b` at `p`, used for the incidence-angle falloff of
     /// specular reflection.
+    #[inline]
     pub fn interface_normal(
         &self,
         p: &Point3<f64>,

@@ -425,8 +425,8 @@ impl Core {
     /// from the table (smooth in `cos_i`, so linear interpolation of 1024
     /// steps is within ~1e-6).
     #[inline(always)]
-    fn falloff(&self, cos_i: f64) -> f32 {
-        let u = (cos_i.clamp(0.0, 1.0) * FALLOFF_N as f64) as f32;
+    fn falloff(&self, cos_i: f32) -> f32 {
+        let u = cos_i.clamp(0.0, 1.0) * FALLOFF_N as f32;
         let i = (u as usize).min(FALLOFF_N - 1);
         let t = u - i as f32;
         let (a, b) = (self.falloff[i], self.falloff[i + 1]);
@@ -528,9 +528,7 @@ impl Core {
                     }
                     if tissue != prev && amp > 0.0 {
                         let pair = prev.index() * TISSUE_COUNT + tissue.index();
-                        let p = apex + dir * self.ranges[k];
-                        let nrm = ph.interface_normal(&p, shift, prev, tissue);
-                        let cos_i = nrm.dot(&dir).abs().min(1.0);
+                        let cos_i = scan.interface_cos(self.ranges[k], prev, tissue);
                         let spec = self.spec_scale[k] * (self.refl_amp[pair] * self.falloff(cos_i));
                         // Transmitted intensity (1 - R) each way: amplitude (1 - R).
                         amp *= self.trans_amp[pair];
