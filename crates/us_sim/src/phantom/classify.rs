@@ -412,7 +412,7 @@ impl Classifier {
         } else {
             // Later tests take precedence (skin over bone over fat ...).
             for k in 0..n {
-                let (px, py, dk) = (x32[k], y32[k], d32[k]);
+                let (px, dk) = (x32[k], d32[k]);
                 let mut c = R_PERIRENAL;
                 if dk > self.deep_muscle_depth {
                     c = R_DEEP;
@@ -429,15 +429,6 @@ impl Classifier {
                 if dk < self.fat_end {
                     c = R_FAT;
                 }
-                let mut bone = false;
-                for j in 0..4 {
-                    let dx = px - (self.rib_x[j] + self.rib_dxdy[j] * py);
-                    let dd = dk - self.rib_depth[j];
-                    bone |= dx * dx + dd * dd < self.rib_r2[j];
-                }
-                if bone && dk < self.rib_reach {
-                    c = R_BONE;
-                }
                 if dk < self.dermis {
                     c = R_SKIN;
                 }
@@ -445,6 +436,21 @@ impl Classifier {
                     c = R_AIR;
                 }
                 reg[k] = c;
+            }
+            // Ribs (under the skin, over the rest), where any point is shallow enough.
+            if d32[..n].iter().any(|&dk| dk < self.rib_reach) {
+                for k in 0..n {
+                    let (px, py, dk) = (x32[k], y32[k], d32[k]);
+                    let mut bone = false;
+                    for j in 0..4 {
+                        let dx = px - (self.rib_x[j] + self.rib_dxdy[j] * py);
+                        let dd = dk - self.rib_depth[j];
+                        bone |= dx * dx + dd * dd < self.rib_r2[j];
+                    }
+                    if bone && dk < self.rib_reach && dk >= self.dermis {
+                        reg[k] = R_BONE;
+                    }
+                }
             }
             // The kidney lies below the wall, in front of liver and the rest.
             let any = kidney[..n].iter().fold(0u32, |a, &m| a | m);
