@@ -39,9 +39,22 @@ fn floor_pos(x: f32) -> f32 {
     ((x - 0.5) + MAGIC) - MAGIC
 }
 
-/// Candidate bits of [`Classifier::kidney_chunk`]: the kidney, and all of it.
-const KIDNEY_BIT: u32 = 1 << 31;
-const KIDNEY_ALL: u32 = u32::MAX;
+/// Which samples of a chunk the kidney tests run on (the others cannot be
+/// in it): index spans `[lo, hi)`, of the kidney and of each pyramid.
+#[derive(Clone, Copy, Debug)]
+struct KidneyWork {
+    kidney: (usize, usize),
+    pyramids: [(usize, usize); MAX_PYRAMIDS],
+}
+
+impl KidneyWork {
+    /// Every test, for a chunk of one point.
+    const ALL_OF_ONE: Self = Self {
+        kidney: (0, 1),
+        pyramids: [(0, 1); MAX_PYRAMIDS],
+    };
+}
+
 /// Region codes of [`Classifier::classify_chunk`] (index into [`REGION_TABLE`]).
 const R_AIR: i32 = 0;
 const R_SKIN: i32 = 1;
@@ -147,7 +160,7 @@ impl Phantom {
             moves: false,
         }];
         self.classifier(shift_x)
-            .classify_chunk(&[p.x], &[p.y], &[p.z], &[KIDNEY_ALL], &mut out);
+            .classify_chunk(&[p.x], &[p.y], &[p.z], &KidneyWork::ALL_OF_ONE, &mut out);
         out[0]
     }
 
@@ -290,32 +303,27 @@ impl Phantom {
 }
 
 impl Classifier {
-    /// The kidney parts at the points `(x[k], y[k], z[k])` (world): where
-    /// `reg[k]` is a region below the wall outside the kidney (liver, deep
-    /// muscle, perirenal fat) and the point lies in the kidney, `reg[k]`
-    /// becomes its kidney region (`R_CAPSULE..`). `kidney[k]` is a set of
-    /// candidates the caller has not ruled out: bit [`KIDNEY_BIT`] the
-    /// kidney, bit `j` below it pyramid `j` ([`KIDNEY_ALL`]: test
-    /// everything); `any` is their union. Branch-free over all points (the
-    /// loops vectorise); kidney-local coordinates (for the sinus texture) go
-    /// to `ux, uy, uz`.
+    /// The kidney parts at the points `(x[k], y[k], z[k])` (world) of the
+    /// spans in `work`: where `reg[k]` is a region below the wall outside the
+    /// kidney (liver, deep muscle, perirenal fat) and the point lies in the
+    /// kidney, `reg[k]` becomes its kidney region (`R_CAPSULE..`).
+    /// Branch-free over each span (the loops vectorise); kidney-local
+    /// coordinates (for the sinus texture) go to `ux, uy, uz`.
     #[inline(always)]
-    #[allow(clippy::too_many_arguments)]
     fn kidney_chunk(
         &self,
-        n: usize,
         (x, y, z): (&[f32; CHUNK], &[f32; CHUNK], &[f32; CHUNK]),
-        kidney: &[u32],
-        any: u32,
+        work: &KidneyWork,
         reg: &mut [i32; CHUNK],
         (ux, uy, uz): (&mut [f32; CHUNK], &mut [f32; CHUNK], &mut [f32; CHUNK]),
     ) {
+        let (lo, hi) = (work.kidney.0, work.kidney.1.min(CHUNK));
         let c = self.kidney_centre;
         let m = &self.kidney_rot_inv;
         let w = self.kidney_inv_semi2;
         let si = self.sinus_inv;
         let mut kr = [R_COUNT; CHUNK];
-        for k in 0..n {
+        for k in lo..hi {
             let (rx, ry, rz) = (x[k] - c[0], y[k] - c[1], z[k] - c[2]);
             let a = m[0][0] * rx + m[0][1] * ry + m[0][2] * rz;
             let b = m[1][0] * rx + m[1][1] * ry + m[1][2] * rz;
@@ -342,32 +350,29 @@ impl Classifier {
             uy[k] = b;
             uz[k] = cc;
         }
-        // Medullary pyramids: only those some point may lie in.
-        let all = (1u32 << self.n_pyramids.min(31)) - 1;
-        let mut pm = any & all;
-        while pm != 0 {
-            let j = pm.trailing_zeros();
-            pm &= pm - 1;
-            let p = self.pyramids[j as usize];
-            for k in 0..n {
+        // Medullary pyramids, each over the samples that may lie in it.
+        for (p, &(plo, phi)) in self.pyramids[..self.n_pyramids]
+            .iter()
+            .zip(&work.pyramids)
+        {
+            for k in plo..phi.min(CHUNK) {
                 let (da, db, dc) = (ux[k] - p[0], uy[k] - p[1], uz[k] - p[2]);
-                let inside =
-                    (kidney[k] >> j) & 1 != 0 && da * da + db * db + dc * dc < self.pyramid_r2;
+                let inside = da * da + db * db + dc * dc < self.pyramid_r2;
                 if inside && kr[k] == R_CORTEX {
                     kr[k] = R_MEDULLA;
                 }
             }
         }
-        for k in 0..n {
+        for k in lo..hi {
             let below_wall = (R_LIVER..=R_PERIRENAL).contains(&reg[k]);
-            if kidney[k] & KIDNEY_BIT != 0 && kr[k] != R_COUNT && below_wall {
+            if kr[k] != R_COUNT && below_wall {
                 reg[k] = kr[k];
             }
         }
     }
 
     /// The tissue at the points `(x[k], y[k], z[k])` into `out[k]`
-    /// (`kidney[k]`: the kidney parts not ruled out, as in
+    /// (`work`: the samples the kidney tests run on, as in
     /// [`Classifier::kidney_chunk`]). The layers, ribs, liver and kidney are
     /// told apart in branch-free passes over all points (plain slice loops
     /// that vectorise), then the texture terms over the run of samples of
@@ -379,11 +384,11 @@ impl Classifier {
         x: &[f64],
         y: &[f64],
         z: &[f64],
-        kidney: &[u32],
+        work: &KidneyWork,
         out: &mut [TissueSample],
     ) {
         let n = x.len();
-        assert!(n <= CHUNK && y.len() == n && z.len() == n && kidney.len() == n && out.len() >= n);
+        assert!(n <= CHUNK && y.len() == n && z.len() == n && out.len() >= n);
         let mut x32 = [0.0f32; CHUNK];
         let mut y32 = [0.0f32; CHUNK];
         let mut z32 = [0.0f32; CHUNK];
@@ -453,13 +458,10 @@ impl Classifier {
                 }
             }
             // The kidney lies below the wall, in front of liver and the rest.
-            let any = kidney[..n].iter().fold(0u32, |a, &m| a | m);
-            if any != 0 {
+            if work.kidney.0 < work.kidney.1.min(n) {
                 self.kidney_chunk(
-                    n,
                     (&x32, &y32, &z32),
-                    kidney,
-                    any,
+                    work,
                     &mut reg,
                     (&mut ux, &mut uy, &mut uz),
                 );
@@ -677,31 +679,35 @@ impl ScanLine {
             let mut x = [0.0f64; CHUNK];
             let mut y = [0.0f64; CHUNK];
             let mut z = [0.0f64; CHUNK];
-            let mut kid = [0u32; CHUNK];
             for (k, &r) in rs.iter().enumerate() {
                 // The same operations as `apex + dir * r`.
                 x[k] = apex.x + dir.x * r;
                 y[k] = apex.y + dir.y * r;
                 z[k] = apex.z + dir.z * r;
             }
-            let (r_in, r_out) = self.kidney_r;
-            for (k, &r) in rs.iter().enumerate() {
-                if r >= r_in && r <= r_out {
-                    let mut m = KIDNEY_BIT;
-                    let mut a = self.pyramids;
-                    while a != 0 {
-                        let j = a.trailing_zeros() as usize;
-                        a &= a - 1;
-                        let (p_in, p_out) = self.pyramid_r[j];
-                        if r >= p_in && r <= p_out {
-                            m |= 1 << j;
-                        }
-                    }
-                    kid[k] = m;
+            // The samples (first to last) whose range lies in an interval.
+            let span = |(r_in, r_out): (f64, f64)| {
+                let inside = |r: &f64| *r >= r_in && *r <= r_out;
+                match rs.iter().position(inside) {
+                    Some(lo) => (lo, rs.iter().rposition(inside).unwrap_or(lo) + 1),
+                    None => (0, 0),
+                }
+            };
+            let mut work = KidneyWork {
+                kidney: span(self.kidney_r),
+                pyramids: [(0, 0); MAX_PYRAMIDS],
+            };
+            if work.kidney.0 < work.kidney.1 {
+                let mut a = self.pyramids;
+                while a != 0 {
+                    let j = a.trailing_zeros() as usize;
+                    a &= a - 1;
+                    let (lo, hi) = span(self.pyramid_r[j]);
+                    work.pyramids[j] = (lo.max(work.kidney.0), hi.min(work.kidney.1));
                 }
             }
             self.classifier
-                .classify_chunk(&x[..n], &y[..n], &z[..n], &kid[..n], os);
+                .classify_chunk(&x[..n], &y[..n], &z[..n], &work, os);
         }
     }
 }
