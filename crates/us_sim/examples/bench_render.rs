@@ -42,6 +42,36 @@ fn thread_cpu_s() -> Option<f64> {
     Some(ticks / 100.0)
 }
 
+/// `Phantom::sample_line` compiled as the renderer runs it (with AVX2 where
+/// the CPU has it; the renderer dispatches the same way).
+fn classify_line(
+    phantom: &Phantom,
+    apex: &nalgebra::Point3<f64>,
+    dir: &Vector3<f64>,
+    ranges: &[f64],
+    out: &mut [us_sim::phantom::TissueSample],
+) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        #[target_feature(enable = "avx2")]
+        fn avx2(
+            phantom: &Phantom,
+            apex: &nalgebra::Point3<f64>,
+            dir: &Vector3<f64>,
+            ranges: &[f64],
+            out: &mut [us_sim::phantom::TissueSample],
+        ) {
+            phantom.sample_line(apex, dir, ranges, 0.0, out);
+        }
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            unsafe { avx2(phantom, apex, dir, ranges, out) };
+            return;
+        }
+    }
+    phantom.sample_line(apex, dir, ranges, 0.0, out);
+}
+
 fn median(v: &mut [f64]) -> f64 {
     v.sort_by(f64::total_cmp);
     let n = v.len();
@@ -107,7 +137,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             for l in 0..g.n_lines {
                 let (s, c) = g.line_angle(l).sin_cos();
                 let dir = pose.rotation * Vector3::new(s, 0.0, c);
-                phantom.sample_line(&apex, &dir, &ranges, 0.0, &mut line);
+                classify_line(&phantom, &apex, &dir, &ranges, &mut line);
                 acc += line[g.n_samples / 2].tissue as usize;
             }
         }

@@ -39,6 +39,22 @@ fn floor_pos(x: f32) -> f32 {
     ((x - 0.5) + MAGIC) - MAGIC
 }
 
+/// Lanes of the blocks the per-sample loops run in.
+const LANES: usize = 8;
+
+/// The span `[lo, hi)` widened to whole blocks of [`LANES`] within a chunk
+/// (empty stays empty).
+#[inline(always)]
+fn lane_blocks(lo: usize, hi: usize) -> (usize, usize) {
+    let hi = hi.min(CHUNK);
+    if lo >= hi {
+        return (0, 0);
+    }
+    // (The `min`s tell the compiler the span is within the chunk's arrays,
+    // so the loops over it have no bounds checks and vectorise.)
+    ((lo / LANES * LANES).min(CHUNK), (hi.div_ceil(LANES) * LANES).min(CHUNK))
+}
+
 /// Which samples of a chunk the kidney tests run on (the others cannot be
 /// in it): index spans `[lo, hi)`, of the kidney and of each pyramid.
 #[derive(Clone, Copy, Debug)]
@@ -160,7 +176,7 @@ impl Phantom {
             moves: false,
         }];
         self.classifier(shift_x)
-            .classify_chunk(&[p.x], &[p.y], &[p.z], &KidneyWork::ALL_OF_ONE, &mut out);
+            .classify_chunk((&[p.x; CHUNK], &[p.y; CHUNK], &[p.z; CHUNK]), &KidneyWork::ALL_OF_ONE, &mut out);
         out[0]
     }
 
@@ -317,7 +333,7 @@ impl Classifier {
         reg: &mut [i32; CHUNK],
         (ux, uy, uz): (&mut [f32; CHUNK], &mut [f32; CHUNK], &mut [f32; CHUNK]),
     ) {
-        let (lo, hi) = (work.kidney.0, work.kidney.1.min(CHUNK));
+        let (lo, hi) = lane_blocks(work.kidney.0, work.kidney.1);
         let c = self.kidney_centre;
         let m = &self.kidney_rot_inv;
         let w = self.kidney_inv_semi2;
@@ -355,7 +371,8 @@ impl Classifier {
             .iter()
             .zip(&work.pyramids)
         {
-            for k in plo..phi.min(CHUNK) {
+            let (plo, phi) = lane_blocks(plo, phi);
+            for k in plo..phi {
                 let (da, db, dc) = (ux[k] - p[0], uy[k] - p[1], uz[k] - p[2]);
                 let inside = da * da + db * db + dc * dc < self.pyramid_r2;
                 if inside && kr[k] == R_CORTEX {
@@ -381,25 +398,19 @@ impl Classifier {
     #[inline(always)]
     fn classify_chunk(
         &self,
-        x: &[f64],
-        y: &[f64],
-        z: &[f64],
+        (x, y, z): (&[f64; CHUNK], &[f64; CHUNK], &[f64; CHUNK]),
         work: &KidneyWork,
         out: &mut [TissueSample],
     ) {
-        let n = x.len();
-        assert!(n <= CHUNK && y.len() == n && z.len() == n && out.len() >= n);
-        let mut x32 = [0.0f32; CHUNK];
-        let mut y32 = [0.0f32; CHUNK];
-        let mut z32 = [0.0f32; CHUNK];
-        for k in 0..n {
-            x32[k] = x[k] as f32;
-            y32[k] = y[k] as f32;
-            z32[k] = z[k] as f32;
-        }
+        // Every pass runs over whole blocks of 8 lanes (the padding past
+        // `out.len()` is computed and dropped): no scalar remainder loops.
+        let n = out.len().min(CHUNK);
+        let x32 = x.map(|v| v as f32);
+        let y32 = y.map(|v| v as f32);
+        let z32 = z.map(|v| v as f32);
         // Depth below the skin straight above each point.
         let mut d32 = [0.0f32; CHUNK];
-        for k in 0..n {
+        for k in 0..CHUNK {
             let u = (y32[k] * self.inv_skin_a).clamp(-0.98, 0.98);
             let h = self.skin_z0 + self.skin_b * (1.0 - u * u).sqrt() + self.skin_slope_x * x32[k];
             d32[k] = h - z32[k];
@@ -411,12 +422,12 @@ impl Classifier {
         let mut table = REGION_TABLE;
         if let Some(t) = self.homogeneous {
             table[R_HOMOG as usize].0 = t;
-            for k in 0..n {
+            for k in 0..CHUNK {
                 reg[k] = if d32[k] < 0.0 { R_AIR } else { R_HOMOG };
             }
         } else {
             // Later tests take precedence (skin over bone over fat ...).
-            for k in 0..n {
+            for k in 0..CHUNK {
                 let (px, dk) = (x32[k], d32[k]);
                 let mut c = R_PERIRENAL;
                 if dk > self.deep_muscle_depth {
@@ -444,7 +455,7 @@ impl Classifier {
             }
             // Ribs (under the skin, over the rest), where any point is shallow enough.
             if d32[..n].iter().any(|&dk| dk < self.rib_reach) {
-                for k in 0..n {
+                for k in 0..CHUNK {
                     let (px, py, dk) = (x32[k], y32[k], d32[k]);
                     let mut bone = false;
                     for j in 0..4 {
@@ -480,7 +491,7 @@ impl Classifier {
             }
             let lo = reg[..n].iter().position(|&r| r == c)?;
             let hi = reg[..n].iter().rposition(|&r| r == c)?;
-            Some((lo, hi + 1))
+            Some(lane_blocks(lo, hi + 1))
         };
         let mut scale = [1.0f32; CHUNK];
         let mut tex = [0.0f32; CHUNK];
@@ -679,11 +690,13 @@ impl ScanLine {
             let mut x = [0.0f64; CHUNK];
             let mut y = [0.0f64; CHUNK];
             let mut z = [0.0f64; CHUNK];
-            for (k, &r) in rs.iter().enumerate() {
+            let mut r = [0.0f64; CHUNK];
+            r[..n].copy_from_slice(rs);
+            for k in 0..CHUNK {
                 // The same operations as `apex + dir * r`.
-                x[k] = apex.x + dir.x * r;
-                y[k] = apex.y + dir.y * r;
-                z[k] = apex.z + dir.z * r;
+                x[k] = apex.x + dir.x * r[k];
+                y[k] = apex.y + dir.y * r[k];
+                z[k] = apex.z + dir.z * r[k];
             }
             // The samples (first to last) whose range lies in an interval.
             let span = |(r_in, r_out): (f64, f64)| {
@@ -707,7 +720,7 @@ impl ScanLine {
                 }
             }
             self.classifier
-                .classify_chunk(&x[..n], &y[..n], &z[..n], &work, os);
+                .classify_chunk((&x, &y, &z), &work, &mut os[..n]);
         }
     }
 }
