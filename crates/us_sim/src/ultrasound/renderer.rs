@@ -515,7 +515,11 @@ impl Core {
                 let k1 = (k0 + TRACE_BLOCK).min(ns);
                 let line = &mut s.line[..k1 - k0];
                 scan.sample(&self.ranges[k0..k1], line);
-                for (k, smp) in (k0..k1).zip(line.iter()) {
+                let block = line
+                    .iter()
+                    .zip(s.gw[k0..k1].iter_mut().zip(&mut s.gshift[k0..k1]))
+                    .zip(self.gain_tgc[k0..k1].iter().zip(k0..k1));
+                for ((smp, (gw, gshift)), (&gain, k)) in block {
                     let mut tissue = smp.tissue;
                     if !entered {
                         // Where the contact model reports coupling, the skin
@@ -538,12 +542,8 @@ impl Core {
                     let a_sc = amp * (self.scatter[tissue.index()] * smp.scatter_scale);
                     // Echoes 20 dB below the display floor (shadows, beyond
                     // air) cannot change a pixel: no speckle for them.
-                    s.gw[k] = if a_sc * self.gain_tgc[k] > SKIP_BELOW {
-                        a_sc
-                    } else {
-                        0.0
-                    };
-                    s.gshift[k] = if smp.moves { shift_g } else { 0.0 };
+                    *gw = if a_sc * gain > SKIP_BELOW { a_sc } else { 0.0 };
+                    *gshift = if smp.moves { shift_g } else { 0.0 };
                     amp *= self.step_atten[tissue.index()];
                 }
                 k0 = k1;
@@ -554,10 +554,16 @@ impl Core {
             // Speckle of the traced samples: lattice coordinates (moving
             // tissue carries its speckle along), then SIMD lattice reads.
             let n = k0;
-            for (k, &r32) in self.ranges32[..n].iter().enumerate() {
-                s.gx[k] = (g0[0] + gdir[0] * r32) - s.gshift[k];
-                s.gy[k] = g0[1] + gdir[1] * r32;
-                s.gz[k] = g0[2] + gdir[2] * r32;
+            for ((((gx, gy), gz), &sh), &r32) in s.gx[..n]
+                .iter_mut()
+                .zip(&mut s.gy[..n])
+                .zip(&mut s.gz[..n])
+                .zip(&s.gshift[..n])
+                .zip(&self.ranges32[..n])
+            {
+                *gx = (g0[0] + gdir[0] * r32) - sh;
+                *gy = g0[1] + gdir[1] * r32;
+                *gz = g0[2] + gdir[2] * r32;
             }
             field.accumulate(
                 &s.gx[..n],
