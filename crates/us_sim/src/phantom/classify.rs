@@ -117,7 +117,7 @@ const SEPTUM_FRACTION: f32 = 0.2;
 /// Pyramids [`ScanLine`] keeps intervals for (the phantom has at most 10).
 const MAX_PYRAMIDS: usize = 16;
 /// Samples classified together by [`ScanLine::sample`].
-const CHUNK: usize = 32;
+const CHUNK: usize = 64;
 
 /// The anatomy of one phantom at one breathing shift, in single precision
 /// (world metres): what [`Classifier::classify_chunk`] reads per sample.

@@ -64,7 +64,7 @@ const FIELD_POWER_RESIDUAL: f64 = 1.40;
 const SKIP_BELOW: f32 = 4.0e-4;
 /// Samples classified per call of `ScanLine::sample`: after each block
 /// the tracer checks whether anything further down the line can still show.
-const TRACE_BLOCK: usize = 32;
+const TRACE_BLOCK: usize = 64;
 /// A line is cut off where even a perfect reflector or the strongest scatterer
 /// below would be this much under [`SKIP_BELOW`] (20 dB).
 const TAIL_MARGIN: f32 = 0.1;
