@@ -242,6 +242,21 @@ fn fast_log2(x: f32) -> f32 {
     e as f32 + series * (2.0 / std::f32::consts::LN_2)
 }
 
+/// Axial PSF of one line `src` into `dst` (the same length), through `pad`, a
+/// copy with two zeros at each end. (A function, not a closure, so that it
+/// inlines into the AVX2 build of the pipeline.)
+#[inline(always)]
+fn axial_filter(a: &[f32; AXIAL_TAPS], src: &[f32], pad: &mut [f32], dst: &mut [f32]) {
+    let ns = src.len();
+    pad[..2].fill(0.0);
+    pad[2..ns + 2].copy_from_slice(src);
+    pad[ns + 2..ns + 4].fill(0.0);
+    let pad = &pad[..ns + 4];
+    for (v, w) in dst[..ns].iter_mut().zip(pad.windows(AXIAL_TAPS)) {
+        *v = a[0] * w[0] + a[1] * w[1] + a[2] * w[2] + a[3] * w[3] + a[4] * w[4];
+    }
+}
+
 impl Core {
     fn new(probe: &ProbeConfig) -> Self {
         let g = FanGeometry::new(probe);
@@ -583,18 +598,9 @@ impl Core {
     fn envelope(&self, tgc: bool, s: &mut Scratch) {
         let ns = self.geometry.n_samples;
         let nl = self.geometry.n_lines;
-        let a = self.axial;
+        let a = &self.axial;
         let taps = 2 * LATERAL_HALF + 1;
-        // Axial PSF (5 taps) of one line into a slot of the ring of the
-        // `taps` lines the lateral PSF needs, through a zero-padded copy.
-        let axial = |src: &[f32], pad: &mut [f32], dst: &mut [f32]| {
-            pad[2..ns + 2].copy_from_slice(src);
-            let pad = &pad[..ns + 4];
-            for (k, v) in dst.iter_mut().enumerate() {
-                let w = &pad[k..k + 5];
-                *v = a[0] * w[0] + a[1] * w[1] + a[2] * w[2] + a[3] * w[3] + a[4] * w[4];
-            }
-        };
+        let axial = axial_filter;
         let gain = &(if tgc { &self.gain_tgc } else { &self.gain_flat })[..ns];
         let ring_re = &mut s.ring_re[..taps * ns];
         let ring_im = &mut s.ring_im[..taps * ns];
@@ -604,11 +610,13 @@ impl Core {
             if m < nl {
                 let slot = (m % taps) * ns;
                 axial(
+                    a,
                     &s.re[m * ns..(m + 1) * ns],
                     &mut s.pad,
                     &mut ring_re[slot..slot + ns],
                 );
                 axial(
+                    a,
                     &s.im[m * ns..(m + 1) * ns],
                     &mut s.pad,
                     &mut ring_im[slot..slot + ns],
