@@ -668,9 +668,10 @@ impl Core {
         let ns = self.geometry.n_samples;
         let g = &s.env;
         for e in &self.lut {
-            let b = e.base as usize;
-            let top = g[b] + (g[b + 1] - g[b]) * e.wk;
-            let bot = g[b + ns] + (g[b + ns + 1] - g[b + ns]) * e.wk;
+            // The four samples around the pixel (one bounds check for all).
+            let q = &g[e.base as usize..e.base as usize + ns + 2];
+            let top = q[0] + (q[1] - q[0]) * e.wk;
+            let bot = q[ns] + (q[ns + 1] - q[ns]) * e.wk;
             let v = top + (bot - top) * e.wl;
             out[e.pixel as usize] = (v + 0.5) as u8;
         }
