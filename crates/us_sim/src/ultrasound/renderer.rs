@@ -134,8 +134,8 @@ struct Scratch {
     re: Vec<f32>,
     im: Vec<f32>,
     env: Vec<f32>,
-    acc_re: Vec<f32>,
-    acc_im: Vec<f32>,
+    /// A line of zeros (the lateral PSF beyond the fan's edges).
+    zeros: Vec<f32>,
     /// One line with two zero samples at each end (axial PSF).
     pad: Vec<f32>,
     /// Axially filtered lines the lateral PSF of one line reads (a ring of
@@ -160,8 +160,7 @@ impl Scratch {
             re: vec![0.0; n],
             im: vec![0.0; n],
             env: vec![0.0; n],
-            acc_re: vec![0.0; ns],
-            acc_im: vec![0.0; ns],
+            zeros: vec![0.0; ns],
             pad: vec![0.0; ns + 4],
             ring_re: vec![0.0; (2 * LATERAL_HALF + 1) * ns],
             ring_im: vec![0.0; (2 * LATERAL_HALF + 1) * ns],
@@ -625,31 +624,28 @@ impl Core {
             let Some(l) = m.checked_sub(LATERAL_HALF) else {
                 continue;
             };
-            let acc_re = &mut s.acc_re[..ns];
-            let acc_im = &mut s.acc_im[..ns];
-            acc_re.fill(0.0);
-            acc_im.fill(0.0);
+            // The lateral PSF over the `taps` lines around l (zeros beyond
+            // the fan's edges), all taps per sample in one pass.
+            let zeros = &s.zeros[..ns];
+            let mut rows_re = [zeros; 2 * LATERAL_HALF + 1];
+            let mut rows_im = [zeros; 2 * LATERAL_HALF + 1];
             for j in 0..taps {
                 let src = l as isize + j as isize - LATERAL_HALF as isize;
-                if src < 0 || src >= nl as isize {
-                    continue;
-                }
-                let slot = (src as usize % taps) * ns;
-                let w = &self.lateral[j * ns..(j + 1) * ns];
-                let re = &ring_re[slot..slot + ns];
-                let im = &ring_im[slot..slot + ns];
-                for (((ar, ai), &wk), (&r, &i)) in acc_re
-                    .iter_mut()
-                    .zip(acc_im.iter_mut())
-                    .zip(w)
-                    .zip(re.iter().zip(im))
-                {
-                    *ar += wk * r;
-                    *ai += wk * i;
+                if (0..nl as isize).contains(&src) {
+                    let slot = (src as usize % taps) * ns;
+                    rows_re[j] = &ring_re[slot..slot + ns];
+                    rows_im[j] = &ring_im[slot..slot + ns];
                 }
             }
+            let w: [&[f32]; 2 * LATERAL_HALF + 1] =
+                std::array::from_fn(|j| &self.lateral[j * ns..(j + 1) * ns]);
             let env = &mut s.env[l * ns..(l + 1) * ns];
-            for (((e, &x), &y), &gk) in env.iter_mut().zip(&*acc_re).zip(&*acc_im).zip(gain) {
+            for (k, (e, &gk)) in env.iter_mut().zip(gain).enumerate() {
+                let (mut x, mut y) = (0.0f32, 0.0f32);
+                for j in 0..2 * LATERAL_HALF + 1 {
+                    x += w[j][k] * rows_re[j][k];
+                    y += w[j][k] * rows_im[j][k];
+                }
                 *e = (x * x + y * y).sqrt() * gk;
             }
         }
