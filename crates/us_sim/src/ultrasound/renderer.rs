@@ -152,6 +152,18 @@ struct Scratch {
     gz: Vec<f32>,
     gw: Vec<f32>,
     gshift: Vec<f32>,
+    /// Tissue interfaces of one line, in order.
+    interfaces: Vec<Interface>,
+}
+
+/// A tissue interface met along a line: sample, tissues, and the echo
+/// amplitude just past it.
+#[derive(Clone, Copy, Debug)]
+struct Interface {
+    k: u32,
+    from: Tissue,
+    to: Tissue,
+    amp: f32,
 }
 
 impl Scratch {
@@ -177,6 +189,7 @@ impl Scratch {
             gz: vec![0.0; ns],
             gw: vec![0.0; ns],
             gshift: vec![0.0; ns],
+            interfaces: Vec::with_capacity(ns),
         }
     }
 }
@@ -546,11 +559,15 @@ impl Core {
                     }
                     if tissue != prev && amp > 0.0 {
                         let pair = prev.index() * TISSUE_COUNT + tissue.index();
-                        let cos_i = scan.interface_cos(self.ranges[k], prev, tissue);
-                        let spec = self.spec_scale[k] * (self.refl_amp[pair] * self.falloff(cos_i));
                         // Transmitted intensity (1 - R) each way: amplitude (1 - R).
                         amp *= self.trans_amp[pair];
-                        re[k] += amp * spec;
+                        // Its specular echo is added after the line is traced.
+                        s.interfaces.push(Interface {
+                            k: k as u32,
+                            from: prev,
+                            to: tissue,
+                            amp,
+                        });
                     }
                     prev = tissue;
                     let a_sc = amp * (self.scatter[tissue.index()] * smp.scatter_scale);
@@ -564,6 +581,15 @@ impl Core {
                 if amp * self.tail_gain[k0] < SKIP_BELOW * TAIL_MARGIN {
                     break;
                 }
+            }
+            // Specular echoes of the interfaces, out of the sequential loop
+            // (their incidence angles are independent of one another).
+            for i in s.interfaces.drain(..) {
+                let k = i.k as usize;
+                let pair = i.from.index() * TISSUE_COUNT + i.to.index();
+                let cos_i = scan.interface_cos(self.ranges[k], i.from, i.to);
+                let spec = self.spec_scale[k] * (self.refl_amp[pair] * self.falloff(cos_i));
+                re[k] += i.amp * spec;
             }
             // Speckle of the traced samples: lattice coordinates (moving
             // tissue carries its speckle along), then SIMD lattice reads.
