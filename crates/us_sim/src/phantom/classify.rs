@@ -612,9 +612,18 @@ impl ScanLine {
         // The fallback of every degenerate normal is +z.
         let fallback = d[2].abs();
         let skin = || {
+            // n ~ (-s, -h', 1) with h' = -K u / sqrt(Q), K = b / a, Q = 1 - u^2:
+            // |n . d| = |A sqrt(Q) + B| / sqrt(N) with A = dz - s dx,
+            // B = K u dy, N = (s^2 + 1) Q + K^2 u^2 (two square roots that
+            // do not wait for each other, one division).
             let u = (p[1] * c.inv_skin_a).clamp(-0.98, 0.98);
-            let dh_dy = -c.skin_b * c.inv_skin_a * u / (1.0 - u * u).sqrt();
-            abs_cos(d, [-c.skin_slope_x, -dh_dy, 1.0], fallback)
+            let k = c.skin_b * c.inv_skin_a;
+            let s = c.skin_slope_x;
+            let q = 1.0 - u * u;
+            let a = d[2] - s * d[0];
+            let b = k * u * d[1];
+            let n = (s * s + 1.0) * q + k * k * u * u;
+            (a * q.sqrt() + b).abs() / n.sqrt()
         };
         if c.homogeneous.is_some() {
             return skin();
