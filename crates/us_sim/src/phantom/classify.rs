@@ -11,7 +11,7 @@
 
 use nalgebra::{Point3, Vector3};
 
-use super::{Anatomy, Phantom, Tissue, TissueSample};
+use super::{Anatomy, Phantom, Tissue, TissueSample, TISSUE_COUNT};
 
 /// `sin(x)` to ~1e-3 (parabolic approximation with one refinement step), in
 /// single precision for `|x| < 2^24`: texture only (libm's `sin` was a sixth
@@ -587,6 +587,59 @@ pub struct ScanLine {
     kidney_dir: [f32; 3],
 }
 
+/// The surface an interface between two tissues lies on: the cases of
+/// [`Phantom::interface_normal`], in its order of precedence.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Surface {
+    Skin,
+    Rib,
+    KidneyOuter,
+    Pyramid,
+    Sinus,
+    Liver,
+}
+
+/// [`Surface`] of the interface between tissues `a` and `b`.
+const fn surface_between(a: Tissue, b: Tissue) -> Surface {
+    const fn has(a: Tissue, b: Tissue, t: Tissue) -> bool {
+        a as usize == t as usize || b as usize == t as usize
+    }
+    const fn kidney(t: Tissue) -> bool {
+        matches!(
+            t,
+            Tissue::Capsule | Tissue::Cortex | Tissue::Medulla | Tissue::Sinus | Tissue::Blood
+        )
+    }
+    if has(a, b, Tissue::Bone) {
+        Surface::Rib
+    } else if kidney(a) != kidney(b) || has(a, b, Tissue::Capsule) {
+        Surface::KidneyOuter
+    } else if has(a, b, Tissue::Medulla) {
+        Surface::Pyramid
+    } else if has(a, b, Tissue::Sinus) || has(a, b, Tissue::Blood) {
+        Surface::Sinus
+    } else if has(a, b, Tissue::Liver) {
+        Surface::Liver
+    } else {
+        Surface::Skin
+    }
+}
+
+/// `SURFACE[a * TISSUE_COUNT + b]`: [`surface_between`] of every pair.
+const SURFACE: [Surface; TISSUE_COUNT * TISSUE_COUNT] = {
+    let mut t = [Surface::Skin; TISSUE_COUNT * TISSUE_COUNT];
+    let mut i = 0;
+    while i < TISSUE_COUNT {
+        let mut j = 0;
+        while j < TISSUE_COUNT {
+            t[i * TISSUE_COUNT + j] = surface_between(Tissue::ALL[i], Tissue::ALL[j]);
+            j += 1;
+        }
+        i += 1;
+    }
+    t
+};
+
 /// `|a . b| / |b|`, or `fallback` where `b` is (numerically) zero.
 #[inline(always)]
 fn abs_cos(a: [f32; 3], b: [f32; 3], fallback: f32) -> f32 {
@@ -628,8 +681,8 @@ impl ScanLine {
         if c.homogeneous.is_some() {
             return skin();
         }
-        let has = |t: Tissue| a == t || b == t;
-        if has(Tissue::Bone) {
+        let surface = SURFACE[a.index() * TISSUE_COUNT + b.index()];
+        if surface == Surface::Rib {
             // Nearest rib: radial direction in the (x, depth) plane.
             let u = (p[1] * c.inv_skin_a).clamp(-0.98, 0.98);
             let depth =
@@ -647,11 +700,11 @@ impl ScanLine {
         }
         let u: [f32; 3] = std::array::from_fn(|i| self.kidney_apex[i] + self.kidney_dir[i] * r);
         let ud = self.kidney_dir;
-        if a.is_kidney() != b.is_kidney() || has(Tissue::Capsule) {
+        if surface == Surface::KidneyOuter {
             let w = c.kidney_inv_semi2;
             return abs_cos(ud, [u[0] * w[0], u[1] * w[1], u[2] * w[2]], fallback);
         }
-        if has(Tissue::Medulla) {
+        if surface == Surface::Pyramid {
             let mut best = (f32::INFINITY, [0.0f32; 3]);
             for py in &c.pyramids[..c.n_pyramids] {
                 let v = [u[0] - py[0], u[1] - py[1], u[2] - py[2]];
@@ -662,7 +715,7 @@ impl ScanLine {
             }
             return abs_cos(ud, best.1, fallback);
         }
-        if has(Tissue::Sinus) || has(Tissue::Blood) {
+        if surface == Surface::Sinus {
             let s = c.sinus_inv;
             return abs_cos(
                 ud,
@@ -670,7 +723,7 @@ impl ScanLine {
                 fallback,
             );
         }
-        if has(Tissue::Liver) {
+        if surface == Surface::Liver {
             let u = (p[1] * c.inv_skin_a).clamp(-0.98, 0.98);
             let depth =
                 c.skin_z0 + c.skin_b * (1.0 - u * u).sqrt() + c.skin_slope_x * p[0] - p[2];
