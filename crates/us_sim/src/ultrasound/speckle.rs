@@ -466,8 +466,14 @@ impl ScattererField {
                 r[j] += cw[j] * ar[j];
                 q[j] += cw[j] * ai[j];
             }
-            re[i..i + m].copy_from_slice(&r[..m]);
-            im[i..i + m].copy_from_slice(&q[..m]);
+            if m == LANES {
+                // (A constant length: two vector stores, not a memmove call.)
+                re[i..i + LANES].copy_from_slice(&r);
+                im[i..i + LANES].copy_from_slice(&q);
+            } else {
+                re[i..i + m].copy_from_slice(&r[..m]);
+                im[i..i + m].copy_from_slice(&q[..m]);
+            }
             i += m;
         }
     }
