@@ -753,7 +753,11 @@ impl ScanLine {
             let mut y = [0.0f64; CHUNK];
             let mut z = [0.0f64; CHUNK];
             let mut r = [0.0f64; CHUNK];
-            r[..n].copy_from_slice(rs);
+            match <&[f64; CHUNK]>::try_from(rs) {
+                // (A whole chunk: a copy of constant length, not a memmove call.)
+                Ok(whole) => r = *whole,
+                Err(_) => r[..n].copy_from_slice(rs),
+            }
             for k in 0..CHUNK {
                 // The same operations as `apex + dir * r`.
                 x[k] = apex.x + dir.x * r[k];
