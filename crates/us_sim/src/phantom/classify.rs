@@ -121,8 +121,12 @@ const CHUNK: usize = 64;
 
 /// The anatomy of one phantom at one breathing shift, in single precision
 /// (world metres): what [`Classifier::classify_chunk`] reads per sample.
+/// Built once per image ([`Phantom::classifier`]) and shared by its lines
+/// ([`Classifier::scan_line`]).
 #[derive(Clone, Debug)]
-struct Classifier {
+pub struct Classifier<'a> {
+    phantom: &'a Phantom,
+    shift_x: f64,
     /// The tissue below the skin of a homogeneous phantom.
     homogeneous: Option<Tissue>,
     skin_z0: f32,
@@ -175,13 +179,13 @@ impl Phantom {
             scatter_scale: 1.0,
             moves: false,
         }];
-        self.classifier(shift_x)
-            .classify_chunk((&[p.x; CHUNK], &[p.y; CHUNK], &[p.z; CHUNK]), &KidneyWork::ALL_OF_ONE, &mut out);
+        self.classifier(shift_x).classify_chunk((&[p.x; CHUNK], &[p.y; CHUNK], &[p.z; CHUNK]), &KidneyWork::ALL_OF_ONE, &mut out);
         out[0]
     }
 
-    /// The anatomy in single precision at breathing shift `shift_x`.
-    fn classifier(&self, shift_x: f64) -> Classifier {
+    /// The anatomy in single precision at breathing shift `shift_x`, for
+    /// [`Classifier::scan_line`].
+    pub fn classifier(&self, shift_x: f64) -> Classifier<'_> {
         let f = |v: f64| v as f32;
         let v3 = |v: &Vector3<f64>| [f(v.x), f(v.y), f(v.z)];
         let homogeneous = match self.anatomy {
@@ -207,6 +211,8 @@ impl Phantom {
         // Outer 1.2 mm (of the local z semi-axis) is capsule.
         let inner = 1.0 - 0.0012 / self.kidney_semi.z;
         Classifier {
+            phantom: self,
+            shift_x,
             homogeneous,
             skin_z0: f(self.skin_z0),
             inv_skin_a: f(1.0 / self.skin_a),
@@ -257,13 +263,19 @@ impl Phantom {
         shift_x: f64,
         out: &mut [TissueSample],
     ) {
-        self.scan_line(apex, dir, shift_x).sample(ranges, out);
+        self.classifier(shift_x)
+            .scan_line(apex, dir)
+            .sample(ranges, out);
     }
+}
 
-    /// The line `apex + dir * r` (breathing shift `shift_x`) prepared for
-    /// [`ScanLine::sample`]: where along it the kidney and each pyramid can be.
+impl<'a> Classifier<'a> {
+
+    /// The line `apex + dir * r` prepared for [`ScanLine::sample`]: where
+    /// along it the kidney and each pyramid can be.
     #[inline(always)]
-    pub fn scan_line(&self, apex: &Point3<f64>, dir: &Vector3<f64>, shift_x: f64) -> ScanLine {
+    pub fn scan_line(&self, apex: &Point3<f64>, dir: &Vector3<f64>) -> ScanLine<'_> {
+        let (ph, shift_x) = (self.phantom, self.shift_x);
         // Ranges of r where the line can be inside the kidney and inside each
         // pyramid: the line is affine in kidney-local coordinates, so each is
         // a quadratic in r. Widened (1e-4 of rho^2 and 10 um of range, far
@@ -272,9 +284,9 @@ impl Phantom {
         // them the kidney (or pyramid) tests are skipped.
         const WIDEN: f64 = 1e-4;
         const WIDEN_R: f64 = 1e-5;
-        let c = self.kidney_centre0 + Vector3::new(shift_x, 0.0, 0.0);
-        let u0 = self.kidney_rot_inv * (apex.coords - c);
-        let ud = self.kidney_rot_inv * dir;
+        let c = ph.kidney_centre0 + Vector3::new(shift_x, 0.0, 0.0);
+        let u0 = ph.kidney_rot_inv * (apex.coords - c);
+        let ud = ph.kidney_rot_inv * dir;
         let interval = |qa: f64, qb: f64, qc: f64| {
             let disc = qb * qb - qa * qc;
             if disc > 0.0 && qa > 0.0 {
@@ -284,17 +296,17 @@ impl Phantom {
                 (f64::INFINITY, f64::NEG_INFINITY)
             }
         };
-        let w = &self.kidney_inv_semi2;
+        let w = &ph.kidney_inv_semi2;
         let kidney_r = interval(
             ud.component_mul(&ud).dot(w),
             u0.component_mul(&ud).dot(w),
             u0.component_mul(&u0).dot(w) - (1.0 + WIDEN),
         );
-        let r2p = self.pyramid_radius_m * self.pyramid_radius_m * (1.0 + WIDEN);
+        let r2p = ph.pyramid_radius_m * ph.pyramid_radius_m * (1.0 + WIDEN);
         let mut pyramid_r = [(f64::INFINITY, f64::NEG_INFINITY); MAX_PYRAMIDS];
         let mut pyramids = 0u32;
         if kidney_r.0 <= kidney_r.1 {
-            for (j, py) in self.pyramids.iter().enumerate().take(MAX_PYRAMIDS) {
+            for (j, py) in ph.pyramids.iter().enumerate().take(MAX_PYRAMIDS) {
                 let o = u0 - py;
                 pyramid_r[j] = interval(ud.dot(&ud), o.dot(&ud), o.dot(&o) - r2p);
                 if pyramid_r[j].0 <= pyramid_r[j].1 {
@@ -304,7 +316,7 @@ impl Phantom {
         }
         let f3 = |v: &Vector3<f64>| [v.x as f32, v.y as f32, v.z as f32];
         ScanLine {
-            classifier: self.classifier(shift_x),
+            classifier: self,
             apex: *apex,
             dir: *dir,
             kidney_r,
@@ -316,9 +328,7 @@ impl Phantom {
             kidney_dir: f3(&ud),
         }
     }
-}
 
-impl Classifier {
     /// The kidney parts at the points `(x[k], y[k], z[k])` (world) of the
     /// spans in `work`: where `reg[k]` is a region below the wall outside the
     /// kidney (liver, deep muscle, perirenal fat) and the point lies in the
@@ -570,8 +580,8 @@ impl Classifier {
 
 /// One scan line through a [`Phantom`], from [`Phantom::scan_line`].
 #[derive(Clone, Debug)]
-pub struct ScanLine {
-    classifier: Classifier,
+pub struct ScanLine<'c> {
+    classifier: &'c Classifier<'c>,
     apex: Point3<f64>,
     dir: Vector3<f64>,
     /// Ranges along the line that can be inside the kidney, and inside each
@@ -651,7 +661,7 @@ fn abs_cos(a: [f32; 3], b: [f32; 3], fallback: f32) -> f32 {
     }
 }
 
-impl ScanLine {
+impl ScanLine<'_> {
     /// `|cos|` of the angle between the line and the interface between
     /// tissues `a` and `b` at range `r`: `|Phantom::interface_normal . dir|`
     /// computed in single precision from the line's own frames (the
@@ -854,7 +864,8 @@ mod tests {
                 let top = p.skin_height(x, c.y) + 0.01;
                 let apex = Point3::new(x - 0.02 + i as f64 * 0.0007, c.y, top + 0.05);
                 let shift = p.breathing_offset(i as f64 * 0.37).x;
-                let line = p.scan_line(&apex, &dir, shift);
+                let classifier = p.classifier(shift);
+                let line = classifier.scan_line(&apex, &dir);
                 line.sample(&ranges, &mut out);
                 for k in 1..ranges.len() {
                     let (ta, tb) = (out[k - 1].tissue, out[k].tissue);

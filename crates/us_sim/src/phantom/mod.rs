@@ -19,7 +19,7 @@
 mod classify;
 mod tissue;
 
-pub use classify::ScanLine;
+pub use classify::{Classifier, ScanLine};
 
 pub use tissue::{reflection_coefficient, AcousticProperties, Tissue, TISSUE_COUNT};
 

@@ -509,6 +509,7 @@ impl Core {
             ),
         ];
         let nq = NOISE_AMPLITUDE / NODE_QUANT;
+        let classifier = ph.classifier(shift);
         for (l, &(sin_t, cos_t)) in self.line_dirs.iter().enumerate() {
             let re = &mut s.re[l * ns..(l + 1) * ns];
             let im = &mut s.im[l * ns..(l + 1) * ns];
@@ -534,7 +535,7 @@ impl Core {
             // sample's speckle (0 where its echo cannot show). Once the echo
             // amplitude is too small for anything further down the line to
             // show (behind bone or air), the rest of the line is left to noise.
-            let scan = ph.scan_line(&apex, &dir, shift);
+            let scan = classifier.scan_line(&apex, &dir);
             let mut prev = Tissue::Gel;
             let mut entered = false;
             let mut k0 = 0;
