@@ -52,7 +52,10 @@ fn lane_blocks(lo: usize, hi: usize) -> (usize, usize) {
     }
     // (The `min`s tell the compiler the span is within the chunk's arrays,
     // so the loops over it have no bounds checks and vectorise.)
-    ((lo / LANES * LANES).min(CHUNK), (hi.div_ceil(LANES) * LANES).min(CHUNK))
+    (
+        (lo / LANES * LANES).min(CHUNK),
+        (hi.div_ceil(LANES) * LANES).min(CHUNK),
+    )
 }
 
 /// Which samples of a chunk the kidney tests run on (the others cannot be
@@ -179,7 +182,11 @@ impl Phantom {
             scatter_scale: 1.0,
             moves: false,
         }];
-        self.classifier(shift_x).classify_chunk((&[p.x; CHUNK], &[p.y; CHUNK], &[p.z; CHUNK]), &KidneyWork::ALL_OF_ONE, &mut out);
+        self.classifier(shift_x).classify_chunk(
+            (&[p.x; CHUNK], &[p.y; CHUNK], &[p.z; CHUNK]),
+            &KidneyWork::ALL_OF_ONE,
+            &mut out,
+        );
         out[0]
     }
 
@@ -270,7 +277,6 @@ impl Phantom {
 }
 
 impl<'a> Classifier<'a> {
-
     /// The line `apex + dir * r` prepared for [`ScanLine::sample`]: where
     /// along it the kidney and each pyramid can be.
     #[inline(always)]
@@ -377,10 +383,7 @@ impl<'a> Classifier<'a> {
             uz[k] = cc;
         }
         // Medullary pyramids, each over the samples that may lie in it.
-        for (p, &(plo, phi)) in self.pyramids[..self.n_pyramids]
-            .iter()
-            .zip(&work.pyramids)
-        {
+        for (p, &(plo, phi)) in self.pyramids[..self.n_pyramids].iter().zip(&work.pyramids) {
             let (plo, phi) = lane_blocks(plo, phi);
             for k in plo..phi {
                 let (da, db, dc) = (ux[k] - p[0], uy[k] - p[1], uz[k] - p[2]);
@@ -695,8 +698,7 @@ impl ScanLine<'_> {
         if surface == Surface::Rib {
             // Nearest rib: radial direction in the (x, depth) plane.
             let u = (p[1] * c.inv_skin_a).clamp(-0.98, 0.98);
-            let depth =
-                c.skin_z0 + c.skin_b * (1.0 - u * u).sqrt() + c.skin_slope_x * p[0] - p[2];
+            let depth = c.skin_z0 + c.skin_b * (1.0 - u * u).sqrt() + c.skin_slope_x * p[0] - p[2];
             let mut best = (f32::INFINITY, [0.0f32, 0.0, 1.0]);
             for j in 0..c.n_ribs {
                 let dx = p[0] - (c.rib_x[j] + c.rib_dxdy[j] * p[1]);
@@ -735,8 +737,7 @@ impl ScanLine<'_> {
         }
         if surface == Surface::Liver {
             let u = (p[1] * c.inv_skin_a).clamp(-0.98, 0.98);
-            let depth =
-                c.skin_z0 + c.skin_b * (1.0 - u * u).sqrt() + c.skin_slope_x * p[0] - p[2];
+            let depth = c.skin_z0 + c.skin_b * (1.0 - u * u).sqrt() + c.skin_slope_x * p[0] - p[2];
             let sgn = if depth > c.liver_tip_depth { 1.0 } else { -1.0 };
             return abs_cos(d, [1.0, 0.0, c.liver_slope * sgn], fallback);
         }

@@ -212,7 +212,6 @@ pub struct SkinHeightfield {
     pub heights: Vec<f64>,
 }
 
-
 fn uniform(rng: &mut ChaCha8Rng, lo: f64, hi: f64) -> f64 {
     lo + (hi - lo) * rng.random::<f64>()
 }

@@ -239,7 +239,8 @@ impl ScattererField {
             let f1 = lerp_q15(e2[c], e3[c], qy);
             *o = lerp_q15(f0, f1, qz) as f32;
         }
-        let norm = FIXED_NORM / ((weight_power(t[0]) * weight_power(t[1])) * weight_power(t[2])).sqrt();
+        let norm =
+            FIXED_NORM / ((weight_power(t[0]) * weight_power(t[1])) * weight_power(t[2])).sqrt();
         [out[0] * norm, out[1] * norm]
     }
 
