@@ -600,10 +600,10 @@ pub struct ScanLine<'c> {
     kidney_dir: [f32; 3],
 }
 
-/// The surface an interface between two tissues lies on: the cases of
-/// [`Phantom::interface_normal`], in its order of precedence.
+/// The surface an interface between two tissues lies on (one case each of
+/// [`Phantom::interface_normal`] and [`ScanLine::interface_cos`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum Surface {
+pub(super) enum Surface {
     Skin,
     Rib,
     KidneyOuter,
@@ -613,7 +613,7 @@ enum Surface {
 }
 
 /// [`Surface`] of the interface between tissues `a` and `b`.
-const fn surface_between(a: Tissue, b: Tissue) -> Surface {
+pub(super) const fn surface_between(a: Tissue, b: Tissue) -> Surface {
     const fn has(a: Tissue, b: Tissue, t: Tissue) -> bool {
         a as usize == t as usize || b as usize == t as usize
     }

@@ -20,9 +20,9 @@ mod classify;
 mod tissue;
 
 pub use classify::{Classifier, ScanLine};
-
 pub use tissue::{reflection_coefficient, AcousticProperties, Tissue, TISSUE_COUNT};
 
+use classify::Surface;
 use nalgebra::{Point3, Rotation3, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -546,8 +546,8 @@ impl Phantom {
         if matches!(self.anatomy, Anatomy::Homogeneous(_)) {
             return skin_n();
         }
-        let has = |t: Tissue| a == t || b == t;
-        if has(Tissue::Bone) {
+        let surface = classify::surface_between(a, b);
+        if surface == Surface::Rib {
             // Nearest rib: radial direction in the (x, depth) plane; depth grows downwards.
             let d = self.skin_height(p.x, p.y) - p.z;
             let mut best = (f64::INFINITY, Vector3::z());
@@ -563,15 +563,13 @@ impl Phantom {
         }
         let c = self.kidney_centre0 + Vector3::new(shift_x, 0.0, 0.0);
         let u = self.kidney_rot_inv * (p.coords - c);
-        let a_k = a.is_kidney();
-        let b_k = b.is_kidney();
-        if a_k != b_k || has(Tissue::Capsule) {
+        if surface == Surface::KidneyOuter {
             let g = u.component_mul(&self.kidney_inv_semi2);
             return (self.kidney_rot * g)
                 .try_normalize(1e-12)
                 .unwrap_or_else(Vector3::z);
         }
-        if has(Tissue::Medulla) {
+        if surface == Surface::Pyramid {
             let nearest = self
                 .pyramids
                 .iter()
@@ -582,14 +580,14 @@ impl Phantom {
                 .try_normalize(1e-12)
                 .unwrap_or_else(Vector3::z);
         }
-        if has(Tissue::Sinus) || has(Tissue::Blood) {
+        if surface == Surface::Sinus {
             let s = self.kidney_semi.component_mul(&self.sinus_frac);
             let g = u.component_div(&s.component_mul(&s));
             return (self.kidney_rot * g)
                 .try_normalize(1e-12)
                 .unwrap_or_else(Vector3::z);
         }
-        if has(Tissue::Liver) {
+        if surface == Surface::Liver {
             let d = self.skin_height(p.x, p.y) - p.z;
             let sgn = if d > self.liver_tip_depth { 1.0 } else { -1.0 };
             return Vector3::new(1.0, 0.0, self.liver_slope * sgn).normalize();
