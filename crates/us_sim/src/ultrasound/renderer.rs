@@ -626,7 +626,6 @@ impl Core {
         let nl = self.geometry.n_lines;
         let a = &self.axial;
         let taps = 2 * LATERAL_HALF + 1;
-        let axial = axial_filter;
         let gain = &(if tgc { &self.gain_tgc } else { &self.gain_flat })[..ns];
         let ring_re = &mut s.ring_re[..taps * ns];
         let ring_im = &mut s.ring_im[..taps * ns];
@@ -635,13 +634,13 @@ impl Core {
         for m in 0..nl + LATERAL_HALF {
             if m < nl {
                 let slot = (m % taps) * ns;
-                axial(
+                axial_filter(
                     a,
                     &s.re[m * ns..(m + 1) * ns],
                     &mut s.pad,
                     &mut ring_re[slot..slot + ns],
                 );
-                axial(
+                axial_filter(
                     a,
                     &s.im[m * ns..(m + 1) * ns],
                     &mut s.pad,

@@ -66,11 +66,12 @@ const SPREAD: [u32; LATTICE_N] = {
 /// Added to lattice coordinates so that truncation is flooring (a multiple
 /// of the period, so the field is unchanged).
 const POSITIVE_SHIFT: f64 = (LATTICE_N * 8192) as f64;
-/// The same for the single-precision path, whose coordinates the caller keeps
-/// within +-`F32_COORD_LIMIT` of zero.
+/// The same for the single-precision path (which floors, then casts the
+/// floor to an unsigned cell index), whose coordinates the caller keeps within
+/// +-`F32_COORD_LIMIT` of zero.
 const POSITIVE_SHIFT_F32: f32 = (LATTICE_N * 8) as f32;
 /// Largest magnitude of a lattice coordinate [`ScattererField::sample_f32`]
-/// accepts (beyond it the shift above no longer makes truncation a floor).
+/// accepts (beyond it a shifted coordinate could still be negative).
 pub const F32_COORD_LIMIT: f32 = (LATTICE_N * 7) as f32;
 /// Nodes per axis of the padded storage: one extra plane repeats the first,
 /// so the 8 corners of every cell sit at fixed offsets from its first corner.
