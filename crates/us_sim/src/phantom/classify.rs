@@ -1,9 +1,9 @@
 //! Tissue classification: which tissue every sample of a scan line lies in,
 //! with its local texture, for the renderer.
 //!
-//! The renderer asks for the tissue at every sample of every line (~33 000
-//! per image), so the anatomy is compiled once per line into a
-//! single-precision [`Classifier`] and points are classified 32 at a time in
+//! The renderer asks for the tissue at every sample of every line (~25 000
+//! per image), so the anatomy is compiled once per image into a
+//! single-precision [`Classifier`] and points are classified 64 at a time in
 //! branch-free passes that vectorise (8 lanes of f32). A point's result does
 //! not depend on the others, so [`Phantom::sample`] (one point) and
 //! [`ScanLine::sample`] (a line) agree exactly. Single precision resolves
@@ -123,7 +123,7 @@ const MAX_PYRAMIDS: usize = 16;
 const CHUNK: usize = 64;
 
 /// The anatomy of one phantom at one breathing shift, in single precision
-/// (world metres): what [`Classifier::classify_chunk`] reads per sample.
+/// (world metres): what its per-chunk classification reads per sample.
 /// Built once per image ([`Phantom::classifier`]) and shared by its lines
 /// ([`Classifier::scan_line`]).
 #[derive(Clone, Debug)]
@@ -256,8 +256,9 @@ impl Phantom {
 
     /// The tissue at `apex + dir * ranges[k]` for every `k` into `out[k]`
     /// (equal to [`Phantom::sample_with_shift`] at each point), for a scan
-    /// line of the renderer. (For many calls along one line,
-    /// [`Phantom::scan_line`] does the per-line work once.)
+    /// line of the renderer. (For many calls along one line, and many lines
+    /// of one image, [`Phantom::classifier`] and [`Classifier::scan_line`] do
+    /// the per-image and per-line work once.)
     ///
     /// # Panics
     /// When `out` is shorter than `ranges`.
@@ -581,7 +582,7 @@ impl<'a> Classifier<'a> {
     }
 }
 
-/// One scan line through a [`Phantom`], from [`Phantom::scan_line`].
+/// One scan line through a [`Phantom`], from [`Classifier::scan_line`].
 #[derive(Clone, Debug)]
 pub struct ScanLine<'c> {
     classifier: &'c Classifier<'c>,
