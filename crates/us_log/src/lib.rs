@@ -5,7 +5,7 @@
 //! - [`writer`]: [`LogWriter`], one file per recording, episodes one after another.
 //! - [`reader`]: a recovering scanner (files without footer, truncated, damaged chunks).
 //! - [`episodes`]: [`read_episodes`], per-episode columnar arrays for training.
-//! - [`inspect`]: [`inspect()`](inspect::inspect), the report behind `us-runtime inspect`.
+//! - [`inspect`](mod@inspect): [`inspect()`](fn@inspect::inspect), the report behind `us-runtime inspect`.
 //! - [`synthetic`]: deterministic synthetic recordings for tests and benchmarks.
 //! - [`record`]: sonographer demonstrations simulated and written to a log.
 //!
