@@ -336,6 +336,20 @@ impl<'a> Classifier<'a> {
         }
     }
 
+    /// `y / a` of the skin's elliptic profile at lateral position `y`,
+    /// clamped as [`Phantom::skin_height`] clamps it.
+    #[inline(always)]
+    fn skin_u(&self, y: f32) -> f32 {
+        (y * self.inv_skin_a).clamp(-0.98, 0.98)
+    }
+
+    /// Depth of `(x, y, z)` (world) below the skin straight above it.
+    #[inline(always)]
+    fn depth_below_skin(&self, x: f32, y: f32, z: f32) -> f32 {
+        let u = self.skin_u(y);
+        self.skin_z0 + self.skin_b * (1.0 - u * u).sqrt() + self.skin_slope_x * x - z
+    }
+
     /// The kidney parts at the points `(x[k], y[k], z[k])` (world) of the
     /// spans in `work`: where `reg[k]` is a region below the wall outside the
     /// kidney (liver, deep muscle, perirenal fat) and the point lies in the
@@ -425,9 +439,7 @@ impl<'a> Classifier<'a> {
         // Depth below the skin straight above each point.
         let mut d32 = [0.0f32; CHUNK];
         for k in 0..CHUNK {
-            let u = (y32[k] * self.inv_skin_a).clamp(-0.98, 0.98);
-            let h = self.skin_z0 + self.skin_b * (1.0 - u * u).sqrt() + self.skin_slope_x * x32[k];
-            d32[k] = h - z32[k];
+            d32[k] = self.depth_below_skin(x32[k], y32[k], z32[k]);
         }
         let mut reg = [R_AIR; CHUNK];
         let mut ux = [0.0f32; CHUNK];
@@ -683,7 +695,7 @@ impl ScanLine<'_> {
             // |n . d| = |A sqrt(Q) + B| / sqrt(N) with A = dz - s dx,
             // B = K u dy, N = (s^2 + 1) Q + K^2 u^2 (two square roots that
             // do not wait for each other, one division).
-            let u = (p[1] * c.inv_skin_a).clamp(-0.98, 0.98);
+            let u = c.skin_u(p[1]);
             let k = c.skin_b * c.inv_skin_a;
             let s = c.skin_slope_x;
             let q = 1.0 - u * u;
@@ -698,8 +710,7 @@ impl ScanLine<'_> {
         let surface = SURFACE[a.index() * TISSUE_COUNT + b.index()];
         if surface == Surface::Rib {
             // Nearest rib: radial direction in the (x, depth) plane.
-            let u = (p[1] * c.inv_skin_a).clamp(-0.98, 0.98);
-            let depth = c.skin_z0 + c.skin_b * (1.0 - u * u).sqrt() + c.skin_slope_x * p[0] - p[2];
+            let depth = c.depth_below_skin(p[0], p[1], p[2]);
             let mut best = (f32::INFINITY, [0.0f32, 0.0, 1.0]);
             for j in 0..c.n_ribs {
                 let dx = p[0] - (c.rib_x[j] + c.rib_dxdy[j] * p[1]);
@@ -737,8 +748,7 @@ impl ScanLine<'_> {
             );
         }
         if surface == Surface::Liver {
-            let u = (p[1] * c.inv_skin_a).clamp(-0.98, 0.98);
-            let depth = c.skin_z0 + c.skin_b * (1.0 - u * u).sqrt() + c.skin_slope_x * p[0] - p[2];
+            let depth = c.depth_below_skin(p[0], p[1], p[2]);
             let sgn = if depth > c.liver_tip_depth { 1.0 } else { -1.0 };
             return abs_cos(d, [1.0, 0.0, c.liver_slope * sgn], fallback);
         }
