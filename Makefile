@@ -9,7 +9,7 @@ export CARGO_TARGET_DIR ?= $(CURDIR)/target
 export PYTHONHASHSEED := 0
 SCALE ?= default
 
-.PHONY: setup venv build py-bindings test lint cargo-test pytest bench demo clean
+.PHONY: setup venv build py-bindings test lint cargo-test pytest bench soak fuzz demo clean
 
 ## setup: Python venv at .venv with the training stack, the Rust build, and the us_py bindings (idempotent)
 setup: venv build py-bindings
@@ -48,6 +48,10 @@ test: lint cargo-test pytest
 ## bench: every benchmark; writes bench/results.json
 bench: setup
 	$(PY) bench/collect.py
+
+## soak: the force limit under 1,000,000 servo ticks of random accepted configs and adversarial actions
+soak:
+	cargo run -q -p us_sim --example soak_force_limit -- --ticks 1000000
 
 ## demo: the main job, end to end (record -> train -> evaluate -> report/index.md); SCALE=default|paper
 demo: setup

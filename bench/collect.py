@@ -32,6 +32,12 @@ BENCHMARKS: list[tuple[str, list[str]]] = [
     ("env", cargo_example("us_sim", "bench_env")),
     ("log", cargo_example("us_log", "bench_log")),
     ("ipc", cargo_example("us_runtime", "bench_ipc")),
+    # A correctness soak, not a speed figure: the dev profile (our crates at opt-level 3,
+    # as `make test` builds them) spares a release build of the world.
+    (
+        "force_soak",
+        ["cargo", "run", "-q", "-p", "us_sim", "--example", "soak_force_limit", "--", "--json"],
+    ),
     ("train", [sys.executable, "-m", "us_train.bench", "--json"]),
     ("infer", [sys.executable, "-m", "us_train.bench_infer", "--json"]),
 ]

@@ -26,6 +26,16 @@ pub enum ConfigError {
         /// The parser's message, with line and column.
         message: String,
     },
+    /// Values that are each in range but unsafe together (named, with the bound they break).
+    #[error("config keys {keys}: {problem}; expected {expected}")]
+    Inconsistent {
+        /// The dotted keys involved.
+        keys: String,
+        /// What is wrong, with the values.
+        problem: String,
+        /// What would be accepted.
+        expected: String,
+    },
     /// A value outside its allowed range.
     #[error("config key `{key}` = {value} is out of range: expected {allowed}")]
     OutOfRange {
@@ -36,6 +46,51 @@ pub enum ConfigError {
         /// What is allowed, in words.
         allowed: String,
     },
+}
+
+/// Reads exactly three numbers: serde's fixed-size arrays take the first three of a longer
+/// TOML array silently, and a corner given with four values is a mistake to name, not to cut.
+fn three_numbers<'de, D: serde::Deserializer<'de>>(d: D) -> Result<[f64; 3], D::Error> {
+    let v: Vec<f64> = Vec::deserialize(d)?;
+    v.as_slice().try_into().map_err(|_| {
+        serde::de::Error::custom(format!(
+            "expected 3 numbers [x, y, z] in metres, got {} ({v:?})",
+            v.len()
+        ))
+    })
+}
+
+/// Largest accepted gain of the discrete admittance loop per servo tick (see `check_force_loop`).
+pub const MAX_ADMITTANCE_LOOP_GAIN: f64 = 0.5;
+
+/// Sensor-noise standard deviations that must fit in the protective band: a Gaussian reading
+/// is below the true force by more than 3 sigma once in 740 readings, and each tick's error is
+/// independent, so two such readings in a row (needed to walk past the band) are ~2e-6.
+pub const SENSOR_NOISE_SIGMAS: f64 = 3.0;
+
+/// How stiff the contact is at the force limit, as the force loop sees it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ForceLoopStiffness {
+    /// Tangent stiffness of the whole-face tissue law at the indentation of the force limit, N/m.
+    pub elastic_n_per_m: f64,
+    /// Elastic plus damping times the servo rate: the force added by going 1 m deeper within one tick, N/m.
+    pub per_tick_n_per_m: f64,
+}
+
+impl ForceLoopStiffness {
+    /// The stiffness of `cfg`'s tissue at `cfg`'s force limit.
+    pub fn of(cfg: &Config) -> Self {
+        let c = &cfg.contact;
+        // The law's tangent stiffness grows with depth, so its value at the limit bounds it
+        // over every force the guard lets the probe reach.
+        let d = crate::tissue::indentation_for_force_m(cfg.controller.force_limit_n, c);
+        let elastic = crate::tissue::tissue_stiffness_n_per_m(d, c);
+        // Damping acts on the indentation rate: a step of x within one tick adds c x / dt.
+        Self {
+            elastic_n_per_m: elastic,
+            per_tick_n_per_m: elastic + c.damping_n_s_per_m * cfg.sim.servo_rate_hz,
+        }
+    }
 }
 
 /// Checks `lo <= v <= hi` (and finiteness) for the dotted `key`.
@@ -211,11 +266,17 @@ pub struct ControllerConfig {
     /// Change of force setpoint per metre of action along the beam axis, N/m.
     pub force_nudge_n_per_m: f64,
     /// Lower corner of the box in `base` that the probe origin must stay in, metres.
+    #[serde(deserialize_with = "three_numbers")]
     pub workspace_min_m: [f64; 3],
     /// Upper corner of the box in `base` that the probe origin must stay in, metres.
+    #[serde(deserialize_with = "three_numbers")]
     pub workspace_max_m: [f64; 3],
     /// Largest angle between the beam (probe +z) and straight down (-z of `base`), radians.
     pub max_tilt_rad: f64,
+    /// Stiffest contact the force guard is rated for, N/m: per servo tick, the probe may go
+    /// deeper by at most (guard force - measured force) / this (see `controller` module docs).
+    /// The validator checks that the configured tissue is within the rating.
+    pub max_contact_stiffness_n_per_m: f64,
 }
 
 impl Default for ControllerConfig {
@@ -238,6 +299,9 @@ impl Default for ControllerConfig {
             workspace_min_m: [0.33, -0.17, 0.0],
             workspace_max_m: [0.57, 0.17, 0.40],
             max_tilt_rad: 0.6,
+            // The default tissue's per-tick stiffness at the 20 N limit is 12.1 kN/m
+            // (2.06 kN/m elastic + 20 N s/m damping at 500 Hz): rated with 65 % headroom.
+            max_contact_stiffness_n_per_m: 20_000.0,
         }
     }
 }
@@ -258,6 +322,9 @@ pub struct SonographerConfig {
     pub overshoot_probability: f64,
     /// Probability per step of hesitating (holding still).
     pub hesitation_probability: f64,
+    /// Probability that a scan whose target lies across the image plane starts the wrong
+    /// way across it, watches the kidney's section shrink, and turns back (a search).
+    pub search_probability: f64,
     /// Top hand speed across the probe axis, m/s.
     pub speed_m_s: f64,
     /// How long a demonstration holds the standard plane before it ends, s.
@@ -276,6 +343,7 @@ impl Default for SonographerConfig {
             speed_variation: 0.2,
             overshoot_probability: 0.2,
             hesitation_probability: 0.05,
+            search_probability: 0.0,
             // Free-hand abdominal sweeps run at roughly 5-10 mm/s (DESIGN.md brief).
             speed_m_s: 0.008,
             hold_s: 2.0,
@@ -339,6 +407,34 @@ impl Default for PolicyConfig {
     }
 }
 
+/// Where a sampled episode starts: on the skin in an annulus around the standard position,
+/// the standard orientation tilted by a random angle about a random axis, pressed to the
+/// indentation of the force setpoint. Defaults: the reference method's 1-3 cm and 1-5 deg
+/// (Deng et al. 2021).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct StartConfig {
+    /// Inner radius of the start annulus around the standard position, along the skin, m.
+    pub distance_min_m: f64,
+    /// Outer radius of the start annulus, m.
+    pub distance_max_m: f64,
+    /// Smallest tilt of the start orientation from the standard one, rad.
+    pub tilt_min_rad: f64,
+    /// Largest tilt of the start orientation from the standard one, rad.
+    pub tilt_max_rad: f64,
+}
+
+impl Default for StartConfig {
+    fn default() -> Self {
+        Self {
+            distance_min_m: 0.01,
+            distance_max_m: 0.03,
+            tilt_min_rad: 1f64.to_radians(),
+            tilt_max_rad: 5f64.to_radians(),
+        }
+    }
+}
+
 /// The whole run configuration.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -359,6 +455,8 @@ pub struct Config {
     pub logging: LoggingConfig,
     /// The policy that drives the probe.
     pub policy: PolicyConfig,
+    /// Where sampled episodes start.
+    pub start: StartConfig,
 }
 
 impl Config {
@@ -525,6 +623,13 @@ impl Config {
             )?;
         }
         check_range("controller.max_tilt_rad", k.max_tilt_rad, 0.05, 1.5)?;
+        check_range(
+            "controller.max_contact_stiffness_n_per_m",
+            k.max_contact_stiffness_n_per_m,
+            100.0,
+            1e8,
+        )?;
+        self.check_force_loop()?;
         let so = &self.sonographer;
         check_range(
             "sonographer.position_noise_m",
@@ -552,6 +657,12 @@ impl Config {
             0.0,
             0.9,
         )?;
+        check_range(
+            "sonographer.search_probability",
+            so.search_probability,
+            0.0,
+            1.0,
+        )?;
         check_range("sonographer.speed_m_s", so.speed_m_s, 0.0005, 0.05)?;
         check_range("sonographer.hold_s", so.hold_s, 0.0, 30.0)?;
         let l = &self.logging;
@@ -567,6 +678,17 @@ impl Config {
             1024.0 * 1024.0 * 1024.0,
         )?;
         check_range("logging.zstd_level", l.zstd_level as f64, -7.0, 19.0)?;
+        let st = &self.start;
+        // 10 cm reaches the edge of the phantom's skin patch from its kidney.
+        check_range("start.distance_min_m", st.distance_min_m, 0.0, 0.1)?;
+        check_range(
+            "start.distance_max_m",
+            st.distance_max_m,
+            st.distance_min_m,
+            0.1,
+        )?;
+        check_range("start.tilt_min_rad", st.tilt_min_rad, 0.0, 0.35)?;
+        check_range("start.tilt_max_rad", st.tilt_max_rad, st.tilt_min_rad, 0.35)?;
         let po = &self.policy;
         check_one_of("policy.kind", &po.kind, &["sonographer", "onnx"])?;
         check_range("policy.episodes", po.episodes as f64, 1.0, 100_000.0)?;
@@ -576,6 +698,80 @@ impl Config {
             1.0,
             10_000.0,
         )?;
+        Ok(())
+    }
+
+    /// The force limit as a guarantee (controller module docs): rejects tissue stiffer than
+    /// the controller's force guard is rated for, an admittance loop that would overshoot on
+    /// it, and a sensor too noisy for the protective band.
+    fn check_force_loop(&self) -> Result<(), ConfigError> {
+        let (c, k) = (&self.contact, &self.controller);
+        let servo_hz = self.sim.servo_rate_hz;
+        let stiffness = ForceLoopStiffness::of(self);
+        if stiffness.per_tick_n_per_m > k.max_contact_stiffness_n_per_m {
+            return Err(ConfigError::Inconsistent {
+                keys: "contact.stiffness_n_per_m, contact.stiffening_depth_m, \
+                       contact.stiffening_exponent, contact.damping_n_s_per_m, \
+                       sim.servo_rate_hz, controller.force_limit_n, \
+                       controller.max_contact_stiffness_n_per_m"
+                    .into(),
+                problem: format!(
+                    "the tissue's per-tick stiffness at the force limit ({:.0} N/m elastic + \
+                     damping {} N s/m x servo rate {servo_hz} Hz = {:.0} N/m) exceeds the force \
+                     guard's rating controller.max_contact_stiffness_n_per_m = {}",
+                    stiffness.elastic_n_per_m,
+                    c.damping_n_s_per_m,
+                    stiffness.per_tick_n_per_m,
+                    k.max_contact_stiffness_n_per_m
+                ),
+                expected: format!(
+                    "controller.max_contact_stiffness_n_per_m >= {:.0} (the probe then approaches \
+                     the limit more slowly) or softer tissue",
+                    stiffness.per_tick_n_per_m.ceil()
+                ),
+            });
+        }
+        // The discrete admittance loop moves the depth by gain * error / servo rate per tick; a
+        // force error then changes by that times the per-tick stiffness. Above 1 it overshoots
+        // every tick (above 2 it diverges); 0.5 keeps a margin for the tissue stiffening.
+        let loop_gain = k.admittance_gain * stiffness.per_tick_n_per_m / servo_hz;
+        if loop_gain > MAX_ADMITTANCE_LOOP_GAIN {
+            return Err(ConfigError::Inconsistent {
+                keys: "controller.admittance_gain, sim.servo_rate_hz and the contact stiffness"
+                    .into(),
+                problem: format!(
+                    "admittance loop gain per servo tick = admittance_gain {} x per-tick \
+                     stiffness {:.0} N/m / servo rate {servo_hz} Hz = {loop_gain:.3}: the force \
+                     loop would overshoot and ring",
+                    k.admittance_gain, stiffness.per_tick_n_per_m
+                ),
+                expected: format!(
+                    "a loop gain <= {MAX_ADMITTANCE_LOOP_GAIN}: controller.admittance_gain <= {:.3e}",
+                    MAX_ADMITTANCE_LOOP_GAIN * servo_hz / stiffness.per_tick_n_per_m
+                ),
+            });
+        }
+        let band = 0.5 * (k.force_limit_n - k.force_max_n);
+        if SENSOR_NOISE_SIGMAS * c.force_noise_n > band {
+            return Err(ConfigError::Inconsistent {
+                keys: "contact.force_noise_n, controller.force_max_n, controller.force_limit_n"
+                    .into(),
+                problem: format!(
+                    "{SENSOR_NOISE_SIGMAS} x sensor noise {} N = {:.2} N is wider than the \
+                     protective band between the hold threshold and the limit \
+                     ((force_limit_n {} - force_max_n {}) / 2 = {band:.2} N): a low reading \
+                     could let the probe past the limit",
+                    c.force_noise_n,
+                    SENSOR_NOISE_SIGMAS * c.force_noise_n,
+                    k.force_limit_n,
+                    k.force_max_n
+                ),
+                expected: format!(
+                    "contact.force_noise_n <= {:.3} N, or a wider band",
+                    band / SENSOR_NOISE_SIGMAS
+                ),
+            });
+        }
         Ok(())
     }
 

@@ -36,15 +36,22 @@
 //! 3. workspace box (which never adds depth: backing out is always allowed),
 //!    IK seeded with the current joints, joint speed and acceleration limits
 //!    applied to all joints together so the Cartesian path keeps its shape;
-//! 4. last, the hard force limit: above `force_limit_n` the output is replaced
-//!    by a retraction along the probe axis.
+//! 4. the hard force limit: above `force_limit_n` the output is replaced
+//!    by a retraction along the probe axis;
+//! 5. last, the force guard: the step is shortened so that no point of the face
+//!    goes deeper than `(hold threshold - force) / max_contact_stiffness_n_per_m`
+//!    this tick. With the tissue's per-tick stiffness within that rating (the
+//!    config validator checks it), the true force after the tick is at most the
+//!    hold threshold plus the reading's error, whatever the actions, gains or
+//!    joint momentum: the limit is a guarantee, not a reaction.
 //!
 //! The band and the hard limit look at the magnitude of the measured force,
 //! not only its axial part, so a tilted or rubbing probe cannot hide force
 //! from them. With the default limits the probe moves at most
 //! `max_linear_speed_m_s / servo_rate_hz` = 0.1 mm per tick, a fraction of a
-//! newton on 0.6-2.4 N/mm tissue. The force sensor's bias is not corrected
-//! here: a negative `contact.force_bias_n` hides that much force from the limit.
+//! newton on 0.6-2.4 N/mm tissue. The force given to [`CartesianController::servo`]
+//! must be bias-free: the simulator tares the sensor in air at every reset, as an
+//! F/T sensor is zeroed before contact, so a bias of either sign cannot hide force.
 
 use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
@@ -151,6 +158,8 @@ pub struct ControllerCounters {
     pub force_limit_trips: u64,
     /// Servo ticks spent above the hard force limit (retracting).
     pub force_limit_ticks: u64,
+    /// Servo ticks whose step into the tissue the force guard shortened (see [`FACE_REACH_M`]).
+    pub force_guard_ticks: u64,
     /// Servo ticks with a non-finite force reading (treated as over the limit).
     pub bad_force_readings: u64,
 }
@@ -234,6 +243,25 @@ pub const RESYNC_RAD: f64 = 0.03;
 /// 0.6-2.4 N/mm tissue 0.5 mm is 0.3-1.2 N, caught well inside the protective band.
 pub const MAX_AXIAL_LEAD_M: f64 = 0.0005;
 
+/// Default distance of the farthest point of the transducer face from the probe origin, m
+/// (the force guard's lever for rotations; [`CartesianController::set_face_reach_m`] sets
+/// the real probe's): the shipped convex probe (`probe.radius_m` = 50 mm, 60 deg field of
+/// view, 18 mm elevation width) reaches 26.5 mm; 30 mm bounds it.
+pub const FACE_REACH_M: f64 = 0.03;
+
+/// An upper bound of how much deeper into the tissue any point of a face of radius `reach`
+/// goes between probe poses `now` and `next`: the origin's motion along the beam of `now`
+/// (signed: backing out is negative), plus its motion across the beam in full (on skin
+/// sloped up to 45 deg from the face a sideways step deepens by at most its length), plus
+/// the rotation's lever.
+pub fn face_deepening_m(now: &Isometry3<f64>, next: &Isometry3<f64>, reach_m: f64) -> f64 {
+    let axis = now.rotation * Vector3::z();
+    let d = next.translation.vector - now.translation.vector;
+    let axial = d.dot(&axis);
+    let across = (d - axis * axial).norm();
+    axial + across + now.rotation.angle_to(&next.rotation) * reach_m
+}
+
 /// Minimum-jerk time scaling s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5 (Flash & Hogan 1985):
 /// zero velocity and acceleration at both ends, so a step of poses is smooth for the joints.
 fn min_jerk(tau: f64) -> f64 {
@@ -261,6 +289,7 @@ pub struct CartesianController {
     servo_rate_hz: f64,
     control_rate_hz: f64,
     ticks_per_action: u32,
+    face_reach_m: f64,
     state: ControllerState,
 }
 
@@ -288,6 +317,7 @@ impl CartesianController {
             servo_rate_hz,
             control_rate_hz,
             ticks_per_action: 1,
+            face_reach_m: FACE_REACH_M,
             state: ControllerState {
                 q: q0,
                 qd: [0.0; N_JOINTS],
@@ -352,6 +382,14 @@ impl CartesianController {
             counters: ControllerCounters::default(),
         };
         Ok(())
+    }
+
+    /// Sets the distance of the probe face's farthest point from the probe origin, m (the
+    /// force guard's lever for rotations); ignored unless positive and finite.
+    pub fn set_face_reach_m(&mut self, reach_m: f64) {
+        if reach_m.is_finite() && reach_m > 0.0 {
+            self.face_reach_m = reach_m;
+        }
     }
 
     /// The configuration in use.
@@ -648,12 +686,41 @@ impl CartesianController {
                 (q_new, q_ref) = self.track(&back, kin, dt);
             }
         }
+        let q_new = self.guard_force(q_new, f_total, kin);
         self.state.q_ref = q_ref;
         for (i, qn) in q_new.iter().enumerate() {
             self.state.qd[i] = (qn - self.state.q[i]) / dt;
         }
         self.state.q = q_new;
         q_new
+    }
+
+    /// 5. The force guard, the step that makes the limit a guarantee: within one tick,
+    /// going `x` deeper adds at most `max_contact_stiffness_n_per_m * x` of force (the
+    /// validator checks the tissue against that rating), so the face may go at most
+    /// `(hold threshold - force) / rating` deeper. A longer step is shortened along its
+    /// joint-space line, braking harder than the acceleration limit if it must (a
+    /// protective stop: the limit outranks smoothness), and counted.
+    fn guard_force(&mut self, q_new: Joints, force_n: f64, kin: &impl ProbeKinematics) -> Joints {
+        let q = self.state.q;
+        let now = kin.probe_in_base(&q);
+        let room_n = (self.hold_threshold_n() - force_n).max(0.0);
+        let allowed = room_n / self.cfg.max_contact_stiffness_n_per_m;
+        let deeper = face_deepening_m(&now, &kin.probe_in_base(&q_new), self.face_reach_m);
+        if deeper <= allowed {
+            return q_new;
+        }
+        self.state.counters.force_guard_ticks += 1;
+        let alpha = allowed / deeper;
+        let shortened: Joints = std::array::from_fn(|i| q[i] + alpha * (q_new[i] - q[i]));
+        // FK is not linear in the joints: check the shortened step, hold if it still goes too far.
+        if face_deepening_m(&now, &kin.probe_in_base(&shortened), self.face_reach_m)
+            <= allowed * (1.0 + 1e-6)
+        {
+            shortened
+        } else {
+            q
+        }
     }
 
     /// Joint positions one tick towards the IK solution of `target`, within

@@ -9,6 +9,7 @@ pub mod config;
 pub mod controller;
 pub mod quat;
 pub mod robot;
+pub mod tissue;
 pub mod types;
 
 pub use types::{Action, Observation, Pose, Twist, Wrench, IMAGE_SIZE};

@@ -9,5 +9,6 @@ pub mod env;
 pub mod ground_truth;
 pub mod phantom;
 pub mod scene;
+pub mod soak;
 pub mod sonographer;
 pub mod ultrasound;

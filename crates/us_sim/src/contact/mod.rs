@@ -173,6 +173,13 @@ const FREE_ELEMENT: ElementState = ElementState {
     triangle: NO_TRIANGLE,
 };
 
+/// Readings averaged when the sensor is tared in air: 64 at 500 Hz is 0.13 s, and
+/// leaves noise / 8 of residual per axis.
+pub const TARE_READINGS: usize = 64;
+
+/// Salt of the tare's own noise stream.
+const TARE_STREAM: u64 = 0x7461_7265_5f69_6e5f;
+
 /// Everything a [`ContactModel`] carries from step to step: restoring it
 /// continues bit-identically (friction anchors, previous depths, noise RNG).
 #[derive(Clone, Debug, PartialEq)]
@@ -184,6 +191,8 @@ pub struct ContactSnapshot {
     has_previous: bool,
     steps: u64,
     last: ContactState,
+    /// The sensor's zero-load force reading of this episode, in `ft_sensor`, N.
+    tare: Vector3<f64>,
 }
 
 impl ContactSnapshot {
@@ -336,7 +345,7 @@ impl ContactModel {
         let n_lateral = probe_face.n_lateral();
         let n = probe_face.points().len();
         let face_reach = probe_face.bound_radius_m();
-        Ok(Self {
+        let mut model = Self {
             bodies,
             colliders,
             skin_collider,
@@ -362,8 +371,11 @@ impl ContactModel {
                 has_previous: false,
                 steps: 0,
                 last: ContactState::zero(n_lateral),
+                tare: Vector3::zeros(),
             },
-        })
+        };
+        model.state.tare = model.tare_in_air(seed);
+        Ok(model)
     }
 
     fn skin_collider_builder(skin: &SkinSurface) -> Result<ColliderBuilder, ContactError> {
@@ -399,6 +411,32 @@ impl ContactModel {
         self.state.has_previous = false;
         self.state.steps = 0;
         self.state.last = ContactState::zero(self.face.n_lateral());
+        self.state.tare = self.tare_in_air(seed);
+    }
+
+    /// The zero-load reading an F/T sensor is tared with before contact: the mean of
+    /// [`TARE_READINGS`] readings with the probe in air (bias plus noise / 8), drawn from
+    /// a stream of its own so the episode's measurement noise is unchanged.
+    fn tare_in_air(&self, seed: u64) -> Vector3<f64> {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ TARE_STREAM);
+        let (b, fs) = (self.cfg.force_bias_n, self.cfg.force_noise_n);
+        let mut sum = Vector3::zeros();
+        for _ in 0..TARE_READINGS {
+            let n: [f64; 3] = std::array::from_fn(|_| rng.sample(StandardNormal));
+            sum += Vector3::new(b + fs * n[0], b + fs * n[1], b + fs * n[2]);
+        }
+        sum / TARE_READINGS as f64
+    }
+
+    /// The last measured force minus this episode's tare, in `ft_sensor`, N: what a
+    /// controller zeroed before contact reads (bias-free up to noise / 8).
+    pub fn tared_force(&self) -> Vector3<f64> {
+        self.state.last.measured_wrench.force - self.state.tare
+    }
+
+    /// Distance of the farthest face point from the probe origin, m.
+    pub fn face_reach_m(&self) -> f64 {
+        self.face_reach
     }
 
     /// The state to hand to [`ContactModel::restore`] (a plain clone).
