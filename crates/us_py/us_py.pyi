@@ -63,6 +63,7 @@ class _GroundTruth(TypedDict):
     kidney_visible_fraction: float
     normal_force_n: float
     contact_fraction: float
+    target_in_probe_m: _F64  # (3,) standard position in the probe frame: +x array, +y across
 
 class _Episode(TypedDict):
     """One episode of `read_log`; per-sample arrays have N rows, C-contiguous."""
@@ -132,7 +133,14 @@ class Env:
     """One simulated patient, UR5e and probe."""
 
     def __new__(cls, config_toml: str | None = None, config_path: str | None = None) -> Env: ...
-    def reset(self, phantom_seed: int, start_seed: int) -> _Observation: ...
+    def reset(
+        self,
+        phantom_seed: int,
+        start_seed: int = 0,
+        start_pose: tuple[_ArrayLike, _ArrayLike] | None = None,
+    ) -> _Observation:
+        """Starts an episode at a start drawn from `start_seed` (the config's `[start]`
+        ranges), or at `start_pose` = (position (3,), orientation [w,x,y,z]) in base."""
     def step(self, action: _ArrayLike) -> tuple[_Observation, _StepInfo]:
         """Executes a (7,) per-sample action [dpx,dpy,dpz,dow,dox,doy,doz] over one
         control period."""

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from us_train import demo, report
+from us_train.train import eval as evaluate
 from us_train.data.video import Mp4Writer
 
 try:
@@ -20,33 +21,34 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def _episode(phantom: int, success: bool, overshoot: bool, dist: float, q: list[float]) -> dict:
-    return {
+    n = len(q) - 1
+    e = {
         "success": success,
         "overshoot": overshoot,
         "steps_to_target": 3 if success else None,
+        "first_acceptable_step": 3 if success else None,
         "final_distance_m": dist,
         "final_angle_rad": 0.01,
         "final_centroid_offset_mm": 1.0,
         "peak_force_n": 9.0,
-        "steps": len(q) - 1,
+        "steps": n,
         "phantom_seed": phantom,
         "start_seed": 7,
+        "start_distance_m": 0.02,
+        "start_direction": "across",
+        "start_side": "-y",
         "q_trace": q,
+        "distance_trace": [0.02] * (n - 1) + [dist],
+        "visible_trace": [0.8] * n,
+        "contact_trace": [1.0] * n,
+        "force_trace": [8.0] * n,
     }
+    e["failure"] = evaluate.failure_mode(e)
+    return e
 
 
 def _summary(eps: list[dict]) -> dict:
-    steps = [e["steps_to_target"] for e in eps if e["steps_to_target"] is not None]
-    return {
-        "episodes": len(eps),
-        "success_rate": float(np.mean([e["success"] for e in eps])),
-        "overshoot_rate": float(np.mean([e["overshoot"] for e in eps])),
-        "mean_final_distance_m": float(np.mean([e["final_distance_m"] for e in eps])),
-        "mean_final_angle_rad": 0.01,
-        "mean_steps_to_target": float(np.mean(steps)) if steps else None,
-        "max_peak_force_n": 9.0,
-        "mean_final_q": float(np.mean([e["q_trace"][-1] for e in eps])),
-    }
+    return evaluate.summarize(eps)
 
 
 def _write(path: Path, obj) -> None:
@@ -95,12 +97,13 @@ def make_run(tmp: Path, overshoot: bool = True) -> Path:
         _episode(1001, False, False, 0.01, [0.2] * 6),
     ]
     ev = {
-        "config": {"phantom_seeds": [1000, 1001], "episodes_per_phantom": 1, "start_seed": 5,
-                   "max_steps": 5},
+        "config": {"phantom_seeds": [1000, 1001], "starts_per_phantom": 1, "start_seed": 5,
+                   "max_steps": 5, "video_scans": 1},
         "policies": {
             "pre-trained": {"summary": _summary(pre), "episodes": pre},
             "optimized": {"summary": _summary(opt), "episodes": opt},
         },
+        "pairs": {"pre-trained vs optimized": evaluate.compare(pre, opt)},
     }  # fmt: skip
     _write(run / "eval_breathing_off" / "eval.json", ev)
     vids = run / "eval_breathing_off" / "videos"
@@ -130,11 +133,20 @@ def test_report_tables_come_from_the_run(tmp_path):
     assert "| acceptable (standard plane) | 75 |" in md
     # Quality accuracy beside the reference's numbers.
     assert "| validation | 10 | 80.0 % | 85.0 % | 55.0 % | 95.04 % |" in md
-    # Comparison: 0/2 vs 1/2 successes, 1/2 vs 0/2 overshoots, mean distances 25.0 / 6.0 mm.
-    assert re.search(r"\| off \| behaviour-cloned \| 2 \| 0\.0 % \| 50\.0 % \| 25\.0 \|", md)
-    assert re.search(r"\| off \| post-optimized \| 2 \| 50\.0 % \| 0\.0 % \| 6\.0 \|", md)
-    assert "**better than**" in md
+    # Comparison: 0/2 vs 1/2 successes with their Wilson intervals, 1/2 vs 0/2 overshoots,
+    # median final distances 25.0 / 6.0 mm.
+    assert "| breathing off | behaviour-cloned | 2 | 0.0 % [0-66] | 50.0 % | 25.0 |" in md
+    assert "| breathing off | post-optimized | 2 | 50.0 % [9-91] | 0.0 % | 6.0 |" in md
+    # One scan of two: McNemar cannot tell them apart, and the report says so.
+    assert "**not distinguishable from**" in md and "p = 1" in md
+    assert "| breathing off | behaviour-cloned vs post-optimized | 0 | 1 | 1 |" in md
+    # The failure taxonomy and the side table come from the episodes.
+    # 20 mm at the end from a 20 mm start: stopped short; 30 mm: drifted off.
+    assert "| breathing off | behaviour-cloned | 0.0 % [0-66] | 0 | 0 | 1 | 0 | 0 | 1 |" in md
+    assert "| breathing off | behaviour-cloned | — | — | — | 0/2 (0.0 %) |" in md
     assert "Breathing on: not available" in md
+    assert "Starts beyond training: not available" in md
+    assert (tmp_path / "report" / "success_vs_start_distance.png").stat().st_size > 5000
     # The Rust step failed: its reason is reported, not hidden.
     assert "Not available: us-runtime exited 1: not implemented" in md
     # Timings: per stage and the sum; commands without the machine's absolute path.
@@ -167,24 +179,34 @@ def test_report_says_when_nothing_overshoots(tmp_path):
     assert not (out / "bc_overshoot.png").exists()
 
 
-def test_verdict_says_when_optimized_is_not_better():
-    """Equal success: more overshoot and farther is 'worse', a trade-off is 'not clearly
-    better', never a flattering default."""
-    pre = {"success_rate": 0.5, "overshoot_rate": 0.0, "mean_final_distance_m": 0.01}
-    worse = {**pre, "overshoot_rate": 0.5, "mean_final_distance_m": 0.02}
-    mixed = {**pre, "overshoot_rate": 0.5, "mean_final_distance_m": 0.005}
-    assert "**worse than**" in report.verdict({"pre-trained": pre, "optimized": worse})
-    assert "**not clearly better than**" in report.verdict({"pre-trained": pre, "optimized": mixed})
-    assert "**no different from**" in report.verdict({"pre-trained": pre, "optimized": pre})
-    none = {**pre, "success_rate": 0.0}
-    assert "neither reaches" in report.verdict({"pre-trained": none, "optimized": none})
+def test_verdict_is_the_paired_test_not_the_rates():
+    """Better or worse only where McNemar's exact test says so on the same scans."""
+
+    def ev(pre_ok: list[bool], opt_ok: list[bool]) -> dict:
+        pre = [_episode(1000 + i, ok, False, 0.01, [0.1, 0.9]) for i, ok in enumerate(pre_ok)]
+        opt = [_episode(1000 + i, ok, False, 0.01, [0.1, 0.9]) for i, ok in enumerate(opt_ok)]
+        return {
+            "policies": {"pre-trained": {"summary": _summary(pre)},
+                         "optimized": {"summary": _summary(opt)}},
+            "pairs": {"pre-trained vs optimized": evaluate.compare(pre, opt)},
+        }  # fmt: skip
+
+    assert "**better than**" in report.verdict(ev([False] * 12, [True] * 10 + [False] * 2))
+    assert "**worse than**" in report.verdict(ev([True] * 12, [False] * 12))
+    # +1 scan of 20 is noise.
+    assert "**not distinguishable from**" in report.verdict(
+        ev([True] * 12 + [False] * 8, [True] * 13 + [False] * 7)
+    )
 
 
 @pytest.mark.parametrize("scale", ["default", "paper"])
 def test_demo_scale_configs_load(scale):
     """Both shipped scale configs have every table; paper scale records 100 demonstrations."""
     cfg = demo.load_scale(ROOT / "configs" / "demo" / f"{scale}.toml")
-    assert all(int(s) >= 1000 for s in cfg["eval"]["phantom_seeds"])
+    ev = evaluate.EvalConfig(**cfg["eval"])
+    assert len(ev.scan_list()) >= 200 and all(p >= 1000 for p, _ in ev.scan_list())
+    for table in ("eval_far", "eval_breathing"):
+        evaluate.EvalConfig(**{**cfg["eval"], **cfg.get(table, {})})
     if scale == "paper":
         assert cfg["record"]["demos"] == 100
 

@@ -141,7 +141,7 @@ def test_post_opt_eval_and_export(trained, sim_config, tmp_path):
             max_steps=4,
             sim_config=sim_config,
             out=str(tmp_path / "ev"),
-            video=True,
+            video_scans=1,
         )
     )
     saved = json.loads((tmp_path / "ev" / "eval.json").read_text())

@@ -224,7 +224,9 @@ fn simulate(cfg: &Config, seed: u64, k: u32) -> Result<Demo, EnvError> {
     let mut samples = Vec::new();
     let mut held = 0u32;
     let outcome = loop {
-        let action = hand.action_for(&env.probe_in_base(), &env.standard_plane_in_base());
+        let visible = Some(env.errors().kidney_visible_fraction);
+        let action =
+            hand.action_for_view(&env.probe_in_base(), &env.standard_plane_in_base(), visible);
         let before = *env.controller().counters();
         let r = env.step(&action)?;
         let rec = r

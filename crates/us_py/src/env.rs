@@ -15,6 +15,7 @@ use us_core::config::Config;
 use us_core::controller::ActionStatus;
 use us_core::{Action, Observation, IMAGE_SIZE};
 use us_sim::env::{Env, EnvError, EnvSnapshot, StartPose, StepResult};
+use us_sim::scene::base_to_world;
 use us_sim::sonographer::{expert_action, ExpertParams};
 
 use crate::convert::{check_seed, f64_array};
@@ -25,9 +26,10 @@ use crate::errors::{config_error, runtime_error, value_error};
 pub fn env_error(e: EnvError) -> PyErr {
     match e {
         EnvError::Config(c) => config_error(c),
-        EnvError::Unreachable(_) | EnvError::NonFiniteStart(_) | EnvError::Controller(_) => {
-            value_error(e.to_string())
-        }
+        EnvError::Unreachable(_)
+        | EnvError::NonFiniteStart(_)
+        | EnvError::Controller(_)
+        | EnvError::SnapshotConfig(_) => value_error(e.to_string()),
         _ => runtime_error(e),
     }
 }
@@ -187,7 +189,41 @@ fn truth_dict<'py>(py: Python<'py>, env: &Env) -> PyResult<Bound<'py, PyDict>> {
     d.set_item("kidney_visible_fraction", e.kidney_visible_fraction)?;
     d.set_item("normal_force_n", env.contact_state().normal_force_n)?;
     d.set_item("contact_fraction", env.contact_state().contact_fraction)?;
+    d.set_item(
+        "target_in_probe_m",
+        PyArray1::from_slice(py, &target_in_probe_m(env)),
+    )?;
     Ok(d)
+}
+
+/// The probe pose in `base` from Python's position (3,) and unit orientation `[w,x,y,z]` (4,).
+fn pose_in_base(
+    position: &Bound<'_, PyAny>,
+    orientation: &Bound<'_, PyAny>,
+) -> PyResult<nalgebra::Isometry3<f64>> {
+    let (p, _) = f64_array(position, "start_pose position", &[Some(3)])?;
+    let (o, _) = f64_array(
+        orientation,
+        "start_pose orientation [w, x, y, z]",
+        &[Some(4)],
+    )?;
+    let q = us_core::quat::from_wxyz([o[0], o[1], o[2], o[3]]).ok_or_else(|| {
+        value_error(format!(
+            "start_pose orientation {o:?}: expected a finite quaternion [w, x, y, z] of non-zero norm"
+        ))
+    })?;
+    Ok(nalgebra::Isometry3::from_parts(
+        nalgebra::Translation3::new(p[0], p[1], p[2]),
+        q,
+    ))
+}
+
+/// Where the standard-plane position lies in the probe frame now, m: +x along the
+/// array (image columns), +y across the image plane, +z along the beam.
+pub fn target_in_probe_m(env: &Env) -> [f64; 3] {
+    let t = env.probe_in_base().inverse() * env.standard_plane_in_base().translation.vector;
+    let t = nalgebra::Point3::from(t);
+    [t.x, t.y, t.z]
 }
 
 /// Position (3,) and orientation (4,) `[w,x,y,z]` of an isometry.
@@ -244,19 +280,27 @@ impl PyEnv {
     }
 
     /// Starts an episode on phantom `phantom_seed` at a start pose drawn from
-    /// `start_seed`; returns the first observation dict (image uint8 (224,224),
+    /// `start_seed` (within the config's `[start]` ranges), or at `start_pose` =
+    /// (position (3,), orientation [w,x,y,z] (4,)) of the probe frame in `base`
+    /// when given; returns the first observation dict (image uint8 (224,224),
     /// orientation (4,), wrench (6,), position (3,), time_ns).
+    #[pyo3(signature = (phantom_seed, start_seed = 0, start_pose = None))]
     fn reset<'py>(
         &mut self,
         py: Python<'py>,
         phantom_seed: i128,
         start_seed: i128,
+        start_pose: Option<(Bound<'py, PyAny>, Bound<'py, PyAny>)>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let phantom_seed = check_seed("phantom_seed", phantom_seed).map_err(value_error)?;
         let start_seed = check_seed("start_seed", start_seed).map_err(value_error)?;
+        let start = match start_pose {
+            None => StartPose::Sampled { seed: start_seed },
+            Some((p, o)) => StartPose::InWorld(base_to_world(&pose_in_base(&p, &o)?)),
+        };
         let env = &mut self.inner;
         let obs = py
-            .detach(|| env.reset(phantom_seed, StartPose::Sampled { seed: start_seed }))
+            .detach(|| env.reset(phantom_seed, start))
             .map_err(env_error)?;
         obs_dict(py, obs)
     }
@@ -274,13 +318,9 @@ impl PyEnv {
         Ok((obs_dict(py, r.observation)?, info_dict(py, &info)?))
     }
 
-    /// Re-times the control period, Hz (must divide the servo rate).
+    /// Re-times the control period, Hz: the rules of `sim.control_rate_hz` apply
+    /// (in [0.1, 1000], dividing the servo rate); anything else is a `ValueError`.
     fn set_control_rate_hz(&mut self, hz: f64) -> PyResult<()> {
-        if !hz.is_finite() || hz <= 0.0 {
-            return Err(value_error(format!(
-                "control rate must be a positive finite number of Hz, got {hz}"
-            )));
-        }
         self.inner.set_control_rate_hz(hz).map_err(env_error)
     }
 
@@ -296,7 +336,8 @@ impl PyEnv {
         }
     }
 
-    /// Restores a snapshot of this or another env with the same config.
+    /// Restores a snapshot of this or another env with the same config (another
+    /// config is a `ValueError` naming the sections that differ).
     fn restore(&mut self, py: Python<'_>, snapshot: &Bound<'_, PyEnvSnapshot>) -> PyResult<()> {
         let snap = &snapshot.get().inner;
         let env = &mut self.inner;
@@ -568,13 +609,9 @@ impl PyVecEnv {
             .into_pyarray(py))
     }
 
-    /// Re-times the control period of every env, Hz.
+    /// Re-times the control period of every env, Hz (the rules of `sim.control_rate_hz`;
+    /// the envs share one config, so either all accept the rate or none does).
     fn set_control_rate_hz(&mut self, hz: f64) -> PyResult<()> {
-        if !hz.is_finite() || hz <= 0.0 {
-            return Err(value_error(format!(
-                "control rate must be a positive finite number of Hz, got {hz}"
-            )));
-        }
         for e in &mut self.envs {
             e.set_control_rate_hz(hz).map_err(env_error)?;
         }
@@ -604,6 +641,22 @@ impl PyVecEnv {
             col(&|e| e.errors().centroid_offset_mm()),
         )?;
         d.set_item("normal_force_n", col(&|e| e.contact_state().normal_force_n))?;
+        d.set_item(
+            "contact_fraction",
+            col(&|e| e.contact_state().contact_fraction),
+        )?;
+        d.set_item("out_of_plane_m", col(&|e| e.errors().out_of_plane_m))?;
+        d.set_item(
+            "kidney_visible_fraction",
+            col(&|e| e.errors().kidney_visible_fraction),
+        )?;
+        let targets: Vec<f64> = self.envs.iter().flat_map(target_in_probe_m).collect();
+        d.set_item(
+            "target_in_probe_m",
+            Array2::from_shape_vec((self.envs.len(), 3), targets)
+                .map_err(|e| runtime_error(format!("stacking: {e}")))?
+                .into_pyarray(py),
+        )?;
         Ok(d)
     }
 

@@ -25,8 +25,8 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use us_core::config::{Config, ConfigError};
 use us_core::controller::{
-    axial_force_n, force_in_probe, ActionOutcome, CartesianController, ControllerCounters,
-    ControllerError, ControllerState, Joints, ProbeKinematics,
+    axial_force_n, ActionOutcome, CartesianController, ControllerCounters, ControllerError,
+    ControllerState, Joints, ProbeKinematics,
 };
 use us_core::quat;
 use us_core::robot::Robot;
@@ -41,14 +41,6 @@ use crate::phantom::{Breathing, Phantom, PhantomError};
 use crate::scene::{base_to_world, world_to_base};
 use crate::ultrasound::{RenderError, Renderer, IMAGE_PIXELS};
 
-/// Inner and outer radius of the start annulus around the standard position, m
-/// (the reference method starts 1-3 cm from the target).
-pub const START_ANNULUS_M: (f64, f64) = (0.01, 0.03);
-/// Range of the start's orientation perturbation from the standard plane, rad (1-5 deg).
-pub const START_TILT_RAD: (f64, f64) = (
-    1.0 * std::f64::consts::PI / 180.0,
-    5.0 * std::f64::consts::PI / 180.0,
-);
 /// Smallest face fraction in contact for a usable image (label needs it).
 pub const CONTACT_OK_FRACTION: f64 = 0.5;
 /// Smallest normal force for a usable image (label needs it), N.
@@ -87,6 +79,12 @@ pub enum EnvError {
     /// `step` before `reset`.
     #[error("the env has no episode: call reset(phantom_seed, start) first")]
     NotReset,
+    /// A snapshot taken under another config (the sections that differ).
+    #[error(
+        "the snapshot was taken by an env with another config (it differs in {0}): expected a \
+         snapshot of an env with this env's config"
+    )]
+    SnapshotConfig(String),
 }
 
 /// Where an episode starts.
@@ -186,6 +184,8 @@ enum RenderAt {
 /// Everything needed to continue an episode bit-identically.
 #[derive(Clone, Debug)]
 pub struct EnvSnapshot {
+    // The config it was taken under: its state means nothing under another one.
+    config: Config,
     phantom_seed: u64,
     controller: ControllerState,
     control_rate_hz: f64,
@@ -260,13 +260,14 @@ impl Env {
             &cfg.contact,
             cfg.sim.seed,
         )?;
-        let controller = CartesianController::new(
+        let mut controller = CartesianController::new(
             &cfg.controller,
             cfg.sim.control_rate_hz,
             cfg.sim.servo_rate_hz,
             HOME_JOINTS,
             &robot,
         )?;
+        controller.set_face_reach_m(contact.face_reach_m());
         let ground_truth = GroundTruth::new(&phantom, &cfg.probe);
         let pose = robot.probe_in_base(&HOME_JOINTS);
         let errors = ground_truth.errors(&phantom, &base_to_world(&pose), 0.0);
@@ -304,7 +305,12 @@ impl Env {
     }
 
     /// Re-times the control period (e.g. to the sample rate, for a hand-guiding sonographer).
+    /// The rate must pass the config's own rules for `sim.control_rate_hz` (range and
+    /// division of the servo rate): 1e-4 Hz divides it, but one step would last hours.
     pub fn set_control_rate_hz(&mut self, hz: f64) -> Result<(), EnvError> {
+        let mut cfg = self.cfg.clone();
+        cfg.sim.control_rate_hz = hz;
+        cfg.validate()?;
         self.controller.set_control_rate_hz(hz)?;
         Ok(())
     }
@@ -352,10 +358,7 @@ impl Env {
         for _ in 0..SETTLE_TICKS {
             self.contact.step(&world, dt);
         }
-        self.force_in_probe = force_in_probe(
-            &self.contact.last_state().measured_wrench,
-            &self.ft_in_probe,
-        );
+        self.force_in_probe = self.ft_in_probe * self.contact.tared_force();
         self.tick = 0;
         self.last_sample_pose = pose;
         self.has_episode = true;
@@ -396,7 +399,8 @@ impl Env {
         let t1 = (x - n * x.dot(&n)).normalize();
         let t2 = n.cross(&t1);
         // Uniform over the annulus area, not over its radius.
-        let (r0, r1) = START_ANNULUS_M;
+        let st = &self.cfg.start;
+        let (r0, r1) = (st.distance_min_m, st.distance_max_m);
         let r = (r0 * r0 + rng.random::<f64>() * (r1 * r1 - r0 * r0)).sqrt();
         let phi = rng.random_range(0.0..std::f64::consts::TAU);
         let mut p = s + (t1 * phi.cos() + t2 * phi.sin()) * r;
@@ -411,7 +415,7 @@ impl Env {
                 break u;
             }
         };
-        let tilt = rng.random_range(START_TILT_RAD.0..START_TILT_RAD.1);
+        let tilt = st.tilt_min_rad + rng.random::<f64>() * (st.tilt_max_rad - st.tilt_min_rad);
         let rot = UnitQuaternion::from_axis_angle(&axis, tilt) * std.rotation;
         // Pressed in along the beam to the indentation of the force setpoint.
         let depth =
@@ -504,7 +508,9 @@ impl Env {
             let q = self.controller.servo(&self.force_in_probe, &self.robot);
             let pose = self.robot.probe_in_base(&q);
             let state = self.contact.step(&base_to_world(&pose), dt);
-            self.force_in_probe = force_in_probe(&state.measured_wrench, &self.ft_in_probe);
+            // The controller reads the tared sensor (zeroed in air at reset), as a real
+            // force loop does: a bias of either sign cannot hide force from the limit.
+            self.force_in_probe = self.ft_in_probe * self.contact.tared_force();
             max_normal = max_normal.max(state.normal_force_n);
             max_axial = max_axial.max(axial_force_n(&state.true_wrench, &self.ft_in_probe));
             self.tick += 1;
@@ -682,6 +688,7 @@ impl Env {
     /// Everything needed to continue this episode bit-identically.
     pub fn snapshot(&self) -> EnvSnapshot {
         EnvSnapshot {
+            config: self.cfg.clone(),
             phantom_seed: self.phantom.seed(),
             controller: self.controller.state(),
             control_rate_hz: self.controller.control_rate_hz(),
@@ -696,8 +703,32 @@ impl Env {
         }
     }
 
-    /// Continues from `snap` (reloading its phantom if another one is loaded).
+    /// Continues from `snap` (reloading its phantom if another one is loaded);
+    /// a snapshot of an env with another config is an error naming the sections that differ.
     pub fn restore(&mut self, snap: &EnvSnapshot) -> Result<(), EnvError> {
+        if snap.config != self.cfg {
+            let (a, b) = (&snap.config, &self.cfg);
+            let differ: Vec<&str> = [
+                ("[sim]", a.sim != b.sim),
+                ("[phantom]", a.phantom != b.phantom),
+                ("[probe]", a.probe != b.probe),
+                ("[contact]", a.contact != b.contact),
+                ("[controller]", a.controller != b.controller),
+                ("[sonographer]", a.sonographer != b.sonographer),
+                ("[logging]", a.logging != b.logging),
+                ("[policy]", a.policy != b.policy),
+                ("[start]", a.start != b.start),
+            ]
+            .into_iter()
+            .filter_map(|(name, differs)| differs.then_some(name))
+            .collect();
+            let differ = if differ.is_empty() {
+                "a section not listed here".to_string()
+            } else {
+                differ.join(", ")
+            };
+            return Err(EnvError::SnapshotConfig(differ));
+        }
         if snap.phantom_seed != self.phantom.seed() {
             self.load_phantom(snap.phantom_seed)?;
         }

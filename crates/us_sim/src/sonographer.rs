@@ -131,6 +131,31 @@ pub const HOLD_EXIT: (f64, f64) = (0.0025, 0.05);
 pub const MAX_HESITATION_STEPS: u32 = 5;
 /// Range of how far an overshooting scan passes the target, m.
 pub const OVERSHOOT_RANGE_M: (f64, f64) = (0.004, 0.010);
+/// A search starts only when the target lies at least this far across the image plane, m
+/// (closer, the section barely changes with the side and a sonographer just centres it).
+pub const SEARCH_MIN_OFFSET_M: f64 = 0.003;
+/// A searching hand turns back once the kidney's section has shrunk by this fraction of the
+/// standard plane's area below the largest it saw on the way (or once it is gone).
+pub const SEARCH_SHRINK: f64 = 0.15;
+/// Longest wrong-way sweep before the hand turns back regardless, m.
+pub const SEARCH_MAX_M: f64 = 0.015;
+
+/// Where a scan is in its search across the image plane (see [`Sonographer::action_for_view`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Search {
+    /// This scan does not search (or has not been shown an image yet).
+    Off,
+    /// It will search when first shown the image with the target across the plane.
+    Pending,
+    /// Sweeping the wrong way along `dir` (base) from `from`, the largest section seen `best`.
+    Sweeping {
+        dir: Vector3<f64>,
+        from: Vector3<f64>,
+        best: f64,
+    },
+    /// Turned back: it goes to the target like any scan.
+    Done,
+}
 
 /// One simulated sonographer in one episode (see the module docs).
 #[derive(Clone, Debug)]
@@ -152,6 +177,7 @@ pub struct Sonographer {
     hesitation_left: u32,
     /// Holding still at the (perceived) target.
     holding: bool,
+    search: Search,
     steps: u64,
 }
 
@@ -172,6 +198,12 @@ impl Sonographer {
         } else {
             0.0
         };
+        // Drawn only when enabled, so a config without searches keeps every other draw.
+        let search = if cfg.search_probability > 0.0 && rng.random_bool(cfg.search_probability) {
+            Search::Pending
+        } else {
+            Search::Off
+        };
         Self {
             cfg: cfg.clone(),
             params,
@@ -183,6 +215,7 @@ impl Sonographer {
             overshoot_done: false,
             hesitation_left: 0,
             holding: false,
+            search,
             steps: 0,
         }
     }
@@ -216,12 +249,42 @@ impl Sonographer {
 
     /// The hand's next action for the probe at `probe` (probe in `base`),
     /// the true standard plane being `target` (probe frame in `base`).
-    /// Any pose is a valid input.
+    /// Any pose is a valid input. A hand shown no image never searches.
     pub fn action_for(&mut self, probe: &Isometry3<f64>, target: &Isometry3<f64>) -> Action {
+        self.action_for_view(probe, target, None)
+    }
+
+    /// True while this scan sweeps the wrong way across the image plane.
+    pub fn is_searching(&self) -> bool {
+        matches!(self.search, Search::Sweeping { .. })
+    }
+
+    /// [`Sonographer::action_for`] for a hand that also watches the image: `visible` is the
+    /// kidney's section in it as a fraction of the standard plane's (ground truth's
+    /// `kidney_visible_fraction`). A searching scan (`sonographer.search_probability`)
+    /// whose target lies across the image plane first sweeps the wrong way across it, and
+    /// turns back when the section has shrunk by [`SEARCH_SHRINK`] (or after
+    /// [`SEARCH_MAX_M`]): what it then does is decided by what the image showed, as a
+    /// sonographer who cannot tell the side from one frame finds it by moving.
+    pub fn action_for_view(
+        &mut self,
+        probe: &Isometry3<f64>,
+        target: &Isometry3<f64>,
+        visible: Option<f64>,
+    ) -> Action {
         self.steps += 1;
         let perceived = self.perceived_target(target);
         let mut aim = perceived;
-        if self.overshoot_m > 0.0 && !self.overshoot_done {
+        if let Some(v) = visible {
+            self.update_search(probe, &perceived, v);
+        }
+        if let Search::Sweeping { dir, .. } = self.search {
+            // Keep correcting along the array and in rotation; across the plane, go the wrong way.
+            let across = probe.rotation * Vector3::y();
+            let e = perceived.translation.vector - probe.translation.vector;
+            aim.translation.vector =
+                probe.translation.vector + (e - across * e.dot(&across)) + dir * SEARCH_MAX_M;
+        } else if self.overshoot_m > 0.0 && !self.overshoot_done {
             let axis = probe.rotation * Vector3::z();
             let dir = *self.overshoot_dir.get_or_insert_with(|| {
                 let e = perceived.translation.vector - probe.translation.vector;
@@ -267,6 +330,37 @@ impl Sonographer {
         };
         let ideal = expert_action(probe, &aim, &params);
         self.with_tremor(probe, ideal)
+    }
+
+    /// Starts, follows and ends the search from the section `visible` in the image now.
+    fn update_search(&mut self, probe: &Isometry3<f64>, perceived: &Isometry3<f64>, visible: f64) {
+        let p = probe.translation.vector;
+        match self.search {
+            Search::Pending => {
+                let across = probe.rotation * Vector3::y();
+                let e_y = (perceived.translation.vector - p).dot(&across);
+                self.search = if e_y.abs() >= SEARCH_MIN_OFFSET_M {
+                    Search::Sweeping {
+                        dir: across * -e_y.signum(),
+                        from: p,
+                        best: visible,
+                    }
+                } else {
+                    Search::Done
+                };
+            }
+            Search::Sweeping { dir, from, best } => {
+                let best = best.max(visible);
+                let shrunk = visible < best - SEARCH_SHRINK || visible <= 0.0;
+                let too_far = (p - from).norm() >= SEARCH_MAX_M;
+                self.search = if shrunk || too_far {
+                    Search::Done
+                } else {
+                    Search::Sweeping { dir, from, best }
+                };
+            }
+            Search::Off | Search::Done => {}
+        }
     }
 
     /// Adds hand tremor: translation noise across the probe axis and a small random rotation.

@@ -7,7 +7,7 @@ use rand_chacha::ChaCha8Rng;
 use us_core::config::Config;
 use us_core::controller::axial_force_n;
 use us_core::{quat, Action};
-use us_sim::env::{Env, EnvError, StartPose, START_ANNULUS_M, START_TILT_RAD};
+use us_sim::env::{Env, EnvError, StartPose};
 use us_sim::ground_truth::standard_plane;
 use us_sim::phantom::{Phantom, Tissue};
 use us_sim::sonographer::Sonographer;
@@ -27,6 +27,9 @@ fn ordinary(rng: &mut impl Rng) -> Action {
 #[test]
 fn sampled_starts_are_on_the_skin_in_the_annulus_with_a_few_degrees_of_tilt() {
     let mut env = env();
+    let st = env.config().start.clone();
+    let (d0, d1) = (st.distance_min_m, st.distance_max_m);
+    let (t0, t1) = (st.tilt_min_rad, st.tilt_max_rad);
     for seed in 0..6 {
         env.reset(3, StartPose::Sampled { seed }).unwrap();
         let std = standard_plane(env.phantom(), 0.0);
@@ -34,13 +37,13 @@ fn sampled_starts_are_on_the_skin_in_the_annulus_with_a_few_degrees_of_tilt() {
         let e = env.errors();
         // Tangential distance: the annulus, give or take the press along a tilted beam.
         assert!(
-            e.distance_m > START_ANNULUS_M.0 - 2e-3 && e.distance_m < START_ANNULUS_M.1 + 2e-3,
+            e.distance_m > d0 - 2e-3 && e.distance_m < d1 + 2e-3,
             "seed {seed}: start {} m from the standard position",
             e.distance_m
         );
         let angle = p.rotation.angle_to(&std.rotation);
         assert!(
-            angle > START_TILT_RAD.0 - 1e-6 && angle < START_TILT_RAD.1 + 1e-6,
+            angle > t0 - 1e-6 && angle < t1 + 1e-6,
             "seed {seed}: tilt {angle} rad"
         );
         let c = env.contact_state();
@@ -52,6 +55,29 @@ fn sampled_starts_are_on_the_skin_in_the_annulus_with_a_few_degrees_of_tilt() {
         );
         assert_eq!(env.time_ns(), 0);
     }
+}
+
+#[test]
+fn the_start_annulus_and_tilt_come_from_the_config() {
+    // Starts beyond the training range (issue #13): 4-5 cm and 8-10 deg.
+    let mut cfg = Config::default();
+    cfg.start.distance_min_m = 0.04;
+    cfg.start.distance_max_m = 0.05;
+    cfg.start.tilt_min_rad = 8f64.to_radians();
+    cfg.start.tilt_max_rad = 10f64.to_radians();
+    let mut env = Env::new(&cfg).unwrap();
+    for seed in 0..4 {
+        env.reset(3, StartPose::Sampled { seed }).unwrap();
+        let std = standard_plane(env.phantom(), 0.0);
+        let d = env.errors().distance_m;
+        assert!(d > 0.04 - 2e-3 && d < 0.05 + 2e-3, "seed {seed}: {d} m");
+        let angle = env.probe_in_world().rotation.angle_to(&std.rotation);
+        assert!(angle > 8f64.to_radians() - 1e-6 && angle < 10f64.to_radians() + 1e-6);
+    }
+    let mut bad = Config::default();
+    bad.start.distance_max_m = 0.005; // below distance_min_m
+    let msg = bad.validate().unwrap_err().to_string();
+    assert!(msg.contains("start.distance_max_m"), "{msg}");
 }
 
 #[test]

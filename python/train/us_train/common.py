@@ -66,6 +66,26 @@ def config_from_dict(cls: type[T], data: dict[str, Any], origin: str = "<dict>")
     return cls(**kwargs)
 
 
+def to_toml(d: dict[str, Any]) -> str:
+    """TOML of a two-level table of scalars and lists (enough for a sim config)."""
+
+    def val(v: Any) -> str:
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, str):
+            return json.dumps(v)
+        if isinstance(v, list):
+            return "[" + ", ".join(val(x) for x in v) + "]"
+        return repr(v)
+
+    parts = []
+    for section, table in d.items():
+        parts.append(f"[{section}]")
+        parts += [f"{k} = {val(v)}" for k, v in table.items()]
+        parts.append("")
+    return "\n".join(parts)
+
+
 def to_jsonable(obj: Any) -> Any:
     """Dataclasses, paths and numpy scalars -> plain JSON values."""
     if dataclasses.is_dataclass(obj) and not isinstance(obj, type):

@@ -27,6 +27,8 @@ from typing import Any
 
 import numpy as np
 
+from us_train import common
+
 try:
     import tomllib
 except ModuleNotFoundError:  # Python 3.10
@@ -38,6 +40,9 @@ STAGES = ["record", "inspect", "bc", "quality", "post_opt", "export", "eval", "r
 REQUIRED = ["scale", "out", "report", "sim_config", "sim_config_breathing"]
 #: Tables of the scale config, one per stage that takes a config.
 TABLES = ["record", "bc", "quality", "post_opt", "export", "eval", "rust_eval"]
+#: Optional tables: keys over [eval] for the evaluation beyond the training starts and the
+#: breathing one.
+OPTIONAL_TABLES = ["eval_far", "eval_breathing"]
 
 
 def load_scale(path: str | os.PathLike) -> dict[str, Any]:
@@ -45,11 +50,11 @@ def load_scale(path: str | os.PathLike) -> dict[str, Any]:
     with open(path, "rb") as f:
         cfg = tomllib.load(f)
     missing = [k for k in REQUIRED + TABLES if k not in cfg]
-    unknown = sorted(set(cfg) - set(REQUIRED) - set(TABLES))
+    unknown = sorted(set(cfg) - set(REQUIRED) - set(TABLES) - set(OPTIONAL_TABLES))
     if missing or unknown:
         raise ValueError(
             f"demo config {path}: missing keys/tables {missing}, unknown keys {unknown}; "
-            f"expected keys {REQUIRED} and tables {TABLES}"
+            f"expected keys {REQUIRED}, tables {TABLES} and optionally {OPTIONAL_TABLES}"
         )
     if int(cfg["record"].get("demos", 0)) < 2:
         raise ValueError(f"demo config {path}: record.demos must be >= 2 (train and val split)")
@@ -99,27 +104,7 @@ def rust_session_config(sim_config: str, models: Path, logs: Path, rust: dict[st
         "episodes": int(rust["episodes"]),
     }
     out["logging"] = {"dir": str(logs)}
-    return _to_toml(out)
-
-
-def _to_toml(d: dict[str, Any]) -> str:
-    """TOML of a two-level table of scalars and lists (enough for a sim config)."""
-
-    def val(v: Any) -> str:
-        if isinstance(v, bool):
-            return "true" if v else "false"
-        if isinstance(v, str):
-            return json.dumps(v)
-        if isinstance(v, list):
-            return "[" + ", ".join(val(x) for x in v) + "]"
-        return repr(v)
-
-    parts = []
-    for section, table in d.items():
-        parts.append(f"[{section}]")
-        parts += [f"{k} = {val(v)}" for k, v in table.items()]
-        parts.append("")
-    return "\n".join(parts)
+    return common.to_toml(out)
 
 
 def rust_scan_metrics(log: Path) -> list[dict[str, Any]]:
@@ -272,22 +257,27 @@ class Pipeline:
         self.sh("export", [self.us_train, "export", "--config", self.write_config("export", c)])
 
     def eval(self) -> None:
-        """Closed-loop evaluation, breathing off and on, same phantoms and start poses."""
+        """Closed-loop evaluation on the same held-out scans for every policy: breathing off
+        (the main comparison), starts beyond the training range, and breathing on."""
         policies = {
             "pre-trained": str(self.out / "bc" / "best"),
             "optimized": str(self.out / "post_opt" / "final"),
             "sonographer": "",
         }
-        for tag, sim in (("off", "sim_config"), ("on", "sim_config_breathing")):
+        runs = (
+            ("eval_breathing_off", "sim_config", {}),
+            ("eval_far", "sim_config", self.cfg.get("eval_far", {})),
+            ("eval_breathing_on", "sim_config_breathing", self.cfg.get("eval_breathing", {})),
+        )
+        for name, sim, overrides in runs:
             c = {
                 **self.cfg["eval"],
+                **overrides,
                 "policies": policies,
                 "quality_checkpoint": str(self.out / "quality" / "best"),
                 "sim_config": self.cfg[sim],
-                "out": str(self.out / f"eval_breathing_{tag}"),
-                "video": True,
+                "out": str(self.out / name),
             }
-            name = f"eval_breathing_{tag}"
             self.sh("eval", [self.us_train, "eval", "--config", self.write_config(name, c)])
 
     def rust_eval(self) -> None:

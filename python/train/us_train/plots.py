@@ -77,3 +77,37 @@ def plot_confidence(
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
+
+
+def plot_success_vs_start(
+    path: str | os.PathLike, scans: dict[str, list[tuple[float, bool]]], bin_m: float = 0.005
+) -> None:
+    """Success rate with 95 % Wilson intervals per start-distance bin, one line per policy."""
+    from us_train.stats import wilson_interval
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for i, (name, pts) in enumerate(scans.items()):
+        d = np.array([p[0] for p in pts])
+        ok = np.array([p[1] for p in pts], bool)
+        edges = np.arange(np.floor(d.min() / bin_m) * bin_m, d.max() + bin_m, bin_m)
+        xs, ys, lo, hi = [], [], [], []
+        for a, b in zip(edges[:-1], edges[1:], strict=True):
+            m = (d >= a) & (d < b)
+            if m.sum() < 3:
+                continue
+            k, n = int(ok[m].sum()), int(m.sum())
+            w = wilson_interval(k, n)
+            xs.append(1e3 * (a + b) / 2)
+            ys.append(k / n)
+            lo.append(k / n - w[0])
+            hi.append(w[1] - k / n)
+        ax.errorbar(xs, ys, yerr=[lo, hi], color=f"C{i}", marker="o", capsize=3, label=name)
+    ax.axvspan(10, 30, color="gray", alpha=0.12, label="training starts")
+    ax.set_ylim(-0.02, 1.02)
+    ax.set_xlabel("start distance from the standard position (mm)")
+    ax.set_ylabel("success rate")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)

@@ -37,7 +37,7 @@ POLICY_LABEL = {
     "sonographer": "sonographer (reference)",
 }
 #: Files of the report directory this generator writes (and removes before writing).
-OWNED_PREFIXES = ("bc_", "confidence_", "optimized_")
+OWNED_PREFIXES = ("bc_", "confidence_", "optimized_", "success_")
 #: Frames in an image strip.
 STRIP_FRAMES = 8
 
@@ -324,88 +324,190 @@ def post_opt_section(run: Path) -> list[Block]:
     return blocks
 
 
-def _row(tag: str, name: str, s: dict[str, Any]) -> list[str]:
+#: The evaluations of a run: tag -> (directory under the run, label in the tables).
+EVALS = {
+    "off": ("eval_breathing_off", "breathing off"),
+    "far": ("eval_far", "starts beyond training"),
+    "on": ("eval_breathing_on", "breathing on"),
+}
+#: Failure modes of the taxonomy, as the eval names them, with their column titles.
+FAILURE_LABEL = {
+    "lost_contact": "lost contact",
+    "passed_it": "found it, passed it",
+    "drifted_off": "drifted off",
+    "oscillated": "oscillated",
+    "never_found": "never found it",
+    "stopped_short": "stopped short",
+}
+
+
+def ci(s: dict[str, Any]) -> str:
+    """Success rate with its 95 % Wilson interval."""
+    lo, hi = s.get("success_ci95") or (None, None)
+    if lo is None:
+        return pct(s.get("success_rate"))
+    return f"{pct(s.get('success_rate'))} [{100 * lo:.0f}-{100 * hi:.0f}]"
+
+
+def _row(label: str, name: str, s: dict[str, Any]) -> list[str]:
     """One row of the comparison table."""
+    deg = 180.0 / np.pi
     return [
-        tag,
+        label,
         POLICY_LABEL.get(name, name),
         str(s.get("episodes", "—")),
-        pct(s.get("success_rate")),
+        ci(s),
         pct(s.get("overshoot_rate")),
+        num(s.get("median_final_distance_m"), ".1f", 1e3),
+        num(s.get("median_final_angle_rad"), ".1f", deg),
         num(s.get("mean_final_distance_m"), ".1f", 1e3),
-        num(s.get("mean_final_angle_rad"), ".1f", 180.0 / np.pi),
         num(s.get("mean_steps_to_target"), ".1f"),
         num(s.get("max_peak_force_n"), ".1f"),
         num(s.get("mean_final_q"), ".2f"),
     ]
 
 
-def verdict(summaries: dict[str, dict[str, Any]]) -> str:
-    """One sentence comparing the optimized policy with the pre-trained one."""
-    pre, opt = summaries.get("pre-trained"), summaries.get("optimized")
+def _ordered(pols: dict[str, Any]) -> list[str]:
+    return [*[p for p in POLICY_ORDER if p in pols], *[p for p in pols if p not in POLICY_ORDER]]
+
+
+def verdict(ev: dict[str, Any]) -> str:
+    """One sentence comparing the optimized policy with the pre-trained one on the same scans."""
+    pols = ev["policies"]
+    pre, opt = pols.get("pre-trained"), pols.get("optimized")
     if pre is None or opt is None:
         return "The comparison needs both the pre-trained and the optimized policy."
-    ds = float(opt["success_rate"]) - float(pre["success_rate"])
-    do = float(opt["overshoot_rate"]) - float(pre["overshoot_rate"])
-    dd = float(opt["mean_final_distance_m"]) - float(pre["mean_final_distance_m"])
-    if ds != 0:
-        word = "better than" if ds > 0 else "worse than"
-    elif do == 0 and dd == 0:
-        word = "no different from"
-    elif do <= 0 and dd <= 0:
-        word = "better than"
-    elif do >= 0 and dd >= 0:
-        word = "worse than"
-    else:  # less overshoot but farther from the target, or the other way round
-        word = "not clearly better than"
-    neither = float(opt["success_rate"]) == 0 and float(pre["success_rate"]) == 0
+    pre, opt = pre["summary"], opt["summary"]
+    pair = (ev.get("pairs") or {}).get("pre-trained vs optimized")
+    if pair is None:
+        return "No paired comparison in this evaluation."
+    mc, d = pair["mcnemar"], pair["final_distance_diff_m"]
+    p = float(mc["p"])
+    if p < 0.05:
+        word = "better than" if mc["b_only"] > mc["a_only"] else "worse than"
+    else:
+        word = "not distinguishable from"
     return (
-        f"the post-optimized policy is **{word}** the behaviour-cloned one "
-        f"(success {pct(opt['success_rate'])} vs {pct(pre['success_rate'])}, overshoot "
-        f"{pct(opt['overshoot_rate'])} vs {pct(pre['overshoot_rate'])}, final distance "
-        f"{num(opt['mean_final_distance_m'], '.1f', 1e3)} vs "
-        f"{num(pre['mean_final_distance_m'], '.1f', 1e3)} mm)"
-        + ("; neither reaches and holds the target" if neither else "")
+        f"the post-optimized policy is **{word}** the behaviour-cloned one on the same scans "
+        f"(success {pct(opt['success_rate'])} vs {pct(pre['success_rate'])}; it alone succeeded "
+        f"on {mc['b_only']} scans, behaviour cloning alone on {mc['a_only']}: McNemar exact "
+        f"p = {p:.3g}; final distance behaviour-cloned minus post-optimized "
+        f"{1e3 * d['mean']:+.1f} mm, 95 % bootstrap interval [{1e3 * d['lo']:+.1f}, "
+        f"{1e3 * d['hi']:+.1f}])"
     )
 
 
 def comparison_section(evals: dict[str, dict[str, Any] | None]) -> list[Block]:
-    """The one table: every policy, breathing off and on, same phantoms and start poses."""
+    """The policies on the same held-out scans: rates with intervals, paired tests, the
+    failure taxonomy and success by the start's direction."""
     blocks: list[Block] = [Heading(2, "Closed loop: behaviour-cloned vs post-optimized")]
-    rows, notes = [], []
+    rows, pair_rows, fail_rows, side_rows, notes = [], [], [], [], []
     for tag, ev in evals.items():
+        label = EVALS.get(tag, (tag, tag))[1]
         if ev is None:
-            notes.append(f"Breathing {tag}: not available (eval.json missing).")
+            notes.append(f"{label[0].upper() + label[1:]}: not available (eval.json missing).")
             continue
         pols = ev["policies"]
-        for name in [
-            *[p for p in POLICY_ORDER if p in pols],
-            *[p for p in pols if p not in POLICY_ORDER],
-        ]:
-            rows.append(_row(tag, name, pols[name]["summary"]))
-        notes.append(
-            f"Breathing {tag}: " + verdict({k: v["summary"] for k, v in pols.items()}) + "."
-        )
+        for name in _ordered(pols):
+            s = pols[name]["summary"]
+            rows.append(_row(label, name, s))
+            fails = s.get("failures", {})
+            fail_rows.append(
+                [label, POLICY_LABEL.get(name, name), ci(s)]
+                + [str(fails.get(m, "—")) for m in FAILURE_LABEL]
+            )
+            sides = s.get("success_by_side", {})
+            side_rows.append(
+                [label, POLICY_LABEL.get(name, name)]
+                + [
+                    f"{sides[k]['successes']}/{sides[k]['n']} ({pct(sides[k]['rate'])})"
+                    if k in sides and sides[k]["n"]
+                    else "—"
+                    for k in ("+x", "-x", "+y", "-y")
+                ]
+            )
+        for pair, c in (ev.get("pairs") or {}).items():
+            mc, d = c["mcnemar"], c["final_distance_diff_m"]
+            a, b = pair.split(" vs ")
+            pair_rows.append(
+                [label, f"{POLICY_LABEL.get(a, a)} vs {POLICY_LABEL.get(b, b)}",
+                 str(mc["a_only"]), str(mc["b_only"]), f"{mc['p']:.3g}",
+                 f"{1e3 * d['mean']:+.1f} [{1e3 * d['lo']:+.1f}, {1e3 * d['hi']:+.1f}]"]
+            )  # fmt: skip
+        notes.append(f"{label[0].upper() + label[1:]}: {verdict(ev)}.")
     if not rows:
         return blocks + [Para(n) for n in notes]
-    header = ["breathing", "policy", "scans", "success", "overshoot", "final distance (mm)",
-              "final angle (°)", "steps to target", "peak force (N)", "final q"]  # fmt: skip
+    header = ["condition", "policy", "scans", "success [95 % CI]", "overshoot",
+              "median final distance (mm)", "median final angle (°)", "mean final distance (mm)",
+              "steps to target", "peak force (N)", "final q"]  # fmt: skip
     blocks.append(Table(header, rows))
     first = next(ev for ev in evals.values() if ev is not None)
     c = first.get("config", {})
     blocks.append(
         Para(
-            f"Held-out phantoms {c.get('phantom_seeds')} × {c.get('episodes_per_phantom', 1)} "
-            f"start pose(s) each (start-pose seed {c.get('start_seed')}), at most "
-            f"{c.get('max_steps')} control steps at 2 Hz; every policy scans the same phantoms "
-            "from the same start poses. Success: an acceptable plane reached and held to the "
-            "end of the scan; overshoot: q rose above 0.8 and later fell below 0.2; steps to "
-            "target: first step of the final held run of acceptable states (mean over "
-            "successful scans); final distance/angle: ground-truth error to the standard "
-            "plane at the end (mean); peak force: largest normal force of all scans."
+            f"Held-out scans: phantoms from seed {c.get('phantom_seed_start', 1000)} on "
+            f"(explicit seeds: {c.get('phantom_seeds') or 'none'}), "
+            f"{c.get('starts_per_phantom', 1)} start pose(s) each (start-pose seed "
+            f"{c.get('start_seed')}), at most {c.get('max_steps')} control steps at 2 Hz; "
+            "every policy scans the same scans. Starts beyond training: 3-5 cm and 5-10° from "
+            "the standard plane (training: 1-3 cm, 1-5°). Success: an acceptable plane reached "
+            "and held to the end of the scan, with its 95 % Wilson interval; overshoot: q rose "
+            "above 0.8 and later fell below 0.2; steps to target: first step of the final held "
+            "run of acceptable states (mean over successful scans); final distance/angle: "
+            "ground-truth error to the standard plane at the end; peak force: largest true "
+            "normal force of all scans. The sonographer row is the ideal hand (it sees the "
+            "ground truth) through the same 2 Hz control loop: what the control rate costs."
         )
     )
     blocks += [Para(n) for n in notes]
+    if pair_rows:
+        blocks.append(Heading(3, "Paired comparisons (same scans)"))
+        blocks.append(
+            Table(
+                [
+                    "condition",
+                    "pair (A vs B)",
+                    "only A succeeded",
+                    "only B succeeded",
+                    "McNemar exact p",
+                    "final distance A − B (mm) [95 % CI]",
+                ],
+                pair_rows,
+            )  # fmt: skip
+        )
+    blocks.append(Heading(3, "Why scans fail"))
+    blocks.append(Table(["condition", "policy", "success", *FAILURE_LABEL.values()], fail_rows))
+    blocks.append(
+        Para(
+            "Each failed scan is counted once, under the first that applies: lost contact "
+            "(force below 1 N or under half the face in contact); found it, passed it (an "
+            "acceptable plane was reached and left); drifted off (ended > 2 mm further from the "
+            "plane than it started); oscillated (3 or more reversals of the distance, each "
+            ">= 1 mm); never found it (the kidney's section never reached half its "
+            "standard-plane area); stopped short (the rest: closer, but not there)."
+        )
+    )
+    blocks.append(Heading(3, "Success by where the plane lay at the start"))
+    blocks.append(
+        Table(
+            [
+                "condition",
+                "policy",
+                "along the array +x",
+                "along −x",
+                "across the plane +y",
+                "across −y",
+            ],
+            side_rows,
+        )  # fmt: skip
+    )
+    blocks.append(
+        Para(
+            "Where the standard position lay in the probe frame at the start: along the array "
+            "(probe x: in the image, the kidney off-centre) or across the image plane (probe y: "
+            "out of the image, which one frame cannot tell apart by side)."
+        )
+    )
     return blocks
 
 
@@ -460,7 +562,9 @@ def pick_episode(
     for tag, ev in evals.items():
         if ev is None or policy not in ev["policies"]:
             continue
-        for i, e in enumerate(ev["policies"][policy]["episodes"]):
+        with_video = ev.get("config", {}).get("video_scans")
+        eps = ev["policies"][policy]["episodes"]
+        for i, e in enumerate(eps if with_video is None else eps[:with_video]):
             hit = e["overshoot"] if want == "overshoot" else (e["success"] and not e["overshoot"])
             if hit:
                 return tag, i, e
@@ -529,6 +633,35 @@ def strips_section(run: Path, out: Path, evals: dict[str, dict[str, Any] | None]
                 run, out, "optimized", tag, i, eps[i], "optimized_same_start", what
             )
     return blocks
+
+
+def start_distance_section(
+    run: Path, out: Path, evals: dict[str, dict[str, Any] | None]
+) -> list[Block]:
+    """Success against the start's distance, over the breathing-off evaluations (training
+    range and beyond), as a figure."""
+    from us_train import plots
+
+    scans: dict[str, list[tuple[float, bool]]] = {}
+    for tag in ("off", "far"):
+        ev = evals.get(tag)
+        for name, r in (ev or {}).get("policies", {}).items():
+            scans.setdefault(POLICY_LABEL.get(name, name), []).extend(
+                (float(e["start_distance_m"]), bool(e["success"]))
+                for e in r["episodes"]
+                if "start_distance_m" in e
+            )
+    if not scans:
+        return []
+    plots.plot_success_vs_start(out / "success_vs_start_distance.png", scans)
+    return [
+        Heading(2, "Success against start distance"),
+        Image(
+            "success_vs_start_distance.png",
+            "success rate (95 % Wilson interval) by start distance, breathing off; "
+            "the training starts are 1-3 cm",
+        ),
+    ]
 
 
 def confidence_section(run: Path, out: Path, tags: list[str]) -> list[Block]:
@@ -665,7 +798,8 @@ def build(run: Path, out: Path, timings: dict[str, Any] | None = None) -> list[B
             old.unlink()
     if timings is None:
         timings = _read_json(run / "timings.json")
-    evals = {tag: _read_json(run / f"eval_breathing_{tag}" / "eval.json") for tag in ("off", "on")}
+    evals = {tag: _read_json(run / d / "eval.json") for tag, (d, _) in EVALS.items()}
+    shown = {tag: evals[tag] for tag in ("off", "on")}  # the breathing evals with plots/videos
     scale = (timings or {}).get("scale", "?")
     blocks: list[Block] = [
         Heading(1, f"us — Deng et al. 2021 reproduced end to end (scale: {scale})"),
@@ -683,8 +817,9 @@ def build(run: Path, out: Path, timings: dict[str, Any] | None = None) -> list[B
     blocks += quality_section(run)
     blocks += post_opt_section(run)
     blocks += comparison_section(evals)
-    blocks += confidence_section(run, out, list(evals))
-    blocks += strips_section(run, out, evals)
+    blocks += start_distance_section(run, out, evals)
+    blocks += confidence_section(run, out, list(shown))
+    blocks += strips_section(run, out, shown)
     blocks += rust_section(run)
     blocks += timing_section(run, timings)
     return blocks

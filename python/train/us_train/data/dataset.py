@@ -21,6 +21,7 @@ import torch
 from torch.utils.data import Dataset, DistributedSampler
 
 from us_train.data.augment import AugmentConfig, augment_image, augment_wrench
+from us_train.data.history import episode_history
 from us_train.policies.deng import NormStats
 
 #: Per-sample array keys of an episode and their trailing shapes.
@@ -34,6 +35,12 @@ EPISODE_ARRAYS: dict[str, tuple[int, ...]] = {
     "time_ns": (),
     "joints": (6,),
 }
+
+
+#: Optional per-sample arrays: the history a policy with memory saw when the state was
+#: visited in closed loop (post-optimization's labelled states are not contiguous, so their
+#: history cannot be rebuilt from neighbours); without them it is rebuilt from the episode.
+OPTIONAL_ARRAYS: dict[str, tuple[int, ...]] = {"prev_images": (224, 224), "motion": (6,)}
 
 
 def validate_episode(ep: dict[str, Any], origin: str = "episode") -> dict[str, Any]:
@@ -62,6 +69,17 @@ def validate_episode(ep: dict[str, Any], origin: str = "episode") -> dict[str, A
             if key != "joints" and not np.isfinite(a).all():
                 raise ValueError(f"{origin}: {key} contains non-finite values")
         out[key] = a
+    if any(k in ep for k in OPTIONAL_ARRAYS):
+        for key, tail in OPTIONAL_ARRAYS.items():
+            if key not in ep:
+                raise ValueError(
+                    f"{origin}: has {sorted(set(OPTIONAL_ARRAYS) & set(ep))} but "
+                    f"not {key}; expected both {sorted(OPTIONAL_ARRAYS)} or neither"
+                )
+            a = np.asarray(ep[key])
+            if a.shape != (n, *tail):
+                raise ValueError(f"{origin}: {key} has shape {a.shape}, expected {(n, *tail)}")
+            out[key] = np.ascontiguousarray(a, np.uint8 if key == "prev_images" else np.float32)
     return out
 
 
@@ -121,11 +139,15 @@ def split_by_episode(
     return sorted(perm[n_val:].tolist()), sorted(perm[:n_val].tolist())
 
 
-def compute_stats(episodes: Sequence[dict]) -> NormStats:
-    """Normalisation statistics of the given (training-split) episodes."""
+def compute_stats(episodes: Sequence[dict], history_lag: int = 0) -> NormStats:
+    """Normalisation statistics of the given (training-split) episodes (and of the motion
+    input of a policy with memory, ``history_lag`` > 0)."""
     cat = {k: np.concatenate([e[k] for e in episodes]) for k in ("orientation", "wrench", "action")}
     images = np.concatenate([e["images"][:: max(1, len(e["images"]) // 50)] for e in episodes])
-    return NormStats.from_arrays(images, cat["orientation"], cat["wrench"], cat["action"])
+    motion = None
+    if history_lag > 0:
+        motion = np.concatenate([episode_history(e, history_lag)[1] for e in episodes])
+    return NormStats.from_arrays(images, cat["orientation"], cat["wrench"], cat["action"], motion)
 
 
 def collate_batch(batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
@@ -134,7 +156,12 @@ def collate_batch(batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
 
 
 class DemoDataset(Dataset):
-    """Samples of many episodes, concatenated; batches are gathered at once (``__getitems__``)."""
+    """Samples of many episodes, concatenated; batches are gathered at once (``__getitems__``).
+
+    Every sample also carries its history (``us_train.data.history``): the frame
+    ``history_lag`` samples earlier in its episode and the probe's motion since (with lag 0,
+    the frame itself and no motion), which a policy with memory reads and others ignore.
+    """
 
     def __init__(
         self,
@@ -142,10 +169,14 @@ class DemoDataset(Dataset):
         augment: AugmentConfig | None = None,
         seed: int = 0,
         actions: Sequence[np.ndarray] | None = None,
+        history_lag: int = 0,
     ):
         if not episodes:
             raise ValueError("DemoDataset: no episodes")
-        self.images = torch.from_numpy(np.concatenate([e["images"] for e in episodes]))
+        # Frames of every episode, then the recorded previous frames of those that carry their
+        # own history (post-optimization's labelled states).
+        own = [e["prev_images"] for e in episodes if "prev_images" in e]
+        self.images = torch.from_numpy(np.concatenate([e["images"] for e in episodes] + own))
         f32 = {"dtype": torch.float32}
         self.orientation = torch.as_tensor(
             np.concatenate([e["orientation"] for e in episodes]), **f32
@@ -157,6 +188,21 @@ class DemoDataset(Dataset):
         self.episode = torch.cat(
             [torch.full((len(e["images"]),), i, dtype=torch.long) for i, e in enumerate(episodes)]
         )
+        prev, motion, offset = [], [], 0
+        extra = sum(len(e["images"]) for e in episodes)
+        for e in episodes:
+            n = len(e["images"])
+            if "prev_images" in e:
+                prev.append(np.arange(extra, extra + n))
+                motion.append(e["motion"].astype(np.float32))
+                extra += n
+            else:
+                p, m = episode_history(e, history_lag)
+                prev.append(p + offset)
+                motion.append(m)
+            offset += n
+        self.prev = torch.from_numpy(np.concatenate(prev))
+        self.motion = torch.from_numpy(np.concatenate(motion))
         self.augment = augment
         self.seed = seed
         self.epoch = 0
@@ -167,7 +213,7 @@ class DemoDataset(Dataset):
 
     def __len__(self) -> int:
         """Number of samples."""
-        return len(self.images)
+        return len(self.label)
 
     def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
         """One sample (the batch path below with a batch of one)."""
@@ -177,6 +223,7 @@ class DemoDataset(Dataset):
         """A whole batch at once (torch's DataLoader calls this instead of per-item fetches)."""
         idx = torch.as_tensor(list(indices), dtype=torch.long)
         images = self.images[idx]
+        prev_images = self.images[self.prev[idx]]
         wrench = self.wrench[idx]
         if self.augment is not None:
             w = wrench.numpy()
@@ -192,21 +239,29 @@ class DemoDataset(Dataset):
                     ]
                 )
             )
-            frames = images.numpy()
-            images = torch.from_numpy(
-                np.stack(
-                    [
-                        augment_image(
-                            frames[j],
-                            np.random.default_rng([self.seed, self.epoch, int(i)]),
-                            self.augment,
-                        )
-                        for j, i in enumerate(idx.tolist())
-                    ]
+
+            # The frame and its predecessor get the same draw (same gain, shift, speckle
+            # seed), so what differs between them is what the probe's motion changed.
+            def augmented(frames: np.ndarray) -> torch.Tensor:
+                return torch.from_numpy(
+                    np.stack(
+                        [
+                            augment_image(
+                                frames[j],
+                                np.random.default_rng([self.seed, self.epoch, int(i)]),
+                                self.augment,
+                            )
+                            for j, i in enumerate(idx.tolist())
+                        ]
+                    )
                 )
-            )
+
+            images = augmented(images.numpy())
+            prev_images = augmented(prev_images.numpy())
         return {
             "image": images.unsqueeze(1),
+            "prev_image": prev_images.unsqueeze(1),
+            "motion": self.motion[idx],
             "orientation": self.orientation[idx],
             "wrench": wrench,
             "action": self.action[idx],

@@ -42,6 +42,7 @@ from us_train.data import (
     make_loader,
     split_by_episode,
 )
+from us_train.data.history import episode_history
 from us_train.policies.deng import DengConfig, DengPolicy
 from us_train.train.distributed import DistInfo, all_mean, barrier, init_distributed, shutdown
 
@@ -151,9 +152,9 @@ class _NormalizedPolicy(torch.nn.Module):
         super().__init__()
         self.model = model
 
-    def forward(self, image, orientation, wrench):
+    def forward(self, image, orientation, wrench, prev_image, motion):
         """Normalised action (N, 7)."""
-        return self.model.action_normalized(self.model.features(image, orientation, wrench))
+        return self.model.policy_normalized(image, orientation, wrench, prev_image, motion)
 
 
 def _to(batch: dict[str, torch.Tensor], device: torch.device) -> dict[str, torch.Tensor]:
@@ -179,7 +180,7 @@ def evaluate_policy(
         b = _to(dataset.__getitems__(range(start, min(len(dataset), start + batch_size))), device)
         o = b["orientation"]
         target = model.normalize_action(b["action"], o)
-        pred = model.action_normalized(model.features(b["image"], o, b["wrench"]))
+        pred = model.policy_normalized(b["image"], o, b["wrench"], b["prev_image"], b["motion"])
         zero = model.normalize_action(torch.zeros_like(b["action"]), o)
         sq += ((pred - target) ** 2).sum(0).double().cpu()
         sq_zero += ((zero - target) ** 2).sum(0).double().cpu()
@@ -246,7 +247,7 @@ def train_epochs(
             if step >= steps:
                 break
             b = _to(batch, info.device)
-            pred = net(b["image"], b["orientation"], b["wrench"])
+            pred = net(b["image"], b["orientation"], b["wrench"], b["prev_image"], b["motion"])
             loss = action_mse(pred, model.normalize_action(b["action"], b["orientation"]), weights)
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
@@ -277,13 +278,16 @@ def train_epochs(
 def predict_episode(model: DengPolicy, ep: dict, device: torch.device) -> np.ndarray:
     """Raw predicted actions for every sample of an episode (eval mode)."""
     model.eval()
+    prev, motion = episode_history(ep, model.config.history_lag)
     with torch.no_grad():
         out = []
         for s in range(0, len(ep["images"]), 256):
             img = torch.from_numpy(ep["images"][s : s + 256]).unsqueeze(1).to(device)
             o = torch.as_tensor(ep["orientation"][s : s + 256], device=device)
             w = torch.as_tensor(ep["wrench"][s : s + 256], device=device)
-            out.append(model(img, o, w).cpu().numpy())
+            pi = torch.from_numpy(ep["images"][prev[s : s + 256]]).unsqueeze(1).to(device)
+            m = torch.from_numpy(motion[s : s + 256]).to(device)
+            out.append(model(img, o, w, pi, m).cpu().numpy())
     return np.concatenate(out).astype(np.float64)
 
 
@@ -309,10 +313,12 @@ def _run(cfg: BCConfig, info: DistInfo) -> dict[str, Any]:
     train_ids, val_ids = split_by_episode(len(episodes), cfg.val_fraction, cfg.seed)
     train_eps = [episodes[i] for i in train_ids]
     val_eps = [episodes[i] for i in val_ids]
-    stats = compute_stats(train_eps)
-    train_ds = DemoDataset(train_eps, cfg.augment_config(), seed=cfg.seed)
-    val_ds = DemoDataset(val_eps)
-    model = DengPolicy(cfg.model_config(), stats).to(info.device)
+    model_cfg = cfg.model_config()
+    lag = model_cfg.history_lag
+    stats = compute_stats(train_eps, lag)
+    train_ds = DemoDataset(train_eps, cfg.augment_config(), seed=cfg.seed, history_lag=lag)
+    val_ds = DemoDataset(val_eps, history_lag=lag)
+    model = DengPolicy(model_cfg, stats).to(info.device)
     weights = loss_weights(cfg.action_loss_weights)
     history: list[dict] = []
     start_epoch = 0

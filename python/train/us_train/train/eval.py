@@ -1,21 +1,34 @@
-"""Closed-loop evaluation on held-out phantoms (seeds >= 1000), pre-trained vs optimized.
+"""Closed-loop evaluation on held-out phantoms (seeds >= 1000), with the statistics to tell
+policies apart.
 
-Each policy scans every evaluation phantom from start poses drawn from their own seed stream
-(``start_seed``), for ``max_steps`` control steps (or until the simulator's episode ends).
-Per scan:
+Every policy scans the same list of scans (phantom seed, start seed): ``scans`` of them on
+phantoms ``phantom_seed_start, ...`` with ``starts_per_phantom`` start poses each (or the
+explicit ``phantom_seeds``), for ``max_steps`` control steps. The scans run in batches of
+``num_envs`` on ``us_py.VecEnv`` (Rust threads), with batched network inference.
+
+Per scan (``scan_metrics`` and ``failure_mode``):
     success        an acceptable state was reached and held to the end of the scan
     overshoot      q rose above 0.8 and later fell below 0.2 (the reference's failure mode)
     steps_to_target  first step of the final, held run of acceptable states (None: never)
     final_distance_m, final_angle_rad   ground-truth errors at the end
-    peak_force_n   largest normal contact force seen (max over each control period)
-Writes ``OUT/eval.json`` and ``OUT/confidence.png`` (q over the steps, one colour per
-policy); ``--video`` writes ``OUT/videos/<policy>_phantom<seed>.mp4`` of every scan.
-The simulated sonographer can be evaluated the same way as a reference ("sonographer").
+    peak_force_n   largest true normal contact force (max over each control period)
+    start_*        the start's distance and where the target lay in the probe frame
+                   (along the array: probe x; across the image plane: probe y)
+    failure        why a failed scan failed (``FAILURE_MODES``)
+Per policy: success with its 95 % Wilson interval, medians, the failure taxonomy and
+success by start direction; per pair of policies (same scans): McNemar's exact test on
+success and the paired bootstrap of the final-distance difference.
+
+Writes ``OUT/eval.json`` and ``OUT/confidence.png``; ``video_scans`` > 0 writes
+``OUT/videos/<policy>_phantom<seed>_<i>.mp4`` of that many scans per policy. The simulated
+sonographer (its noise-free hand, through the same 2 Hz control loop) is the policy named
+``sonographer``.
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -24,14 +37,35 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from us_train import common
-from us_train.rollout import policy_action, quality_of
-from us_train.train.post_opt import make_env
+from us_train import common, stats
+from us_train.rollout import PolicyRunner, quality_of
 
 #: Confidence thresholds of the overshoot criterion.
 Q_HIGH = 0.8
 Q_LOW = 0.2
 SONOGRAPHER = "sonographer"
+#: First held-out phantom seed (seeds below are training phantoms).
+HELD_OUT_START = 1000
+#: Normal force and face fraction below which the probe has lost contact (us_sim's
+#: CONTACT_OK_FORCE_N / CONTACT_OK_FRACTION: below them no label can be acceptable).
+CONTACT_FORCE_N = 1.0
+CONTACT_FRACTION = 0.5
+#: A failed scan "drifted off" when it ended this much further from the plane than it started.
+DRIFT_M = 0.002
+#: Reversals of the distance trace (each of at least this size) that make a scan "oscillate".
+OSCILLATION_STEP_M = 0.001
+OSCILLATION_REVERSALS = 3
+#: Kidney section below this fraction of the standard plane's area: not found.
+FOUND_FRACTION = 0.5
+#: Why a failed scan failed, checked in this order (the first that applies).
+FAILURE_MODES = (
+    "lost_contact",  # force or face contact fell below what an image needs
+    "passed_it",  # reached an acceptable plane, then left it (overshoot)
+    "drifted_off",  # ended further from the plane than it started
+    "oscillated",  # went back and forth around the plane without settling on it
+    "never_found",  # the kidney's section never reached half its standard-plane area
+    "stopped_short",  # came closer but stopped before an acceptable plane
+)
 
 
 @dataclass
@@ -43,29 +77,82 @@ class EvalConfig:
         default_factory=lambda: {"pre-trained": "runs/bc/best", "optimized": "runs/post_opt/final"}
     )
     quality_checkpoint: str = "runs/quality/best"
-    #: Held-out phantom seeds (each must be >= 1000).
-    phantom_seeds: list[int] = field(default_factory=lambda: list(range(1000, 1010)))
+    #: Explicit held-out phantom seeds (each >= 1000); empty: ``scans`` phantoms from
+    #: ``phantom_seed_start`` on.
+    phantom_seeds: list[int] = field(default_factory=list)
+    #: Number of scans when ``phantom_seeds`` is empty.
+    scans: int = 200
+    phantom_seed_start: int = HELD_OUT_START
+    #: Start poses per phantom (each its own start seed).
+    starts_per_phantom: int = 1
     #: Seed of the start-pose stream (independent of the phantom seeds).
     start_seed: int = 20210
-    episodes_per_phantom: int = 1
     max_steps: int = 60
     sim_config: str = ""
+    #: Start annulus [min, max] in m and tilt range [min, max] in degrees; empty: the sim
+    #: config's ``[start]`` (the training range).
+    start_distance_m: list[float] = field(default_factory=list)
+    start_tilt_deg: list[float] = field(default_factory=list)
+    #: Scans stepped together (us_py.VecEnv on Rust threads).
+    num_envs: int = 16
     out: str = "runs/eval"
-    video: bool = False
+    #: Scans per policy written as MP4 (0: none).
+    video_scans: int = 0
     device: str = "auto"
     num_threads: int = 0
 
     def __post_init__(self) -> None:
-        bad = [s for s in self.phantom_seeds if int(s) < 1000]
-        if bad:
+        bad = [s for s in self.phantom_seeds if int(s) < HELD_OUT_START]
+        if bad or self.phantom_seed_start < HELD_OUT_START:
             raise ValueError(
-                f"EvalConfig.phantom_seeds {bad} are < 1000: seeds below 1000 are training "
-                "phantoms; evaluate on held-out seeds >= 1000"
+                f"EvalConfig phantom seeds {bad or [self.phantom_seed_start]} are < 1000: seeds "
+                "below 1000 are training phantoms; evaluate on held-out seeds >= 1000"
             )
         if not self.policies:
             raise ValueError("EvalConfig.policies is empty: give name -> checkpoint entries")
-        if self.max_steps < 1 or self.episodes_per_phantom < 1:
-            raise ValueError("EvalConfig.max_steps and episodes_per_phantom must be >= 1")
+        for name, lo in (
+            ("max_steps", 1),
+            ("starts_per_phantom", 1),
+            ("scans", 1),
+            ("num_envs", 1),
+        ):
+            if int(getattr(self, name)) < lo:
+                raise ValueError(f"EvalConfig.{name} = {getattr(self, name)}: expected >= {lo}")
+        for name in ("start_distance_m", "start_tilt_deg"):
+            v = getattr(self, name)
+            if v and (len(v) != 2 or not 0 <= v[0] <= v[1]):
+                raise ValueError(
+                    f"EvalConfig.{name} = {v}: expected [] or [min, max], 0 <= min <= max"
+                )
+
+    def scan_list(self) -> list[tuple[int, int]]:
+        """The (phantom seed, start seed) of every scan, in order; the same for every policy."""
+        if self.phantom_seeds:
+            phantoms = [int(s) for s in self.phantom_seeds for _ in range(self.starts_per_phantom)]
+        else:
+            n_ph = -(-self.scans // self.starts_per_phantom)
+            phantoms = [
+                self.phantom_seed_start + i
+                for i in range(n_ph)
+                for _ in range(self.starts_per_phantom)
+            ][: self.scans]
+        starts = np.random.default_rng(self.start_seed).integers(0, 2**31 - 1, len(phantoms))
+        return [(p, int(s)) for p, s in zip(phantoms, starts, strict=True)]
+
+
+def sim_config_toml(cfg: EvalConfig) -> str:
+    """The sim config as TOML text, with the evaluation's start ranges written in."""
+    data: dict[str, Any] = {}
+    if cfg.sim_config:
+        data = common.tomllib.loads(Path(cfg.sim_config).read_text())
+    start = dict(data.get("start", {}))
+    if cfg.start_distance_m:
+        start["distance_min_m"], start["distance_max_m"] = map(float, cfg.start_distance_m)
+    if cfg.start_tilt_deg:
+        start["tilt_min_rad"], start["tilt_max_rad"] = np.radians(cfg.start_tilt_deg).tolist()
+    if start:
+        data["start"] = start
+    return common.to_toml(data)
 
 
 def scan_metrics(
@@ -97,46 +184,164 @@ def scan_metrics(
     }
 
 
-def scan(env, policy, quality, phantom: int, start: int, max_steps: int, writer=None):
-    """One closed-loop scan; ``policy`` None means the simulated sonographer acts."""
-    obs = env.reset(phantom, start)
-    q_trace = [quality_of(quality, obs)]
-    acceptable, forces = [], []
+def reversals(trace: list[float], step: float) -> int:
+    """Direction changes of ``trace``, counting only moves of at least ``step`` (hysteresis)."""
+    count, anchor, direction = 0, trace[0] if trace else 0.0, 0
+    for v in trace[1:]:
+        d = v - anchor
+        if abs(d) < step:
+            continue
+        sign = 1 if d > 0 else -1
+        if direction and sign != direction:
+            count += 1
+        direction, anchor = sign, v
+    return count
+
+
+def failure_mode(scan: dict[str, Any]) -> str | None:
+    """Why a scan failed (one of ``FAILURE_MODES``); None when it succeeded."""
+    if scan["success"]:
+        return None
+    if min(scan["contact_trace"]) < CONTACT_FRACTION or min(scan["force_trace"]) < CONTACT_FORCE_N:
+        return "lost_contact"
+    if scan["first_acceptable_step"] is not None:
+        return "passed_it"
+    dist = scan["distance_trace"]
+    if scan["final_distance_m"] > scan["start_distance_m"] + DRIFT_M:
+        return "drifted_off"
+    if reversals(dist, OSCILLATION_STEP_M) >= OSCILLATION_REVERSALS:
+        return "oscillated"
+    if max(scan["visible_trace"]) < FOUND_FRACTION:
+        return "never_found"
+    return "stopped_short"
+
+
+def start_direction(target_in_probe: np.ndarray) -> tuple[str, str]:
+    """("along" | "across", side) of where the target lay at the start: along the array
+    (probe x, visible in the image) or across the image plane (probe y, not visible)."""
+    x, y = float(target_in_probe[0]), float(target_in_probe[1])
+    if abs(x) >= abs(y):
+        return "along", "+x" if x >= 0 else "-x"
+    return "across", "+y" if y >= 0 else "-y"
+
+
+@torch.no_grad()
+def rollout_batch(sim, policy, quality, scans: list[tuple[int, int]], max_steps: int, writers):
+    """Runs one batch of scans on ``sim`` (a us_py.VecEnv of len(scans) envs)."""
+    n = len(scans)
+    obs = sim.reset([p for p, _ in scans], [s for _, s in scans])
+    gt = sim.ground_truth()
+    start_dist = np.asarray(gt["distance_m"], np.float64)
+    start_target = np.asarray(gt["target_in_probe_m"], np.float64)
+    traces: dict[str, list[list[Any]]] = {
+        k: [[] for _ in range(n)]
+        for k in ("acceptable", "force", "distance", "visible", "contact", "q")
+    }
+    runner = None if policy is None else PolicyRunner(policy)
+    q0 = np.atleast_1d(quality_of(quality, obs))
+    for j in range(n):
+        traces["q"][j].append(float(q0[j]))
     for t in range(max_steps):
-        if writer is not None:
-            writer.write(np.asarray(obs["image"]), f"step {t} q={q_trace[-1]:.2f}")
-        a = env.sonographer_action() if policy is None else policy_action(policy, obs)
-        obs, info = env.step(np.asarray(a, dtype=np.float64))
-        q_trace.append(quality_of(quality, obs))
-        acceptable.append(bool(info["acceptable"]))
-        # The largest force over the control period when the simulator reports it.
-        forces.append(float(info.get("max_normal_force_n", info["normal_force_n"])))
-        if bool(info["done"]):
+        for j, w in writers.items():
+            w.write(np.asarray(obs["image"][j]), f"step {t} q={traces['q'][j][-1]:.2f}")
+        if policy is None:
+            a = np.asarray(sim.sonographer_actions(), np.float64)
+        else:
+            a = np.atleast_2d(runner.act(obs))
+        obs, info = sim.step(a)
+        gt = sim.ground_truth()
+        q = np.atleast_1d(quality_of(quality, obs))
+        for j in range(n):
+            traces["acceptable"][j].append(bool(info["acceptable"][j]))
+            traces["force"][j].append(float(info["max_normal_force_n"][j]))
+            traces["distance"][j].append(float(gt["distance_m"][j]))
+            traces["visible"][j].append(float(gt["kidney_visible_fraction"][j]))
+            traces["contact"][j].append(float(gt["contact_fraction"][j]))
+            traces["q"][j].append(float(q[j]))
+        if bool(np.all(info["done"])):
             break
-    if writer is not None:
-        writer.write(np.asarray(obs["image"]), f"end q={q_trace[-1]:.2f}")
-    m = scan_metrics(acceptable, q_trace, forces, env.ground_truth())
-    m.update(phantom_seed=phantom, start_seed=start, q_trace=q_trace)
-    return m
+    final = sim.ground_truth()
+    out = []
+    for j, (phantom, start) in enumerate(scans):
+        m = scan_metrics(
+            traces["acceptable"][j],
+            traces["q"][j],
+            traces["force"][j],
+            {k: final[k][j] for k in ("distance_m", "angle_rad", "centroid_offset_mm")},
+        )
+        direction, side = start_direction(start_target[j])
+        m.update(
+            phantom_seed=phantom,
+            start_seed=start,
+            start_distance_m=float(start_dist[j]),
+            start_target_in_probe_m=start_target[j].tolist(),
+            start_direction=direction,
+            start_side=side,
+            q_trace=traces["q"][j],
+            distance_trace=traces["distance"][j],
+            visible_trace=traces["visible"][j],
+            contact_trace=traces["contact"][j],
+            force_trace=traces["force"][j],
+        )
+        m["failure"] = failure_mode(m)
+        out.append(m)
+    return out
+
+
+def _rate(episodes: list[dict[str, Any]]) -> dict[str, Any]:
+    k, n = sum(bool(e["success"]) for e in episodes), len(episodes)
+    lo, hi = stats.wilson_interval(k, n)
+    return {"n": n, "successes": k, "rate": k / n if n else None, "lo": lo, "hi": hi}
 
 
 def summarize(episodes: list[dict[str, Any]]) -> dict[str, Any]:
-    """Rates and means over the scans of one policy."""
+    """Rates with intervals, medians and the failure taxonomy over the scans of one policy."""
     steps = [e["steps_to_target"] for e in episodes if e["steps_to_target"] is not None]
+    rate = _rate(episodes)
+    dist = np.array([e["final_distance_m"] for e in episodes])
+    ang = np.array([e["final_angle_rad"] for e in episodes])
+    by_side = {
+        side: _rate([e for e in episodes if e["start_side"] == side])
+        for side in ("+x", "-x", "+y", "-y")
+    }
+    by_direction = {
+        d: _rate([e for e in episodes if e["start_direction"] == d]) for d in ("along", "across")
+    }
     return {
         "episodes": len(episodes),
-        "success_rate": float(np.mean([e["success"] for e in episodes])),
+        "success_rate": rate["rate"],
+        "success_ci95": [rate["lo"], rate["hi"]],
         "overshoot_rate": float(np.mean([e["overshoot"] for e in episodes])),
-        "mean_final_distance_m": float(np.mean([e["final_distance_m"] for e in episodes])),
-        "mean_final_angle_rad": float(np.mean([e["final_angle_rad"] for e in episodes])),
+        "mean_final_distance_m": float(dist.mean()),
+        "median_final_distance_m": float(np.median(dist)),
+        "mean_final_angle_rad": float(ang.mean()),
+        "median_final_angle_rad": float(np.median(ang)),
         "mean_steps_to_target": float(np.mean(steps)) if steps else None,
         "max_peak_force_n": float(max(e["peak_force_n"] for e in episodes)),
         "mean_final_q": float(np.mean([e["q_trace"][-1] for e in episodes])),
+        "failures": {m: sum(e["failure"] == m for e in episodes) for m in FAILURE_MODES},
+        "success_by_direction": by_direction,
+        "success_by_side": by_side,
     }
 
 
+def compare(a: list[dict[str, Any]], b: list[dict[str, Any]]) -> dict[str, Any]:
+    """Paired comparison of two policies' scans (same scans, same order)."""
+    keys_a = [(e["phantom_seed"], e["start_seed"]) for e in a]
+    keys_b = [(e["phantom_seed"], e["start_seed"]) for e in b]
+    if keys_a != keys_b:
+        raise ValueError("compare: the two policies did not run the same scans")
+    mc = stats.mcnemar_exact([e["success"] for e in a], [e["success"] for e in b])
+    boot = stats.paired_bootstrap(
+        [e["final_distance_m"] for e in a], [e["final_distance_m"] for e in b]
+    )
+    return {"mcnemar": mc, "final_distance_diff_m": boot}
+
+
 def run(cfg: EvalConfig) -> dict[str, Any]:
-    """Evaluates every policy on the held-out phantoms; writes eval.json and the plot."""
+    """Evaluates every policy on the same held-out scans; writes eval.json and the plot."""
+    import us_py
+
     from us_train import plots
     from us_train.data.video import Mp4Writer
 
@@ -145,37 +350,47 @@ def run(cfg: EvalConfig) -> dict[str, Any]:
     device = common.pick_device(cfg.device)
     out = Path(cfg.out)
     quality = common.load_model(cfg.quality_checkpoint, device)
-    env = make_env(cfg.sim_config)
-    phantoms = [int(s) for s in cfg.phantom_seeds for _ in range(cfg.episodes_per_phantom)]
-    starts = np.random.default_rng(cfg.start_seed).integers(0, 2**31 - 1, len(phantoms))
-    results: dict[str, Any] = {"config": common.to_jsonable(cfg), "policies": {}}
-    curves: dict[str, list[list[float]]] = {}
+    scans = cfg.scan_list()
+    batch = min(cfg.num_envs, len(scans))
+    sim = us_py.VecEnv(batch, config_toml=sim_config_toml(cfg))
+    results: dict[str, Any] = {"config": common.to_jsonable(cfg), "policies": {}, "pairs": {}}
     for name, ckpt in cfg.policies.items():
         policy = None if name == SONOGRAPHER else common.load_model(ckpt, device)
-        eps = []
-        for i, (ph, st) in enumerate(tqdm(list(zip(phantoms, starts, strict=True)), desc=name)):
-            writer = None
-            if cfg.video:
-                writer = Mp4Writer(out / "videos" / f"{name}_phantom{ph}_{i}.mp4", fps=2.0)
+        eps: list[dict[str, Any]] = []
+        bar = tqdm(total=len(scans), desc=f"eval {name}", unit="scan")
+        for i in range(0, len(scans), batch):
+            chunk = scans[i : i + batch]
+            padded = chunk + [chunk[-1]] * (batch - len(chunk))  # the VecEnv's size is fixed
+            writers = {
+                j: Mp4Writer(out / "videos" / f"{name}_phantom{chunk[j][0]}_{i + j}.mp4", fps=2.0)
+                for j in range(len(chunk))
+                if i + j < cfg.video_scans
+            }
             try:
-                eps.append(scan(env, policy, quality, ph, int(st), cfg.max_steps, writer))
+                eps += rollout_batch(sim, policy, quality, padded, cfg.max_steps, writers)[
+                    : len(chunk)
+                ]
             finally:
-                if writer is not None:
-                    writer.close()
-        results["policies"][name] = {
-            "checkpoint": ckpt,
-            "summary": summarize(eps),
-            "episodes": eps,
-        }
-        curves[name] = [e["q_trace"] for e in eps]
+                for w in writers.values():
+                    w.close()
+            bar.update(len(chunk))
+            bar.set_postfix(success=f"{np.mean([e['success'] for e in eps]):.0%}")
+        bar.close()
+        results["policies"][name] = {"checkpoint": ckpt, "summary": summarize(eps), "episodes": eps}
+    names = list(results["policies"])
+    for a, b in itertools.combinations(names, 2):
+        results["pairs"][f"{a} vs {b}"] = compare(
+            results["policies"][a]["episodes"], results["policies"][b]["episodes"]
+        )
     common.write_json(out / "eval.json", results)
+    curves = {n: [e["q_trace"] for e in r["episodes"]] for n, r in results["policies"].items()}
     plots.plot_confidence(out / "confidence.png", curves, "state quality over held-out scans")
     return results
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     """Entry point of ``us-train eval``."""
-    p = argparse.ArgumentParser(prog="us-train eval", description=__doc__)
+    p = argparse.ArgumentParser(prog="us-train eval", description=__doc__.split("\n\n")[0])
     p.add_argument("--config", help="TOML or JSON file of EvalConfig keys")
     p.add_argument(
         "--policy", action="append", metavar="NAME=CHECKPOINT",
@@ -183,10 +398,14 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     )  # fmt: skip
     p.add_argument("--quality", dest="quality_checkpoint")
     p.add_argument("--phantom-seeds", dest="phantom_seeds", type=int, nargs="+")
+    p.add_argument("--scans", type=int)
     p.add_argument("--max-steps", dest="max_steps", type=int)
     p.add_argument("--sim-config", dest="sim_config")
+    p.add_argument("--start-distance-m", dest="start_distance_m", type=float, nargs=2)
+    p.add_argument("--start-tilt-deg", dest="start_tilt_deg", type=float, nargs=2)
+    p.add_argument("--num-envs", dest="num_envs", type=int)
     p.add_argument("--out")
-    p.add_argument("--video", action="store_true", default=None)
+    p.add_argument("--video-scans", dest="video_scans", type=int)
     a = vars(p.parse_args(argv))
     if a.get("policy"):
         pol = {}
@@ -200,7 +419,19 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         a.pop("policy", None)
     res = run(common.load_config(EvalConfig, a.pop("config"), a))
     for name, r in res["policies"].items():
-        print(name, r["summary"])
+        s = r["summary"]
+        lo, hi = s["success_ci95"]
+        print(
+            f"{name}: success {s['success_rate']:.1%} [{lo:.1%}, {hi:.1%}] of {s['episodes']}, "
+            f"median final distance {1000 * s['median_final_distance_m']:.1f} mm, "
+            f"failures {s['failures']}"
+        )
+    for pair, c in res["pairs"].items():
+        mc, d = c["mcnemar"], c["final_distance_diff_m"]
+        print(
+            f"{pair}: McNemar {mc['a_only']} vs {mc['b_only']} (p = {mc['p']:.3g}); final distance "
+            f"difference {1000 * d['mean']:+.1f} mm [{1000 * d['lo']:+.1f}, {1000 * d['hi']:+.1f}]"
+        )
     return res
 
 

@@ -57,7 +57,7 @@ from tqdm import tqdm
 
 from us_train import common
 from us_train.data import AugmentConfig, DemoDataset, load_episodes, save_episode_npz
-from us_train.rollout import policy_action, quality_of
+from us_train.rollout import PolicyRunner, quality_of
 from us_train.train.bc import loss_weights, train_epochs
 from us_train.train.distributed import DistInfo
 
@@ -144,12 +144,18 @@ def explore_episode(
 ) -> tuple[dict[str, Any], dict[str, Any]]:
     """One guided exploration: (labelled episode in read_log form, its statistics)."""
     obs = env.reset(phantom_seed, start_seed)
-    rec: dict[str, list] = {k: [] for k in ("images", "orientation", "wrench", "position")}
+    runner = PolicyRunner(policy)
+    rec: dict[str, list] = {
+        k: [] for k in ("images", "orientation", "wrench", "position", "prev_images", "motion")
+    }
     labels, acceptable, human_won, r_pol, r_hum, q_trace, ties = [], [], [], [], [], [], []
     time_ns = []
     for _ in range(max_steps):
         gt = env.ground_truth()
-        a = policy_action(policy, obs)
+        a = runner.act(obs)
+        if runner.last_inputs is not None:  # what a policy with memory saw here
+            rec["prev_images"].append(runner.last_inputs[0][0])
+            rec["motion"].append(runner.last_inputs[1][0])
         a_h = np.asarray(env.sonographer_action(), dtype=np.float64)
         q_s = quality_of(quality, obs)
         snap = env.snapshot()
@@ -194,6 +200,9 @@ def explore_episode(
         "phantom_seed": phantom_seed,
         "tie": np.array(ties, bool),
     }
+    if rec["prev_images"]:
+        episode["prev_images"] = np.stack(rec["prev_images"]).astype(np.uint8)
+        episode["motion"] = np.stack(rec["motion"]).astype(np.float32)
     stats = {
         "phantom_seed": phantom_seed,
         "start_seed": start_seed,
@@ -265,7 +274,10 @@ def run(cfg: PostOptConfig) -> dict[str, Any]:
                 round_eps.append(ep)
         aggregated += round_eps
         train_ds = DemoDataset(
-            demos + aggregated, augment=AugmentConfig() if cfg.augment else None, seed=cfg.seed + r
+            demos + aggregated,
+            augment=AugmentConfig() if cfg.augment else None,
+            seed=cfg.seed + r,
+            history_lag=policy.config.history_lag,
         )
         hist, optimizer = train_epochs(
             policy, train_ds, None,

@@ -14,6 +14,8 @@ IMAGE_SIZE = 224
 ORIENTATION_DIM = 4
 WRENCH_DIM = 6
 ACTION_DIM = 7
+#: The memory's motion input: translation (3, m) and rotation vector (3, rad), probe frame.
+MOTION_DIM = 6
 
 
 def _compact_convs() -> list[list[int]]:
@@ -47,6 +49,12 @@ class DengConfig:
     quality_hidden: list[int] = field(default_factory=lambda: [128])
     norm: str = "batch"
     dropout: float = 0.0
+    #: Memory (0 = the reference's single frame): the action head also sees the image of
+    #: ``history_lag`` actions ago stacked with the current one, and the probe's motion since
+    #: (``us_train.data.history``); the quality head keeps the reference's inputs.
+    history_lag: int = 0
+    #: Convolutions of the history branch over the stacked frame pair, as ``image_convs``.
+    history_convs: list[list[int]] = field(default_factory=lambda: [[16, 3, 2, 0], [32, 3, 2, 0]])
 
     def __post_init__(self) -> None:
         if self.norm not in ("batch", "none"):
@@ -64,6 +72,8 @@ class DengConfig:
                     f"DengConfig.image_convs[{i}] = {layer}: expected [out_channels>=1, "
                     "kernel>=1, stride>=1, maxpool in {0, 1}]"
                 )
+        if self.history_lag < 0:
+            raise ValueError(f"DengConfig.history_lag = {self.history_lag}: expected >= 0")
         side = self.conv_output_size()
         if side < self.image_pool or side % self.image_pool != 0:
             raise ValueError(

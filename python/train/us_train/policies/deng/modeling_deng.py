@@ -24,6 +24,7 @@ from torch import nn
 
 from us_train.policies.deng.configuration_deng import (
     ACTION_DIM,
+    MOTION_DIM,
     ORIENTATION_DIM,
     WRENCH_DIM,
     DengConfig,
@@ -35,14 +36,18 @@ _MIN_STD = 1e-8
 ACTION_STD_FLOOR = 0.1
 
 
+def _floored_std(std: np.ndarray, groups: tuple[slice, ...]) -> np.ndarray:
+    out = std.astype(np.float64).copy()
+    for group in groups:
+        out[group] = np.maximum(out[group], ACTION_STD_FLOOR * out[group].max())
+    return out
+
+
 def _floored_action_std(std: np.ndarray) -> np.ndarray:
     # A nearly constant action dimension (e.g. dpz, which the force loop owns, so demonstrators
     # hardly command it) would otherwise be divided by a tiny std and dominate the MSE with
     # micrometre noise. Flooring within each unit group keeps the loss in comparable units.
-    out = std.astype(np.float64).copy()
-    for group in (slice(0, 3), slice(3, 7)):
-        out[group] = np.maximum(out[group], ACTION_STD_FLOOR * out[group].max())
-    return out
+    return _floored_std(std, (slice(0, 3), slice(3, 7)))
 
 
 @dataclass
@@ -59,6 +64,9 @@ class NormStats:
     wrench_std: list[float] = field(default_factory=lambda: [1.0] * WRENCH_DIM)
     action_mean: list[float] = field(default_factory=lambda: [0.0] * ACTION_DIM)
     action_std: list[float] = field(default_factory=lambda: [1.0] * ACTION_DIM)
+    #: The history branch's motion input (translation m, rotation vector rad, probe frame).
+    motion_mean: list[float] = field(default_factory=lambda: [0.0] * MOTION_DIM)
+    motion_std: list[float] = field(default_factory=lambda: [1.0] * MOTION_DIM)
 
     def __post_init__(self) -> None:
         dims = {
@@ -69,6 +77,8 @@ class NormStats:
             "wrench_std": WRENCH_DIM,
             "action_mean": ACTION_DIM,
             "action_std": ACTION_DIM,
+            "motion_mean": MOTION_DIM,
+            "motion_std": MOTION_DIM,
         }
         for name, dim in dims.items():
             v = [float(x) for x in getattr(self, name)]
@@ -93,6 +103,7 @@ class NormStats:
         orientation: np.ndarray,
         wrench: np.ndarray,
         action: np.ndarray,
+        motion: np.ndarray | None = None,
     ) -> NormStats:
         """Statistics of training-split arrays; ``images`` is uint8 (N, H, W), scaled to [0, 1]."""
         # Pixel moments over a strided subsample: exact enough and O(1) memory for 1e5 frames.
@@ -112,6 +123,15 @@ class NormStats:
             wrench_std=wrench.std(0).tolist(),
             action_mean=a.mean(0).tolist(),
             action_std=_floored_action_std(a.std(0)).tolist(),
+            **(
+                {}
+                if motion is None
+                else {
+                    "motion_mean": motion.mean(0).tolist(),
+                    # Floored like the actions, within translation and within rotation.
+                    "motion_std": _floored_std(motion.std(0), (slice(0, 3), slice(3, 6))).tolist(),
+                }
+            ),
         )
 
     def to_dict(self) -> dict[str, Any]:
@@ -150,6 +170,28 @@ def _mlp(sizes: list[int], dropout: float, last_relu: bool) -> nn.Sequential:
     return nn.Sequential(*layers)
 
 
+def _conv_stack(
+    in_ch: int, layers: list[list[int]], downsample: int, pool: int, norm: str
+) -> tuple[nn.Sequential, int]:
+    """Average pool, then [out, kernel, stride, maxpool] convs, then an adaptive pool and a
+    flatten; returns the stack and its flat output size."""
+    convs: list[nn.Module] = []
+    if downsample > 1:
+        convs.append(nn.AvgPool2d(downsample))
+    for out_ch, kernel, stride, maxpool in layers:
+        convs.append(
+            nn.Conv2d(in_ch, out_ch, kernel, stride, (kernel - 1) // 2, bias=norm == "none")
+        )
+        if norm == "batch":
+            convs.append(nn.BatchNorm2d(out_ch))
+        convs.append(nn.ReLU(inplace=True))
+        if maxpool:
+            convs.append(nn.MaxPool2d(2))
+        in_ch = out_ch
+    convs += [nn.AdaptiveAvgPool2d(pool), nn.Flatten()]
+    return nn.Sequential(*convs), in_ch * pool * pool
+
+
 class DengPolicy(nn.Module):
     """Front network (image CNN, orientation MLP, wrench MLP, 128-d each) + two heads.
 
@@ -161,22 +203,9 @@ class DengPolicy(nn.Module):
         super().__init__()
         self.config = config or DengConfig()
         cfg = self.config
-        convs: list[nn.Module] = []
-        if cfg.image_downsample > 1:
-            convs.append(nn.AvgPool2d(cfg.image_downsample))
-        in_ch = 1
-        for out_ch, kernel, stride, pool in cfg.image_convs:
-            convs.append(
-                nn.Conv2d(in_ch, out_ch, kernel, stride, (kernel - 1) // 2, bias=cfg.norm == "none")
-            )
-            if cfg.norm == "batch":
-                convs.append(nn.BatchNorm2d(out_ch))
-            convs.append(nn.ReLU(inplace=True))
-            if pool:
-                convs.append(nn.MaxPool2d(2))
-            in_ch = out_ch
-        convs += [nn.AdaptiveAvgPool2d(cfg.image_pool), nn.Flatten()]
-        flat = in_ch * cfg.image_pool * cfg.image_pool
+        convs, flat = _conv_stack(
+            1, cfg.image_convs, cfg.image_downsample, cfg.image_pool, cfg.norm
+        )
         self.image_branch = nn.Sequential(
             *convs, _mlp([flat, *cfg.image_fc, cfg.feature_dim], cfg.dropout, last_relu=True)
         )
@@ -187,7 +216,20 @@ class DengPolicy(nn.Module):
             [WRENCH_DIM, cfg.state_hidden, cfg.feature_dim], 0.0, last_relu=True
         )
         joint = 3 * cfg.feature_dim
-        self.action_head = _mlp([joint, *cfg.action_hidden, ACTION_DIM], cfg.dropout, False)
+        self.history_image_branch: nn.Module | None = None
+        self.history_motion_branch: nn.Module | None = None
+        action_in = joint
+        if cfg.history_lag > 0:
+            # The frame pair at the image branch's resolution; half the feature width each
+            # for what the image did and how the probe moved.
+            pair, flat = _conv_stack(
+                2, cfg.history_convs, cfg.image_downsample, cfg.image_pool, cfg.norm
+            )
+            half = cfg.feature_dim // 2
+            self.history_image_branch = nn.Sequential(*pair, _mlp([flat, half], 0.0, True))
+            self.history_motion_branch = _mlp([MOTION_DIM, cfg.state_hidden, half], 0.0, True)
+            action_in += 2 * half
+        self.action_head = _mlp([action_in, *cfg.action_hidden, ACTION_DIM], cfg.dropout, False)
         self.quality_head = _mlp([joint, *cfg.quality_hidden, 1], cfg.dropout, False)
         for name, dim in (
             ("orientation_reference", ORIENTATION_DIM),
@@ -199,6 +241,8 @@ class DengPolicy(nn.Module):
             ("wrench_std", WRENCH_DIM),
             ("action_mean", ACTION_DIM),
             ("action_std", ACTION_DIM),
+            ("motion_mean", MOTION_DIM),
+            ("motion_std", MOTION_DIM),
         ):
             self.register_buffer(name, torch.zeros(dim))
         self.set_stats(stats or NormStats())
@@ -220,6 +264,46 @@ class DengPolicy(nn.Module):
     def front_modules(self) -> list[nn.Module]:
         """The shared front network (frozen while the quality head trains)."""
         return [self.image_branch, self.orientation_branch, self.wrench_branch]
+
+    @property
+    def uses_history(self) -> bool:
+        """Whether the action head needs the previous frame and the motion since."""
+        return self.config.history_lag > 0
+
+    def history_features(
+        self, image: torch.Tensor, prev_image: torch.Tensor, motion: torch.Tensor
+    ) -> torch.Tensor:
+        """The history branch's feature of the frame pair and the probe's motion since."""
+        if self.history_image_branch is None or self.history_motion_branch is None:
+            raise RuntimeError("history_features: this policy has no memory (history_lag = 0)")
+        if image.dim() == 3:
+            image = image.unsqueeze(1)
+        if prev_image.dim() == 3:
+            prev_image = prev_image.unsqueeze(1)
+        scale = 1.0 / (255.0 * self.image_std)
+        pair = torch.cat([image, prev_image], dim=1).to(torch.float32) * scale
+        pair = pair - self.image_mean / self.image_std
+        m = (motion.to(torch.float32) - self.motion_mean) / self.motion_std
+        return torch.cat([self.history_image_branch(pair), self.history_motion_branch(m)], dim=1)
+
+    def policy_normalized(
+        self,
+        image: torch.Tensor,
+        orientation: torch.Tensor,
+        wrench: torch.Tensor,
+        prev_image: torch.Tensor | None = None,
+        motion: torch.Tensor | None = None,
+    ) -> torch.Tensor:
+        """The action (N, 7) in normalised units (what the MSE is computed on)."""
+        f = self.features(image, orientation, wrench)
+        if self.uses_history:
+            if prev_image is None or motion is None:
+                raise ValueError(
+                    f"this policy has history_lag = {self.config.history_lag}: give prev_image "
+                    "and motion (us_train.data.history)"
+                )
+            f = torch.cat([f, self.history_features(image, prev_image, motion)], dim=1)
+        return self.action_head(f)
 
     def hemisphere_sign(self, orientation: torch.Tensor) -> torch.Tensor:
         """(N, 1) of +1 / -1 putting each orientation in the reference's hemisphere."""
@@ -260,10 +344,15 @@ class DengPolicy(nn.Module):
         return self._flip_d_o(a, self.hemisphere_sign(orientation))
 
     def forward(
-        self, image: torch.Tensor, orientation: torch.Tensor, wrench: torch.Tensor
+        self,
+        image: torch.Tensor,
+        orientation: torch.Tensor,
+        wrench: torch.Tensor,
+        prev_image: torch.Tensor | None = None,
+        motion: torch.Tensor | None = None,
     ) -> torch.Tensor:
-        """Raw action (N, 7) for raw inputs."""
-        a_n = self.action_head(self.features(image, orientation, wrench))
+        """Raw action (N, 7) for raw inputs (and the history inputs when it has a memory)."""
+        a_n = self.policy_normalized(image, orientation, wrench, prev_image, motion)
         return self.denormalize_action(a_n, orientation)
 
     def quality_logit(
@@ -282,6 +371,9 @@ class DengPolicy(nn.Module):
         """Parameters of ``all``, ``front``, ``policy`` (front + action head) or ``quality``."""
         front = sum(p.numel() for m in self.front_modules() for p in m.parameters())
         action = sum(p.numel() for p in self.action_head.parameters())
+        for branch in (self.history_image_branch, self.history_motion_branch):
+            if branch is not None:
+                action += sum(p.numel() for p in branch.parameters())
         quality = sum(p.numel() for p in self.quality_head.parameters())
         counts = {
             "all": front + action + quality,
