@@ -273,12 +273,19 @@ impl Acc {
 
 /// Reads `path` and reports its contents and damage.
 ///
-/// Errors only when the file cannot be opened or is not MCAP at all; a file
-/// with nothing recoverable gives [`Status::Unreadable`] with the reasons.
+/// [`Status::Complete`] means the file was finished and every check passed:
+/// chunk, data section and summary CRCs, the end magic, nothing after it.
+/// Errors only when the file cannot be opened, is not a regular file or is
+/// not MCAP at all; a file with nothing recoverable gives
+/// [`Status::Unreadable`] with the reasons.
 pub fn inspect(path: impl AsRef<Path>) -> Result<InspectReport, LogError> {
     let path = path.as_ref();
     let mut acc = Acc::default();
-    let mut scan = reader::scan(path, decode, |c, t, _, m| acc.push(c, t, m))?;
+    // Complete means every byte checked: the data section's CRC too, not only the chunks'.
+    let options = reader::ScanOptions {
+        verify_data_crc: true,
+    };
+    let mut scan = reader::scan_with(path, options, decode, |c, t, _, m| acc.push(c, t, m))?;
     if let Some(first) = acc.bad.first() {
         scan.problems.push(Problem {
             kind: ProblemKind::BadMessage,

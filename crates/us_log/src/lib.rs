@@ -20,8 +20,10 @@ pub mod inspect;
 pub mod proto;
 pub mod reader;
 pub mod record;
+mod resync;
 pub mod schemas;
 pub mod synthetic;
+mod tail;
 pub mod writer;
 
 pub use episodes::{read_episodes, EpisodeData};

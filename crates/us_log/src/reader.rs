@@ -5,8 +5,16 @@
 //! writer crashed or was killed), files truncated in the middle of a record,
 //! and files with damaged chunks: a chunk whose CRC or compression stream is
 //! broken is reported by offset and skipped, and reading goes on with the
-//! next record. Only a damaged record *header* (opcode or length) stops the
-//! walk, because nothing after it can be located.
+//! next record.
+//!
+//! When the walk itself breaks (a damaged opcode or length: nothing after it
+//! can be located by walking), it resumes at the next chunk, which the
+//! summary's chunk index names (module `tail`) or, in a file without a
+//! usable summary, a forward scan finds (module `resync`). Messages whose
+//! channel was declared in a lost chunk take their channel from the
+//! summary. Only chunks whose CRC matches give messages, so whatever is
+//! handed over is what was written. These fallbacks cost nothing until
+//! something is damaged.
 //!
 //! Chunks are decompressed and their messages decoded on all cores (rayon),
 //! then handed to the consumer in file order; while the consumer takes one
@@ -14,18 +22,23 @@
 
 use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
-use std::io::{BufReader, Read};
-use std::path::Path;
+use std::io::{BufReader, Read, Seek, SeekFrom};
+use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
 use mcap::records::{self, op};
 use rayon::prelude::*;
 use serde::Serialize;
 
+use crate::tail::{self, TailRead};
 use crate::LogError;
 
 /// Largest record the scanner accepts, bytes; a longer length field means the header is damaged.
-const MAX_RECORD_LEN: u64 = 1 << 32;
+pub(crate) const MAX_RECORD_LEN: u64 = 1 << 32;
+/// Chunks up to this uncompressed size are decompressed into a buffer
+/// reserved up front (fast); a larger stated size, which only a damaged
+/// header gives in `us` files, grows the buffer as data actually comes.
+const BULK_DECOMPRESS_MAX: usize = 256 << 20;
 /// Chunks per batch of the pipeline: one batch is consumed while the next
 /// is decompressed, so batches are small (overlap) but give every core a
 /// chunk or two (balance). Memory stays at a few chunk sizes.
@@ -66,6 +79,14 @@ pub enum ProblemKind {
     BadMessage,
     /// The summary disagrees with what was read.
     SummaryMismatch,
+    /// The data section's CRC (in the data end record) does not match the file.
+    DataCrcMismatch,
+    /// The summary section's CRC (in the footer) does not match the file.
+    SummaryCrcMismatch,
+    /// The footer is not followed by the MCAP magic.
+    BadEndMagic,
+    /// Bytes follow the footer and its magic.
+    TrailingBytes,
 }
 
 /// One thing wrong with a file, located by byte offset.
@@ -167,7 +188,7 @@ enum Item {
 }
 
 /// A decoded chunk: its uncompressed bytes and the records in them.
-struct DecodedChunk {
+pub(crate) struct DecodedChunk {
     buf: Vec<u8>,
     records: Vec<Rec>,
     compression: String,
@@ -221,6 +242,11 @@ fn decompress(
     out.clear();
     match header.compression.as_str() {
         "" => out.extend_from_slice(data),
+        "zstd" if n > BULK_DECOMPRESS_MAX => {
+            zstd::stream::read::Decoder::new(data)
+                .and_then(|d| d.take(n as u64 + 1).read_to_end(&mut out))
+                .map_err(|e| format!("damaged zstd data: {e}"))?;
+        }
         "zstd" => {
             out.reserve(n);
             ZSTD.with(|z| {
@@ -234,9 +260,9 @@ fn decompress(
             .map_err(|e| format!("damaged zstd data: {e}"))?;
         }
         "lz4" => {
-            out.reserve(n);
+            out.reserve(n.min(BULK_DECOMPRESS_MAX));
             lz4::Decoder::new(data)
-                .and_then(|mut d| std::io::Read::read_to_end(&mut d, &mut out))
+                .and_then(|d| d.take(n as u64 + 1).read_to_end(&mut out))
                 .map_err(|e| format!("damaged lz4 data: {e}"))?;
         }
         other => {
@@ -257,7 +283,13 @@ fn decompress(
 /// Fixed part of a message record: channel id, sequence, log time, publish time.
 const MESSAGE_HEADER_LEN: usize = 2 + 4 + 8 + 8;
 
-fn decode_chunk(offset: u64, body: &[u8], buf: Vec<u8>) -> Result<DecodedChunk, Problem> {
+/// Decompresses a chunk record body (at file `offset`), checks its CRC and
+/// lists its records.
+pub(crate) fn decode_chunk(
+    offset: u64,
+    body: &[u8],
+    buf: Vec<u8>,
+) -> Result<DecodedChunk, Problem> {
     let bad = |kind, message: String| Problem {
         kind,
         offset,
@@ -418,8 +450,8 @@ impl Pool {
 /// The first stage: walks the top-level records of the file in order and
 /// hands out batches of chunks (decompressed in parallel), keeping what the
 /// records outside chunks say.
-struct RecordWalk<R> {
-    r: R,
+struct RecordWalk {
+    r: BufReader<File>,
     file_size: u64,
     offset: u64,
     in_summary: bool,
@@ -434,13 +466,56 @@ struct RecordWalk<R> {
     summary_message_count: Option<u64>,
     /// Damage found while walking, not yet reported.
     problems: Vec<Problem>,
+    /// No damage has made the walk jump yet: records outside chunks (which
+    /// carry no CRC of their own) are trusted only while this holds.
+    in_sync: bool,
+    /// End of the last chunk handed out (or of the magic): a resync looks
+    /// for chunks from here, so none skipped by a bogus length is missed.
+    last_chunk_end: u64,
+    /// A byte scan found a chunk here; the next one starts past it.
+    scan_floor: u64,
+    /// CRC of the data section so far (only when asked for and in sync).
+    data_crc: Option<crc32fast::Hasher>,
+    /// The data section CRC did not match (reported unless chunks already were).
+    data_crc_problem: Option<Problem>,
+    /// CRC of the summary section so far (from the data end record on).
+    summary_crc: Option<crc32fast::Hasher>,
+    /// Where the summary section began (just after the data end record).
+    summary_begin: Option<u64>,
+    /// The file's footer and summary, read only once something is damaged.
+    tail: TailSlot,
+}
+
+/// Footer and summary of the file, read on first use.
+pub(crate) struct TailSlot {
+    path: PathBuf,
+    file_size: u64,
+    read: Option<TailRead>,
+    /// Why the summary is unusable has been reported.
+    reported_unusable: bool,
+}
+
+impl TailSlot {
+    /// The end of the file, read now if it has not been yet.
+    fn get(&mut self) -> &TailRead {
+        let (path, size) = (&self.path, self.file_size);
+        self.read.get_or_insert_with(|| tail::read_tail(path, size))
+    }
 }
 
 /// One decoded unit of a batch, in file order: a chunk (`offset`) or the
 /// loose records before it (`None`).
 type Decoded = (Option<u64>, Result<DecodedChunk, Problem>);
 
-impl<R: Read> RecordWalk<R> {
+/// Why a record broke the walk: the problem, and the words its message
+/// ends with when no chunk follows the damage.
+struct Break {
+    problem: Problem,
+    /// Appended when no chunk follows the damage.
+    if_final: &'static str,
+}
+
+impl RecordWalk {
     /// Reads up to [`BATCH_CHUNKS`] chunks and the records between them, then
     /// decompresses the chunks on all cores.
     fn next_batch(&mut self, pool: &Pool) -> Result<Vec<Decoded>, std::io::Error> {
@@ -476,8 +551,8 @@ impl<R: Read> RecordWalk<R> {
     }
 
     /// Reads one top-level record: a chunk goes to `items` (after the loose
-    /// records before it, if any), anything else is taken in. True when it
-    /// was a chunk.
+    /// records before it, if any), anything else is taken in. True when a
+    /// chunk was handed out.
     fn next_record(&mut self, pool: &Pool, items: &mut Vec<Item>) -> Result<bool, std::io::Error> {
         let offset = self.offset;
         let mut head = [0u8; 9];
@@ -487,47 +562,55 @@ impl<R: Read> RecordWalk<R> {
             return Ok(false);
         }
         if n < head.len() {
-            self.stop(Problem {
+            let problem = Problem {
                 kind: ProblemKind::Truncated,
                 offset,
                 message: format!(
                     "file ends at offset {} inside a record header ({n} of 9 bytes)",
                     offset + n as u64
                 ),
-            });
-            return Ok(false);
+            };
+            return self.resync(
+                pool,
+                items,
+                Break {
+                    problem,
+                    if_final: "",
+                },
+            );
         }
         let opcode = head[0];
         let len = u64::from_le_bytes(head[1..].try_into().expect("8 bytes"));
         let remaining = self.file_size.saturating_sub(offset + 9);
         if opcode == 0 || (0x10..0x80).contains(&opcode) || len > MAX_RECORD_LEN {
-            self.stop(Problem {
+            let problem = Problem {
                 kind: ProblemKind::BadRecord,
                 offset,
                 message: format!(
                     "record at offset {offset}: invalid header (opcode {opcode:#04x}, length {len}): \
-                     the file is damaged here and nothing after it can be located"
+                     the file is damaged here"
                 ),
-            });
-            return Ok(false);
+            };
+            let if_final = " and nothing after it can be located";
+            return self.resync(pool, items, Break { problem, if_final });
         }
         if len > remaining {
-            self.stop(Problem {
+            let problem = Problem {
                 kind: ProblemKind::Truncated,
                 offset,
                 message: format!(
-                    "{} at offset {offset} declares {len} bytes but the file ends after {remaining}: \
-                     the file was cut while this record was written",
+                    "{} at offset {offset} declares {len} bytes but the file ends after {remaining}",
                     opcode_name(opcode)
                 ),
-            });
-            return Ok(false);
+            };
+            let if_final = ": the file was cut while this record was written";
+            return self.resync(pool, items, Break { problem, if_final });
         }
         let mut body = pool.take();
         // `len <= remaining` (checked above), so this reads the whole record.
         (&mut self.r).take(len).read_to_end(&mut body)?;
         if body.len() as u64 != len {
-            self.stop(Problem {
+            let problem = Problem {
                 kind: ProblemKind::Truncated,
                 offset,
                 message: format!(
@@ -535,30 +618,243 @@ impl<R: Read> RecordWalk<R> {
                     opcode_name(opcode),
                     body.len()
                 ),
-            });
+            };
             pool.give(body);
-            return Ok(false);
+            return self.resync(
+                pool,
+                items,
+                Break {
+                    problem,
+                    if_final: "",
+                },
+            );
+        }
+        if let Err(why) = check_structure(opcode, &body) {
+            pool.give(body);
+            let problem = Problem {
+                kind: ProblemKind::BadRecord,
+                offset,
+                message: format!(
+                    "{} at offset {offset}: {why}: the file is damaged here",
+                    opcode_name(opcode)
+                ),
+            };
+            let if_final = " and nothing after it can be located";
+            return self.resync(pool, items, Break { problem, if_final });
         }
         self.offset += 9 + len;
+        self.hash(opcode, &head, &body);
         match opcode {
             op::CHUNK if !self.in_summary => {
                 if !self.loose.records.is_empty() {
                     items.push(Item::Loose(self.loose.take()));
                 }
+                self.last_chunk_end = self.offset;
                 items.push(Item::Chunk { offset, body });
                 return Ok(true);
             }
-            op::DATA_END => self.in_summary = true,
+            op::DATA_END => {
+                if let Some(h) = self.data_crc.take() {
+                    let computed = h.finalize();
+                    let stored = u32::from_le_bytes(body[..4].try_into().expect("4 bytes"));
+                    if stored != 0 && stored != computed {
+                        self.data_crc_problem = Some(Problem {
+                            kind: ProblemKind::DataCrcMismatch,
+                            offset,
+                            message: format!(
+                                "data section CRC mismatch (data end record at offset {offset}: \
+                                 stored {stored:08x}, computed {computed:08x}): \
+                                 bytes outside the chunks were changed"
+                            ),
+                        });
+                    }
+                }
+                self.in_summary = true;
+                self.summary_begin = Some(self.offset);
+                self.summary_crc = Some(crc32fast::Hasher::new());
+            }
             op::FOOTER => {
                 self.has_footer = true;
                 self.done = true;
+                self.check_footer(offset, &body)?;
             }
             op::HEADER | op::SCHEMA | op::CHANNEL | op::MESSAGE | op::METADATA | op::STATISTICS => {
-                self.take_in(opcode, offset, &body)
+                if let Err(message) = self.take_in(opcode, offset, &body) {
+                    pool.give(body);
+                    let problem = Problem {
+                        kind: ProblemKind::BadRecord,
+                        offset,
+                        message,
+                    };
+                    let if_final = "; nothing after it can be located";
+                    return self.resync(pool, items, Break { problem, if_final });
+                }
             }
             _ => {}
         }
         pool.give(body);
+        Ok(false)
+    }
+
+    /// Adds a record to the CRC of the section it is in (the data end
+    /// record itself is in neither).
+    fn hash(&mut self, opcode: u8, head: &[u8], body: &[u8]) {
+        if opcode == op::DATA_END {
+            return;
+        }
+        let h = if self.in_summary {
+            self.summary_crc.as_mut()
+        } else {
+            self.data_crc.as_mut()
+        };
+        if let Some(h) = h {
+            h.update(head);
+            // The footer's CRC covers the footer itself up to the CRC field.
+            let n = if opcode == op::FOOTER { 16 } else { body.len() };
+            h.update(&body[..n.min(body.len())]);
+        }
+    }
+
+    /// Checks the summary CRC, the summary start, the end magic and that nothing follows.
+    fn check_footer(&mut self, offset: u64, body: &[u8]) -> std::io::Result<()> {
+        let summary_start = u64::from_le_bytes(body[..8].try_into().expect("8 bytes"));
+        let stored = u32::from_le_bytes(body[16..20].try_into().expect("4 bytes"));
+        match (self.summary_crc.take(), self.summary_begin) {
+            (Some(h), Some(begin)) => {
+                let computed = h.finalize();
+                if stored != 0 && stored != computed {
+                    self.problems.push(Problem {
+                        kind: ProblemKind::SummaryCrcMismatch,
+                        offset,
+                        message: format!(
+                            "summary CRC mismatch (footer at offset {offset}: stored {stored:08x}, \
+                             computed {computed:08x}): the summary section was changed"
+                        ),
+                    });
+                }
+                if summary_start != 0 && summary_start != begin {
+                    self.problems.push(Problem {
+                        kind: ProblemKind::SummaryMismatch,
+                        offset,
+                        message: format!(
+                            "the footer says the summary starts at offset {summary_start}, \
+                             but it starts at {begin}, after the data end record"
+                        ),
+                    });
+                }
+            }
+            _ => self.problems.push(Problem {
+                kind: ProblemKind::SummaryMismatch,
+                offset,
+                message: format!(
+                    "footer at offset {offset} without a data end record before it: \
+                     the data section's end was damaged"
+                ),
+            }),
+        }
+        let at = self.offset;
+        let mut magic = [0u8; 8];
+        let n = read_full(&mut self.r, &mut magic)?;
+        if magic[..n] != mcap::MAGIC[..] || n < magic.len() {
+            self.problems.push(Problem {
+                kind: ProblemKind::BadEndMagic,
+                offset: at,
+                message: format!(
+                    "the footer is followed by {:02x?} at offset {at}: expected the MCAP magic {:02x?}",
+                    &magic[..n],
+                    mcap::MAGIC
+                ),
+            });
+            return Ok(());
+        }
+        let end = at + magic.len() as u64;
+        if end != self.file_size {
+            self.problems.push(Problem {
+                kind: ProblemKind::TrailingBytes,
+                offset: end,
+                message: format!(
+                    "{} bytes follow the footer and end magic (offset {end}): expected the file to end there",
+                    self.file_size.saturating_sub(end)
+                ),
+            });
+        }
+        Ok(())
+    }
+
+    /// Resumes after damage at the next chunk: the one the summary's chunk
+    /// index names after the last chunk handed out, or else the next one a
+    /// forward scan finds whose CRC matches. Stops when there is none. True
+    /// when a chunk was handed out.
+    fn resync(
+        &mut self,
+        pool: &Pool,
+        items: &mut Vec<Item>,
+        b: Break,
+    ) -> Result<bool, std::io::Error> {
+        let Break {
+            mut problem,
+            if_final,
+        } = b;
+        // Nothing outside chunks can be trusted from here on, nor the CRC of the whole.
+        self.in_sync = false;
+        self.data_crc = None;
+        let from = self.last_chunk_end.max(self.scan_floor);
+        let file_size = self.file_size;
+        let reported = std::mem::replace(&mut self.tail.reported_unusable, true);
+        let tail = self.tail.get();
+        // Why the summary cannot help, once: it may be what is damaged.
+        if let (Some(p), false) = (&tail.unusable, reported) {
+            self.problems.push(p.clone());
+        }
+        let index = tail.tail.as_ref().map(|t| {
+            t.chunks
+                .range(from..)
+                .map(|(&s, &l)| (s, l))
+                .find(|&(s, l)| {
+                    l > 9 && l - 9 <= MAX_RECORD_LEN && s.saturating_add(l) <= file_size
+                })
+        });
+        if let Some(next) = index {
+            let Some((start, len)) = next else {
+                problem.message.push_str(if_final);
+                self.stop(problem);
+                return Ok(false);
+            };
+            problem.message.push_str(&format!(
+                "; reading resumed at the chunk at offset {start}, located by the summary's chunk index"
+            ));
+            self.problems.push(problem);
+            // The chunk's CRC checks what the index points at.
+            self.r.seek(SeekFrom::Start(start + 9))?;
+            let mut body = pool.take();
+            (&mut self.r).take(len - 9).read_to_end(&mut body)?;
+            if !self.loose.records.is_empty() {
+                items.push(Item::Loose(self.loose.take()));
+            }
+            self.offset = start + len;
+            self.last_chunk_end = self.offset;
+            items.push(Item::Chunk {
+                offset: start,
+                body,
+            });
+            return Ok(true);
+        }
+        let found = crate::resync::find_chunk(self.r.get_mut(), from, file_size)?;
+        match found {
+            Some(start) => {
+                problem.message.push_str(&format!(
+                    "; reading resumed at offset {start}, the next chunk whose CRC matches"
+                ));
+                self.problems.push(problem);
+                self.r.seek(SeekFrom::Start(start))?;
+                self.offset = start;
+                self.scan_floor = start + 1;
+            }
+            None => {
+                problem.message.push_str(if_final);
+                self.stop(problem);
+            }
+        }
         Ok(false)
     }
 
@@ -568,34 +864,33 @@ impl<R: Read> RecordWalk<R> {
         self.done = true;
     }
 
-    /// A top-level record outside chunks.
-    fn take_in(&mut self, opcode: u8, offset: u64, body: &[u8]) {
-        match mcap::parse_record(opcode, body) {
-            Err(e) => self.problems.push(Problem {
-                kind: ProblemKind::BadRecord,
-                offset,
-                message: format!(
-                    "{} record at offset {offset} does not parse: {e}",
-                    opcode_name(opcode)
-                ),
-            }),
-            Ok(records::Record::Header(h)) => {
+    /// A top-level record outside chunks; an error when it does not parse
+    /// (a record header that only looks valid: the walk is off track).
+    fn take_in(&mut self, opcode: u8, offset: u64, body: &[u8]) -> Result<(), String> {
+        let rec = mcap::parse_record(opcode, body).map_err(|e| {
+            format!(
+                "{} record at offset {offset} does not parse: {e}",
+                opcode_name(opcode)
+            )
+        })?;
+        match rec {
+            records::Record::Header(h) => {
                 self.profile = h.profile;
                 self.library = h.library;
             }
-            Ok(records::Record::Metadata(m)) => self.metadata.push((m.name, m.metadata)),
-            Ok(records::Record::Statistics(st)) => {
-                self.summary_message_count = Some(st.message_count)
-            }
-            // The summary repeats schemas and channels: known already.
-            Ok(_) if self.in_summary => {}
-            Ok(records::Record::Schema { header, .. }) => self.loose.records.push(Rec::Schema {
+            records::Record::Metadata(m) => self.metadata.push((m.name, m.metadata)),
+            records::Record::Statistics(st) => self.summary_message_count = Some(st.message_count),
+            // The summary repeats schemas and channels: known already. Past
+            // damage, a record outside a chunk has nothing that vouches for
+            // it (no CRC), so declarations and messages come from chunks only.
+            _ if self.in_summary || !self.in_sync => {}
+            records::Record::Schema { header, .. } => self.loose.records.push(Rec::Schema {
                 id: header.id,
                 name: header.name,
                 encoding: header.encoding,
             }),
-            Ok(records::Record::Channel(c)) => self.loose.records.push(Rec::Channel(c)),
-            Ok(records::Record::Message { header, data }) => {
+            records::Record::Channel(c) => self.loose.records.push(Rec::Channel(c)),
+            records::Record::Message { header, data } => {
                 let start = self.loose.buf.len();
                 self.loose.buf.extend_from_slice(&data);
                 self.loose.records.push(Rec::Message {
@@ -604,8 +899,32 @@ impl<R: Read> RecordWalk<R> {
                     data: start..self.loose.buf.len(),
                 })
             }
-            Ok(_) => {}
+            _ => {}
         }
+        Ok(())
+    }
+}
+
+/// Cheap checks that a record's body agrees with its kind, so that a walk
+/// knocked off track by a damaged length notices at once.
+fn check_structure(opcode: u8, body: &[u8]) -> Result<(), String> {
+    match opcode {
+        op::CHUNK => crate::resync::chunk_header_check(body),
+        op::MESSAGE_INDEX => {
+            let n = body
+                .get(2..6)
+                .map(|b| u32::from_le_bytes(b.try_into().expect("4 bytes")) as usize);
+            match n {
+                Some(n) if n % 16 == 0 && body.len() == 6 + n => Ok(()),
+                _ => Err(format!(
+                    "{} bytes do not hold a channel id and whole (time, offset) pairs",
+                    body.len()
+                )),
+            }
+        }
+        op::DATA_END if body.len() != 4 => Err(format!("{} bytes: expected 4", body.len())),
+        op::FOOTER if body.len() != 20 => Err(format!("{} bytes: expected 20", body.len())),
+        _ => Ok(()),
     }
 }
 
@@ -649,7 +968,7 @@ impl Scanner {
     /// Takes in a decompressed batch in file order (declarations first, so
     /// that every message sees the channels that precede it), then decodes
     /// its messages on all cores.
-    fn register<T, D>(&mut self, decoded: Vec<Decoded>, decode: &D) -> Ready<T>
+    fn register<T, D>(&mut self, decoded: Vec<Decoded>, decode: &D, tail: &mut TailSlot) -> Ready<T>
     where
         T: Send,
         D: Fn(&ChannelInfo, u64, &[u8]) -> T + Sync,
@@ -693,20 +1012,42 @@ impl Scanner {
                 }
             }
         }
-        let channels = &self.report.channels;
-        let values = messages
-            .par_iter()
-            .map(|(_, id, t, b, range)| {
-                channels
-                    .get(id)
-                    .map(|c| decode(c, *t, &bufs[*b][range.clone()]))
-            })
-            .collect();
+        let decode_all = |channels: &BTreeMap<u16, ChannelInfo>, values: &mut Vec<Option<T>>| {
+            values
+                .par_iter_mut()
+                .zip(&messages)
+                .filter(|(v, _)| v.is_none())
+                .for_each(|(v, (_, id, t, b, range))| {
+                    *v = channels
+                        .get(id)
+                        .map(|c| decode(c, *t, &bufs[*b][range.clone()]))
+                });
+        };
+        let mut values: Vec<Option<T>> = messages.iter().map(|_| None).collect();
+        decode_all(&self.report.channels, &mut values);
+        // A message of an undeclared channel: its declarations were lost.
+        if values.iter().any(Option::is_none) && self.adopt_summary_channels(tail) {
+            decode_all(&self.report.channels, &mut values);
+        }
         Ready {
             messages,
             values,
             bufs,
         }
+    }
+
+    /// Channels the chunks did not declare (their chunk was lost), from the
+    /// summary, which repeats every one.
+    /// True when it added any.
+    fn adopt_summary_channels(&mut self, tail: &mut TailSlot) -> bool {
+        let Some(t) = &tail.get().tail else {
+            return false;
+        };
+        let before = self.report.channels.len();
+        for (id, c) in &t.channels {
+            self.report.channels.entry(*id).or_insert_with(|| c.clone());
+        }
+        self.report.channels.len() > before
     }
 
     /// Hands a decoded batch to `consume` in file order.
@@ -741,6 +1082,65 @@ impl Scanner {
     }
 }
 
+/// How [`scan_with`] reads a file.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct ScanOptions {
+    /// Also check the data section's CRC (every byte outside the summary,
+    /// chunk headers and indexes included); chunk CRCs are always checked.
+    pub verify_data_crc: bool,
+}
+
+/// Opens `path` for reading if it is a regular file. Anything else (a
+/// FIFO, whose open would block until a writer comes; a directory; a
+/// device) is refused from its metadata, before any open.
+pub fn open_regular(path: &Path) -> Result<File, LogError> {
+    let refuse = |what: &str| {
+        LogError::io(
+            path,
+            std::io::Error::new(
+                std::io::ErrorKind::InvalidInput,
+                format!("is {what}: expected a regular file (an MCAP recording)"),
+            ),
+        )
+    };
+    let meta = std::fs::metadata(path).map_err(|e| LogError::io(path, e))?;
+    if !meta.is_file() {
+        return Err(refuse(file_kind(&meta.file_type())));
+    }
+    let file = File::open(path).map_err(|e| LogError::io(path, e))?;
+    // Swapped for something else between the two calls: still refused.
+    let meta = file.metadata().map_err(|e| LogError::io(path, e))?;
+    if !meta.is_file() {
+        return Err(refuse(file_kind(&meta.file_type())));
+    }
+    Ok(file)
+}
+
+/// "a directory", "a FIFO (named pipe)", ...: what a path that is not a regular file is.
+fn file_kind(t: &std::fs::FileType) -> &'static str {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::FileTypeExt;
+        if t.is_fifo() {
+            return "a FIFO (named pipe)";
+        }
+        if t.is_socket() {
+            return "a socket";
+        }
+        if t.is_char_device() {
+            return "a character device";
+        }
+        if t.is_block_device() {
+            return "a block device";
+        }
+    }
+    if t.is_dir() {
+        "a directory"
+    } else {
+        "not a regular file"
+    }
+}
+
 /// Scans `path`, decoding every message with `decode` (in parallel) and
 /// handing the results to `consume` in file order, together with the
 /// message's payload (so large fields can be copied straight from the
@@ -750,15 +1150,31 @@ impl Scanner {
 /// chunks, the next batch is read and decompressed on the other cores.
 ///
 /// Errors only when nothing can be read at all (the file cannot be opened,
-/// or does not start with the MCAP magic); every other kind of damage is
-/// listed in [`ScanReport::problems`] and reading goes on where it can.
-pub fn scan<T, D, C>(path: &Path, decode: D, mut consume: C) -> Result<ScanReport, LogError>
+/// is not a regular file, or does not start with the MCAP magic); every
+/// other kind of damage is listed in [`ScanReport::problems`] and reading
+/// goes on where it can.
+pub fn scan<T, D, C>(path: &Path, decode: D, consume: C) -> Result<ScanReport, LogError>
 where
     T: Send,
     D: Fn(&ChannelInfo, u64, &[u8]) -> T + Sync,
     C: FnMut(&ChannelInfo, u64, &[u8], T) + Send,
 {
-    let file = File::open(path).map_err(|e| LogError::io(path, e))?;
+    scan_with(path, ScanOptions::default(), decode, consume)
+}
+
+/// [`scan`] with options.
+pub fn scan_with<T, D, C>(
+    path: &Path,
+    options: ScanOptions,
+    decode: D,
+    mut consume: C,
+) -> Result<ScanReport, LogError>
+where
+    T: Send,
+    D: Fn(&ChannelInfo, u64, &[u8]) -> T + Sync,
+    C: FnMut(&ChannelInfo, u64, &[u8], T) + Send,
+{
+    let file = open_regular(path)?;
     let file_size = file.metadata().map_err(|e| LogError::io(path, e))?.len();
     let mut r = BufReader::with_capacity(1 << 20, file);
     let mut magic = [0u8; 8];
@@ -771,6 +1187,11 @@ where
             mcap::MAGIC
         )));
     }
+    let data_crc = options.verify_data_crc.then(|| {
+        let mut h = crc32fast::Hasher::new();
+        h.update(&magic);
+        h
+    });
     let mut walk = RecordWalk {
         r,
         file_size,
@@ -784,6 +1205,19 @@ where
         metadata: Vec::new(),
         summary_message_count: None,
         problems: Vec::new(),
+        in_sync: true,
+        last_chunk_end: magic.len() as u64,
+        scan_floor: 0,
+        data_crc,
+        data_crc_problem: None,
+        summary_crc: None,
+        summary_begin: None,
+        tail: TailSlot {
+            path: path.to_path_buf(),
+            file_size,
+            read: None,
+            reported_unusable: false,
+        },
     };
     let mut s = Scanner {
         report: ScanReport {
@@ -807,7 +1241,7 @@ where
         );
         let batch = batch.map_err(|e| LogError::io(path, e))?;
         s.report.problems.append(&mut walk.problems);
-        ready = Some(s.register(batch, &decode));
+        ready = Some(s.register(batch, &decode, &mut walk.tail));
         if walk.done {
             break;
         }
@@ -821,8 +1255,33 @@ where
 impl Scanner {
     /// The report, with what the walk learned and the problems only the
     /// whole file shows.
-    fn finish<R>(mut self, walk: RecordWalk<R>) -> ScanReport {
+    fn finish(mut self, mut walk: RecordWalk) -> ScanReport {
         let r = &mut self.report;
+        r.problems.append(&mut walk.problems);
+        if let Some(p) = walk.data_crc_problem.take() {
+            // A damaged chunk explains the mismatch already.
+            if r.chunks_bad == 0 {
+                r.problems.push(p);
+            }
+        }
+        if (!walk.has_footer && !r.problems.is_empty()) || !walk.in_sync {
+            // The walk broke (before the footer, or jumped over damage): the
+            // end of the file may still say the file was finished, and
+            // locate metadata the walk missed.
+            let path = walk.tail.path.clone();
+            let t = walk.tail.get();
+            walk.has_footer = t.has_footer;
+            if let Some(t) = &t.tail {
+                walk.summary_message_count = walk.summary_message_count.or(t.message_count);
+                for (offset, len, name) in &t.metadata {
+                    if !walk.metadata.iter().any(|(n, _)| n == name) {
+                        if let Some(m) = tail::read_metadata(&path, *offset, *len) {
+                            walk.metadata.push(m);
+                        }
+                    }
+                }
+            }
+        }
         r.profile = walk.profile;
         r.library = walk.library;
         r.has_footer = walk.has_footer;

@@ -6,6 +6,11 @@
 //! the summary and footer. Chunks are built in memory and written whole
 //! (`disable_seeking`), so a writer killed at any moment leaves a file whose
 //! every complete chunk is readable (see [`crate::reader`]).
+//!
+//! Each episode begins with small chunks that double in size up to
+//! [`LogOptions::chunk_size_bytes`] ([`FIRST_CHUNK_BYTES`] first), and ends
+//! its last chunk: a file cut anywhere keeps every sample but those of the
+//! chunk being written, even inside an episode's first megabytes.
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -16,6 +21,12 @@ use nalgebra::Isometry3;
 
 use crate::schemas::{self, ChannelDef, Time};
 use crate::LogError;
+
+/// Uncompressed size after which an episode's first chunk is closed; each
+/// next chunk of the episode may be twice as large, up to the configured size.
+pub const FIRST_CHUNK_BYTES: u64 = 256 * 1024;
+/// Record header (opcode, length) and message header (channel, sequence, times).
+const MESSAGE_RECORD_OVERHEAD: u64 = 9 + 2 + 4 + 8 + 8;
 
 /// Chunk compression of a recording.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -186,6 +197,12 @@ pub struct LogWriter {
     stats: WriteStats,
     /// Encoding buffer of one message (JSON or protobuf).
     json: Vec<u8>,
+    /// Message bytes in the open chunk (counted while it is below the configured size).
+    chunk_bytes: u64,
+    /// Size at which this writer closes the open chunk itself.
+    chunk_limit: u64,
+    /// The configured chunk size (the mcap writer closes chunks at it).
+    chunk_size: u64,
 }
 
 fn channel_index(def: &ChannelDef) -> usize {
@@ -268,6 +285,9 @@ impl LogWriter {
             last_time_ns: None,
             stats: WriteStats::default(),
             json: Vec::with_capacity(128 * 1024),
+            chunk_bytes: 0,
+            chunk_limit: FIRST_CHUNK_BYTES.min(options.chunk_size_bytes),
+            chunk_size: options.chunk_size_bytes,
         })
     }
 
@@ -319,7 +339,22 @@ impl LogWriter {
             .write_to_known_channel(&header, &self.json)
             .map_err(|e| LogError::mcap(&self.path, e))?;
         self.stats.messages += 1;
+        if self.chunk_limit < self.chunk_size {
+            self.chunk_bytes += self.json.len() as u64 + MESSAGE_RECORD_OVERHEAD;
+            if self.chunk_bytes >= self.chunk_limit {
+                self.close_chunk()?;
+                self.chunk_limit = (self.chunk_limit * 2).min(self.chunk_size);
+            }
+        }
         Ok(())
+    }
+
+    /// Closes the open chunk (it reaches the file whole).
+    fn close_chunk(&mut self) -> Result<(), LogError> {
+        self.chunk_bytes = 0;
+        self.writer
+            .flush()
+            .map_err(|e| LogError::mcap(&self.path, e))
     }
 
     fn episode_message(&self, event: &str, time_ns: u64, outcome: &str) -> schemas::Episode {
@@ -349,6 +384,8 @@ impl LogWriter {
         check_finite("start_position", &start.start_position)?;
         check_finite("start_orientation", &start.start_orientation)?;
         self.check_time(start.time_ns)?;
+        // A new episode starts over with small chunks (the last one was closed by end_episode).
+        self.chunk_limit = FIRST_CHUNK_BYTES.min(self.chunk_size);
         let t = start.time_ns;
         self.episode = Some(start);
         let msg = self.episode_message("start", t, "");
@@ -512,9 +549,7 @@ impl LogWriter {
 
     /// Closes the current chunk and pushes everything written so far to the OS.
     pub fn flush(&mut self) -> Result<(), LogError> {
-        self.writer
-            .flush()
-            .map_err(|e| LogError::mcap(&self.path, e))
+        self.close_chunk()
     }
 
     /// Writes summary and footer and closes the file. An open episode is

@@ -569,7 +569,7 @@ fn crc_mismatch_in_an_uncompressed_chunk_is_named() {
 }
 
 #[test]
-fn damaged_record_header_stops_with_a_clear_error() {
+fn damaged_record_header_is_named_and_reading_resumes_at_the_next_chunk() {
     let dir = tempfile::tempdir().unwrap();
     let path = write(dir.path(), "h.mcap", &spec(), Compression::Zstd);
     let idx = chunks(&path);
@@ -584,11 +584,29 @@ fn damaged_record_header_stops_with_a_clear_error() {
         .expect("bad record");
     assert_eq!(p.offset, idx[4].chunk_start_offset);
     assert!(p.message.contains("opcode 0x42"), "{}", p.message);
-    assert_eq!(
-        r.chunks, 4,
-        "the 4 chunks before it (the first holds the schemas)"
-    );
+    // The summary's chunk index locates the chunk behind the broken opcode.
+    assert_eq!(r.chunks as usize, idx.len());
     assert_eq!(r.status, Status::Partial);
+
+    // Without a summary and with no intact chunk after the damage, the walk
+    // stops there and says so.
+    let last = idx.last().unwrap();
+    let end = (last.chunk_start_offset + last.chunk_length) as usize;
+    bytes[last.chunk_start_offset as usize] = 0x42;
+    std::fs::write(&path, &bytes[..end]).unwrap();
+    let r = us_log::inspect(&path).unwrap();
+    let p = r
+        .problems
+        .iter()
+        .find(|p| p.offset == last.chunk_start_offset)
+        .expect("the damaged record");
+    assert!(
+        p.message.contains("opcode 0x42") && p.message.contains("nothing after it can be located"),
+        "{}",
+        p.message
+    );
+    // Without the index, the two chunks whose opcode is broken are lost.
+    assert_eq!(r.chunks as usize, idx.len() - 2, "{:?}", r.problems);
 }
 
 #[test]
