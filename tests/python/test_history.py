@@ -97,3 +97,13 @@ def test_a_policy_with_memory_needs_its_history_and_keeps_the_quality_head():
     plain = DengPolicy(DengConfig.tiny())
     assert model.num_parameters("quality") == plain.num_parameters("quality")
     assert model.num_parameters("policy") > plain.num_parameters("policy")
+
+
+def test_export_refuses_a_policy_with_memory(tmp_path):
+    from us_train.train import export
+
+    model = DengPolicy(DengConfig(**{**DengConfig.tiny().to_dict(), "history_lag": 1}))
+    with pytest.raises(NotImplementedError, match="history_lag = 1"):
+        export.export_model(model, "policy", tmp_path / "p.onnx")
+    # Its quality head reads one frame, as the contract has it.
+    assert export.export_model(model, "quality", tmp_path / "q.onnx").stat().st_size > 1000

@@ -695,7 +695,7 @@ impl CartesianController {
         q_new
     }
 
-    /// 5. The force guard, the step that makes the limit a guarantee: within one tick,
+    /// The force guard (step 5 of the servo), which makes the limit a guarantee: within one tick,
     /// going `x` deeper adds at most `max_contact_stiffness_n_per_m * x` of force (the
     /// validator checks the tissue against that rating), so the face may go at most
     /// `(hold threshold - force) / rating` deeper. A longer step is shortened along its

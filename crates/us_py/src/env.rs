@@ -221,8 +221,9 @@ fn pose_in_base(
 /// Where the standard-plane position lies in the probe frame now, m: +x along the
 /// array (image columns), +y across the image plane, +z along the beam.
 pub fn target_in_probe_m(env: &Env) -> [f64; 3] {
-    let t = env.probe_in_base().inverse() * env.standard_plane_in_base().translation.vector;
-    let t = nalgebra::Point3::from(t);
+    // A point, not a vector: the probe's translation applies too.
+    let t = nalgebra::Point3::from(env.standard_plane_in_base().translation.vector);
+    let t = env.probe_in_base().inverse_transform_point(&t);
     [t.x, t.y, t.z]
 }
 

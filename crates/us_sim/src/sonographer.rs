@@ -134,6 +134,9 @@ pub const OVERSHOOT_RANGE_M: (f64, f64) = (0.004, 0.010);
 /// A search starts only when the target lies at least this far across the image plane, m
 /// (closer, the section barely changes with the side and a sonographer just centres it).
 pub const SEARCH_MIN_OFFSET_M: f64 = 0.003;
+/// A search starts only with at least this much of the kidney's section in view (as a
+/// fraction of the standard plane's): with none, there is nothing to watch shrink.
+pub const SEARCH_MIN_VISIBLE: f64 = 0.1;
 /// A searching hand turns back once the kidney's section has shrunk by this fraction of the
 /// standard plane's area below the largest it saw on the way (or once it is gone).
 pub const SEARCH_SHRINK: f64 = 0.15;
@@ -339,7 +342,8 @@ impl Sonographer {
             Search::Pending => {
                 let across = probe.rotation * Vector3::y();
                 let e_y = (perceived.translation.vector - p).dot(&across);
-                self.search = if e_y.abs() >= SEARCH_MIN_OFFSET_M {
+                // Only a section in view can be watched shrinking.
+                self.search = if e_y.abs() >= SEARCH_MIN_OFFSET_M && visible >= SEARCH_MIN_VISIBLE {
                     Search::Sweeping {
                         dir: across * -e_y.signum(),
                         from: p,

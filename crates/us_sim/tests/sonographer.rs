@@ -245,3 +245,58 @@ fn hesitation_pauses_the_hand_and_speed_varies_between_scans() {
         "{lo}..{hi}"
     );
 }
+
+#[test]
+fn a_searching_sonographer_goes_the_wrong_way_across_the_plane_until_the_section_shrinks() {
+    let cfg = SonographerConfig {
+        position_noise_m: 0.0,
+        rotation_noise_rad: 0.0,
+        bias_m: 0.0,
+        speed_variation: 0.0,
+        overshoot_probability: 0.0,
+        hesitation_probability: 0.0,
+        search_probability: 1.0,
+        ..SonographerConfig::default()
+    };
+    let t = target();
+    // 15 mm across the image plane (probe +y of the target frame).
+    let mut p = Isometry3::from_parts(
+        Translation3::from(t.translation.vector + t.rotation * Vector3::new(0.0, 0.015, 0.0)),
+        t.rotation,
+    );
+    let across = |p: &Isometry3<f64>| {
+        (t.translation.vector - p.translation.vector).dot(&(p.rotation * Vector3::y()))
+    };
+    // The section a sonographer sees shrinks with the distance across the plane.
+    let visible = |p: &Isometry3<f64>| (1.0 - across(p).abs() / 0.03).max(0.0);
+    let mut son = Sonographer::new(&cfg, 9);
+    let start = across(&p).abs();
+    let mut widest = start;
+    let mut turned_at = None;
+    for k in 0..400 {
+        let a = son.action_for_view(&p, &t, Some(visible(&p)));
+        p = apply(&p, &a);
+        widest = widest.max(across(&p).abs());
+        if turned_at.is_none() && !son.is_searching() && k > 0 {
+            turned_at = Some(k);
+        }
+    }
+    // It went the wrong way until the section had shrunk by SEARCH_SHRINK (0.15 of 1/0.03 m:
+    // 4.5 mm), then turned back and found the plane.
+    assert!(
+        widest > start + 0.004 && widest < start + 0.0055,
+        "went {widest} m out"
+    );
+    assert!(turned_at.is_some_and(|k| k < 20), "turned at {turned_at:?}");
+    let (d, _) = pose_error(&p, &t);
+    assert!(d < HOLD_ENTER.0, "ended {d} m off");
+    assert!(son.is_holding());
+    // Without an image the same hand never searches.
+    let mut blind = Sonographer::new(&cfg, 9);
+    let q = Isometry3::from_parts(
+        Translation3::from(t.translation.vector + t.rotation * Vector3::new(0.0, 0.015, 0.0)),
+        t.rotation,
+    );
+    let a = blind.action_for(&q, &t);
+    assert!(Vector3::from(a.dp).dot(&(q.rotation * Vector3::y())) * across(&q) > 0.0);
+}

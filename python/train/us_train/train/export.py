@@ -86,6 +86,14 @@ def export_model(
     """Writes ``kind`` (``policy`` or ``quality``) of ``model`` as an ONNX file."""
     if kind not in ("policy", "quality"):
         raise ValueError(f"export kind {kind!r}: expected 'policy' or 'quality'")
+    if kind == "policy" and model.uses_history:
+        # The ONNX contract (and us_infer) take one frame; a graph without the history
+        # inputs would silently act as another policy.
+        raise NotImplementedError(
+            f"export of a policy with memory (history_lag = {model.config.history_lag}) is not "
+            "supported yet: the ONNX contract has no previous-frame and motion inputs; export "
+            "a single-frame policy (history_lag = 0)"
+        )
     model = model.cpu().eval()
     wrapper = (PolicyExport if kind == "policy" else QualityExport)(model).eval()
     ex = sample_inputs(model, 2, 0, image_dtype)
