@@ -35,7 +35,10 @@ pub fn robot_error(e: RobotError) -> PyErr {
         | RobotError::InvalidTree { .. }
         | RobotError::NotSerialChain { .. }
         | RobotError::UnsupportedJoint { .. }
-        | RobotError::InvalidJoint { .. } => value_error(e.to_string()),
+        | RobotError::InvalidJoint { .. }
+        | RobotError::TooDeep { .. }
+        | RobotError::TooLarge { .. }
+        | RobotError::WrongRoot { .. } => value_error(e.to_string()),
     }
 }
 

@@ -20,6 +20,12 @@ pub use ik::{IkError, IkOptions};
 /// The URDF of the UR5e with F/T sensor and ultrasound probe, as shipped in `assets/`.
 pub const UR5E_PROBE_URDF: &str = include_str!("../../../../assets/ur5e_probe.urdf");
 
+/// Deepest element nesting accepted in a URDF (the shipped one nests 5 deep);
+/// deeper files are rejected before parsing, as the parser recurses per level.
+pub const MAX_URDF_DEPTH: usize = 256;
+/// Largest URDF text accepted, bytes (the shipped one is 11 kB; meshes live in their own files).
+pub const MAX_URDF_BYTES: usize = 16 << 20;
+
 /// A model that could not be built, or a query it cannot answer.
 #[derive(Debug, thiserror::Error)]
 pub enum RobotError {
@@ -38,6 +44,39 @@ pub enum RobotError {
         origin: String,
         /// The parser's message.
         message: String,
+    },
+    /// Elements nested deeper than [`MAX_URDF_DEPTH`] (found before parsing).
+    #[error(
+        "URDF {origin} nests elements deeper than {limit} levels (line {line}): expected at most \
+         {limit} levels of nesting"
+    )]
+    TooDeep {
+        /// File name or `<string>`.
+        origin: String,
+        /// Line of the first element past the limit.
+        line: usize,
+        /// The limit, [`MAX_URDF_DEPTH`].
+        limit: usize,
+    },
+    /// A text larger than [`MAX_URDF_BYTES`].
+    #[error("URDF {origin} is {bytes} bytes: expected at most {limit} bytes")]
+    TooLarge {
+        /// File name or `<string>`.
+        origin: String,
+        /// Its size.
+        bytes: usize,
+        /// The limit, [`MAX_URDF_BYTES`].
+        limit: usize,
+    },
+    /// The top-level element is not one `<robot>`.
+    #[error("URDF {origin} has {found} as its top-level element (line {line}): expected one <robot> element")]
+    WrongRoot {
+        /// File name or `<string>`.
+        origin: String,
+        /// What was found instead, e.g. `<sdf>`.
+        found: String,
+        /// Its line.
+        line: usize,
     },
     /// Links and joints do not form one tree (no root, several roots, a link with two parents, ...).
     #[error("URDF {origin} is not a kinematic tree: {message}")]
