@@ -14,7 +14,10 @@ use us_core::{quat, Action, Observation};
 use us_log::EpisodeData;
 use us_runtime::commands::session::{run_session, SessionReport};
 use us_runtime::ipc::IpcConfig;
+use us_runtime::nodes::controller::ControllerNode;
+use us_runtime::nodes::logger::{free_log_path, LoggerNode};
 use us_runtime::nodes::policy::{PolicyNode, PolicySource, SonographerSource};
+use us_runtime::nodes::sim::SimNode;
 use us_runtime::nodes::{StopFlag, TickMsg};
 
 /// A fresh domain, prefix and log directory per test; removes the domain's
@@ -147,6 +150,17 @@ fn single_process_sonographer_session_logs_a_readable_episode() {
     assert_eq!(e.n as u64, ep.samples - 1);
     assert_eq!(r.logger.samples, e.n as u64);
     assert_eq!((r.logger.incomplete, r.logger.sequence_gaps), (0, 0));
+    // The counts agree (issue #14: 31 published, 30 logged, "0 lost" without saying why):
+    // published = logged + one final state per episode + lost.
+    assert_eq!(r.logger.published, ep.samples);
+    assert_eq!(r.logger.final_states, 1);
+    assert_eq!(r.logger.lost, 0);
+    let summary = us_runtime::commands::session::summary(&r);
+    let line = format!(
+        "samples: {} published, {} logged, 1 final states not logged",
+        ep.samples, e.n
+    );
+    assert!(summary.contains(&line), "{summary}");
     assert_eq!(e.outcome.as_deref(), Some(ep.outcome.as_str()));
     let holds = r.sim.commands[1] + r.sim.commands[2] + r.sim.commands[3];
     if holds == 0 {
@@ -254,6 +268,9 @@ fn multi_process_session_matches_the_single_process_one() {
     assert_eq!(controller["ticks"].as_u64(), Some(steps));
     assert_eq!(logger["samples"].as_u64(), Some(steps));
     assert_eq!(logger["incomplete"].as_u64(), Some(0));
+    assert_eq!(logger["published"].as_u64(), Some(steps + 1));
+    assert_eq!(logger["final_states"].as_u64(), Some(1));
+    assert_eq!(logger["lost"].as_u64(), Some(0));
     let multi = episodes_of(&multi_log);
     assert_eq!(multi.len(), 1);
     check_log(&multi[0]);
@@ -416,4 +433,132 @@ fn a_missing_network_is_a_clear_error() {
         .expect("no such file");
     let msg = format!("{err:#}");
     assert!(msg.contains("/nonexistent/policy.onnx"), "{msg}");
+}
+
+/// Asserts that `r` failed because a node of `role` already runs on `t`'s prefix.
+fn assert_refused<T>(r: anyhow::Result<T>, role: &str, t: &TestSession) {
+    let msg = format!(
+        "{:#}",
+        r.err().expect("a second node of one role is refused")
+    );
+    assert!(
+        msg.contains(&format!(
+            "a {role} node is already running on prefix `{}`",
+            t.ipc.prefix
+        )),
+        "{msg}"
+    );
+}
+
+#[test]
+fn a_second_node_of_a_role_on_one_prefix_is_refused_naming_the_prefix() {
+    let t = TestSession::new("dup_role");
+    let cfg = config(SHORT);
+    let logger = LoggerNode::new(&cfg, &t.ipc, &t.log("a.mcap")).unwrap();
+    assert_refused(
+        LoggerNode::new(&cfg, &t.ipc, &t.log("b.mcap")),
+        "logger",
+        &t,
+    );
+    assert!(
+        !t.log("b.mcap").exists(),
+        "the refused logger created no file"
+    );
+    let controller = ControllerNode::new(&cfg, &t.ipc).unwrap();
+    assert_refused(ControllerNode::new(&cfg, &t.ipc), "controller", &t);
+    let policy = PolicyNode::new(&t.ipc, sonographer(&cfg)).unwrap();
+    assert_refused(PolicyNode::new(&t.ipc, sonographer(&cfg)), "policy", &t);
+    let sim = SimNode::new(&cfg, &t.ipc).unwrap();
+    assert_refused(SimNode::new(&cfg, &t.ipc), "sim", &t);
+    // Another prefix is another session: no conflict.
+    let other = IpcConfig {
+        prefix: format!("{}_other", t.ipc.prefix),
+        domain: t.ipc.domain.clone(),
+    };
+    drop(ControllerNode::new(&cfg, &other).unwrap());
+    // A node that ended releases its role.
+    drop((logger, controller, policy, sim));
+    drop(ControllerNode::new(&cfg, &t.ipc).unwrap());
+}
+
+#[test]
+fn two_loggers_never_share_one_file() {
+    let t = TestSession::new("dup_file");
+    let cfg = config(SHORT);
+    let path = t.log("shared.mcap");
+    let _first = LoggerNode::new(&cfg, &t.ipc, &path).unwrap();
+    let other = IpcConfig {
+        prefix: format!("{}_other", t.ipc.prefix),
+        domain: t.ipc.domain.clone(),
+    };
+    let msg = format!(
+        "{:#}",
+        LoggerNode::new(&cfg, &other, &path).err().expect("refused")
+    );
+    assert!(
+        msg.contains(&path.display().to_string()) && msg.contains("already exists"),
+        "{msg}"
+    );
+    // The node command's default name moves on to a free one instead.
+    assert_eq!(free_log_path(&path), t.log("shared-2.mcap"));
+    assert_eq!(free_log_path(&t.log("new.mcap")), t.log("new.mcap"));
+}
+
+#[test]
+fn a_second_node_process_on_one_prefix_exits_with_an_error_naming_the_prefix() {
+    let t = TestSession::new("dup_proc");
+    let cfg_path = t.log("sim.toml");
+    std::fs::write(&cfg_path, SHORT).unwrap();
+    let first_log = t.log("first.mcap");
+    let _first = Node::spawn(
+        &t,
+        &cfg_path,
+        "logger",
+        &["--log", first_log.to_str().unwrap()],
+    );
+    // The log file is created after the role is claimed.
+    let start = Instant::now();
+    while !first_log.exists() {
+        assert!(
+            start.elapsed() < Duration::from_secs(30),
+            "first logger did not start"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let second = Command::new(env!("CARGO_BIN_EXE_us-runtime"))
+        .args(["node", "logger", "--prefix", &t.ipc.prefix])
+        .args(["--domain", t.ipc.domain.as_deref().unwrap()])
+        .arg("--config")
+        .arg(&cfg_path)
+        .args(["--log", t.log("second.mcap").to_str().unwrap()])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&second.stderr);
+    assert!(!second.status.success(), "the second logger must not run");
+    assert!(
+        stderr.contains(&format!(
+            "a logger node is already running on prefix `{}`",
+            t.ipc.prefix
+        )),
+        "{stderr}"
+    );
+}
+
+#[test]
+fn an_unusable_log_directory_reports_the_loggers_own_error_first() {
+    let t = TestSession::new("bad_dir");
+    let cfg = config(SHORT);
+    // A directory below a regular file cannot be created.
+    let file = t.log("not_a_dir");
+    std::fs::write(&file, "x").unwrap();
+    let log = file.join("sub").join("s.mcap");
+    let err = run_session(&cfg, &t.ipc, &log, sonographer(&cfg))
+        .err()
+        .expect("no log, no session");
+    let msg = format!("{err:#}");
+    assert!(
+        msg.starts_with("logger node: cannot create log directory")
+            && msg.contains(&file.display().to_string()),
+        "{msg}"
+    );
 }

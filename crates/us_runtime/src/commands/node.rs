@@ -21,7 +21,7 @@ use us_core::config::Config;
 use super::session::session_log_path;
 use crate::ipc::IpcConfig;
 use crate::nodes::controller::ControllerNode;
-use crate::nodes::logger::LoggerNode;
+use crate::nodes::logger::{free_log_path, LoggerNode};
 use crate::nodes::policy::{source_for, PolicyNode};
 use crate::nodes::sim::{SimNode, PEERS};
 use crate::nodes::{NodeKind, StopFlag};
@@ -38,7 +38,8 @@ pub struct NodeArgs {
     /// iceoryx2 domain (resource file prefix) to isolate the session.
     #[arg(long)]
     pub domain: Option<String>,
-    /// Logger only: the MCAP file (default: `logging.dir/session-<prefix>.mcap`).
+    /// Logger only: the MCAP file, which must not exist yet (default:
+    /// `logging.dir/session-<prefix>.mcap`, or `...-2.mcap` etc. if that exists).
     #[arg(long)]
     pub log: Option<PathBuf>,
 }
@@ -64,7 +65,7 @@ pub fn run(args: &NodeArgs, config: Option<&Path>) -> anyhow::Result<()> {
             let log = args
                 .log
                 .clone()
-                .unwrap_or_else(|| session_log_path(&cfg, &args.prefix));
+                .unwrap_or_else(|| free_log_path(&session_log_path(&cfg, &args.prefix)));
             serde_json::to_value(LoggerNode::new(&cfg, &ipc, &log)?.run(&stop)?)?
         }
     };

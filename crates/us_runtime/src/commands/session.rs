@@ -6,6 +6,7 @@
 //! --config sim.toml --prefix P` (see [`super::node`]).
 
 use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
 use std::thread;
 use std::time::{Instant, SystemTime, UNIX_EPOCH};
 
@@ -60,6 +61,43 @@ fn join<T>(name: &str, h: thread::JoinHandle<anyhow::Result<T>>) -> anyhow::Resu
     }
 }
 
+/// Which node failed first. One failure stops every node, and the others
+/// then fail too ("stopped while waiting"): the first is the root cause.
+#[derive(Clone, Default)]
+struct FirstFailure(Arc<Mutex<Option<&'static str>>>);
+
+impl FirstFailure {
+    /// Records `name` if no node failed before it, then raises `stop`.
+    fn fail(&self, name: &'static str, stop: &StopFlag) {
+        let mut first = self.0.lock().unwrap_or_else(|p| p.into_inner());
+        first.get_or_insert(name);
+        stop.stop();
+    }
+
+    /// The node that failed first, if any did.
+    fn first(&self) -> Option<&'static str> {
+        *self.0.lock().unwrap_or_else(|p| p.into_inner())
+    }
+}
+
+/// The error of the node that failed first, naming the nodes that stopped after it.
+fn root_cause(first: Option<&str>, errors: Vec<(&str, anyhow::Error)>) -> anyhow::Error {
+    let i = first
+        .and_then(|f| errors.iter().position(|(n, _)| *n == f))
+        .unwrap_or(0);
+    let mut errors = errors;
+    let (name, root) = errors.remove(i);
+    if errors.is_empty() {
+        return root;
+    }
+    // The root cause first, whole; what followed from it after.
+    let after: Vec<String> = errors.iter().map(|(_, e)| format!("{e:#}")).collect();
+    anyhow::anyhow!(
+        "{root:#}\n(the {name} node failed first; then: {})",
+        after.join("; ")
+    )
+}
+
 /// Runs the session of `cfg` with the nodes as threads on `ipc`, logging
 /// into `log_path`; `source` drives the policy node.
 pub fn run_session(
@@ -72,67 +110,85 @@ pub fn run_session(
     let started = Instant::now();
     let removed = cleanup_stale_nodes(ipc)?.removed().count();
     let stop = StopFlag::new();
+    let failure = FirstFailure::default();
     // Each node opens its own iceoryx2 node inside its thread (ipc::Service ports stay on one thread).
     let spawn = |name: &'static str| thread::Builder::new().name(format!("us-{name}"));
     let logger = {
-        let (cfg, ipc, path, stop) = (
+        let (cfg, ipc, path, stop, failure) = (
             cfg.clone(),
             ipc.clone(),
             log_path.to_path_buf(),
             stop.clone(),
+            failure.clone(),
         );
         spawn("logger").spawn(move || {
             let r = LoggerNode::new(&cfg, &ipc, &path).and_then(|n| n.run(&stop));
             if r.is_err() {
-                stop.stop();
+                failure.fail("logger", &stop);
             }
             r
         })?
     };
     let controller = {
-        let (cfg, ipc, stop) = (cfg.clone(), ipc.clone(), stop.clone());
+        let (cfg, ipc, stop, failure) = (cfg.clone(), ipc.clone(), stop.clone(), failure.clone());
         spawn("controller").spawn(move || {
             let r = ControllerNode::new(&cfg, &ipc).and_then(|n| n.run(&stop));
             if r.is_err() {
-                stop.stop();
+                failure.fail("controller", &stop);
             }
             r
         })?
     };
     let policy = {
-        let (ipc, stop) = (ipc.clone(), stop.clone());
+        let (ipc, stop, failure) = (ipc.clone(), stop.clone(), failure.clone());
         spawn("policy").spawn(move || {
             let r = PolicyNode::new(&ipc, source).and_then(|n| n.run(&stop));
             if r.is_err() {
-                stop.stop();
+                failure.fail("policy", &stop);
             }
             r
         })?
     };
     let sim = {
-        let (cfg, ipc, stop) = (cfg.clone(), ipc.clone(), stop.clone());
+        let (cfg, ipc, stop, failure) = (cfg.clone(), ipc.clone(), stop.clone(), failure.clone());
         spawn("sim").spawn(move || {
             let r = SimNode::new(&cfg, &ipc).and_then(|n| n.run(&stop, PEERS));
             if r.is_err() {
-                stop.stop();
+                failure.fail("sim", &stop);
             }
             r
         })?
     };
-    // Join all before reporting, so no thread outlives a failed session; the sim's error comes first.
-    let sim = join("sim", sim);
-    let policy = join("policy", policy);
-    let controller = join("controller", controller);
-    let logger = join("logger", logger);
-    Ok(SessionReport {
-        prefix: ipc.prefix.clone(),
-        stale_nodes_removed: removed,
-        sim: sim?,
-        policy: policy?,
-        controller: controller?,
-        logger: logger?,
-        wall_s: started.elapsed().as_secs_f64(),
-    })
+    // Join all before reporting, so no thread outlives a failed session.
+    let results = (
+        join("sim", sim),
+        join("policy", policy),
+        join("controller", controller),
+        join("logger", logger),
+    );
+    match results {
+        (Ok(sim), Ok(policy), Ok(controller), Ok(logger)) => Ok(SessionReport {
+            prefix: ipc.prefix.clone(),
+            stale_nodes_removed: removed,
+            sim,
+            policy,
+            controller,
+            logger,
+            wall_s: started.elapsed().as_secs_f64(),
+        }),
+        (sim, policy, controller, logger) => {
+            let errors = [
+                ("sim", sim.err()),
+                ("policy", policy.err()),
+                ("controller", controller.err()),
+                ("logger", logger.err()),
+            ]
+            .into_iter()
+            .filter_map(|(n, e)| e.map(|e| (n, e)))
+            .collect();
+            Err(root_cause(failure.first(), errors))
+        }
+    }
 }
 
 /// The one-screen summary of a session.
@@ -178,9 +234,22 @@ pub fn summary(r: &SessionReport) -> String {
         r.policy.skipped_ticks,
         r.policy.qualities
     ));
+    let l = &r.logger;
     s.push_str(&format!(
-        "  messages: {} published over IPC, {} written to the log ({} samples, {} incomplete, {} lost)\n",
-        r.sim.messages, r.logger.messages, r.logger.samples, r.logger.incomplete, r.logger.sequence_gaps
+        "  messages: {} published over IPC, {} written to the log\n",
+        r.sim.messages, l.messages
+    ));
+    // Each episode's last state has no next one, so no action: the sim publishes it, the log
+    // (as the recorder's) leaves it out. Lost is what is left: published, neither logged nor final.
+    s.push_str(&format!(
+        "  samples: {} published, {} logged, {} final states not logged (no action follows them), \
+         {} lost ({} incomplete, {} sequence gaps)\n",
+        r.sim.episodes.iter().map(|e| e.samples).sum::<u64>(),
+        l.samples,
+        l.final_states,
+        l.lost,
+        l.incomplete,
+        l.sequence_gaps
     ));
     s.push_str(&format!(
         "  log: {}\n  stale iceoryx2 nodes removed at start: {}\n",

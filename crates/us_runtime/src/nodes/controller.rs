@@ -17,8 +17,8 @@ use us_core::config::{Config, ControllerConfig};
 use us_core::{quat, Action};
 
 use super::{
-    CommandKind, CommandMsg, EpisodeEvent, EpisodeMsg, StopFlag, TickMsg, DEADLINE_MARGIN,
-    PEER_TIMEOUT, POLL,
+    CommandKind, CommandMsg, EpisodeEvent, EpisodeMsg, NodeKind, RoleLock, StopFlag, TickMsg,
+    DEADLINE_MARGIN, PEER_TIMEOUT, POLL,
 };
 use crate::ipc::{
     ActionMsg, IpcConfig, IpcNode, ProbePoseMsg, TopicPublisher, TopicSubscriber, WrenchMsg,
@@ -133,11 +133,14 @@ pub struct ControllerNode {
     orientation: [f64; 4],
     report: ControllerReport,
     _node: IpcNode,
+    // After the node: the role is released once every port of it is gone.
+    _role: RoleLock,
 }
 
 impl ControllerNode {
     /// Opens the controller's ports under `ipc`.
     pub fn new(cfg: &Config, ipc: &IpcConfig) -> anyhow::Result<Self> {
+        let role = RoleLock::acquire(ipc, NodeKind::Controller)?;
         let node = IpcNode::open(ipc, "us_controller")?;
         let deadline = Duration::from_secs_f64((1.0 + DEADLINE_MARGIN) / cfg.sim.control_rate_hz);
         Ok(Self {
@@ -154,6 +157,7 @@ impl ControllerNode {
             orientation: [1.0, 0.0, 0.0, 0.0],
             report: ControllerReport::default(),
             _node: node,
+            _role: role,
         })
     }
 

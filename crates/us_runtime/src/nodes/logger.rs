@@ -7,7 +7,9 @@
 //! state, sample meta) have arrived and the *next* sample of the same
 //! episode has too: as in the recorder, a state's logged action is the
 //! motion actually executed to the next sample, and an episode's last state
-//! (which has no next one) is not logged. Topics are drained data first,
+//! (which has no next one) is not logged, and counted as such
+//! ([`LoggerReport::final_states`]): per episode, the sim's published samples
+//! are the logged ones plus that final state plus the lost ones. Topics are drained data first,
 //! episode events second: the sim announces an episode before its samples
 //! and ends it after them, so whatever data the logger holds, the events
 //! around it are already in.
@@ -22,7 +24,10 @@ use us_core::robot::Robot;
 use us_log::record::{log_options, write_state, StateRecord};
 use us_log::{ActionRecord, EpisodeStart, LabelRecord, LogWriter};
 
-use super::{EpisodeEvent, EpisodeMsg, Outcome, SampleMetaMsg, StopFlag, PEER_TIMEOUT, POLL};
+use super::{
+    EpisodeEvent, EpisodeMsg, NodeKind, Outcome, RoleLock, SampleMetaMsg, StopFlag, PEER_TIMEOUT,
+    POLL,
+};
 use crate::ipc::{
     ImageSubscriber, IpcConfig, IpcNode, JointStateMsg, ProbePoseMsg, QualityMsg, TopicSubscriber,
     WrenchMsg,
@@ -37,6 +42,13 @@ pub struct LoggerReport {
     pub episodes: u64,
     /// Samples written.
     pub samples: u64,
+    /// Samples the sim published in the episodes that ended (from their end events).
+    pub published: u64,
+    /// Episodes' last states, not logged by design (no next sample, so no executed action).
+    pub final_states: u64,
+    /// Samples published but neither logged nor a final state: `published - samples -
+    /// final_states` over the ended episodes (dropped in IPC or incomplete). 0 in a healthy session.
+    pub lost: u64,
     /// MCAP messages written.
     pub messages: u64,
     /// Samples not logged because a part of them (or of the next one) was dropped: 0 in a
@@ -116,6 +128,43 @@ fn first_is_lost(pending: &BTreeMap<u64, Partial>) -> bool {
     !first.is_complete() && it.any(|p| p.has_part_missing_in(first))
 }
 
+/// Creates the log file, failing if it exists: two loggers never share one
+/// file (their samples would interleave, and go back in time), and a
+/// finished log is never overwritten.
+fn claim_log_file(path: &Path) -> anyhow::Result<()> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("cannot create log directory {}", dir.display()))?;
+    }
+    match std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(path)
+    {
+        Ok(_) => Ok(()),
+        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => anyhow::bail!(
+            "log file {} already exists (another logger writes it, or an earlier run left it): \
+             expected a new file; remove it or log elsewhere",
+            path.display()
+        ),
+        Err(e) => Err(e).with_context(|| format!("cannot create log file {}", path.display())),
+    }
+}
+
+/// `path`, or if that exists the first free `<stem>-2.<ext>`, `<stem>-3.<ext>`, ...
+/// (up to 9999); the name is not claimed, [`LoggerNode::new`] does that.
+pub fn free_log_path(path: &Path) -> PathBuf {
+    let stem = path.file_stem().unwrap_or_default().to_string_lossy();
+    let ext = path
+        .extension()
+        .map(|e| format!(".{}", e.to_string_lossy()))
+        .unwrap_or_default();
+    std::iter::once(path.to_path_buf())
+        .chain((2..10_000).map(|n| path.with_file_name(format!("{stem}-{n}{ext}"))))
+        .find(|p| !p.exists())
+        .unwrap_or_else(|| path.to_path_buf())
+}
+
 /// The logger node (see the module docs).
 pub struct LoggerNode {
     writer: Option<LogWriter>,
@@ -134,19 +183,24 @@ pub struct LoggerNode {
     held: Option<Complete>,
     last_sequence: Option<u64>,
     last_data: Instant,
+    /// Samples written in the open episode.
+    episode_samples: u64,
     report: LoggerReport,
     _node: IpcNode,
+    // After the node: the role is released once every port of it is gone.
+    _role: RoleLock,
 }
 
 impl LoggerNode {
-    /// Creates the MCAP file `path` (config embedded) and opens the logger's ports under `ipc`.
+    /// Creates the MCAP file `path` (config embedded; an existing file is an
+    /// error) and opens the logger's ports under `ipc`; a logger already
+    /// running on the prefix is an error naming it.
     pub fn new(cfg: &Config, ipc: &IpcConfig, path: &Path) -> anyhow::Result<Self> {
+        // Before the file: a second logger on this prefix must not create (or clobber) one.
+        let role = RoleLock::acquire(ipc, NodeKind::Logger)?;
         let robot = Robot::ur5e_probe();
         let options = log_options(cfg, robot.joint_names().to_vec())?;
-        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir)
-                .with_context(|| format!("cannot create log directory {}", dir.display()))?;
-        }
+        claim_log_file(path)?;
         let writer = LogWriter::create(path, &options)
             .with_context(|| format!("creating the session log {}", path.display()))?;
         let node = IpcNode::open(ipc, "us_logger")?;
@@ -168,11 +222,13 @@ impl LoggerNode {
             held: None,
             last_sequence: None,
             last_data: Instant::now(),
+            episode_samples: 0,
             report: LoggerReport {
                 path: path.to_path_buf(),
                 ..LoggerReport::default()
             },
             _node: node,
+            _role: role,
         })
     }
 
@@ -236,7 +292,13 @@ impl LoggerNode {
             format!("episode {index} has samples of a later episode after it but no end event")
         })?;
         // The held (last) state has no next one: not logged, as in the recorder.
-        self.held = None;
+        let final_state = u64::from(self.held.take().is_some());
+        self.report.final_states += final_state;
+        self.report.published += end.samples;
+        self.report.lost += end
+            .samples
+            .saturating_sub(self.episode_samples + final_state);
+        self.episode_samples = 0;
         let outcome = Outcome::from_wire(end.outcome).as_str();
         self.writer()?.end_episode(end.time_ns, outcome)?;
         self.events.remove(&index);
@@ -301,6 +363,7 @@ impl LoggerNode {
                 write_state(w, &self.robot, prev.time_ns, &prev.state, action, quality)?;
                 self.qualities = self.qualities.split_off(&(prev.time_ns + 1));
                 self.report.samples += 1;
+                self.episode_samples += 1;
             }
             self.held = Some(c);
         }

@@ -39,10 +39,11 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
-use iceoryx2::prelude::ZeroCopySend;
+use iceoryx2::port::notifier::{Notifier, NotifierCreateError};
+use iceoryx2::prelude::*;
 use us_core::config::Config;
 
-use crate::ipc::TopicMessage;
+use crate::ipc::{cleanup_stale_nodes, IpcConfig, TopicMessage};
 
 /// Fraction of a control period the controller waits beyond it for a fresh action.
 pub const DEADLINE_MARGIN: f64 = 0.5;
@@ -290,6 +291,66 @@ impl NodeKind {
             Self::Controller => "controller",
             Self::Logger => "logger",
         }
+    }
+}
+
+/// Proof that this is the only node of its role on a prefix (in its domain).
+///
+/// Two nodes of one role on one prefix would each answer every tick, or both
+/// write every sample: the sessions corrupt each other silently. The claim is
+/// the single notifier of the event service `<prefix>/role/<role>`: iceoryx2
+/// registers ports atomically, so of two nodes starting at once exactly one
+/// gets it, and a killed holder's claim goes with its node at the next
+/// stale-node cleanup.
+pub struct RoleLock {
+    // Field order is drop order: the port before its node.
+    _notifier: Notifier<ipc::Service>,
+    _node: Node<ipc::Service>,
+}
+
+impl RoleLock {
+    /// Claims `role` on `ipc`'s prefix; an error naming the prefix when a live node holds it.
+    pub fn acquire(ipc: &IpcConfig, role: NodeKind) -> anyhow::Result<Self> {
+        let name = ipc.service_name(&format!("role/{}", role.name()))?;
+        // A claim left by a killed process is released here, not refused.
+        cleanup_stale_nodes(ipc)?;
+        let iox = |what: &str, e: &dyn std::fmt::Debug| {
+            anyhow::anyhow!("iceoryx2 {what} failed for {name}: {e:?}")
+        };
+        let node = NodeBuilder::new()
+            .name(
+                &NodeName::new(&format!("us_{}_role", role.name()))
+                    .map_err(|e| iox("node name", &e))?,
+            )
+            .config(&ipc.iceoryx_config()?)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<ipc::Service>()
+            .map_err(|e| iox("node create", &e))?;
+        let service = node
+            .service_builder(&ServiceName::new(&name).map_err(|e| iox("service name", &e))?)
+            .event()
+            .max_notifiers(1)
+            .open_or_create()
+            .map_err(|e| iox("service open", &e))?;
+        let notifier = match service.notifier_builder().create() {
+            Ok(n) => n,
+            Err(NotifierCreateError::ExceedsMaxSupportedNotifiers) => anyhow::bail!(
+                "a {role} node is already running on prefix `{prefix}`{domain}: stop it, or give \
+                 this session another --prefix",
+                role = role.name(),
+                prefix = ipc.prefix,
+                domain = ipc
+                    .domain
+                    .as_deref()
+                    .map(|d| format!(" (domain `{d}`)"))
+                    .unwrap_or_default(),
+            ),
+            Err(e) => return Err(iox("role claim", &e)),
+        };
+        Ok(Self {
+            _notifier: notifier,
+            _node: node,
+        })
     }
 }
 

@@ -18,7 +18,7 @@ use us_sim::phantom::{Breathing, Phantom};
 use us_sim::scene::world_to_base;
 use us_sim::sonographer::{ExpertParams, Sonographer};
 
-use super::{EpisodeEvent, EpisodeMsg, StopFlag, TickMsg, PEER_TIMEOUT, POLL};
+use super::{EpisodeEvent, EpisodeMsg, NodeKind, RoleLock, StopFlag, TickMsg, PEER_TIMEOUT, POLL};
 use crate::ipc::{
     ActionMsg, ImageSample, ImageSubscriber, IpcConfig, IpcNode, ProbePoseMsg, QualityMsg,
     TopicPublisher, TopicSubscriber, WrenchMsg,
@@ -191,11 +191,14 @@ pub struct PolicyNode {
     act_s: f64,
     report: PolicyReport,
     _node: IpcNode,
+    // After the node: the role is released once every port of it is gone.
+    _role: RoleLock,
 }
 
 impl PolicyNode {
     /// Opens the policy's ports under `ipc`, acting with `source`.
     pub fn new(ipc: &IpcConfig, source: Box<dyn PolicySource>) -> anyhow::Result<Self> {
+        let role = RoleLock::acquire(ipc, NodeKind::Policy)?;
         let node = IpcNode::open(ipc, "us_policy")?;
         Ok(Self {
             source,
@@ -214,6 +217,7 @@ impl PolicyNode {
             act_s: 0.0,
             report: PolicyReport::default(),
             _node: node,
+            _role: role,
         })
     }
 

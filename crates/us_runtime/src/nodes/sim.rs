@@ -17,8 +17,9 @@ use us_sim::env::{Env, EnvError, SampleRecord, StartPose};
 use us_sim::ground_truth::Errors;
 
 use super::{
-    sample_period_ns, CommandMsg, EpisodeEvent, EpisodeMsg, Outcome, SampleMetaMsg, StopFlag,
-    TickMsg, PEER_TIMEOUT, QUALITY_ACCEPTABLE, SMALL_ROTATION_RAD, SMALL_TRANSLATION_M,
+    sample_period_ns, CommandMsg, EpisodeEvent, EpisodeMsg, NodeKind, Outcome, RoleLock,
+    SampleMetaMsg, StopFlag, TickMsg, PEER_TIMEOUT, QUALITY_ACCEPTABLE, SMALL_ROTATION_RAD,
+    SMALL_TRANSLATION_M,
 };
 use crate::ipc::{
     ImagePublisher, IpcConfig, IpcNode, JointStateMsg, ProbePoseMsg, PublishError, QualityMsg,
@@ -230,6 +231,8 @@ pub struct SimNode {
     report: SimReport,
     // Last: the ports above must be dropped before their node.
     _node: IpcNode,
+    // After the node: the role is released once every port of it is gone.
+    _role: RoleLock,
 }
 
 /// True when the executed action is small enough to count as holding still.
@@ -248,6 +251,7 @@ pub fn is_small(a: &Action, orientation: [f64; 4]) -> bool {
 impl SimNode {
     /// Builds the env for `cfg` and opens the sim's ports under `ipc`.
     pub fn new(cfg: &Config, ipc: &IpcConfig) -> anyhow::Result<Self> {
+        let role = RoleLock::acquire(ipc, NodeKind::Sim)?;
         let mut env = Env::new(cfg).context("building the env")?;
         // The env renders only into loaned samples (step_rendering_into / render_into).
         env.set_render_images(false);
@@ -275,6 +279,7 @@ impl SimNode {
             episode: None,
             report: SimReport::default(),
             _node: node,
+            _role: role,
         })
     }
 
