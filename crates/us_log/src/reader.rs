@@ -1270,7 +1270,7 @@ impl Scanner {
             // locate metadata the walk missed.
             let path = walk.tail.path.clone();
             let t = walk.tail.get();
-            walk.has_footer = t.has_footer;
+            walk.has_footer |= t.has_footer;
             if let Some(t) = &t.tail {
                 walk.summary_message_count = walk.summary_message_count.or(t.message_count);
                 for (offset, len, name) in &t.metadata {

@@ -126,3 +126,109 @@ fn foreign_and_missing_files_exit_1_with_a_clear_error() {
     assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("missing.mcap"));
 }
+
+#[test]
+fn failed_crc_end_magic_or_trailing_bytes_exit_2_naming_the_damage() {
+    let dir = scratch();
+    let path = dir.path().join("good.mcap");
+    write_log(&path, 2, 5);
+    let bytes = std::fs::read(&path).unwrap();
+    // Footer record (29 bytes) then the end magic (8).
+    let footer = bytes.len() - 37;
+    let mut summary = bytes.clone();
+    summary[footer + 17] ^= 0x01;
+    let cases: Vec<(&str, Vec<u8>, &str, &str)> = vec![
+        (
+            "summary CRC",
+            summary,
+            "summary CRC mismatch",
+            "summary_crc_mismatch",
+        ),
+        (
+            "garbage appended",
+            [&bytes[..], b"garbage"].concat(),
+            "7 bytes follow the footer and end magic",
+            "trailing_bytes",
+        ),
+        (
+            "end magic missing",
+            bytes[..bytes.len() - 8].to_vec(),
+            "expected the MCAP magic",
+            "bad_end_magic",
+        ),
+    ];
+    for (what, b, message, kind) in cases {
+        std::fs::write(&path, &b).unwrap();
+        let p = path.to_str().unwrap();
+        let out = us_runtime(&["inspect", p]);
+        let text = String::from_utf8_lossy(&out.stdout);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{what}: {text} {err}");
+        assert!(text.contains(message), "{what}: {text}");
+        assert!(
+            err.contains("partially recovered") && err.contains(message),
+            "{what}: {err}"
+        );
+        let out = us_runtime(&["inspect", p, "--json"]);
+        assert_eq!(out.status.code(), Some(2), "{what}");
+        let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+        assert_eq!(v["status"], "partial", "{what}");
+        assert!(
+            v["problems"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .any(|p| p["kind"] == kind),
+            "{what}: {}",
+            v["problems"]
+        );
+        // Every message is still there.
+        assert_eq!(v["labels"]["acceptable"], 4, "{what}");
+    }
+}
+
+/// Runs `us-runtime args` and fails (killing it) if it takes longer than 20 s.
+fn us_runtime_within(args: &[&str]) -> std::process::Output {
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_us-runtime"))
+        .args(args)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("us-runtime runs");
+    let start = std::time::Instant::now();
+    while child.try_wait().unwrap().is_none() {
+        if start.elapsed() > std::time::Duration::from_secs(20) {
+            let _ = child.kill();
+            panic!("us-runtime {args:?} still running after 20 s");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    child.wait_with_output().unwrap()
+}
+
+#[cfg(unix)]
+#[test]
+fn fifos_and_directories_exit_1_at_once_naming_what_was_expected() {
+    let dir = scratch();
+    let fifo = dir.path().join("pipe.mcap");
+    assert!(std::process::Command::new("mkfifo")
+        .arg(&fifo)
+        .status()
+        .unwrap()
+        .success());
+    let out = us_runtime_within(&["inspect", fifo.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("pipe.mcap")
+            && err.contains("is a FIFO (named pipe): expected a regular file"),
+        "{err}"
+    );
+    let out = us_runtime_within(&["inspect", dir.path().to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("is a directory: expected a regular file"),
+        "{err}"
+    );
+}

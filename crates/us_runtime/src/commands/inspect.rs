@@ -1,9 +1,10 @@
 //! `us-runtime inspect LOG.mcap [--json]`: episodes, channels, force, labels,
 //! quality, compression and damage of a recording.
 //!
-//! Exit status: 0 the file is complete; 2 it is damaged or unfinished but
-//! something was recovered (the report lists what and what is wrong); 1 it
-//! could not be read at all.
+//! Exit status: 0 the file is complete and every check passed (chunk, data
+//! and summary CRCs, end magic, nothing after it); 2 it is damaged or
+//! unfinished but something was recovered (the report lists what and what
+//! is wrong); 1 it could not be read at all (or is not a regular file).
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -23,14 +24,16 @@ pub struct InspectArgs {
     pub json: bool,
 }
 
-/// A recording that was only partly readable (exit status 2).
+/// A recording that was only partly readable or failed a check (exit status 2).
 #[derive(Debug, thiserror::Error)]
-#[error("{path}: partially recovered ({problems} problems, listed above)")]
+#[error("{path}: partially recovered: {first} ({problems} problems, listed above)")]
 pub struct PartialLog {
     /// The file.
     pub path: String,
     /// How many problems were found.
     pub problems: usize,
+    /// The first problem, in words.
+    pub first: String,
 }
 
 /// Prints the report; a partial file is a [`PartialLog`] error, an unreadable one a plain error.
@@ -49,6 +52,10 @@ pub fn run(args: &InspectArgs) -> anyhow::Result<()> {
         log::Status::Partial => Err(PartialLog {
             path: report.path.clone(),
             problems: report.problems.len(),
+            first: report
+                .problems
+                .first()
+                .map_or_else(String::new, |p| p.message.clone()),
         }
         .into()),
         log::Status::Unreadable => {
