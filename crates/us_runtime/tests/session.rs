@@ -552,9 +552,7 @@ fn an_unusable_log_directory_reports_the_loggers_own_error_first() {
     let file = t.log("not_a_dir");
     std::fs::write(&file, "x").unwrap();
     let log = file.join("sub").join("s.mcap");
-    let err = run_session(&cfg, &t.ipc, &log, sonographer(&cfg))
-        .err()
-        .expect("no log, no session");
+    let err = run_session(&cfg, &t.ipc, &log, sonographer(&cfg)).expect_err("no log, no session");
     let msg = format!("{err:#}");
     assert!(
         msg.starts_with("logger node: cannot create log directory")
