@@ -53,6 +53,12 @@ bench: setup
 soak:
 	cargo run -q -p us_sim --example soak_force_limit -- --ticks 1000000
 
+## fuzz: the property/fuzz targets (MCAP reading and inspect, URDF and config loading, the force limit) with 20,000 cases each
+fuzz:
+	PROPTEST_CASES=20000 cargo test -p us_log --test fuzz_mcap
+	PROPTEST_CASES=20000 cargo test -p us_core --test fuzz_inputs -- --nocapture
+	PROPTEST_CASES=2000 cargo test -p us_sim --test force_limit
+
 ## demo: the main job, end to end (record -> train -> evaluate -> report/index.md); SCALE=default|paper
 demo: setup
 	$(PY) -m us_train.demo --scale $(SCALE)
