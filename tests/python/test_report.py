@@ -3,14 +3,13 @@
 from __future__ import annotations
 
 import json
-import re
 from pathlib import Path
 
 import numpy as np
 import pytest
 from us_train import demo, report
-from us_train.train import eval as evaluate
 from us_train.data.video import Mp4Writer
+from us_train.train import eval as evaluate
 
 try:
     import tomllib
