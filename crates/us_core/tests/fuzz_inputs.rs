@@ -165,6 +165,12 @@ fn assignments(b: &[u8]) -> Vec<(std::ops::Range<usize>, std::ops::Range<usize>)
         .collect()
 }
 
+/// Replaces the value of the `line`-th `key = value` line of `b` by `v`.
+fn set_value(b: &mut Vec<u8>, line: usize, v: &str) {
+    let (_, value) = assignments(b)[line].clone();
+    b.splice(value, format!(" {v}").into_bytes());
+}
+
 /// Applies `m` to `b` (a no-op where it has nothing to act on).
 fn apply(b: &mut Vec<u8>, m: &Mutation) {
     if b.is_empty() {
@@ -202,10 +208,9 @@ fn apply(b: &mut Vec<u8>, m: &Mutation) {
             b.splice(at..at, span);
         }
         Mutation::SetValue(i, v) => {
-            let lines = assignments(b);
-            if !lines.is_empty() {
-                let (_, value) = lines[i.index(lines.len())].clone();
-                b.splice(value, format!(" {v}").into_bytes());
+            let n = assignments(b).len();
+            if n > 0 {
+                set_value(b, i.index(n), v);
             }
         }
         Mutation::RenameKey(i, other, misspell) => {
@@ -315,4 +320,25 @@ fn the_unmutated_seeds_pass_the_properties() {
     for (name, bytes) in corpus("configs", "toml") {
         assert!(check_config(&String::from_utf8(bytes).unwrap()), "{name}");
     }
+}
+
+#[test]
+fn every_single_value_edit_of_the_shipped_configs_is_rejected_or_valid() {
+    // Exhaustive where it is cheap: each `key = value` line of each config, each value.
+    let mut seeds = corpus("configs", "toml");
+    seeds.extend(corpus("configs/demo", "toml"));
+    let mut accepted = 0;
+    for (name, bytes) in seeds {
+        for (line, _) in assignments(&bytes).iter().enumerate() {
+            for value in VALUES {
+                let mut b = bytes.clone();
+                set_value(&mut b, line, value);
+                let text = String::from_utf8_lossy(&b);
+                let ok = std::panic::catch_unwind(|| check_config(&text))
+                    .unwrap_or_else(|_| panic!("{name}, line {line} = {value}:\n{text}"));
+                accepted += usize::from(ok);
+            }
+        }
+    }
+    eprintln!("single value edits: {accepted} accepted, every one checked");
 }
