@@ -865,4 +865,24 @@ mod tests {
         let cfg = Config::default();
         assert_eq!(Config::parse(&cfg.to_toml(), "t").unwrap(), cfg);
     }
+
+    #[test]
+    fn a_workspace_corner_needs_exactly_three_numbers() {
+        // serde's [f64; 3] took the first three of four silently.
+        let text = "[controller]\nworkspace_min_m = [0.33, -0.17, 0.0, 9.0]\n";
+        let msg = Config::parse(text, "t.toml").unwrap_err().to_string();
+        assert!(msg.contains("workspace_min_m"), "{msg}");
+        assert!(
+            msg.contains("expected 3 numbers [x, y, z] in metres, got 4"),
+            "{msg}"
+        );
+        let ok = "[controller]\nworkspace_min_m = [0.3, -0.17, 0.0]\n";
+        assert_eq!(
+            Config::parse(ok, "t.toml")
+                .unwrap()
+                .controller
+                .workspace_min_m[0],
+            0.3
+        );
+    }
 }
