@@ -324,7 +324,7 @@ def test_env_bad_inputs_raise_clear_errors():
         env.step(np.zeros(3))
     with pytest.raises(ValueError, match="action must be a float array"):
         env.step(["a"] * 7)
-    with pytest.raises(ValueError, match="control rate"):
+    with pytest.raises(ValueError, match=r"sim\.control_rate_hz"):
         env.set_control_rate_hz(-1.0)
     with pytest.raises(ValueError, match="force_limt_n"):
         us_py.Env(config_toml="[controller]\nforce_limt_n = 1.0\n")
