@@ -270,6 +270,11 @@ class DengPolicy(nn.Module):
         """Whether the action head needs the previous frame and the motion since."""
         return self.config.history_lag > 0
 
+    def _normalize_image(self, image: torch.Tensor) -> torch.Tensor:
+        # One multiply-add per pixel: (x / 255 - mean) / std folded into scale and offset.
+        scale = 1.0 / (255.0 * self.image_std)
+        return image.to(torch.float32) * scale - self.image_mean / self.image_std
+
     def history_features(
         self, image: torch.Tensor, prev_image: torch.Tensor, motion: torch.Tensor
     ) -> torch.Tensor:
@@ -280,9 +285,7 @@ class DengPolicy(nn.Module):
             image = image.unsqueeze(1)
         if prev_image.dim() == 3:
             prev_image = prev_image.unsqueeze(1)
-        scale = 1.0 / (255.0 * self.image_std)
-        pair = torch.cat([image, prev_image], dim=1).to(torch.float32) * scale
-        pair = pair - self.image_mean / self.image_std
+        pair = self._normalize_image(torch.cat([image, prev_image], dim=1))
         m = (motion.to(torch.float32) - self.motion_mean) / self.motion_std
         return torch.cat([self.history_image_branch(pair), self.history_motion_branch(m)], dim=1)
 
@@ -319,9 +322,7 @@ class DengPolicy(nn.Module):
         """The concatenated 384-d feature of raw inputs; image (N,1,H,W) or (N,H,W), 0..255."""
         if image.dim() == 3:
             image = image.unsqueeze(1)
-        # One multiply-add per pixel: (x / 255 - mean) / std folded into scale and offset.
-        scale = 1.0 / (255.0 * self.image_std)
-        x = image.to(torch.float32) * scale - self.image_mean / self.image_std
+        x = self._normalize_image(image)
         o = orientation.to(torch.float32) * self.hemisphere_sign(orientation)
         o = (o - self.orientation_mean) / self.orientation_std
         w = (wrench.to(torch.float32) - self.wrench_mean) / self.wrench_std
