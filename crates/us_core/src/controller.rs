@@ -665,7 +665,9 @@ impl CartesianController {
         }
         // Anti-windup: while the arm lags (joint limits), the depth command
         // may lead the probe into the tissue by at most MAX_AXIAL_LEAD_M.
-        let p_now = kin.probe_in_base(&self.state.q).translation.vector;
+        // The arm's pose now, before this tick's motion (also the hard limit's and the guard's).
+        let pose_now = kin.probe_in_base(&self.state.q);
+        let p_now = pose_now.translation.vector;
         let lead = (p_cmd - p_now).dot(&axis);
         if lead > MAX_AXIAL_LEAD_M {
             p_cmd -= axis * (lead - MAX_AXIAL_LEAD_M);
@@ -676,7 +678,7 @@ impl CartesianController {
 
         // 4. Hard force limit, after everything else: never go deeper while above it.
         if over {
-            let now = kin.probe_in_base(&self.state.q);
+            let now = pose_now;
             let next = kin.probe_in_base(&q_new);
             let now_axis = now.rotation * Vector3::z();
             let deeper = (next.translation.vector - now.translation.vector).dot(&now_axis);
@@ -686,7 +688,7 @@ impl CartesianController {
                 (q_new, q_ref) = self.track(&back, kin, dt);
             }
         }
-        let q_new = self.guard_force(q_new, f_total, kin);
+        let q_new = self.guard_force(q_new, &pose_now, f_total, kin);
         self.state.q_ref = q_ref;
         for (i, qn) in q_new.iter().enumerate() {
             self.state.qd[i] = (qn - self.state.q[i]) / dt;
@@ -701,12 +703,17 @@ impl CartesianController {
     /// `(hold threshold - force) / rating` deeper. A longer step is shortened along its
     /// joint-space line, braking harder than the acceleration limit if it must (a
     /// protective stop: the limit outranks smoothness), and counted.
-    fn guard_force(&mut self, q_new: Joints, force_n: f64, kin: &impl ProbeKinematics) -> Joints {
+    fn guard_force(
+        &mut self,
+        q_new: Joints,
+        now: &Isometry3<f64>,
+        force_n: f64,
+        kin: &impl ProbeKinematics,
+    ) -> Joints {
         let q = self.state.q;
-        let now = kin.probe_in_base(&q);
         let room_n = (self.hold_threshold_n() - force_n).max(0.0);
         let allowed = room_n / self.cfg.max_contact_stiffness_n_per_m;
-        let deeper = face_deepening_m(&now, &kin.probe_in_base(&q_new), self.face_reach_m);
+        let deeper = face_deepening_m(now, &kin.probe_in_base(&q_new), self.face_reach_m);
         if deeper <= allowed {
             return q_new;
         }
@@ -714,7 +721,7 @@ impl CartesianController {
         let alpha = allowed / deeper;
         let shortened: Joints = std::array::from_fn(|i| q[i] + alpha * (q_new[i] - q[i]));
         // FK is not linear in the joints: check the shortened step, hold if it still goes too far.
-        if face_deepening_m(&now, &kin.probe_in_base(&shortened), self.face_reach_m)
+        if face_deepening_m(now, &kin.probe_in_base(&shortened), self.face_reach_m)
             <= allowed * (1.0 + 1e-6)
         {
             shortened
