@@ -184,6 +184,9 @@ class VecEnv:
         """actions (n, 7) -> (stacked observation, info dict of (n,) / (n, 7) arrays)."""
     def sonographer_actions(self) -> _F64:
         """(n, 7)."""
+    def teacher_actions(self) -> _F64:
+        """(n, 7): each env's searching teacher (noise-free, remembers its scan since reset;
+        call once per control step)."""
     def set_control_rate_hz(self, hz: float) -> None: ...
     def set_render_images(self, on: bool) -> None: ...
     def ground_truth(self) -> dict[str, Any]: ...

@@ -20,6 +20,19 @@ def test_env_passes_the_gymnasium_checker(layout):
     env.close()
 
 
+def test_registration_carries_the_envs_own_step_limit():
+    # Wrappers and trainers read spec.max_episode_steps: it is the sim's episode limit at its
+    # control rate, the same number the env truncates at.
+    import tomllib
+
+    sim = us_py.Env()
+    own = round(tomllib.loads(sim.config_toml)["sim"]["max_episode_s"] * sim.control_rate_hz)
+    assert gym.spec(ENV_ID).max_episode_steps == own == KidneyScanEnv().max_steps
+    env = gym.make(ENV_ID)
+    assert env.spec.max_episode_steps == own
+    env.close()
+
+
 def test_reset_follows_gymnasium_seeding_and_options():
     env = KidneyScanEnv(max_steps=5)
     o1, i1 = env.reset(seed=11)

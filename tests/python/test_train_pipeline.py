@@ -7,6 +7,7 @@ import json
 
 import numpy as np
 import pytest
+import torch
 import us_py  # noqa: E402,F401  (required: make py-bindings builds it)
 from conftest import NUM_DEMOS, SHORT_SCANS
 from us_train import common  # noqa: E402
@@ -168,3 +169,73 @@ def test_post_opt_eval_and_export(trained, sim_config, tmp_path):
     assert meta["weights_sha256"] == common.weights_hash(
         common.load_model(tmp_path / "po" / "final")
     )
+
+
+def test_dagger_labels_the_states_the_policy_reaches_with_the_teacher(
+    trained, sim_config, tmp_path
+):
+    from us_train.train import dagger
+
+    root, _, _ = trained
+
+    def run(out: str, beta: float):
+        return dagger.run(
+            dagger.DaggerConfig(
+                policy_checkpoint=str(root / "bc" / "best"),
+                out=str(tmp_path / out),
+                sim_config=sim_config,
+                rounds=2,
+                scans_per_round=2,
+                num_envs=2,
+                max_steps=4,
+                beta=beta,
+                epochs_per_round=1,
+                batch_size=4,
+            )
+        )
+
+    # beta = 1: the teacher executes every step, so the saved labels are exactly the actions
+    # of a searching teacher replayed from the same starts.
+    res = run("teach", 1.0)
+    assert [r["round"] for r in res["rounds"]] == [1, 2]
+    assert res["rounds"][1]["aggregated_states"] == 2 * res["rounds"][0]["labelled_states"] == 16
+    eps = load_episodes(tmp_path / "teach" / "round00")
+    scans = [(ep["phantom_seed"], None) for ep in eps]
+    rng = np.random.default_rng([0, 0xDA66])
+    seeds = rng.integers(0, [1000, 2**31 - 1], size=(2, 2))
+    assert [int(p) for p, _ in seeds] == [p for p, _ in scans]
+    sim = us_py.VecEnv(2, config_path=sim_config)
+    sim.reset([int(p) for p, _ in seeds], [int(s) for _, s in seeds])
+    for t in range(4):
+        a = np.asarray(sim.teacher_actions())
+        for j in range(2):
+            np.testing.assert_allclose(eps[j]["action"][t], a[j], atol=1e-12)
+        sim.step(a)
+    # beta = 0: the policy drives, and retraining on its labelled states changes it.
+    before = common.load_model(root / "bc" / "best").state_dict()
+    run("own", 0.0)
+    after = common.load_model(tmp_path / "own" / "final").state_dict()
+    assert any(not torch.equal(before[k], after[k]) for k in before if "action_head" in k)
+
+
+def test_the_searching_teacher_first_moves_to_the_probe_plus_y_side():
+    n = 16
+    sim = us_py.VecEnv(n, config_toml=SHORT_SCANS)
+    obs = sim.reset(list(range(1000, 1000 + n)), list(range(n)))
+    target_y = np.asarray(sim.ground_truth()["target_in_probe_m"])[:, 1]
+    teacher, hand = np.asarray(sim.teacher_actions()), np.asarray(sim.sonographer_actions())
+    w, x, y, z = np.asarray(obs["orientation"]).T
+    # The probe's +y axis in base: the second column of the rotation matrix of [w, x, y, z].
+    probe_y = np.stack([2 * (x * y - w * z), 1 - 2 * (x * x + z * z), 2 * (y * z + w * x)], 1)
+    across_teacher = np.einsum("ij,ij->i", teacher[:, :3], probe_y)
+    across_hand = np.einsum("ij,ij->i", hand[:, :3], probe_y)
+    far = np.abs(target_y) >= 0.003
+    minus = far & (target_y < 0)
+    assert minus.any() and (far & ~minus).any(), target_y
+    # Whichever side the plane is on, the searching teacher's first move is +y; the
+    # ground-truth hand goes straight to the side it knows.
+    assert np.all(across_teacher[far] > 0)
+    assert np.all(np.sign(across_hand[far]) == np.sign(target_y[far]))
+    # Reset starts a new search: the same first move again.
+    sim.reset(list(range(1000, 1000 + n)), list(range(n)))
+    np.testing.assert_allclose(np.asarray(sim.teacher_actions()), teacher, atol=1e-12)

@@ -322,8 +322,9 @@ pub struct SonographerConfig {
     pub overshoot_probability: f64,
     /// Probability per step of hesitating (holding still).
     pub hesitation_probability: f64,
-    /// Probability that a scan whose target lies across the image plane starts the wrong
-    /// way across it, watches the kidney's section shrink, and turns back (a search).
+    /// Probability that a scan whose target lies across the image plane searches: it first
+    /// moves to the probe's +y side and, the target lying the other way, turns back when the
+    /// kidney's section shrinks.
     pub search_probability: f64,
     /// Top hand speed across the probe axis, m/s.
     pub speed_m_s: f64,

@@ -291,6 +291,8 @@ pub fn log_options(cfg: &Config, joint_names: Vec<String>) -> Result<LogOptions,
         library: format!("us-runtime {}", env!("CARGO_PKG_VERSION")),
         joint_names,
         config_toml: Some(cfg.to_toml()),
+        // Only a trained policy comes with a state-quality network.
+        quality: cfg.policy.kind == "onnx",
     })
 }
 
@@ -454,6 +456,14 @@ mod tests {
         let path = std::env::temp_dir().join(format!("us_log_rec_{}.mcap", std::process::id()));
         let stats = record_demos(&short(), &path, 2, 7).unwrap();
         let eps = crate::read_episodes(&path).unwrap();
+        // The sonographer has no state-quality network: no `/us/quality` is declared.
+        let bytes = std::fs::read(&path).unwrap();
+        let summary = mcap::Summary::read(&bytes).unwrap().expect("a summary");
+        assert!(summary.channels.len() >= 8);
+        assert!(summary
+            .channels
+            .values()
+            .all(|c| c.topic != crate::schemas::QUALITY.topic));
         std::fs::remove_file(&path).ok();
         assert_eq!(eps.len(), 2);
         assert_eq!(stats.episodes, 2);

@@ -232,6 +232,7 @@ pub fn options(compression: crate::Compression, chunk_size_bytes: u64) -> LogOpt
         chunk_size_bytes,
         joint_names: JOINT_NAMES.iter().map(|s| s.to_string()).collect(),
         config_toml: Some("[sim]\nseed = 7\n".to_string()),
+        quality: true,
         ..LogOptions::default()
     }
 }
@@ -300,7 +301,11 @@ pub fn write_synthetic(
     spec: &SyntheticSpec,
     options: &LogOptions,
 ) -> Result<WriteStats, LogError> {
-    let mut w = LogWriter::create(path, options)?;
+    let options = LogOptions {
+        quality: spec.with_quality,
+        ..options.clone()
+    };
+    let mut w = LogWriter::create(path, &options)?;
     write_episodes(&mut w, spec, true)?;
     w.finish()
 }

@@ -76,6 +76,9 @@ pub struct LogOptions {
     pub joint_names: Vec<String>,
     /// Run configuration as TOML text, embedded as metadata `us.config` / `toml`.
     pub config_toml: Option<String>,
+    /// Declare `/us/quality`: only a run with a state-quality network writes q(s), and
+    /// Foxglove lists every declared channel, so a log without q leaves it out.
+    pub quality: bool,
 }
 
 impl Default for LogOptions {
@@ -87,6 +90,7 @@ impl Default for LogOptions {
             library: format!("us-runtime {}", env!("CARGO_PKG_VERSION")),
             joint_names: Vec::new(),
             config_toml: None,
+            quality: false,
         }
     }
 }
@@ -189,7 +193,8 @@ pub struct WriteStats {
 pub struct LogWriter {
     path: PathBuf,
     writer: mcap::Writer<BufWriter<File>>,
-    channel_ids: [u16; schemas::CHANNELS.len()],
+    /// Channel id of each of `schemas::CHANNELS` (None: not declared in this log).
+    channel_ids: [Option<u16>; schemas::CHANNELS.len()],
     sequences: [u32; schemas::CHANNELS.len()],
     joint_names: Vec<String>,
     episode: Option<EpisodeStart>,
@@ -253,14 +258,19 @@ impl LogWriter {
             .disable_seeking(true);
         let mut writer = mcap::Writer::with_options(BufWriter::new(file), opts)
             .map_err(|e| LogError::mcap(&path, e))?;
-        let mut channel_ids = [0u16; schemas::CHANNELS.len()];
+        let mut channel_ids = [None; schemas::CHANNELS.len()];
         for (i, c) in schemas::CHANNELS.iter().enumerate() {
+            if c.topic == schemas::QUALITY.topic && !options.quality {
+                continue;
+            }
             let schema_id = writer
                 .add_schema(c.schema_name, c.schema_encoding(), &c.schema_data())
                 .map_err(|e| LogError::mcap(&path, e))?;
-            channel_ids[i] = writer
-                .add_channel(schema_id, c.topic, c.message_encoding(), &BTreeMap::new())
-                .map_err(|e| LogError::mcap(&path, e))?;
+            channel_ids[i] = Some(
+                writer
+                    .add_channel(schema_id, c.topic, c.message_encoding(), &BTreeMap::new())
+                    .map_err(|e| LogError::mcap(&path, e))?,
+            );
         }
         // Metadata closes the chunk holding schemas and channels: a reader of
         // a crashed file always finds them before any message.
@@ -328,8 +338,15 @@ impl LogWriter {
     /// Writes the message already encoded in `self.json` (JSON or protobuf).
     fn write_encoded(&mut self, def: &ChannelDef, time_ns: u64) -> Result<(), LogError> {
         let i = channel_index(def);
+        let Some(channel_id) = self.channel_ids[i] else {
+            return Err(LogError::InvalidInput(format!(
+                "{} is not declared in this log (LogOptions.quality = false): expected no \
+                 quality values, or a writer created with quality = true",
+                def.topic
+            )));
+        };
         let header = mcap::records::MessageHeader {
-            channel_id: self.channel_ids[i],
+            channel_id,
             sequence: self.sequences[i],
             log_time: time_ns,
             publish_time: time_ns,

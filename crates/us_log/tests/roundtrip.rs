@@ -135,6 +135,44 @@ fn quality_is_nan_when_not_logged() {
     assert_eq!(report.compression.get("lz4").copied(), Some(report.chunks));
 }
 
+#[test]
+fn a_log_declares_the_quality_channel_only_when_it_carries_q() {
+    let dir = tempfile::tempdir().unwrap();
+    let topics = |with_quality: bool| {
+        let spec = SyntheticSpec {
+            with_quality,
+            ..spec()
+        };
+        let path = write(
+            dir.path(),
+            &format!("q{with_quality}.mcap"),
+            &spec,
+            Compression::Zstd,
+        );
+        let bytes = std::fs::read(&path).unwrap();
+        let summary = mcap::Summary::read(&bytes).unwrap().expect("a summary");
+        let mut t: Vec<String> = summary.channels.values().map(|c| c.topic.clone()).collect();
+        t.sort();
+        t
+    };
+    let (with, without) = (topics(true), topics(false));
+    assert!(with.iter().any(|t| t == schemas::QUALITY.topic));
+    let mut expected = with.clone();
+    expected.retain(|t| t != schemas::QUALITY.topic);
+    assert_eq!(without, expected);
+    // A writer without the channel refuses a q value instead of losing it silently.
+    let options = us_log::LogOptions {
+        quality: false,
+        ..synthetic::options(Compression::Zstd, 200_000)
+    };
+    let mut w = us_log::LogWriter::create(dir.path().join("refused.mcap"), &options).unwrap();
+    let err = synthetic::write_episodes(&mut w, &spec(), true).unwrap_err();
+    assert!(
+        matches!(err, LogError::InvalidInput(_)) && err.to_string().contains("/us/quality"),
+        "{err}"
+    );
+}
+
 /// A minimal JSON Schema check (type, required, properties, items, min/maxItems,
 /// minimum/maximum, enum): enough for the schemas the writer embeds.
 fn validate(schema: &serde_json::Value, v: &serde_json::Value, at: &str) {

@@ -16,7 +16,7 @@ use us_core::controller::ActionStatus;
 use us_core::{Action, Observation, IMAGE_SIZE};
 use us_sim::env::{Env, EnvError, EnvSnapshot, StartPose, StepResult};
 use us_sim::scene::base_to_world;
-use us_sim::sonographer::{expert_action, ExpertParams};
+use us_sim::sonographer::{expert_action, ExpertParams, Sonographer};
 
 use crate::convert::{check_seed, f64_array};
 use crate::errors::{config_error, runtime_error, value_error};
@@ -120,6 +120,35 @@ pub fn expert_action_for(env: &Env) -> Action {
         1.0 / env.config().sim.sample_rate_hz,
     );
     expert_action(&env.probe_in_base(), &env.standard_plane_in_base(), &params)
+}
+
+/// A noise-free sonographer who always searches (`search_probability` 1, no tremor, bias,
+/// overshoot or hesitation), to teach a policy with memory on its own states (DAgger): its
+/// first move across the image plane is the search's +y convention, a turn comes from what
+/// the image showed, so every label is something the policy's history can tell.
+pub fn searching_teacher(env: &Env) -> Sonographer {
+    let cfg = &env.config().sonographer;
+    let hand = us_core::config::SonographerConfig {
+        position_noise_m: 0.0,
+        rotation_noise_rad: 0.0,
+        bias_m: 0.0,
+        speed_variation: 0.0,
+        overshoot_probability: 0.0,
+        hesitation_probability: 0.0,
+        search_probability: 1.0,
+        ..cfg.clone()
+    };
+    let params = ExpertParams::from_config(&hand, 1.0 / env.config().sim.sample_rate_hz);
+    Sonographer::with_params(&hand, params, 0)
+}
+
+/// The searching teacher's next action for the env's current state (it remembers the scan).
+pub fn teacher_action_for(teacher: &mut Sonographer, env: &Env) -> Action {
+    teacher.action_for_view(
+        &env.probe_in_base(),
+        &env.standard_plane_in_base(),
+        Some(env.errors().kidney_visible_fraction),
+    )
 }
 
 /// Steps every env with its action in parallel; the first error wins.
@@ -520,6 +549,8 @@ fn stacked_info<'py>(py: Python<'py>, infos: &[Info]) -> PyResult<Bound<'py, PyD
 #[pyclass(name = "VecEnv", module = "us_py")]
 pub struct PyVecEnv {
     envs: Vec<Env>,
+    /// One searching teacher per env, new at every reset (`teacher_actions`).
+    teachers: Vec<Sonographer>,
 }
 
 #[pymethods]
@@ -545,7 +576,8 @@ impl PyVecEnv {
                     .collect::<Result<Vec<_>, _>>()
             })
             .map_err(env_error)?;
-        Ok(Self { envs })
+        let teachers = envs.iter().map(searching_teacher).collect();
+        Ok(Self { envs, teachers })
     }
 
     /// Number of envs.
@@ -571,6 +603,7 @@ impl PyVecEnv {
         let ss = seeds(start_seeds, "start_seeds", n)?;
         let envs = &mut self.envs;
         let obs = py.detach(|| reset_all(envs, &ps, &ss)).map_err(env_error)?;
+        self.teachers = self.envs.iter().map(searching_teacher).collect();
         stacked_obs(py, obs)
     }
 
@@ -604,6 +637,21 @@ impl PyVecEnv {
             .envs
             .iter()
             .flat_map(|e| expert_action_for(e).to_array())
+            .collect();
+        Ok(Array2::from_shape_vec((self.envs.len(), 7), v)
+            .map_err(|e| runtime_error(format!("stacking: {e}")))?
+            .into_pyarray(py))
+    }
+
+    /// The searching teachers' actions (n, 7) for the envs' current states: each teacher
+    /// (`searching_teacher`) remembers its scan since the last reset, so call this once per
+    /// control step, before `step`.
+    fn teacher_actions<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let v: Vec<f64> = self
+            .teachers
+            .iter_mut()
+            .zip(&self.envs)
+            .flat_map(|(t, e)| teacher_action_for(t, e).to_array())
             .collect();
         Ok(Array2::from_shape_vec((self.envs.len(), 7), v)
             .map_err(|e| runtime_error(format!("stacking: {e}")))?

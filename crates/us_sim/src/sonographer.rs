@@ -134,11 +134,8 @@ pub const OVERSHOOT_RANGE_M: (f64, f64) = (0.004, 0.010);
 /// A search starts only when the target lies at least this far across the image plane, m
 /// (closer, the section barely changes with the side and a sonographer just centres it).
 pub const SEARCH_MIN_OFFSET_M: f64 = 0.003;
-/// A search starts only with at least this much of the kidney's section in view (as a
-/// fraction of the standard plane's): with none, there is nothing to watch shrink.
-pub const SEARCH_MIN_VISIBLE: f64 = 0.1;
 /// A searching hand turns back once the kidney's section has shrunk by this fraction of the
-/// standard plane's area below the largest it saw on the way (or once it is gone).
+/// standard plane's area below the largest it saw on the way (or once a section it saw is gone).
 pub const SEARCH_SHRINK: f64 = 0.15;
 /// Longest wrong-way sweep before the hand turns back regardless, m.
 pub const SEARCH_MAX_M: f64 = 0.015;
@@ -150,7 +147,8 @@ enum Search {
     Off,
     /// It will search when first shown the image with the target across the plane.
     Pending,
-    /// Sweeping the wrong way along `dir` (base) from `from`, the largest section seen `best`.
+    /// Sweeping along `dir` (base; the probe's +y when the search began) from `from`, the
+    /// target lying the other way; the largest section seen on the way `best`.
     Sweeping {
         dir: Vector3<f64>,
         from: Vector3<f64>,
@@ -257,7 +255,7 @@ impl Sonographer {
         self.action_for_view(probe, target, None)
     }
 
-    /// True while this scan sweeps the wrong way across the image plane.
+    /// True while this scan sweeps away from the target across the image plane (searching).
     pub fn is_searching(&self) -> bool {
         matches!(self.search, Search::Sweeping { .. })
     }
@@ -265,10 +263,11 @@ impl Sonographer {
     /// [`Sonographer::action_for`] for a hand that also watches the image: `visible` is the
     /// kidney's section in it as a fraction of the standard plane's (ground truth's
     /// `kidney_visible_fraction`). A searching scan (`sonographer.search_probability`)
-    /// whose target lies across the image plane first sweeps the wrong way across it, and
-    /// turns back when the section has shrunk by [`SEARCH_SHRINK`] (or after
-    /// [`SEARCH_MAX_M`]): what it then does is decided by what the image showed, as a
-    /// sonographer who cannot tell the side from one frame finds it by moving.
+    /// whose target lies across the image plane first moves towards the probe's +y side,
+    /// whichever side the target is on (one frame does not tell the side, so the first move
+    /// is a convention a policy can see), and, if the target lay the other way, turns back
+    /// when the section has shrunk by [`SEARCH_SHRINK`] (or after [`SEARCH_MAX_M`]): every
+    /// turn is decided by what the image showed, as a sonographer finds the side by moving.
     pub fn action_for_view(
         &mut self,
         probe: &Isometry3<f64>,
@@ -282,7 +281,7 @@ impl Sonographer {
             self.update_search(probe, &perceived, v);
         }
         if let Search::Sweeping { dir, .. } = self.search {
-            // Keep correcting along the array and in rotation; across the plane, go the wrong way.
+            // Keep correcting along the array and in rotation; across the plane, keep sweeping.
             let across = probe.rotation * Vector3::y();
             let e = perceived.translation.vector - probe.translation.vector;
             aim.translation.vector =
@@ -342,10 +341,11 @@ impl Sonographer {
             Search::Pending => {
                 let across = probe.rotation * Vector3::y();
                 let e_y = (perceived.translation.vector - p).dot(&across);
-                // Only a section in view can be watched shrinking.
-                self.search = if e_y.abs() >= SEARCH_MIN_OFFSET_M && visible >= SEARCH_MIN_VISIBLE {
+                // Close to the plane, or the target on the +y side the search starts towards
+                // anyway: the hand simply goes there.
+                self.search = if e_y <= -SEARCH_MIN_OFFSET_M {
                     Search::Sweeping {
-                        dir: across * -e_y.signum(),
+                        dir: across,
                         from: p,
                         best: visible,
                     }
@@ -355,7 +355,7 @@ impl Sonographer {
             }
             Search::Sweeping { dir, from, best } => {
                 let best = best.max(visible);
-                let shrunk = visible < best - SEARCH_SHRINK || visible <= 0.0;
+                let shrunk = visible < best - SEARCH_SHRINK || (best > 0.0 && visible <= 0.0);
                 let too_far = (p - from).norm() >= SEARCH_MAX_M;
                 self.search = if shrunk || too_far {
                     Search::Done

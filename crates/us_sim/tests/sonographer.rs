@@ -247,7 +247,7 @@ fn hesitation_pauses_the_hand_and_speed_varies_between_scans() {
 }
 
 #[test]
-fn a_searching_sonographer_goes_the_wrong_way_across_the_plane_until_the_section_shrinks() {
+fn a_searching_sonographer_probes_the_plus_y_side_first_and_turns_back_when_the_section_shrinks() {
     let cfg = SonographerConfig {
         position_noise_m: 0.0,
         rotation_noise_rad: 0.0,
@@ -299,4 +299,23 @@ fn a_searching_sonographer_goes_the_wrong_way_across_the_plane_until_the_section
     );
     let a = blind.action_for(&q, &t);
     assert!(Vector3::from(a.dp).dot(&(q.rotation * Vector3::y())) * across(&q) > 0.0);
+    // With the target on the +y side the search starts towards anyway, it goes straight there:
+    // the first move is +y on either side, so it is something one frame can predict.
+    let mut son = Sonographer::new(&cfg, 9);
+    let mut p = Isometry3::from_parts(
+        Translation3::from(t.translation.vector - t.rotation * Vector3::new(0.0, 0.015, 0.0)),
+        t.rotation,
+    );
+    let start = across(&p).abs();
+    for _ in 0..400 {
+        let a = son.action_for_view(&p, &t, Some(visible(&p)));
+        assert!(!son.is_searching());
+        p = apply(&p, &a);
+        assert!(
+            across(&p).abs() <= start + 1e-3,
+            "went out to {}",
+            across(&p)
+        );
+    }
+    assert!(pose_error(&p, &t).0 < HOLD_ENTER.0);
 }

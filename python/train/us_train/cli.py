@@ -1,4 +1,4 @@
-"""``us-train``: bc | quality | post-opt | eval | export | ingest (one subcommand per step)."""
+"""``us-train``: bc | quality | post-opt | dagger | eval | export | ingest (one per step)."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ COMMANDS = {
     "bc": ("us_train.train.bc", "behaviour cloning (MSE on demonstrated actions)"),
     "quality": ("us_train.train.quality", "state-quality head on the frozen front network"),
     "post-opt": ("us_train.train.post_opt", "post-optimization with guided explorations"),
+    "dagger": ("us_train.train.dagger", "DAgger: the policy scans, a teacher labels its states"),
     "eval": ("us_train.train.eval", "closed-loop evaluation on held-out phantoms"),
     "export": ("us_train.train.export", "ONNX export of policy and quality, checked"),
     "ingest": ("us_train.cli", "recorded video + pose/force CSV -> .npz episode"),

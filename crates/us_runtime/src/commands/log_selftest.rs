@@ -79,7 +79,10 @@ pub fn run(args: &LogSelftestArgs) -> anyhow::Result<()> {
         with_quality: !args.no_quality,
         speckle: false,
     };
-    let options = synthetic::options(log::Compression::parse(&args.compression)?, args.chunk_size);
+    let options = log::LogOptions {
+        quality: spec.with_quality,
+        ..synthetic::options(log::Compression::parse(&args.compression)?, args.chunk_size)
+    };
     let mut w = log::LogWriter::create(&args.out, &options)?;
     if args.sample_delay_ms > 0 {
         println!("started");

@@ -50,6 +50,9 @@ ANGLE_SCALE_RAD = 0.1
 ACCEPT_BONUS = 0.1
 #: Phantom seeds >= this are reserved for evaluation (configs/sim.toml [phantom]).
 EVAL_SEED_START = 1000
+#: The env's own step limit by default: the sim's episode limit (``sim.max_episode_s`` = 30 s)
+#: at its control rate (``sim.control_rate_hz`` = 2 Hz), configs/sim.toml.
+MAX_STEPS = 60
 
 
 class KidneyScanEnv(gym.Env):
@@ -65,7 +68,7 @@ class KidneyScanEnv(gym.Env):
         image_layout: str = "hwc",
         reward: str = "ground_truth",
         quality_checkpoint: str | None = None,
-        max_steps: int = 60,
+        max_steps: int = MAX_STEPS,
         hold_steps: int = 4,
         phantom_seeds: tuple[int, int] = (0, EVAL_SEED_START),
         render_mode: str | None = None,

@@ -16,6 +16,8 @@ WRENCH_DIM = 6
 ACTION_DIM = 7
 #: The memory's motion input: translation (3, m) and rotation vector (3, rad), probe frame.
 MOTION_DIM = 6
+#: Translation (m) at which the ``"direction"`` motion input is tanh(1) = 0.76 of saturated.
+DIRECTION_SCALE_M = 5e-4
 
 
 def _compact_convs() -> list[list[int]]:
@@ -53,6 +55,11 @@ class DengConfig:
     #: ``history_lag`` actions ago stacked with the current one, and the probe's motion since
     #: (``us_train.data.history``); the quality head keeps the reference's inputs.
     history_lag: int = 0
+    #: What the history branch reads of the probe's motion: ``"full"`` the translation and
+    #: rotation vector; ``"direction"`` only which way the probe went (``tanh`` of the
+    #: translation over ``DIRECTION_SCALE_M``, saturating within a millimetre), so the action
+    #: cannot copy its own past speed (a timid step would shrink the next, down to a halt).
+    history_motion: str = "full"
     #: Convolutions of the history branch over the stacked frame pair, as ``image_convs``.
     history_convs: list[list[int]] = field(default_factory=lambda: [[16, 3, 2, 0], [32, 3, 2, 0]])
 
@@ -72,6 +79,11 @@ class DengConfig:
                     f"DengConfig.image_convs[{i}] = {layer}: expected [out_channels>=1, "
                     "kernel>=1, stride>=1, maxpool in {0, 1}]"
                 )
+        if self.history_motion not in ("full", "direction"):
+            raise ValueError(
+                f"DengConfig.history_motion = {self.history_motion!r}: expected 'full' or "
+                "'direction'"
+            )
         if self.history_lag < 0:
             raise ValueError(f"DengConfig.history_lag = {self.history_lag}: expected >= 0")
         side = self.conv_output_size()

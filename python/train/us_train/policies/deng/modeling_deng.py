@@ -24,6 +24,7 @@ from torch import nn
 
 from us_train.policies.deng.configuration_deng import (
     ACTION_DIM,
+    DIRECTION_SCALE_M,
     MOTION_DIM,
     ORIENTATION_DIM,
     WRENCH_DIM,
@@ -227,7 +228,8 @@ class DengPolicy(nn.Module):
             )
             half = cfg.feature_dim // 2
             self.history_image_branch = nn.Sequential(*pair, _mlp([flat, half], 0.0, True))
-            self.history_motion_branch = _mlp([MOTION_DIM, cfg.state_hidden, half], 0.0, True)
+            motion_in = 3 if cfg.history_motion == "direction" else MOTION_DIM
+            self.history_motion_branch = _mlp([motion_in, cfg.state_hidden, half], 0.0, True)
             action_in += 2 * half
         self.action_head = _mlp([action_in, *cfg.action_hidden, ACTION_DIM], cfg.dropout, False)
         self.quality_head = _mlp([joint, *cfg.quality_hidden, 1], cfg.dropout, False)
@@ -286,7 +288,10 @@ class DengPolicy(nn.Module):
         if prev_image.dim() == 3:
             prev_image = prev_image.unsqueeze(1)
         pair = self._normalize_image(torch.cat([image, prev_image], dim=1))
-        m = (motion.to(torch.float32) - self.motion_mean) / self.motion_std
+        if self.config.history_motion == "direction":
+            m = torch.tanh(motion[:, :3].to(torch.float32) / DIRECTION_SCALE_M)
+        else:
+            m = (motion.to(torch.float32) - self.motion_mean) / self.motion_std
         return torch.cat([self.history_image_branch(pair), self.history_motion_branch(m)], dim=1)
 
     def policy_normalized(

@@ -1,0 +1,260 @@
+"""DAgger (Ross et al. 2011): the policy scans, a teacher labels every state it reaches, and the
+policy is retrained on the demonstrations plus everything labelled so far.
+
+Each round runs ``scans_per_round`` scans on training phantoms (seeds < 1000), ``num_envs`` at
+a time on ``us_py.VecEnv``. At every control step the teacher's action is the label; the action
+executed is the teacher's with probability ``beta ** r`` in round r = 1, 2, ... (the
+behaviour-cloned start is DAgger's round 0, all teacher) and the policy's otherwise, so later
+rounds visit the policy's own mistakes. The teacher
+(``teacher``):
+
+- ``searching``: ``VecEnv.teacher_actions``, a noise-free sonographer who remembers its scan:
+  where the plane lies across the image it first moves to the probe's +y side and turns back
+  when the section shrinks (the search convention of the demonstrations with
+  ``sonographer.search_probability`` = 1). Its labels are a function of what a policy with
+  memory saw, so they can be imitated.
+- ``sonographer``: ``VecEnv.sonographer_actions``, the stateless ground-truth hand (textbook
+  DAgger with a privileged expert; where one frame cannot tell the side, its label cannot be
+  predicted from what the policy sees).
+
+A policy with memory (``history_lag`` > 0) stores the history it saw at each labelled state
+(``prev_images``, ``motion``), as post-optimization does.
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from us_train import common
+from us_train.data import AugmentConfig, DemoDataset, load_episodes, save_episode_npz
+from us_train.rollout import PolicyRunner
+from us_train.train.bc import loss_weights, train_epochs
+from us_train.train.distributed import DistInfo
+
+TEACHERS = ("searching", "sonographer")
+
+
+@dataclass
+class DaggerConfig:
+    """DAgger run; every key may be set in a TOML/JSON file."""
+
+    #: Behaviour-cloned policy to start from.
+    policy_checkpoint: str = "runs/bc/best"
+    #: Demonstrations kept in the training set.
+    demos: list[str] = field(default_factory=list)
+    out: str = "runs/dagger"
+    #: us_core config TOML file of the simulator (empty: defaults).
+    sim_config: str = ""
+    teacher: str = "searching"
+    rounds: int = 3
+    scans_per_round: int = 64
+    #: Control steps per scan (2 Hz: 60 steps = 30 s, the sim's episode limit).
+    max_steps: int = 60
+    num_envs: int = 16
+    #: Probability of executing the teacher's action: ``beta ** r`` in round r = 1, 2, ...
+    beta: float = 0.5
+    epochs_per_round: int = 2
+    batch_size: int = 64
+    lr: float = 3e-4
+    #: Phantom seeds of the scans are drawn from [0, phantom_seed_max) (eval uses >= 1000).
+    phantom_seed_max: int = 1000
+    seed: int = 0
+    device: str = "auto"
+    num_threads: int = 0
+    augment: bool = True
+    #: Per-dimension weights of the retraining MSE (as BCConfig.action_loss_weights).
+    action_loss_weights: list[float] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        if isinstance(self.demos, str):
+            self.demos = [self.demos]
+        if self.teacher not in TEACHERS:
+            raise ValueError(f"DaggerConfig.teacher = {self.teacher!r}: expected one of {TEACHERS}")
+        if not 0.0 <= self.beta <= 1.0:
+            raise ValueError(f"DaggerConfig.beta = {self.beta}: expected a number in [0, 1]")
+        if not 0 < self.phantom_seed_max <= 1000:
+            raise ValueError(
+                f"DaggerConfig.phantom_seed_max = {self.phantom_seed_max}: expected 1..1000 "
+                "(seeds >= 1000 are held out for evaluation)"
+            )
+        for k in ("rounds", "scans_per_round", "max_steps", "num_envs", "epochs_per_round"):
+            if int(getattr(self, k)) < 1:
+                raise ValueError(f"DaggerConfig.{k} = {getattr(self, k)}: expected >= 1")
+        loss_weights(self.action_loss_weights)
+
+
+@torch.no_grad()
+def rollout_batch(
+    sim, policy, teacher: str, scans: list[tuple[int, int]], max_steps: int, beta: float, rng
+) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """Scans ``scans`` (phantom, start seed) on ``sim`` (a VecEnv of len(scans) envs); returns
+    the labelled episodes (read_log form) and per-scan statistics."""
+    n = len(scans)
+    obs = sim.reset([p for p, _ in scans], [s for _, s in scans])
+    runner = PolicyRunner(policy)
+    keys = ("images", "orientation", "wrench", "position", "action", "label", "time_ns")
+    rec: dict[str, list[list[Any]]] = {k: [[] for _ in range(n)] for k in keys}
+    hist: list[list[tuple[np.ndarray, np.ndarray]]] = [[] for _ in range(n)]
+    agree: list[float] = []
+    taught = 0
+    for _ in range(max_steps):
+        gt = sim.ground_truth()
+        a_pol = np.atleast_2d(runner.act(obs))
+        label = np.asarray(
+            sim.teacher_actions() if teacher == "searching" else sim.sonographer_actions(),
+            np.float64,
+        )
+        by_teacher = rng.random(n) < beta
+        taught += int(by_teacher.sum())
+        for j in range(n):
+            rec["images"][j].append(np.asarray(obs["image"][j]))
+            rec["orientation"][j].append(np.asarray(obs["orientation"][j]))
+            rec["wrench"][j].append(np.asarray(obs["wrench"][j]))
+            rec["position"][j].append(np.asarray(obs["position"][j]))
+            rec["action"][j].append(label[j])
+            rec["label"][j].append(bool(gt["acceptable"][j]))
+            rec["time_ns"][j].append(int(np.asarray(obs["time_ns"]).reshape(-1)[j]))
+            if runner.last_inputs is not None:
+                hist[j].append((runner.last_inputs[0][j], runner.last_inputs[1][j]))
+            u, v = a_pol[j, :3], label[j, :3]
+            nu, nv = np.linalg.norm(u), np.linalg.norm(v)
+            if nu > 0 and nv > 0:
+                agree.append(float(u @ v / (nu * nv)))
+        obs, info = sim.step(np.where(by_teacher[:, None], label, a_pol))
+        if bool(np.all(info["done"])):
+            break
+    final = sim.ground_truth()
+    episodes, stats = [], []
+    for j, (phantom, start) in enumerate(scans):
+        steps = len(rec["action"][j])
+        ep = {
+            "images": np.stack(rec["images"][j]).astype(np.uint8),
+            "orientation": np.stack(rec["orientation"][j]),
+            "wrench": np.stack(rec["wrench"][j]),
+            "position": np.stack(rec["position"][j]),
+            "action": np.stack(rec["action"][j]),
+            "label": np.array(rec["label"][j], np.uint8),
+            "time_ns": np.array(rec["time_ns"][j], np.int64),
+            "joints": np.full((steps, 6), np.nan),
+            "phantom_seed": phantom,
+        }
+        if hist[j]:
+            ep["prev_images"] = np.stack([h[0] for h in hist[j]]).astype(np.uint8)
+            ep["motion"] = np.stack([h[1] for h in hist[j]]).astype(np.float32)
+        episodes.append(ep)
+        stats.append(
+            {
+                "phantom_seed": phantom,
+                "start_seed": start,
+                "steps": steps,
+                "final_acceptable": bool(final["acceptable"][j]),
+                "final_distance_m": float(final["distance_m"][j]),
+            }
+        )
+    summary = {
+        "teacher_share": taught / max(1, n * len(rec["action"][0])),
+        "direction_cosine": float(np.mean(agree)) if agree else float("nan"),
+    }
+    return episodes, [{**s, **summary} for s in stats]
+
+
+def run(cfg: DaggerConfig) -> dict[str, Any]:
+    """Runs the DAgger rounds; returns (and writes) the per-round log."""
+    import us_py
+
+    if cfg.num_threads > 0:
+        torch.set_num_threads(cfg.num_threads)
+    common.seed_everything(cfg.seed)
+    device = common.pick_device(cfg.device)
+    info = DistInfo(device=device)
+    out = Path(cfg.out)
+    policy = common.load_model(cfg.policy_checkpoint, device)
+    demos = load_episodes(cfg.demos) if cfg.demos else []
+    sim = None
+    rng = np.random.default_rng([cfg.seed, 0xDA66])
+    aggregated: list[dict[str, Any]] = []
+    log: list[dict[str, Any]] = []
+    optimizer = None
+    run_meta = {"kind": "dagger", "train_config": common.to_jsonable(cfg)}
+    for r in range(cfg.rounds):
+        beta = cfg.beta ** (r + 1)
+        seeds = rng.integers(0, [cfg.phantom_seed_max, 2**31 - 1], size=(cfg.scans_per_round, 2))
+        scans = [(int(p), int(s)) for p, s in seeds]
+        round_eps, round_stats = [], []
+        for b in tqdm(range(0, len(scans), cfg.num_envs), desc=f"dagger round {r + 1}"):
+            batch = scans[b : b + cfg.num_envs]
+            if sim is None or len(sim) != len(batch):
+                sim = us_py.VecEnv(len(batch), config_path=cfg.sim_config or None)
+            eps, st = rollout_batch(sim, policy, cfg.teacher, batch, cfg.max_steps, beta, rng)
+            round_eps += eps
+            round_stats += st
+        for e, ep in enumerate(round_eps):
+            save_episode_npz(out / f"round{r:02d}" / f"ep{e:03d}.npz", ep)
+        aggregated += round_eps
+        train_ds = DemoDataset(
+            demos + aggregated,
+            augment=AugmentConfig() if cfg.augment else None,
+            seed=cfg.seed + r,
+            history_lag=policy.config.history_lag,
+        )
+        hist, optimizer = train_epochs(
+            policy, train_ds, None,
+            epochs=cfg.epochs_per_round, batch_size=min(cfg.batch_size, len(train_ds)),
+            lr=cfg.lr, seed=cfg.seed + r, info=info, optimizer=optimizer,
+            desc=f"dagger retrain {r + 1}", weights=loss_weights(cfg.action_loss_weights),
+        )  # fmt: skip
+        entry = {
+            "round": r + 1,
+            "beta": beta,
+            "scans": len(round_eps),
+            "labelled_states": sum(len(e["action"]) for e in round_eps),
+            "aggregated_states": sum(len(e["action"]) for e in aggregated),
+            "exploration_success_rate": float(
+                np.mean([s["final_acceptable"] for s in round_stats])
+            ),
+            "mean_final_distance_m": float(np.mean([s["final_distance_m"] for s in round_stats])),
+            "direction_cosine": float(np.nanmean([s["direction_cosine"] for s in round_stats])),
+            "final_train_loss": hist[-1]["train_loss"],
+        }
+        log.append(entry)
+        tqdm.write(
+            f"dagger round {r + 1} (beta {beta:.2f}): explored success "
+            f"{entry['exploration_success_rate']:.0%}, policy/teacher direction cosine "
+            f"{entry['direction_cosine']:.2f}, loss {entry['final_train_loss']:.4f}"
+        )
+        common.save_model(out / "last", policy, {**run_meta, "round": r + 1})
+        common.write_json(out / "rounds.json", log)
+    common.save_model(out / "final", policy, {**run_meta, "round": cfg.rounds})
+    results = {"rounds": log}
+    common.write_json(out / "results.json", results)
+    return results
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    """Entry point of ``us-train dagger``."""
+    p = argparse.ArgumentParser(prog="us-train dagger", description=__doc__)
+    p.add_argument("--config", help="TOML or JSON file of DaggerConfig keys")
+    p.add_argument("--policy", dest="policy_checkpoint")
+    p.add_argument("--demos", nargs="+")
+    p.add_argument("--out")
+    p.add_argument("--sim-config", dest="sim_config")
+    p.add_argument("--teacher", choices=list(TEACHERS))
+    p.add_argument("--rounds", type=int)
+    p.add_argument("--scans-per-round", dest="scans_per_round", type=int)
+    p.add_argument("--beta", type=float)
+    p.add_argument("--epochs-per-round", dest="epochs_per_round", type=int)
+    p.add_argument("--lr", type=float)
+    p.add_argument("--seed", type=int)
+    a = vars(p.parse_args(argv))
+    return run(common.load_config(DaggerConfig, a.pop("config"), a))
+
+
+if __name__ == "__main__":
+    main()
