@@ -6,7 +6,7 @@
 #   memory (lag 4), searching demos                    21.5 % [16.4-27.7]
 #   memory, motion direction only                      28.0 % [22.2-34.6]
 #   memory (direction) + DAgger, ground-truth teacher  38.5 % [32.0-45.4]
-#   memory (direction) + DAgger, searching teacher     see the issue note
+#   memory (direction) + DAgger, searching teacher     63.5 % [56.6-69.9]  McNemar vs base 37 / 61, p = 0.020
 # Run from the repository root after `make setup`; about 90 minutes on 2 cores.
 set -euo pipefail
 E=${OUT:-runs/exp}
