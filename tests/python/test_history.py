@@ -107,3 +107,24 @@ def test_export_refuses_a_policy_with_memory(tmp_path):
         export.export_model(model, "policy", tmp_path / "p.onnx")
     # Its quality head reads one frame, as the contract has it.
     assert export.export_model(model, "quality", tmp_path / "q.onnx").stat().st_size > 1000
+
+
+def test_a_direction_memory_sees_which_way_the_probe_went_not_how_fast():
+    torch.manual_seed(0)
+    cfg = DengConfig.tiny()
+    cfg.history_lag, cfg.history_motion = 2, "direction"
+    model = DengPolicy(DengConfig.from_dict(cfg.to_dict())).eval()
+    img = torch.zeros(2, 1, 224, 224, dtype=torch.uint8)
+    slow = torch.tensor([[0.004, -0.004, 0.0, 0.0, 0.0, 0.0]] * 2)
+    with torch.no_grad():
+        f_slow = model.history_features(img, img, slow)
+        f_fast = model.history_features(img, img, 3 * slow)
+        f_back = model.history_features(img, img, -slow)
+        # The rotation part is not read at all.
+        f_turn = model.history_features(img, img, slow + torch.tensor([0, 0, 0, 0.1, 0.2, 0.3]))
+    # 4 mm and 12 mm of motion both saturate the direction input (tanh(8) vs tanh(24)).
+    torch.testing.assert_close(f_slow, f_fast, atol=1e-5, rtol=0)
+    torch.testing.assert_close(f_slow, f_turn)
+    assert not torch.allclose(f_slow, f_back)
+    with pytest.raises(ValueError, match="history_motion"):
+        DengConfig(history_lag=2, history_motion="speed")
