@@ -274,3 +274,14 @@ def test_report_rust_closed_loop_from_log_and_summary(tmp_path):
     assert "1 of 2 scans ended on an acceptable plane" in md
     assert "1 of 2 episodes ended as converged" in md
     assert set(report.parse_session_summary(SESSION_STDOUT)) == {0, 1}
+
+
+def test_success_vs_start_plots_bins_where_every_or_no_scan_succeeded(tmp_path):
+    from us_train import plots
+
+    # Wilson's bounds at k = n and k = 0 are 1 and 0 only up to rounding; the error bars
+    # must not come out negative (the sonographer succeeds on every scan).
+    d = [0.011, 0.012, 0.013, 0.021, 0.022, 0.023]
+    scans = {"all": [(x, True) for x in d], "none": [(x, False) for x in d]}
+    plots.plot_success_vs_start(tmp_path / "s.png", scans)
+    assert (tmp_path / "s.png").stat().st_size > 5_000

@@ -99,8 +99,9 @@ def plot_success_vs_start(
             w = wilson_interval(k, n)
             xs.append(1e3 * (a + b) / 2)
             ys.append(k / n)
-            lo.append(k / n - w[0])
-            hi.append(w[1] - k / n)
+            # Wilson's bounds equal 0 or 1 only up to rounding (k = 0 or k = n).
+            lo.append(max(0.0, k / n - w[0]))
+            hi.append(max(0.0, w[1] - k / n))
         ax.errorbar(xs, ys, yerr=[lo, hi], color=f"C{i}", marker="o", capsize=3, label=name)
     ax.axvspan(10, 30, color="gray", alpha=0.12, label="training starts")
     ax.set_ylim(-0.02, 1.02)
