@@ -352,6 +352,22 @@ impl Default for SonographerConfig {
     }
 }
 
+impl SonographerConfig {
+    /// This hand without its human imperfections: no tremor, bias, speed spread, overshoot
+    /// or hesitation (the ideal hand a teacher or a test needs); speed, hold and searching kept.
+    pub fn without_imperfections(&self) -> Self {
+        Self {
+            position_noise_m: 0.0,
+            rotation_noise_rad: 0.0,
+            bias_m: 0.0,
+            speed_variation: 0.0,
+            overshoot_probability: 0.0,
+            hesitation_probability: 0.0,
+            ..self.clone()
+        }
+    }
+}
+
 /// Where and how the run is logged.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]

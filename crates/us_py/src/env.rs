@@ -127,16 +127,9 @@ pub fn expert_action_for(env: &Env) -> Action {
 /// first move across the image plane is the search's +y convention, a turn comes from what
 /// the image showed, so every label is something the policy's history can tell.
 pub fn searching_teacher(env: &Env) -> Sonographer {
-    let cfg = &env.config().sonographer;
     let hand = us_core::config::SonographerConfig {
-        position_noise_m: 0.0,
-        rotation_noise_rad: 0.0,
-        bias_m: 0.0,
-        speed_variation: 0.0,
-        overshoot_probability: 0.0,
-        hesitation_probability: 0.0,
         search_probability: 1.0,
-        ..cfg.clone()
+        ..env.config().sonographer.without_imperfections()
     };
     let params = ExpertParams::from_config(&hand, 1.0 / env.config().sim.sample_rate_hz);
     Sonographer::with_params(&hand, params, 0)

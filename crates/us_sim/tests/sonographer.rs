@@ -102,15 +102,7 @@ fn expert_answers_any_pose_and_converges_without_overshoot() {
 
 #[test]
 fn a_perfect_sonographer_reaches_the_target_and_then_holds_still() {
-    let cfg = SonographerConfig {
-        position_noise_m: 0.0,
-        rotation_noise_rad: 0.0,
-        bias_m: 0.0,
-        speed_variation: 0.0,
-        overshoot_probability: 0.0,
-        hesitation_probability: 0.0,
-        ..SonographerConfig::default()
-    };
+    let cfg = SonographerConfig::default().without_imperfections();
     let t = target();
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     let mut p = random_start(&mut rng);
@@ -190,13 +182,8 @@ fn the_same_seed_gives_the_same_scan_and_another_seed_another() {
 #[test]
 fn overshooting_scans_pass_the_target_and_come_back() {
     let cfg = SonographerConfig {
-        position_noise_m: 0.0,
-        rotation_noise_rad: 0.0,
-        bias_m: 0.0,
-        speed_variation: 0.0,
         overshoot_probability: 1.0,
-        hesitation_probability: 0.0,
-        ..SonographerConfig::default()
+        ..SonographerConfig::default().without_imperfections()
     };
     let t = target();
     let mut rng = ChaCha8Rng::seed_from_u64(6);
@@ -249,14 +236,8 @@ fn hesitation_pauses_the_hand_and_speed_varies_between_scans() {
 #[test]
 fn a_searching_sonographer_probes_the_plus_y_side_first_and_turns_back_when_the_section_shrinks() {
     let cfg = SonographerConfig {
-        position_noise_m: 0.0,
-        rotation_noise_rad: 0.0,
-        bias_m: 0.0,
-        speed_variation: 0.0,
-        overshoot_probability: 0.0,
-        hesitation_probability: 0.0,
         search_probability: 1.0,
-        ..SonographerConfig::default()
+        ..SonographerConfig::default().without_imperfections()
     };
     let t = target();
     // 15 mm across the image plane (probe +y of the target frame).

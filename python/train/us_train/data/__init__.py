@@ -3,6 +3,7 @@
 from us_train.data.augment import AugmentConfig, augment_image, augment_wrench
 from us_train.data.dataset import (
     DemoDataset,
+    closed_loop_episode,
     compute_stats,
     load_episodes,
     make_loader,
@@ -18,6 +19,7 @@ __all__ = [
     "Mp4Writer",
     "augment_image",
     "augment_wrench",
+    "closed_loop_episode",
     "compute_stats",
     "ingest_video",
     "load_episodes",

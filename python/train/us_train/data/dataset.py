@@ -43,6 +43,33 @@ EPISODE_ARRAYS: dict[str, tuple[int, ...]] = {
 OPTIONAL_ARRAYS: dict[str, tuple[int, ...]] = {"prev_images": (224, 224), "motion": (6,)}
 
 
+def closed_loop_episode(
+    steps: dict[str, list],
+    phantom_seed: int,
+    history: tuple[list, list] | None = None,
+) -> dict[str, Any]:
+    """An episode (read_log form) from per-step lists recorded in closed loop: ``steps`` has
+    images, orientation, wrench, position, action (the labels), label (acceptable) and
+    time_ns; joints are unknown (NaN). ``history`` = (previous frames, motions) a policy with
+    memory saw at each state, stored as ``prev_images`` / ``motion`` (none: omitted)."""
+    n = len(steps["action"])
+    ep = {
+        "images": np.stack(steps["images"]).astype(np.uint8),
+        "orientation": np.stack(steps["orientation"]),
+        "wrench": np.stack(steps["wrench"]),
+        "position": np.stack(steps["position"]),
+        "action": np.stack(steps["action"]),
+        "label": np.array(steps["label"], np.uint8),
+        "time_ns": np.array(steps["time_ns"], np.int64),
+        "joints": np.full((n, 6), np.nan),
+        "phantom_seed": phantom_seed,
+    }
+    if history is not None and history[0]:
+        ep["prev_images"] = np.stack(history[0]).astype(np.uint8)
+        ep["motion"] = np.stack(history[1]).astype(np.float32)
+    return ep
+
+
 def validate_episode(ep: dict[str, Any], origin: str = "episode") -> dict[str, Any]:
     """Checks keys, shapes and dtypes; returns the episode with canonical dtypes."""
     missing = sorted(set(EPISODE_ARRAYS) - set(ep))

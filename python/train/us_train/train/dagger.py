@@ -33,7 +33,13 @@ import torch
 from tqdm import tqdm
 
 from us_train import common
-from us_train.data import AugmentConfig, DemoDataset, load_episodes, save_episode_npz
+from us_train.data import (
+    AugmentConfig,
+    DemoDataset,
+    closed_loop_episode,
+    load_episodes,
+    save_episode_npz,
+)
 from us_train.rollout import PolicyRunner
 from us_train.train.bc import loss_weights, train_epochs
 from us_train.train.distributed import DistInfo
@@ -134,20 +140,8 @@ def rollout_batch(
     episodes, stats = [], []
     for j, (phantom, start) in enumerate(scans):
         steps = len(rec["action"][j])
-        ep = {
-            "images": np.stack(rec["images"][j]).astype(np.uint8),
-            "orientation": np.stack(rec["orientation"][j]),
-            "wrench": np.stack(rec["wrench"][j]),
-            "position": np.stack(rec["position"][j]),
-            "action": np.stack(rec["action"][j]),
-            "label": np.array(rec["label"][j], np.uint8),
-            "time_ns": np.array(rec["time_ns"][j], np.int64),
-            "joints": np.full((steps, 6), np.nan),
-            "phantom_seed": phantom,
-        }
-        if hist[j]:
-            ep["prev_images"] = np.stack([h[0] for h in hist[j]]).astype(np.uint8)
-            ep["motion"] = np.stack([h[1] for h in hist[j]]).astype(np.float32)
+        history = ([h[0] for h in hist[j]], [h[1] for h in hist[j]])
+        ep = closed_loop_episode({k: v[j] for k, v in rec.items()}, phantom, history)
         episodes.append(ep)
         stats.append(
             {

@@ -56,7 +56,13 @@ import torch
 from tqdm import tqdm
 
 from us_train import common
-from us_train.data import AugmentConfig, DemoDataset, load_episodes, save_episode_npz
+from us_train.data import (
+    AugmentConfig,
+    DemoDataset,
+    closed_loop_episode,
+    load_episodes,
+    save_episode_npz,
+)
 from us_train.rollout import PolicyRunner, quality_of
 from us_train.train.bc import loss_weights, train_epochs
 from us_train.train.distributed import DistInfo
@@ -187,26 +193,14 @@ def explore_episode(
         if bool(info["done"]):
             break
     final = env.ground_truth()
-    n = len(labels)
-    episode = {
-        "images": np.stack(rec["images"]).astype(np.uint8),
-        "orientation": np.stack(rec["orientation"]),
-        "wrench": np.stack(rec["wrench"]),
-        "position": np.stack(rec["position"]),
-        "action": np.stack(labels),
-        "label": np.array(acceptable, np.uint8),
-        "time_ns": np.array(time_ns, np.int64),
-        "joints": np.full((n, 6), np.nan),
-        "phantom_seed": phantom_seed,
-        "tie": np.array(ties, bool),
-    }
-    if rec["prev_images"]:
-        episode["prev_images"] = np.stack(rec["prev_images"]).astype(np.uint8)
-        episode["motion"] = np.stack(rec["motion"]).astype(np.float32)
+    steps = {k: rec[k] for k in ("images", "orientation", "wrench", "position")}
+    steps.update(action=labels, label=acceptable, time_ns=time_ns)
+    episode = closed_loop_episode(steps, phantom_seed, (rec["prev_images"], rec["motion"]))
+    episode["tie"] = np.array(ties, bool)
     stats = {
         "phantom_seed": phantom_seed,
         "start_seed": start_seed,
-        "steps": n,
+        "steps": len(labels),
         "human_win_rate": float(np.mean(human_won)),
         "tie_rate": float(np.mean(ties)),
         "mean_reward_policy": float(np.mean(r_pol)),
