@@ -99,14 +99,87 @@ def test_a_policy_with_memory_needs_its_history_and_keeps_the_quality_head():
     assert model.num_parameters("policy") > plain.num_parameters("policy")
 
 
-def test_export_refuses_a_policy_with_memory(tmp_path):
+def test_the_graphs_motion_is_the_training_datas():
+    from us_train.policies.deng.modeling_deng import motion_in_probe_torch
+
+    rng = np.random.default_rng(3)
+    o0 = rng.normal(size=(64, 4))
+    o0 /= np.linalg.norm(o0, axis=1, keepdims=True)
+    o1 = o0 + rng.normal(0, 0.02, o0.shape)
+    o1 /= np.linalg.norm(o1, axis=1, keepdims=True)
+    o1[::3] *= -1  # either sign is the same orientation
+    p0 = np.array([0.45, -0.1, 0.25]) + rng.normal(0, 0.05, (64, 3))
+    p1 = p0 + rng.normal(0, 1e-3, p0.shape)
+    want = motion_in_probe(p0, o0, p1, o1)
+    got = motion_in_probe_torch(
+        torch.from_numpy(p0), torch.tensor(o0, dtype=torch.float32),
+        torch.from_numpy(p1), torch.tensor(o1, dtype=torch.float32),
+    ).numpy()  # fmt: skip
+    # Millimetre steps of half-metre positions survive: positions are float64 in the graph.
+    np.testing.assert_allclose(got[:, :3], want[:, :3], atol=1e-9)
+    np.testing.assert_allclose(got[:, 3:], want[:, 3:], atol=1e-6)
+
+
+def test_an_exported_memory_policy_steps_like_the_closed_loop(tmp_path):
+    import onnxruntime as ort
+    from us_train.policies.deng.modeling_deng import MemoryState
     from us_train.train import export
 
-    model = DengPolicy(DengConfig(**{**DengConfig.tiny().to_dict(), "history_lag": 1}))
-    with pytest.raises(NotImplementedError, match="history_lag = 1"):
-        export.export_model(model, "policy", tmp_path / "p.onnx")
-    # Its quality head reads one frame, as the contract has it.
-    assert export.export_model(model, "quality", tmp_path / "q.onnx").stat().st_size > 1000
+    ep = synthetic_episode(5, 9)
+    cfg = {**DengConfig.tiny().to_dict(), "history_lag": 3, "history_motion": "full"}
+    model = DengPolicy(DengConfig(**cfg))
+    model.set_stats(compute_stats([ep], 3))
+    model.eval()
+    path = export.export_model(model, "policy", tmp_path / "policy.onnx", image_dtype="uint8")
+    sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    assert [i.name for i in sess.get_inputs()] == export.policy_input_names(model)
+    assert [o.name for o in sess.get_outputs()] == export.policy_output_names(model)
+
+    def onnx_scan(steps):
+        state = {
+            n: t.numpy()
+            for n, t in zip(
+                MemoryState.NAMES, export.memory_state(model, 1, "uint8").tensors(), strict=True
+            )
+        }
+        out = []
+        for i in range(steps):
+            feeds = {
+                "image": ep["images"][i][None, None],
+                "orientation": ep["orientation"][i : i + 1].astype(np.float32),
+                "wrench": ep["wrench"][i : i + 1].astype(np.float32),
+                "position": ep["position"][i : i + 1].astype(np.float64),
+                **state,
+            }
+            action, *nxt = sess.run(None, feeds)
+            state = dict(zip(MemoryState.NAMES, nxt, strict=True))
+            out.append(action[0])
+        return np.asarray(out), state
+
+    runner = PolicyRunner(model)
+    want = []
+    for i in range(len(ep["images"])):
+        obs = {k: ep[k][i] for k in ("orientation", "wrench", "position")}
+        obs["image"] = ep["images"][i]
+        want.append(runner.act(obs))
+    got, state = onnx_scan(len(ep["images"]))
+    np.testing.assert_allclose(got, np.asarray(want), rtol=1e-4, atol=1e-6)
+    assert state["memory_steps"][0, 0] == len(ep["images"])
+    np.testing.assert_array_equal(state["memory_images"][0, -1], ep["images"][-1])
+    # The memory matters: from reset, the last observation gets another action.
+    runner.reset()
+    last = {k: ep[k][-1] for k in ("orientation", "wrench", "position")}
+    last["image"] = ep["images"][-1]
+    assert np.abs(runner.act(last) - want[-1]).max() > 1e-7
+    # Its sidecar lists the state for the runtime to carry.
+    meta = export.sidecar(model, "policy", path, export.ExportConfig(image_dtype="uint8"), 0.0, "t")
+    assert [(s["input"], s["output"]) for s in meta["state"]] == [
+        (n, n + "_next") for n in MemoryState.NAMES
+    ]
+    assert [i["name"] for i in meta["inputs"]] == export.policy_input_names(model)
+    assert meta["state"][0]["shape"] == ["N", 3, 224, 224]
+    # onnx_parity steps it too, state outputs included.
+    assert export.onnx_parity(model, "policy", path, 4, 0, "uint8") < 1e-4
 
 
 def test_a_direction_memory_sees_which_way_the_probe_went_not_how_fast():

@@ -136,6 +136,6 @@ pub struct Observation {
     pub orientation: [f64; 4],
     /// Contact wrench on the probe in `ft_sensor`: `[fx, fy, fz, tx, ty, tz]`.
     pub wrench: [f64; 6],
-    /// Probe position in `base`, metres (hidden from the policy).
+    /// Probe position in `base`, metres (a policy sees only its motion, through its memory).
     pub position: [f64; 3],
 }

@@ -34,6 +34,10 @@ pub struct Network {
     image: Arc<Tensor>,
     orientation: Arc<Tensor>,
     wrench: Arc<Tensor>,
+    // A policy with memory: the probe position input and the state tensors it carries from
+    // step to step, in the sidecar's `state` order (empty for a stateless graph).
+    position: Arc<Tensor>,
+    memory: Vec<Arc<Tensor>>,
     output: [f64; 7],
     // The quality graph was cut before its Sigmoid (see `build_plan`): `output` is a logit
     // until `step_raw` applies the sigmoid.
@@ -65,6 +69,7 @@ fn dtype_of(dt: DatumType) -> Option<Dtype> {
     match dt {
         DatumType::F32 => Some(Dtype::F32),
         DatumType::U8 => Some(Dtype::U8),
+        DatumType::F64 => Some(Dtype::F64),
         _ => None,
     }
 }
@@ -73,6 +78,7 @@ fn datum(dt: Dtype) -> DatumType {
     match dt {
         Dtype::F32 => DatumType::F32,
         Dtype::U8 => DatumType::U8,
+        Dtype::F64 => DatumType::F64,
     }
 }
 
@@ -162,29 +168,43 @@ fn check_graph(model: &InferenceModel, sidecar: &Sidecar, path: &Path) -> Result
         }
     }
     let outputs = model.output_outlets().map_err(terr)?;
-    let want = &sidecar.outputs[0];
-    let [out] = outputs else {
+    if outputs.len() != sidecar.outputs.len() {
         return Err(mismatch(
             &src,
-            &want.name,
+            "<outputs>",
             "count",
-            "1 output".into(),
+            format!("{} (sidecar)", sidecar.outputs.len()),
             outputs.len().to_string(),
         ));
-    };
-    let label = model
-        .outlet_label(*out)
-        .unwrap_or(&model.node(out.node).name);
-    if label != want.name {
-        return Err(mismatch(
-            &src,
-            &want.name,
-            "name",
-            format!("{:?}", want.name),
-            format!("{label:?}"),
-        ));
+    }
+    for (out, want) in outputs.iter().zip(&sidecar.outputs) {
+        let label = model
+            .outlet_label(*out)
+            .unwrap_or(&model.node(out.node).name);
+        if label != want.name {
+            return Err(mismatch(
+                &src,
+                &want.name,
+                "name",
+                format!("{:?}", want.name),
+                format!("{label:?}"),
+            ));
+        }
     }
     Ok(())
+}
+
+/// The batch-1 shape of a sidecar shape (`N` -> 1); `None` if another dimension is symbolic.
+fn batch_one(shape: &[Dim]) -> Option<Vec<usize>> {
+    shape
+        .iter()
+        .enumerate()
+        .map(|(i, d)| match d {
+            Dim::Symbol(_) if i == 0 => Some(1),
+            Dim::Fixed(n) => usize::try_from(*n).ok(),
+            Dim::Symbol(_) => None,
+        })
+        .collect()
 }
 
 impl Network {
@@ -240,6 +260,17 @@ impl Network {
             msg: format!("{e:#}"),
         };
         let state = plan.spawn().map_err(terr)?;
+        let memory = sidecar
+            .state
+            .iter()
+            .map(|st| {
+                let dt = Dtype::parse(&st.dtype).expect("checked by check_contract");
+                let shape = batch_one(&st.shape).expect("checked by check_contract");
+                Tensor::zero_dt(datum(dt), &shape)
+                    .map(Arc::new)
+                    .map_err(terr)
+            })
+            .collect::<Result<Vec<_>>>()?;
         let mut net = Network {
             kind,
             onnx_path: onnx_path.to_path_buf(),
@@ -252,6 +283,8 @@ impl Network {
             ),
             orientation: Arc::new(Tensor::zero::<f32>(&[1, 4]).map_err(terr)?),
             wrench: Arc::new(Tensor::zero::<f32>(&[1, 6]).map_err(terr)?),
+            position: Arc::new(Tensor::zero::<f64>(&[1, 3]).map_err(terr)?),
+            memory,
             output: [0.0; 7],
             logit_output,
         };
@@ -259,6 +292,7 @@ impl Network {
         // first-run work here rather than in the first control period.
         let width = net.step_raw()?;
         debug_assert_eq!(width, kind.output_width());
+        net.reset()?;
         Ok(net)
     }
 
@@ -277,19 +311,49 @@ impl Network {
         &self.onnx_path
     }
 
+    /// Whether the graph carries a memory from step to step (a policy with `history_lag` > 0).
+    pub fn is_stateful(&self) -> bool {
+        !self.memory.is_empty()
+    }
+
+    /// Forgets the memory (a new scan starts): every state tensor back to zeros, the state
+    /// after reset of the export contract. A stateless graph has nothing to forget.
+    pub fn reset(&mut self) -> Result<()> {
+        let path = &self.onnx_path;
+        for t in &mut self.memory {
+            Arc::make_mut(t)
+                .try_as_plain_ram_mut()
+                .map_err(|e| InferError::Runtime {
+                    path: path.clone(),
+                    msg: format!("{e:#}"),
+                })?
+                .as_bytes_mut()
+                .fill(0);
+        }
+        Ok(())
+    }
+
     /// Runs one observation; the raw, finite output (7 action components or 1 probability).
     pub fn run(&mut self, obs: &Observation) -> Result<&[f64]> {
-        self.run_parts(&obs.image, &obs.orientation, &obs.wrench)
+        self.run_parts(&obs.image, &obs.orientation, &obs.wrench, &obs.position)
     }
 
     /// As [`Network::run`], from borrowed parts (e.g. an image in a shared-memory sample).
+    /// `position` (probe in `base`, m) is read only by a graph with memory.
     pub fn run_parts(
         &mut self,
         image: &[u8],
         orientation: &[f64; 4],
         wrench: &[f64; 6],
+        position: &[f64; 3],
     ) -> Result<&[f64]> {
         let (o, w) = check_inputs(image, orientation, wrench)?;
+        if self.is_stateful() && !position.iter().all(|v| v.is_finite()) {
+            return Err(InferError::InvalidInput {
+                field: "position",
+                msg: format!("{position:?}: expected a finite probe position in base, m"),
+            });
+        }
         let path = &self.onnx_path;
         let terr = |e: TractError| InferError::Runtime {
             path: path.clone(),
@@ -309,9 +373,16 @@ impl Network {
                 .as_slice_mut::<u8>()
                 .map_err(terr)?
                 .copy_from_slice(image),
+            Dtype::F64 => unreachable!("check_contract allows float32 or uint8 images"),
         }
         write_f32(&mut self.orientation, &o).map_err(terr)?;
         write_f32(&mut self.wrench, &w).map_err(terr)?;
+        if self.is_stateful() {
+            Arc::make_mut(&mut self.position)
+                .try_as_plain_ram_mut()
+                .and_then(|mut v| Ok(v.as_slice_mut::<f64>()?.copy_from_slice(position)))
+                .map_err(terr)?;
+        }
         let n = self.step_raw()?;
         let out = &self.output[..n];
         if out.iter().any(|v| !v.is_finite()) {
@@ -339,25 +410,48 @@ impl Network {
             path: path.clone(),
             msg: format!("{e:#}"),
         };
-        let outputs = self
-            .state
-            .run(tvec![
-                self.image.clone().into_tvalue(),
-                self.orientation.clone().into_tvalue(),
-                self.wrench.clone().into_tvalue(),
-            ])
-            .map_err(terr)?;
+        let mut inputs = tvec![
+            self.image.clone().into_tvalue(),
+            self.orientation.clone().into_tvalue(),
+            self.wrench.clone().into_tvalue(),
+        ];
+        if self.is_stateful() {
+            inputs.push(self.position.clone().into_tvalue());
+            inputs.extend(self.memory.iter().map(|t| t.clone().into_tvalue()));
+        }
+        let outputs = self.state.run(inputs).map_err(terr)?;
         let width = self.kind.output_width();
         let name = self.kind.output_name();
-        let [out] = outputs.as_slice() else {
+        if outputs.len() != 1 + self.memory.len() {
             return Err(mismatch(
                 "runtime output",
                 name,
                 "count",
-                "1".into(),
+                (1 + self.memory.len()).to_string(),
                 outputs.len().to_string(),
             ));
-        };
+        }
+        let out = &outputs[0];
+        // The next state replaces this one in place (copied, not kept: the output blocks go
+        // back to the pool when `outputs` drops, inside the recycling scope).
+        for (i, (next, slot)) in outputs[1..].iter().zip(&mut self.memory).enumerate() {
+            if next.shape() != slot.shape() || next.datum_type() != slot.datum_type() {
+                let spec = &self.sidecar.state[i];
+                return Err(mismatch(
+                    "runtime output",
+                    &spec.output,
+                    "shape",
+                    format!("{:?} {:?}", slot.datum_type(), slot.shape()),
+                    format!("{:?} {:?}", next.datum_type(), next.shape()),
+                ));
+            }
+            let src = next.try_as_plain_ram().map_err(terr)?;
+            Arc::make_mut(slot)
+                .try_as_plain_ram_mut()
+                .map_err(terr)?
+                .as_bytes_mut()
+                .copy_from_slice(src.as_bytes());
+        }
         if out.shape() != [1, width] || out.datum_type() != DatumType::F32 {
             return Err(mismatch(
                 "runtime output",
@@ -441,15 +535,27 @@ fn build_plan(
         // and apply the sigmoid here, where NaN stays NaN.
         model.select_output_outlets(&[logit]).map_err(terr)?;
     }
-    let typed = model
+    let mut model = model
         .with_input_fact(
             0,
             InferenceFact::dt_shape(datum(image), [1, 1, IMAGE_SIZE, IMAGE_SIZE]),
         )
         .and_then(|m| m.with_input_fact(1, InferenceFact::dt_shape(DatumType::F32, [1, 4])))
         .and_then(|m| m.with_input_fact(2, InferenceFact::dt_shape(DatumType::F32, [1, 6])))
-        .and_then(|m| m.into_optimized())
         .map_err(terr)?;
+    if !sidecar.state.is_empty() {
+        model = model
+            .with_input_fact(3, InferenceFact::dt_shape(DatumType::F64, [1, 3]))
+            .map_err(terr)?;
+        for (i, st) in sidecar.state.iter().enumerate() {
+            let dt = Dtype::parse(&st.dtype).expect("checked by check_contract");
+            let shape = batch_one(&st.shape).expect("checked by check_contract");
+            model = model
+                .with_input_fact(4 + i, InferenceFact::dt_shape(datum(dt), shape))
+                .map_err(terr)?;
+        }
+    }
+    let typed = model.into_optimized().map_err(terr)?;
     let fact = typed.output_fact(0).map_err(terr)?;
     let width = kind.output_width();
     if fact.shape.as_concrete() != Some(&[1, width][..]) || fact.datum_type != DatumType::F32 {
@@ -522,8 +628,9 @@ impl PolicyNetwork {
     }
 
     /// The action for one observation; `NonFinite` if the network produced NaN or infinity.
+    /// A policy with memory also reads the observation's position and steps its memory.
     pub fn act(&mut self, obs: &Observation) -> Result<Action> {
-        self.act_parts(&obs.image, &obs.orientation, &obs.wrench)
+        self.act_parts(&obs.image, &obs.orientation, &obs.wrench, &obs.position)
     }
 
     /// As [`PolicyNetwork::act`], from borrowed parts.
@@ -532,9 +639,20 @@ impl PolicyNetwork {
         image: &[u8],
         orientation: &[f64; 4],
         wrench: &[f64; 6],
+        position: &[f64; 3],
     ) -> Result<Action> {
-        let out = self.0.run_parts(image, orientation, wrench)?;
+        let out = self.0.run_parts(image, orientation, wrench, position)?;
         Ok(Action::from_array(std::array::from_fn(|i| out[i])))
+    }
+
+    /// Forgets the memory of a policy with memory (call at the start of every scan).
+    pub fn reset(&mut self) -> Result<()> {
+        self.0.reset()
+    }
+
+    /// Whether this policy carries a memory across steps.
+    pub fn is_stateful(&self) -> bool {
+        self.0.is_stateful()
     }
 
     /// The underlying network.
@@ -571,7 +689,8 @@ impl QualityNetwork {
         orientation: &[f64; 4],
         wrench: &[f64; 6],
     ) -> Result<f64> {
-        let q = self.0.run_parts(image, orientation, wrench)?[0];
+        // The quality graph is stateless: it takes no position.
+        let q = self.0.run_parts(image, orientation, wrench, &[0.0; 3])?[0];
         if !(0.0..=1.0).contains(&q) {
             return Err(InferError::OutOfRange { value: q });
         }

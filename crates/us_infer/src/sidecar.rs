@@ -80,6 +80,8 @@ pub enum Dtype {
     F32,
     /// 8-bit unsigned integer (image pixels).
     U8,
+    /// 64-bit float (probe positions, where a millimetre step must survive a half-metre value).
+    F64,
 }
 
 impl Dtype {
@@ -88,6 +90,7 @@ impl Dtype {
         match s {
             "float32" => Some(Dtype::F32),
             "uint8" => Some(Dtype::U8),
+            "float64" => Some(Dtype::F64),
             _ => None,
         }
     }
@@ -97,6 +100,7 @@ impl Dtype {
         match self {
             Dtype::F32 => "float32",
             Dtype::U8 => "uint8",
+            Dtype::F64 => "float64",
         }
     }
 }
@@ -112,6 +116,20 @@ pub struct TensorSpec {
     pub dtype: String,
 }
 
+/// One tensor a stateful policy carries across steps: fed as `input`, returned as `output`,
+/// and fed back at the next step (zeros after reset).
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+pub struct StateSpec {
+    /// Name of the graph input that takes the state.
+    pub input: String,
+    /// Name of the graph output that gives the next state.
+    pub output: String,
+    /// Shape; the first dimension is the symbolic batch `N`.
+    pub shape: Vec<Dim>,
+    /// Element type, numpy spelling.
+    pub dtype: String,
+}
+
 /// The parsed sidecar (`policy.json` / `quality.json`); unknown extra keys are allowed.
 #[derive(Clone, Debug, Deserialize)]
 pub struct Sidecar {
@@ -123,10 +141,14 @@ pub struct Sidecar {
     pub file: String,
     /// ONNX opset the graph was exported with.
     pub opset: u32,
-    /// `image`, `orientation`, `wrench`, in the graph's input order.
+    /// `image`, `orientation`, `wrench` (then `position` and the state inputs of a policy
+    /// with memory), in the graph's input order.
     pub inputs: Vec<TensorSpec>,
-    /// `action` or `quality`.
+    /// `action` or `quality` (then the state outputs of a policy with memory).
     pub outputs: Vec<TensorSpec>,
+    /// What a policy with memory carries across steps (empty: a stateless graph).
+    #[serde(default)]
+    pub state: Vec<StateSpec>,
     /// Normalisation statistics (already folded into the graph; kept for the record).
     pub normalization: serde_json::Value,
     /// Architecture of the exported network.
@@ -142,6 +164,8 @@ pub struct Sidecar {
 
 /// Names of the graph inputs, in order (ARCHITECTURE.md, "Arrays at every boundary").
 pub const INPUT_NAMES: [&str; 3] = ["image", "orientation", "wrench"];
+/// The input a policy with memory takes after [`INPUT_NAMES`]: the probe position in `base`.
+pub const POSITION_INPUT: &str = "position";
 
 /// The shape every exported graph must declare for input `i` (batch symbolic).
 pub fn contract_input_shape(i: usize) -> Vec<Dim> {
@@ -183,6 +207,15 @@ impl Sidecar {
         self.inputs.first().and_then(|s| Dtype::parse(&s.dtype))
     }
 
+    /// Inputs of the graph: the three of the contract, plus `position` and one per state tensor.
+    pub fn input_count(&self) -> usize {
+        if self.state.is_empty() {
+            INPUT_NAMES.len()
+        } else {
+            INPUT_NAMES.len() + 1 + self.state.len()
+        }
+    }
+
     /// Checks the sidecar against the export contract for `kind`; the first violation found.
     pub fn check_contract(&self, kind: Kind) -> Result<(), Violation> {
         let v = |t: &str, p, e: String, f: String| Err((t.to_string(), p, e, f));
@@ -211,15 +244,31 @@ impl Sidecar {
                 format!("{:?}", self.onnx_sha256),
             );
         }
-        if self.inputs.len() != INPUT_NAMES.len() {
+        if !self.state.is_empty() && kind != Kind::Policy {
+            return v(
+                "state",
+                "count",
+                "0 (only a policy carries state)".into(),
+                self.state.len().to_string(),
+            );
+        }
+        let want_inputs = self.input_count();
+        if self.inputs.len() != want_inputs {
             return v(
                 "inputs",
                 "count",
-                format!("{} {:?}", INPUT_NAMES.len(), INPUT_NAMES),
+                format!(
+                    "{want_inputs}: {INPUT_NAMES:?}{}",
+                    if self.state.is_empty() {
+                        String::new()
+                    } else {
+                        format!(", {POSITION_INPUT:?} and {} state inputs", self.state.len())
+                    }
+                ),
                 self.inputs.len().to_string(),
             );
         }
-        for (i, spec) in self.inputs.iter().enumerate() {
+        for (i, spec) in self.inputs.iter().enumerate().take(INPUT_NAMES.len()) {
             let name = INPUT_NAMES[i];
             if spec.name != name {
                 return v(
@@ -239,7 +288,7 @@ impl Sidecar {
                 );
             }
             let ok = match i {
-                0 => Dtype::parse(&spec.dtype).is_some(),
+                0 => matches!(Dtype::parse(&spec.dtype), Some(Dtype::F32 | Dtype::U8)),
                 _ => spec.dtype == "float32",
             };
             if !ok {
@@ -251,12 +300,89 @@ impl Sidecar {
                 return v(name, "dtype", e.into(), format!("{:?}", spec.dtype));
             }
         }
+        if !self.state.is_empty() {
+            let pos = &self.inputs[INPUT_NAMES.len()];
+            let want = [Dim::Symbol("N".into()), Dim::Fixed(3)];
+            if pos.name != POSITION_INPUT
+                || !same_shape(&want, &pos.shape)
+                || pos.dtype != "float64"
+            {
+                return v(
+                    POSITION_INPUT,
+                    "name, shape and dtype",
+                    format!(
+                        "{POSITION_INPUT:?} float64 [N, 3] at input {}",
+                        INPUT_NAMES.len()
+                    ),
+                    format!("{:?} {} {}", pos.name, pos.dtype, shape_string(&pos.shape)),
+                );
+            }
+            let first = INPUT_NAMES.len() + 1;
+            for (i, st) in self.state.iter().enumerate() {
+                if Dtype::parse(&st.dtype).is_none()
+                    || !matches!(st.shape.first(), Some(Dim::Symbol(_)))
+                    || st.shape[1..].iter().any(|d| !matches!(d, Dim::Fixed(_)))
+                {
+                    return v(
+                        &st.input,
+                        "state shape and dtype",
+                        "[N, fixed sizes...] of float32, float64 or uint8".into(),
+                        format!("{} {}", st.dtype, shape_string(&st.shape)),
+                    );
+                }
+                let Some(output) = self.outputs.get(1 + i) else {
+                    return v(
+                        "outputs",
+                        "count",
+                        format!(
+                            "{} (the action and {} state outputs)",
+                            1 + self.state.len(),
+                            self.state.len()
+                        ),
+                        self.outputs.len().to_string(),
+                    );
+                };
+                for (spec, name, at) in [
+                    (&self.inputs[first + i], &st.input, "input"),
+                    (output, &st.output, "output"),
+                ] {
+                    if spec.name != *name
+                        || spec.dtype != st.dtype
+                        || !same_shape(&st.shape, &spec.shape)
+                    {
+                        return v(
+                            name,
+                            "state",
+                            format!(
+                                "{at} {name:?} {} {} (sidecar state)",
+                                st.dtype,
+                                shape_string(&st.shape)
+                            ),
+                            format!(
+                                "{:?} {} {}",
+                                spec.name,
+                                spec.dtype,
+                                shape_string(&spec.shape)
+                            ),
+                        );
+                    }
+                }
+            }
+        }
         let out = kind.output_name();
-        let [spec] = self.outputs.as_slice() else {
+        let Some(spec) = self
+            .outputs
+            .first()
+            .filter(|_| self.outputs.len() == 1 + self.state.len())
+        else {
             return v(
                 "outputs",
                 "count",
-                format!("1 ({out:?})"),
+                format!(
+                    "{} ({out:?} and {} state outputs)",
+                    1 + self.state.len(),
+                    self.state.len()
+                ),
                 self.outputs.len().to_string(),
             );
         };

@@ -5,7 +5,7 @@ mod common;
 
 use std::path::Path;
 
-use common::{data_dir, observations, Npy};
+use common::{data_dir, observations, observations_in, Npy};
 use us_infer::{InferError, Kind, Network, PolicyNetwork, QualityNetwork};
 
 /// The brief's parity bound, raw output units.
@@ -347,4 +347,74 @@ fn uint8_image_graph_matches_torch() {
             );
         }
     }
+}
+
+/// A policy with memory, stepped through the committed scan from reset: every action matches
+/// torch's `memory_step` on the same scan, the memory changes the action (a fresh policy acts
+/// otherwise on the same observation), and reset starts the scan over exactly.
+#[test]
+fn memory_policy_matches_torch_over_a_scan() {
+    let dir = data_dir().join("memory");
+    let mut p = PolicyNetwork::from_dir(&dir).unwrap();
+    assert!(p.is_stateful());
+    let obs = observations_in("memory");
+    let want = Npy::read("memory/action.npy").f32();
+    assert!(obs.len() >= 4, "the scan must run past the lag (2)");
+    let mut got = Vec::new();
+    for (t, o) in obs.iter().enumerate() {
+        let a = p.act(o).unwrap().to_array();
+        for k in 0..7 {
+            let (g, w) = (a[k] as f32, want[t * 7 + k]);
+            assert!(
+                close(g, w),
+                "step {t} action[{k}]: tract {g:e}, torch {w:e}"
+            );
+        }
+        got.push(a);
+    }
+    let mut fresh = PolicyNetwork::from_dir(&dir).unwrap();
+    let last = obs.len() - 1;
+    let a_fresh = fresh.act(&obs[last]).unwrap().to_array();
+    let gap = (0..7)
+        .map(|k| (a_fresh[k] - got[last][k]).abs())
+        .fold(0.0, f64::max);
+    assert!(
+        gap > 1e-6,
+        "the memory does not change the action (|diff| {gap:e})"
+    );
+    p.reset().unwrap();
+    assert_eq!(
+        p.act(&obs[0]).unwrap().to_array(),
+        got[0],
+        "reset did not empty the memory"
+    );
+}
+
+/// A stateless policy has no memory to carry; reset is a no-op there.
+#[test]
+fn stateless_policy_ignores_reset() {
+    let mut p = PolicyNetwork::from_dir(data_dir()).unwrap();
+    assert!(!p.is_stateful());
+    let obs = observations();
+    let a = p.act(&obs[1]).unwrap();
+    p.reset().unwrap();
+    assert_eq!(p.act(&obs[1]).unwrap(), a);
+}
+
+/// A sidecar whose state does not match the graph's outputs is refused, naming the tensor.
+#[test]
+fn memory_sidecar_state_mismatch_is_named() {
+    let t = tempfile::tempdir().unwrap();
+    let src = data_dir().join("memory");
+    std::fs::copy(src.join("policy.onnx"), t.path().join("policy.onnx")).unwrap();
+    let text = std::fs::read_to_string(src.join("policy.json")).unwrap();
+    let bad = text.replace("\"memory_steps_next\"", "\"memory_count_next\"");
+    assert_ne!(bad, text);
+    std::fs::write(t.path().join("policy.json"), bad).unwrap();
+    let (e, s) = err_string(PolicyNetwork::from_dir(t.path()));
+    assert!(matches!(e, InferError::Mismatch { .. }), "{s}");
+    assert!(
+        s.contains("memory_count_next") || s.contains("memory_steps_next"),
+        "{s}"
+    );
 }

@@ -12,6 +12,11 @@ running statistics, exports it through the project's exporter (legacy, opset 17)
         diverged training run would export; crates/us_infer checks it reports NonFinite.
     u8/policy.onnx, u8/policy.json, u8/quality.*, u8/action.npy
         a micro network exported with a uint8 image input, and torch's actions on the inputs.
+    memory/policy.onnx, memory/policy.json, memory/quality.*
+        a micro policy with memory (history_lag 2, full motion), and a scan of MEMORY_STEPS
+        observations: image.npy (S,224,224) u8, orientation.npy (S,4) f32, wrench.npy (S,6)
+        f32, position.npy (S,3) f64, and action.npy (S,7) f32, torch's actions stepped from
+        reset through the scan (``modeling_deng.memory_step``, batch 1).
 
 The Rust test ``crates/us_infer/tests/parity.rs`` checks tract's outputs against these.
 Everything is deterministic given the seed (torch CPU kernels, fixed numpy generator).
@@ -27,6 +32,7 @@ import torch
 
 from us_train import common
 from us_train.policies.deng import DengConfig, DengPolicy, NormStats
+from us_train.policies.deng.modeling_deng import memory_step
 from us_train.train import export
 
 #: Repository root (this file is python/train/us_train/make_test_vectors.py).
@@ -95,6 +101,43 @@ def write_pair(
         common.write_json(out / f"{kind}.json", meta)
 
 
+#: Observations of the memory scan: past the lag, so the memory fills and rolls.
+MEMORY_STEPS = 6
+
+
+def write_memory_scan(out: Path, seed: int) -> None:
+    """The ``memory/`` vectors of the module docstring."""
+    cfg = DengConfig(**{**micro_config().to_dict(), "history_lag": 2, "history_motion": "full"})
+    stats = NormStats(
+        **{
+            **STATS.to_dict(),
+            "motion_mean": [0.0, 4e-4, 0.0, 0.0, 0.0, 0.0],
+            "motion_std": [1e-3, 1e-3, 3e-4, 5e-3, 5e-3, 5e-3],
+        }
+    )
+    model = build(cfg, seed + 30)
+    model.set_stats(stats)
+    write_pair(model, out, seed)
+    feeds = export.sample_inputs(model, MEMORY_STEPS, seed + 31)
+    # A scan: the probe moves ~1 mm per step across the image plane and turns a little.
+    feeds["position"] = feeds["position"][0] + np.outer(np.arange(MEMORY_STEPS), [2e-4, 1e-3, 0.0])
+    state = export.memory_state(model, 1, "float32")
+    actions = []
+    with torch.no_grad():
+        for t in range(MEMORY_STEPS):
+            args = [
+                torch.from_numpy(feeds[k][t : t + 1]) for k in (*export.INPUT_NAMES, "position")
+            ]
+            r = memory_step(model, *args, state)
+            state = r.state
+            actions.append(r.action.numpy()[0])
+    np.save(out / "image.npy", feeds["image"][:, 0].astype(np.uint8))
+    np.save(out / "orientation.npy", feeds["orientation"].astype(np.float32))
+    np.save(out / "wrench.npy", feeds["wrench"].astype(np.float32))
+    np.save(out / "position.npy", feeds["position"].astype(np.float64))
+    np.save(out / "action.npy", np.asarray(actions, np.float32))
+
+
 def main(argv: list[str] | None = None) -> None:
     """Writes every file listed in the module docstring."""
     p = argparse.ArgumentParser(prog="python -m us_train.make_test_vectors", description=__doc__)
@@ -143,6 +186,8 @@ def main(argv: list[str] | None = None) -> None:
             *(torch.from_numpy(feeds[k]) for k in export.INPUT_NAMES[1:]),
         ]
         np.save(out / "u8" / "action.npy", u8_model(*t).numpy().astype(np.float32))
+
+    write_memory_scan(out / "memory", a.seed)
 
     total = sum(f.stat().st_size for f in out.rglob("*") if f.is_file())
     print(f"wrote {out} ({total / 1e6:.2f} MB); action[0] = {action[0].tolist()}")

@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-from collections import deque
 from typing import Any
 
 import numpy as np
 import torch
 
-from us_train.data.history import motion_in_probe
 from us_train.policies.deng import DengPolicy
+from us_train.policies.deng.modeling_deng import MemoryState, memory_step
 
 
 def _frames(image: Any) -> tuple[np.ndarray, bool]:
@@ -62,7 +61,8 @@ class PolicyRunner:
     """Runs a policy in closed loop over a batch of ``n`` envs, feeding a policy with memory
     (``history_lag`` = k > 0) the observation of k control steps ago and the probe's motion
     since (``us_train.data.history``), as the demonstrations' samples carry them: before k
-    steps have passed, the scan's first observation.
+    steps have passed, the scan's first observation. The memory is a ``MemoryState`` stepped
+    by ``memory_step``, the function the exported ONNX graph runs in Rust.
 
     ``reset()`` at the start of the scans, then ``act(obs)`` once per control step with the
     observation just received.
@@ -71,37 +71,33 @@ class PolicyRunner:
     def __init__(self, model: DengPolicy):
         self.model = model
         self.lag = int(model.config.history_lag)
-        self._past: deque[tuple[np.ndarray, np.ndarray, np.ndarray]] = deque(
-            maxlen=max(1, self.lag)
-        )
+        self.state: MemoryState | None = None
         #: The history inputs of the last ``act``: (previous frames (n, H, W), motion (n, 6)).
         self.last_inputs: tuple[np.ndarray, np.ndarray] | None = None
 
     def reset(self) -> None:
         """Forgets the history (a new scan starts)."""
-        self._past.clear()
+        self.state = None
         self.last_inputs = None
-
-    def _inputs(self, obs: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
-        img, _ = _frames(obs["image"])
-        pos = np.atleast_2d(np.asarray(obs["position"], np.float64))
-        ori = np.atleast_2d(np.asarray(obs["orientation"], np.float64))
-        prev_img, prev_p, prev_o = self._past[0] if self._past else (img, pos, ori)
-        motion = motion_in_probe(prev_p, prev_o, pos, ori)
-        self._past.append((img.copy(), pos.copy(), ori.copy()))
-        return prev_img, motion
 
     @torch.no_grad()
     def act(self, obs: dict[str, Any]) -> np.ndarray:
         """The policy's raw action(s) now: (7,) for one env, (n, 7) for a batch."""
         if not self.model.uses_history:
             return policy_action(self.model, obs)
-        prev_img, motion = self._inputs(obs)
-        self.last_inputs = (prev_img, motion)
         self.model.eval()
         device = next(self.model.parameters()).device
         image, o, w = obs_tensors(obs, device)
-        pi = torch.from_numpy(np.ascontiguousarray(prev_img)).unsqueeze(1).to(device)
-        m = torch.from_numpy(motion).to(device)
-        a = self.model(image, o, w, pi, m).cpu().numpy().astype(np.float64)
+        pos = torch.as_tensor(np.atleast_2d(np.asarray(obs["position"], np.float64)), device=device)
+        if self.state is None:
+            self.state = MemoryState.zeros(
+                image.shape[0], self.lag, image.shape[-1], torch.uint8, device
+            )
+        out = memory_step(self.model, image, o, w, pos, self.state)
+        self.state = out.state
+        self.last_inputs = (
+            out.prev_image[:, 0].cpu().numpy(),
+            out.motion.cpu().numpy().astype(np.float32),
+        )
+        a = out.action.cpu().numpy().astype(np.float64)
         return a[0] if _frames(obs["image"])[1] else a

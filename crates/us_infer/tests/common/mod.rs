@@ -65,6 +65,15 @@ impl Npy {
         }
     }
 
+    /// The data as f64 (`<f8` only).
+    pub fn f64(&self) -> Vec<f64> {
+        assert_eq!(self.descr, "<f8");
+        self.data
+            .chunks_exact(8)
+            .map(|c| f64::from_le_bytes(std::array::from_fn(|i| c[i])))
+            .collect()
+    }
+
     /// The data as f32 (`<f4` only).
     pub fn f32(&self) -> Vec<f32> {
         assert_eq!(self.descr, "<f4");
@@ -77,9 +86,25 @@ impl Npy {
 
 /// The committed input samples as observations, and the number of samples.
 pub fn observations() -> Vec<Observation> {
-    let img = Npy::read("image.npy");
-    let o = Npy::read("orientation.npy").f32();
-    let w = Npy::read("wrench.npy").f32();
+    observations_in("")
+}
+
+/// The observations of `tests/data/infer/<dir>` (with `position.npy` where it has one).
+pub fn observations_in(dir: &str) -> Vec<Observation> {
+    let at = |f: &str| {
+        if dir.is_empty() {
+            f.to_string()
+        } else {
+            format!("{dir}/{f}")
+        }
+    };
+    let img = Npy::read(&at("image.npy"));
+    let o = Npy::read(&at("orientation.npy")).f32();
+    let w = Npy::read(&at("wrench.npy")).f32();
+    let p = data_dir()
+        .join(at("position.npy"))
+        .is_file()
+        .then(|| Npy::read(&at("position.npy")).f64());
     assert_eq!(img.descr, "|u1");
     let n = img.shape[0];
     let px = img.shape[1] * img.shape[2];
@@ -89,7 +114,9 @@ pub fn observations() -> Vec<Observation> {
             image: img.data[i * px..(i + 1) * px].to_vec(),
             orientation: std::array::from_fn(|k| f64::from(o[i * 4 + k])),
             wrench: std::array::from_fn(|k| f64::from(w[i * 6 + k])),
-            position: [0.0; 3],
+            position: p
+                .as_ref()
+                .map_or([0.0; 3], |p| std::array::from_fn(|k| p[i * 3 + k])),
         })
         .collect()
 }

@@ -116,7 +116,10 @@ impl OnnxSource {
 
 impl PolicySource for OnnxSource {
     fn begin_episode(&mut self, _tick: &TickMsg) -> anyhow::Result<()> {
-        Ok(())
+        // A policy with memory starts every scan from an empty one, as in Python's evaluation.
+        self.policy
+            .reset()
+            .context("resetting the policy network's memory")
     }
 
     fn act(&mut self, obs: &Observation, _episode_s: f64) -> anyhow::Result<Action> {

@@ -22,7 +22,9 @@ success and the paired bootstrap of the final-distance difference.
 Writes ``OUT/eval.json`` and ``OUT/confidence.png``; ``video_scans`` > 0 writes
 ``OUT/videos/<policy>_phantom<seed>_<i>.mp4`` of that many scans per policy. The simulated
 sonographer (its noise-free hand, through the same 2 Hz control loop) is the policy named
-``sonographer``.
+``sonographer``; ``searching`` is the noise-free sonographer who sees only the image and
+searches (``VecEnv.teacher_actions``, DAgger's imitable teacher): the ceiling of a policy that
+learns from it.
 """
 
 from __future__ import annotations
@@ -44,6 +46,9 @@ from us_train.rollout import PolicyRunner, quality_of
 Q_HIGH = 0.8
 Q_LOW = 0.2
 SONOGRAPHER = "sonographer"
+SEARCHING = "searching"
+#: Policies named by what drives them rather than by a checkpoint.
+TEACHERS = (SONOGRAPHER, SEARCHING)
 #: First held-out phantom seed (seeds below are training phantoms).
 HELD_OUT_START = 1000
 #: Normal force and face fraction below which the probe has lost contact (us_sim's
@@ -72,7 +77,7 @@ FAILURE_MODES = (
 class EvalConfig:
     """Evaluation run; every key may be set in a TOML/JSON file."""
 
-    #: name -> checkpoint directory; the name ``sonographer`` (no path needed) is the expert.
+    #: name -> checkpoint directory; the names in ``TEACHERS`` need no path (the teachers).
     policies: dict[str, str] = field(
         default_factory=lambda: {"pre-trained": "runs/bc/best", "optimized": "runs/post_opt/final"}
     )
@@ -226,8 +231,11 @@ def start_direction(target_in_probe: np.ndarray) -> tuple[str, str]:
 
 
 @torch.no_grad()
-def rollout_batch(sim, policy, quality, scans: list[tuple[int, int]], max_steps: int, writers):
-    """Runs one batch of scans on ``sim`` (a us_py.VecEnv of len(scans) envs)."""
+def rollout_batch(
+    sim, policy, quality, scans: list[tuple[int, int]], max_steps: int, writers, teacher: str = ""
+):
+    """Runs one batch of scans on ``sim`` (a us_py.VecEnv of len(scans) envs); ``policy`` None
+    runs the teacher named ``teacher`` (``TEACHERS``)."""
     n = len(scans)
     obs = sim.reset([p for p, _ in scans], [s for _, s in scans])
     gt = sim.ground_truth()
@@ -245,7 +253,8 @@ def rollout_batch(sim, policy, quality, scans: list[tuple[int, int]], max_steps:
         for j, w in writers.items():
             w.write(np.asarray(obs["image"][j]), f"step {t} q={traces['q'][j][-1]:.2f}")
         if policy is None:
-            a = np.asarray(sim.sonographer_actions(), np.float64)
+            acts = sim.teacher_actions() if teacher == SEARCHING else sim.sonographer_actions()
+            a = np.asarray(acts, np.float64)
         else:
             a = np.atleast_2d(runner.act(obs))
         obs, info = sim.step(a)
@@ -355,7 +364,7 @@ def run(cfg: EvalConfig) -> dict[str, Any]:
     sim = us_py.VecEnv(batch, config_toml=sim_config_toml(cfg))
     results: dict[str, Any] = {"config": common.to_jsonable(cfg), "policies": {}, "pairs": {}}
     for name, ckpt in cfg.policies.items():
-        policy = None if name == SONOGRAPHER else common.load_model(ckpt, device)
+        policy = None if name in TEACHERS else common.load_model(ckpt, device)
         eps: list[dict[str, Any]] = []
         bar = tqdm(total=len(scans), desc=f"eval {name}", unit="scan")
         for i in range(0, len(scans), batch):
@@ -367,9 +376,9 @@ def run(cfg: EvalConfig) -> dict[str, Any]:
                 if i + j < cfg.video_scans
             }
             try:
-                eps += rollout_batch(sim, policy, quality, padded, cfg.max_steps, writers)[
-                    : len(chunk)
-                ]
+                eps += rollout_batch(
+                    sim, policy, quality, padded, cfg.max_steps, writers, teacher=name
+                )[: len(chunk)]
             finally:
                 for w in writers.values():
                     w.close()
@@ -394,7 +403,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     p.add_argument("--config", help="TOML or JSON file of EvalConfig keys")
     p.add_argument(
         "--policy", action="append", metavar="NAME=CHECKPOINT",
-        help="policy to evaluate (repeatable); NAME 'sonographer' needs no checkpoint",
+        help="policy to evaluate (repeatable); NAME 'sonographer' or 'searching' (the "
+        "teachers) needs no checkpoint",
     )  # fmt: skip
     p.add_argument("--quality", dest="quality_checkpoint")
     p.add_argument("--phantom-seeds", dest="phantom_seeds", type=int, nargs="+")
@@ -411,7 +421,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         pol = {}
         for item in a.pop("policy"):
             name, _, path = item.partition("=")
-            if not name or (not path and name != SONOGRAPHER):
+            if not name or (not path and name not in TEACHERS):
                 raise SystemExit(f"--policy {item!r}: expected NAME=CHECKPOINT")
             pol[name] = path
         a["policies"] = pol

@@ -10,6 +10,20 @@ Each graph takes raw inputs and gives raw outputs (normalisation is inside the g
     -> action    (N, 7)            float32 [dpx, dpy, dpz, dow, dox, doy, doz] per sample
     -> quality   (N, 1)            float32 q(s) in [0, 1]
 
+A policy with memory (``history_lag`` = k > 0) carries its memory explicitly: after the three
+inputs come the probe position and the ``MemoryState`` tensors, and after the action the next
+state, which the runtime feeds back at the next step (zeros after reset; see
+``modeling_deng.memory_step``):
+
+    position             (N, 3)            float64 probe position in base, m
+    memory_images        (N, k, 224, 224)  the image input's dtype: the last k frames
+    memory_positions     (N, k, 3)         float64
+    memory_orientations  (N, k, 4)         float32
+    memory_steps         (N, 1)            float32 steps since reset
+    -> memory_*_next                       the same four, one step on
+
+The sidecar's ``state`` lists each (input, output) pair with its shape and dtype.
+
 Beside ``policy.onnx`` and ``quality.onnx`` go ``policy.json`` and ``quality.json`` with the
 input/output names, shapes and dtypes, the normalisation statistics, the model config, the
 SHA-256 of the weights and of the ONNX file, and the measured torch-vs-onnxruntime difference.
@@ -29,9 +43,17 @@ import torch
 
 from us_train import common
 from us_train.policies.deng import DengPolicy
-from us_train.policies.deng.modeling_deng import PolicyExport, QualityExport
+from us_train.policies.deng.modeling_deng import (
+    MemoryExport,
+    MemoryState,
+    PolicyExport,
+    QualityExport,
+    memory_step,
+)
 
 INPUT_NAMES = ["image", "orientation", "wrench"]
+#: Suffix of a state output's name: input ``memory_images`` -> output ``memory_images_next``.
+NEXT = "_next"
 
 
 @dataclass
@@ -77,7 +99,25 @@ def sample_inputs(
         "image": img if image_dtype == "uint8" else img.astype(np.float32),
         "orientation": q.astype(np.float32),
         "wrench": w.astype(np.float32),
+        # Around the UR5e's reach, mm-scale differences between samples (as between steps).
+        "position": np.array([0.45, -0.1, 0.25]) + rng.normal(0, 2e-3, (n, 3)),
     }
+
+
+def memory_state(model: DengPolicy, n: int, image_dtype: str) -> MemoryState:
+    """The reset state of a policy with memory, in the exported graph's dtypes."""
+    dt = torch.uint8 if image_dtype == "uint8" else torch.float32
+    return MemoryState.zeros(n, model.config.history_lag, model.config.image_size, dt)
+
+
+def policy_input_names(model: DengPolicy) -> list[str]:
+    """The policy graph's inputs, in order."""
+    return [*INPUT_NAMES, "position", *MemoryState.NAMES] if model.uses_history else INPUT_NAMES
+
+
+def policy_output_names(model: DengPolicy) -> list[str]:
+    """The policy graph's outputs, in order."""
+    return ["action", *(n + NEXT for n in MemoryState.NAMES)] if model.uses_history else ["action"]
 
 
 def export_model(
@@ -86,32 +126,36 @@ def export_model(
     """Writes ``kind`` (``policy`` or ``quality``) of ``model`` as an ONNX file."""
     if kind not in ("policy", "quality"):
         raise ValueError(f"export kind {kind!r}: expected 'policy' or 'quality'")
-    if kind == "policy" and model.uses_history:
-        # The ONNX contract (and us_infer) take one frame; a graph without the history
-        # inputs would silently act as another policy.
-        raise NotImplementedError(
-            f"export of a policy with memory (history_lag = {model.config.history_lag}) is not "
-            "supported yet: the ONNX contract has no previous-frame and motion inputs; export "
-            "a single-frame policy (history_lag = 0)"
-        )
     model = model.cpu().eval()
-    wrapper = (PolicyExport if kind == "policy" else QualityExport)(model).eval()
     ex = sample_inputs(model, 2, 0, image_dtype)
     args = tuple(torch.from_numpy(ex[k]) for k in INPUT_NAMES)
-    output = "action" if kind == "policy" else "quality"
+    if kind == "quality":
+        wrapper: torch.nn.Module = QualityExport(model)
+        inputs, outputs = INPUT_NAMES, ["quality"]
+    elif model.uses_history:
+        wrapper = MemoryExport(model)
+        args = (
+            *args,
+            torch.from_numpy(ex["position"]),
+            *memory_state(model, 2, image_dtype).tensors(),
+        )
+        inputs, outputs = policy_input_names(model), policy_output_names(model)
+    else:
+        wrapper = PolicyExport(model)
+        inputs, outputs = INPUT_NAMES, ["action"]
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", DeprecationWarning)  # the legacy exporter is on purpose
         torch.onnx.export(
-            wrapper,
+            wrapper.eval(),
             args,
             str(path),
             dynamo=False,
             opset_version=opset,
-            input_names=INPUT_NAMES,
-            output_names=[output],
-            dynamic_axes={name: {0: "N"} for name in [*INPUT_NAMES, output]},
+            input_names=inputs,
+            output_names=outputs,
+            dynamic_axes={name: {0: "N"} for name in [*inputs, *outputs]},
             do_constant_folding=True,
         )
     import onnx
@@ -120,16 +164,65 @@ def export_model(
     return path
 
 
+def memory_rollout(
+    model: DengPolicy, feeds: dict[str, np.ndarray], steps: int, image_dtype: str
+) -> list[dict[str, np.ndarray]]:
+    """Per step, the graph's feeds and torch's outputs for a policy with memory driven through
+    ``steps`` steps from reset: step t sees sample t mod N of ``feeds`` moved by t mm (so the
+    motion input is not zero), all N samples as one batch."""
+    n = len(feeds["image"])
+    state = memory_state(model, n, image_dtype)
+    out = []
+    for t in range(steps):
+        roll = {k: np.roll(v, t, axis=0) for k, v in feeds.items()}
+        roll["position"] = roll["position"] + 1e-3 * t * np.array([0.3, 1.0, 0.0])
+        step_feeds = {k: roll[k] for k in (*INPUT_NAMES, "position")}
+        step_feeds.update(
+            {name: t.numpy() for name, t in zip(MemoryState.NAMES, state.tensors(), strict=True)}
+        )
+        with torch.no_grad():
+            args = [torch.from_numpy(step_feeds[k]) for k in (*INPUT_NAMES, "position")]
+            r = memory_step(model, *args, state)
+        state = r.state
+        outputs = {"action": r.action.numpy()}
+        outputs.update(
+            {n + NEXT: t.numpy() for n, t in zip(MemoryState.NAMES, state.tensors(), strict=True)}
+        )
+        out.append({"feeds": step_feeds, "outputs": outputs})
+    return out
+
+
+#: Steps of the memory parity check: past the lag, so the memory is full and rolling.
+MEMORY_CHECK_STEPS = 6
+
+
 def onnx_parity(
     model: DengPolicy, kind: str, path: str | Path, n: int, seed: int, image_dtype: str
 ) -> float:
-    """Largest |torch - onnxruntime| over ``n`` sample inputs."""
+    """Largest |torch - onnxruntime| over ``n`` sample inputs (over ``MEMORY_CHECK_STEPS``
+    steps from reset, every output of the state included, for a policy with memory)."""
     import onnxruntime as ort
 
     model = model.cpu().eval()
     feeds = sample_inputs(model, n, seed, image_dtype)
     sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
-    got = sess.run(None, feeds)[0]
+    if kind == "policy" and model.uses_history:
+        worst = 0.0
+        state = None
+        for step in memory_rollout(model, feeds, MEMORY_CHECK_STEPS, image_dtype):
+            f = dict(step["feeds"])
+            if state is not None:  # onnxruntime runs on its own state, not torch's
+                f.update(state)
+            got = sess.run(None, f)
+            names = policy_output_names(model)
+            state = {a: g for a, g in zip(MemoryState.NAMES, got[1:], strict=True)}
+            for name, g in zip(names, got, strict=True):
+                want = step["outputs"][name]
+                if g.shape != want.shape:
+                    raise AssertionError(f"{path}: {name} {g.shape} from onnxruntime, {want.shape}")
+                worst = max(worst, float(np.abs(g.astype(np.float64) - want).max()))
+        return worst
+    got = sess.run(None, {k: feeds[k] for k in INPUT_NAMES})[0]
     with torch.no_grad():
         t = [torch.from_numpy(feeds[k]) for k in INPUT_NAMES]
         want = (model(*t) if kind == "policy" else model.quality(*t)).numpy()
@@ -148,6 +241,29 @@ def sidecar(
     """The JSON description of one exported graph."""
     size = model.config.image_size
     out_name, out_shape = ("action", ["N", 7]) if kind == "policy" else ("quality", ["N", 1])
+    memory = kind == "policy" and model.uses_history
+    k = model.config.history_lag
+    state = [
+        {"input": n, "output": n + NEXT, "shape": shape, "dtype": dtype, "meaning": meaning}
+        for n, shape, dtype, meaning in zip(
+            MemoryState.NAMES,
+            (["N", k, size, size], ["N", k, 3], ["N", k, 4], ["N", 1]),
+            (cfg.image_dtype, "float64", "float32", "float32"),
+            (
+                f"the last {k} image inputs, oldest first",
+                f"the last {k} probe positions in base, m",
+                f"the last {k} orientations [w, x, y, z]",
+                "control steps since reset (0: reset, the next step fills the memory)",
+            ),
+            strict=True,
+        )
+    ] if memory else []  # fmt: skip
+    extra_inputs = (
+        [{"name": "position", "shape": ["N", 3], "dtype": "float64",
+          "meaning": "probe position in base, m (the memory's motion input)"}]
+        + [{"name": e["input"], "shape": e["shape"], "dtype": e["dtype"]} for e in state]
+    ) if memory else []  # fmt: skip
+    extra_outputs = [{"name": e["output"], "shape": e["shape"], "dtype": e["dtype"]} for e in state]
     return {
         "format": "onnx",
         "kind": kind,
@@ -173,6 +289,7 @@ def sidecar(
                 "dtype": "float32",
                 "meaning": "[fx, fy, fz, tx, ty, tz] on the probe in ft_sensor, N and N m",
             },
+            *extra_inputs,
         ],
         "outputs": [
             {
@@ -182,8 +299,10 @@ def sidecar(
                 "meaning": "[dpx, dpy, dpz, dow, dox, doy, doz] per sample (m, quaternion units)"
                 if kind == "policy"
                 else "probability that the state is an acceptable standard plane",
-            }
+            },
+            *extra_outputs,
         ],
+        "state": state,
         "normalization": model.stats().to_dict(),
         "model_config": model.config.to_dict(),
         "num_parameters": model.num_parameters(kind),

@@ -4,6 +4,13 @@ Input normalisation lives inside the module as buffers, so an exported ONNX grap
 inputs (image pixels 0..255, orientation [w,x,y,z], wrench [fx,fy,fz,tx,ty,tz] in N and N m)
 and returns a raw action [dpx,dpy,dpz,dow,dox,doy,doz] (m, quaternion units per sample).
 
+Memory (``history_lag`` = k > 0) as an explicit state: ``memory_step`` takes the observation,
+the probe's position and a ``MemoryState`` (the last k observations' frames, positions and
+orientations, and how many steps were taken since reset), and returns the action and the next
+state. Python's closed loop (``us_train.rollout.PolicyRunner``) and the exported ONNX graph
+(``MemoryExport``, run by crates/us_infer) run this same function, so they act alike step by
+step. A zero state is the state after reset: the first observation then fills the memory.
+
 Quaternion hemisphere: a probe pointing down into the patient is a near half-turn from
 ``base``, so its quaternion has w ~ 0 and the boundary convention (w >= 0) flips the sign of
 all four components now and then between two nearly equal poses. Inside the network the
@@ -392,6 +399,124 @@ class DengPolicy(nn.Module):
         return counts[part]
 
 
+def _quat_mul(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    aw, ax, ay, az = a.unbind(-1)
+    bw, bx, by, bz = b.unbind(-1)
+    return torch.stack(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ],
+        dim=-1,
+    )
+
+
+def _conj(q: torch.Tensor) -> torch.Tensor:
+    return torch.cat([q[..., :1], -q[..., 1:]], dim=-1)
+
+
+def motion_in_probe_torch(
+    p_prev: torch.Tensor, o_prev: torch.Tensor, p_now: torch.Tensor, o_now: torch.Tensor
+) -> torch.Tensor:
+    """(N, 6) float32, as ``us_train.data.history.motion_in_probe`` (the training data's
+    definition), in ops every ONNX runtime has: positions (N, 3) are float64 so a millimetre
+    step is not lost in the rounding of a half-metre position; quaternions (N, 4) float32."""
+    o_prev = o_prev / o_prev.norm(dim=1, keepdim=True)
+    o_now = o_now / o_now.norm(dim=1, keepdim=True)
+    dp = (p_now - p_prev).to(torch.float32)
+    dpq = torch.cat([torch.zeros_like(dp[:, :1]), dp], dim=1)
+    dp = _quat_mul(_quat_mul(_conj(o_now), dpq), o_now)[:, 1:]
+    rel = _quat_mul(_conj(o_now), o_prev)
+    rel = rel * torch.where(
+        rel[:, :1] < 0.0, -torch.ones_like(rel[:, :1]), torch.ones_like(rel[:, :1])
+    )
+    w, v = rel[:, :1], rel[:, 1:]
+    s = v.norm(dim=1, keepdim=True)
+    # 2 atan2(s, w) with w >= 0 (the short way round): atan of the ratio, no Atan2 in ONNX.
+    angle = 2.0 * torch.atan(s / torch.clamp(w, min=1e-12))
+    rotvec = -torch.where(s > 1e-12, v * angle / torch.clamp(s, min=1e-12), 2.0 * v)
+    return torch.cat([dp, rotvec], dim=1)
+
+
+@dataclass
+class MemoryState:
+    """What a policy with memory carries between control steps (batch N, lag k).
+
+    ``images`` (N, k, H, W) in the image input's dtype, ``positions`` (N, k, 3) float64 m,
+    ``orientations`` (N, k, 4) float32 [w,x,y,z]: the last k observations, oldest first;
+    ``steps`` (N, 1) float32: steps taken since reset (0: empty, filled by the next step).
+    """
+
+    images: torch.Tensor
+    positions: torch.Tensor
+    orientations: torch.Tensor
+    steps: torch.Tensor
+
+    #: Names of the four tensors as the ONNX graph's state inputs (outputs add ``_next``).
+    NAMES = ("memory_images", "memory_positions", "memory_orientations", "memory_steps")
+
+    @classmethod
+    def zeros(
+        cls, n: int, lag: int, size: int, image_dtype: torch.dtype = torch.uint8, device="cpu"
+    ) -> MemoryState:
+        """The state after reset."""
+        return cls(
+            torch.zeros(n, lag, size, size, dtype=image_dtype, device=device),
+            torch.zeros(n, lag, 3, dtype=torch.float64, device=device),
+            torch.zeros(n, lag, 4, dtype=torch.float32, device=device),
+            torch.zeros(n, 1, dtype=torch.float32, device=device),
+        )
+
+    def tensors(self) -> tuple[torch.Tensor, ...]:
+        """The four tensors in ``NAMES`` order."""
+        return (self.images, self.positions, self.orientations, self.steps)
+
+
+@dataclass
+class MemoryStep:
+    """One step of a policy with memory: the action, the next state, and the history inputs
+    the action head saw (the training data's ``prev_images`` and ``motion``)."""
+
+    action: torch.Tensor
+    state: MemoryState
+    prev_image: torch.Tensor
+    motion: torch.Tensor
+
+
+def memory_step(
+    model: DengPolicy,
+    image: torch.Tensor,
+    orientation: torch.Tensor,
+    wrench: torch.Tensor,
+    position: torch.Tensor,
+    state: MemoryState,
+) -> MemoryStep:
+    """The action of a policy with memory for raw inputs (image (N, 1, H, W)), and its next
+    state: the history input is the observation k steps ago (the first one before k steps have
+    passed), as ``us_train.data.history`` defines it for the demonstrations."""
+    n, lag = image.shape[0], state.images.shape[1]
+    fresh = state.steps < 0.5  # (N, 1): a reset state, filled with this observation
+    frame = image.to(state.images.dtype)
+    imgs = torch.where(
+        fresh[:, :, None, None], frame.expand(n, lag, *frame.shape[2:]), state.images
+    )
+    pos = torch.where(fresh[:, :, None], position[:, None, :].expand(n, lag, 3), state.positions)
+    ori32 = orientation.to(torch.float32)
+    oris = torch.where(fresh[:, :, None], ori32[:, None, :].expand(n, lag, 4), state.orientations)
+    prev_image = imgs[:, :1]
+    motion = motion_in_probe_torch(pos[:, 0], oris[:, 0], position, ori32)
+    action = model(image, orientation, wrench, prev_image, motion)
+    nxt = MemoryState(
+        torch.cat([imgs[:, 1:], frame], dim=1),
+        torch.cat([pos[:, 1:], position[:, None, :]], dim=1),
+        torch.cat([oris[:, 1:], ori32[:, None, :]], dim=1),
+        state.steps + 1.0,
+    )
+    return MemoryStep(action, nxt, prev_image, motion)
+
+
 class PolicyExport(nn.Module):
     """Export wrapper: raw inputs -> raw action, named as in the ONNX contract."""
 
@@ -402,6 +527,21 @@ class PolicyExport(nn.Module):
     def forward(self, image, orientation, wrench):
         """Raw action (N, 7) of raw inputs."""
         return self.model(image, orientation, wrench)
+
+
+class MemoryExport(nn.Module):
+    """Export wrapper of a policy with memory: raw inputs, the probe position and the
+    ``MemoryState`` tensors -> the raw action and the next state's tensors."""
+
+    def __init__(self, model: DengPolicy):
+        super().__init__()
+        self.model = model
+
+    def forward(self, image, orientation, wrench, position, images, positions, orientations, steps):
+        """(action (N, 7), *next state tensors) of raw inputs and a state."""
+        state = MemoryState(images, positions, orientations, steps)
+        out = memory_step(self.model, image, orientation, wrench, position, state)
+        return (out.action, *out.state.tensors())
 
 
 class QualityExport(nn.Module):
