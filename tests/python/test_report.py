@@ -208,6 +208,24 @@ def test_demo_scale_configs_load(scale):
         evaluate.EvalConfig(**{**cfg["eval"], **cfg.get(table, {})})
     if scale == "paper":
         assert cfg["record"]["demos"] == 100
+    if "dagger" in cfg:  # the memory + DAgger stages' tables are valid configs of theirs
+        from us_train.policies.deng import DengConfig
+        from us_train.train.dagger import DaggerConfig
+
+        DaggerConfig(**cfg["dagger"])
+        assert DengConfig(**cfg["memory_bc"]["model"]).history_lag > 0
+        assert (ROOT / cfg["sim_config_search"]).is_file()
+
+
+def test_a_half_configured_memory_stage_is_refused(tmp_path):
+    p = tmp_path / "half.toml"
+    text = (ROOT / "configs" / "demo" / "default.toml").read_text()
+    p.write_text(text.replace("[dagger]", "[dagger_unused]").replace("\nteacher =", "\n#"))
+    with pytest.raises(ValueError):
+        demo.load_scale(p)
+    p.write_text(text.replace('sim_config_search = "configs/demo/sim_search.toml"', ""))
+    with pytest.raises(ValueError, match="go together"):
+        demo.load_scale(p)
 
 
 def test_demo_config_errors_name_the_problem(tmp_path):

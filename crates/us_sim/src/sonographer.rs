@@ -139,6 +139,12 @@ pub const SEARCH_MIN_OFFSET_M: f64 = 0.003;
 pub const SEARCH_SHRINK: f64 = 0.15;
 /// Longest wrong-way sweep before the hand turns back regardless, m.
 pub const SEARCH_MAX_M: f64 = 0.015;
+/// Hand-speed factor of a searching scan while the kidney is out of view: a survey sweep,
+/// slowed to the scan's own speed once the organ appears. At the default 8 mm/s hand this is
+/// 16 mm/s, within the 5-20 mm/s of hand-guided scans (configs/sim.toml, `[controller]`
+/// `max_linear_speed_m_s`); without it, a start 25-30 mm the wrong side with nothing in
+/// view ran out of the 30 s scan (12 of 200 held-out scans of the noise-free searching hand).
+pub const SEARCH_SURVEY_SPEED_FACTOR: f64 = 2.0;
 
 /// Where a scan is in its search across the image plane (see [`Sonographer::action_for_view`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -325,8 +331,16 @@ impl Sonographer {
             return Action::default();
         }
 
+        // A searching hand that sees no kidney sweeps faster (what it sees tells it to).
+        let survey = self.search != Search::Off && visible.is_some_and(|v| v <= 0.0);
+        let speed = self.speed_factor
+            * if survey {
+                SEARCH_SURVEY_SPEED_FACTOR
+            } else {
+                1.0
+            };
         let params = ExpertParams {
-            speed_m_s: self.params.speed_m_s * self.speed_factor,
+            speed_m_s: self.params.speed_m_s * speed,
             angular_speed_rad_s: self.params.angular_speed_rad_s * self.speed_factor,
             ..self.params
         };

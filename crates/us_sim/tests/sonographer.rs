@@ -7,7 +7,9 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use us_core::config::SonographerConfig;
 use us_core::{quat, Action};
-use us_sim::sonographer::{expert_action, pose_error, ExpertParams, Sonographer, HOLD_ENTER};
+use us_sim::sonographer::{
+    expert_action, pose_error, ExpertParams, Sonographer, HOLD_ENTER, SEARCH_SURVEY_SPEED_FACTOR,
+};
 
 /// The standard plane somewhere in `base`, beam pointing down and a little tilted.
 fn target() -> Isometry3<f64> {
@@ -299,4 +301,36 @@ fn a_searching_sonographer_probes_the_plus_y_side_first_and_turns_back_when_the_
         );
     }
     assert!(pose_error(&p, &t).0 < HOLD_ENTER.0);
+}
+
+#[test]
+fn a_searching_hand_with_no_kidney_in_view_sweeps_faster() {
+    let cfg = SonographerConfig {
+        search_probability: 1.0,
+        ..SonographerConfig::default().without_imperfections()
+    };
+    let t = target();
+    // 30 mm across the image plane, far from the plane: every step is at the hand's top speed.
+    let p = Isometry3::from_parts(
+        Translation3::from(t.translation.vector + t.rotation * Vector3::new(0.0, 0.03, 0.0)),
+        t.rotation,
+    );
+    let step = |visible: f64| {
+        let mut son = Sonographer::new(&cfg, 3);
+        let a = son.action_for_view(&p, &t, Some(visible));
+        Vector3::from(a.dp).norm()
+    };
+    let (in_view, out_of_view) = (step(0.2), step(0.0));
+    assert!(in_view > 0.0);
+    assert!(
+        (out_of_view / in_view - SEARCH_SURVEY_SPEED_FACTOR).abs() < 1e-9,
+        "{out_of_view} vs {in_view}"
+    );
+    // A hand that does not search keeps its speed, kidney in view or not.
+    let plain = SonographerConfig::default().without_imperfections();
+    let step_plain = |visible: f64| {
+        let a = Sonographer::new(&plain, 3).action_for_view(&p, &t, Some(visible));
+        Vector3::from(a.dp).norm()
+    };
+    assert!((step_plain(0.0) - step_plain(0.2)).abs() < 1e-12);
 }

@@ -35,14 +35,20 @@ except ModuleNotFoundError:  # Python 3.10
     import tomli as tomllib
 
 #: The stages, in order; ``--from`` restarts at one of them (earlier outputs must exist).
-STAGES = ["record", "inspect", "bc", "quality", "post_opt", "export", "eval", "rust_eval"]
+STAGES = [
+    "record", "inspect", "bc", "quality", "post_opt", "memory_bc", "dagger", "export", "eval",
+    "rust_eval",
+]  # fmt: skip
 #: Keys the scale config must have at its top level.
 REQUIRED = ["scale", "out", "report", "sim_config", "sim_config_breathing"]
 #: Tables of the scale config, one per stage that takes a config.
 TABLES = ["record", "bc", "quality", "post_opt", "export", "eval", "rust_eval"]
 #: Optional tables: keys over [eval] for the evaluation beyond the training starts and the
-#: breathing one.
-OPTIONAL_TABLES = ["eval_far", "eval_breathing"]
+#: breathing one; the policy with memory trained by DAgger (``memory_bc``: its behaviour
+#: cloning on searching demonstrations, with the top-level ``sim_config_search``; ``dagger``).
+OPTIONAL_TABLES = ["eval_far", "eval_breathing", "memory_bc", "dagger"]
+#: Optional top-level keys.
+OPTIONAL_KEYS = ["sim_config_search"]
 
 
 def load_scale(path: str | os.PathLike) -> dict[str, Any]:
@@ -50,7 +56,15 @@ def load_scale(path: str | os.PathLike) -> dict[str, Any]:
     with open(path, "rb") as f:
         cfg = tomllib.load(f)
     missing = [k for k in REQUIRED + TABLES if k not in cfg]
-    unknown = sorted(set(cfg) - set(REQUIRED) - set(TABLES) - set(OPTIONAL_TABLES))
+    known = set(REQUIRED) | set(TABLES) | set(OPTIONAL_TABLES) | set(OPTIONAL_KEYS)
+    unknown = sorted(set(cfg) - known)
+    if ("memory_bc" in cfg) != ("dagger" in cfg) or ("dagger" in cfg) != (
+        "sim_config_search" in cfg
+    ):
+        raise ValueError(
+            f"demo config {path}: [memory_bc], [dagger] and sim_config_search go together "
+            "(the policy with memory is cloned from searching demonstrations, then DAgger)"
+        )
     if missing or unknown:
         raise ValueError(
             f"demo config {path}: missing keys/tables {missing}, unknown keys {unknown}; "
@@ -197,18 +211,36 @@ class Pipeline:
         r = self.cfg["record"]
         return self.out / "logs" / f"demos-seed{int(r.get('seed', 0))}-n{int(r['demos'])}.mcap"
 
+    @property
+    def search_demos_path(self) -> Path:
+        """The searching demonstrations (same phantoms and seed, ``sim_config_search``)."""
+        return self.demos_path.with_name(self.demos_path.stem + "-search.mcap")
+
+    @property
+    def with_memory(self) -> bool:
+        """Whether this scale trains the policy with memory (memory_bc + dagger)."""
+        return "dagger" in self.cfg
+
+    @property
+    def best_policy(self) -> Path:
+        """The checkpoint exported for the Rust loop: the best variant where it is trained."""
+        return self.out / ("dagger" if self.with_memory else "post_opt") / "final"
+
     # -- stages ------------------------------------------------------------------------------
     def record(self) -> None:
-        """Sonographer demonstrations -> one MCAP file."""
+        """Sonographer demonstrations -> one MCAP file (and the searching ones, with memory)."""
         r = self.cfg["record"]
-        self.sh(
-            "record",
-            [
-                self.us_runtime, "record", "--demos", str(int(r["demos"])),
-                "--seed", str(int(r.get("seed", 0))), "--config", self.cfg["sim_config"],
-                "--out", str(self.demos_path),
-            ],
-        )  # fmt: skip
+        runs = [(self.cfg["sim_config"], self.demos_path)]
+        if self.with_memory:
+            runs.append((self.cfg["sim_config_search"], self.search_demos_path))
+        for sim, path in runs:
+            self.sh(
+                "record",
+                [
+                    self.us_runtime, "record", "--demos", str(int(r["demos"])),
+                    "--seed", str(int(r.get("seed", 0))), "--config", sim, "--out", str(path),
+                ],
+            )  # fmt: skip
 
     def inspect(self) -> None:
         """Dataset statistics of the recording (validates the file too)."""
@@ -246,11 +278,36 @@ class Pipeline:
         argv = [self.us_train, "post-opt", "--config", self.write_config("post_opt", c)]
         self.sh("post_opt", argv)
 
+    def memory_bc(self) -> None:
+        """Behaviour cloning of the policy with memory on the searching demonstrations."""
+        if not self.with_memory:
+            return
+        c = {
+            **self.cfg["memory_bc"],
+            "data": [str(self.search_demos_path)],
+            "out": str(self.out / "memory_bc"),
+        }
+        self.sh("memory_bc", [self.us_train, "bc", "--config", self.write_config("memory_bc", c)])
+
+    def dagger(self) -> None:
+        """DAgger of the policy with memory, the searching sonographer as its teacher."""
+        if not self.with_memory:
+            return
+        c = {
+            **self.cfg["dagger"],
+            "policy_checkpoint": str(self.out / "memory_bc" / "best"),
+            "demos": [str(self.search_demos_path)],
+            "sim_config": self.cfg["sim_config"],
+            "out": str(self.out / "dagger"),
+        }
+        self.sh("dagger", [self.us_train, "dagger", "--config", self.write_config("dagger", c)])
+
     def export(self) -> None:
-        """ONNX export of the optimized policy and the quality network."""
+        """ONNX export of the best policy (memory + DAgger where trained, else the
+        post-optimized one) and the quality network."""
         c = {
             **self.cfg["export"],
-            "policy_checkpoint": str(self.out / "post_opt" / "final"),
+            "policy_checkpoint": str(self.best_policy),
             "quality_checkpoint": str(self.out / "quality" / "best"),
             "out": str(self.out / "models"),
         }
@@ -262,6 +319,7 @@ class Pipeline:
         policies = {
             "pre-trained": str(self.out / "bc" / "best"),
             "optimized": str(self.out / "post_opt" / "final"),
+            **({"memory+dagger": str(self.best_policy)} if self.with_memory else {}),
             "sonographer": "",
         }
         runs = (
@@ -270,10 +328,12 @@ class Pipeline:
             ("eval_breathing_on", "sim_config_breathing", self.cfg.get("eval_breathing", {})),
         )
         for name, sim, overrides in runs:
+            # The DAgger teacher's own scans (its ceiling), where the main comparison runs.
+            extra = {"searching": ""} if self.with_memory and name == "eval_breathing_off" else {}
             c = {
                 **self.cfg["eval"],
                 **overrides,
-                "policies": policies,
+                "policies": {**policies, **extra},
                 "quality_checkpoint": str(self.out / "quality" / "best"),
                 "sim_config": self.cfg[sim],
                 "out": str(self.out / name),

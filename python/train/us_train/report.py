@@ -29,11 +29,13 @@ import numpy as np
 #: Deng et al. 2021 (shared/reference/deng2021-method.md): quality-network accuracy, percent.
 REFERENCE_QUALITY_ACC = {"train": 98.52, "val": 95.04}
 #: Order of the policies in the comparison table.
-POLICY_ORDER = ["pre-trained", "optimized", "sonographer"]
+POLICY_ORDER = ["pre-trained", "optimized", "memory+dagger", "searching", "sonographer"]
 #: Row names of the policies in the comparison table.
 POLICY_LABEL = {
     "pre-trained": "behaviour-cloned",
     "optimized": "post-optimized",
+    "memory+dagger": "memory + DAgger (ours)",
+    "searching": "searching sonographer (DAgger's teacher)",
     "sonographer": "sonographer (reference)",
 }
 #: Files of the report directory this generator writes (and removes before writing).
@@ -371,14 +373,14 @@ def _ordered(pols: dict[str, Any]) -> list[str]:
     return [*[p for p in POLICY_ORDER if p in pols], *[p for p in pols if p not in POLICY_ORDER]]
 
 
-def verdict(ev: dict[str, Any]) -> str:
-    """One sentence comparing the optimized policy with the pre-trained one on the same scans."""
+def verdict(ev: dict[str, Any], a: str = "pre-trained", b: str = "optimized") -> str | None:
+    """One sentence comparing policy ``b`` with ``a`` on the same scans (None: either is
+    missing from this evaluation)."""
     pols = ev["policies"]
-    pre, opt = pols.get("pre-trained"), pols.get("optimized")
-    if pre is None or opt is None:
-        return "The comparison needs both the pre-trained and the optimized policy."
-    pre, opt = pre["summary"], opt["summary"]
-    pair = (ev.get("pairs") or {}).get("pre-trained vs optimized")
+    if a not in pols or b not in pols:
+        return None
+    sa, sb = pols[a]["summary"], pols[b]["summary"]
+    pair = (ev.get("pairs") or {}).get(f"{a} vs {b}")
     if pair is None:
         return "No paired comparison in this evaluation."
     mc, d = pair["mcnemar"], pair["final_distance_diff_m"]
@@ -387,11 +389,12 @@ def verdict(ev: dict[str, Any]) -> str:
         word = "better than" if mc["b_only"] > mc["a_only"] else "worse than"
     else:
         word = "not distinguishable from"
+    la, lb = POLICY_LABEL.get(a, a), POLICY_LABEL.get(b, b)
     return (
-        f"the post-optimized policy is **{word}** the behaviour-cloned one on the same scans "
-        f"(success {pct(opt['success_rate'])} vs {pct(pre['success_rate'])}; it alone succeeded "
-        f"on {mc['b_only']} scans, behaviour cloning alone on {mc['a_only']}: McNemar exact "
-        f"p = {p:.3g}; final distance behaviour-cloned minus post-optimized "
+        f"the {lb} policy is **{word}** the {la} one on the same scans "
+        f"(success {pct(sb['success_rate'])} vs {pct(sa['success_rate'])}; it alone succeeded "
+        f"on {mc['b_only']} scans, the {la} one alone on {mc['a_only']}: McNemar exact "
+        f"p = {p:.3g}; final distance {la} minus {lb} "
         f"{1e3 * d['mean']:+.1f} mm, 95 % bootstrap interval [{1e3 * d['lo']:+.1f}, "
         f"{1e3 * d['hi']:+.1f}])"
     )
@@ -400,7 +403,7 @@ def verdict(ev: dict[str, Any]) -> str:
 def comparison_section(evals: dict[str, dict[str, Any] | None]) -> list[Block]:
     """The policies on the same held-out scans: rates with intervals, paired tests, the
     failure taxonomy and success by the start's direction."""
-    blocks: list[Block] = [Heading(2, "Closed loop: behaviour-cloned vs post-optimized")]
+    blocks: list[Block] = [Heading(2, "Closed loop: the policies on the same held-out scans")]
     rows, pair_rows, fail_rows, side_rows, notes = [], [], [], [], []
     for tag, ev in evals.items():
         label = EVALS.get(tag, (tag, tag))[1]
@@ -434,7 +437,9 @@ def comparison_section(evals: dict[str, dict[str, Any] | None]) -> list[Block]:
                  str(mc["a_only"]), str(mc["b_only"]), f"{mc['p']:.3g}",
                  f"{1e3 * d['mean']:+.1f} [{1e3 * d['lo']:+.1f}, {1e3 * d['hi']:+.1f}]"]
             )  # fmt: skip
-        notes.append(f"{label[0].upper() + label[1:]}: {verdict(ev)}.")
+        said = [v for b in ("optimized", "memory+dagger") if (v := verdict(ev, "pre-trained", b))]
+        for v in said or ["the comparison needs the pre-trained and another trained policy"]:
+            notes.append(f"{label[0].upper() + label[1:]}: {v}.")
     if not rows:
         return blocks + [Para(n) for n in notes]
     header = ["condition", "policy", "scans", "success [95 % CI]", "overshoot",
