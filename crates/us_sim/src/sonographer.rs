@@ -370,8 +370,12 @@ impl Sonographer {
             Search::Sweeping { dir, from, best } => {
                 let best = best.max(visible);
                 let shrunk = visible < best - SEARCH_SHRINK || (best > 0.0 && visible <= 0.0);
-                let too_far = (p - from).norm() >= SEARCH_MAX_M;
-                self.search = if shrunk || too_far {
+                // Along the sweep: a probe that someone else (a policy, under DAgger) moved the
+                // other way has shown the hand the section growing towards the plane.
+                let progress = (p - from).dot(&dir);
+                let too_far = progress >= SEARCH_MAX_M;
+                let went_back = progress <= -SEARCH_MIN_OFFSET_M;
+                self.search = if shrunk || too_far || went_back {
                     Search::Done
                 } else {
                     Search::Sweeping { dir, from, best }

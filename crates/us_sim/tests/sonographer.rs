@@ -334,3 +334,40 @@ fn a_searching_hand_with_no_kidney_in_view_sweeps_faster() {
     };
     assert!((step_plain(0.0) - step_plain(0.2)).abs() < 1e-12);
 }
+
+#[test]
+fn a_sweep_ends_when_the_probe_was_taken_the_other_way() {
+    // Under DAgger the policy moves the probe and the teacher only labels: a teacher still
+    // sweeping +y while the probe went -y (towards the plane, the section growing) would
+    // label "away" at every step. Once the probe has gone SEARCH_MIN_OFFSET_M the other way,
+    // the sweep is over and the label points at the plane.
+    let cfg = SonographerConfig {
+        search_probability: 1.0,
+        ..SonographerConfig::default().without_imperfections()
+    };
+    let t = target();
+    let at = |y: f64| {
+        Isometry3::from_parts(
+            Translation3::from(t.translation.vector + t.rotation * Vector3::new(0.0, y, 0.0)),
+            t.rotation,
+        )
+    };
+    let across =
+        |p: &Isometry3<f64>, a: &Action| Vector3::from(a.dp).dot(&(p.rotation * Vector3::y()));
+    let mut son = Sonographer::new(&cfg, 5);
+    let p0 = at(0.02);
+    let a0 = son.action_for_view(&p0, &t, Some(0.3));
+    assert!(son.is_searching() && across(&p0, &a0) > 0.0);
+    // The policy moved 2 mm towards the plane: the section grew, the hand still sweeps.
+    let p1 = at(0.018);
+    son.action_for_view(&p1, &t, Some(0.4));
+    assert!(son.is_searching());
+    // 4 mm the other way: the sweep is over, and the label goes to the plane (-y here).
+    let p2 = at(0.016 - 1e-4);
+    let a2 = son.action_for_view(&p2, &t, Some(0.5));
+    assert!(!son.is_searching());
+    assert!(
+        across(&p2, &a2) < 0.0,
+        "label {a2:?} does not go to the plane"
+    );
+}
