@@ -2,6 +2,7 @@
 sonographer and MCAP log reader. Arrays are numpy float64 unless noted;
 quaternions are [w, x, y, z] with w >= 0; poses are the probe in `base`."""
 
+from collections.abc import Sequence
 from os import PathLike
 from typing import Any, TypedDict, final
 
@@ -17,6 +18,8 @@ __all__ = [
     "read_log",
     "write_synthetic_log",
     "record_demos",
+    "scan_metrics",
+    "FAILURE_MODES",
 ]
 __version__: str
 
@@ -207,3 +210,21 @@ def record_demos(
     out_path: str | PathLike[str], num_demos: int, config_toml: str | None = None, seed: int = 0
 ) -> str:
     """Records sonographer demonstrations into an MCAP log; returns the path."""
+
+#: Why a failed scan failed, in the order checked (us_sim::metrics::FailureMode).
+FAILURE_MODES: list[str]
+
+def scan_metrics(
+    acceptable: Sequence[bool],
+    q: _ArrayLike,
+    force_n: _ArrayLike,
+    distance_m: _ArrayLike,
+    visible: _ArrayLike,
+    contact: _ArrayLike,
+    start_distance_m: float,
+    start_target_in_probe_m: _ArrayLike,
+    final_distance_m: float,
+    final_angle_rad: float,
+    final_centroid_offset_mm: float,
+) -> dict[str, Any]:
+    """Per-scan metrics of the evaluation (us_sim::metrics, shared with the Rust loop)."""

@@ -53,40 +53,55 @@ def test_paired_bootstrap_brackets_the_mean_difference():
 
 
 def _scan(**kw):
-    n = len(kw.get("distance_trace", [0.02] * 5))
-    s = {
-        "success": False,
-        "first_acceptable_step": None,
+    """A failed 5-step scan, 20 mm from the plane throughout, with ``kw`` replaced."""
+    t = {
+        "acceptable": [False] * 5,
+        "q": [0.3] * 6,
+        "forces": [8.0] * 5,
+        "distance": [0.02] * 5,
+        "visible": [0.8] * 5,
+        "contact": [1.0] * 5,
         "start_distance_m": 0.02,
-        "final_distance_m": kw.get("distance_trace", [0.02] * 5)[-1],
-        "distance_trace": [0.02] * n,
-        "visible_trace": [0.8] * n,
-        "contact_trace": [1.0] * n,
-        "force_trace": [8.0] * n,
+        "start_target_in_probe_m": [0.001, -0.02, 0.0],
     }
-    s.update(kw)
-    return s
+    t.update(kw)
+    n = len(t["acceptable"])
+    for k in ("forces", "distance", "visible", "contact"):
+        if len(t[k]) != n:
+            t[k] = (list(t[k]) * n)[:n] if len(t[k]) == 1 else t[k]
+    final = {"distance_m": t["distance"][-1], "angle_rad": 0.01, "centroid_offset_mm": 1.0}
+    return evaluate.scan_metrics(**t, final_gt=final)
 
 
 def test_each_failure_mode_is_recognised():
-    assert evaluate.failure_mode(_scan(success=True)) is None
-    assert evaluate.failure_mode(_scan(contact_trace=[1.0, 0.3, 1.0])) == "lost_contact"
-    assert evaluate.failure_mode(_scan(first_acceptable_step=3)) == "passed_it"
-    assert evaluate.failure_mode(_scan(distance_trace=[0.02, 0.03, 0.04])) == "drifted_off"
-    wobble = [0.02, 0.01, 0.02, 0.01, 0.02, 0.012]
-    assert evaluate.failure_mode(_scan(distance_trace=wobble)) == "oscillated"
-    assert evaluate.failure_mode(_scan(visible_trace=[0.1] * 5)) == "never_found"
-    assert evaluate.failure_mode(_scan(distance_trace=[0.02, 0.015, 0.012])) == "stopped_short"
+    ok = _scan(acceptable=[False, False, True, True, True])
+    assert ok["success"] and ok["failure"] is None and ok["steps_to_target"] == 3
+    assert _scan(contact=[1.0, 0.3, 1.0, 1.0, 1.0])["failure"] == "lost_contact"
+    assert _scan(acceptable=[False, True, True, False, False])["failure"] == "passed_it"
+    assert _scan(distance=[0.02, 0.03, 0.04, 0.04, 0.04])["failure"] == "drifted_off"
+    wobble = [0.02, 0.01, 0.02, 0.01, 0.02]
+    assert _scan(distance=wobble)["failure"] == "oscillated"
+    assert _scan(visible=[0.1] * 5)["failure"] == "never_found"
+    assert _scan(distance=[0.02, 0.015, 0.012, 0.012, 0.012])["failure"] == "stopped_short"
+    assert set(evaluate.FAILURE_MODES) == {
+        "lost_contact", "passed_it", "drifted_off", "oscillated", "never_found", "stopped_short"
+    }  # fmt: skip
 
 
-def test_reversals_ignore_moves_below_the_step():
-    assert evaluate.reversals([0.0, 0.002, 0.0, 0.002], 0.001) == 2
-    assert evaluate.reversals([0.0, 0.0005, 0.0, 0.0005], 0.001) == 0
+def test_overshoot_is_a_high_q_then_a_low_one():
+    assert _scan(q=[0.1, 0.9, 0.5, 0.1, 0.3, 0.3])["overshoot"]
+    assert not _scan(q=[0.1, 0.5, 0.9, 0.7, 0.9, 0.9])["overshoot"]
+
+
+def test_trace_lengths_must_agree():
+    with pytest.raises(ValueError, match="one per executed step"):
+        _scan(distance=[0.02] * 4)
 
 
 def test_start_direction_names_the_axis_and_side():
-    assert evaluate.start_direction(np.array([0.02, 0.005, 0.0])) == ("along", "+x")
-    assert evaluate.start_direction(np.array([0.001, -0.02, 0.0])) == ("across", "-y")
+    assert _scan(start_target_in_probe_m=[0.02, 0.005, 0.0])["start_side"] == "+x"
+    m = _scan(start_target_in_probe_m=[0.001, -0.02, 0.0])
+    assert (m["start_direction"], m["start_side"]) == ("across", "-y")
 
 
 def test_scan_list_is_the_same_for_every_policy_and_held_out():

@@ -42,7 +42,11 @@ def _episode(phantom: int, success: bool, overshoot: bool, dist: float, q: list[
         "contact_trace": [1.0] * n,
         "force_trace": [8.0] * n,
     }
-    e["failure"] = evaluate.failure_mode(e)
+    e["failure"] = evaluate.scan_metrics(
+        [False] * (n - 1) + [success], q, e["force_trace"], e["distance_trace"],
+        e["visible_trace"], e["contact_trace"], 0.02, [0.0, -0.02, 0.0],
+        {"distance_m": dist, "angle_rad": 0.01, "centroid_offset_mm": 1.0},
+    )["failure"]  # fmt: skip
     return e
 
 

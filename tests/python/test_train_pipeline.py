@@ -239,3 +239,65 @@ def test_the_searching_teacher_first_moves_to_the_probe_plus_y_side():
     # Reset starts a new search: the same first move again.
     sim.reset(list(range(1000, 1000 + n)), list(range(n)))
     np.testing.assert_allclose(np.asarray(sim.teacher_actions()), teacher, atol=1e-12)
+
+
+@pytest.mark.parametrize("memory", [False, True], ids=["single_frame", "memory"])
+def test_the_rust_loop_scans_like_the_python_evaluation(
+    trained, demo_log, sim_config, tmp_path, memory
+):
+    """Issue #15: the same policy on the same held-out scans, once through Python (torch,
+    us_py.VecEnv) and once through the Rust loop (iceoryx2 nodes, tract, lockstep): the same
+    trajectory up to float arithmetic, and the same per-scan outcome."""
+    import os
+    from pathlib import Path
+
+    from us_train.policies.deng import DengConfig
+    from us_train.train import rust_loop
+
+    root_dir = Path(__file__).resolve().parents[2]
+    runtime = Path(os.environ.get("CARGO_TARGET_DIR", root_dir / "target")) / "debug" / "us-runtime"
+    root, _, _ = trained
+    policy = root / "bc" / "best"
+    if memory:  # a stateful policy: its memory crosses the ONNX boundary as state tensors
+        cfg = {**DengConfig.tiny().to_dict(), "history_lag": 2, "history_motion": "direction"}
+        bc.run(
+            bc.BCConfig(
+                data=[demo_log], out=str(tmp_path / "mem"), model=cfg, epochs=2, batch_size=32
+            )
+        )
+        policy = tmp_path / "mem" / "best"
+    export.run(
+        export.ExportConfig(
+            policy_checkpoint=str(policy), quality_checkpoint=str(root / "q" / "best"),
+            out=str(tmp_path / "models"),
+        )
+    )  # fmt: skip
+    ev_cfg = evaluate.EvalConfig(
+        policies={"p": str(policy)}, quality_checkpoint=str(root / "q" / "best"), scans=4,
+        sim_config=sim_config, max_steps=10, num_envs=4, out=str(tmp_path / "eval"),
+    )  # fmt: skip
+    py = evaluate.run(ev_cfg)["policies"]["p"]["episodes"]
+    summary = rust_loop.run(
+        runtime, evaluate.sim_config_toml(ev_cfg), tmp_path / "models", ev_cfg.scan_list(),
+        tmp_path / "rust",
+    )  # fmt: skip
+    rs = rust_loop.episodes(summary)
+    assert [len(e["action_trace"]) for e in rs] == [10] * 4
+    assert all(k == "fresh" for e in rs for k in e["command_kinds"])
+    std = common.load_model(str(policy)).stats().action_std
+    agree = rust_loop.agreement(py, rs, std)
+    # From the same reset both networks see the same observation: the first actions differ
+    # only by torch vs tract arithmetic (measured 2e-7 normalised)...
+    first = max(
+        float(np.abs((np.asarray(p["action_trace"][0]) - r["action_trace"][0]) / std).max())
+        for p, r in zip(py, rs, strict=True)
+    )
+    assert first < 1e-5, first
+    # ...and after that the states differ by ~1e-10 m, which the 8-bit image and the contact
+    # amplify (states within 1e-7 m after 10 steps, measured; actions within ~5e-4).
+    assert agree["max_action_diff_normalised"] < 2e-3, agree
+    assert agree["same_success"] == agree["same_failure"] == agree["same_steps"] == 4, agree
+    # The Rust summary's metrics are the evaluation's own (us_sim::metrics on both sides).
+    for p, r in zip(py, rs, strict=True):
+        assert p["steps_to_target"] == r["steps_to_target"]
+        assert p["final_distance_m"] == pytest.approx(r["final_distance_m"], abs=1e-6)

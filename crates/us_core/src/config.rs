@@ -410,6 +410,29 @@ pub struct PolicyConfig {
     /// Consecutive control steps with an acceptable state (label or q >= 0.5) and
     /// a small executed action after which an episode counts as converged.
     pub converge_steps: u32,
+    /// End an episode once it converged (`false`: every episode runs to
+    /// `sim.max_episode_s`, as the Python evaluation scans).
+    pub stop_when_converged: bool,
+    /// The controller waits for each control period's action however long it takes (an
+    /// evaluation: deterministic) instead of holding after a deadline (deployment).
+    pub lockstep: bool,
+    /// The scans to run, in order (empty: `episodes` scans from the seed stream). Each is
+    /// a phantom seed and the start seed of its sampled start pose, as the Python
+    /// evaluation's `(phantom seed, start seed)`.
+    pub scans: Vec<ScanSpec>,
+    /// Per-scan summary JSON (the evaluation's metrics, `us_sim::metrics`) written here
+    /// after the session (empty: none).
+    pub summary_json: String,
+}
+
+/// One scan of a list: which phantom, and the seed of the sampled start pose.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScanSpec {
+    /// Phantom (patient) seed; held-out phantoms are seeds >= 1000.
+    pub phantom_seed: u64,
+    /// Seed of the start pose drawn from the `[start]` ranges.
+    pub start_seed: u64,
 }
 
 impl Default for PolicyConfig {
@@ -420,6 +443,21 @@ impl Default for PolicyConfig {
             quality_onnx: "models/quality.onnx".into(),
             episodes: 1,
             converge_steps: 4,
+            stop_when_converged: true,
+            lockstep: false,
+            scans: Vec::new(),
+            summary_json: String::new(),
+        }
+    }
+}
+
+impl PolicyConfig {
+    /// Episodes the session runs: one per listed scan, else `episodes`.
+    pub fn episode_count(&self) -> u32 {
+        if self.scans.is_empty() {
+            self.episodes
+        } else {
+            u32::try_from(self.scans.len()).unwrap_or(u32::MAX)
         }
     }
 }
@@ -709,6 +747,12 @@ impl Config {
         let po = &self.policy;
         check_one_of("policy.kind", &po.kind, &["sonographer", "onnx"])?;
         check_range("policy.episodes", po.episodes as f64, 1.0, 100_000.0)?;
+        check_range(
+            "policy.scans (count)",
+            po.scans.len() as f64,
+            0.0,
+            100_000.0,
+        )?;
         check_range(
             "policy.converge_steps",
             po.converge_steps as f64,

@@ -213,7 +213,7 @@ fn truth_dict<'py>(py: Python<'py>, env: &Env) -> PyResult<Bound<'py, PyDict>> {
     d.set_item("contact_fraction", env.contact_state().contact_fraction)?;
     d.set_item(
         "target_in_probe_m",
-        PyArray1::from_slice(py, &target_in_probe_m(env)),
+        PyArray1::from_slice(py, &env.target_in_probe_m()),
     )?;
     Ok(d)
 }
@@ -238,15 +238,6 @@ fn pose_in_base(
         nalgebra::Translation3::new(p[0], p[1], p[2]),
         q,
     ))
-}
-
-/// Where the standard-plane position lies in the probe frame now, m: +x along the
-/// array (image columns), +y across the image plane, +z along the beam.
-pub fn target_in_probe_m(env: &Env) -> [f64; 3] {
-    // A point, not a vector: the probe's translation applies too.
-    let t = nalgebra::Point3::from(env.standard_plane_in_base().translation.vector);
-    let t = env.probe_in_base().inverse_transform_point(&t);
-    [t.x, t.y, t.z]
 }
 
 /// Position (3,) and orientation (4,) `[w,x,y,z]` of an isometry.
@@ -692,7 +683,11 @@ impl PyVecEnv {
             "kidney_visible_fraction",
             col(&|e| e.errors().kidney_visible_fraction),
         )?;
-        let targets: Vec<f64> = self.envs.iter().flat_map(target_in_probe_m).collect();
+        let targets: Vec<f64> = self
+            .envs
+            .iter()
+            .flat_map(|e| e.target_in_probe_m())
+            .collect();
         d.set_item(
             "target_in_probe_m",
             Array2::from_shape_vec((self.envs.len(), 3), targets)

@@ -11,6 +11,7 @@
 //!   noise-free sonographer action for any state.
 //! - [`log`]: `read_log` (episodes as numpy arrays, no per-sample objects),
 //!   `write_synthetic_log`, `record_demos`.
+//! - [`metrics`]: `scan_metrics`, the evaluation's per-scan metrics (one definition, Rust's).
 //! - [`convert`], [`errors`]: array checks and the Rust-error-to-exception map.
 
 use pyo3::prelude::*;
@@ -19,6 +20,7 @@ pub mod convert;
 pub mod env;
 pub mod errors;
 pub mod log;
+pub mod metrics;
 pub mod robot;
 
 /// Robotic-ultrasound simulator, UR5e robot model, sonographer and MCAP log
@@ -33,5 +35,12 @@ fn us_py(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(log::read_log, m)?)?;
     m.add_function(wrap_pyfunction!(log::write_synthetic_log, m)?)?;
     m.add_function(wrap_pyfunction!(log::record_demos, m)?)?;
+    m.add_function(wrap_pyfunction!(metrics::scan_metrics, m)?)?;
+    m.add(
+        "FAILURE_MODES",
+        us_sim::metrics::FailureMode::ALL
+            .map(|f| f.as_str())
+            .to_vec(),
+    )?;
     Ok(())
 }

@@ -15,6 +15,9 @@ pub struct Cli {
     /// Run configuration (TOML); see configs/sim.toml.
     #[arg(long, global = true, value_name = "FILE")]
     pub config: Option<PathBuf>,
+    /// Write the session's per-scan summary JSON here (overrides `policy.summary_json`).
+    #[arg(long, value_name = "FILE")]
+    pub summary: Option<PathBuf>,
     /// What to do; with none, run the session the config describes.
     #[command(subcommand)]
     pub command: Option<Command>,
@@ -74,6 +77,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Some(Command::Render(args)) => commands::render::run(&args, cli.config.as_deref()),
         Some(Command::LogSelftest(args)) => commands::log_selftest::run(&args),
         Some(Command::Node(args)) => commands::node::run(&args, cli.config.as_deref()),
-        None => commands::session::run(cli.config.as_deref()),
+        None => commands::session::run(cli.config.as_deref(), cli.summary.as_deref()),
     }
 }

@@ -659,6 +659,15 @@ impl Env {
         world_to_base(&self.standard_plane_in_world())
     }
 
+    /// Where the standard-plane position lies in the probe frame now, m: +x along the
+    /// array (image columns), +y across the image plane, +z along the beam.
+    pub fn target_in_probe_m(&self) -> [f64; 3] {
+        // A point, not a vector: the probe's translation applies too.
+        let t = nalgebra::Point3::from(self.standard_plane_in_base().translation.vector);
+        let t = self.probe_in_base().inverse_transform_point(&t);
+        [t.x, t.y, t.z]
+    }
+
     /// Ground-truth errors of the current pose.
     pub fn errors(&self) -> Errors {
         self.errors

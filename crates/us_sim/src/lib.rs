@@ -7,6 +7,7 @@
 pub mod contact;
 pub mod env;
 pub mod ground_truth;
+pub mod metrics;
 pub mod phantom;
 pub mod scene;
 pub mod soak;

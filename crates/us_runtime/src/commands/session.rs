@@ -259,8 +259,20 @@ pub fn summary(r: &SessionReport) -> String {
     s
 }
 
-/// Loads and validates the config, runs its session and prints the summary.
-pub fn run(config: Option<&Path>) -> anyhow::Result<()> {
+/// Writes `report` as JSON to `path` (the per-scan summary the Python side reads).
+pub fn write_summary(report: &SessionReport, path: &Path) -> anyhow::Result<()> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("creating the summary's directory {}", dir.display()))?;
+    }
+    let text = serde_json::to_string_pretty(report).context("serialising the session summary")?;
+    std::fs::write(path, text + "\n")
+        .with_context(|| format!("writing the session summary {}", path.display()))
+}
+
+/// Loads and validates the config, runs its session, prints the summary and writes the
+/// summary JSON (`summary`, else `policy.summary_json` unless empty).
+pub fn run(config: Option<&Path>, summary_json: Option<&Path>) -> anyhow::Result<()> {
     let path = config.context("no --config given: pass --config configs/sim.toml")?;
     let cfg = Config::from_file(path)?;
     let source = source_for(&cfg)?;
@@ -268,5 +280,12 @@ pub fn run(config: Option<&Path>) -> anyhow::Result<()> {
     let log_path = session_log_path(&cfg, &ipc.prefix);
     let report = run_session(&cfg, &ipc, &log_path, source)?;
     print!("{}", summary(&report));
+    let json = summary_json.map(Path::to_path_buf).or_else(|| {
+        (!cfg.policy.summary_json.is_empty()).then(|| cfg.policy.summary_json.clone().into())
+    });
+    if let Some(json) = json {
+        write_summary(&report, &json)?;
+        println!("  summary: {}", json.display());
+    }
     Ok(())
 }

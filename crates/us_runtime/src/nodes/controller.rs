@@ -1,8 +1,8 @@
 //! The controller node: the action gate between the policy and the sim.
 //!
 //! Per control tick it waits (wall time) one control period plus
-//! [`DEADLINE_MARGIN`] for the policy's action that
-//! answers this tick's observation, validates it and commands the sim.
+//! [`DEADLINE_MARGIN`] (in `policy.lockstep`: as long as a peer may take) for the policy's
+//! action that answers this tick's observation, validates it and commands the sim.
 //! Nothing the policy sends reaches the arm unchecked: a non-finite action
 //! is rejected and counted, a late one is replaced; in both cases the probe
 //! holds (zero action), or backs off along the beam when the measured force
@@ -142,7 +142,13 @@ impl ControllerNode {
     pub fn new(cfg: &Config, ipc: &IpcConfig) -> anyhow::Result<Self> {
         let role = RoleLock::acquire(ipc, NodeKind::Controller)?;
         let node = IpcNode::open(ipc, "us_controller")?;
-        let deadline = Duration::from_secs_f64((1.0 + DEADLINE_MARGIN) / cfg.sim.control_rate_hz);
+        // In lockstep (an evaluation) the loop waits for the policy, however slow: a run is
+        // then the same on any machine; in real time a late answer is replaced by a hold.
+        let deadline = if cfg.policy.lockstep {
+            PEER_TIMEOUT
+        } else {
+            Duration::from_secs_f64((1.0 + DEADLINE_MARGIN) / cfg.sim.control_rate_hz)
+        };
         Ok(Self {
             gate: ActionGate::new(&cfg.controller),
             deadline,

@@ -106,6 +106,16 @@ impl CommandKind {
             _ => anyhow::bail!("command kind {v} is unknown: expected 0..=3"),
         })
     }
+
+    /// Its name in summaries.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Fresh => "fresh",
+            Self::HoldLate => "hold_late",
+            Self::HoldRejected => "hold_rejected",
+            Self::Retract => "retract",
+        }
+    }
 }
 
 /// The gated action the sim executes over control period `period`.

@@ -15,6 +15,7 @@ use us_core::controller::{ActionStatus, ControllerCounters, Joints};
 use us_core::{quat, Action, Pose, Wrench};
 use us_sim::env::{Env, EnvError, SampleRecord, StartPose};
 use us_sim::ground_truth::Errors;
+use us_sim::metrics::{scan_metrics, ScanTrace};
 
 use super::{
     sample_period_ns, CommandMsg, EpisodeEvent, EpisodeMsg, NodeKind, Outcome, RoleLock,
@@ -31,6 +32,74 @@ use crate::ipc::{
 /// other ports exist by then).
 pub const PEERS: usize = 3;
 
+/// The evaluation's view of one scan: its metrics (`us_sim::metrics`, the definition Python's
+/// evaluation uses too), the per-step traces they came from, and every commanded action.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct ScanSummary {
+    /// An acceptable state was reached and held to the end of the scan.
+    pub success: bool,
+    /// q rose above 0.8 and later fell below 0.2.
+    pub overshoot: bool,
+    /// First step (1-based) of the final, held run of acceptable states.
+    pub steps_to_target: Option<usize>,
+    /// First step (1-based) with an acceptable state.
+    pub first_acceptable_step: Option<usize>,
+    /// Final centroid offset, mm.
+    pub final_centroid_offset_mm: f64,
+    /// Why it failed (`null`: it succeeded).
+    pub failure: Option<&'static str>,
+    /// `along` or `across` the image plane: where the target lay at the start.
+    pub start_direction: &'static str,
+    /// `+x`, `-x`, `+y` or `-y`.
+    pub start_side: &'static str,
+    /// Distance from the standard plane at the start, m.
+    pub start_distance_m: f64,
+    /// The standard position in the probe frame at the start, m.
+    pub start_target_in_probe_m: [f64; 3],
+    /// Per step: the action the controller commanded (the policy's own when fresh).
+    pub actions: Vec<[f64; 7]>,
+    /// Per step: the command's kind (`fresh`, `hold_late`, `hold_rejected`, `retract`).
+    pub command_kinds: Vec<&'static str>,
+    /// Per step: the ground-truth label after it.
+    pub acceptable_trace: Vec<bool>,
+    /// q of every observation the policy acted on (empty without a quality network).
+    pub q_trace: Vec<f64>,
+    /// Per step: largest true normal force, N.
+    pub force_trace: Vec<f64>,
+    /// Per step: distance from the standard plane after it, m.
+    pub distance_trace: Vec<f64>,
+    /// Per step: the kidney's section in the image after it (fraction of the standard plane's).
+    pub visible_trace: Vec<f64>,
+    /// Per step: fraction of the probe face in contact after it.
+    pub contact_trace: Vec<f64>,
+}
+
+impl ScanSummary {
+    fn new(trace: &ScanTrace, actions: Vec<[f64; 7]>, kinds: Vec<&'static str>) -> Self {
+        let m = scan_metrics(trace);
+        Self {
+            success: m.success,
+            overshoot: m.overshoot,
+            steps_to_target: m.steps_to_target,
+            first_acceptable_step: m.first_acceptable_step,
+            final_centroid_offset_mm: m.final_centroid_offset_mm,
+            failure: m.failure.map(|f| f.as_str()),
+            start_direction: m.start_direction,
+            start_side: m.start_side,
+            start_distance_m: trace.start_distance_m,
+            start_target_in_probe_m: trace.start_target_in_probe_m,
+            actions,
+            command_kinds: kinds,
+            acceptable_trace: trace.acceptable.clone(),
+            q_trace: trace.q.clone(),
+            force_trace: trace.force_n.clone(),
+            distance_trace: trace.distance_m.clone(),
+            visible_trace: trace.visible.clone(),
+            contact_trace: trace.contact.clone(),
+        }
+    }
+}
+
 /// How one episode went, as the sim saw it.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct EpisodeReport {
@@ -38,6 +107,8 @@ pub struct EpisodeReport {
     pub index: u32,
     /// Phantom seed.
     pub phantom_seed: u64,
+    /// Seed of the sampled start pose.
+    pub start_seed: u64,
     /// `converged` or `timeout`.
     pub outcome: String,
     /// Control steps executed.
@@ -54,6 +125,8 @@ pub struct EpisodeReport {
     pub peak_force_n: f64,
     /// Servo ticks during which the hard force limit overrode the controller.
     pub force_limit_ticks: u64,
+    /// The evaluation's metrics and traces of this scan.
+    pub scan: ScanSummary,
 }
 
 /// What the sim did over the session.
@@ -204,6 +277,10 @@ impl Outputs {
 struct Episode {
     index: u32,
     phantom_seed: u64,
+    start_seed: u64,
+    trace: ScanTrace,
+    actions: Vec<[f64; 7]>,
+    kinds: Vec<&'static str>,
     start_position: [f64; 3],
     start_orientation: [f64; 4],
     offset_ns: u64,
@@ -315,8 +392,7 @@ impl SimNode {
 
     /// Starts episode `index`: reset, announce, publish the first sample and ask for an action.
     pub fn begin_episode(&mut self, index: u32) -> anyhow::Result<()> {
-        let (phantom_seed, start_seed, _) =
-            us_log::record::demo_seeds(&self.cfg, self.cfg.sim.seed, index);
+        let (phantom_seed, start_seed) = self.scan_seeds(index);
         let obs = self
             .env
             .reset(phantom_seed, StartPose::Sampled { seed: start_seed })
@@ -344,9 +420,19 @@ impl SimNode {
             .out
             .publish_sensors(&data, [0.0; 6], offset_ns, |buf| env.render_into(buf))?;
         self.out.publish_meta(&data, seq, facts)?;
+        let errors = self.env.errors();
+        let trace = ScanTrace {
+            start_distance_m: errors.distance_m,
+            start_target_in_probe_m: self.env.target_in_probe_m(),
+            ..ScanTrace::default()
+        };
         self.episode = Some(Episode {
             index,
             phantom_seed,
+            start_seed,
+            trace,
+            actions: Vec::new(),
+            kinds: Vec::new(),
             start_position: obs.position,
             start_orientation: obs.orientation,
             offset_ns,
@@ -359,6 +445,18 @@ impl SimNode {
         });
         self.latest_q = None;
         self.publish_tick()
+    }
+
+    /// The phantom and start seed of episode `index`: the listed scan, else the seed stream
+    /// the recorder uses.
+    pub fn scan_seeds(&self, index: u32) -> (u64, u64) {
+        match self.cfg.policy.scans.get(index as usize) {
+            Some(s) => (s.phantom_seed, s.start_seed),
+            None => {
+                let (p, s, _) = us_log::record::demo_seeds(&self.cfg, self.cfg.sim.seed, index);
+                (p, s)
+            }
+        }
     }
 
     fn publish_episode(&mut self, msg: EpisodeMsg) -> anyhow::Result<()> {
@@ -472,6 +570,19 @@ impl SimNode {
         while let Some(q) = self.quality.receive()? {
             self.latest_q = Some((q.time_ns, q.quality));
         }
+        // The q of the observation this step acted on (published before its action).
+        if let Some((_, q)) = self.latest_q.filter(|(t, _)| *t == cmd.time_ns) {
+            ep.trace.q.push(q);
+        }
+        ep.actions.push(cmd.action);
+        ep.kinds.push(kind.as_str());
+        ep.trace.acceptable.push(r.acceptable);
+        ep.trace.force_n.push(r.max_normal_force_n);
+        ep.trace.distance_m.push(r.errors.distance_m);
+        ep.trace.visible.push(r.errors.kidney_visible_fraction);
+        ep.trace
+            .contact
+            .push(self.env.contact_state().contact_fraction);
         let q_ok = self
             .latest_q
             .is_some_and(|(t, q)| t == cmd.time_ns && q >= QUALITY_ACCEPTABLE);
@@ -483,18 +594,28 @@ impl SimNode {
         } else {
             0
         };
-        let outcome = if ep.settled >= self.cfg.policy.converge_steps {
+        let converged = ep.settled >= self.cfg.policy.converge_steps;
+        let outcome = if converged && (self.cfg.policy.stop_when_converged || r.done) {
             Outcome::Converged
         } else if r.done {
             Outcome::Timeout
         } else {
             return self.publish_tick().map(|()| None);
         };
-        let ep = self.episode.take().expect("checked above");
+        let mut ep = self.episode.take().expect("checked above");
         let counters = *self.env.controller().counters();
+        ep.trace.final_distance_m = r.errors.distance_m;
+        ep.trace.final_angle_rad = r.errors.angle_rad;
+        ep.trace.final_centroid_offset_mm = r.errors.centroid_offset_mm();
+        let scan = ScanSummary::new(
+            &ep.trace,
+            std::mem::take(&mut ep.actions),
+            std::mem::take(&mut ep.kinds),
+        );
         let report = EpisodeReport {
             index: ep.index,
             phantom_seed: ep.phantom_seed,
+            start_seed: ep.start_seed,
             outcome: outcome.as_str().into(),
             steps: ep.steps,
             samples: ep.samples,
@@ -503,6 +624,7 @@ impl SimNode {
             final_angle_rad: r.errors.angle_rad,
             peak_force_n: ep.peak_force_n,
             force_limit_ticks: counters.force_limit_ticks,
+            scan,
         };
         self.publish_episode(EpisodeMsg {
             event: EpisodeEvent::End as u64,
@@ -534,13 +656,14 @@ impl SimNode {
         })
     }
 
-    /// Runs `policy.episodes` episodes in lockstep with the controller, then ends the session.
+    /// Runs the session's episodes (`policy.scans`, or `policy.episodes` of the seed stream)
+    /// in lockstep with the controller, then ends the session.
     pub fn run(mut self, stop: &StopFlag, peers: usize) -> anyhow::Result<SimReport> {
         self.wait_for_peers(peers, stop)?;
         let started = Instant::now();
         let mut sim_s = 0.0;
         let result = (|| -> anyhow::Result<()> {
-            for k in 0..self.cfg.policy.episodes {
+            for k in 0..self.cfg.policy.episode_count() {
                 self.begin_episode(k)?;
                 loop {
                     let cmd = self.wait_command(stop)?;

@@ -224,6 +224,8 @@ def run(cfg: DaggerConfig) -> dict[str, Any]:
             f"{entry['direction_cosine']:.2f}, loss {entry['final_train_loss']:.4f}"
         )
         common.save_model(out / "last", policy, {**run_meta, "round": r + 1})
+        # Every round's policy, so success over rounds can be evaluated afterwards.
+        common.save_model(out / "rounds" / f"{r + 1:02d}", policy, {**run_meta, "round": r + 1})
         common.write_json(out / "rounds.json", log)
     common.save_model(out / "final", policy, {**run_meta, "round": cfg.rounds})
     results = {"rounds": log}

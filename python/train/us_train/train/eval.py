@@ -6,7 +6,7 @@ phantoms ``phantom_seed_start, ...`` with ``starts_per_phantom`` start poses eac
 explicit ``phantom_seeds``), for ``max_steps`` control steps. The scans run in batches of
 ``num_envs`` on ``us_py.VecEnv`` (Rust threads), with batched network inference.
 
-Per scan (``scan_metrics`` and ``failure_mode``):
+Per scan (``scan_metrics``: us_sim::metrics through us_py, the code the Rust loop's summary runs):
     success        an acceptable state was reached and held to the end of the scan
     overshoot      q rose above 0.8 and later fell below 0.2 (the reference's failure mode)
     steps_to_target  first step of the final, held run of acceptable states (None: never)
@@ -37,40 +37,20 @@ from typing import Any
 
 import numpy as np
 import torch
+import us_py
 from tqdm import tqdm
 
 from us_train import common, stats
 from us_train.rollout import PolicyRunner, quality_of
 
-#: Confidence thresholds of the overshoot criterion.
-Q_HIGH = 0.8
-Q_LOW = 0.2
 SONOGRAPHER = "sonographer"
 SEARCHING = "searching"
 #: Policies named by what drives them rather than by a checkpoint.
 TEACHERS = (SONOGRAPHER, SEARCHING)
 #: First held-out phantom seed (seeds below are training phantoms).
 HELD_OUT_START = 1000
-#: Normal force and face fraction below which the probe has lost contact (us_sim's
-#: CONTACT_OK_FORCE_N / CONTACT_OK_FRACTION: below them no label can be acceptable).
-CONTACT_FORCE_N = 1.0
-CONTACT_FRACTION = 0.5
-#: A failed scan "drifted off" when it ended this much further from the plane than it started.
-DRIFT_M = 0.002
-#: Reversals of the distance trace (each of at least this size) that make a scan "oscillate".
-OSCILLATION_STEP_M = 0.001
-OSCILLATION_REVERSALS = 3
-#: Kidney section below this fraction of the standard plane's area: not found.
-FOUND_FRACTION = 0.5
-#: Why a failed scan failed, checked in this order (the first that applies).
-FAILURE_MODES = (
-    "lost_contact",  # force or face contact fell below what an image needs
-    "passed_it",  # reached an acceptable plane, then left it (overshoot)
-    "drifted_off",  # ended further from the plane than it started
-    "oscillated",  # went back and forth around the plane without settling on it
-    "never_found",  # the kidney's section never reached half its standard-plane area
-    "stopped_short",  # came closer but stopped before an acceptable plane
-)
+#: Why a failed scan failed, checked in this order (us_sim::metrics::FailureMode).
+FAILURE_MODES = tuple(us_py.FAILURE_MODES)
 
 
 @dataclass
@@ -161,73 +141,33 @@ def sim_config_toml(cfg: EvalConfig) -> str:
 
 
 def scan_metrics(
-    acceptable: list[bool], q: list[float], forces: list[float], final_gt: dict[str, Any]
+    acceptable: list[bool],
+    q: list[float],
+    forces: list[float],
+    distance: list[float],
+    visible: list[float],
+    contact: list[float],
+    start_distance_m: float,
+    start_target_in_probe_m: Any,
+    final_gt: dict[str, Any],
 ) -> dict[str, Any]:
-    """Success, overshoot, steps to target, final errors and peak force of one scan."""
-    held_from = None
-    for i in range(len(acceptable) - 1, -1, -1):
-        if not acceptable[i]:
-            break
-        held_from = i
-    overshoot = False
-    seen_high = False
-    for v in q:
-        seen_high = seen_high or v > Q_HIGH
-        if seen_high and v < Q_LOW:
-            overshoot = True
-            break
-    return {
-        "success": held_from is not None,
-        "overshoot": overshoot,
-        "steps_to_target": None if held_from is None else held_from + 1,
-        "first_acceptable_step": next((i + 1 for i, a in enumerate(acceptable) if a), None),
-        "final_distance_m": float(final_gt["distance_m"]),
-        "final_angle_rad": float(final_gt["angle_rad"]),
-        "final_centroid_offset_mm": float(final_gt["centroid_offset_mm"]),
-        "peak_force_n": float(max(forces)) if forces else 0.0,
-        "steps": len(acceptable),
-    }
-
-
-def reversals(trace: list[float], step: float) -> int:
-    """Direction changes of ``trace``, counting only moves of at least ``step`` (hysteresis)."""
-    count, anchor, direction = 0, trace[0] if trace else 0.0, 0
-    for v in trace[1:]:
-        d = v - anchor
-        if abs(d) < step:
-            continue
-        sign = 1 if d > 0 else -1
-        if direction and sign != direction:
-            count += 1
-        direction, anchor = sign, v
-    return count
-
-
-def failure_mode(scan: dict[str, Any]) -> str | None:
-    """Why a scan failed (one of ``FAILURE_MODES``); None when it succeeded."""
-    if scan["success"]:
-        return None
-    if min(scan["contact_trace"]) < CONTACT_FRACTION or min(scan["force_trace"]) < CONTACT_FORCE_N:
-        return "lost_contact"
-    if scan["first_acceptable_step"] is not None:
-        return "passed_it"
-    dist = scan["distance_trace"]
-    if scan["final_distance_m"] > scan["start_distance_m"] + DRIFT_M:
-        return "drifted_off"
-    if reversals(dist, OSCILLATION_STEP_M) >= OSCILLATION_REVERSALS:
-        return "oscillated"
-    if max(scan["visible_trace"]) < FOUND_FRACTION:
-        return "never_found"
-    return "stopped_short"
-
-
-def start_direction(target_in_probe: np.ndarray) -> tuple[str, str]:
-    """("along" | "across", side) of where the target lay at the start: along the array
-    (probe x, visible in the image) or across the image plane (probe y, not visible)."""
-    x, y = float(target_in_probe[0]), float(target_in_probe[1])
-    if abs(x) >= abs(y):
-        return "along", "+x" if x >= 0 else "-x"
-    return "across", "+y" if y >= 0 else "-y"
+    """Success, overshoot, steps to target, final errors, peak force, failure mode and start
+    direction of one scan: ``us_sim::metrics`` through ``us_py.scan_metrics``, the one
+    definition the Rust loop's summary uses too. Per-step traces hold the state after each
+    executed step; ``q`` one value per observation the policy saw."""
+    return us_py.scan_metrics(
+        acceptable=[bool(a) for a in acceptable],
+        q=np.asarray(q, np.float64),
+        force_n=np.asarray(forces, np.float64),
+        distance_m=np.asarray(distance, np.float64),
+        visible=np.asarray(visible, np.float64),
+        contact=np.asarray(contact, np.float64),
+        start_distance_m=float(start_distance_m),
+        start_target_in_probe_m=np.asarray(start_target_in_probe_m, np.float64),
+        final_distance_m=float(final_gt["distance_m"]),
+        final_angle_rad=float(final_gt["angle_rad"]),
+        final_centroid_offset_mm=float(final_gt["centroid_offset_mm"]),
+    )
 
 
 @torch.no_grad()
@@ -243,7 +183,7 @@ def rollout_batch(
     start_target = np.asarray(gt["target_in_probe_m"], np.float64)
     traces: dict[str, list[list[Any]]] = {
         k: [[] for _ in range(n)]
-        for k in ("acceptable", "force", "distance", "visible", "contact", "q")
+        for k in ("acceptable", "force", "distance", "visible", "contact", "q", "action")
     }
     runner = None if policy is None else PolicyRunner(policy)
     q0 = np.atleast_1d(quality_of(quality, obs))
@@ -257,6 +197,8 @@ def rollout_batch(
             a = np.asarray(acts, np.float64)
         else:
             a = np.atleast_2d(runner.act(obs))
+        for j in range(n):
+            traces["action"][j].append(a[j].tolist())
         obs, info = sim.step(a)
         gt = sim.ground_truth()
         q = np.atleast_1d(quality_of(quality, obs))
@@ -272,27 +214,30 @@ def rollout_batch(
     final = sim.ground_truth()
     out = []
     for j, (phantom, start) in enumerate(scans):
+        steps = len(traces["acceptable"][j])
         m = scan_metrics(
             traces["acceptable"][j],
-            traces["q"][j],
+            traces["q"][j][:steps],  # the observations acted on, as the Rust loop counts them
             traces["force"][j],
+            traces["distance"][j],
+            traces["visible"][j],
+            traces["contact"][j],
+            start_dist[j],
+            start_target[j],
             {k: final[k][j] for k in ("distance_m", "angle_rad", "centroid_offset_mm")},
         )
-        direction, side = start_direction(start_target[j])
         m.update(
             phantom_seed=phantom,
             start_seed=start,
             start_distance_m=float(start_dist[j]),
             start_target_in_probe_m=start_target[j].tolist(),
-            start_direction=direction,
-            start_side=side,
             q_trace=traces["q"][j],
             distance_trace=traces["distance"][j],
             visible_trace=traces["visible"][j],
             contact_trace=traces["contact"][j],
             force_trace=traces["force"][j],
+            action_trace=traces["action"][j],
         )
-        m["failure"] = failure_mode(m)
         out.append(m)
     return out
 
@@ -349,8 +294,6 @@ def compare(a: list[dict[str, Any]], b: list[dict[str, Any]]) -> dict[str, Any]:
 
 def run(cfg: EvalConfig) -> dict[str, Any]:
     """Evaluates every policy on the same held-out scans; writes eval.json and the plot."""
-    import us_py
-
     from us_train import plots
     from us_train.data.video import Mp4Writer
 

@@ -1,0 +1,132 @@
+"""The Rust closed loop (``us-runtime``: iceoryx2 nodes, tract) on a list of scans, read back
+as the evaluation's episodes, and its agreement with the Python evaluation of the same policy.
+
+``run`` writes a session config (the evaluation's sim config, the exported networks, the scans,
+``lockstep = true`` so the run does not depend on the machine's speed, and
+``stop_when_converged = false`` so every scan runs to the sim's episode limit as Python's
+do), runs ``us-runtime --config ... --summary ...`` and returns its summary JSON. The per-scan
+metrics in it come from ``us_sim::metrics``, the code ``us_train.train.eval`` calls through
+``us_py.scan_metrics``: one definition, two loops.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from us_train import common
+
+#: Keys of a Rust scan summary copied into the evaluation's episode form as they are.
+SCAN_KEYS = (
+    "success", "overshoot", "steps_to_target", "first_acceptable_step",
+    "final_centroid_offset_mm", "failure", "start_direction", "start_side", "start_distance_m",
+    "start_target_in_probe_m", "q_trace", "force_trace", "distance_trace", "visible_trace",
+    "contact_trace",
+)  # fmt: skip
+
+
+def session_config(
+    sim_toml: str, models: str | Path, scans: list[tuple[int, int]], summary: str | Path,
+    logs: str | Path, quality: bool = True,
+) -> str:  # fmt: skip
+    """The runtime's config: ``sim_toml`` with the ``[policy]`` and ``[logging]`` of the run."""
+    data = common.tomllib.loads(sim_toml) if sim_toml else {}
+    models = Path(models)
+    data["policy"] = {
+        "kind": "onnx",
+        "policy_onnx": str(models / "policy.onnx"),
+        "quality_onnx": str(models / "quality.onnx") if quality else "",
+        "lockstep": True,
+        "stop_when_converged": False,
+        "scans": [{"phantom_seed": int(p), "start_seed": int(s)} for p, s in scans],
+        "summary_json": str(summary),
+    }
+    data["logging"] = {**data.get("logging", {}), "dir": str(logs)}
+    return common.to_toml(data)
+
+
+def run(
+    us_runtime: str | Path, sim_toml: str, models: str | Path, scans: list[tuple[int, int]],
+    out: str | Path, quality: bool = True,
+) -> dict[str, Any]:  # fmt: skip
+    """Runs the Rust loop on ``scans``; its summary JSON (also written to ``out``)."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    summary = out / "summary.json"
+    summary.unlink(missing_ok=True)
+    cfg = out / "session.toml"
+    cfg.write_text(session_config(sim_toml, models, scans, summary, out / "logs", quality))
+    p = subprocess.run(
+        [str(us_runtime), "--config", str(cfg)], capture_output=True, text=True, check=False
+    )
+    (out / "session.log").write_text(p.stdout + p.stderr)
+    if p.returncode != 0 or not summary.exists():
+        raise RuntimeError(
+            f"us-runtime --config {cfg} exited {p.returncode}: {p.stderr.strip()[-600:]}"
+        )
+    return json.loads(summary.read_text())
+
+
+def episodes(summary: dict[str, Any]) -> list[dict[str, Any]]:
+    """The Rust summary's scans in the evaluation's episode form (``eval.summarize`` and
+    ``eval.compare`` take them), with ``action_trace`` the commanded action per step."""
+    out = []
+    for e in summary["sim"]["episodes"]:
+        s = e["scan"]
+        ep = {k: s[k] for k in SCAN_KEYS}
+        ep.update(
+            phantom_seed=e["phantom_seed"],
+            start_seed=e["start_seed"],
+            final_distance_m=e["final_distance_m"],
+            final_angle_rad=e["final_angle_rad"],
+            peak_force_n=e["peak_force_n"],
+            steps=e["steps"],
+            action_trace=s["actions"],
+            command_kinds=s["command_kinds"],
+        )
+        if not ep["q_trace"]:
+            ep["q_trace"] = [float("nan")]
+        out.append(ep)
+    return out
+
+
+def agreement(
+    python: list[dict[str, Any]], rust: list[dict[str, Any]], action_std: list[float]
+) -> dict[str, Any]:
+    """How closely the two loops agree on the same scans: the largest per-step action
+    difference in normalised units (divided by the policy's action std), per scan and over
+    all, and whether each scan's outcome (success, failure mode) is the same."""
+    std = np.asarray(action_std, np.float64)
+    keys = [(e["phantom_seed"], e["start_seed"]) for e in python]
+    if keys != [(e["phantom_seed"], e["start_seed"]) for e in rust]:
+        raise ValueError("agreement: the two loops did not run the same scans in the same order")
+    per_scan = []
+    for p, r in zip(python, rust, strict=True):
+        a, b = np.asarray(p["action_trace"], np.float64), np.asarray(r["action_trace"], np.float64)
+        n = min(len(a), len(b))
+        diff = float(np.abs((a[:n] - b[:n]) / std).max()) if n else 0.0
+        per_scan.append(
+            {
+                "phantom_seed": p["phantom_seed"],
+                "start_seed": p["start_seed"],
+                "steps": [len(a), len(b)],
+                "max_action_diff_normalised": diff,
+                "same_success": bool(p["success"]) == bool(r["success"]),
+                "same_failure": p.get("failure") == r.get("failure"),
+                "final_distance_diff_m": abs(p["final_distance_m"] - r["final_distance_m"]),
+            }
+        )
+    return {
+        "scans": len(per_scan),
+        "max_action_diff_normalised": max(
+            (s["max_action_diff_normalised"] for s in per_scan), default=0.0
+        ),
+        "same_success": sum(s["same_success"] for s in per_scan),
+        "same_failure": sum(s["same_failure"] for s in per_scan),
+        "same_steps": sum(s["steps"][0] == s["steps"][1] for s in per_scan),
+        "per_scan": per_scan,
+    }
