@@ -11,11 +11,6 @@ from us_train import demo, report
 from us_train.data.video import Mp4Writer
 from us_train.train import eval as evaluate
 
-try:
-    import tomllib
-except ModuleNotFoundError:  # Python 3.10
-    import tomli as tomllib
-
 ROOT = Path(__file__).resolve().parents[2]
 
 
@@ -243,59 +238,28 @@ def test_demo_config_errors_name_the_problem(tmp_path):
         demo.load_scale(p)
 
 
-def test_rust_session_config_is_a_held_out_onnx_session(tmp_path):
-    """The Rust run's config keeps the sim, scans held-out phantoms, and uses the exports."""
-    sim = ROOT / "configs" / "demo" / "sim_breathing.toml"
-    text = demo.rust_session_config(
-        str(sim), tmp_path / "models", tmp_path / "logs", {"phantom_seed": 1003, "episodes": 2}
-    )
-    cfg = tomllib.loads(text)
-    assert cfg["policy"]["kind"] == "onnx"
-    assert cfg["policy"]["policy_onnx"].endswith("policy.onnx")
-    assert cfg["phantom"] == {
-        "seed": 1003,
-        "breathing_amplitude_m": 0.01,
-        "breathing_period_s": 4.0,
-    }
-    with pytest.raises(ValueError, match="held-out"):
-        demo.rust_session_config(str(sim), tmp_path, tmp_path, {"phantom_seed": 5, "episodes": 1})
-
-
-SESSION_STDOUT = """session us/run1-2: 2 episode(s), 36.0 s sim in 9.0 s wall (rtf 4.0)
-  ep  phantom  outcome     steps  samples  dist mm  angle deg  peak N  limit ticks
-   0     1000  reached        12       60      1.5       0.80     8.3            0
-   1     1001  timeout        60      300     21.0      12.50     9.1            0
-  commands: 72 fresh, 0 held (late), 0 held (rejected NaN/inf), 0 retract
-"""
-
-
-def test_report_rust_closed_loop_from_log_and_summary(tmp_path):
-    """A Rust run that worked: outcomes from its inspected log, errors from its summary."""
+def test_report_rust_closed_loop_against_python_on_the_same_scans(tmp_path):
+    """A Rust run that worked: both loops' rates on the same scans and their agreement."""
     run = make_run(tmp_path)
-    inspect = {
-        "episodes": [
-            {"index": 0, "phantom_seed": 1000, "outcome": "converged", "samples": 60,
-             "duration_s": 6.0},
-            {"index": 1, "phantom_seed": 1001, "outcome": "timeout", "samples": 300,
-             "duration_s": 30.0},
-        ],
-        "force": {"max_normal_n": 9.05},
-    }  # fmt: skip
-    scans = [
-        {"success": True, "overshoot": False, "final_q": 0.93},
-        {"success": False, "overshoot": True, "final_q": 0.02},
+    eps = [
+        _episode(1000, True, False, 0.001, [0.2, 0.9]),
+        _episode(1001, False, True, 0.02, [0.9, 0.1]),
     ]
+    from us_train.train import rust_loop
+
+    for e in eps:
+        e["action_trace"] = [[1e-3] * 7]
+    agree = rust_loop.agreement(eps, eps, [1e-3] * 7)
     _write(
         run / "rust_eval" / "rust_eval.json",
-        {"available": True, "log": "s.mcap", "inspect": inspect, "stdout": SESSION_STDOUT,
-         "scans": scans},
+        {"available": True, "policy": "optimized", "python": _summary(eps),
+         "rust": _summary(eps), "pair": evaluate.compare(eps, eps), "agreement": agree,
+         "gate": {"fresh": 20, "deadline_misses": 0, "rejected_non_finite": 0}},
     )  # fmt: skip
     md = report.generate(run, tmp_path / "report").read_text()
-    assert "| 0 | 1000 | converged | 60 | 6.0 | yes | no | 1.5 | 0.8 | 0.93 | 8.3 |" in md
-    assert "| 1 | 1001 | timeout | 300 | 30.0 | no | yes | 21.0 | 12.5 | 0.02 | 9.1 |" in md
-    assert "1 of 2 scans ended on an acceptable plane" in md
-    assert "1 of 2 episodes ended as converged" in md
-    assert set(report.parse_session_summary(SESSION_STDOUT)) == {0, 1}
+    assert "Same outcome on 2 of 2 scans" in md
+    assert "| Rust (us-runtime: iceoryx2 nodes, tract) | 2 | 50.0 % [9-91] |" in md
+    assert "20 fresh actions, 0 deadline misses" in md
 
 
 def test_success_vs_start_plots_bins_where_every_or_no_scan_succeeded(tmp_path):

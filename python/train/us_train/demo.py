@@ -2,9 +2,12 @@
 
 Stages (each one a real CLI run, timed, its output kept in ``OUT/logs/<stage>.log``):
 record (``us-runtime record``) -> inspect (``us-runtime inspect --json``) -> bc -> quality ->
-post-opt -> export -> eval with breathing off and on (``us-train eval``, the same held-out
-phantoms and start poses for every policy) -> Rust closed loop (``us-runtime --config`` with
-``[policy] kind = "onnx"``, optional: reported as not available when it fails) -> report.
+post-opt -> memory_bc -> dagger (the policy with memory, beyond the reference; with the
+scale's ``[memory_bc]`` / ``[dagger]``) -> export of the best policy -> eval with breathing off
+and on (``us-train eval``, the same held-out phantoms and start poses for every policy) ->
+Rust closed loop (``us-runtime --config`` in lockstep on the first eval scans, compared with
+the Python evaluation of the same policy on them; reported as not available when it fails)
+-> report.
 
 Each stage's table of ``configs/demo/<scale>.toml`` is written as the JSON ``--config`` of that
 stage (``OUT/configs/<stage>.json``), with the paths that chain the stages filled in here, so
@@ -83,7 +86,6 @@ FLIP_THRESHOLD = 0.5
 
 def action_stats(mcap: str | os.PathLike) -> dict[str, Any]:
     """Size of the demonstrated actions, read back through the Rust reader (us_py.read_log)."""
-    import numpy as np
     import us_py
 
     eps = us_py.read_log(str(mcap))
@@ -98,53 +100,6 @@ def action_stats(mcap: str | os.PathLike) -> dict[str, Any]:
         "min_abs_w": float(np.abs(o[:, 0]).min()),
         "max_abs_w": float(np.abs(o[:, 0]).max()),
     }
-
-
-def rust_session_config(sim_config: str, models: Path, logs: Path, rust: dict[str, Any]) -> str:
-    """Sim config of the Rust closed loop: the breathing-off sim plus the exported networks."""
-    # The phantom table is rewritten so the Rust run scans held-out phantoms only.
-    with open(sim_config, "rb") as f:
-        sim = tomllib.load(f)
-    ph = dict(sim.get("phantom", {}))
-    ph["seed"] = int(rust["phantom_seed"])
-    if ph["seed"] < 1000:
-        raise ValueError(f"rust_eval.phantom_seed = {ph['seed']}: held-out phantoms are >= 1000")
-    out = {k: v for k, v in sim.items() if k not in ("phantom", "policy", "logging")}
-    out["phantom"] = ph
-    out["policy"] = {
-        "kind": "onnx",
-        "policy_onnx": str(models / "policy.onnx"),
-        "quality_onnx": str(models / "quality.onnx"),
-        "episodes": int(rust["episodes"]),
-    }
-    out["logging"] = {"dir": str(logs)}
-    return common.to_toml(out)
-
-
-def rust_scan_metrics(log: Path) -> list[dict[str, Any]]:
-    """Per episode of a Rust session log, the evaluation's metrics from its logged labels."""
-    import us_py
-
-    from us_train.train.eval import scan_metrics
-
-    out = []
-    for ep in us_py.read_log(str(log)):
-        q = [float(v) for v in ep["quality"] if np.isfinite(v)]
-        final = {k: float(ep[k][-1]) for k in ("distance_m", "angle_rad", "centroid_offset_mm")}
-        m = scan_metrics([bool(v) for v in ep["label"]], q, [], final)
-        out.append(
-            {
-                "phantom_seed": int(ep["phantom_seed"]),
-                "outcome": str(ep["outcome"]),
-                "samples": m["steps"],
-                "success": m["success"],
-                "overshoot": m["overshoot"],
-                "final_distance_m": m["final_distance_m"],
-                "final_angle_rad": m["final_angle_rad"],
-                "final_q": q[-1] if q else None,
-            }
-        )
-    return out
 
 
 class Pipeline:
@@ -341,34 +296,49 @@ class Pipeline:
             self.sh("eval", [self.us_train, "eval", "--config", self.write_config(name, c)])
 
     def rust_eval(self) -> None:
-        """Rust closed loop with the exported networks; a failure is recorded, not fatal."""
-        logs = self.out / "rust_eval"
-        logs.mkdir(parents=True, exist_ok=True)
-        for old in logs.glob("*.mcap"):
-            old.unlink()
-        cfg_path = self.out / "configs" / "rust_eval.toml"
-        cfg_path.write_text(
-            rust_session_config(
-                self.cfg["sim_config"], self.out / "models", logs, self.cfg["rust_eval"]
-            )
+        """The exported policy in the Rust loop (us-runtime, lockstep) on the first
+        ``rust_eval.scans`` scans of the breathing-off evaluation, against its Python
+        evaluation on the same scans; a failure is recorded, not fatal."""
+        from us_train.train import eval as evaluate
+        from us_train.train import rust_loop
+
+        out = self.out / "rust_eval"
+        name = "memory+dagger" if self.with_memory else "optimized"
+        n = int(self.cfg["rust_eval"].get("scans", 50))
+        ev_cfg = evaluate.EvalConfig(
+            **{**self.cfg["eval"], "scans": n, "sim_config": self.cfg["sim_config"]},
+            policies={name: str(self.best_policy)},
         )
-        result: dict[str, Any] = {"available": False, "config": str(cfg_path)}
-        rc, stdout = self.sh("rust_eval", [self.us_runtime, "--config", str(cfg_path)], False)
-        log_text = (self.out / "logs" / "rust_eval.log").read_text()
-        mcaps = sorted(logs.glob("*.mcap"))
-        if rc != 0 or not mcaps:
-            # What this invocation said: the lines after the last command echo of the log.
-            lines = log_text.splitlines()
-            last = max((k for k, ln in enumerate(lines) if ln.startswith("$ ")), default=-1)
-            said = [ln for ln in lines[last + 1 :] if ln.strip()]
-            result["reason"] = f"us-runtime exited {rc}" + (
-                ": " + " ".join(said[-3:]) if said else ""
-            )
+        result: dict[str, Any] = {"available": False, "policy": name, "scans": n}
+        cmd = [self.us_runtime, "--config", str(out / "session.toml")]
+        self.timings["commands"].setdefault("rust_eval", [])
+        if shlex.join(cmd) not in self.timings["commands"]["rust_eval"]:
+            self.timings["commands"]["rust_eval"].append(shlex.join(cmd))
+        try:
+            print(f"[demo] rust_eval: {shlex.join(cmd)}", flush=True)
+            summary = rust_loop.run(
+                self.us_runtime, evaluate.sim_config_toml(ev_cfg), self.out / "models",
+                ev_cfg.scan_list(), out,
+            )  # fmt: skip
+        except RuntimeError as e:
+            result["reason"] = str(e)
         else:
-            rc2, js = self.sh("rust_eval", [self.us_runtime, "inspect", str(mcaps[-1]), "--json"])
-            result.update(available=True, log=str(mcaps[-1]), inspect=json.loads(js), stdout=stdout)
-            result["scans"] = rust_scan_metrics(mcaps[-1])
-        (logs / "rust_eval.json").write_text(json.dumps(result, indent=2) + "\n")
+            rust = rust_loop.episodes(summary)
+            ev = json.loads((self.out / "eval_breathing_off" / "eval.json").read_text())
+            python = ev["policies"][name]["episodes"][:n]
+            std = common.load_model(self.best_policy).stats().action_std
+            result.update(
+                available=True,
+                python=evaluate.summarize(python),
+                rust=evaluate.summarize(rust),
+                pair=evaluate.compare(python, rust),
+                agreement=rust_loop.agreement(python, rust, std),
+                gate=summary["controller"]["gate"],
+                policy_report=summary["policy"],
+                real_time_factor=summary["sim"]["real_time_factor"],
+            )
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "rust_eval.json").write_text(json.dumps(result, indent=2) + "\n")
 
     def report(self) -> None:
         """report/index.md + index.html from the run's outputs."""

@@ -692,84 +692,46 @@ def yes_no(v: Any) -> str:
 
 
 def rust_section(run: Path) -> list[Block]:
-    """The Rust closed loop (exported ONNX networks in us-runtime), if it ran."""
-    blocks: list[Block] = [Heading(2, "Rust closed loop (ONNX in us-runtime)")]
+    """The exported policy in the Rust loop against its Python evaluation on the same scans."""
+    blocks: list[Block] = [Heading(2, "Rust closed loop = Python evaluation (same scans)")]
     res = _read_json(run / "rust_eval" / "rust_eval.json")
     if res is None:
         return blocks + [Para("Not available: the step did not run.")]
     if not res.get("available"):
-        return blocks + [
-            Para(f"Not available: {res.get('reason', 'no log was written')}"),
-            Para(
-                f"The step ran `us-runtime --config {res.get('config')}`; it stays in the "
-                "pipeline and reports here once the Rust session runner works."
-            ),
-        ]
-    ins = res["inspect"]
-    eps = ins.get("episodes", [])
-    summary = parse_session_summary(res.get("stdout", ""))
-    scans = res.get("scans") or []
-    rows = []
-    for i, e in enumerate(eps):
-        sm = summary.get(int(e.get("index", -1)), {})
-        sc = scans[i] if i < len(scans) else {}
-        rows.append(
-            [
-                str(e.get("index")),
-                str(e.get("phantom_seed")),
-                str(e.get("outcome")),
-                str(e.get("samples")),
-                num(e.get("duration_s"), ".1f"),
-                yes_no(sc.get("success")),
-                yes_no(sc.get("overshoot")),
-                num(sm.get("distance_mm"), ".1f"),
-                num(sm.get("angle_deg"), ".1f"),
-                num(sc.get("final_q"), ".2f"),
-                num(sm.get("peak_n"), ".1f"),
-            ]  # fmt: skip
-        )
-    header = ["episode", "phantom", "outcome", "samples", "duration (s)", "success", "overshoot",
-              "final distance (mm)", "final angle (°)", "final q", "peak force (N)"]  # fmt: skip
+        return blocks + [Para(f"Not available: {res.get('reason', 'no summary was written')}")]
+    name = res.get("policy", "")
+    rows = [
+        [loop, str(s.get("episodes")), ci(s), pct(s.get("overshoot_rate")),
+         num(s.get("median_final_distance_m"), ".1f", 1e3),
+         num(s.get("median_final_angle_rad"), ".1f", 180.0 / np.pi),
+         num(s.get("max_peak_force_n"), ".1f")]
+        for loop, s in (("Python (torch, us_py.VecEnv)", res["python"]),
+                        ("Rust (us-runtime: iceoryx2 nodes, tract)", res["rust"]))
+    ]  # fmt: skip
+    header = ["loop", "scans", "success [95 % CI]", "overshoot", "median final distance (mm)",
+              "median final angle (°)", "peak force (N)"]  # fmt: skip
     blocks.append(Table(header, rows))
-    converged = sum(1 for e in eps if e.get("outcome") == "converged")
-    successes = sum(1 for sc in scans if sc.get("success"))
-    force = ins.get("force") or {}
+    ag, mc = res["agreement"], res["pair"]["mcnemar"]
+    gate = res.get("gate", {})
     blocks.append(
         Para(
-            f"{successes} of {len(scans)} scans ended on an acceptable plane held to the end "
-            f"(success as in the table above, from the logged labels); {converged} of "
-            f"{len(eps)} episodes ended as converged (q high and actions small, the runner's "
-            f"own stop). Max normal force in the log {num(force.get('max_normal_n'))} N. "
-            f"From the log `{res.get('log')}` (`us-runtime inspect --json`, `us_py.read_log`) "
-            "and the runner's summary. Held-out phantoms, but start poses from the runner's "
-            "own seed stream, so the scans are not the same ones as the Python evaluation."
+            f"The {POLICY_LABEL.get(name, name)} policy, exported to ONNX, on the first "
+            f"{ag['scans']} scans of the breathing-off evaluation. The Rust loop ran in lockstep "
+            "(`policy.lockstep`: the controller waits for every action, so the run does not "
+            "depend on the machine) to the episode limit, as Python's scans do. Same outcome "
+            f"on {ag['same_success']} of {ag['scans']} scans (same failure mode on "
+            f"{ag['same_failure']}); McNemar between the loops {mc['a_only']} / {mc['b_only']}, "
+            f"p = {mc['p']:.3g}. Largest per-step action difference "
+            f"{ag['max_action_diff_normalised']:.2g} in normalised units (the first actions, "
+            "from the same reset, differ only by torch vs tract arithmetic; after that the "
+            "8-bit image and the contact amplify state differences of ~1e-10 m). Gate: "
+            f"{gate.get('fresh', '—')} fresh actions, {gate.get('deadline_misses', '—')} "
+            f"deadline misses, {gate.get('rejected_non_finite', '—')} rejected. Metrics on "
+            "both sides: `us_sim::metrics` (Python through `us_py.scan_metrics`), read from "
+            "the runtime's summary JSON (`us-runtime --summary`)."
         )
     )
     return blocks
-
-
-#: One episode row of the ``us-runtime --config`` summary:
-#: ep, phantom, outcome, steps, samples, dist mm, angle deg, peak N, limit ticks.
-_SESSION_ROW = re.compile(
-    r"^\s*(\d+)\s+(\d+)\s+(\S+)\s+(\d+)\s+(\d+)\s+([-\d.]+)\s+([-\d.]+)\s+([-\d.]+)\s+(\d+)\s*$"
-)
-
-
-def parse_session_summary(text: str) -> dict[int, dict[str, Any]]:
-    """Episode rows of the Rust session summary, by episode index (empty if none parse)."""
-    rows = {}
-    for ln in text.splitlines():
-        m = _SESSION_ROW.match(ln)
-        if m:
-            rows[int(m.group(1))] = {
-                "phantom_seed": int(m.group(2)),
-                "outcome": m.group(3),
-                "steps": int(m.group(4)),
-                "distance_mm": float(m.group(6)),
-                "angle_deg": float(m.group(7)),
-                "peak_n": float(m.group(8)),
-            }
-    return rows
 
 
 def timing_section(run: Path, timings: dict[str, Any] | None) -> list[Block]:
