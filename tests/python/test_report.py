@@ -271,3 +271,12 @@ def test_success_vs_start_plots_bins_where_every_or_no_scan_succeeded(tmp_path):
     scans = {"all": [(x, True) for x in d], "none": [(x, False) for x in d]}
     plots.plot_success_vs_start(tmp_path / "s.png", scans)
     assert (tmp_path / "s.png").stat().st_size > 5_000
+
+
+def test_learning_curve_plots_rates_at_the_edges(tmp_path):
+    """0 % and 100 % points (Wilson's bounds round past 0 and 1) still plot."""
+    from us_train import plots
+
+    pts = [(100, 0, 200), (300, 103, 200), (1000, 200, 200)]
+    plots.plot_learning_curve(tmp_path / "lc.png", {"bc": pts})
+    assert (tmp_path / "lc.png").stat().st_size > 5000

@@ -112,3 +112,30 @@ def plot_success_vs_start(
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
+
+
+def plot_learning_curve(
+    path: str | os.PathLike, curves: dict[str, list[tuple[int, int, int]]]
+) -> None:
+    """Held-out success with 95 % Wilson intervals against the number of demonstrations;
+    ``curves`` maps a policy to its (demonstrations, successes, scans) points."""
+    from us_train.stats import wilson_interval
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for i, (name, pts) in enumerate(curves.items()):
+        pts = sorted(pts)
+        xs = [p[0] for p in pts]
+        ys = [p[1] / p[2] for p in pts]
+        w = [wilson_interval(k, n) for _, k, n in pts]
+        lo = [max(0.0, y - a) for y, (a, _) in zip(ys, w, strict=True)]
+        hi = [max(0.0, b - y) for y, (_, b) in zip(ys, w, strict=True)]
+        ax.errorbar(xs, ys, yerr=[lo, hi], color=f"C{i}", marker="o", capsize=3, label=name)
+    ax.set_xscale("log")
+    ax.set_ylim(-0.02, 1.02)
+    ax.set_xlabel("demonstrations")
+    ax.set_ylabel("held-out success rate")
+    ax.legend()
+    ax.grid(alpha=0.3, which="both")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
