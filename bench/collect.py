@@ -40,6 +40,7 @@ BENCHMARKS: list[tuple[str, list[str]]] = [
     ),
     ("train", [sys.executable, "-m", "us_train.bench", "--json"]),
     ("infer", [sys.executable, "-m", "us_train.bench_infer", "--json"]),
+    ("loop", [sys.executable, "-m", "us_train.bench_loop", "--json"]),
 ]
 
 

@@ -220,6 +220,14 @@ pub fn summary(r: &SessionReport) -> String {
             e.force_limit_ticks
         ));
     }
+    let lat = &r.sim.loop_latency;
+    s.push_str(&format!(
+        "  loop latency (tick published -> command at the sim): p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms over {} periods\n",
+        lat.p50_s * 1e3,
+        lat.p99_s * 1e3,
+        lat.max_s * 1e3,
+        lat.count
+    ));
     let c = &r.sim.commands;
     let g = &r.controller.gate;
     s.push_str(&format!(

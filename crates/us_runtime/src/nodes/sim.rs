@@ -142,6 +142,40 @@ pub struct SimReport {
     pub wall_s: f64,
     /// Sim time over wall time.
     pub real_time_factor: f64,
+    /// Wall time from each control tick's publication to its command's arrival at the sim
+    /// (the policy's inference, the gate and both IPC hops), s.
+    pub loop_latency: LatencyStats,
+}
+
+/// Percentiles of a latency sample, s.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct LatencyStats {
+    /// Control periods measured.
+    pub count: usize,
+    /// Median, s.
+    pub p50_s: f64,
+    /// 99th percentile (nearest rank), s.
+    pub p99_s: f64,
+    /// Largest, s.
+    pub max_s: f64,
+}
+
+impl LatencyStats {
+    /// The statistics of `samples` (s).
+    pub fn of(samples: &[f64]) -> Self {
+        if samples.is_empty() {
+            return Self::default();
+        }
+        let mut v = samples.to_vec();
+        v.sort_by(f64::total_cmp);
+        let rank = |p: f64| v[((p * v.len() as f64).ceil() as usize).clamp(1, v.len()) - 1];
+        Self {
+            count: v.len(),
+            p50_s: rank(0.5),
+            p99_s: rank(0.99),
+            max_s: v[v.len() - 1],
+        }
+    }
 }
 
 /// One sample's data, from a [`SampleRecord`] or from the env right after reset.
@@ -306,6 +340,8 @@ pub struct SimNode {
     latest_q: Option<(u64, f64)>,
     episode: Option<Episode>,
     report: SimReport,
+    tick_sent: Option<Instant>,
+    latencies: Vec<f64>,
     // Last: the ports above must be dropped before their node.
     _node: IpcNode,
     // After the node: the role is released once every port of it is gone.
@@ -355,6 +391,8 @@ impl SimNode {
             latest_q: None,
             episode: None,
             report: SimReport::default(),
+            tick_sent: None,
+            latencies: Vec::new(),
             _node: node,
             _role: role,
         })
@@ -474,6 +512,7 @@ impl SimNode {
             episode_start_ns: ep.offset_ns,
             phantom_seed: ep.phantom_seed,
         })?;
+        self.tick_sent = Some(Instant::now());
         self.out.messages += 1;
         Ok(())
     }
@@ -484,6 +523,9 @@ impl SimNode {
         loop {
             while let Some(c) = self.commands.receive()? {
                 if c.period == self.period {
+                    if let Some(t) = self.tick_sent.take() {
+                        self.latencies.push(t.elapsed().as_secs_f64());
+                    }
                     return Ok(c);
                 }
             }
@@ -682,6 +724,7 @@ impl SimNode {
         self.report.wall_s = started.elapsed().as_secs_f64();
         self.report.real_time_factor = sim_s / self.report.wall_s.max(1e-9);
         self.report.messages = self.out.messages;
+        self.report.loop_latency = LatencyStats::of(&self.latencies);
         Ok(self.report)
     }
 }
@@ -691,6 +734,18 @@ mod tests {
     use super::*;
 
     const DOWN: [f64; 4] = [0.0, 1.0, 0.0, 0.0];
+
+    #[test]
+    fn latency_percentiles_are_nearest_rank() {
+        let v: Vec<f64> = (1..=200).map(f64::from).collect();
+        let s = LatencyStats::of(&v);
+        assert_eq!(
+            (s.count, s.p50_s, s.p99_s, s.max_s),
+            (200, 100.0, 198.0, 200.0)
+        );
+        assert_eq!(LatencyStats::of(&[]), LatencyStats::default());
+        assert_eq!(LatencyStats::of(&[0.5]).p99_s, 0.5);
+    }
 
     #[test]
     fn small_means_under_a_millimetre_and_a_degree() {

@@ -31,16 +31,17 @@ SCAN_KEYS = (
 
 def session_config(
     sim_toml: str, models: str | Path, scans: list[tuple[int, int]], summary: str | Path,
-    logs: str | Path, quality: bool = True,
+    logs: str | Path, quality: bool = True, lockstep: bool = True,
 ) -> str:  # fmt: skip
-    """The runtime's config: ``sim_toml`` with the ``[policy]`` and ``[logging]`` of the run."""
+    """The runtime's config: ``sim_toml`` with the ``[policy]`` and ``[logging]`` of the run
+    (``lockstep`` False: real time, late actions replaced by holds, as deployed)."""
     data = common.tomllib.loads(sim_toml) if sim_toml else {}
     models = Path(models)
     data["policy"] = {
         "kind": "onnx",
         "policy_onnx": str(models / "policy.onnx"),
         "quality_onnx": str(models / "quality.onnx") if quality else "",
-        "lockstep": True,
+        "lockstep": lockstep,
         "stop_when_converged": False,
         "scans": [{"phantom_seed": int(p), "start_seed": int(s)} for p, s in scans],
         "summary_json": str(summary),
@@ -51,7 +52,7 @@ def session_config(
 
 def run(
     us_runtime: str | Path, sim_toml: str, models: str | Path, scans: list[tuple[int, int]],
-    out: str | Path, quality: bool = True,
+    out: str | Path, quality: bool = True, lockstep: bool = True,
 ) -> dict[str, Any]:  # fmt: skip
     """Runs the Rust loop on ``scans``; its summary JSON (also written to ``out``)."""
     out = Path(out)
@@ -59,7 +60,9 @@ def run(
     summary = out / "summary.json"
     summary.unlink(missing_ok=True)
     cfg = out / "session.toml"
-    cfg.write_text(session_config(sim_toml, models, scans, summary, out / "logs", quality))
+    cfg.write_text(
+        session_config(sim_toml, models, scans, summary, out / "logs", quality, lockstep)
+    )
     p = subprocess.run(
         [str(us_runtime), "--config", str(cfg)], capture_output=True, text=True, check=False
     )
