@@ -380,8 +380,10 @@ impl Network {
         if self.is_stateful() {
             Arc::make_mut(&mut self.position)
                 .try_as_plain_ram_mut()
-                .and_then(|mut v| Ok(v.as_slice_mut::<f64>()?.copy_from_slice(position)))
-                .map_err(terr)?;
+                .map_err(terr)?
+                .as_slice_mut::<f64>()
+                .map_err(terr)?
+                .copy_from_slice(position);
         }
         let n = self.step_raw()?;
         let out = &self.output[..n];
