@@ -81,8 +81,18 @@ class PolicyRunner:
         self.last_inputs = None
 
     @torch.no_grad()
-    def act(self, obs: dict[str, Any]) -> np.ndarray:
-        """The policy's raw action(s) now: (7,) for one env, (n, 7) for a batch."""
+    def act(self, obs: dict[str, Any], truth: dict[str, Any] | None = None) -> np.ndarray:
+        """The policy's raw action(s) now: (7,) for one env, (n, 7) for a batch. ``truth``
+        (``VecEnv.ground_truth()``) feeds the oracle diagnostic (``DengConfig.oracle``)."""
+        if self.model.config.oracle:
+            if truth is None:
+                raise ValueError("an oracle policy acts on the ground truth: pass truth=")
+            self.model.eval()
+            device = next(self.model.parameters()).device
+            target = np.atleast_2d(np.asarray(truth["target_in_probe_m"], np.float32))
+            t = torch.from_numpy(target).to(device)
+            a = self.model(*obs_tensors(obs, device), oracle=t).cpu().numpy().astype(np.float64)
+            return a[0] if _frames(obs["image"])[1] else a
         if not self.model.uses_history:
             return policy_action(self.model, obs)
         self.model.eval()

@@ -22,6 +22,7 @@ from torch.utils.data import Dataset, DistributedSampler
 
 from us_train.data.augment import AugmentConfig, augment_image, augment_wrench
 from us_train.data.history import episode_history
+from us_train.data.oracle import target_in_probe
 from us_train.policies.deng import NormStats
 
 #: Per-sample array keys of an episode and their trailing shapes.
@@ -187,7 +188,9 @@ class DemoDataset(Dataset):
 
     Every sample also carries its history (``us_train.data.history``): the frame
     ``history_lag`` samples earlier in its episode and the probe's motion since (with lag 0,
-    the frame itself and no motion), which a policy with memory reads and others ignore.
+    the frame itself and no motion), which a policy with memory reads and others ignore; and,
+    given each phantom's standard-plane position (``us_train.data.oracle``), the oracle
+    diagnostic's input (zeros otherwise).
     """
 
     def __init__(
@@ -197,6 +200,7 @@ class DemoDataset(Dataset):
         seed: int = 0,
         actions: Sequence[np.ndarray] | None = None,
         history_lag: int = 0,
+        plane_positions: dict[int, np.ndarray] | None = None,
     ):
         if not episodes:
             raise ValueError("DemoDataset: no episodes")
@@ -230,6 +234,14 @@ class DemoDataset(Dataset):
             offset += n
         self.prev = torch.from_numpy(np.concatenate(prev))
         self.motion = torch.from_numpy(np.concatenate(motion))
+        # The oracle diagnostic's input (us_train.data.oracle), zeros where not asked for.
+        oracle = [
+            target_in_probe(e["position"], e["orientation"], plane_positions[e["phantom_seed"]])
+            if plane_positions is not None
+            else np.zeros((len(e["images"]), 3), np.float32)
+            for e in episodes
+        ]
+        self.oracle = torch.from_numpy(np.concatenate(oracle))
         self.augment = augment
         self.seed = seed
         self.epoch = 0
@@ -289,6 +301,7 @@ class DemoDataset(Dataset):
             "image": images.unsqueeze(1),
             "prev_image": prev_images.unsqueeze(1),
             "motion": self.motion[idx],
+            "oracle": self.oracle[idx],
             "orientation": self.orientation[idx],
             "wrench": wrench,
             "action": self.action[idx],

@@ -40,9 +40,11 @@ from us_train.data import (
     compute_stats,
     load_episodes,
     make_loader,
+    oracle,
     split_by_episode,
 )
 from us_train.data.history import episode_history
+from us_train.data.oracle import target_in_probe
 from us_train.policies.deng import DengConfig, DengPolicy
 from us_train.train.distributed import DistInfo, all_mean, barrier, init_distributed, shutdown
 
@@ -152,9 +154,9 @@ class _NormalizedPolicy(torch.nn.Module):
         super().__init__()
         self.model = model
 
-    def forward(self, image, orientation, wrench, prev_image, motion):
+    def forward(self, image, orientation, wrench, prev_image, motion, oracle):
         """Normalised action (N, 7)."""
-        return self.model.policy_normalized(image, orientation, wrench, prev_image, motion)
+        return self.model.policy_normalized(image, orientation, wrench, prev_image, motion, oracle)
 
 
 def _to(batch: dict[str, torch.Tensor], device: torch.device) -> dict[str, torch.Tensor]:
@@ -180,7 +182,9 @@ def evaluate_policy(
         b = _to(dataset.__getitems__(range(start, min(len(dataset), start + batch_size))), device)
         o = b["orientation"]
         target = model.normalize_action(b["action"], o)
-        pred = model.policy_normalized(b["image"], o, b["wrench"], b["prev_image"], b["motion"])
+        pred = model.policy_normalized(
+            b["image"], o, b["wrench"], b["prev_image"], b["motion"], b["oracle"]
+        )
         zero = model.normalize_action(torch.zeros_like(b["action"]), o)
         sq += ((pred - target) ** 2).sum(0).double().cpu()
         sq_zero += ((zero - target) ** 2).sum(0).double().cpu()
@@ -247,7 +251,9 @@ def train_epochs(
             if step >= steps:
                 break
             b = _to(batch, info.device)
-            pred = net(b["image"], b["orientation"], b["wrench"], b["prev_image"], b["motion"])
+            pred = net(
+                b["image"], b["orientation"], b["wrench"], b["prev_image"], b["motion"], b["oracle"]
+            )
             loss = action_mse(pred, model.normalize_action(b["action"], b["orientation"]), weights)
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
@@ -275,10 +281,18 @@ def train_epochs(
     return history, optimizer
 
 
-def predict_episode(model: DengPolicy, ep: dict, device: torch.device) -> np.ndarray:
-    """Raw predicted actions for every sample of an episode (eval mode)."""
+def predict_episode(
+    model: DengPolicy, ep: dict, device: torch.device, plane: np.ndarray | None = None
+) -> np.ndarray:
+    """Raw predicted actions for every sample of an episode (eval mode); ``plane``: its
+    phantom's standard-plane position, for the oracle diagnostic."""
     model.eval()
     prev, motion = episode_history(ep, model.config.history_lag)
+    oracle = (
+        target_in_probe(ep["position"], ep["orientation"], plane)
+        if plane is not None
+        else np.zeros((len(ep["images"]), 3), np.float32)
+    )
     with torch.no_grad():
         out = []
         for s in range(0, len(ep["images"]), 256):
@@ -287,7 +301,8 @@ def predict_episode(model: DengPolicy, ep: dict, device: torch.device) -> np.nda
             w = torch.as_tensor(ep["wrench"][s : s + 256], device=device)
             pi = torch.from_numpy(ep["images"][prev[s : s + 256]]).unsqueeze(1).to(device)
             m = torch.from_numpy(motion[s : s + 256]).to(device)
-            out.append(model(img, o, w, pi, m).cpu().numpy())
+            ora = torch.from_numpy(oracle[s : s + 256]).to(device)
+            out.append(model(img, o, w, pi, m, ora).cpu().numpy())
     return np.concatenate(out).astype(np.float64)
 
 
@@ -316,8 +331,13 @@ def _run(cfg: BCConfig, info: DistInfo) -> dict[str, Any]:
     model_cfg = cfg.model_config()
     lag = model_cfg.history_lag
     stats = compute_stats(train_eps, lag)
-    train_ds = DemoDataset(train_eps, cfg.augment_config(), seed=cfg.seed, history_lag=lag)
-    val_ds = DemoDataset(val_eps, history_lag=lag)
+    planes = (
+        oracle.plane_positions(e["phantom_seed"] for e in episodes) if model_cfg.oracle else None
+    )
+    train_ds = DemoDataset(
+        train_eps, cfg.augment_config(), seed=cfg.seed, history_lag=lag, plane_positions=planes
+    )
+    val_ds = DemoDataset(val_eps, history_lag=lag, plane_positions=planes)
     model = DengPolicy(model_cfg, stats).to(info.device)
     weights = loss_weights(cfg.action_loss_weights)
     history: list[dict] = []
@@ -392,7 +412,9 @@ def _run(cfg: BCConfig, info: DistInfo) -> dict[str, Any]:
             plots.plot_actions(
                 out / "actions_val_episode.png",
                 ep["action"],
-                predict_episode(model, ep, info.device),
+                predict_episode(
+                    model, ep, info.device, planes[ep["phantom_seed"]] if planes else None
+                ),
                 title=f"validation episode {val_ids[0]} (phantom {ep['phantom_seed']})",
             )
     return results

@@ -196,7 +196,7 @@ def rollout_batch(
             acts = sim.teacher_actions() if teacher == SEARCHING else sim.sonographer_actions()
             a = np.asarray(acts, np.float64)
         else:
-            a = np.atleast_2d(runner.act(obs))
+            a = np.atleast_2d(runner.act(obs, truth=gt))
         for j in range(n):
             traces["action"][j].append(a[j].tolist())
         obs, info = sim.step(a)

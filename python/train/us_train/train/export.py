@@ -126,6 +126,11 @@ def export_model(
     """Writes ``kind`` (``policy`` or ``quality``) of ``model`` as an ONNX file."""
     if kind not in ("policy", "quality"):
         raise ValueError(f"export kind {kind!r}: expected 'policy' or 'quality'")
+    if kind == "policy" and model.config.oracle:
+        raise ValueError(
+            "export: this policy has oracle = true (it reads the simulator's ground truth, a "
+            "diagnostic no robot has); export a policy without the oracle input"
+        )
     model = model.cpu().eval()
     ex = sample_inputs(model, 2, 0, image_dtype)
     args = tuple(torch.from_numpy(ex[k]) for k in INPUT_NAMES)

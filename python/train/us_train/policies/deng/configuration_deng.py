@@ -18,6 +18,9 @@ ACTION_DIM = 7
 MOTION_DIM = 6
 #: Translation (m) at which the ``"direction"`` motion input is tanh(1) = 0.76 of saturated.
 DIRECTION_SCALE_M = 5e-4
+#: The oracle input (``DengConfig.oracle``): the standard position in the probe frame, m,
+#: divided by this (the training starts' 1-3 cm become 1-3).
+ORACLE_SCALE_M = 0.01
 
 
 def _compact_convs() -> list[list[int]]:
@@ -62,6 +65,11 @@ class DengConfig:
     history_motion: str = "full"
     #: Convolutions of the history branch over the stacked frame pair, as ``image_convs``.
     history_convs: list[list[int]] = field(default_factory=lambda: [[16, 3, 2, 0], [32, 3, 2, 0]])
+    #: Diagnostic only (issue #13 item 4): the action head also reads the ground truth, where
+    #: the standard position lies in the probe frame (``VecEnv.ground_truth()``'s
+    #: ``target_in_probe_m``), which no deployed policy has. Trained and evaluated like the
+    #: reference's network, it measures how much of the gap to the sonographer is perception.
+    oracle: bool = False
 
     def __post_init__(self) -> None:
         if self.norm not in ("batch", "none"):
@@ -86,6 +94,11 @@ class DengConfig:
             )
         if self.history_lag < 0:
             raise ValueError(f"DengConfig.history_lag = {self.history_lag}: expected >= 0")
+        if self.oracle and self.history_lag > 0:
+            raise ValueError(
+                "DengConfig: oracle = true with history_lag > 0: the oracle diagnostic is the "
+                "reference's single frame plus the ground truth; expected history_lag = 0"
+            )
         side = self.conv_output_size()
         if side < self.image_pool or side % self.image_pool != 0:
             raise ValueError(

@@ -33,6 +33,7 @@ from us_train.policies.deng.configuration_deng import (
     ACTION_DIM,
     DIRECTION_SCALE_M,
     MOTION_DIM,
+    ORACLE_SCALE_M,
     ORIENTATION_DIM,
     WRENCH_DIM,
     DengConfig,
@@ -238,6 +239,11 @@ class DengPolicy(nn.Module):
             motion_in = 3 if cfg.history_motion == "direction" else MOTION_DIM
             self.history_motion_branch = _mlp([motion_in, cfg.state_hidden, half], 0.0, True)
             action_in += 2 * half
+        self.oracle_branch: nn.Module | None = None
+        if cfg.oracle:
+            half = cfg.feature_dim // 2
+            self.oracle_branch = _mlp([3, cfg.state_hidden, half], 0.0, True)
+            action_in += half
         self.action_head = _mlp([action_in, *cfg.action_hidden, ACTION_DIM], cfg.dropout, False)
         self.quality_head = _mlp([joint, *cfg.quality_hidden, 1], cfg.dropout, False)
         for name, dim in (
@@ -308,8 +314,10 @@ class DengPolicy(nn.Module):
         wrench: torch.Tensor,
         prev_image: torch.Tensor | None = None,
         motion: torch.Tensor | None = None,
+        oracle: torch.Tensor | None = None,
     ) -> torch.Tensor:
-        """The action (N, 7) in normalised units (what the MSE is computed on)."""
+        """The action (N, 7) in normalised units (what the MSE is computed on); ``oracle``
+        (N, 3): the standard position in the probe frame, m (``DengConfig.oracle`` only)."""
         f = self.features(image, orientation, wrench)
         if self.uses_history:
             if prev_image is None or motion is None:
@@ -318,6 +326,14 @@ class DengPolicy(nn.Module):
                     "and motion (us_train.data.history)"
                 )
             f = torch.cat([f, self.history_features(image, prev_image, motion)], dim=1)
+        if self.oracle_branch is not None:
+            if oracle is None:
+                raise ValueError(
+                    "this policy has oracle = true: give oracle, the standard position in the "
+                    "probe frame (VecEnv.ground_truth()['target_in_probe_m'])"
+                )
+            o = oracle.to(torch.float32) / ORACLE_SCALE_M
+            f = torch.cat([f, self.oracle_branch(o)], dim=1)
         return self.action_head(f)
 
     def hemisphere_sign(self, orientation: torch.Tensor) -> torch.Tensor:
@@ -363,9 +379,11 @@ class DengPolicy(nn.Module):
         wrench: torch.Tensor,
         prev_image: torch.Tensor | None = None,
         motion: torch.Tensor | None = None,
+        oracle: torch.Tensor | None = None,
     ) -> torch.Tensor:
-        """Raw action (N, 7) for raw inputs (and the history inputs when it has a memory)."""
-        a_n = self.policy_normalized(image, orientation, wrench, prev_image, motion)
+        """Raw action (N, 7) for raw inputs (and the history inputs when it has a memory, the
+        oracle input when it is the oracle diagnostic)."""
+        a_n = self.policy_normalized(image, orientation, wrench, prev_image, motion, oracle)
         return self.denormalize_action(a_n, orientation)
 
     def quality_logit(
@@ -384,7 +402,7 @@ class DengPolicy(nn.Module):
         """Parameters of ``all``, ``front``, ``policy`` (front + action head) or ``quality``."""
         front = sum(p.numel() for m in self.front_modules() for p in m.parameters())
         action = sum(p.numel() for p in self.action_head.parameters())
-        for branch in (self.history_image_branch, self.history_motion_branch):
+        for branch in (self.history_image_branch, self.history_motion_branch, self.oracle_branch):
             if branch is not None:
                 action += sum(p.numel() for p in branch.parameters())
         quality = sum(p.numel() for p in self.quality_head.parameters())

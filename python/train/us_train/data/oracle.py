@@ -1,0 +1,40 @@
+"""The oracle diagnostic's input (``DengConfig.oracle``): where the standard position lies in
+the probe frame at every sample, from the simulator's ground truth (issue #13 item 4).
+
+With breathing off the standard plane of a phantom is fixed, so a demonstration's oracle input
+follows from its probe poses and its phantom's plane (``us_py.Env.standard_plane``); in closed
+loop it is ``VecEnv.ground_truth()['target_in_probe_m']`` (the same quantity: a test checks).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+
+import numpy as np
+
+from us_train.data.history import _conj, _rotate
+
+
+def plane_positions(
+    phantom_seeds: Iterable[int], sim_config_toml: str = ""
+) -> dict[int, np.ndarray]:
+    """The standard-plane position (base, m) of every phantom, from the simulator."""
+    import us_py
+
+    env = us_py.Env(config_toml=sim_config_toml or None)
+    out = {}
+    for seed in sorted(set(int(s) for s in phantom_seeds)):
+        env.reset(seed, 0)
+        out[seed] = np.asarray(env.standard_plane()[0], np.float64)
+    return out
+
+
+def target_in_probe(
+    position: np.ndarray, orientation: np.ndarray, target: np.ndarray
+) -> np.ndarray:
+    """(N, 3) float32: ``target`` (base, m) in the probe frame of each pose (position (N, 3) m,
+    orientation (N, 4) [w,x,y,z] probe in base)."""
+    p = np.atleast_2d(np.asarray(position, np.float64))
+    o = np.atleast_2d(np.asarray(orientation, np.float64))
+    o = o / np.linalg.norm(o, axis=1, keepdims=True)
+    return _rotate(_conj(o), np.asarray(target, np.float64)[None, :] - p).astype(np.float32)
