@@ -14,8 +14,12 @@ TR=.venv/bin/us-train
 mkdir -p "$E"
 echo '{"data": ["runs/exp/logs/std-n300.mcap"], "out": "'"$E"'/oracle", "model": {"oracle": true}, "epochs": 8, "batch_size": 64, "lr": 1e-3, "seed": 0, "device": "cpu"}' > "$E/oracle.json"
 [ -f "$E/oracle/results.json" ] || $TR bc --config "$E/oracle.json"
+[ -f "$E/eval_oracle/eval.json" ] || $TR eval --policy "oracle=$E/oracle/best" \
+  --quality runs/exp/base/q/best --scans 200 --sim-config $X/sim_breath_held.toml --out "$E/eval_oracle"
 D=runs/exp3/dagger
 echo '{"data": ["runs/exp3/logs/search2-n300.mcap", "'"$D"'/round00", "'"$D"'/round01", "'"$D"'/round02"], "out": "'"$E"'/aggregate", "model": {"history_lag": 4, "history_motion": "direction"}, "epochs": 8, "batch_size": 64, "lr": 1e-3, "seed": 0, "device": "cpu"}' > "$E/aggregate.json"
 [ -f "$E/aggregate/results.json" ] || $TR bc --config "$E/aggregate.json"
-$TR eval --policy "oracle=$E/oracle/best" --policy "aggregate=$E/aggregate/best" \
-  --quality runs/exp/base/q/best --scans 200 --sim-config $X/sim_breath_held.toml --out "$E/eval"
+for name in oracle aggregate; do
+  [ -f "$E/eval_$name/eval.json" ] || $TR eval --policy "$name=$E/$name/best" \
+    --quality runs/exp/base/q/best --scans 200 --sim-config $X/sim_breath_held.toml --out "$E/eval_$name"
+done
