@@ -294,10 +294,10 @@ def test_the_rust_loop_scans_like_the_python_evaluation(
     )
     assert first < 1e-5, first
     # ...and after that the states differ by ~1e-10 m, which the 8-bit image and the contact
-    # amplify (states within 1e-7 m after 10 steps, measured; actions within ~5e-4).
+    # amplify (measured: states within 1e-7 to 1e-6 m after 10 steps, actions within ~5e-4).
     assert agree["max_action_diff_normalised"] < 2e-3, agree
     assert agree["same_success"] == agree["same_failure"] == agree["same_steps"] == 4, agree
     # The Rust summary's metrics are the evaluation's own (us_sim::metrics on both sides).
     for p, r in zip(py, rs, strict=True):
         assert p["steps_to_target"] == r["steps_to_target"]
-        assert p["final_distance_m"] == pytest.approx(r["final_distance_m"], abs=1e-6)
+        assert p["final_distance_m"] == pytest.approx(r["final_distance_m"], abs=1e-5)

@@ -86,7 +86,8 @@ class ExportConfig:
 def sample_inputs(
     model: DengPolicy, n: int, seed: int, image_dtype: str = "float32"
 ) -> dict[str, np.ndarray]:
-    """Plausible raw inputs: random frames, unit quaternions (w >= 0), wrenches near the stats."""
+    """Plausible raw inputs: random frames, unit quaternions (w >= 0), wrenches near the stats
+    (and probe positions, for a policy with memory)."""
     rng = np.random.default_rng(seed)
     size = model.config.image_size
     img = rng.integers(0, 256, (n, 1, size, size)).astype(np.uint8)
@@ -95,13 +96,15 @@ def sample_inputs(
     q /= np.linalg.norm(q, axis=1, keepdims=True)
     q[q[:, 0] < 0] *= -1
     w = np.asarray(st.wrench_mean) + rng.normal(0, 1, (n, 6)) * np.asarray(st.wrench_std)
-    return {
+    feeds = {
         "image": img if image_dtype == "uint8" else img.astype(np.float32),
         "orientation": q.astype(np.float32),
         "wrench": w.astype(np.float32),
-        # Around the UR5e's reach, mm-scale differences between samples (as between steps).
-        "position": np.array([0.45, -0.1, 0.25]) + rng.normal(0, 2e-3, (n, 3)),
     }
+    if model.uses_history:  # the memory's motion input reads the probe position
+        # Around the UR5e's reach, mm-scale differences between samples (as between steps).
+        feeds["position"] = np.array([0.45, -0.1, 0.25]) + rng.normal(0, 2e-3, (n, 3))
+    return feeds
 
 
 def memory_state(model: DengPolicy, n: int, image_dtype: str) -> MemoryState:
