@@ -8,7 +8,8 @@
 #     revised searching teacher), instead of fine-tuning round by round.
 # Needs runs/exp (memory_and_dagger.sh) and runs/exp3 (the revised teacher's DAgger run).
 # Measured 2026-12-17: oracle 100 % [98.1-100] (median 0.6 mm, overshoot 0 %; McNemar against
-# the single frame 0 / 97).
+# the single frame 0 / 97); aggregate 22.0 % [16.8-28.2] (McNemar against the fine-tuned DAgger
+# rounds 100 / 16: worse).
 set -euo pipefail
 E=${OUT:-runs/exp4}
 X=bench/experiments
