@@ -11,8 +11,9 @@ from __future__ import annotations
 from collections.abc import Iterable
 
 import numpy as np
+import torch
 
-from us_train.data.history import _conj, _rotate
+from us_train.policies.deng.modeling_deng import to_probe_frame
 
 
 def plane_positions(
@@ -37,4 +38,5 @@ def target_in_probe(
     p = np.atleast_2d(np.asarray(position, np.float64))
     o = np.atleast_2d(np.asarray(orientation, np.float64))
     o = o / np.linalg.norm(o, axis=1, keepdims=True)
-    return _rotate(_conj(o), np.asarray(target, np.float64)[None, :] - p).astype(np.float32)
+    v = np.asarray(target, np.float64)[None, :] - p
+    return to_probe_frame(torch.from_numpy(o), torch.from_numpy(v)).numpy().astype(np.float32)

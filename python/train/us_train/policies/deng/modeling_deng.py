@@ -435,17 +435,25 @@ def _conj(q: torch.Tensor) -> torch.Tensor:
     return torch.cat([q[..., :1], -q[..., 1:]], dim=-1)
 
 
+def to_probe_frame(orientation: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+    """``v`` (N, 3), a vector in ``base``, in the probe frame of the unit quaternions
+    ``orientation`` (N, 4) [w,x,y,z] (probe in base)."""
+    vq = torch.cat([torch.zeros_like(v[:, :1]), v], dim=1)
+    return _quat_mul(_quat_mul(_conj(orientation), vq), orientation)[:, 1:]
+
+
 def motion_in_probe_torch(
     p_prev: torch.Tensor, o_prev: torch.Tensor, p_now: torch.Tensor, o_now: torch.Tensor
 ) -> torch.Tensor:
-    """(N, 6) float32, as ``us_train.data.history.motion_in_probe`` (the training data's
-    definition), in ops every ONNX runtime has: positions (N, 3) are float64 so a millimetre
-    step is not lost in the rounding of a half-metre position; quaternions (N, 4) float32."""
+    """(N, 6): the probe's translation from ``p_prev`` to ``p_now`` in the probe frame now, and
+    the rotation from ``o_prev`` to ``o_now`` as a rotation vector in the probe frame (the one
+    definition of the memory's motion input: the training data's ``us_train.data.history``
+    and the exported graph both run it), in ops every ONNX runtime has. Positions (N, 3) are
+    float64 so a millimetre step is not lost in the rounding of a half-metre position; the
+    graph's quaternions (N, 4) are float32 (either sign)."""
     o_prev = o_prev / o_prev.norm(dim=1, keepdim=True)
     o_now = o_now / o_now.norm(dim=1, keepdim=True)
-    dp = (p_now - p_prev).to(torch.float32)
-    dpq = torch.cat([torch.zeros_like(dp[:, :1]), dp], dim=1)
-    dp = _quat_mul(_quat_mul(_conj(o_now), dpq), o_now)[:, 1:]
+    dp = to_probe_frame(o_now, (p_now - p_prev).to(torch.float32))
     rel = _quat_mul(_conj(o_now), o_prev)
     rel = rel * torch.where(
         rel[:, :1] < 0.0, -torch.ones_like(rel[:, :1]), torch.ones_like(rel[:, :1])
