@@ -128,6 +128,15 @@ def pick_device(name: str = "auto") -> torch.device:
     return torch.device(name)
 
 
+def prepare_run(num_threads: int, seed: int, device: str) -> torch.device:
+    """A trainer's start: torch's intra-op threads (0 = torch's default), every seed, and the
+    device ``device`` names (``pick_device``)."""
+    if num_threads > 0:
+        torch.set_num_threads(num_threads)
+    seed_everything(seed)
+    return pick_device(device)
+
+
 def weights_hash(model: torch.nn.Module) -> str:
     """SHA-256 over the state dict (sorted names, raw float32/int bytes): identifies weights."""
     h = hashlib.sha256()

@@ -125,15 +125,20 @@ class Pipeline:
         path.write_text(json.dumps(table, indent=2) + "\n")
         return str(path)
 
-    def sh(self, stage: str, argv: list[str], check: bool = True) -> tuple[int, str]:
-        """Runs one command, teeing its output to OUT/logs/<stage>.log; returns (rc, stdout)."""
-        log = self.out / "logs" / f"{stage}.log"
-        log.parent.mkdir(parents=True, exist_ok=True)
+    def note_command(self, stage: str, argv: list[str]) -> str:
+        """Prints a stage's command and keeps it for the report's reproduction list."""
         cmd = shlex.join(argv)
         print(f"[demo] {stage}: {cmd}", flush=True)
         self.timings["commands"].setdefault(stage, [])
         if cmd not in self.timings["commands"][stage]:
             self.timings["commands"][stage].append(cmd)
+        return cmd
+
+    def sh(self, stage: str, argv: list[str], check: bool = True) -> tuple[int, str]:
+        """Runs one command, teeing its output to OUT/logs/<stage>.log; returns (rc, stdout)."""
+        log = self.out / "logs" / f"{stage}.log"
+        log.parent.mkdir(parents=True, exist_ok=True)
+        cmd = self.note_command(stage, argv)
         env = dict(os.environ, PYTHONHASHSEED="0")
         with open(log, "a") as lf:
             lf.write(f"$ {cmd}\n")
@@ -310,12 +315,8 @@ class Pipeline:
             policies={name: str(self.best_policy)},
         )
         result: dict[str, Any] = {"available": False, "policy": name, "scans": n}
-        cmd = [self.us_runtime, "--config", str(out / "session.toml")]
-        self.timings["commands"].setdefault("rust_eval", [])
-        if shlex.join(cmd) not in self.timings["commands"]["rust_eval"]:
-            self.timings["commands"]["rust_eval"].append(shlex.join(cmd))
+        self.note_command("rust_eval", [self.us_runtime, "--config", str(out / "session.toml")])
         try:
-            print(f"[demo] rust_eval: {shlex.join(cmd)}", flush=True)
             summary = rust_loop.run(
                 self.us_runtime, evaluate.sim_config_toml(ev_cfg), self.out / "models",
                 ev_cfg.scan_list(), out,

@@ -40,11 +40,18 @@ def obs_tensors(
 
 
 @torch.no_grad()
-def policy_action(model: DengPolicy, obs: dict[str, Any]) -> np.ndarray:
-    """The policy's raw action(s) for an observation: (7,) for one state, (N, 7) for stacked."""
+def policy_action(
+    model: DengPolicy, obs: dict[str, Any], oracle: np.ndarray | None = None
+) -> np.ndarray:
+    """The policy's raw action(s) for an observation: (7,) for one state, (N, 7) for stacked;
+    ``oracle``: the oracle diagnostic's input (``DengConfig.oracle``)."""
     model.eval()
     device = next(model.parameters()).device
-    a = model(*obs_tensors(obs, device)).cpu().numpy().astype(np.float64)
+    extra = {}
+    if oracle is not None:
+        o = np.atleast_2d(np.asarray(oracle, np.float32))
+        extra["oracle"] = torch.from_numpy(o).to(device)
+    a = model(*obs_tensors(obs, device), **extra).cpu().numpy().astype(np.float64)
     return a[0] if _frames(obs["image"])[1] else a
 
 
@@ -87,12 +94,7 @@ class PolicyRunner:
         if self.model.config.oracle:
             if truth is None:
                 raise ValueError("an oracle policy acts on the ground truth: pass truth=")
-            self.model.eval()
-            device = next(self.model.parameters()).device
-            target = np.atleast_2d(np.asarray(truth["target_in_probe_m"], np.float32))
-            t = torch.from_numpy(target).to(device)
-            a = self.model(*obs_tensors(obs, device), oracle=t).cpu().numpy().astype(np.float64)
-            return a[0] if _frames(obs["image"])[1] else a
+            return policy_action(self.model, obs, oracle=truth["target_in_probe_m"])
         if not self.model.uses_history:
             return policy_action(self.model, obs)
         self.model.eval()

@@ -75,8 +75,8 @@ pub struct ScanSummary {
 }
 
 impl ScanSummary {
-    fn new(trace: &ScanTrace, actions: Vec<[f64; 7]>, kinds: Vec<&'static str>) -> Self {
-        let m = scan_metrics(trace);
+    fn new(trace: ScanTrace, actions: Vec<[f64; 7]>, kinds: Vec<&'static str>) -> Self {
+        let m = scan_metrics(&trace);
         Self {
             success: m.success,
             overshoot: m.overshoot,
@@ -90,12 +90,12 @@ impl ScanSummary {
             start_target_in_probe_m: trace.start_target_in_probe_m,
             actions,
             command_kinds: kinds,
-            acceptable_trace: trace.acceptable.clone(),
-            q_trace: trace.q.clone(),
-            force_trace: trace.force_n.clone(),
-            distance_trace: trace.distance_m.clone(),
-            visible_trace: trace.visible.clone(),
-            contact_trace: trace.contact.clone(),
+            acceptable_trace: trace.acceptable,
+            q_trace: trace.q,
+            force_trace: trace.force_n,
+            distance_trace: trace.distance_m,
+            visible_trace: trace.visible,
+            contact_trace: trace.contact,
         }
     }
 }
@@ -649,11 +649,7 @@ impl SimNode {
         ep.trace.final_distance_m = r.errors.distance_m;
         ep.trace.final_angle_rad = r.errors.angle_rad;
         ep.trace.final_centroid_offset_mm = r.errors.centroid_offset_mm();
-        let scan = ScanSummary::new(
-            &ep.trace,
-            std::mem::take(&mut ep.actions),
-            std::mem::take(&mut ep.kinds),
-        );
+        let scan = ScanSummary::new(ep.trace, ep.actions, ep.kinds);
         let report = EpisodeReport {
             index: ep.index,
             phantom_seed: ep.phantom_seed,

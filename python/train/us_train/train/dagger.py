@@ -163,10 +163,7 @@ def run(cfg: DaggerConfig) -> dict[str, Any]:
     """Runs the DAgger rounds; returns (and writes) the per-round log."""
     import us_py
 
-    if cfg.num_threads > 0:
-        torch.set_num_threads(cfg.num_threads)
-    common.seed_everything(cfg.seed)
-    device = common.pick_device(cfg.device)
+    device = common.prepare_run(cfg.num_threads, cfg.seed, cfg.device)
     info = DistInfo(device=device)
     out = Path(cfg.out)
     policy = common.load_model(cfg.policy_checkpoint, device)

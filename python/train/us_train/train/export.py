@@ -217,12 +217,12 @@ def onnx_parity(
     if kind == "policy" and model.uses_history:
         worst = 0.0
         state = None
+        names = policy_output_names(model)
         for step in memory_rollout(model, feeds, MEMORY_CHECK_STEPS, image_dtype):
             f = dict(step["feeds"])
             if state is not None:  # onnxruntime runs on its own state, not torch's
                 f.update(state)
             got = sess.run(None, f)
-            names = policy_output_names(model)
             state = {a: g for a, g in zip(MemoryState.NAMES, got[1:], strict=True)}
             for name, g in zip(names, got, strict=True):
                 want = step["outputs"][name]

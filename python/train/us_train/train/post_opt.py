@@ -221,10 +221,7 @@ def select_states(ep: dict[str, Any], keep: np.ndarray) -> dict[str, Any]:
 
 def run(cfg: PostOptConfig) -> dict[str, Any]:
     """Runs the rounds of guided exploration and retraining; returns the per-round log."""
-    if cfg.num_threads > 0:
-        torch.set_num_threads(cfg.num_threads)
-    common.seed_everything(cfg.seed)
-    device = common.pick_device(cfg.device)
+    device = common.prepare_run(cfg.num_threads, cfg.seed, cfg.device)
     info = DistInfo(device=device)
     out = Path(cfg.out)
     quality = common.load_model(cfg.quality_checkpoint, device)

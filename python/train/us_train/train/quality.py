@@ -93,12 +93,9 @@ def classification_metrics(prob: np.ndarray, label: np.ndarray) -> dict[str, flo
 
 def run(cfg: QualityConfig) -> dict[str, Any]:
     """Trains the quality head on the frozen front; returns (and writes) the results."""
-    if cfg.num_threads > 0:
-        torch.set_num_threads(cfg.num_threads)
     if not cfg.data:
         raise ValueError("QualityConfig.data is empty: give labelled MCAP logs or npz episodes")
-    common.seed_everything(cfg.seed)
-    device = common.pick_device(cfg.device)
+    device = common.prepare_run(cfg.num_threads, cfg.seed, cfg.device)
     out = Path(cfg.out)
     src = Path(cfg.out) / "last" if cfg.resume else Path(cfg.bc_checkpoint)
     model = common.load_model(src, device)
