@@ -7,6 +7,7 @@ use std::path::Path;
 
 use serde::Serialize;
 
+use crate::latency::LatencyStats;
 use crate::reader::{self, ChannelInfo, Problem, ProblemKind};
 use crate::schemas;
 use crate::LogError;
@@ -150,6 +151,8 @@ pub struct InspectReport {
     pub quality: Option<QualityStats>,
     /// Actions.
     pub actions: ActionCounts,
+    /// Control-loop latency of a live session (`/us/loop_latency`), when logged.
+    pub loop_latency: Option<LatencyStats>,
     /// What is wrong.
     pub problems: Vec<Problem>,
 }
@@ -161,6 +164,7 @@ enum Msg {
     Label(bool),
     Quality(f64),
     Action(bool, u32, u32),
+    Latency(f64),
     Other,
     Bad(String),
 }
@@ -182,6 +186,8 @@ fn decode(c: &ChannelInfo, _t: u64, data: &[u8]) -> Msg {
     } else if t == schemas::ACTION.topic {
         parse::<schemas::Action>(c, data)
             .map(|a| Msg::Action(a.executed, a.translation_clamps, a.rotation_clamps))
+    } else if t == schemas::LOOP_LATENCY.topic {
+        parse::<schemas::LoopLatency>(c, data).map(|l| Msg::Latency(l.latency_s))
     } else if t == schemas::EPISODE.topic {
         parse(c, data).map(Msg::Episode)
     } else {
@@ -203,6 +209,7 @@ struct Acc {
     normal_max: f64,
     labels: LabelCounts,
     q: Vec<f64>,
+    latencies: Vec<f64>,
     actions: ActionCounts,
     bad: Vec<String>,
     last_t: u64,
@@ -265,6 +272,7 @@ impl Acc {
                 self.actions.translation_clamps += u64::from(tc);
                 self.actions.rotation_clamps += u64::from(rc);
             }
+            Msg::Latency(l) => self.latencies.push(l),
             Msg::Other => {}
             Msg::Bad(why) => self.bad.push(why),
         }
@@ -364,6 +372,7 @@ pub fn inspect(path: impl AsRef<Path>) -> Result<InspectReport, LogError> {
         labels: acc.labels,
         quality,
         actions: acc.actions,
+        loop_latency: (!acc.latencies.is_empty()).then(|| LatencyStats::of(&acc.latencies)),
         problems: scan.problems,
     })
 }
@@ -465,6 +474,17 @@ impl InspectReport {
             "actions: {} ({} changed by limits: {} translation, {} rotation clamps)",
             a.count, a.not_executed_as_asked, a.translation_clamps, a.rotation_clamps
         );
+        if let Some(l) = &self.loop_latency {
+            let _ = writeln!(
+                o,
+                "loop latency (observation published -> command at the sim): p50 {:.2} ms, \
+                 p99 {:.2} ms, max {:.2} ms over {} periods",
+                l.p50_s * 1e3,
+                l.p99_s * 1e3,
+                l.max_s * 1e3,
+                l.count
+            );
+        }
         if !self.problems.is_empty() {
             let _ = writeln!(o, "problems:");
             for p in &self.problems {

@@ -6,6 +6,7 @@
 //! - [`reader`]: a recovering scanner (files without footer, truncated, damaged chunks).
 //! - [`episodes`]: [`read_episodes`], per-episode columnar arrays for training.
 //! - [`inspect`](mod@inspect): [`inspect()`](fn@inspect::inspect), the report behind `us-runtime inspect`.
+//! - [`latency`]: [`LatencyStats`], the control loop's latency percentiles (`/us/loop_latency`).
 //! - [`synthetic`]: deterministic synthetic recordings for tests and benchmarks.
 //! - [`record`]: sonographer demonstrations simulated and written to a log.
 //!
@@ -17,6 +18,7 @@ use std::path::Path;
 
 pub mod episodes;
 pub mod inspect;
+pub mod latency;
 pub mod proto;
 pub mod reader;
 pub mod record;
@@ -28,6 +30,7 @@ pub mod writer;
 
 pub use episodes::{read_episodes, EpisodeData};
 pub use inspect::{inspect, InspectReport, Status};
+pub use latency::LatencyStats;
 pub use writer::{
     ActionRecord, Compression, EpisodeStart, LabelRecord, LinkTransform, LogOptions, LogWriter,
     SampleRecord, WriteStats,

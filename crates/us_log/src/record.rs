@@ -293,6 +293,7 @@ pub fn log_options(cfg: &Config, joint_names: Vec<String>) -> Result<LogOptions,
         config_toml: Some(cfg.to_toml()),
         // Only a trained policy comes with a state-quality network.
         quality: cfg.policy.kind == "onnx",
+        loop_latency: false,
     })
 }
 

@@ -150,8 +150,17 @@ pub const EPISODE: ChannelDef = ChannelDef {
     schema: include_str!("../schemas/us.Episode.json"),
 };
 
+/// `/us/loop_latency`: per control period, the wall time from the observation's
+/// publication to its command's arrival at the sim, `us.LoopLatency` (live sessions only).
+pub const LOOP_LATENCY: ChannelDef = ChannelDef {
+    topic: "/us/loop_latency",
+    schema_name: "us.LoopLatency",
+    encoding: Encoding::Json,
+    schema: include_str!("../schemas/us.LoopLatency.json"),
+};
+
 /// Every channel of a recording, in the order the writer registers them.
-pub const CHANNELS: [ChannelDef; 9] = [
+pub const CHANNELS: [ChannelDef; 10] = [
     EPISODE,
     IMAGE,
     PROBE_POSE,
@@ -161,6 +170,7 @@ pub const CHANNELS: [ChannelDef; 9] = [
     ACTION,
     LABEL,
     QUALITY,
+    LOOP_LATENCY,
 ];
 
 /// Foxglove/ROS time: whole seconds and nanoseconds.
@@ -353,6 +363,17 @@ pub struct Quality {
     pub timestamp: Time,
     /// q(s) in [0, 1].
     pub q: f64,
+}
+
+/// `us.LoopLatency`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LoopLatency {
+    /// Sim time of the observation the command acted on.
+    pub timestamp: Time,
+    /// Control period number over the session.
+    pub period: u64,
+    /// Wall-clock latency, s.
+    pub latency_s: f64,
 }
 
 /// Pose inside `us.Episode`, quaternion `[w, x, y, z]`.

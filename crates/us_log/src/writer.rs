@@ -79,6 +79,9 @@ pub struct LogOptions {
     /// Declare `/us/quality`: only a run with a state-quality network writes q(s), and
     /// Foxglove lists every declared channel, so a log without q leaves it out.
     pub quality: bool,
+    /// Declare `/us/loop_latency`: only a live session (`us-runtime`) has a control loop whose
+    /// latency is measured; offline recordings leave it out.
+    pub loop_latency: bool,
 }
 
 impl Default for LogOptions {
@@ -91,6 +94,7 @@ impl Default for LogOptions {
             joint_names: Vec::new(),
             config_toml: None,
             quality: false,
+            loop_latency: false,
         }
     }
 }
@@ -260,7 +264,14 @@ impl LogWriter {
             .map_err(|e| LogError::mcap(&path, e))?;
         let mut channel_ids = [None; schemas::CHANNELS.len()];
         for (i, c) in schemas::CHANNELS.iter().enumerate() {
-            if c.topic == schemas::QUALITY.topic && !options.quality {
+            let declared = if c.topic == schemas::QUALITY.topic {
+                options.quality
+            } else if c.topic == schemas::LOOP_LATENCY.topic {
+                options.loop_latency
+            } else {
+                true
+            };
+            if !declared {
                 continue;
             }
             let schema_id = writer
@@ -339,9 +350,14 @@ impl LogWriter {
     fn write_encoded(&mut self, def: &ChannelDef, time_ns: u64) -> Result<(), LogError> {
         let i = channel_index(def);
         let Some(channel_id) = self.channel_ids[i] else {
+            let option = if def.topic == schemas::LOOP_LATENCY.topic {
+                "loop_latency"
+            } else {
+                "quality"
+            };
             return Err(LogError::InvalidInput(format!(
-                "{} is not declared in this log (LogOptions.quality = false): expected no \
-                 quality values, or a writer created with quality = true",
+                "{} is not declared in this log (LogOptions.{option} = false): expected no \
+                 such messages, or a writer created with {option} = true",
                 def.topic
             )));
         };
@@ -562,6 +578,33 @@ impl LogWriter {
         }
         self.stats.samples += 1;
         Ok(())
+    }
+
+    /// Writes the latency of control period `period` at `time_ns`, the sim time of the
+    /// observation its command acted on (the writer must declare `loop_latency`).
+    pub fn write_loop_latency(
+        &mut self,
+        time_ns: u64,
+        period: u64,
+        latency_s: f64,
+    ) -> Result<(), LogError> {
+        if self.episode.is_none() {
+            return Err(LogError::InvalidInput(
+                "write_loop_latency without an open episode: call begin_episode first".into(),
+            ));
+        }
+        if !(latency_s.is_finite() && latency_s >= 0.0) {
+            return Err(LogError::InvalidInput(format!(
+                "loop latency {latency_s} s of period {period}: expected a finite number >= 0"
+            )));
+        }
+        self.check_time(time_ns)?;
+        let msg = schemas::LoopLatency {
+            timestamp: Time::from_ns(time_ns),
+            period,
+            latency_s,
+        };
+        self.write_json(&schemas::LOOP_LATENCY, time_ns, &msg)
     }
 
     /// Closes the current chunk and pushes everything written so far to the OS.

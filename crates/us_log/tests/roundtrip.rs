@@ -728,3 +728,79 @@ fn bad_writer_input_names_the_field() {
     w.end_episode(20, "reached").unwrap();
     assert_eq!(w.finish().unwrap().samples, 1);
 }
+
+/// `/us/loop_latency`: declared only when asked for, validated against its schema, summarised
+/// by inspect with the same percentiles as the session report; bad values are refused.
+#[test]
+fn loop_latency_is_logged_per_period_and_inspect_summarises_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let spec = SyntheticSpec {
+        episodes: 1,
+        samples: 5,
+        ..spec()
+    };
+    let latencies = [0.004, 0.012, 0.002, 0.030, 0.008];
+    let write = |name: &str, loop_latency: bool| {
+        let options = us_log::LogOptions {
+            loop_latency,
+            ..synthetic::options(Compression::Zstd, 200_000)
+        };
+        let path = dir.path().join(name);
+        let mut w = us_log::LogWriter::create(&path, &options).unwrap();
+        let first = synthetic::sample(&spec, 0, 0);
+        w.begin_episode(us_log::EpisodeStart {
+            index: 0,
+            time_ns: synthetic::episode_start_ns(&spec, 0),
+            phantom_seed: 7,
+            start_position: first.position,
+            start_orientation: first.orientation,
+        })
+        .unwrap();
+        let mut result = Ok(());
+        for (i, &l) in latencies.iter().enumerate() {
+            let s = synthetic::sample(&spec, 0, i as u32);
+            synthetic::write_sample(&mut w, &s, &synthetic::transforms(i as u32)).unwrap();
+            result = result.and(w.write_loop_latency(s.time_ns, 40 + i as u64, l));
+        }
+        (w, path, result)
+    };
+    let (mut w, path, result) = write("latency.mcap", true);
+    result.unwrap();
+    let t = synthetic::sample(&spec, 0, 4).time_ns;
+    for bad in [f64::NAN, -1e-3, f64::INFINITY] {
+        let err = w.write_loop_latency(t, 50, bad).unwrap_err();
+        assert!(err.to_string().contains("expected a finite number >= 0"), "{err}");
+    }
+    w.end_episode(t + 1, "timeout").unwrap();
+    w.finish().unwrap();
+
+    let report = us_log::inspect(&path).unwrap();
+    assert_eq!(report.status, Status::Complete, "{:?}", report.problems);
+    let stats = report.loop_latency.expect("the latency channel is summarised");
+    assert_eq!(stats, us_log::LatencyStats::of(&latencies));
+    assert_eq!((stats.count, stats.p50_s, stats.max_s), (5, 0.008, 0.030));
+    let text = report.to_text();
+    assert!(text.contains("p50 8.00 ms, p99 30.00 ms, max 30.00 ms over 5 periods"), "{text}");
+
+    // The messages follow their embedded schema, one per period, at the observation's time.
+    let bytes = std::fs::read(&path).unwrap();
+    let mut periods = Vec::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        if m.channel.topic != schemas::LOOP_LATENCY.topic {
+            continue;
+        }
+        let schema = m.channel.schema.as_ref().unwrap();
+        assert_eq!(schema.name, "us.LoopLatency");
+        let schema_json: serde_json::Value = serde_json::from_slice(&schema.data).unwrap();
+        let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+        validate(&schema_json, &v, &m.channel.topic);
+        periods.push(v["period"].as_u64().unwrap());
+    }
+    assert_eq!(periods, vec![40, 41, 42, 43, 44]);
+
+    // A writer without the channel (offline recordings) refuses, naming the option.
+    let (_, _, result) = write("plain.mcap", false);
+    let err = result.unwrap_err();
+    assert!(err.to_string().contains("LogOptions.loop_latency = false"), "{err}");
+}

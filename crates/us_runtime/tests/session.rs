@@ -178,6 +178,22 @@ fn single_process_sonographer_session_logs_a_readable_episode() {
     }
     assert!(ep.peak_force_n <= cfg.controller.force_limit_n);
     assert!(r.sim.real_time_factor > 0.0);
+    // Every period's loop latency is in the log, and inspect gives the report's percentiles.
+    let inspected = us_log::inspect(&log).unwrap();
+    let logged = inspected
+        .loop_latency
+        .expect("a live session logs its loop latency");
+    let reported = r.sim.loop_latency;
+    assert_eq!(logged.count as u64, ep.steps);
+    assert_eq!(logged.count, reported.count);
+    for (a, b) in [
+        (logged.p50_s, reported.p50_s),
+        (logged.p99_s, reported.p99_s),
+        (logged.max_s, reported.max_s),
+    ] {
+        assert!((a - b).abs() <= 1e-12 * b.max(1e-3), "{logged:?} vs {reported:?}");
+    }
+    assert!(inspected.to_text().contains("loop latency"));
     eprintln!("{}", us_runtime::commands::session::summary(&r));
 }
 

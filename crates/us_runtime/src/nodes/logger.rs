@@ -185,6 +185,8 @@ pub struct LoggerNode {
     last_data: Instant,
     /// Samples written in the open episode.
     episode_samples: u64,
+    /// The last control period whose loop latency was written.
+    latency_period: Option<u64>,
     report: LoggerReport,
     _node: IpcNode,
     // After the node: the role is released once every port of it is gone.
@@ -199,7 +201,10 @@ impl LoggerNode {
         // Before the file: a second logger on this prefix must not create (or clobber) one.
         let role = RoleLock::acquire(ipc, NodeKind::Logger)?;
         let robot = Robot::ur5e_probe();
-        let options = log_options(cfg, robot.joint_names().to_vec())?;
+        let options = us_log::LogOptions {
+            loop_latency: true,
+            ..log_options(cfg, robot.joint_names().to_vec())?
+        };
         claim_log_file(path)?;
         let writer = LogWriter::create(path, &options)
             .with_context(|| format!("creating the session log {}", path.display()))?;
@@ -223,6 +228,7 @@ impl LoggerNode {
             last_sequence: None,
             last_data: Instant::now(),
             episode_samples: 0,
+            latency_period: None,
             report: LoggerReport {
                 path: path.to_path_buf(),
                 ..LoggerReport::default()
@@ -361,6 +367,12 @@ impl LoggerNode {
                     .as_mut()
                     .context("the log is already finished")?;
                 write_state(w, &self.robot, prev.time_ns, &prev.state, action, quality)?;
+                // The first sample of a period carries its command's latency; the command
+                // acted on `prev`, so it is logged at prev's time.
+                if self.latency_period != Some(m.period) && m.command_latency_s.is_finite() {
+                    w.write_loop_latency(prev.time_ns, m.period, m.command_latency_s)?;
+                    self.latency_period = Some(m.period);
+                }
                 self.qualities = self.qualities.split_off(&(prev.time_ns + 1));
                 self.report.samples += 1;
                 self.episode_samples += 1;

@@ -172,6 +172,12 @@ pub struct SampleMetaMsg {
     pub centroid_offset_mm: f64,
     /// True normal contact force, N.
     pub normal_force_n: f64,
+    /// Control period whose command produced this sample (the episode's first sample: the
+    /// period its first command will have).
+    pub period: u64,
+    /// That command's loop latency (tick published -> command at the sim), s; NaN for an
+    /// episode's first sample, which no command produced.
+    pub command_latency_s: f64,
 }
 
 impl TopicMessage for SampleMetaMsg {

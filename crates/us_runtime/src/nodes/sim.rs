@@ -16,6 +16,7 @@ use us_core::{quat, Action, Pose, Wrench};
 use us_sim::env::{Env, EnvError, SampleRecord, StartPose};
 use us_sim::ground_truth::Errors;
 use us_sim::metrics::{scan_metrics, ScanTrace};
+use us_log::LatencyStats;
 
 use super::{
     sample_period_ns, CommandMsg, EpisodeEvent, EpisodeMsg, NodeKind, Outcome, RoleLock,
@@ -147,37 +148,6 @@ pub struct SimReport {
     pub loop_latency: LatencyStats,
 }
 
-/// Percentiles of a latency sample, s.
-#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
-pub struct LatencyStats {
-    /// Control periods measured.
-    pub count: usize,
-    /// Median, s.
-    pub p50_s: f64,
-    /// 99th percentile (nearest rank), s.
-    pub p99_s: f64,
-    /// Largest, s.
-    pub max_s: f64,
-}
-
-impl LatencyStats {
-    /// The statistics of `samples` (s).
-    pub fn of(samples: &[f64]) -> Self {
-        if samples.is_empty() {
-            return Self::default();
-        }
-        let mut v = samples.to_vec();
-        v.sort_by(f64::total_cmp);
-        let rank = |p: f64| v[((p * v.len() as f64).ceil() as usize).clamp(1, v.len()) - 1];
-        Self {
-            count: v.len(),
-            p50_s: rank(0.5),
-            p99_s: rank(0.99),
-            max_s: v[v.len() - 1],
-        }
-    }
-}
-
 /// One sample's data, from a [`SampleRecord`] or from the env right after reset.
 struct SampleData {
     time_ns: u64,
@@ -238,6 +208,8 @@ struct Outputs {
 #[derive(Clone, Copy)]
 struct StepFacts {
     episode: u64,
+    period: u64,
+    command_latency_s: f64,
     offset_ns: u64,
     executed: bool,
     translation_clamps: u64,
@@ -301,6 +273,8 @@ impl Outputs {
             angle_rad: s.errors.angle_rad,
             centroid_offset_mm: s.errors.centroid_offset_mm(),
             normal_force_n: s.normal_force_n,
+            period: facts.period,
+            command_latency_s: facts.command_latency_s,
         })?;
         self.messages += 1;
         Ok(())
@@ -342,6 +316,8 @@ pub struct SimNode {
     report: SimReport,
     tick_sent: Option<Instant>,
     latencies: Vec<f64>,
+    /// The latency of the command `step` is about to execute (set by `wait_command`).
+    command_latency_s: Option<f64>,
     // Last: the ports above must be dropped before their node.
     _node: IpcNode,
     // After the node: the role is released once every port of it is gone.
@@ -393,6 +369,7 @@ impl SimNode {
             report: SimReport::default(),
             tick_sent: None,
             latencies: Vec::new(),
+            command_latency_s: None,
             _node: node,
             _role: role,
         })
@@ -448,6 +425,8 @@ impl SimNode {
         let data = SampleData::from_env(&self.env);
         let facts = StepFacts {
             episode: u64::from(index),
+            period: self.period,
+            command_latency_s: f64::NAN,
             offset_ns,
             executed: true,
             translation_clamps: 0,
@@ -524,7 +503,9 @@ impl SimNode {
             while let Some(c) = self.commands.receive()? {
                 if c.period == self.period {
                     if let Some(t) = self.tick_sent.take() {
-                        self.latencies.push(t.elapsed().as_secs_f64());
+                        let latency = t.elapsed().as_secs_f64();
+                        self.latencies.push(latency);
+                        self.command_latency_s = Some(latency);
                     }
                     return Ok(c);
                 }
@@ -598,6 +579,8 @@ impl SimNode {
         let after = r.counters;
         let facts = StepFacts {
             episode: u64::from(ep.index),
+            period: self.period,
+            command_latency_s: self.command_latency_s.take().unwrap_or(f64::NAN),
             offset_ns: ep.offset_ns,
             executed: r.outcome.status == ActionStatus::Accepted,
             translation_clamps: after.clamped_translation - before.clamped_translation,
@@ -730,18 +713,6 @@ mod tests {
     use super::*;
 
     const DOWN: [f64; 4] = [0.0, 1.0, 0.0, 0.0];
-
-    #[test]
-    fn latency_percentiles_are_nearest_rank() {
-        let v: Vec<f64> = (1..=200).map(f64::from).collect();
-        let s = LatencyStats::of(&v);
-        assert_eq!(
-            (s.count, s.p50_s, s.p99_s, s.max_s),
-            (200, 100.0, 198.0, 200.0)
-        );
-        assert_eq!(LatencyStats::of(&[]), LatencyStats::default());
-        assert_eq!(LatencyStats::of(&[0.5]).p99_s, 0.5);
-    }
 
     #[test]
     fn small_means_under_a_millimetre_and_a_degree() {
