@@ -254,10 +254,15 @@ def test_report_rust_closed_loop_against_python_on_the_same_scans(tmp_path):
         run / "rust_eval" / "rust_eval.json",
         {"available": True, "policy": "optimized", "python": _summary(eps),
          "rust": _summary(eps), "pair": evaluate.compare(eps, eps), "agreement": agree,
-         "gate": {"fresh": 20, "deadline_misses": 0, "rejected_non_finite": 0}},
+         "gate": {"fresh": 20, "deadline_misses": 0, "rejected_non_finite": 0},
+         "replay": {"scans": 2, "steps": 20, "max_state_diff_m": 0.0,
+                    "max_action_diff_normalised": 3.4e-7},
+         "loop_latency": {"count": 20, "p50_s": 0.0042, "p99_s": 0.011, "max_s": 0.012}},
     )  # fmt: skip
     md = report.generate(run, tmp_path / "report").read_text()
     assert "Same outcome on 2 of 2 scans" in md
+    assert "20 steps of 2 scans, states equal to 0 m, torch's action within 3.4e-07" in md
+    assert "p50 4.2 ms, p99 11.0 ms, max 12.0 ms over 20 periods" in md
     assert "| Rust (us-runtime: iceoryx2 nodes, tract) | 2 | 50.0 % [9-91] |" in md
     assert "20 fresh actions, 0 deadline misses" in md
 

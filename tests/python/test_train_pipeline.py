@@ -277,12 +277,26 @@ def test_the_rust_loop_scans_like_the_python_evaluation(
         sim_config=sim_config, max_steps=10, num_envs=4, out=str(tmp_path / "eval"),
     )  # fmt: skip
     py = evaluate.run(ev_cfg)["policies"]["p"]["episodes"]
-    summary = rust_loop.run(
-        runtime, evaluate.sim_config_toml(ev_cfg), tmp_path / "models", ev_cfg.scan_list(),
-        tmp_path / "rust",
-    )  # fmt: skip
+    sim_toml = evaluate.sim_config_toml(ev_cfg)
+    # A fifth scan starts at an explicit pose (a held-out phantom's, from another start seed).
+    start = us_py.Env(config_toml=sim_toml).reset(1002, 7)
+    explicit = {
+        "phantom_seed": 1003,
+        "start_position": np.asarray(start["position"]).tolist(),
+        "start_orientation": np.asarray(start["orientation"]).tolist(),
+    }
+    scans = [*ev_cfg.scan_list(), explicit]
+    summary = rust_loop.run(runtime, sim_toml, tmp_path / "models", scans, tmp_path / "rust")
     rs = rust_loop.episodes(summary)
-    assert [len(e["action_trace"]) for e in rs] == [10] * 4
+    assert [len(e["action_trace"]) for e in rs] == [10] * 5
+    np.testing.assert_allclose(rs[4]["start_position"], explicit["start_position"], atol=1e-9)
+    # Teacher-forced: Python's env stepped with the Rust loop's commands reaches its states
+    # exactly, and torch's action at every one of them is tract's (the 1e-4 bound).
+    forced = rust_loop.replay(sim_toml, policy, scans, rs)
+    assert forced["steps"] == 50, forced
+    assert forced["max_state_diff_m"] < 1e-12, forced["per_scan"]
+    assert forced["max_action_diff_normalised"] < 1e-4, forced
+    rs = rs[:4]
     assert all(k == "fresh" for e in rs for k in e["command_kinds"])
     std = common.load_model(str(policy)).stats().action_std
     agree = rust_loop.agreement(py, rs, std)

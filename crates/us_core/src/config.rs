@@ -60,6 +60,32 @@ fn three_numbers<'de, D: serde::Deserializer<'de>>(d: D) -> Result<[f64; 3], D::
     })
 }
 
+/// Reads an optional array of exactly `N` numbers (`what` names them in the error).
+fn exactly_n<'de, D: serde::Deserializer<'de>, const N: usize>(
+    d: D,
+    what: &str,
+) -> Result<Option<[f64; N]>, D::Error> {
+    let v: Option<Vec<f64>> = Option::deserialize(d)?;
+    v.map(|v| {
+        v.as_slice().try_into().map_err(|_| {
+            serde::de::Error::custom(format!("expected {what}, got {} numbers ({v:?})", v.len()))
+        })
+    })
+    .transpose()
+}
+
+/// An optional position: exactly `[x, y, z]`.
+fn optional_position<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<[f64; 3]>, D::Error> {
+    exactly_n(d, "3 numbers [x, y, z] in metres")
+}
+
+/// An optional quaternion: exactly `[w, x, y, z]`.
+fn optional_quaternion<'de, D: serde::Deserializer<'de>>(
+    d: D,
+) -> Result<Option<[f64; 4]>, D::Error> {
+    exactly_n(d, "4 numbers [w, x, y, z]")
+}
+
 /// Largest accepted gain of the discrete admittance loop per servo tick (see `check_force_loop`).
 pub const MAX_ADMITTANCE_LOOP_GAIN: f64 = 0.5;
 
@@ -425,14 +451,71 @@ pub struct PolicyConfig {
     pub summary_json: String,
 }
 
-/// One scan of a list: which phantom, and the seed of the sampled start pose.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+/// One scan of a list: which phantom, and where the probe starts: drawn from the `[start]`
+/// ranges with `start_seed`, or the explicit pose `start_position` + `start_orientation`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ScanSpec {
     /// Phantom (patient) seed; held-out phantoms are seeds >= 1000.
     pub phantom_seed: u64,
-    /// Seed of the start pose drawn from the `[start]` ranges.
+    /// Seed of the start pose drawn from the `[start]` ranges (unused with an explicit pose).
+    #[serde(default)]
     pub start_seed: u64,
+    /// Explicit start: the probe frame's position in `base`, m (with `start_orientation`).
+    #[serde(
+        default,
+        deserialize_with = "optional_position",
+        skip_serializing_if = "Option::is_none"
+    )]
+    pub start_position: Option<[f64; 3]>,
+    /// Explicit start: the probe frame's orientation in `base`, `[w, x, y, z]` (normalised
+    /// on use; with `start_position`).
+    #[serde(
+        default,
+        deserialize_with = "optional_quaternion",
+        skip_serializing_if = "Option::is_none"
+    )]
+    pub start_orientation: Option<[f64; 4]>,
+}
+
+impl ScanSpec {
+    /// The explicit start pose `(position, orientation)`, if the scan gives one.
+    pub fn start_pose(&self) -> Option<([f64; 3], [f64; 4])> {
+        self.start_position.zip(self.start_orientation)
+    }
+
+    /// Both or neither of the pose keys, finite, and a quaternion of non-zero norm.
+    fn check(&self, i: usize) -> Result<(), ConfigError> {
+        let key = |k: &str| format!("policy.scans[{i}].{k}");
+        match (self.start_position, self.start_orientation) {
+            (None, None) => Ok(()),
+            (Some(_), None) | (None, Some(_)) => Err(ConfigError::Inconsistent {
+                keys: format!("{}, {}", key("start_position"), key("start_orientation")),
+                problem: "only one of the two is given".into(),
+                expected: "both (an explicit start pose in `base`) or neither (start_seed draws \
+                           one)"
+                    .into(),
+            }),
+            (Some(p), Some(q)) => {
+                if let Some(v) = p.iter().find(|v| !v.is_finite()) {
+                    return Err(ConfigError::OutOfRange {
+                        key: key("start_position"),
+                        value: format!("{p:?} (holds {v})"),
+                        allowed: "finite metres [x, y, z] in `base`".into(),
+                    });
+                }
+                let norm = q.iter().map(|v| v * v).sum::<f64>().sqrt();
+                if !(norm.is_finite() && norm > 1e-9) {
+                    return Err(ConfigError::OutOfRange {
+                        key: key("start_orientation"),
+                        value: format!("{q:?}"),
+                        allowed: "a finite quaternion [w, x, y, z] of non-zero norm".into(),
+                    });
+                }
+                Ok(())
+            }
+        }
+    }
 }
 
 impl Default for PolicyConfig {
@@ -753,6 +836,9 @@ impl Config {
             0.0,
             100_000.0,
         )?;
+        for (i, scan) in po.scans.iter().enumerate() {
+            scan.check(i)?;
+        }
         check_range(
             "policy.converge_steps",
             po.converge_steps as f64,
@@ -925,6 +1011,43 @@ mod tests {
     fn round_trips_through_toml() {
         let cfg = Config::default();
         assert_eq!(Config::parse(&cfg.to_toml(), "t").unwrap(), cfg);
+    }
+
+    #[test]
+    fn a_scan_starts_from_a_seed_or_from_a_whole_explicit_pose() {
+        let text = "[policy]\nscans = [{ phantom_seed = 1003, start_seed = 2 }, \
+                    { phantom_seed = 1004, start_position = [0.45, 0.02, 0.1], \
+                    start_orientation = [0.0, 1.0, 0.0, 0.0] }]\n";
+        let cfg = Config::parse(text, "t").unwrap();
+        let scans = &cfg.policy.scans;
+        assert_eq!(scans[0].start_pose(), None);
+        assert_eq!(
+            scans[1].start_pose(),
+            Some(([0.45, 0.02, 0.1], [0.0, 1.0, 0.0, 0.0]))
+        );
+        assert_eq!(Config::parse(&cfg.to_toml(), "t").unwrap(), cfg);
+        let bad = |scan: &str| {
+            let text = format!("[policy]\nscans = [{{ phantom_seed = 1, {scan} }}]\n");
+            Config::parse(&text, "t").unwrap_err().to_string()
+        };
+        let msg = bad("start_position = [0.45, 0.02, 0.1]");
+        assert!(
+            msg.contains("policy.scans[0].start_position, policy.scans[0].start_orientation")
+                && msg.contains("only one of the two"),
+            "{msg}"
+        );
+        let msg = bad("start_position = [0.4, 0.0, 0.1], start_orientation = [0.0, 0.0, 0.0, 0.0]");
+        assert!(
+            msg.contains("policy.scans[0].start_orientation") && msg.contains("non-zero norm"),
+            "{msg}"
+        );
+        let msg = bad("start_position = [0.4, nan, 0.1], start_orientation = [0.0, 1.0, 0.0, 0.0]");
+        assert!(msg.contains("policy.scans[0].start_position"), "{msg}");
+        let msg = bad("start_position = [0.4, 0.1], start_orientation = [0.0, 1.0, 0.0, 0.0]");
+        assert!(
+            msg.contains("expected 3 numbers [x, y, z] in metres, got 2"),
+            "{msg}"
+        );
     }
 
     #[test]

@@ -42,7 +42,10 @@ mod tests {
     fn percentiles_are_nearest_rank() {
         let v: Vec<f64> = (1..=200).map(f64::from).collect();
         let s = LatencyStats::of(&v);
-        assert_eq!((s.count, s.p50_s, s.p99_s, s.max_s), (200, 100.0, 198.0, 200.0));
+        assert_eq!(
+            (s.count, s.p50_s, s.p99_s, s.max_s),
+            (200, 100.0, 198.0, 200.0)
+        );
         assert_eq!(LatencyStats::of(&[]), LatencyStats::default());
         assert_eq!(LatencyStats::of(&[0.5]).p99_s, 0.5);
     }

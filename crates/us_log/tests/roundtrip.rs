@@ -769,18 +769,26 @@ fn loop_latency_is_logged_per_period_and_inspect_summarises_it() {
     let t = synthetic::sample(&spec, 0, 4).time_ns;
     for bad in [f64::NAN, -1e-3, f64::INFINITY] {
         let err = w.write_loop_latency(t, 50, bad).unwrap_err();
-        assert!(err.to_string().contains("expected a finite number >= 0"), "{err}");
+        assert!(
+            err.to_string().contains("expected a finite number >= 0"),
+            "{err}"
+        );
     }
     w.end_episode(t + 1, "timeout").unwrap();
     w.finish().unwrap();
 
     let report = us_log::inspect(&path).unwrap();
     assert_eq!(report.status, Status::Complete, "{:?}", report.problems);
-    let stats = report.loop_latency.expect("the latency channel is summarised");
+    let stats = report
+        .loop_latency
+        .expect("the latency channel is summarised");
     assert_eq!(stats, us_log::LatencyStats::of(&latencies));
     assert_eq!((stats.count, stats.p50_s, stats.max_s), (5, 0.008, 0.030));
     let text = report.to_text();
-    assert!(text.contains("p50 8.00 ms, p99 30.00 ms, max 30.00 ms over 5 periods"), "{text}");
+    assert!(
+        text.contains("p50 8.00 ms, p99 30.00 ms, max 30.00 ms over 5 periods"),
+        "{text}"
+    );
 
     // The messages follow their embedded schema, one per period, at the observation's time.
     let bytes = std::fs::read(&path).unwrap();
@@ -802,5 +810,8 @@ fn loop_latency_is_logged_per_period_and_inspect_summarises_it() {
     // A writer without the channel (offline recordings) refuses, naming the option.
     let (_, _, result) = write("plain.mcap", false);
     let err = result.unwrap_err();
-    assert!(err.to_string().contains("LogOptions.loop_latency = false"), "{err}");
+    assert!(
+        err.to_string().contains("LogOptions.loop_latency = false"),
+        "{err}"
+    );
 }

@@ -191,7 +191,10 @@ fn single_process_sonographer_session_logs_a_readable_episode() {
         (logged.p99_s, reported.p99_s),
         (logged.max_s, reported.max_s),
     ] {
-        assert!((a - b).abs() <= 1e-12 * b.max(1e-3), "{logged:?} vs {reported:?}");
+        assert!(
+            (a - b).abs() <= 1e-12 * b.max(1e-3),
+            "{logged:?} vs {reported:?}"
+        );
     }
     assert!(inspected.to_text().contains("loop latency"));
     eprintln!("{}", us_runtime::commands::session::summary(&r));
@@ -573,6 +576,48 @@ fn an_unusable_log_directory_reports_the_loggers_own_error_first() {
     assert!(
         msg.starts_with("logger node: cannot create log directory")
             && msg.contains(&file.display().to_string()),
+        "{msg}"
+    );
+}
+
+/// Issue #15: a listed scan may give its start pose explicitly (in `base`); the episode starts
+/// there, as a sampled start of the same pose does, and a pose the arm cannot reach is an
+/// error naming the episode.
+#[test]
+fn a_listed_scan_starts_at_its_explicit_pose() {
+    let t = TestSession::new("pose");
+    let mut env = us_sim::env::Env::new(&config(SHORT)).unwrap();
+    env.reset(1003, us_sim::env::StartPose::Sampled { seed: 4 })
+        .unwrap();
+    let pose = env.probe_in_base();
+    let p = pose.translation.vector;
+    let o = quat::to_wxyz(&pose.rotation);
+    let start_distance = env.errors().distance_m;
+    let cfg = config(&format!(
+        "{SHORT}[policy]\nscans = [{{ phantom_seed = 1003, start_position = [{:?}, {:?}, {:?}], \
+         start_orientation = [{:?}, {:?}, {:?}, {:?}] }}, {{ phantom_seed = 1003, start_seed = 4 }}]\n",
+        p.x, p.y, p.z, o[0], o[1], o[2], o[3]
+    ));
+    let r = run_session(&cfg, &t.ipc, &t.log("pose.mcap"), sonographer(&cfg)).unwrap();
+    assert_eq!(r.sim.episodes.len(), 2);
+    for ep in &r.sim.episodes {
+        for (a, b) in ep.start_position.iter().zip([p.x, p.y, p.z]) {
+            assert!((a - b).abs() < 1e-9, "{:?} vs {p:?}", ep.start_position);
+        }
+        for (a, b) in ep.start_orientation.iter().zip(o) {
+            assert!((a - b).abs() < 1e-9, "{:?} vs {o:?}", ep.start_orientation);
+        }
+        assert!((ep.scan.start_distance_m - start_distance).abs() < 1e-9);
+    }
+
+    let far = config(&format!(
+        "{SHORT}[policy]\nscans = [{{ phantom_seed = 1003, start_position = [3.0, 0.0, 0.1], \
+         start_orientation = [0.0, 1.0, 0.0, 0.0] }}]\n"
+    ));
+    let err = run_session(&far, &t.ipc, &t.log("far.mcap"), sonographer(&far)).unwrap_err();
+    let msg = format!("{err:#}");
+    assert!(
+        msg.contains("resetting episode 0") && msg.contains("reach"),
         "{msg}"
     );
 }

@@ -218,7 +218,6 @@ pub struct Env {
     errors: Errors,
     acceptable: bool,
     last_outcome: ActionOutcome,
-    episodes: u64,
     has_episode: bool,
 }
 
@@ -234,6 +233,11 @@ fn mix(a: u64, b: u64) -> u64 {
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
     z ^ (z >> 31)
+}
+
+/// A seed from the exact bits of some numbers (an explicit start pose or joint vector).
+fn bits_key(values: impl Iterator<Item = f64>) -> u64 {
+    values.fold(0x0000_706f_7365, |k, v| mix(k, v.to_bits()))
 }
 
 fn finite_iso(p: &Isometry3<f64>) -> bool {
@@ -293,7 +297,6 @@ impl Env {
                 status: us_core::controller::ActionStatus::Accepted,
                 force_setpoint_n: cfg.controller.force_setpoint_n,
             },
-            episodes: 0,
             has_episode: false,
         })
     }
@@ -331,9 +334,18 @@ impl Env {
         if phantom_seed != self.phantom.seed() {
             self.load_phantom(phantom_seed)?;
         }
+        // The noise stream follows from the scan alone (never from how many episodes this env
+        // ran before), so a start given as a pose replays identically in any env.
         let start_key = match start {
             StartPose::Sampled { seed } => seed,
-            _ => self.episodes,
+            StartPose::InWorld(p) => bits_key(
+                p.translation
+                    .vector
+                    .iter()
+                    .chain(p.rotation.coords.iter())
+                    .copied(),
+            ),
+            StartPose::Joints(q) => bits_key(q.iter().copied()),
         };
         let q = match start {
             StartPose::Joints(q) => {
@@ -348,7 +360,6 @@ impl Env {
                 self.joints_for(&p)?
             }
         };
-        self.episodes += 1;
         self.controller.reset(q, &self.robot)?;
         self.contact
             .reset_with_seed(mix(mix(self.cfg.sim.seed, phantom_seed), start_key));

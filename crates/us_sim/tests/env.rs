@@ -509,3 +509,36 @@ fn step_renders_only_the_observed_image_and_it_is_the_last_tick_s() {
         assert_eq!(plain.samples, with.samples);
     }
 }
+
+/// An explicit start replays bit for bit in any env: its sensor-noise stream follows from the
+/// pose, never from how many episodes the env ran before (issue #15: the runtime's env runs
+/// a list of scans, Python's replay a fresh env per scan).
+#[test]
+fn an_explicit_start_replays_identically_whatever_ran_before() {
+    let mut probe = env();
+    probe.reset(1003, StartPose::Sampled { seed: 4 }).unwrap();
+    let start = StartPose::InWorld(probe.probe_in_world());
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let actions: Vec<Action> = (0..4).map(|_| ordinary(&mut rng)).collect();
+    let run = |env: &mut Env| {
+        let first = env.reset(1003, start).unwrap();
+        let mut wrenches = vec![first.wrench];
+        for a in &actions {
+            wrenches.push(env.step(a).unwrap().observation.wrench);
+        }
+        (wrenches, env.probe_in_world())
+    };
+    let (fresh, fresh_end) = run(&mut env());
+    let mut used = env();
+    for seed in 0..3 {
+        used.reset(1001, StartPose::Sampled { seed }).unwrap();
+    }
+    let (again, again_end) = run(&mut used);
+    assert_eq!(fresh, again, "the noisy wrench readings are the same");
+    assert_eq!(fresh_end, again_end);
+    // A different pose gets a different noise stream.
+    let moved =
+        StartPose::InWorld(nalgebra::Translation3::new(1e-4, 0.0, 0.0) * probe.probe_in_world());
+    let other = env().reset(1003, moved).unwrap();
+    assert_ne!(other.wrench, fresh[0]);
+}

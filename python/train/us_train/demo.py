@@ -334,6 +334,10 @@ class Pipeline:
                 rust=evaluate.summarize(rust),
                 pair=evaluate.compare(python, rust),
                 agreement=rust_loop.agreement(python, rust, std),
+                replay=rust_loop.replay(
+                    evaluate.sim_config_toml(ev_cfg), self.best_policy, ev_cfg.scan_list(), rust
+                ),
+                loop_latency=summary["sim"]["loop_latency"],
                 gate=summary["controller"]["gate"],
                 policy_report=summary["policy"],
                 real_time_factor=summary["sim"]["real_time_factor"],

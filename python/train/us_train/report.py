@@ -724,7 +724,9 @@ def rust_section(run: Path) -> list[Block]:
             f"p = {mc['p']:.3g}. Largest per-step action difference "
             f"{ag['max_action_diff_normalised']:.2g} in normalised units (the first actions, "
             "from the same reset, differ only by torch vs tract arithmetic; after that the "
-            "8-bit image and the contact amplify state differences of ~1e-10 m). Gate: "
+            "8-bit image and the contact amplify state differences of ~1e-10 m)."
+            f"{_replay_sentence(res.get('replay'))}{_latency_sentence(res.get('loop_latency'))}"
+            " Gate: "
             f"{gate.get('fresh', '—')} fresh actions, {gate.get('deadline_misses', '—')} "
             f"deadline misses, {gate.get('rejected_non_finite', '—')} rejected. Metrics on "
             "both sides: `us_sim::metrics` (Python through `us_py.scan_metrics`), read from "
@@ -732,6 +734,30 @@ def rust_section(run: Path) -> list[Block]:
         )
     )
     return blocks
+
+
+def _replay_sentence(replay: dict[str, Any] | None) -> str:
+    """The teacher-forced parity in words (empty when the run has none)."""
+    if not replay:
+        return ""
+    return (
+        f" Teacher-forced (Python's env stepped with the Rust loop's own commands, torch "
+        f"acting on every state it reaches): {replay['steps']} steps of {replay['scans']} "
+        f"scans, states equal to {replay['max_state_diff_m']:.1g} m, torch's action within "
+        f"{replay['max_action_diff_normalised']:.2g} (normalised) of tract's at every step."
+    )
+
+
+def _latency_sentence(latency: dict[str, Any] | None) -> str:
+    """The loop latency in words (empty when not measured)."""
+    if not latency or not latency.get("count"):
+        return ""
+    return (
+        f" Loop latency (observation published → command at the sim; lockstep, so not the "
+        f"deployment figure of `make bench`): p50 {latency['p50_s'] * 1e3:.1f} ms, p99 "
+        f"{latency['p99_s'] * 1e3:.1f} ms, max {latency['max_s'] * 1e3:.1f} ms over "
+        f"{latency['count']} periods, also in the session's MCAP (`/us/loop_latency`)."
+    )
 
 
 def timing_section(run: Path, timings: dict[str, Any] | None) -> list[Block]:

@@ -10,13 +10,15 @@
 use std::time::Instant;
 
 use anyhow::{bail, Context};
-use us_core::config::Config;
+use nalgebra::{Isometry3, Translation3};
+use us_core::config::{Config, ScanSpec};
 use us_core::controller::{ActionStatus, ControllerCounters, Joints};
 use us_core::{quat, Action, Pose, Wrench};
+use us_log::LatencyStats;
 use us_sim::env::{Env, EnvError, SampleRecord, StartPose};
 use us_sim::ground_truth::Errors;
 use us_sim::metrics::{scan_metrics, ScanTrace};
-use us_log::LatencyStats;
+use us_sim::scene::base_to_world;
 
 use super::{
     sample_period_ns, CommandMsg, EpisodeEvent, EpisodeMsg, NodeKind, Outcome, RoleLock,
@@ -108,8 +110,12 @@ pub struct EpisodeReport {
     pub index: u32,
     /// Phantom seed.
     pub phantom_seed: u64,
-    /// Seed of the sampled start pose.
+    /// Seed of the sampled start pose (unused when the scan gave an explicit one).
     pub start_seed: u64,
+    /// Probe position in `base` at the start, m.
+    pub start_position: [f64; 3],
+    /// Probe orientation in `base` at the start, `[w, x, y, z]`.
+    pub start_orientation: [f64; 4],
     /// `converged` or `timeout`.
     pub outcome: String,
     /// Control steps executed.
@@ -408,9 +414,10 @@ impl SimNode {
     /// Starts episode `index`: reset, announce, publish the first sample and ask for an action.
     pub fn begin_episode(&mut self, index: u32) -> anyhow::Result<()> {
         let (phantom_seed, start_seed) = self.scan_seeds(index);
+        let start = self.scan_start(index, start_seed)?;
         let obs = self
             .env
-            .reset(phantom_seed, StartPose::Sampled { seed: start_seed })
+            .reset(phantom_seed, start)
             .with_context(|| format!("resetting episode {index}"))?;
         let offset_ns = self.next_offset_ns;
         self.publish_episode(EpisodeMsg {
@@ -474,6 +481,25 @@ impl SimNode {
                 (p, s)
             }
         }
+    }
+
+    /// Where episode `index` starts: the listed scan's explicit pose (in `base`), else the
+    /// pose drawn from `start_seed`.
+    fn scan_start(&self, index: u32, start_seed: u64) -> anyhow::Result<StartPose> {
+        let Some((p, o)) = self
+            .cfg
+            .policy
+            .scans
+            .get(index as usize)
+            .and_then(ScanSpec::start_pose)
+        else {
+            return Ok(StartPose::Sampled { seed: start_seed });
+        };
+        let rotation = quat::from_wxyz(o).with_context(|| {
+            format!("policy.scans[{index}].start_orientation {o:?}: expected a unit quaternion")
+        })?;
+        let in_base = Isometry3::from_parts(Translation3::new(p[0], p[1], p[2]), rotation);
+        Ok(StartPose::InWorld(base_to_world(&in_base)))
     }
 
     fn publish_episode(&mut self, msg: EpisodeMsg) -> anyhow::Result<()> {
@@ -637,6 +663,8 @@ impl SimNode {
             index: ep.index,
             phantom_seed: ep.phantom_seed,
             start_seed: ep.start_seed,
+            start_position: ep.start_position,
+            start_orientation: ep.start_orientation,
             outcome: outcome.as_str().into(),
             steps: ep.steps,
             samples: ep.samples,

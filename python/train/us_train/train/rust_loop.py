@@ -1,6 +1,12 @@
 """The Rust closed loop (``us-runtime``: iceoryx2 nodes, tract) on a list of scans, read back
 as the evaluation's episodes, and its agreement with the Python evaluation of the same policy.
 
+Two agreements: ``agreement`` compares the two closed loops, each on its own trajectory (the
+same outcome; their actions part once float arithmetic has moved the probe by ~1e-10 m and
+the 8-bit image or the contact amplified it). ``replay`` drives Python's env with the Rust
+loop's own commands: the env reaches the Rust loop's states bit for bit, so torch's action at
+each of them compares with the one tract computed there, over whole scans.
+
 ``run`` writes a session config (the evaluation's sim config, the exported networks, the scans,
 ``lockstep = true`` so the run does not depend on the machine's speed, and
 ``stop_when_converged = false`` so every scan runs to the sim's episode limit as Python's
@@ -17,8 +23,15 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
+import us_py
 
 from us_train import common
+from us_train.rollout import PolicyRunner
+
+#: A scan: ``(phantom seed, start seed)``, or a ``policy.scans`` table with an explicit
+#: ``start_position`` (m, in ``base``) and ``start_orientation`` (``[w, x, y, z]``).
+Scan = tuple[int, int] | dict[str, Any]
 
 #: Keys of a Rust scan summary copied into the evaluation's episode form as they are.
 SCAN_KEYS = (
@@ -29,8 +42,16 @@ SCAN_KEYS = (
 )  # fmt: skip
 
 
+def scan_entry(scan: Scan) -> dict[str, Any]:
+    """One ``policy.scans`` table of the runtime's config."""
+    if isinstance(scan, dict):
+        return dict(scan)
+    phantom, start = scan
+    return {"phantom_seed": int(phantom), "start_seed": int(start)}
+
+
 def session_config(
-    sim_toml: str, models: str | Path, scans: list[tuple[int, int]], summary: str | Path,
+    sim_toml: str, models: str | Path, scans: list[Scan], summary: str | Path,
     logs: str | Path, quality: bool = True, lockstep: bool = True,
 ) -> str:  # fmt: skip
     """The runtime's config: ``sim_toml`` with the ``[policy]`` and ``[logging]`` of the run
@@ -43,7 +64,7 @@ def session_config(
         "quality_onnx": str(models / "quality.onnx") if quality else "",
         "lockstep": lockstep,
         "stop_when_converged": False,
-        "scans": [{"phantom_seed": int(p), "start_seed": int(s)} for p, s in scans],
+        "scans": [scan_entry(s) for s in scans],
         "summary_json": str(summary),
     }
     data["logging"] = {**data.get("logging", {}), "dir": str(logs)}
@@ -51,7 +72,7 @@ def session_config(
 
 
 def run(
-    us_runtime: str | Path, sim_toml: str, models: str | Path, scans: list[tuple[int, int]],
+    us_runtime: str | Path, sim_toml: str, models: str | Path, scans: list[Scan],
     out: str | Path, quality: bool = True, lockstep: bool = True,
 ) -> dict[str, Any]:  # fmt: skip
     """Runs the Rust loop on ``scans``; its summary JSON (also written to ``out``)."""
@@ -84,6 +105,8 @@ def episodes(summary: dict[str, Any]) -> list[dict[str, Any]]:
         ep.update(
             phantom_seed=e["phantom_seed"],
             start_seed=e["start_seed"],
+            start_position=e["start_position"],
+            start_orientation=e["start_orientation"],
             final_distance_m=e["final_distance_m"],
             final_angle_rad=e["final_angle_rad"],
             peak_force_n=e["peak_force_n"],
@@ -131,5 +154,56 @@ def agreement(
         "same_success": sum(s["same_success"] for s in per_scan),
         "same_failure": sum(s["same_failure"] for s in per_scan),
         "same_steps": sum(s["steps"][0] == s["steps"][1] for s in per_scan),
+        "per_scan": per_scan,
+    }
+
+
+@torch.no_grad()
+def replay(
+    sim_toml: str, policy_checkpoint: str | Path, scans: list[Scan], rust: list[dict[str, Any]]
+) -> dict[str, Any]:
+    """Teacher-forced parity on the Rust loop's ``scans`` (``rust``: the ``episodes`` of its
+    summary): one Python env per scan, reset as the Rust loop reset it (the start seed, or
+    the explicit pose) and stepped with the Rust loop's commanded actions, and the torch
+    policy (``PolicyRunner``, its memory included) acting on every observation on the way.
+    Returns the largest difference of torch's action from tract's, normalised by the
+    policy's action std, per scan and over all, and how far the replayed states are from the
+    Rust loop's own (the distance to the plane, m: 0 when the replay is exact)."""
+    model = common.load_model(str(policy_checkpoint))
+    std = np.asarray(model.stats().action_std, np.float64)
+    per_scan = []
+    if len(scans) != len(rust):
+        raise ValueError(f"replay: {len(scans)} scans but {len(rust)} Rust episodes")
+    for scan, ep in zip(scans, rust, strict=True):
+        spec = scan_entry(scan)
+        env = us_py.Env(config_toml=sim_toml)
+        pose = None
+        if "start_position" in spec:
+            pose = (np.asarray(spec["start_position"]), np.asarray(spec["start_orientation"]))
+        obs = env.reset(spec["phantom_seed"], spec.get("start_seed", 0), start_pose=pose)
+        runner = PolicyRunner(model)
+        diffs, state_error = [], 0.0
+        for t, commanded in enumerate(ep["action_trace"]):
+            a = runner.act(obs)
+            diffs.append(float(np.abs((a - np.asarray(commanded)) / std).max()))
+            obs, _ = env.step(np.asarray(commanded, np.float64))
+            distance = env.ground_truth()["distance_m"]
+            state_error = max(state_error, abs(distance - ep["distance_trace"][t]))
+        per_scan.append(
+            {
+                "phantom_seed": ep["phantom_seed"],
+                "start_seed": ep["start_seed"],
+                "steps": len(diffs),
+                "max_action_diff_normalised": max(diffs, default=0.0),
+                "max_state_diff_m": state_error,
+            }
+        )
+    return {
+        "scans": len(per_scan),
+        "steps": sum(s["steps"] for s in per_scan),
+        "max_action_diff_normalised": max(
+            (s["max_action_diff_normalised"] for s in per_scan), default=0.0
+        ),
+        "max_state_diff_m": max((s["max_state_diff_m"] for s in per_scan), default=0.0),
         "per_scan": per_scan,
     }
