@@ -179,10 +179,27 @@ impl Default for SimConfig {
 pub struct PhantomConfig {
     /// Phantom seed; seeds >= 1000 are reserved for evaluation.
     pub seed: u64,
-    /// Cranio-caudal breathing amplitude of kidney and liver, metres (0 disables).
+    /// Cranio-caudal breathing amplitude of kidney and liver, metres (0 disables); with
+    /// `breathing_amplitude_max_m`, the low end of the range each patient's is drawn from.
     pub breathing_amplitude_m: f64,
-    /// Breathing period, seconds.
+    /// High end of the per-patient amplitude draw, m (absent: every patient breathes
+    /// `breathing_amplitude_m`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub breathing_amplitude_max_m: Option<f64>,
+    /// Breathing period, seconds; with `breathing_period_max_s`, the low end of the range.
     pub breathing_period_s: f64,
+    /// High end of the per-patient period draw, s (absent: every patient's is
+    /// `breathing_period_s`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub breathing_period_max_s: Option<f64>,
+    /// `free` (breathing throughout the scan) or `breath_hold` (the patient holds at
+    /// end-expiration for `breath_hold_s`, breathes `breaths_between_holds` breaths, holds
+    /// again, ...).
+    pub breathing_pattern: String,
+    /// Length of each breath hold, s.
+    pub breath_hold_s: f64,
+    /// Breaths between two breath holds.
+    pub breaths_between_holds: u32,
 }
 
 impl Default for PhantomConfig {
@@ -190,7 +207,15 @@ impl Default for PhantomConfig {
         Self {
             seed: 0,
             breathing_amplitude_m: 0.0,
+            breathing_amplitude_max_m: None,
             breathing_period_s: 4.0,
+            breathing_period_max_s: None,
+            breathing_pattern: "free".into(),
+            // Assumed: a hold a sick patient can give at end-expiration, long enough for a
+            // sonographer to find and freeze the plane (healthy adults hold 30 s or more
+            // from rest; Parkes 2006, Exp Physiol 91(1)).
+            breath_hold_s: 12.0,
+            breaths_between_holds: 2,
         }
     }
 }
@@ -648,7 +673,35 @@ impl Config {
             0.0,
             0.02,
         )?;
-        check_range("phantom.breathing_period_s", p.breathing_period_s, 3.0, 5.0)?;
+        if let Some(hi) = p.breathing_amplitude_max_m {
+            check_range(
+                "phantom.breathing_amplitude_max_m",
+                hi,
+                p.breathing_amplitude_m,
+                0.02,
+            )?;
+        }
+        check_range("phantom.breathing_period_s", p.breathing_period_s, 2.0, 8.0)?;
+        if let Some(hi) = p.breathing_period_max_s {
+            check_range(
+                "phantom.breathing_period_max_s",
+                hi,
+                p.breathing_period_s,
+                8.0,
+            )?;
+        }
+        check_one_of(
+            "phantom.breathing_pattern",
+            &p.breathing_pattern,
+            &["free", "breath_hold"],
+        )?;
+        check_range("phantom.breath_hold_s", p.breath_hold_s, 1.0, 120.0)?;
+        check_range(
+            "phantom.breaths_between_holds",
+            f64::from(p.breaths_between_holds),
+            1.0,
+            100.0,
+        )?;
         let pr = &self.probe;
         check_range("probe.frequency_mhz", pr.frequency_mhz, 1.0, 15.0)?;
         check_range("probe.field_of_view_deg", pr.field_of_view_deg, 10.0, 120.0)?;

@@ -215,6 +215,9 @@ fn truth_dict<'py>(py: Python<'py>, env: &Env) -> PyResult<Bound<'py, PyDict>> {
         "target_in_probe_m",
         PyArray1::from_slice(py, &env.target_in_probe_m()),
     )?;
+    d.set_item("breath_held", env.breath_held())?;
+    let j = env.judgement();
+    d.set_item("judgement", (j.as_str(), j.steps()))?;
     Ok(d)
 }
 
@@ -694,6 +697,20 @@ impl PyVecEnv {
                 .map_err(|e| runtime_error(format!("stacking: {e}")))?
                 .into_pyarray(py),
         )?;
+        d.set_item(
+            "breath_held",
+            Array1::from_iter(self.envs.iter().map(|e| e.breath_held())).into_pyarray(py),
+        )?;
+        // How each scan's success is judged (its patient's breathing): a list of (name, steps).
+        let judgements: Vec<(&str, usize)> = self
+            .envs
+            .iter()
+            .map(|e| {
+                let j = e.judgement();
+                (j.as_str(), j.steps())
+            })
+            .collect();
+        d.set_item("judgement", judgements)?;
         Ok(d)
     }
 

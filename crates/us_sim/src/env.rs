@@ -251,7 +251,10 @@ impl Env {
     pub fn new(cfg: &Config) -> Result<Env, EnvError> {
         cfg.validate()?;
         let robot = Robot::ur5e_probe();
-        let phantom = Phantom::from_seed(cfg.phantom.seed, Breathing::from_config(&cfg.phantom)?);
+        let phantom = Phantom::from_seed(
+            cfg.phantom.seed,
+            Breathing::for_patient(&cfg.phantom, cfg.phantom.seed)?,
+        );
         let ft = robot
             .fk(&HOME_JOINTS, "ft_sensor")
             .expect("the shipped URDF has an ft_sensor link");
@@ -385,7 +388,7 @@ impl Env {
     fn load_phantom(&mut self, seed: u64) -> Result<(), EnvError> {
         self.set_phantom(Phantom::from_seed(
             seed,
-            Breathing::from_config(&self.cfg.phantom)?,
+            Breathing::for_patient(&self.cfg.phantom, seed)?,
         ))
     }
 
@@ -648,6 +651,19 @@ impl Env {
     /// The patient.
     pub fn phantom(&self) -> &Phantom {
         &self.phantom
+    }
+
+    /// True while the patient holds their breath now (the breath-hold protocol's holds).
+    pub fn breath_held(&self) -> bool {
+        self.phantom.breathing().is_held(self.time_s())
+    }
+
+    /// How this episode's success is judged, from the patient's breathing and the control rate.
+    pub fn judgement(&self) -> crate::metrics::Judgement {
+        crate::metrics::Judgement::for_breathing(
+            &self.phantom.breathing(),
+            1.0 / self.control_rate_hz(),
+        )
     }
 
     /// The robot model.

@@ -3,11 +3,21 @@
 //! (`us-runtime`, `policy.summary_json`) computes them here, and Python's evaluation
 //! (`us_train.train.eval`) calls this same code through `us_py.scan_metrics`.
 //!
+//! What success means depends on the breath ([`Judgement`], chosen by
+//! [`Judgement::for_breathing`]): with the breath held (or no breathing), an acceptable plane
+//! reached and held to the end of the scan; under free breathing, the plane shown over most
+//! ([`FREE_BREATHING_SHARE`]) of the last breathing cycle, as a sonographer records a cine
+//! loop of about one breath and keeps its good frames; under the breath-hold protocol, the
+//! plane held for [`BREATH_HOLD_ACQUIRE_S`] inside one hold, as a sonographer freezes the image
+//! while the patient holds still. The shares and durations are this project's choices (no
+//! guideline fixes them); they are named here once.
+//!
 //! A scan is a sequence of control steps; every per-step trace holds one value per executed
 //! step (the state after it), except `q`, which holds the state quality of every observation
 //! the policy saw (the one after reset first).
 
 use crate::env::{CONTACT_OK_FORCE_N, CONTACT_OK_FRACTION};
+use crate::phantom::{Breathing, BreathingPattern};
 
 /// q above this counts as "found it" for the overshoot criterion.
 pub const Q_HIGH: f64 = 0.8;
@@ -21,6 +31,77 @@ pub const OSCILLATION_STEP_M: f64 = 0.001;
 pub const OSCILLATION_REVERSALS: usize = 3;
 /// A kidney section below this fraction of the standard plane's area was never found.
 pub const FOUND_FRACTION: f64 = 0.5;
+
+/// Share of the last breathing cycle's steps that must show an acceptable plane for a
+/// free-breathing scan to succeed.
+pub const FREE_BREATHING_SHARE: f64 = 0.8;
+/// How long an acceptable plane must be held inside one breath hold, s.
+pub const BREATH_HOLD_ACQUIRE_S: f64 = 1.0;
+
+/// How a scan's success is judged (see the module docs).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Judgement {
+    /// Breath held or no breathing: an acceptable state reached and held to the end.
+    #[default]
+    HeldToEnd,
+    /// Free breathing: at least [`FREE_BREATHING_SHARE`] of the last `steps` steps (one
+    /// breathing cycle) acceptable.
+    LastCycle {
+        /// Control steps in one breathing cycle.
+        steps: usize,
+    },
+    /// Breath-hold protocol: `steps` consecutive acceptable steps, all inside a hold.
+    DuringHold {
+        /// Control steps in [`BREATH_HOLD_ACQUIRE_S`].
+        steps: usize,
+    },
+}
+
+impl Judgement {
+    /// The judgement of a scan of a patient breathing as `breathing`, one control step
+    /// lasting `control_period_s`.
+    pub fn for_breathing(breathing: &Breathing, control_period_s: f64) -> Self {
+        let steps = |s: f64| ((s / control_period_s).ceil() as usize).max(1);
+        if !breathing.moves() {
+            return Judgement::HeldToEnd;
+        }
+        match breathing.pattern() {
+            BreathingPattern::Free => Judgement::LastCycle {
+                steps: steps(breathing.period_s()),
+            },
+            BreathingPattern::BreathHold { .. } => Judgement::DuringHold {
+                steps: steps(BREATH_HOLD_ACQUIRE_S),
+            },
+        }
+    }
+
+    /// The name used in JSON and in Python: `held_to_end`, `last_cycle` or `during_hold`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Judgement::HeldToEnd => "held_to_end",
+            Judgement::LastCycle { .. } => "last_cycle",
+            Judgement::DuringHold { .. } => "during_hold",
+        }
+    }
+
+    /// The steps it counts (0 for `held_to_end`).
+    pub fn steps(self) -> usize {
+        match self {
+            Judgement::HeldToEnd => 0,
+            Judgement::LastCycle { steps } | Judgement::DuringHold { steps } => steps,
+        }
+    }
+
+    /// From [`Judgement::as_str`] and [`Judgement::steps`] (None: an unknown name or 0 steps).
+    pub fn from_parts(name: &str, steps: usize) -> Option<Self> {
+        match (name, steps) {
+            ("held_to_end", _) => Some(Judgement::HeldToEnd),
+            ("last_cycle", s) if s > 0 => Some(Judgement::LastCycle { steps: s }),
+            ("during_hold", s) if s > 0 => Some(Judgement::DuringHold { steps: s }),
+            _ => None,
+        }
+    }
+}
 
 /// Why a failed scan failed, checked in this order (the first that applies).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -88,13 +169,24 @@ pub struct ScanTrace {
     pub final_angle_rad: f64,
     /// Final offset of the kidney's centroid from the image centre line, mm.
     pub final_centroid_offset_mm: f64,
+    /// Per step: the patient held their breath after it (empty: no breath-hold protocol).
+    pub breath_held: Vec<bool>,
+    /// How success is judged.
+    pub judgement: Judgement,
 }
 
 /// The per-scan metrics of the evaluation.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ScanMetrics {
-    /// An acceptable state was reached and held to the end of the scan.
+    /// Success as the scan's [`Judgement`] defines it (breath held: an acceptable state
+    /// reached and held to the end of the scan).
     pub success: bool,
+    /// The judgement's name ([`Judgement::as_str`]).
+    pub judgement: &'static str,
+    /// Root mean square distance from the (moving) standard plane over the judged steps, m:
+    /// the last breathing cycle, or every step inside a hold (None when the breath is held
+    /// throughout).
+    pub tracking_rms_m: Option<f64>,
     /// q rose above [`Q_HIGH`] and later fell below [`Q_LOW`].
     pub overshoot: bool,
     /// First step (1-based) of the final, held run of acceptable states.
@@ -169,7 +261,33 @@ pub fn scan_metrics(t: &ScanTrace) -> ScanMetrics {
         seen_high && v < Q_LOW
     });
     let first_acceptable_step = t.acceptable.iter().position(|&a| a).map(|i| i + 1);
-    let success = held_from.is_some();
+    let n = t.acceptable.len();
+    let held_breath = |i: usize| t.breath_held.get(i).copied().unwrap_or(false);
+    let (success, judged): (bool, Vec<usize>) = match t.judgement {
+        Judgement::HeldToEnd => (held_from.is_some(), Vec::new()),
+        Judgement::LastCycle { steps } => {
+            let window: Vec<usize> = (n.saturating_sub(steps)..n).collect();
+            let good = window.iter().filter(|&&i| t.acceptable[i]).count();
+            let ok = n >= steps && good as f64 >= FREE_BREATHING_SHARE * steps as f64;
+            (ok, window)
+        }
+        Judgement::DuringHold { steps } => {
+            let mut run = 0;
+            let ok = (0..n).any(|i| {
+                run = if t.acceptable[i] && held_breath(i) {
+                    run + 1
+                } else {
+                    0
+                };
+                run >= steps
+            });
+            (ok, (0..n).filter(|&i| held_breath(i)).collect())
+        }
+    };
+    let tracking_rms_m = (!judged.is_empty()).then(|| {
+        let sq: f64 = judged.iter().map(|&i| t.distance_m[i].powi(2)).sum();
+        (sq / judged.len() as f64).sqrt()
+    });
     let failure = if success {
         None
     } else if min(&t.contact) < CONTACT_OK_FRACTION || min(&t.force_n) < CONTACT_OK_FORCE_N {
@@ -188,6 +306,8 @@ pub fn scan_metrics(t: &ScanTrace) -> ScanMetrics {
     let (start_direction, start_side) = start_direction(t.start_target_in_probe_m);
     ScanMetrics {
         success,
+        judgement: t.judgement.as_str(),
+        tracking_rms_m,
         overshoot,
         steps_to_target: held_from.map(|i| i + 1),
         first_acceptable_step,
@@ -267,6 +387,67 @@ mod tests {
         assert_eq!(
             scan_metrics(&trace(&[false; 4])).failure,
             Some(FailureMode::StoppedShort)
+        );
+    }
+
+    #[test]
+    fn free_breathing_succeeds_on_most_of_the_last_cycle() {
+        // 8 steps per cycle: 7 of the last 8 acceptable is 87.5 % >= 80 %, 6 is 75 %.
+        let mut t = trace(&[true, false, true, true, true, true, true, false, true, true]);
+        t.judgement = Judgement::LastCycle { steps: 8 };
+        t.distance_m = vec![0.003; 10];
+        let m = scan_metrics(&t);
+        assert!(m.success && m.failure.is_none(), "{m:?}");
+        assert_eq!(m.judgement, "last_cycle");
+        assert!((m.tracking_rms_m.unwrap() - 0.003).abs() < 1e-12);
+        t.acceptable[3] = false;
+        assert!(!scan_metrics(&t).success);
+        // Shorter than one cycle: not judged a success.
+        let mut t = trace(&[true; 5]);
+        t.judgement = Judgement::LastCycle { steps: 8 };
+        assert!(!scan_metrics(&t).success);
+    }
+
+    #[test]
+    fn breath_hold_succeeds_on_a_plane_held_inside_one_hold() {
+        let mut t = trace(&[false, true, true, true, false, false]);
+        t.judgement = Judgement::DuringHold { steps: 2 };
+        t.breath_held = vec![true, true, true, false, false, false];
+        let m = scan_metrics(&t);
+        assert!(m.success, "{m:?}");
+        assert_eq!(m.judgement, "during_hold");
+        // The same plane, but the hold ended before the second acceptable step.
+        t.breath_held = vec![true, true, false, false, false, false];
+        assert!(!scan_metrics(&t).success);
+        t.breath_held = Vec::new();
+        assert!(!scan_metrics(&t).success, "no hold, no success");
+        assert_eq!(
+            Judgement::from_parts("during_hold", 2),
+            Some(Judgement::DuringHold { steps: 2 })
+        );
+        assert_eq!(Judgement::from_parts("last_cycle", 0), None);
+    }
+
+    #[test]
+    fn the_judgement_follows_the_breath() {
+        let free = Breathing::new(0.01, 4.0).unwrap();
+        assert_eq!(
+            Judgement::for_breathing(&free, 0.5),
+            Judgement::LastCycle { steps: 8 }
+        );
+        let hold = free
+            .with_pattern(BreathingPattern::BreathHold {
+                hold_s: 12.0,
+                breaths: 2,
+            })
+            .unwrap();
+        assert_eq!(
+            Judgement::for_breathing(&hold, 0.1),
+            Judgement::DuringHold { steps: 10 }
+        );
+        assert_eq!(
+            Judgement::for_breathing(&Breathing::none(), 0.5),
+            Judgement::HeldToEnd
         );
     }
 

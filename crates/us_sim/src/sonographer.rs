@@ -12,6 +12,12 @@
 //!   the target and come back, and hesitations. Deterministic given the seed
 //!   and the sequence of poses it is shown; `Clone` is its snapshot.
 //!
+//! A moving target (a breathing patient) is tracked as a person tracks one: the hand sees
+//! the plane [`REACTION_LAG_S`] late, extrapolates its motion over that lag and the coming
+//! step, and adds that motion to its own (feed-forward), up to [`TRACKING_SPEED_FACTOR`]
+//! times its hand speed; a hold follows the plane instead of standing still. A target that
+//! does not move leaves every action as it was without tracking.
+//!
 //! Depth is not the hand's business here: the force loop of the controller
 //! owns the probe axis, so the expert moves the probe only across its axis
 //! (an axial `dP` would nudge the force setpoint instead).
@@ -24,6 +30,8 @@
 //! scan over 1-3 cm (21,221 samples / 100 demonstrations at 10 Hz, Deng et
 //! al. 2021), most of it spent on the fine approach and the hold. The
 //! rotation speed (10 deg/s) is an assumption of the same order.
+
+use std::collections::VecDeque;
 
 use nalgebra::{Isometry3, Unit, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
@@ -146,6 +154,14 @@ pub const SEARCH_MAX_M: f64 = 0.015;
 /// view ran out of the 30 s scan (12 of 200 held-out scans of the noise-free searching hand).
 pub const SEARCH_SURVEY_SPEED_FACTOR: f64 = 2.0;
 
+/// How late the hand sees the plane move, s: a simple visual reaction time is about
+/// 0.2-0.25 s (Woods et al. 2015, Front Hum Neurosci 9:131).
+pub const REACTION_LAG_S: f64 = 0.2;
+/// Top speed of a hand tracking a moving plane, as a multiple of its scanning speed: the same
+/// factor as its survey sweep ([`SEARCH_SURVEY_SPEED_FACTOR`]), 16 mm/s at the default hand,
+/// the peak speed of a 10 mm / 4 s breath (15.7 mm/s).
+pub const TRACKING_SPEED_FACTOR: f64 = SEARCH_SURVEY_SPEED_FACTOR;
+
 /// Where a scan is in its search across the image plane (see [`Sonographer::action_for_view`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum Search {
@@ -186,6 +202,8 @@ pub struct Sonographer {
     holding: bool,
     search: Search,
     steps: u64,
+    /// The true target at the last calls, newest last (enough for the reaction lag).
+    seen: VecDeque<Vector3<f64>>,
 }
 
 impl Sonographer {
@@ -224,6 +242,7 @@ impl Sonographer {
             holding: false,
             search,
             steps: 0,
+            seen: VecDeque::new(),
         }
     }
 
@@ -281,6 +300,8 @@ impl Sonographer {
         visible: Option<f64>,
     ) -> Action {
         self.steps += 1;
+        let (target, feed_forward) = self.track(target, probe);
+        let target = &target;
         let perceived = self.perceived_target(target);
         let mut aim = perceived;
         if let Some(v) = visible {
@@ -309,15 +330,19 @@ impl Sonographer {
         }
 
         let (dist, angle) = pose_error(probe, &aim);
+        let hold = Action {
+            dp: feed_forward.into(),
+            ..Action::default()
+        };
         if self.holding {
             if dist > HOLD_EXIT.0 || angle > HOLD_EXIT.1 {
                 self.holding = false;
             } else {
-                return Action::default();
+                return hold;
             }
         } else if aim == perceived && dist < HOLD_ENTER.0 && angle < HOLD_ENTER.1 {
             self.holding = true;
-            return Action::default();
+            return hold;
         }
 
         if self.hesitation_left > 0 {
@@ -344,8 +369,41 @@ impl Sonographer {
             angular_speed_rad_s: self.params.angular_speed_rad_s * self.speed_factor,
             ..self.params
         };
-        let ideal = expert_action(probe, &aim, &params);
+        let mut ideal = expert_action(probe, &aim, &params);
+        if feed_forward != Vector3::zeros() {
+            // The plane's own motion on top of the approach, within the tracking speed.
+            let top = TRACKING_SPEED_FACTOR * self.params.speed_m_s * self.speed_factor;
+            let dp = Vector3::from(ideal.dp) + feed_forward;
+            ideal.dp = (dp * (top * self.params.step_s / dp.norm()).min(1.0)).into();
+        }
         self.with_tremor(probe, ideal)
+    }
+
+    /// The target as the hand perceives it, [`REACTION_LAG_S`] late and extrapolated over the
+    /// lag and the coming step, and the plane's motion over one step across the probe axis
+    /// (the feed-forward); the target itself and zero for a target that does not move.
+    fn track(
+        &mut self,
+        target: &Isometry3<f64>,
+        probe: &Isometry3<f64>,
+    ) -> (Isometry3<f64>, Vector3<f64>) {
+        let step = self.params.step_s;
+        let lag = (REACTION_LAG_S / step).round() as usize;
+        self.seen.push_back(target.translation.vector);
+        while self.seen.len() > lag + 2 {
+            self.seen.pop_front();
+        }
+        let n = self.seen.len();
+        let late = self.seen[n.saturating_sub(1 + lag)];
+        let before = self.seen[n.saturating_sub(2 + lag)];
+        let per_step = late - before;
+        if per_step == Vector3::zeros() && late == target.translation.vector {
+            return (*target, Vector3::zeros());
+        }
+        let mut perceived = *target;
+        perceived.translation.vector = late + per_step * (lag + 1) as f64;
+        let axis = probe.rotation * Vector3::z();
+        (perceived, per_step - axis * per_step.dot(&axis))
     }
 
     /// Starts, follows and ends the search from the section `visible` in the image now.

@@ -542,3 +542,55 @@ fn an_explicit_start_replays_identically_whatever_ran_before() {
     let other = env().reset(1003, moved).unwrap();
     assert_ne!(other.wrench, fresh[0]);
 }
+
+/// Issue #16: on a freely breathing patient (10 mm / 4 s) the sonographer's own 10 Hz loop
+/// holds the moving plane: the tracking hand (reaction lag, extrapolation, feed-forward)
+/// keeps >= 80 % of the last breath acceptable, and tracks far closer than the same ideal
+/// hand without tracking (the stateless `expert_action`, which only chases the plane).
+#[test]
+fn the_tracking_sonographer_holds_the_plane_of_a_breathing_patient() {
+    use us_sim::metrics::{scan_metrics, Judgement, ScanTrace};
+    use us_sim::sonographer::{expert_action, ExpertParams};
+    let mut cfg = Config::default();
+    cfg.phantom.breathing_amplitude_m = 0.01;
+    cfg.sim.control_rate_hz = 10.0;
+    let hand_cfg = cfg.sonographer.without_imperfections();
+    let params = ExpertParams::from_config(&hand_cfg, 0.1);
+    let run = |tracking: bool| {
+        let mut env = Env::new(&cfg).unwrap();
+        env.reset(1004, StartPose::Sampled { seed: 2 }).unwrap();
+        assert_eq!(env.judgement(), Judgement::LastCycle { steps: 40 });
+        let mut hand = Sonographer::with_params(&hand_cfg, params, 0);
+        let mut trace = ScanTrace {
+            judgement: env.judgement(),
+            start_distance_m: env.errors().distance_m,
+            ..ScanTrace::default()
+        };
+        for _ in 0..300 {
+            let (probe, plane) = (env.probe_in_base(), env.standard_plane_in_base());
+            let a = if tracking {
+                hand.action_for(&probe, &plane)
+            } else {
+                expert_action(&probe, &plane, &params)
+            };
+            let r = env.step(&a).unwrap();
+            trace.acceptable.push(r.acceptable);
+            trace.distance_m.push(r.errors.distance_m);
+            trace.force_n.push(r.max_normal_force_n);
+            trace.visible.push(r.errors.kidney_visible_fraction);
+            trace.contact.push(env.contact_state().contact_fraction);
+        }
+        trace.final_distance_m = env.errors().distance_m;
+        scan_metrics(&trace)
+    };
+    let tracked = run(true);
+    let chased = run(false);
+    eprintln!("tracked {tracked:?}\nchased {chased:?}");
+    assert!(tracked.success, "{tracked:?}");
+    let (t, c) = (
+        tracked.tracking_rms_m.unwrap(),
+        chased.tracking_rms_m.unwrap(),
+    );
+    assert!(t < 0.003, "tracking RMS {t} m");
+    assert!(c > 1.5 * t, "tracking {t} m vs chasing {c} m");
+}

@@ -2,8 +2,10 @@
 //! breathing, the skin API and the tissue layering.
 
 use nalgebra::{Point3, Vector3};
+use us_core::config::PhantomConfig;
 use us_sim::phantom::{
-    Breathing, Phantom, Tissue, KIDNEY_NOMINAL_SEMI_AXES_M, SKIN_PATCH_X, SKIN_PATCH_Y,
+    Breathing, BreathingPattern, Phantom, Tissue, KIDNEY_NOMINAL_SEMI_AXES_M, SKIN_PATCH_X,
+    SKIN_PATCH_Y,
 };
 
 #[test]
@@ -122,9 +124,101 @@ fn breathing_moves_kidney_cranio_caudally_with_amplitude_and_period() {
 fn breathing_out_of_range_is_a_named_error() {
     let e = Breathing::new(0.05, 4.0).unwrap_err().to_string();
     assert!(e.contains("amplitude_m") && e.contains("0.05"), "{e}");
-    let e = Breathing::new(0.01, 1.0).unwrap_err().to_string();
+    let e = Breathing::new(0.01, 1.5).unwrap_err().to_string();
     assert!(e.contains("period_s"), "{e}");
     assert!(Breathing::new(f64::NAN, 4.0).is_err());
+}
+
+/// Issue #16: patients differ. Each draws its amplitude and period from the configured ranges
+/// by its seed alone; the anatomy does not change with the range.
+#[test]
+fn each_patient_draws_its_breath_from_the_configured_ranges() {
+    let cfg = PhantomConfig {
+        breathing_amplitude_m: 0.005,
+        breathing_amplitude_max_m: Some(0.012),
+        breathing_period_s: 3.0,
+        breathing_period_max_s: Some(5.0),
+        ..PhantomConfig::default()
+    };
+    let draws: Vec<Breathing> = (1000..1100)
+        .map(|seed| Breathing::for_patient(&cfg, seed).unwrap())
+        .collect();
+    let amps: Vec<f64> = draws.iter().map(Breathing::amplitude_m).collect();
+    let periods: Vec<f64> = draws.iter().map(Breathing::period_s).collect();
+    assert!(amps.iter().all(|a| (0.005..=0.012).contains(a)));
+    assert!(periods.iter().all(|t| (3.0..=5.0).contains(t)));
+    // Spread over the range (100 uniform draws: each third of it is hit).
+    for (v, lo, hi) in [(&amps, 0.005, 0.012), (&periods, 3.0, 5.0)] {
+        for k in 0..3 {
+            let (a, b) = (
+                lo + (hi - lo) * k as f64 / 3.0,
+                lo + (hi - lo) * (k + 1) as f64 / 3.0,
+            );
+            assert!(
+                v.iter().any(|x| (a..b).contains(x)),
+                "nothing in [{a}, {b})"
+            );
+        }
+    }
+    assert_eq!(
+        Breathing::for_patient(&cfg, 1003).unwrap(),
+        draws[3],
+        "the seed decides"
+    );
+    // Without a range every patient breathes the configured breath.
+    let fixed = PhantomConfig {
+        breathing_amplitude_m: 0.01,
+        ..PhantomConfig::default()
+    };
+    assert_eq!(
+        Breathing::for_patient(&fixed, 1003).unwrap(),
+        Breathing::new(0.01, 4.0).unwrap()
+    );
+    // The range does not move the anatomy.
+    let a = Phantom::from_seed(1003, draws[3]);
+    let b = Phantom::from_seed(1003, Breathing::none());
+    assert_eq!(
+        a.kidney_centre(0.0) - a.breathing_offset(0.0),
+        b.kidney_centre(0.0)
+    );
+}
+
+/// The breath-hold protocol: held at end-expiration (the kidney at its most cranial), then
+/// whole breaths from end-expiration back to it, so the kidney never jumps.
+#[test]
+fn a_breath_hold_holds_at_end_expiration_and_breathes_between_holds() {
+    let b = Breathing::new(0.01, 4.0)
+        .unwrap()
+        .with_pattern(BreathingPattern::BreathHold {
+            hold_s: 12.0,
+            breaths: 2,
+        })
+        .unwrap();
+    for t in [0.0, 5.0, 11.99, 20.0, 31.0] {
+        assert!(b.is_held(t), "{t}");
+        assert_eq!(b.shift_m(t, 1.3), 0.01, "held at end-expiration at {t} s");
+    }
+    for t in [12.01, 14.0, 19.9, 32.5] {
+        assert!(!b.is_held(t), "{t}");
+    }
+    assert!(
+        (b.shift_m(14.0, 0.0) + 0.01).abs() < 1e-12,
+        "end-inspiration mid-breath"
+    );
+    let mut last = b.shift_m(0.0, 0.0);
+    for i in 1..4000 {
+        let s = b.shift_m(i as f64 * 0.01, 0.0);
+        assert!((s - last).abs() < 2e-4, "jump at {} s", i as f64 * 0.01);
+        last = s;
+    }
+    let e = Breathing::none()
+        .with_pattern(BreathingPattern::BreathHold {
+            hold_s: 0.0,
+            breaths: 2,
+        })
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("hold_s"), "{e}");
 }
 
 #[test]

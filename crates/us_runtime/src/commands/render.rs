@@ -156,7 +156,7 @@ pub fn run(args: &RenderArgs, config: Option<&Path>) -> anyhow::Result<()> {
     }
     let source = PoseSource::from_args(args)?;
     let seed = args.phantom_seed.unwrap_or(cfg.phantom.seed);
-    let phantom = Phantom::from_seed(seed, Breathing::from_config(&cfg.phantom)?);
+    let phantom = Phantom::from_seed(seed, Breathing::for_patient(&cfg.phantom, seed)?);
     let pose = probe_in_world(&source, &phantom, args.time)?;
     let mut renderer = Renderer::new(&cfg.probe);
     let mut image = vec![0u8; IMAGE_PIXELS];

@@ -58,8 +58,8 @@ impl PolicySource for SonographerSource {
     fn begin_episode(&mut self, tick: &TickMsg) -> anyhow::Result<()> {
         let index = u32::try_from(tick.episode).context("episode index exceeds u32")?;
         let (_, _, hand_seed) = us_log::record::demo_seeds(&self.cfg, self.cfg.sim.seed, index);
-        let breathing = Breathing::from_config(&self.cfg.phantom)?;
         if self.phantom.as_ref().map(|p| p.seed()) != Some(tick.phantom_seed) {
+            let breathing = Breathing::for_patient(&self.cfg.phantom, tick.phantom_seed)?;
             self.phantom = Some(Phantom::from_seed(tick.phantom_seed, breathing));
         }
         // Its action spans one sample interval, as a trained policy's does

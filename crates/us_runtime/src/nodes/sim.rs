@@ -39,8 +39,13 @@ pub const PEERS: usize = 3;
 /// evaluation uses too), the per-step traces they came from, and every commanded action.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct ScanSummary {
-    /// An acceptable state was reached and held to the end of the scan.
+    /// Success as the scan's judgement defines it (breath held: an acceptable state reached
+    /// and held to the end of the scan).
     pub success: bool,
+    /// `held_to_end`, `last_cycle` (free breathing) or `during_hold` (breath-hold protocol).
+    pub judgement: &'static str,
+    /// RMS distance from the moving plane over the judged steps, m (`null`: breath held).
+    pub tracking_rms_m: Option<f64>,
     /// q rose above 0.8 and later fell below 0.2.
     pub overshoot: bool,
     /// First step (1-based) of the final, held run of acceptable states.
@@ -75,6 +80,8 @@ pub struct ScanSummary {
     pub visible_trace: Vec<f64>,
     /// Per step: fraction of the probe face in contact after it.
     pub contact_trace: Vec<f64>,
+    /// Per step: the patient held their breath after it.
+    pub breath_held_trace: Vec<bool>,
 }
 
 impl ScanSummary {
@@ -82,6 +89,8 @@ impl ScanSummary {
         let m = scan_metrics(&trace);
         Self {
             success: m.success,
+            judgement: m.judgement,
+            tracking_rms_m: m.tracking_rms_m,
             overshoot: m.overshoot,
             steps_to_target: m.steps_to_target,
             first_acceptable_step: m.first_acceptable_step,
@@ -99,6 +108,7 @@ impl ScanSummary {
             distance_trace: trace.distance_m,
             visible_trace: trace.visible,
             contact_trace: trace.contact,
+            breath_held_trace: trace.breath_held,
         }
     }
 }
@@ -448,6 +458,7 @@ impl SimNode {
         let trace = ScanTrace {
             start_distance_m: errors.distance_m,
             start_target_in_probe_m: self.env.target_in_probe_m(),
+            judgement: self.env.judgement(),
             ..ScanTrace::default()
         };
         self.episode = Some(Episode {
@@ -631,6 +642,7 @@ impl SimNode {
         ep.trace.force_n.push(r.max_normal_force_n);
         ep.trace.distance_m.push(r.errors.distance_m);
         ep.trace.visible.push(r.errors.kidney_visible_fraction);
+        ep.trace.breath_held.push(self.env.breath_held());
         ep.trace
             .contact
             .push(self.env.contact_state().contact_fraction);

@@ -10,8 +10,14 @@
 //! tip cranial and superficial to the upper pole, and posterior muscle deep.
 //!
 //! Breathing moves the kidney and the liver (and their speckle) along +x:
-//! `shift(t) = amplitude * sin(2 pi t / period + phase)`, phase from the seed;
-//! ribs, skin and wall are held still.
+//! `shift(t) = amplitude * sin(2 pi t / period + phase)` under free breathing, phase from the
+//! seed, or the breath-hold protocol's holds at end-expiration ([`BreathingPattern`]); each
+//! patient's amplitude and period are drawn from the configured ranges by its seed
+//! ([`Breathing::for_patient`]). What the model keeps fixed: the ribs, the skin and the
+//! abdominal wall, and the kidney's orientation and shape (it translates rigidly). In a
+//! patient the diaphragm also pushes the liver and kidney along with some rotation, the
+//! abdominal wall rises a few millimetres with each breath and the ribs swing; none of that
+//! is modelled, so the probe's contact does not feel the breath.
 //!
 //! Seeds `>= EVALUATION_SEED_START` (1000) are reserved for evaluation:
 //! training and demonstrations must use seeds below it.
@@ -57,12 +63,36 @@ pub enum PhantomError {
     },
 }
 
-/// Cranio-caudal breathing motion of kidney and liver.
+/// How a patient breathes during the scan.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum BreathingPattern {
+    /// Quiet free breathing throughout: `shift(t) = A sin(2 pi t / T + phase)`.
+    Free,
+    /// The breath-hold protocol: at the start the patient holds at end-expiration (the kidney
+    /// at its most cranial, `+A`) for `hold_s`, then takes `breaths` breaths (each from
+    /// end-expiration to end-expiration, `A cos(2 pi tau / T)`), then holds again, and so on.
+    BreathHold {
+        /// Length of each hold, s.
+        hold_s: f64,
+        /// Breaths between two holds.
+        breaths: u32,
+    },
+}
+
+/// Cranio-caudal breathing motion of kidney and liver, one patient's.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Breathing {
     amplitude_m: f64,
     period_s: f64,
+    pattern: BreathingPattern,
 }
+
+/// Breathing periods the model accepts, s: 7.5 to 30 breaths a minute, beyond the 12-20 of a
+/// resting adult (3-5 s) on both sides, so that held-out patients can breathe outside the
+/// training range.
+pub const BREATHING_PERIOD_RANGE_S: (f64, f64) = (2.0, 8.0);
+/// Largest breathing amplitude the model accepts (half the peak-to-peak excursion), m.
+pub const BREATHING_AMPLITUDE_MAX_M: f64 = 0.02;
 
 impl Breathing {
     /// No breathing (breath held).
@@ -70,34 +100,80 @@ impl Breathing {
         Self {
             amplitude_m: 0.0,
             period_s: 4.0,
+            pattern: BreathingPattern::Free,
         }
     }
 
-    /// Amplitude (half the peak-to-peak excursion) 0-0.02 m, period 3-5 s.
+    /// Free breathing: amplitude (half the peak-to-peak excursion) 0-0.02 m, period 2-8 s.
     pub fn new(amplitude_m: f64, period_s: f64) -> Result<Self, PhantomError> {
-        if !(amplitude_m.is_finite() && (0.0..=0.02).contains(&amplitude_m)) {
+        if !(amplitude_m.is_finite() && (0.0..=BREATHING_AMPLITUDE_MAX_M).contains(&amplitude_m)) {
             return Err(PhantomError::Breathing {
                 what: "amplitude_m",
                 value: amplitude_m,
                 allowed: "a number in [0, 0.02] m",
             });
         }
-        if !(period_s.is_finite() && (3.0..=5.0).contains(&period_s)) {
+        let (lo, hi) = BREATHING_PERIOD_RANGE_S;
+        if !(period_s.is_finite() && (lo..=hi).contains(&period_s)) {
             return Err(PhantomError::Breathing {
                 what: "period_s",
                 value: period_s,
-                allowed: "a number in [3, 5] s",
+                allowed: "a number in [2, 8] s",
             });
         }
         Ok(Self {
             amplitude_m,
             period_s,
+            pattern: BreathingPattern::Free,
         })
     }
 
-    /// From the `[phantom]` section of the run configuration.
-    pub fn from_config(cfg: &PhantomConfig) -> Result<Self, PhantomError> {
-        Self::new(cfg.breathing_amplitude_m, cfg.breathing_period_s)
+    /// The same breathing under `pattern` (a hold of 1-120 s, 1-100 breaths between holds).
+    pub fn with_pattern(self, pattern: BreathingPattern) -> Result<Self, PhantomError> {
+        if let BreathingPattern::BreathHold { hold_s, breaths } = pattern {
+            if !(hold_s.is_finite() && (1.0..=120.0).contains(&hold_s)) {
+                return Err(PhantomError::Breathing {
+                    what: "hold_s",
+                    value: hold_s,
+                    allowed: "a number in [1, 120] s",
+                });
+            }
+            if !(1..=100).contains(&breaths) {
+                return Err(PhantomError::Breathing {
+                    what: "breaths between holds",
+                    value: f64::from(breaths),
+                    allowed: "a whole number in [1, 100]",
+                });
+            }
+        }
+        Ok(Self { pattern, ..self })
+    }
+
+    /// The breathing of patient `phantom_seed` under the `[phantom]` section: amplitude and
+    /// period drawn uniformly from their configured ranges (`breathing_amplitude_m` ..
+    /// `breathing_amplitude_max_m`, `breathing_period_s` .. `breathing_period_max_s`) by the
+    /// phantom seed alone, and the configured pattern.
+    pub fn for_patient(cfg: &PhantomConfig, phantom_seed: u64) -> Result<Self, PhantomError> {
+        // Its own stream: the anatomy's draws (Phantom::from_seed) do not move.
+        let mut rng = ChaCha8Rng::seed_from_u64(phantom_seed ^ 0x6272_6561_7468_696e);
+        let draw = |rng: &mut ChaCha8Rng, lo: f64, hi: Option<f64>| match hi {
+            Some(hi) if hi > lo => uniform(rng, lo, hi),
+            _ => lo,
+        };
+        let amplitude = draw(
+            &mut rng,
+            cfg.breathing_amplitude_m,
+            cfg.breathing_amplitude_max_m,
+        );
+        let period = draw(&mut rng, cfg.breathing_period_s, cfg.breathing_period_max_s);
+        let pattern = match cfg.breathing_pattern.as_str() {
+            "breath_hold" => BreathingPattern::BreathHold {
+                hold_s: cfg.breath_hold_s,
+                breaths: cfg.breaths_between_holds,
+            },
+            _ => BreathingPattern::Free,
+        };
+        Self::new(amplitude, period)?.with_pattern(pattern)
     }
 
     /// Amplitude, metres (half peak-to-peak).
@@ -108,6 +184,48 @@ impl Breathing {
     /// Period, seconds.
     pub fn period_s(&self) -> f64 {
         self.period_s
+    }
+
+    /// The pattern.
+    pub fn pattern(&self) -> BreathingPattern {
+        self.pattern
+    }
+
+    /// True when kidney and liver move at all.
+    pub fn moves(&self) -> bool {
+        self.amplitude_m > 0.0
+    }
+
+    /// Cranio-caudal shift of kidney and liver at `t_s` (`+x`, cranial), m; `phase_rad` is the
+    /// patient's free-breathing phase at t = 0 (a breath-hold scan starts at its first hold).
+    pub fn shift_m(&self, t_s: f64, phase_rad: f64) -> f64 {
+        if !self.moves() {
+            return 0.0;
+        }
+        let w = std::f64::consts::TAU / self.period_s;
+        match self.pattern {
+            BreathingPattern::Free => self.amplitude_m * (w * t_s + phase_rad).sin(),
+            BreathingPattern::BreathHold { hold_s, breaths } => {
+                let cycle = hold_s + f64::from(breaths) * self.period_s;
+                let tau = t_s.rem_euclid(cycle) - hold_s;
+                if tau <= 0.0 {
+                    self.amplitude_m
+                } else {
+                    self.amplitude_m * (w * tau).cos()
+                }
+            }
+        }
+    }
+
+    /// True while the patient holds their breath at `t_s` (never under free breathing).
+    pub fn is_held(&self, t_s: f64) -> bool {
+        match self.pattern {
+            BreathingPattern::Free => false,
+            BreathingPattern::BreathHold { hold_s, breaths } => {
+                let cycle = hold_s + f64::from(breaths) * self.period_s;
+                t_s.rem_euclid(cycle) < hold_s
+            }
+        }
     }
 }
 
@@ -381,13 +499,14 @@ impl Phantom {
 
     /// Cranio-caudal displacement of kidney and liver at time `t_s`, `world` metres.
     pub fn breathing_offset(&self, t_s: f64) -> Vector3<f64> {
-        let b = &self.breathing;
-        if b.amplitude_m == 0.0 {
+        if !self.breathing.moves() {
             return Vector3::zeros();
         }
-        let s = b.amplitude_m
-            * (std::f64::consts::TAU * t_s / b.period_s + self.breathing_phase_rad).sin();
-        Vector3::new(s, 0.0, 0.0)
+        Vector3::new(
+            self.breathing.shift_m(t_s, self.breathing_phase_rad),
+            0.0,
+            0.0,
+        )
     }
 
     /// World z of the skin above (x, y), metres.

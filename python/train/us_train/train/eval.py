@@ -150,11 +150,14 @@ def scan_metrics(
     start_distance_m: float,
     start_target_in_probe_m: Any,
     final_gt: dict[str, Any],
+    breath_held: list[bool] | None = None,
+    judgement: tuple[str, int] = ("held_to_end", 0),
 ) -> dict[str, Any]:
     """Success, overshoot, steps to target, final errors, peak force, failure mode and start
     direction of one scan: ``us_sim::metrics`` through ``us_py.scan_metrics``, the one
     definition the Rust loop's summary uses too. Per-step traces hold the state after each
-    executed step; ``q`` one value per observation the policy saw."""
+    executed step; ``q`` one value per observation the policy saw; ``breath_held`` and
+    ``judgement`` (``ground_truth()``'s) say how a breathing patient's scan is judged."""
     return us_py.scan_metrics(
         acceptable=[bool(a) for a in acceptable],
         q=np.asarray(q, np.float64),
@@ -167,6 +170,8 @@ def scan_metrics(
         final_distance_m=float(final_gt["distance_m"]),
         final_angle_rad=float(final_gt["angle_rad"]),
         final_centroid_offset_mm=float(final_gt["centroid_offset_mm"]),
+        breath_held=[bool(b) for b in breath_held or []],
+        judgement=(str(judgement[0]), int(judgement[1])),
     )
 
 
@@ -183,7 +188,16 @@ def rollout_batch(
     start_target = np.asarray(gt["target_in_probe_m"], np.float64)
     traces: dict[str, list[list[Any]]] = {
         k: [[] for _ in range(n)]
-        for k in ("acceptable", "force", "distance", "visible", "contact", "q", "action")
+        for k in (
+            "acceptable",
+            "force",
+            "distance",
+            "visible",
+            "contact",
+            "q",
+            "action",
+            "breath_held",
+        )
     }
     runner = None if policy is None else PolicyRunner(policy)
     q0 = np.atleast_1d(quality_of(quality, obs))
@@ -208,6 +222,7 @@ def rollout_batch(
             traces["distance"][j].append(float(gt["distance_m"][j]))
             traces["visible"][j].append(float(gt["kidney_visible_fraction"][j]))
             traces["contact"][j].append(float(gt["contact_fraction"][j]))
+            traces["breath_held"][j].append(bool(gt["breath_held"][j]))
             traces["q"][j].append(float(q[j]))
         if bool(np.all(info["done"])):
             break
@@ -225,6 +240,8 @@ def rollout_batch(
             start_dist[j],
             start_target[j],
             {k: final[k][j] for k in ("distance_m", "angle_rad", "centroid_offset_mm")},
+            breath_held=traces["breath_held"][j],
+            judgement=tuple(final["judgement"][j]),
         )
         m.update(
             phantom_seed=phantom,
@@ -251,6 +268,7 @@ def _rate(episodes: list[dict[str, Any]]) -> dict[str, Any]:
 def summarize(episodes: list[dict[str, Any]]) -> dict[str, Any]:
     """Rates with intervals, medians and the failure taxonomy over the scans of one policy."""
     steps = [e["steps_to_target"] for e in episodes if e["steps_to_target"] is not None]
+    rms = [e["tracking_rms_m"] for e in episodes if e.get("tracking_rms_m") is not None]
     rate = _rate(episodes)
     dist = np.array([e["final_distance_m"] for e in episodes])
     ang = np.array([e["final_angle_rad"] for e in episodes])
@@ -274,6 +292,8 @@ def summarize(episodes: list[dict[str, Any]]) -> dict[str, Any]:
         "max_peak_force_n": float(max(e["peak_force_n"] for e in episodes)),
         "mean_final_q": float(np.mean([e["q_trace"][-1] for e in episodes])),
         "failures": {m: sum(e["failure"] == m for e in episodes) for m in FAILURE_MODES},
+        "judgement": sorted({e.get("judgement", "held_to_end") for e in episodes}),
+        "median_tracking_rms_m": float(np.median(rms)) if rms else None,
         "success_by_direction": by_direction,
         "success_by_side": by_side,
     }

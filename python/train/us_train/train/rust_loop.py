@@ -38,7 +38,7 @@ SCAN_KEYS = (
     "success", "overshoot", "steps_to_target", "first_acceptable_step",
     "final_centroid_offset_mm", "failure", "start_direction", "start_side", "start_distance_m",
     "start_target_in_probe_m", "q_trace", "force_trace", "distance_trace", "visible_trace",
-    "contact_trace",
+    "contact_trace", "judgement", "tracking_rms_m",
 )  # fmt: skip
 
 

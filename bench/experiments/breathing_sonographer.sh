@@ -1,0 +1,21 @@
+#!/usr/bin/env bash
+# Issue #16: the simulated sonographer on breathing patients, 100 held-out scans per row.
+#   free / hold: the noise-free stateful hand (the `searching` teacher: reaction lag 0.2 s,
+#     extrapolation, feed-forward tracking) in its own 10 Hz loop, 30 s scans, under free
+#     breathing (success: >= 80 % of the last breath acceptable) and the breath-hold protocol
+#     (success: 1 s of acceptable plane inside a hold).
+#   free_2hz: the stateless ideal hand (no lag, no tracking) through the policies' 2 Hz loop,
+#     the demo's breathing row, under the same free-breathing definition.
+set -euo pipefail
+E=${OUT:-runs/breathing}
+X=bench/experiments
+TR=.venv/bin/us-train
+Q=${QUALITY:-runs/exp/base/q/best}
+N=${SCANS:-100}
+mkdir -p "$E"
+$TR eval --policy searching= --quality "$Q" --scans "$N" --max-steps 300 \
+  --sim-config $X/sim_breathing_free_10hz.toml --out "$E/free"
+$TR eval --policy searching= --quality "$Q" --scans "$N" --max-steps 300 \
+  --sim-config $X/sim_breath_hold_10hz.toml --out "$E/hold"
+$TR eval --policy sonographer= --quality "$Q" --scans "$N" --max-steps 60 \
+  --sim-config configs/demo/sim_breathing.toml --out "$E/free_2hz"
