@@ -14,8 +14,8 @@ Q=${QUALITY:-runs/exp/base/q/best}
 N=${SCANS:-100}
 mkdir -p "$E"
 $TR eval --policy searching= --quality "$Q" --scans "$N" --max-steps 300 \
-  --sim-config $X/sim_breathing_free_10hz.toml --out "$E/free"
+  --sim-config configs/demo/sim_hand_breathing.toml --out "$E/free"
 $TR eval --policy searching= --quality "$Q" --scans "$N" --max-steps 300 \
-  --sim-config $X/sim_breath_hold_10hz.toml --out "$E/hold"
+  --sim-config configs/demo/sim_hand_breath_hold.toml --out "$E/hold"
 $TR eval --policy sonographer= --quality "$Q" --scans "$N" --max-steps 60 \
   --sim-config configs/demo/sim_breathing.toml --out "$E/free_2hz"

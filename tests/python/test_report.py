@@ -285,3 +285,28 @@ def test_learning_curve_plots_rates_at_the_edges(tmp_path):
     pts = [(100, 0, 200), (300, 103, 200), (1000, 200, 200)]
     plots.plot_learning_curve(tmp_path / "lc.png", {"bc": pts})
     assert (tmp_path / "lc.png").stat().st_size > 5000
+
+
+def test_report_breathing_section_reads_each_protocol_and_its_breath(tmp_path):
+    """Issue #16: the breathing table (free breathing and breath hold, each policy) with the
+    tracking error, and the breath's numbers read from the evaluation's own sim config."""
+    run = make_run(tmp_path)
+    root = Path(__file__).resolve().parents[2]
+    for d, sim, rms in (
+        ("eval_breathing_on", "configs/demo/sim_breathing.toml", 0.0061),
+        ("eval_breath_hold", "configs/demo/sim_breath_hold.toml", 0.0012),
+    ):
+        eps = [_episode(1000, True, False, 0.002, [0.5] * 6)]
+        eps[0]["tracking_rms_m"] = rms
+        ev = {
+            "config": {"sim_config": str(root / sim)},
+            "policies": {"pre-trained": {"summary": _summary(eps), "episodes": eps}},
+            "pairs": {},
+        }
+        _write(run / d / "eval.json", ev)
+    md = report.generate(run, tmp_path / "report").read_text()
+    assert "## A breathing patient (free breathing and breath hold)" in md
+    assert "| free breathing | behaviour-cloned | 1 | 100.0 % [21-100] | 6.1 | 2.0 |" in md
+    assert "| breath-hold protocol | behaviour-cloned | 1 | 100.0 % [21-100] | 1.2 | 2.0 |" in md
+    assert "±10 mm cranio-caudally with a 4 s breath (peak speed 15.7 mm/s)" in md
+    assert "holds at end-expiration for 12 s, breathes 2 times" in md

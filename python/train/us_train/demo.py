@@ -47,11 +47,17 @@ REQUIRED = ["scale", "out", "report", "sim_config", "sim_config_breathing"]
 #: Tables of the scale config, one per stage that takes a config.
 TABLES = ["record", "bc", "quality", "post_opt", "export", "eval", "rust_eval"]
 #: Optional tables: keys over [eval] for the evaluation beyond the training starts and the
-#: breathing one; the policy with memory trained by DAgger (``memory_bc``: its behaviour
-#: cloning on searching demonstrations, with the top-level ``sim_config_search``; ``dagger``).
-OPTIONAL_TABLES = ["eval_far", "eval_breathing", "memory_bc", "dagger"]
-#: Optional top-level keys.
-OPTIONAL_KEYS = ["sim_config_search"]
+#: breathing ones (``eval_hand``: the sonographer's own 10 Hz loop); the policy with memory
+#: trained by DAgger (``memory_bc``: its behaviour cloning on searching demonstrations, with
+#: the top-level ``sim_config_search``; ``dagger``).
+OPTIONAL_TABLES = ["eval_far", "eval_breathing", "eval_hand", "memory_bc", "dagger"]
+#: Optional top-level keys (the searching demonstrations' and the breathing evaluations' sims).
+OPTIONAL_KEYS = [
+    "sim_config_search",
+    "sim_config_breath_hold",
+    "sim_config_hand_breathing",
+    "sim_config_hand_breath_hold",
+]
 
 
 def load_scale(path: str | os.PathLike) -> dict[str, Any]:
@@ -282,18 +288,26 @@ class Pipeline:
             **({"memory+dagger": str(self.best_policy)} if self.with_memory else {}),
             "sonographer": "",
         }
-        runs = (
-            ("eval_breathing_off", "sim_config", {}),
-            ("eval_far", "sim_config", self.cfg.get("eval_far", {})),
-            ("eval_breathing_on", "sim_config_breathing", self.cfg.get("eval_breathing", {})),
-        )
-        for name, sim, overrides in runs:
+        breathing, at_10hz = self.cfg.get("eval_breathing", {}), self.cfg.get("eval_hand", {})
+        hand = {"searching": ""}  # the stateful hand that tracks a moving plane
+        runs = [
+            ("eval_breathing_off", "sim_config", {}, policies),
+            ("eval_far", "sim_config", self.cfg.get("eval_far", {}), policies),
+            ("eval_breathing_on", "sim_config_breathing", breathing, policies),
+            ("eval_breath_hold", "sim_config_breath_hold", breathing, policies),
+            # The sonographer in its own 10 Hz loop on the same breathing patients.
+            ("eval_hand_breathing", "sim_config_hand_breathing", at_10hz, hand),
+            ("eval_hand_breath_hold", "sim_config_hand_breath_hold", at_10hz, hand),
+        ]  # fmt: skip
+        for name, sim, overrides, pols in runs:
+            if sim not in self.cfg:
+                continue  # a scale without that simulator
             # The DAgger teacher's own scans (its ceiling), where the main comparison runs.
             extra = {"searching": ""} if self.with_memory and name == "eval_breathing_off" else {}
             c = {
                 **self.cfg["eval"],
                 **overrides,
-                "policies": {**policies, **extra},
+                "policies": {**pols, **extra},
                 "quality_checkpoint": str(self.out / "quality" / "best"),
                 "sim_config": self.cfg[sim],
                 "out": str(self.out / name),

@@ -330,8 +330,13 @@ def post_opt_section(run: Path) -> list[Block]:
 EVALS = {
     "off": ("eval_breathing_off", "breathing off"),
     "far": ("eval_far", "starts beyond training"),
-    "on": ("eval_breathing_on", "breathing on"),
+    "on": ("eval_breathing_on", "free breathing"),
+    "hold": ("eval_breath_hold", "breath-hold protocol"),
+    "hand_on": ("eval_hand_breathing", "free breathing, hand's 10 Hz loop"),
+    "hand_hold": ("eval_hand_breath_hold", "breath hold, hand's 10 Hz loop"),
 }
+#: The breathing evaluations (the breathing section's table).
+BREATHING_EVALS = ("on", "hold", "hand_on", "hand_hold")
 #: Failure modes of the taxonomy, as the eval names them, with their column titles.
 FAILURE_LABEL = {
     "lost_contact": "lost contact",
@@ -760,6 +765,64 @@ def _latency_sentence(latency: dict[str, Any] | None) -> str:
     )
 
 
+def breathing_section(evals: dict[str, dict[str, Any] | None]) -> list[Block]:
+    """The breathing patient: each protocol's success definition and, per policy, success
+    and how closely the probe followed the moving plane."""
+    blocks: list[Block] = [Heading(2, "A breathing patient (free breathing and breath hold)")]
+    rows = []
+    for tag in BREATHING_EVALS:
+        ev = evals.get(tag)
+        if ev is None:
+            continue
+        for name in _ordered(ev["policies"]):
+            s = ev["policies"][name]["summary"]
+            rows.append(
+                [EVALS[tag][1], POLICY_LABEL.get(name, name), str(s.get("episodes")), ci(s),
+                 num(s.get("median_tracking_rms_m"), ".1f", 1e3),
+                 num(s.get("median_final_distance_m"), ".1f", 1e3)]
+            )  # fmt: skip
+    if not rows:
+        return blocks + [Para("Not available: no breathing evaluation ran.")]
+    header = ["condition", "policy", "scans", "success [95 % CI]",
+              "median tracking RMS (mm)", "median final distance (mm)"]  # fmt: skip
+    blocks.append(Table(header, rows))
+    phantom = _sim_phantom(evals.get("on") or evals.get("hand_on"))
+    a_m = float(phantom.get("breathing_amplitude_m", 0.0))
+    period = float(phantom.get("breathing_period_s", 4.0))
+    hold = _sim_phantom(evals.get("hold") or evals.get("hand_hold"))
+    peak = 2 * np.pi * a_m / period
+    blocks.append(
+        Para(
+            f"The kidney moves ±{1e3 * a_m:.0f} mm cranio-caudally with a {period:g} s breath "
+            f"(peak speed {1e3 * peak:.1f} mm/s). Free breathing: a scan succeeds when at "
+            "least 80 % of its last breath shows an acceptable plane (a sonographer records a "
+            "cine loop of about one breath and keeps its good frames); tracking RMS is the "
+            "distance from the moving plane over that breath. Breath-hold protocol: the "
+            f"patient holds at end-expiration for {float(hold.get('breath_hold_s', 12.0)):g} s, "
+            f"breathes {int(hold.get('breaths_between_holds', 2))} times, holds again; a scan "
+            "succeeds when an acceptable plane is held for 1 s inside a hold (tracking RMS over "
+            "the held steps). One definition, `us_sim::metrics`, for Rust and Python. The "
+            "hand's 10 Hz loop is the sonographer as it records demonstrations (0.2 s "
+            "reaction lag, extrapolating the plane's motion, up to twice its hand speed); the "
+            "other rows run the policies' 2 Hz loop, where an action is a per-image motion "
+            "(the sonographer's: 0.8 mm) executed over 0.5 s, about 1.6 mm/s: far below the "
+            "breath's peak, so no policy of the reference's design follows free breathing in "
+            "that loop, and the breath hold is the protocol it can use."
+        )
+    )
+    return blocks
+
+
+def _sim_phantom(ev: dict[str, Any] | None) -> dict[str, Any]:
+    """The ``[phantom]`` table of an evaluation's sim config ({} when unknown)."""
+    path = ((ev or {}).get("config") or {}).get("sim_config")
+    if not path or not Path(path).exists():
+        return {}
+    from us_train import common
+
+    return common.tomllib.loads(Path(path).read_text()).get("phantom", {})
+
+
 def timing_section(run: Path, timings: dict[str, Any] | None) -> list[Block]:
     """Wall time of every stage and the exact commands."""
     blocks: list[Block] = [Heading(2, "Wall time and how to reproduce")]
@@ -810,6 +873,7 @@ def build(run: Path, out: Path, timings: dict[str, Any] | None = None) -> list[B
     blocks += quality_section(run)
     blocks += post_opt_section(run)
     blocks += comparison_section(evals)
+    blocks += breathing_section(evals)
     blocks += start_distance_section(run, out, evals)
     blocks += confidence_section(run, out, list(shown))
     blocks += strips_section(run, out, shown)
