@@ -315,3 +315,43 @@ def test_the_rust_loop_scans_like_the_python_evaluation(
     for p, r in zip(py, rs, strict=True):
         assert p["steps_to_target"] == r["steps_to_target"]
         assert p["final_distance_m"] == pytest.approx(r["final_distance_m"], abs=1e-5)
+
+
+def test_the_evaluation_judges_a_breathing_scan_by_its_protocol(trained, tmp_path):
+    """Issue #16: Python's evaluation judges each scan by its patient's breathing, through the
+    one definition in us_sim::metrics: held to the end (breath held), most of the last breath
+    (free breathing, with the tracking RMS over it), or a plane held inside a breath hold."""
+    root, _, _ = trained
+    seen = {}
+    for pattern, amplitude in (("free", 0.0), ("free", 0.01), ("breath_hold", 0.01)):
+        sim = tmp_path / f"{pattern}{amplitude}.toml"
+        sim.write_text(
+            "[sim]\ncontrol_rate_hz = 10.0\n[phantom]\n"
+            f'breathing_amplitude_m = {amplitude}\nbreathing_pattern = "{pattern}"\n'
+            "breath_hold_s = 2.0\nbreaths_between_holds = 1\n"
+        )
+        cfg = evaluate.EvalConfig(
+            policies={"searching": ""}, quality_checkpoint=str(root / "q" / "best"), scans=2,
+            sim_config=str(sim), max_steps=40, num_envs=2, out=str(tmp_path / sim.stem),
+        )  # fmt: skip
+        eps = evaluate.run(cfg)["policies"]["searching"]["episodes"]
+        seen[(pattern, amplitude)] = {e["judgement"] for e in eps}
+        rms = [e["tracking_rms_m"] for e in eps]
+        if amplitude == 0.0:
+            assert rms == [None, None]
+        else:
+            assert all(r is not None and 0.0 <= r < 0.05 for r in rms), rms
+    assert seen == {
+        ("free", 0.0): {"held_to_end"},
+        ("free", 0.01): {"last_cycle"},
+        ("breath_hold", 0.01): {"during_hold"},
+    }
+    # The breath-hold scan's judgement counts the hold: 2 s held, 4 s breathing, at 10 Hz.
+    truth = us_py.VecEnv(1, config_toml=(tmp_path / "breath_hold0.01.toml").read_text())
+    truth.reset([1000], [0])
+    assert truth.ground_truth()["judgement"] == [("during_hold", 10)]
+    held = []
+    for _ in range(40):
+        truth.step(np.zeros((1, 7)))
+        held.append(bool(truth.ground_truth()["breath_held"][0]))
+    assert held == [True] * 19 + [False] * 21, held

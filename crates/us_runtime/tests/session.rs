@@ -621,3 +621,22 @@ fn a_listed_scan_starts_at_its_explicit_pose() {
         "{msg}"
     );
 }
+
+/// Issue #16: the Rust loop judges a breath-hold scan as the evaluation does (us_sim::metrics):
+/// its summary names the protocol and carries the hold per step.
+#[test]
+fn a_breath_hold_session_is_judged_inside_the_hold() {
+    let t = TestSession::new("hold");
+    let cfg = config(
+        "[sim]\nmax_episode_s = 3.0\ncontrol_rate_hz = 10.0\n[phantom]\n\
+         breathing_amplitude_m = 0.01\nbreathing_pattern = \"breath_hold\"\nbreath_hold_s = 1.0\n\
+         breaths_between_holds = 1\n[policy]\nstop_when_converged = false\n",
+    );
+    let r = run_session(&cfg, &t.ipc, &t.log("hold.mcap"), sonographer(&cfg)).unwrap();
+    let scan = &r.sim.episodes[0].scan;
+    assert_eq!(scan.judgement, "during_hold");
+    // 1 s held, then a 4 s breath: steps 1-9 end inside the hold, 10-30 outside it.
+    let expected: Vec<bool> = (1..=30).map(|k| k < 10).collect();
+    assert_eq!(scan.breath_held_trace, expected);
+    assert!(scan.tracking_rms_m.is_some());
+}
