@@ -6,6 +6,10 @@
 #     (success: 1 s of acceptable plane inside a hold).
 #   free_2hz: the stateless ideal hand (no lag, no tracking) through the policies' 2 Hz loop,
 #     the demo's breathing row, under the same free-breathing definition.
+# Measured 2026-12-17 (phantoms 1000-1099, 10 mm / 4 s): free 100 % [96.3-100], median
+# tracking RMS over the last breath 2.7 mm; hold 100 % [96.3-100] (RMS over the held steps
+# 4.8 mm, approach included; median final distance 0.8 mm); free_2hz 0 % [0-3.7], every scan
+# "found it, passed it", RMS 7.5 mm: at 2 Hz the per-image action moves 1.6 mm/s.
 set -euo pipefail
 E=${OUT:-runs/breathing}
 X=bench/experiments
