@@ -310,3 +310,28 @@ def test_report_breathing_section_reads_each_protocol_and_its_breath(tmp_path):
     assert "| breath-hold protocol | behaviour-cloned | 1 | 100.0 % [21-100] | 1.2 | 2.0 |" in md
     assert "±10 mm cranio-caudally with a 4 s breath (peak speed 15.7 mm/s)" in md
     assert "holds at end-expiration for 12 s, breathes 2 times" in md
+
+
+def test_report_shows_the_experiment_rows_labelled_as_such(tmp_path):
+    """Issue #13: the oracle row and the learning curve, from the experiment scripts' committed
+    results, named as experiments (not measured by the run)."""
+    figs = tmp_path / "figures"
+    _write(
+        figs / "oracle_row.json",
+        {"policy": "oracle", "source": "bench/experiments/oracle_and_aggregate.sh", "scans": 200,
+         "phantom_seed_start": 1000, "start_seed": 20210, "success_rate": 1.0,
+         "success_ci95": [0.981, 1.0], "overshoot_rate": 0.0,
+         "median_final_distance_m": 0.0006, "mean_steps_to_target": 27.8},
+    )  # fmt: skip
+    _write(
+        figs / "learning_curve_bc.json",
+        [{"demos": 100, "scans": 200, "success_rate": 0.33, "success_ci95": [0.27, 0.40]},
+         {"demos": 300, "scans": 200, "success_rate": 0.515, "success_ci95": [0.446, 0.583]}],
+    )  # fmt: skip
+    blocks = report.experiments_section(tmp_path / "out", figs)
+    md = report.to_markdown(blocks)
+    assert "(experiment scripts)" in md
+    row = "| ground-truth offset as an input (oracle) | 200 | 100.0 % [98-100] | 0.0 % | 0.6 |"
+    assert row in md
+    assert "100 demonstrations 33.0 % [27-40], 300 demonstrations 51.5 % [45-58]" in md
+    assert "Not available" in report.to_markdown(report.experiments_section(tmp_path, tmp_path))

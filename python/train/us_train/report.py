@@ -39,7 +39,10 @@ POLICY_LABEL = {
     "sonographer": "sonographer (reference)",
 }
 #: Files of the report directory this generator writes (and removes before writing).
-OWNED_PREFIXES = ("bc_", "confidence_", "optimized_", "success_")
+OWNED_PREFIXES = ("bc_", "confidence_", "optimized_", "success_", "experiment_")
+#: Committed results of the experiment scripts (bench/experiments) the report shows, labelled
+#: as such: the learning curve and the oracle row (issue #13, items 4 and 6).
+FIGURES = Path(__file__).resolve().parents[3] / "docs" / "figures"
 #: Frames in an image strip.
 STRIP_FRAMES = 8
 
@@ -765,6 +768,58 @@ def _latency_sentence(latency: dict[str, Any] | None) -> str:
     )
 
 
+def experiments_section(out: Path, figures: Path = FIGURES) -> list[Block]:
+    """Where the gap comes from: the oracle row and the learning curve, measured by the
+    experiment scripts on the same held-out scans (not by this run: they cost more training
+    than the demo's time allows)."""
+    blocks: list[Block] = [Heading(2, "Where the gap comes from (experiment scripts)")]
+    oracle = _read_json(figures / "oracle_row.json")
+    curve = _read_json(figures / "learning_curve_bc.json")
+    if oracle is None and curve is None:
+        return blocks + [Para(f"Not available: no experiment results in {figures}.")]
+    if oracle is not None:
+        rows = [["ground-truth offset as an input (oracle)", str(oracle["scans"]), ci(oracle),
+                 pct(oracle.get("overshoot_rate")),
+                 num(oracle.get("median_final_distance_m"), ".1f", 1e3),
+                 num(oracle.get("mean_steps_to_target"), ".1f")]]  # fmt: skip
+        header = ["policy", "scans", "success [95 % CI]", "overshoot",
+                  "median final distance (mm)", "mean steps to target"]  # fmt: skip
+        blocks.append(Table(header, rows))
+        blocks.append(
+            Para(
+                "The reference's single-frame network, trained on the same kind of "
+                "demonstrations with the standard position in the probe frame as an extra "
+                f"input, on {oracle['scans']} held-out scans (phantoms from "
+                f"{oracle.get('phantom_seed_start')}, start seed {oracle.get('start_seed')}: "
+                f"this report's breathing-off scans), by `{oracle['source']}`. Told where the "
+                "plane is, the network's control and the 2 Hz loop lose nothing measurable: "
+                "the gap to the sonographer is perception."
+            )
+        )
+    if curve is not None:
+        png = figures / "learning_curve_bc.png"
+        if png.exists():
+            shutil.copyfile(png, out / "experiment_learning_curve.png")
+            blocks.append(
+                Image(
+                    "experiment_learning_curve.png",
+                    "behaviour cloning: held-out success against the number of demonstrations",
+                )  # fmt: skip
+            )
+        points = ", ".join(
+            f"{r['demos']} demonstrations {pct(r['success_rate'])} "
+            f"[{100 * r['success_ci95'][0]:.0f}-{100 * r['success_ci95'][1]:.0f}]"
+            for r in curve
+        )
+        blocks.append(
+            Para(
+                f"Learning curve of behaviour cloning (single frame, {curve[0]['scans']} "
+                f"held-out scans each, `bench/experiments/learning_curve.sh`): {points}."
+            )
+        )
+    return blocks
+
+
 def breathing_section(evals: dict[str, dict[str, Any] | None]) -> list[Block]:
     """The breathing patient: each protocol's success definition and, per policy, success
     and how closely the probe followed the moving plane."""
@@ -874,6 +929,7 @@ def build(run: Path, out: Path, timings: dict[str, Any] | None = None) -> list[B
     blocks += post_opt_section(run)
     blocks += comparison_section(evals)
     blocks += breathing_section(evals)
+    blocks += experiments_section(out)
     blocks += start_distance_section(run, out, evals)
     blocks += confidence_section(run, out, list(shown))
     blocks += strips_section(run, out, shown)
