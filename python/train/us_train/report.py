@@ -411,6 +411,8 @@ def verdict(ev: dict[str, Any], a: str = "pre-trained", b: str = "optimized") ->
 def comparison_section(evals: dict[str, dict[str, Any] | None]) -> list[Block]:
     """The policies on the same held-out scans: rates with intervals, paired tests, the
     failure taxonomy and success by the start's direction."""
+    from us_train.train.eval import TEACHERS
+
     blocks: list[Block] = [Heading(2, "Closed loop: the policies on the same held-out scans")]
     rows, pair_rows, fail_rows, side_rows, notes = [], [], [], [], []
     for tag, ev in evals.items():
@@ -446,7 +448,10 @@ def comparison_section(evals: dict[str, dict[str, Any] | None]) -> list[Block]:
                  f"{1e3 * d['mean']:+.1f} [{1e3 * d['lo']:+.1f}, {1e3 * d['hi']:+.1f}]"]
             )  # fmt: skip
         said = [v for b in ("optimized", "memory+dagger") if (v := verdict(ev, "pre-trained", b))]
-        for v in said or ["the comparison needs the pre-trained and another trained policy"]:
+        trained = [n for n in pols if n not in TEACHERS]  # teacher-only evals compare nothing
+        if trained and not said:
+            said = ["the comparison needs the pre-trained and another trained policy"]
+        for v in said:
             notes.append(f"{label[0].upper() + label[1:]}: {v}.")
     if not rows:
         return blocks + [Para(n) for n in notes]
@@ -463,8 +468,10 @@ def comparison_section(evals: dict[str, dict[str, Any] | None]) -> list[Block]:
             f"{c.get('starts_per_phantom', 1)} start pose(s) each (start-pose seed "
             f"{c.get('start_seed')}), at most {c.get('max_steps')} control steps at 2 Hz; "
             "every policy scans the same scans. Starts beyond training: 3-5 cm and 5-10° from "
-            "the standard plane (training: 1-3 cm, 1-5°). Success: an acceptable plane reached "
-            "and held to the end of the scan, with its 95 % Wilson interval; overshoot: q rose "
+            "the standard plane (training: 1-3 cm, 1-5°); the hand's 10 Hz loop scans the same "
+            "30 s at 10 Hz. Success: an acceptable plane reached and held to the end of the "
+            "scan (breathing: as the breathing section defines it), with its 95 % Wilson "
+            "interval; overshoot: q rose "
             "above 0.8 and later fell below 0.2; steps to target: first step of the final held "
             "run of acceptable states (mean over successful scans); final distance/angle: "
             "ground-truth error to the standard plane at the end; peak force: largest true "
