@@ -310,6 +310,9 @@ def test_report_breathing_section_reads_each_protocol_and_its_breath(tmp_path):
     assert "| breath-hold protocol | behaviour-cloned | 1 | 100.0 % [21-100] | 1.2 | 2.0 |" in md
     assert "±10 mm cranio-caudally with a 4 s breath (peak speed 15.7 mm/s)" in md
     assert "holds at end-expiration for 12 s, breathes 2 times" in md
+    # The distance from the moving plane over time, both protocols, at the sims' 2 Hz.
+    assert "![distance from the moving standard plane over time" in md
+    assert (tmp_path / "report" / "breathing_tracking.png").stat().st_size > 5_000
 
 
 def test_report_shows_the_experiment_rows_labelled_as_such(tmp_path):

@@ -79,6 +79,36 @@ def plot_confidence(
     plt.close(fig)
 
 
+def plot_tracking(
+    path: str | os.PathLike,
+    panels: dict[str, dict[str, tuple[float, list[Sequence[float]]]]],
+    accept_m: float = 0.005,
+) -> None:
+    """Distance from the moving standard plane over time, one panel per breathing protocol and
+    one colour per policy: median (line) and interquartile band over the scans. ``panels``:
+    protocol -> policy -> (control period s, per-scan distance traces m)."""
+    fig, axes = plt.subplots(1, len(panels), figsize=(6 * len(panels), 4), squeeze=False)
+    for ax, (title, curves) in zip(axes[0], panels.items(), strict=True):
+        for i, (name, (dt, traces)) in enumerate(curves.items()):
+            if not traces:
+                continue
+            n = max(len(t) for t in traces)
+            d = np.array([np.pad(t, (0, n - len(t)), mode="edge") for t in traces]) * 1e3
+            t_s = (np.arange(n) + 1) * dt
+            lo, med, hi = np.percentile(d, [25, 50, 75], axis=0)
+            ax.fill_between(t_s, lo, hi, color=f"C{i}", alpha=0.2, lw=0)
+            ax.plot(t_s, med, color=f"C{i}", lw=1.8, label=name)
+        ax.axhline(accept_m * 1e3, color="gray", ls=":", lw=0.8)
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel("distance from the moving plane (mm)")
+        ax.set_title(title)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
 def plot_success_vs_start(
     path: str | os.PathLike, scans: dict[str, list[tuple[float, bool]]], bin_m: float = 0.005
 ) -> None:

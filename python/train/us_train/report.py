@@ -39,7 +39,7 @@ POLICY_LABEL = {
     "sonographer": "sonographer (reference)",
 }
 #: Files of the report directory this generator writes (and removes before writing).
-OWNED_PREFIXES = ("bc_", "confidence_", "optimized_", "success_", "experiment_")
+OWNED_PREFIXES = ("bc_", "confidence_", "optimized_", "success_", "experiment_", "breathing_")
 #: Committed results of the experiment scripts (bench/experiments) the report shows, labelled
 #: as such: the learning curve and the oracle row (issue #13, items 4 and 6).
 FIGURES = Path(__file__).resolve().parents[3] / "docs" / "figures"
@@ -827,9 +827,35 @@ def experiments_section(out: Path, figures: Path = FIGURES) -> list[Block]:
     return blocks
 
 
-def breathing_section(evals: dict[str, dict[str, Any] | None]) -> list[Block]:
+def _tracking_figure(evals: dict[str, dict[str, Any] | None], out: Path) -> list[Block]:
+    """The distance from the moving plane over time through the breaths, both protocols."""
+    from us_train import plots
+
+    protocols = (("free breathing", ("on", "hand_on")), ("breath hold", ("hold", "hand_hold")))
+    panels: dict[str, dict[str, tuple[float, list[Any]]]] = {}
+    for title, tags in protocols:
+        for tag in tags:
+            ev = evals.get(tag)
+            if ev is None:
+                continue
+            hz = float(_sim_table(ev, "sim").get("control_rate_hz", 2.0))
+            for name in _ordered(ev["policies"]):
+                label = f"{POLICY_LABEL.get(name, name)} ({hz:g} Hz)"
+                traces = [e["distance_trace"] for e in ev["policies"][name]["episodes"]]
+                panels.setdefault(title, {})[label] = (1.0 / hz, traces)
+    if not panels:
+        return []
+    plots.plot_tracking(out / "breathing_tracking.png", panels)
+    alt = (
+        "distance from the moving standard plane over time (median and quartiles over the "
+        "scans; dotted: the 5 mm of an acceptable plane)"
+    )
+    return [Image("breathing_tracking.png", alt)]
+
+
+def breathing_section(evals: dict[str, dict[str, Any] | None], out: Path) -> list[Block]:
     """The breathing patient: each protocol's success definition and, per policy, success
-    and how closely the probe followed the moving plane."""
+    and how closely the probe followed the moving plane (a figure over time, into ``out``)."""
     blocks: list[Block] = [Heading(2, "A breathing patient (free breathing and breath hold)")]
     rows = []
     for tag in BREATHING_EVALS:
@@ -848,10 +874,11 @@ def breathing_section(evals: dict[str, dict[str, Any] | None]) -> list[Block]:
     header = ["condition", "policy", "scans", "success [95 % CI]",
               "median tracking RMS (mm)", "median final distance (mm)"]  # fmt: skip
     blocks.append(Table(header, rows))
-    phantom = _sim_phantom(evals.get("on") or evals.get("hand_on"))
+    blocks += _tracking_figure(evals, out)
+    phantom = _sim_table(evals.get("on") or evals.get("hand_on"), "phantom")
     a_m = float(phantom.get("breathing_amplitude_m", 0.0))
     period = float(phantom.get("breathing_period_s", 4.0))
-    hold = _sim_phantom(evals.get("hold") or evals.get("hand_hold"))
+    hold = _sim_table(evals.get("hold") or evals.get("hand_hold"), "phantom")
     peak = 2 * np.pi * a_m / period
     blocks.append(
         Para(
@@ -875,14 +902,14 @@ def breathing_section(evals: dict[str, dict[str, Any] | None]) -> list[Block]:
     return blocks
 
 
-def _sim_phantom(ev: dict[str, Any] | None) -> dict[str, Any]:
-    """The ``[phantom]`` table of an evaluation's sim config ({} when unknown)."""
+def _sim_table(ev: dict[str, Any] | None, table: str) -> dict[str, Any]:
+    """A table (``phantom``, ``sim``) of an evaluation's sim config ({} when unknown)."""
     path = ((ev or {}).get("config") or {}).get("sim_config")
     if not path or not Path(path).exists():
         return {}
     from us_train import common
 
-    return common.tomllib.loads(Path(path).read_text()).get("phantom", {})
+    return common.tomllib.loads(Path(path).read_text()).get(table, {})
 
 
 def timing_section(run: Path, timings: dict[str, Any] | None) -> list[Block]:
@@ -935,7 +962,7 @@ def build(run: Path, out: Path, timings: dict[str, Any] | None = None) -> list[B
     blocks += quality_section(run)
     blocks += post_opt_section(run)
     blocks += comparison_section(evals)
-    blocks += breathing_section(evals)
+    blocks += breathing_section(evals, out)
     blocks += experiments_section(out)
     blocks += start_distance_section(run, out, evals)
     blocks += confidence_section(run, out, list(shown))
