@@ -20,6 +20,7 @@ __all__ = [
     "record_demos",
     "scan_metrics",
     "FAILURE_MODES",
+    "EVALUATION_SEED_START",
 ]
 __version__: str
 
@@ -67,6 +68,8 @@ class _GroundTruth(TypedDict):
     normal_force_n: float
     contact_fraction: float
     target_in_probe_m: _F64  # (3,) standard position in the probe frame: +x array, +y across
+    breath_held: bool  # the patient holds their breath now (breath-hold protocol)
+    judgement: tuple[str, int]  # how success is judged: (held_to_end | last_cycle | during_hold, steps)
 
 class _Episode(TypedDict):
     """One episode of `read_log`; per-sample arrays have N rows, C-contiguous."""
@@ -213,6 +216,8 @@ def record_demos(
 
 #: Why a failed scan failed, in the order checked (us_sim::metrics::FailureMode).
 FAILURE_MODES: list[str]
+#: Phantom seeds from here on are held-out evaluation patients (us_sim::phantom).
+EVALUATION_SEED_START: int
 
 def scan_metrics(
     acceptable: Sequence[bool],
@@ -226,5 +231,9 @@ def scan_metrics(
     final_distance_m: float,
     final_angle_rad: float,
     final_centroid_offset_mm: float,
+    breath_held: Sequence[bool] = (),
+    judgement: tuple[str, int] = ("held_to_end", 0),
 ) -> dict[str, Any]:
-    """Per-scan metrics of the evaluation (us_sim::metrics, shared with the Rust loop)."""
+    """Per-scan metrics of the evaluation (us_sim::metrics, shared with the Rust loop);
+    ``breath_held`` (one per step, or empty) and ``judgement`` (``ground_truth()``'s) judge a
+    breathing patient's scan."""

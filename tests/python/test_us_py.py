@@ -64,6 +64,21 @@ def test_version_is_the_workspace_version():
     assert us_py.__version__ == version.group(1)
 
 
+def test_the_held_out_boundary_is_the_simulators_one():
+    """One training / held-out boundary (issue #18): the simulator's, read by every trainer."""
+    from us_train import common
+    from us_train.envs import kidney_scan
+    from us_train.train import dagger, post_opt
+    from us_train.train import eval as evaluate
+
+    src = (ROOT / "crates" / "us_sim" / "src" / "phantom" / "mod.rs").read_text()
+    boundary = int(re.search(r"pub const EVALUATION_SEED_START: u64 = (\d+);", src).group(1))
+    assert us_py.EVALUATION_SEED_START == common.EVALUATION_SEED_START == boundary
+    assert evaluate.HELD_OUT_START == kidney_scan.EVAL_SEED_START == boundary
+    assert dagger.DaggerConfig().phantom_seed_max == boundary
+    assert post_opt.PostOptConfig().phantom_seed_max == boundary
+
+
 def test_every_public_callable_has_a_docstring():
     names = ["Robot", "Env", "VecEnv", "EnvSnapshot", "read_log", "record_demos"]
     for name in names:

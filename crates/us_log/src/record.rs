@@ -33,7 +33,7 @@ use us_sim::env::{Env, EnvError, StartPose};
 use us_sim::sonographer::{ExpertParams, Sonographer};
 
 /// Phantom seeds below this are training patients (config docs: >= 1000 are evaluation).
-pub const TRAINING_PHANTOMS: u64 = 1000;
+pub const TRAINING_PHANTOMS: u64 = us_sim::phantom::EVALUATION_SEED_START;
 
 /// Why a recording failed.
 #[derive(Debug, thiserror::Error)]

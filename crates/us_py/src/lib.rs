@@ -36,6 +36,11 @@ fn us_py(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(log::write_synthetic_log, m)?)?;
     m.add_function(wrap_pyfunction!(log::record_demos, m)?)?;
     m.add_function(wrap_pyfunction!(metrics::scan_metrics, m)?)?;
+    // The one training / held-out boundary: phantom seeds from here on are evaluation patients.
+    m.add(
+        "EVALUATION_SEED_START",
+        us_sim::phantom::EVALUATION_SEED_START,
+    )?;
     m.add(
         "FAILURE_MODES",
         us_sim::metrics::FailureMode::ALL

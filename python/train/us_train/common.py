@@ -14,9 +14,14 @@ from typing import Any, TypeVar
 
 import numpy as np
 import torch
+import us_py
 from safetensors.torch import load_file, save_file
 
 from us_train.policies.deng import DengConfig, DengPolicy, NormStats
+
+#: Phantom seeds from here on are held-out evaluation patients, below it training ones: the
+#: simulator's one boundary (``us_sim::phantom::EVALUATION_SEED_START``).
+EVALUATION_SEED_START: int = us_py.EVALUATION_SEED_START
 
 if sys.version_info >= (3, 11):
     import tomllib

@@ -39,6 +39,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from us_train import common
+
 #: Per-component action bounds: 3 x translation (m), 4 x quaternion change.
 ACTION_HIGH = np.array([0.01] * 3 + [0.05] * 4, dtype=np.float32)
 #: Observation bounds of the wrench: forces (N), torques (N m).
@@ -48,8 +50,8 @@ DISTANCE_SCALE_M = 0.01
 ANGLE_SCALE_RAD = 0.1
 #: Reward per step spent in an acceptable state (ground-truth reward).
 ACCEPT_BONUS = 0.1
-#: Phantom seeds >= this are reserved for evaluation (configs/sim.toml [phantom]).
-EVAL_SEED_START = 1000
+#: Phantom seeds >= this are reserved for evaluation (the simulator's boundary).
+EVAL_SEED_START = common.EVALUATION_SEED_START
 #: The env's own step limit by default: the sim's episode limit (``sim.max_episode_s`` = 30 s)
 #: at its control rate (``sim.control_rate_hz`` = 2 Hz), configs/sim.toml.
 MAX_STEPS = 60

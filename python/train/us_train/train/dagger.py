@@ -70,7 +70,7 @@ class DaggerConfig:
     batch_size: int = 64
     lr: float = 3e-4
     #: Phantom seeds of the scans are drawn from [0, phantom_seed_max) (eval uses >= 1000).
-    phantom_seed_max: int = 1000
+    phantom_seed_max: int = common.EVALUATION_SEED_START
     seed: int = 0
     device: str = "auto"
     num_threads: int = 0
@@ -85,10 +85,11 @@ class DaggerConfig:
             raise ValueError(f"DaggerConfig.teacher = {self.teacher!r}: expected one of {TEACHERS}")
         if not 0.0 <= self.beta <= 1.0:
             raise ValueError(f"DaggerConfig.beta = {self.beta}: expected a number in [0, 1]")
-        if not 0 < self.phantom_seed_max <= 1000:
+        if not 0 < self.phantom_seed_max <= common.EVALUATION_SEED_START:
             raise ValueError(
-                f"DaggerConfig.phantom_seed_max = {self.phantom_seed_max}: expected 1..1000 "
-                "(seeds >= 1000 are held out for evaluation)"
+                f"DaggerConfig.phantom_seed_max = {self.phantom_seed_max}: expected "
+                f"1..{common.EVALUATION_SEED_START} (seeds >= {common.EVALUATION_SEED_START} are "
+                "held out for evaluation)"
             )
         for k in ("rounds", "scans_per_round", "max_steps", "num_envs", "epochs_per_round"):
             if int(getattr(self, k)) < 1:

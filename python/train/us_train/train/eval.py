@@ -48,7 +48,7 @@ SEARCHING = "searching"
 #: Policies named by what drives them rather than by a checkpoint.
 TEACHERS = (SONOGRAPHER, SEARCHING)
 #: First held-out phantom seed (seeds below are training phantoms).
-HELD_OUT_START = 1000
+HELD_OUT_START = common.EVALUATION_SEED_START
 #: Why a failed scan failed, checked in this order (us_sim::metrics::FailureMode).
 FAILURE_MODES = tuple(us_py.FAILURE_MODES)
 

@@ -97,7 +97,7 @@ class PostOptConfig:
     batch_size: int = 64
     lr: float = 1e-3
     #: Phantom seeds of explorations are drawn from [0, phantom_seed_max) (eval uses >= 1000).
-    phantom_seed_max: int = 1000
+    phantom_seed_max: int = common.EVALUATION_SEED_START
     seed: int = 0
     device: str = "auto"
     num_threads: int = 0
@@ -116,10 +116,11 @@ class PostOptConfig:
             self.demos = [self.demos]
         if self.execute not in ("policy", "winner"):
             raise ValueError(f"PostOptConfig.execute = {self.execute!r}: expected policy|winner")
-        if not 0 < self.phantom_seed_max <= 1000:
+        if not 0 < self.phantom_seed_max <= common.EVALUATION_SEED_START:
             raise ValueError(
-                f"PostOptConfig.phantom_seed_max = {self.phantom_seed_max}: expected 1..1000 "
-                "(seeds >= 1000 are held out for evaluation)"
+                f"PostOptConfig.phantom_seed_max = {self.phantom_seed_max}: expected "
+                f"1..{common.EVALUATION_SEED_START} (seeds >= {common.EVALUATION_SEED_START} are "
+                "held out for evaluation)"
             )
         if self.ties not in ("skip", "sonographer"):
             raise ValueError(f"PostOptConfig.ties = {self.ties!r}: expected skip|sonographer")
