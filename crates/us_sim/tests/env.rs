@@ -585,7 +585,6 @@ fn the_tracking_sonographer_holds_the_plane_of_a_breathing_patient() {
     };
     let tracked = run(true);
     let chased = run(false);
-    eprintln!("tracked {tracked:?}\nchased {chased:?}");
     assert!(tracked.success, "{tracked:?}");
     let (t, c) = (
         tracked.tracking_rms_m.unwrap(),
