@@ -529,8 +529,7 @@ impl ScanSpec {
                         allowed: "finite metres [x, y, z] in `base`".into(),
                     });
                 }
-                let norm = q.iter().map(|v| v * v).sum::<f64>().sqrt();
-                if !(norm.is_finite() && norm > 1e-9) {
+                if crate::quat::from_wxyz(q).is_none() {
                     return Err(ConfigError::OutOfRange {
                         key: key("start_orientation"),
                         value: format!("{q:?}"),

@@ -203,29 +203,28 @@ impl Breathing {
             return 0.0;
         }
         let w = std::f64::consts::TAU / self.period_s;
-        match self.pattern {
-            BreathingPattern::Free => self.amplitude_m * (w * t_s + phase_rad).sin(),
-            BreathingPattern::BreathHold { hold_s, breaths } => {
-                let cycle = hold_s + f64::from(breaths) * self.period_s;
-                let tau = t_s.rem_euclid(cycle) - hold_s;
-                if tau <= 0.0 {
-                    self.amplitude_m
-                } else {
-                    self.amplitude_m * (w * tau).cos()
-                }
-            }
+        match (self.pattern, self.breathing_since_hold(t_s)) {
+            (BreathingPattern::Free, _) => self.amplitude_m * (w * t_s + phase_rad).sin(),
+            (BreathingPattern::BreathHold { .. }, None) => self.amplitude_m,
+            (BreathingPattern::BreathHold { .. }, Some(tau)) => self.amplitude_m * (w * tau).cos(),
         }
     }
 
     /// True while the patient holds their breath at `t_s` (never under free breathing).
     pub fn is_held(&self, t_s: f64) -> bool {
-        match self.pattern {
-            BreathingPattern::Free => false,
-            BreathingPattern::BreathHold { hold_s, breaths } => {
-                let cycle = hold_s + f64::from(breaths) * self.period_s;
-                t_s.rem_euclid(cycle) < hold_s
-            }
-        }
+        matches!(self.pattern, BreathingPattern::BreathHold { .. })
+            && self.breathing_since_hold(t_s).is_none()
+    }
+
+    /// Under the breath-hold protocol, the time since the last hold ended at `t_s` (None while
+    /// the breath is held, and under free breathing).
+    fn breathing_since_hold(&self, t_s: f64) -> Option<f64> {
+        let BreathingPattern::BreathHold { hold_s, breaths } = self.pattern else {
+            return None;
+        };
+        let cycle = hold_s + f64::from(breaths) * self.period_s;
+        let tau = t_s.rem_euclid(cycle) - hold_s;
+        (tau >= 0.0).then_some(tau)
     }
 }
 
