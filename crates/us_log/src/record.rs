@@ -291,10 +291,15 @@ pub fn log_options(cfg: &Config, joint_names: Vec<String>) -> Result<LogOptions,
         library: format!("us-runtime {}", env!("CARGO_PKG_VERSION")),
         joint_names,
         config_toml: Some(cfg.to_toml()),
-        // Only a trained policy comes with a state-quality network.
-        quality: cfg.policy.kind == "onnx",
+        quality: writes_quality(cfg),
         loop_latency: false,
     })
+}
+
+/// Whether a live session under `cfg` writes `/us/quality`: only a trained policy whose
+/// state-quality network is given (`policy.kind = "onnx"`, `policy.quality_onnx` not empty).
+pub fn writes_quality(cfg: &Config) -> bool {
+    cfg.policy.kind == "onnx" && !cfg.policy.quality_onnx.is_empty()
 }
 
 /// Writes one demonstration at log-time offset `offset_ns`; returns the
@@ -369,7 +374,12 @@ pub fn record_demos_with_progress(
         source: e.into(),
     })?;
     let robot = us_core::robot::Robot::ur5e_probe();
-    let options = log_options(cfg, robot.joint_names().to_vec())?;
+    let options = LogOptions {
+        // The sonographer's demonstrations carry no q(s), whatever policy the config names:
+        // a declared channel without messages is an empty topic in every viewer.
+        quality: false,
+        ..log_options(cfg, robot.joint_names().to_vec())?
+    };
     let mut w = LogWriter::create(path, &options)?;
     let period_ns = (1e9 / cfg.sim.sample_rate_hz).round() as u64;
     let batch = rayon::current_num_threads().max(1) as u32;
@@ -492,6 +502,37 @@ mod tests {
         assert!(
             eps[1].time_ns[0] > eps[0].time_ns[9],
             "log time is monotonic"
+        );
+    }
+
+    #[test]
+    fn quality_is_declared_only_where_a_quality_network_writes_it() {
+        let mut cfg = short();
+        assert!(!log_options(&cfg, vec![]).unwrap().quality, "sonographer");
+        cfg.policy.kind = "onnx".into();
+        cfg.policy.policy_onnx = "policy.onnx".into();
+        cfg.policy.quality_onnx = String::new();
+        assert!(
+            !log_options(&cfg, vec![]).unwrap().quality,
+            "onnx without q"
+        );
+        cfg.policy.quality_onnx = "quality.onnx".into();
+        assert!(log_options(&cfg, vec![]).unwrap().quality, "onnx with q");
+        // A demonstration recording under that config still has no q(s) to write.
+        let path = std::env::temp_dir().join(format!("us_log_recq_{}.mcap", std::process::id()));
+        record_demos(&cfg, &path, 1, 3).unwrap();
+        let bytes = std::fs::read(&path).unwrap();
+        std::fs::remove_file(&path).ok();
+        let summary = mcap::Summary::read(&bytes).unwrap().expect("a summary");
+        let topics: Vec<&str> = summary
+            .channels
+            .values()
+            .map(|c| c.topic.as_str())
+            .collect();
+        assert!(topics.contains(&crate::schemas::LABEL.topic), "{topics:?}");
+        assert!(
+            !topics.contains(&crate::schemas::QUALITY.topic),
+            "a demonstration recording declares /us/quality: {topics:?}"
         );
     }
 

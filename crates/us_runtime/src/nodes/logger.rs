@@ -175,6 +175,8 @@ pub struct LoggerNode {
     joints: TopicSubscriber<JointStateMsg>,
     meta: TopicSubscriber<SampleMetaMsg>,
     quality: TopicSubscriber<QualityMsg>,
+    /// `/us/quality` is declared in the log (the config names a quality network).
+    quality_declared: bool,
     episodes: TopicSubscriber<EpisodeMsg>,
     pending: BTreeMap<u64, Partial>,
     qualities: BTreeMap<u64, f64>,
@@ -218,6 +220,7 @@ impl LoggerNode {
             joints: node.subscriber()?,
             meta: node.subscriber()?,
             quality: node.subscriber()?,
+            quality_declared: options.quality,
             // Last: the sim starts once this exists (see sim::PEERS).
             episodes: node.subscriber()?,
             pending: BTreeMap::new(),
@@ -361,7 +364,12 @@ impl LoggerNode {
                     translation_clamps: m.translation_clamps as u32,
                     rotation_clamps: m.rotation_clamps as u32,
                 };
-                let quality = self.qualities.get(&prev.time_ns).copied();
+                // q from a policy whose network this config does not name has no channel.
+                let quality = self
+                    .qualities
+                    .get(&prev.time_ns)
+                    .copied()
+                    .filter(|_| self.quality_declared);
                 let w = self
                     .writer
                     .as_mut()
