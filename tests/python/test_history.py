@@ -8,7 +8,12 @@ import pytest
 import torch
 from conftest import synthetic_episode
 from us_train.data import DemoDataset, compute_stats
-from us_train.data.history import episode_history, motion_in_probe, previous_index
+from us_train.data.history import (
+    episode_history,
+    episode_since_start,
+    motion_in_probe,
+    previous_index,
+)
 from us_train.policies.deng import DengConfig, DengPolicy
 from us_train.rollout import PolicyRunner
 
@@ -63,7 +68,7 @@ def test_the_runner_feeds_the_closed_loop_what_the_dataset_feeds_training():
         obs = {k: ep[k][i] for k in ("orientation", "wrench", "position")}
         obs["image"] = ep["images"][i]
         runner.act(obs)
-        pi, m = runner.last_inputs
+        pi, m, _ = runner.last_inputs
         np.testing.assert_array_equal(pi[0], ep["images"][prev[i]])
         np.testing.assert_allclose(m[0], motion[i], atol=1e-6)
     # And the action is the model's on those inputs, as in training.
@@ -120,13 +125,18 @@ def test_the_graphs_motion_is_the_training_datas():
     np.testing.assert_allclose(got[:, 3:], want[:, 3:], atol=1e-6)
 
 
-def test_an_exported_memory_policy_steps_like_the_closed_loop(tmp_path):
+@pytest.mark.parametrize("since_start", [False, True])
+def test_an_exported_memory_policy_steps_like_the_closed_loop(tmp_path, since_start):
     import onnxruntime as ort
-    from us_train.policies.deng.modeling_deng import MemoryState
     from us_train.train import export
 
     ep = synthetic_episode(5, 9)
-    cfg = {**DengConfig.tiny().to_dict(), "history_lag": 3, "history_motion": "full"}
+    cfg = {
+        **DengConfig.tiny().to_dict(),
+        "history_lag": 3,
+        "history_motion": "full",
+        "history_since_start": since_start,
+    }
     model = DengPolicy(DengConfig(**cfg))
     model.set_stats(compute_stats([ep], 3))
     model.eval()
@@ -134,13 +144,13 @@ def test_an_exported_memory_policy_steps_like_the_closed_loop(tmp_path):
     sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
     assert [i.name for i in sess.get_inputs()] == export.policy_input_names(model)
     assert [o.name for o in sess.get_outputs()] == export.policy_output_names(model)
+    names = export.state_names(model)
+    assert len(names) == (6 if since_start else 4)
 
     def onnx_scan(steps):
         state = {
             n: t.numpy()
-            for n, t in zip(
-                MemoryState.NAMES, export.memory_state(model, 1, "uint8").tensors(), strict=True
-            )
+            for n, t in zip(names, export.memory_state(model, 1, "uint8").tensors(), strict=True)
         }
         out = []
         for i in range(steps):
@@ -152,7 +162,7 @@ def test_an_exported_memory_policy_steps_like_the_closed_loop(tmp_path):
                 **state,
             }
             action, *nxt = sess.run(None, feeds)
-            state = dict(zip(MemoryState.NAMES, nxt, strict=True))
+            state = dict(zip(names, nxt, strict=True))
             out.append(action[0])
         return np.asarray(out), state
 
@@ -166,6 +176,8 @@ def test_an_exported_memory_policy_steps_like_the_closed_loop(tmp_path):
     np.testing.assert_allclose(got, np.asarray(want), rtol=1e-4, atol=1e-6)
     assert state["memory_steps"][0, 0] == len(ep["images"])
     np.testing.assert_array_equal(state["memory_images"][0, -1], ep["images"][-1])
+    if since_start:  # the scan's first pose, kept from the first step on
+        np.testing.assert_array_equal(state["memory_start_position"][0], ep["position"][0])
     # The memory matters: from reset, the last observation gets another action.
     runner.reset()
     last = {k: ep[k][-1] for k in ("orientation", "wrench", "position")}
@@ -173,9 +185,7 @@ def test_an_exported_memory_policy_steps_like_the_closed_loop(tmp_path):
     assert np.abs(runner.act(last) - want[-1]).max() > 1e-7
     # Its sidecar lists the state for the runtime to carry.
     meta = export.sidecar(model, "policy", path, export.ExportConfig(image_dtype="uint8"), 0.0, "t")
-    assert [(s["input"], s["output"]) for s in meta["state"]] == [
-        (n, n + "_next") for n in MemoryState.NAMES
-    ]
+    assert [(s["input"], s["output"]) for s in meta["state"]] == [(n, n + "_next") for n in names]
     assert [i["name"] for i in meta["inputs"]] == export.policy_input_names(model)
     assert meta["state"][0]["shape"] == ["N", 3, 224, 224]
     # onnx_parity steps it too, state outputs included.
@@ -201,3 +211,46 @@ def test_a_direction_memory_sees_which_way_the_probe_went_not_how_fast():
     assert not torch.allclose(f_slow, f_back)
     with pytest.raises(ValueError, match="history_motion"):
         DengConfig(history_lag=2, history_motion="speed")
+
+
+def test_a_since_start_memory_sees_how_far_the_scan_has_gone_as_training_does():
+    torch.manual_seed(0)
+    ep = synthetic_episode(6, 10)
+    cfg = {**DengConfig.tiny().to_dict(), "history_lag": 2, "history_since_start": True}
+    model = DengPolicy(DengConfig(**cfg))
+    model.set_stats(compute_stats([ep], 2))
+    model.eval()
+    want = episode_since_start(ep)
+    # The probe frame now, from the first sample: zero there, the translation after.
+    np.testing.assert_array_equal(want[0], [0, 0, 0])
+    np.testing.assert_allclose(
+        want, motion_in_probe(ep["position"][[0] * 10], ep["orientation"][[0] * 10],
+                              ep["position"], ep["orientation"])[:, :3], atol=1e-9,
+    )  # fmt: skip
+    ds = DemoDataset([ep], history_lag=2)
+    np.testing.assert_allclose(ds.__getitems__(range(10))["since_start"].numpy(), want)
+    runner = PolicyRunner(model)
+    for i in range(10):
+        obs = {k: ep[k][i] for k in ("orientation", "wrench", "position")}
+        obs["image"] = ep["images"][i]
+        runner.act(obs)
+        np.testing.assert_allclose(runner.last_inputs[2][0], want[i], atol=1e-6)
+    # The input is read: the same frames and recent motion, 15 mm further from the start.
+    img = torch.from_numpy(ep["images"][:1]).unsqueeze(1)
+    o = torch.as_tensor(ep["orientation"][:1], dtype=torch.float32)
+    w = torch.as_tensor(ep["wrench"][:1], dtype=torch.float32)
+    m = torch.zeros(1, 6)
+    with torch.no_grad():
+        near = model(img, o, w, img, m, since_start=torch.zeros(1, 3))
+        far = model(img, o, w, img, m, since_start=torch.tensor([[0.0, 0.015, 0.0]]))
+        with pytest.raises(ValueError, match="since_start"):
+            model(img, o, w, img, m)
+    assert float((near - far).abs().max()) > 1e-7
+    # A reset forgets the start: the first observation of the next scan is its own start.
+    runner.reset()
+    obs = {k: ep[k][5] for k in ("orientation", "wrench", "position")}
+    obs["image"] = ep["images"][5]
+    runner.act(obs)
+    np.testing.assert_array_equal(runner.last_inputs[2][0], [0, 0, 0])
+    with pytest.raises(ValueError, match="history_since_start"):
+        DengConfig(history_since_start=True)

@@ -259,7 +259,12 @@ def test_the_rust_loop_scans_like_the_python_evaluation(
     root, _, _ = trained
     policy = root / "bc" / "best"
     if memory:  # a stateful policy: its memory crosses the ONNX boundary as state tensors
-        cfg = {**DengConfig.tiny().to_dict(), "history_lag": 2, "history_motion": "direction"}
+        cfg = {
+            **DengConfig.tiny().to_dict(),
+            "history_lag": 2,
+            "history_motion": "direction",
+            "history_since_start": True,  # the scan's start pose is state too
+        }
         bc.run(
             bc.BCConfig(
                 data=[demo_log], out=str(tmp_path / "mem"), model=cfg, epochs=2, batch_size=32

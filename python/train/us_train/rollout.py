@@ -79,8 +79,9 @@ class PolicyRunner:
         self.model = model
         self.lag = int(model.config.history_lag)
         self.state: MemoryState | None = None
-        #: The history inputs of the last ``act``: (previous frames (n, H, W), motion (n, 6)).
-        self.last_inputs: tuple[np.ndarray, np.ndarray] | None = None
+        #: The history inputs of the last ``act``: (previous frames (n, H, W), motion (n, 6),
+        #: translation since the scan began (n, 3), zeros for a memory without it).
+        self.last_inputs: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     def reset(self) -> None:
         """Forgets the history (a new scan starts)."""
@@ -102,14 +103,18 @@ class PolicyRunner:
         image, o, w = obs_tensors(obs, device)
         pos = torch.as_tensor(np.atleast_2d(np.asarray(obs["position"], np.float64)), device=device)
         if self.state is None:
-            self.state = MemoryState.zeros(
-                image.shape[0], self.lag, image.shape[-1], torch.uint8, device
-            )
+            self.state = MemoryState.for_model(self.model, image.shape[0], torch.uint8, device)
         out = memory_step(self.model, image, o, w, pos, self.state)
         self.state = out.state
+        since_start = (
+            np.zeros((image.shape[0], 3), np.float32)
+            if out.since_start is None
+            else out.since_start.cpu().numpy().astype(np.float32)
+        )
         self.last_inputs = (
             out.prev_image[:, 0].cpu().numpy(),
             out.motion.cpu().numpy().astype(np.float32),
+            since_start,
         )
         a = out.action.cpu().numpy().astype(np.float64)
         return a[0] if _frames(obs["image"])[1] else a

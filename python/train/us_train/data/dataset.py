@@ -21,7 +21,7 @@ import torch
 from torch.utils.data import Dataset, DistributedSampler
 
 from us_train.data.augment import AugmentConfig, augment_image, augment_wrench
-from us_train.data.history import episode_history
+from us_train.data.history import episode_history, episode_since_start
 from us_train.data.oracle import target_in_probe
 from us_train.policies.deng import NormStats
 
@@ -42,17 +42,21 @@ EPISODE_ARRAYS: dict[str, tuple[int, ...]] = {
 #: visited in closed loop (post-optimization's labelled states are not contiguous, so their
 #: history cannot be rebuilt from neighbours); without them it is rebuilt from the episode.
 OPTIONAL_ARRAYS: dict[str, tuple[int, ...]] = {"prev_images": (224, 224), "motion": (6,)}
+#: Recorded beside them by a memory with ``history_since_start`` (the probe's translation since
+#: the scan began, which states that do not start at reset cannot rebuild); optional alone.
+SINCE_START_SHAPE = (3,)
 
 
 def closed_loop_episode(
     steps: dict[str, list],
     phantom_seed: int,
-    history: tuple[list, list] | None = None,
+    history: tuple[list, ...] | None = None,
 ) -> dict[str, Any]:
     """An episode (read_log form) from per-step lists recorded in closed loop: ``steps`` has
     images, orientation, wrench, position, action (the labels), label (acceptable) and
-    time_ns; joints are unknown (NaN). ``history`` = (previous frames, motions) a policy with
-    memory saw at each state, stored as ``prev_images`` / ``motion`` (none: omitted)."""
+    time_ns; joints are unknown (NaN). ``history`` = (previous frames, motions[, translations
+    since the scan began]) a policy with memory saw at each state, stored as ``prev_images`` /
+    ``motion`` / ``since_start`` (none: omitted)."""
     n = len(steps["action"])
     ep = {
         "images": np.stack(steps["images"]).astype(np.uint8),
@@ -68,6 +72,8 @@ def closed_loop_episode(
     if history is not None and history[0]:
         ep["prev_images"] = np.stack(history[0]).astype(np.uint8)
         ep["motion"] = np.stack(history[1]).astype(np.float32)
+        if len(history) > 2 and history[2]:
+            ep["since_start"] = np.stack(history[2]).astype(np.float32)
     return ep
 
 
@@ -108,6 +114,14 @@ def validate_episode(ep: dict[str, Any], origin: str = "episode") -> dict[str, A
             if a.shape != (n, *tail):
                 raise ValueError(f"{origin}: {key} has shape {a.shape}, expected {(n, *tail)}")
             out[key] = np.ascontiguousarray(a, np.uint8 if key == "prev_images" else np.float32)
+    if "since_start" in ep:
+        a = np.asarray(ep["since_start"])
+        if a.shape != (n, *SINCE_START_SHAPE) or not np.isfinite(a).all():
+            raise ValueError(
+                f"{origin}: since_start has shape {a.shape}: expected {(n, *SINCE_START_SHAPE)} "
+                "finite numbers"
+            )
+        out["since_start"] = np.ascontiguousarray(a, np.float32)
     return out
 
 
@@ -234,6 +248,18 @@ class DemoDataset(Dataset):
             offset += n
         self.prev = torch.from_numpy(np.concatenate(prev))
         self.motion = torch.from_numpy(np.concatenate(motion))
+        # Recorded where the states were visited in closed loop (they may not start at reset),
+        # rebuilt from the episode's first sample otherwise.
+        self.since_start = torch.from_numpy(
+            np.concatenate(
+                [
+                    e["since_start"].astype(np.float32)
+                    if "since_start" in e
+                    else episode_since_start(e)
+                    for e in episodes
+                ]
+            )
+        )
         # The oracle diagnostic's input (us_train.data.oracle), zeros where not asked for.
         oracle = [
             target_in_probe(e["position"], e["orientation"], plane_positions[e["phantom_seed"]])
@@ -301,6 +327,7 @@ class DemoDataset(Dataset):
             "image": images.unsqueeze(1),
             "prev_image": prev_images.unsqueeze(1),
             "motion": self.motion[idx],
+            "since_start": self.since_start[idx],
             "oracle": self.oracle[idx],
             "orientation": self.orientation[idx],
             "wrench": wrench,

@@ -19,7 +19,13 @@ import torch
 from us_train.policies.deng.configuration_deng import MOTION_DIM
 from us_train.policies.deng.modeling_deng import motion_in_probe_torch
 
-__all__ = ["MOTION_DIM", "episode_history", "motion_in_probe", "previous_index"]
+__all__ = [
+    "MOTION_DIM",
+    "episode_history",
+    "episode_since_start",
+    "motion_in_probe",
+    "previous_index",
+]
 
 
 def previous_index(n: int, lag: int) -> np.ndarray:
@@ -50,3 +56,13 @@ def episode_history(ep: dict, lag: int) -> tuple[np.ndarray, np.ndarray]:
         ep["position"][prev], ep["orientation"][prev], ep["position"], ep["orientation"]
     )
     return prev, motion
+
+
+def episode_since_start(ep: dict) -> np.ndarray:
+    """(N, 3) float32: the probe's translation since the episode's first sample, in the probe
+    frame of each sample (the ``history_since_start`` input; an episode starts at its scan's
+    first observation, as the closed loop's memory starts at reset)."""
+    n = len(ep["images"])
+    first = np.zeros(n, np.int64)
+    p, o = ep["position"], ep["orientation"]
+    return motion_in_probe(p[first], o[first], p, o)[:, :3]

@@ -43,7 +43,7 @@ from us_train.data import (
     oracle,
     split_by_episode,
 )
-from us_train.data.history import episode_history
+from us_train.data.history import episode_history, episode_since_start
 from us_train.data.oracle import target_in_probe
 from us_train.policies.deng import DengConfig, DengPolicy
 from us_train.train.distributed import DistInfo, all_mean, barrier, init_distributed, shutdown
@@ -154,9 +154,15 @@ class _NormalizedPolicy(torch.nn.Module):
         super().__init__()
         self.model = model
 
-    def forward(self, image, orientation, wrench, prev_image, motion, oracle):
+    def forward(self, image, orientation, wrench, prev_image, motion, oracle, since_start):
         """Normalised action (N, 7)."""
-        return self.model.policy_normalized(image, orientation, wrench, prev_image, motion, oracle)
+        return self.model.policy_normalized(
+            image, orientation, wrench, prev_image, motion, oracle, since_start
+        )
+
+
+#: The batch keys ``_NormalizedPolicy`` takes, in order.
+_NET_INPUTS = ("image", "orientation", "wrench", "prev_image", "motion", "oracle", "since_start")
 
 
 def _to(batch: dict[str, torch.Tensor], device: torch.device) -> dict[str, torch.Tensor]:
@@ -183,7 +189,7 @@ def evaluate_policy(
         o = b["orientation"]
         target = model.normalize_action(b["action"], o)
         pred = model.policy_normalized(
-            b["image"], o, b["wrench"], b["prev_image"], b["motion"], b["oracle"]
+            b["image"], o, b["wrench"], b["prev_image"], b["motion"], b["oracle"], b["since_start"]
         )
         zero = model.normalize_action(torch.zeros_like(b["action"]), o)
         sq += ((pred - target) ** 2).sum(0).double().cpu()
@@ -251,9 +257,7 @@ def train_epochs(
             if step >= steps:
                 break
             b = _to(batch, info.device)
-            pred = net(
-                b["image"], b["orientation"], b["wrench"], b["prev_image"], b["motion"], b["oracle"]
-            )
+            pred = net(*(b[k] for k in _NET_INPUTS))
             loss = action_mse(pred, model.normalize_action(b["action"], b["orientation"]), weights)
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
@@ -288,6 +292,7 @@ def predict_episode(
     phantom's standard-plane position, for the oracle diagnostic."""
     model.eval()
     prev, motion = episode_history(ep, model.config.history_lag)
+    since_start = episode_since_start(ep)
     oracle = (
         target_in_probe(ep["position"], ep["orientation"], plane)
         if plane is not None
@@ -302,7 +307,8 @@ def predict_episode(
             pi = torch.from_numpy(ep["images"][prev[s : s + 256]]).unsqueeze(1).to(device)
             m = torch.from_numpy(motion[s : s + 256]).to(device)
             ora = torch.from_numpy(oracle[s : s + 256]).to(device)
-            out.append(model(img, o, w, pi, m, ora).cpu().numpy())
+            st = torch.from_numpy(since_start[s : s + 256]).to(device)
+            out.append(model(img, o, w, pi, m, ora, st).cpu().numpy())
     return np.concatenate(out).astype(np.float64)
 
 

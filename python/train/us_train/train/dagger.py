@@ -18,7 +18,7 @@ rounds visit the policy's own mistakes. The teacher
   predicted from what the policy sees).
 
 A policy with memory (``history_lag`` > 0) stores the history it saw at each labelled state
-(``prev_images``, ``motion``), as post-optimization does.
+(``prev_images``, ``motion``, ``since_start``), as post-optimization does.
 """
 
 from __future__ import annotations
@@ -108,7 +108,7 @@ def rollout_batch(
     runner = PolicyRunner(policy)
     keys = ("images", "orientation", "wrench", "position", "action", "label", "time_ns")
     rec: dict[str, list[list[Any]]] = {k: [[] for _ in range(n)] for k in keys}
-    hist: list[list[tuple[np.ndarray, np.ndarray]]] = [[] for _ in range(n)]
+    hist: list[list[tuple[np.ndarray, ...]]] = [[] for _ in range(n)]
     agree: list[float] = []
     taught = 0
     for _ in range(max_steps):
@@ -129,7 +129,7 @@ def rollout_batch(
             rec["label"][j].append(bool(gt["acceptable"][j]))
             rec["time_ns"][j].append(int(np.asarray(obs["time_ns"]).reshape(-1)[j]))
             if runner.last_inputs is not None:
-                hist[j].append((runner.last_inputs[0][j], runner.last_inputs[1][j]))
+                hist[j].append(tuple(x[j] for x in runner.last_inputs))
             u, v = a_pol[j, :3], label[j, :3]
             nu, nv = np.linalg.norm(u), np.linalg.norm(v)
             if nu > 0 and nv > 0:
@@ -141,7 +141,7 @@ def rollout_batch(
     episodes, stats = [], []
     for j, (phantom, start) in enumerate(scans):
         steps = len(rec["action"][j])
-        history = ([h[0] for h in hist[j]], [h[1] for h in hist[j]])
+        history = tuple([h[i] for h in hist[j]] for i in range(3)) if hist[j] else None
         ep = closed_loop_episode({k: v[j] for k, v in rec.items()}, phantom, history)
         episodes.append(ep)
         stats.append(

@@ -110,17 +110,24 @@ def sample_inputs(
 def memory_state(model: DengPolicy, n: int, image_dtype: str) -> MemoryState:
     """The reset state of a policy with memory, in the exported graph's dtypes."""
     dt = torch.uint8 if image_dtype == "uint8" else torch.float32
-    return MemoryState.zeros(n, model.config.history_lag, model.config.image_size, dt)
+    return MemoryState.for_model(model, n, dt)
+
+
+def state_names(model: DengPolicy) -> tuple[str, ...]:
+    """The names of the state tensors a policy with memory carries, in graph order."""
+    return MemoryState.names_for(model.config)
 
 
 def policy_input_names(model: DengPolicy) -> list[str]:
     """The policy graph's inputs, in order."""
-    return [*INPUT_NAMES, "position", *MemoryState.NAMES] if model.uses_history else INPUT_NAMES
+    return [*INPUT_NAMES, "position", *state_names(model)] if model.uses_history else INPUT_NAMES
 
 
 def policy_output_names(model: DengPolicy) -> list[str]:
     """The policy graph's outputs, in order."""
-    return ["action", *(n + NEXT for n in MemoryState.NAMES)] if model.uses_history else ["action"]
+    if not model.uses_history:
+        return ["action"]
+    return ["action", *(n + NEXT for n in state_names(model))]
 
 
 def export_model(
@@ -186,7 +193,7 @@ def memory_rollout(
         roll["position"] = roll["position"] + 1e-3 * t * np.array([0.3, 1.0, 0.0])
         step_feeds = {k: roll[k] for k in (*INPUT_NAMES, "position")}
         step_feeds.update(
-            {name: t.numpy() for name, t in zip(MemoryState.NAMES, state.tensors(), strict=True)}
+            {name: t.numpy() for name, t in zip(state_names(model), state.tensors(), strict=True)}
         )
         with torch.no_grad():
             args = [torch.from_numpy(step_feeds[k]) for k in (*INPUT_NAMES, "position")]
@@ -194,7 +201,7 @@ def memory_rollout(
         state = r.state
         outputs = {"action": r.action.numpy()}
         outputs.update(
-            {n + NEXT: t.numpy() for n, t in zip(MemoryState.NAMES, state.tensors(), strict=True)}
+            {n + NEXT: t.numpy() for n, t in zip(state_names(model), state.tensors(), strict=True)}
         )
         out.append({"feeds": step_feeds, "outputs": outputs})
     return out
@@ -223,7 +230,7 @@ def onnx_parity(
             if state is not None:  # onnxruntime runs on its own state, not torch's
                 f.update(state)
             got = sess.run(None, f)
-            state = {a: g for a, g in zip(MemoryState.NAMES, got[1:], strict=True)}
+            state = {a: g for a, g in zip(state_names(model), got[1:], strict=True)}
             for name, g in zip(names, got, strict=True):
                 want = step["outputs"][name]
                 if g.shape != want.shape:
@@ -251,20 +258,24 @@ def sidecar(
     out_name, out_shape = ("action", ["N", 7]) if kind == "policy" else ("quality", ["N", 1])
     memory = kind == "policy" and model.uses_history
     k = model.config.history_lag
+    specs = [
+        (["N", k, size, size], cfg.image_dtype, f"the last {k} image inputs, oldest first"),
+        (["N", k, 3], "float64", f"the last {k} probe positions in base, m"),
+        (["N", k, 4], "float32", f"the last {k} orientations [w, x, y, z]"),
+        (
+            ["N", 1],
+            "float32",
+            "control steps since reset (0: reset, the next step fills the memory)",
+        ),
+    ]
+    if model.config.history_since_start:
+        specs += [
+            (["N", 3], "float64", "the scan's first probe position in base, m"),
+            (["N", 4], "float32", "the scan's first orientation [w, x, y, z]"),
+        ]
     state = [
         {"input": n, "output": n + NEXT, "shape": shape, "dtype": dtype, "meaning": meaning}
-        for n, shape, dtype, meaning in zip(
-            MemoryState.NAMES,
-            (["N", k, size, size], ["N", k, 3], ["N", k, 4], ["N", 1]),
-            (cfg.image_dtype, "float64", "float32", "float32"),
-            (
-                f"the last {k} image inputs, oldest first",
-                f"the last {k} probe positions in base, m",
-                f"the last {k} orientations [w, x, y, z]",
-                "control steps since reset (0: reset, the next step fills the memory)",
-            ),
-            strict=True,
-        )
+        for n, (shape, dtype, meaning) in zip(state_names(model), specs, strict=True)
     ] if memory else []  # fmt: skip
     extra_inputs = (
         [{"name": "position", "shape": ["N", 3], "dtype": "float64",

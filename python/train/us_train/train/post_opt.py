@@ -153,7 +153,16 @@ def explore_episode(
     obs = env.reset(phantom_seed, start_seed)
     runner = PolicyRunner(policy)
     rec: dict[str, list] = {
-        k: [] for k in ("images", "orientation", "wrench", "position", "prev_images", "motion")
+        k: []
+        for k in (
+            "images",
+            "orientation",
+            "wrench",
+            "position",
+            "prev_images",
+            "motion",
+            "since_start",
+        )
     }
     labels, acceptable, human_won, r_pol, r_hum, q_trace, ties = [], [], [], [], [], [], []
     time_ns = []
@@ -163,6 +172,7 @@ def explore_episode(
         if runner.last_inputs is not None:  # what a policy with memory saw here
             rec["prev_images"].append(runner.last_inputs[0][0])
             rec["motion"].append(runner.last_inputs[1][0])
+            rec["since_start"].append(runner.last_inputs[2][0])
         a_h = np.asarray(env.sonographer_action(), dtype=np.float64)
         q_s = quality_of(quality, obs)
         snap = env.snapshot()
@@ -196,7 +206,8 @@ def explore_episode(
     final = env.ground_truth()
     steps = {k: rec[k] for k in ("images", "orientation", "wrench", "position")}
     steps.update(action=labels, label=acceptable, time_ns=time_ns)
-    episode = closed_loop_episode(steps, phantom_seed, (rec["prev_images"], rec["motion"]))
+    history = (rec["prev_images"], rec["motion"], rec["since_start"])
+    episode = closed_loop_episode(steps, phantom_seed, history)
     episode["tie"] = np.array(ties, bool)
     stats = {
         "phantom_seed": phantom_seed,

@@ -18,6 +18,10 @@ ACTION_DIM = 7
 MOTION_DIM = 6
 #: Translation (m) at which the ``"direction"`` motion input is tanh(1) = 0.76 of saturated.
 DIRECTION_SCALE_M = 5e-4
+#: The memory's since-start input (``DengConfig.history_since_start``) is the translation since
+#: the scan's first observation divided by this, m: the searching hand's longest wrong-way
+#: sweep (us_sim::sonographer::SEARCH_MAX_M, 15 mm) reads 1.5.
+START_SCALE_M = 0.01
 #: The oracle input (``DengConfig.oracle``): the standard position in the probe frame, m,
 #: divided by this (the training starts' 1-3 cm become 1-3).
 ORACLE_SCALE_M = 0.01
@@ -65,6 +69,11 @@ class DengConfig:
     history_motion: str = "full"
     #: Convolutions of the history branch over the stacked frame pair, as ``image_convs``.
     history_convs: list[list[int]] = field(default_factory=lambda: [[16, 3, 2, 0], [32, 3, 2, 0]])
+    #: The history branch also reads where the probe is relative to where the scan began (its
+    #: translation since the first observation, probe frame now, over ``START_SCALE_M``), so
+    #: "I have swept 15 mm and seen nothing" is something it can see: a pair of frames 4
+    #: actions apart cannot tell how far a sweep over an empty image has gone.
+    history_since_start: bool = False
     #: Diagnostic only (issue #13 item 4): the action head also reads the ground truth, where
     #: the standard position lies in the probe frame (``VecEnv.ground_truth()``'s
     #: ``target_in_probe_m``), which no deployed policy has. Trained and evaluated like the
@@ -94,6 +103,11 @@ class DengConfig:
             )
         if self.history_lag < 0:
             raise ValueError(f"DengConfig.history_lag = {self.history_lag}: expected >= 0")
+        if self.history_since_start and self.history_lag == 0:
+            raise ValueError(
+                "DengConfig: history_since_start = true needs a memory (history_lag > 0); "
+                "expected history_lag >= 1"
+            )
         if self.oracle and self.history_lag > 0:
             raise ValueError(
                 "DengConfig: oracle = true with history_lag > 0: the oracle diagnostic is the "

@@ -35,6 +35,7 @@ from us_train.policies.deng.configuration_deng import (
     MOTION_DIM,
     ORACLE_SCALE_M,
     ORIENTATION_DIM,
+    START_SCALE_M,
     WRENCH_DIM,
     DengConfig,
 )
@@ -237,6 +238,7 @@ class DengPolicy(nn.Module):
             half = cfg.feature_dim // 2
             self.history_image_branch = nn.Sequential(*pair, _mlp([flat, half], 0.0, True))
             motion_in = 3 if cfg.history_motion == "direction" else MOTION_DIM
+            motion_in += 3 if cfg.history_since_start else 0
             self.history_motion_branch = _mlp([motion_in, cfg.state_hidden, half], 0.0, True)
             action_in += 2 * half
         self.oracle_branch: nn.Module | None = None
@@ -291,9 +293,14 @@ class DengPolicy(nn.Module):
         return image.to(torch.float32) * scale - self.image_mean / self.image_std
 
     def history_features(
-        self, image: torch.Tensor, prev_image: torch.Tensor, motion: torch.Tensor
+        self,
+        image: torch.Tensor,
+        prev_image: torch.Tensor,
+        motion: torch.Tensor,
+        since_start: torch.Tensor | None = None,
     ) -> torch.Tensor:
-        """The history branch's feature of the frame pair and the probe's motion since."""
+        """The history branch's feature of the frame pair and the probe's motion since (and its
+        translation since the scan began, (N, 3) m, with ``history_since_start``)."""
         if self.history_image_branch is None or self.history_motion_branch is None:
             raise RuntimeError("history_features: this policy has no memory (history_lag = 0)")
         if image.dim() == 3:
@@ -305,6 +312,13 @@ class DengPolicy(nn.Module):
             m = torch.tanh(motion[:, :3].to(torch.float32) / DIRECTION_SCALE_M)
         else:
             m = (motion.to(torch.float32) - self.motion_mean) / self.motion_std
+        if self.config.history_since_start:
+            if since_start is None:
+                raise ValueError(
+                    "this policy has history_since_start = true: give since_start, the probe's "
+                    "translation since the scan's first observation (us_train.data.history)"
+                )
+            m = torch.cat([m, since_start[:, :3].to(torch.float32) / START_SCALE_M], dim=1)
         return torch.cat([self.history_image_branch(pair), self.history_motion_branch(m)], dim=1)
 
     def policy_normalized(
@@ -315,9 +329,12 @@ class DengPolicy(nn.Module):
         prev_image: torch.Tensor | None = None,
         motion: torch.Tensor | None = None,
         oracle: torch.Tensor | None = None,
+        since_start: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """The action (N, 7) in normalised units (what the MSE is computed on); ``oracle``
-        (N, 3): the standard position in the probe frame, m (``DengConfig.oracle`` only)."""
+        (N, 3): the standard position in the probe frame, m (``DengConfig.oracle`` only);
+        ``since_start`` (N, 3): the translation since the scan began, m
+        (``DengConfig.history_since_start`` only)."""
         f = self.features(image, orientation, wrench)
         if self.uses_history:
             if prev_image is None or motion is None:
@@ -325,7 +342,7 @@ class DengPolicy(nn.Module):
                     f"this policy has history_lag = {self.config.history_lag}: give prev_image "
                     "and motion (us_train.data.history)"
                 )
-            f = torch.cat([f, self.history_features(image, prev_image, motion)], dim=1)
+            f = torch.cat([f, self.history_features(image, prev_image, motion, since_start)], dim=1)
         if self.oracle_branch is not None:
             if oracle is None:
                 raise ValueError(
@@ -380,10 +397,13 @@ class DengPolicy(nn.Module):
         prev_image: torch.Tensor | None = None,
         motion: torch.Tensor | None = None,
         oracle: torch.Tensor | None = None,
+        since_start: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """Raw action (N, 7) for raw inputs (and the history inputs when it has a memory, the
         oracle input when it is the oracle diagnostic)."""
-        a_n = self.policy_normalized(image, orientation, wrench, prev_image, motion, oracle)
+        a_n = self.policy_normalized(
+            image, orientation, wrench, prev_image, motion, oracle, since_start
+        )
         return self.denormalize_action(a_n, orientation)
 
     def quality_logit(
@@ -472,43 +492,84 @@ class MemoryState:
 
     ``images`` (N, k, H, W) in the image input's dtype, ``positions`` (N, k, 3) float64 m,
     ``orientations`` (N, k, 4) float32 [w,x,y,z]: the last k observations, oldest first;
-    ``steps`` (N, 1) float32: steps taken since reset (0: empty, filled by the next step).
+    ``steps`` (N, 1) float32: steps taken since reset (0: empty, filled by the next step);
+    with ``history_since_start``, also the scan's first observation's pose,
+    ``start_position`` (N, 3) float64 m and ``start_orientation`` (N, 4) float32.
     """
 
     images: torch.Tensor
     positions: torch.Tensor
     orientations: torch.Tensor
     steps: torch.Tensor
+    start_position: torch.Tensor | None = None
+    start_orientation: torch.Tensor | None = None
 
     #: Names of the four tensors as the ONNX graph's state inputs (outputs add ``_next``).
     NAMES = ("memory_images", "memory_positions", "memory_orientations", "memory_steps")
+    #: Names of the two start-pose tensors of a policy with ``history_since_start``.
+    START_NAMES = ("memory_start_position", "memory_start_orientation")
 
     @classmethod
     def zeros(
-        cls, n: int, lag: int, size: int, image_dtype: torch.dtype = torch.uint8, device="cpu"
+        cls,
+        n: int,
+        lag: int,
+        size: int,
+        image_dtype: torch.dtype = torch.uint8,
+        device="cpu",
+        since_start: bool = False,
     ) -> MemoryState:
-        """The state after reset."""
+        """The state after reset (``since_start``: with the start-pose tensors)."""
+        start = (
+            (
+                torch.zeros(n, 3, dtype=torch.float64, device=device),
+                torch.zeros(n, 4, dtype=torch.float32, device=device),
+            )
+            if since_start
+            else (None, None)
+        )
         return cls(
             torch.zeros(n, lag, size, size, dtype=image_dtype, device=device),
             torch.zeros(n, lag, 3, dtype=torch.float64, device=device),
             torch.zeros(n, lag, 4, dtype=torch.float32, device=device),
             torch.zeros(n, 1, dtype=torch.float32, device=device),
+            *start,
         )
 
+    @classmethod
+    def for_model(
+        cls, model: DengPolicy, n: int, image_dtype: torch.dtype = torch.uint8, device="cpu"
+    ) -> MemoryState:
+        """The state after reset of ``model``'s memory."""
+        cfg = model.config
+        return cls.zeros(
+            n, cfg.history_lag, cfg.image_size, image_dtype, device, cfg.history_since_start
+        )
+
+    @staticmethod
+    def names_for(config: DengConfig) -> tuple[str, ...]:
+        """The state tensors' names of a memory configured by ``config``, in graph order."""
+        return MemoryState.NAMES + (MemoryState.START_NAMES if config.history_since_start else ())
+
     def tensors(self) -> tuple[torch.Tensor, ...]:
-        """The four tensors in ``NAMES`` order."""
-        return (self.images, self.positions, self.orientations, self.steps)
+        """The tensors in ``names_for`` order (the start pose last, when carried)."""
+        base = (self.images, self.positions, self.orientations, self.steps)
+        if self.start_position is None or self.start_orientation is None:
+            return base
+        return (*base, self.start_position, self.start_orientation)
 
 
 @dataclass
 class MemoryStep:
     """One step of a policy with memory: the action, the next state, and the history inputs
-    the action head saw (the training data's ``prev_images`` and ``motion``)."""
+    the action head saw (the training data's ``prev_images``, ``motion`` and ``since_start``)."""
 
     action: torch.Tensor
     state: MemoryState
     prev_image: torch.Tensor
     motion: torch.Tensor
+    #: The translation since the scan's first observation (N, 3), m (None without it).
+    since_start: torch.Tensor | None = None
 
 
 def memory_step(
@@ -533,14 +594,21 @@ def memory_step(
     oris = torch.where(fresh[:, :, None], ori32[:, None, :].expand(n, lag, 4), state.orientations)
     prev_image = imgs[:, :1]
     motion = motion_in_probe_torch(pos[:, 0], oris[:, 0], position, ori32)
-    action = model(image, orientation, wrench, prev_image, motion)
+    start_p, start_o, since_start = state.start_position, state.start_orientation, None
+    if start_p is not None and start_o is not None:
+        start_p = torch.where(fresh, position, start_p)
+        start_o = torch.where(fresh, ori32, start_o)
+        since_start = motion_in_probe_torch(start_p, start_o, position, ori32)[:, :3]
+    action = model(image, orientation, wrench, prev_image, motion, since_start=since_start)
     nxt = MemoryState(
         torch.cat([imgs[:, 1:], frame], dim=1),
         torch.cat([pos[:, 1:], position[:, None, :]], dim=1),
         torch.cat([oris[:, 1:], ori32[:, None, :]], dim=1),
         state.steps + 1.0,
+        start_p,
+        start_o,
     )
-    return MemoryStep(action, nxt, prev_image, motion)
+    return MemoryStep(action, nxt, prev_image, motion, since_start)
 
 
 class PolicyExport(nn.Module):
@@ -563,9 +631,10 @@ class MemoryExport(nn.Module):
         super().__init__()
         self.model = model
 
-    def forward(self, image, orientation, wrench, position, images, positions, orientations, steps):
-        """(action (N, 7), *next state tensors) of raw inputs and a state."""
-        state = MemoryState(images, positions, orientations, steps)
+    def forward(self, image, orientation, wrench, position, *state_tensors):
+        """(action (N, 7), *next state tensors) of raw inputs and a state (the tensors of
+        ``MemoryState.names_for``, in that order)."""
+        state = MemoryState(*state_tensors)
         out = memory_step(self.model, image, orientation, wrench, position, state)
         return (out.action, *out.state.tensors())
 
