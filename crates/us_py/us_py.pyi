@@ -21,14 +21,26 @@ __all__ = [
     "scan_metrics",
     "FAILURE_MODES",
     "EVALUATION_SEED_START",
+    "TGC_DB_PER_CM_MHZ",
 ]
 __version__: str
 
 _F64 = npt.NDArray[np.float64]
+_F32 = npt.NDArray[np.float32]
 _U8 = npt.NDArray[np.uint8]
 _I64 = npt.NDArray[np.int64]
 _Bool = npt.NDArray[np.bool_]
 _ArrayLike = npt.ArrayLike
+
+class _EnvelopeGeometry(TypedDict):
+    """Where `Env.envelope()`'s samples lie (the fan of the probe frame)."""
+
+    n_lines: int
+    n_samples: int
+    line_angle_rad: _F64  # (n_lines,) from the probe axis, > 0 towards +x
+    depth_m: _F64  # (n_samples,) below the face, along a line
+    radius_m: float  # array curvature: the apex is this far behind the face
+    frequency_mhz: float
 
 class _Observation(TypedDict):
     """What `Env.reset`/`Env.step` return; `position` is hidden from the policy."""
@@ -152,6 +164,16 @@ class Env:
         control period."""
     def set_control_rate_hz(self, hz: float) -> None: ...
     def set_render_images(self, on: bool) -> None: ...
+    def envelope(self) -> _F32:
+        """float32 (n_lines, n_samples): the linear envelope before log compression (after
+        PSF, TGC and gain) of the current state, i.e. of the image last returned; liver with
+        its attenuation compensated has unit mean power."""
+    def envelope_geometry(self) -> _EnvelopeGeometry: ...
+    def set_tgc(self, on: bool) -> None:
+        """Time-gain compensation on/off from now on (config key `probe.tgc` at creation);
+        `config_toml` follows."""
+    @property
+    def tgc(self) -> bool: ...
     def snapshot(self) -> EnvSnapshot: ...
     def restore(self, snapshot: EnvSnapshot) -> None: ...
     def sonographer_action(self) -> _F64:
@@ -218,6 +240,9 @@ def record_demos(
 FAILURE_MODES: list[str]
 #: Phantom seeds from here on are held-out evaluation patients (us_sim::phantom).
 EVALUATION_SEED_START: int
+#: Attenuation the time-gain compensation undoes, dB/cm/MHz one way (us_sim::ultrasound):
+#: with TGC the envelope at depth d is 10**(TGC_DB_PER_CM_MHZ * f_MHz * d_cm / 10) times larger.
+TGC_DB_PER_CM_MHZ: float
 
 def scan_metrics(
     acceptable: Sequence[bool],

@@ -236,6 +236,21 @@ pub struct ProbeConfig {
     pub dynamic_range_db: f64,
     /// Overall receive gain, dB.
     pub gain_db: f64,
+    /// Time-gain compensation: undo the depth attenuation of soft tissue (on by default;
+    /// off shows the raw fall of echo strength with depth).
+    #[serde(deserialize_with = "tgc_switch")]
+    pub tgc: bool,
+}
+
+/// Reads `probe.tgc`: only `true` or `false`, with an error that names the key.
+fn tgc_switch<'de, D: serde::Deserializer<'de>>(d: D) -> Result<bool, D::Error> {
+    match toml::Value::deserialize(d)? {
+        toml::Value::Boolean(on) => Ok(on),
+        other => Err(serde::de::Error::custom(format!(
+            "config key `probe.tgc` = {other}: expected true (time-gain compensation on, \
+             the default) or false (off)"
+        ))),
+    }
 }
 
 impl Default for ProbeConfig {
@@ -247,6 +262,7 @@ impl Default for ProbeConfig {
             radius_m: 0.05,
             dynamic_range_db: 60.0,
             gain_db: 0.0,
+            tgc: true,
         }
     }
 }
@@ -1001,6 +1017,22 @@ mod tests {
         let msg = err.to_string();
         assert!(matches!(err, ConfigError::Parse { .. }));
         assert!(msg.contains("force_limt_n"), "{msg}");
+    }
+
+    #[test]
+    fn tgc_is_a_switch_named_in_its_error() {
+        assert!(Config::default().probe.tgc, "on by default");
+        let off = Config::parse("[probe]\ntgc = false\n", "t").unwrap();
+        assert!(!off.probe.tgc);
+        assert_eq!(Config::parse(&off.to_toml(), "again").unwrap(), off);
+        for bad in ["\"off\"", "0", "1.0"] {
+            let err = Config::parse(&format!("[probe]\ntgc = {bad}\n"), "t").unwrap_err();
+            let msg = err.to_string();
+            assert!(
+                msg.contains("`probe.tgc`") && msg.contains("expected true") && msg.contains(bad),
+                "{msg}"
+            );
+        }
     }
 
     #[test]

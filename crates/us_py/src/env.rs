@@ -346,6 +346,51 @@ impl PyEnv {
         self.inner.set_render_images(on);
     }
 
+    /// The linear envelope before log compression (after PSF, TGC and gain) of the current
+    /// state, i.e. of the image last returned: float32 (n_lines, n_samples) on the polar grid,
+    /// line `l` at `envelope_geometry()["line_angle_rad"][l]`, sample `k` at its `depth_m[k]`.
+    fn envelope<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f32>>> {
+        let (nl, ns) = self.inner.envelope_shape();
+        let mut out = vec![0.0f32; nl * ns];
+        let env = &mut self.inner;
+        py.detach(|| env.render_envelope_into(&mut out))
+            .map_err(env_error)?;
+        let a = Array2::from_shape_vec((nl, ns), out)
+            .map_err(|e| runtime_error(format!("envelope shape: {e}")))?;
+        Ok(a.into_pyarray(py))
+    }
+
+    /// Where the envelope's samples lie: n_lines, n_samples, line_angle_rad (n_lines,) from
+    /// the probe axis (> 0 towards +x), depth_m (n_samples,) below the face along a line,
+    /// radius_m (apex behind the face), frequency_mhz.
+    fn envelope_geometry<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let g = self.inner.fan_geometry();
+        let d = PyDict::new(py);
+        d.set_item("n_lines", g.n_lines)?;
+        d.set_item("n_samples", g.n_samples)?;
+        let angles: Vec<f64> = (0..g.n_lines).map(|l| g.line_angle(l)).collect();
+        d.set_item("line_angle_rad", angles.into_pyarray(py))?;
+        let depth: Vec<f64> = (0..g.n_samples)
+            .map(|k| g.sample_range(k) - g.radius_m)
+            .collect();
+        d.set_item("depth_m", depth.into_pyarray(py))?;
+        d.set_item("radius_m", g.radius_m)?;
+        d.set_item("frequency_mhz", g.frequency_mhz)?;
+        Ok(d)
+    }
+
+    /// Switches time-gain compensation on or off for the images (and envelopes) rendered
+    /// from now on; `config_toml`'s `probe.tgc` follows. The config key sets it at creation.
+    fn set_tgc(&mut self, on: bool) {
+        self.inner.set_tgc(on);
+    }
+
+    /// Whether time-gain compensation is on.
+    #[getter]
+    fn tgc(&self) -> bool {
+        self.inner.tgc()
+    }
+
     /// Saves the whole state (controller, contact, noise RNG, time, image).
     fn snapshot(&self) -> PyEnvSnapshot {
         PyEnvSnapshot {

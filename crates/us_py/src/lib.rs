@@ -41,6 +41,8 @@ fn us_py(m: &Bound<'_, PyModule>) -> PyResult<()> {
         "EVALUATION_SEED_START",
         us_sim::phantom::EVALUATION_SEED_START,
     )?;
+    // The attenuation TGC undoes, dB/cm/MHz (us_sim::ultrasound, cited there).
+    m.add("TGC_DB_PER_CM_MHZ", us_sim::ultrasound::TGC_DB_PER_CM_MHZ)?;
     m.add(
         "FAILURE_MODES",
         us_sim::metrics::FailureMode::ALL

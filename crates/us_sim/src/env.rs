@@ -492,6 +492,41 @@ impl Env {
         Ok(())
     }
 
+    /// The linear envelope before log compression (after PSF, TGC and gain) at the current
+    /// pose, time and coupling, on the polar grid (see [`Renderer::render_envelope`]):
+    /// `out[l * n_samples + k]`, length [`Env::envelope_shape`]'s product.
+    pub fn render_envelope_into(&mut self, out: &mut [f32]) -> Result<(), EnvError> {
+        let world = self.probe_in_world();
+        let t = self.time_s();
+        let coupling = *self.contact.last_state();
+        self.renderer
+            .render_envelope(&self.phantom, &world, t, coupling.coupling(), out)?;
+        Ok(())
+    }
+
+    /// `(n_lines, n_samples)` of the envelope's polar grid.
+    pub fn envelope_shape(&self) -> (usize, usize) {
+        let g = self.renderer.geometry();
+        (g.n_lines, g.n_samples)
+    }
+
+    /// The fan geometry of the images and the envelope (line angles, sample spacing).
+    pub fn fan_geometry(&self) -> &crate::ultrasound::FanGeometry {
+        self.renderer.geometry()
+    }
+
+    /// Switches time-gain compensation on or off for the images rendered from now on; the
+    /// env's config (`probe.tgc`) follows, so snapshots and `config()` say which was used.
+    pub fn set_tgc(&mut self, on: bool) {
+        self.renderer.set_tgc(on);
+        self.cfg.probe.tgc = on;
+    }
+
+    /// Whether time-gain compensation is on.
+    pub fn tgc(&self) -> bool {
+        self.renderer.tgc()
+    }
+
     /// `wanted`, or [`RenderAt::Never`] while images are off.
     fn render_at(&self, wanted: RenderAt) -> RenderAt {
         if self.render_images {

@@ -749,7 +749,7 @@ impl Core {
 }
 
 impl Renderer {
-    /// A renderer for `probe` (a validated config), with TGC on.
+    /// A renderer for `probe` (a validated config), with TGC as `probe.tgc` says.
     pub fn new(probe: &ProbeConfig) -> Self {
         let core = Core::new(probe);
         let n = core.geometry.n_lines * core.geometry.n_samples;
@@ -758,7 +758,7 @@ impl Renderer {
         let _ = ScattererField::global();
         Self {
             core,
-            tgc: true,
+            tgc: probe.tgc,
             scratch: Scratch::new(n, ns),
         }
     }
@@ -768,7 +768,7 @@ impl Renderer {
         &self.core.geometry
     }
 
-    /// Switches time-gain compensation on or off (on by default).
+    /// Switches time-gain compensation on or off (`probe.tgc` at creation).
     pub fn set_tgc(&mut self, on: bool) {
         self.tgc = on;
     }
