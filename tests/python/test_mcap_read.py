@@ -102,22 +102,37 @@ def test_official_reader_sees_schemas_header_and_config(log_path):
         assert {ci.compression for ci in summary.chunk_indexes} == {"zstd"}
         meta = {m.name: m.metadata for m in reader.iter_metadata()}
         assert meta["us.config"]["toml"] == "[sim]\nseed = 7\n"
+        # Log times count from the recording's wall-clock start (synthetic logs pin it to
+        # 2027-01-15T08:00:00Z), so viewers date the recording instead of showing 1970.
+        start = int(meta["us.recording"]["start_time_ns"])
+        assert start == 1_800_000_000_000_000_000
+        assert meta["us.recording"]["start_utc"] == "2027-01-15T08:00:00.000000000Z"
+        assert summary.statistics.message_start_time >= start
         n = sum(1 for _ in reader.iter_messages())
         assert n == summary.statistics.message_count
         assert summary.statistics.channel_message_counts  # per-channel counts present
+
+
+def recording_start_ns(reader) -> int:
+    """The wall-clock start that log times count from (metadata ``us.recording``)."""
+    meta = {m.name: m.metadata for m in reader.iter_metadata()}
+    return int(meta["us.recording"]["start_time_ns"])
 
 
 def test_images_decode_to_what_was_written(log_path):
     images, poses, episodes = [], [], []
     image_class = None
     with open(log_path, "rb") as f:
-        for schema, channel, message in make_reader(f).iter_messages():
+        reader = make_reader(f)
+        start = recording_start_ns(reader)
+        for schema, channel, message in reader.iter_messages():
             if channel.topic == "/us/image":
                 assert schema.name == "foxglove.RawImage"
                 image_class = image_class or protobuf_class(schema)
                 img = image_class.FromString(message.data)
                 stamp = img.timestamp.seconds * 1_000_000_000 + img.timestamp.nanos
-                assert stamp == message.log_time
+                # Messages carry sim time; log time adds the recording's start.
+                assert stamp == message.log_time - start
                 assert (img.width, img.height, img.step) == (224, 224, 224)
                 assert img.encoding == "mono8" and img.frame_id == "probe"
                 images.append(np.frombuffer(img.data, np.uint8))
@@ -126,7 +141,7 @@ def test_images_decode_to_what_was_written(log_path):
             stamp = (
                 msg["transforms"][0]["timestamp"] if channel.topic == "/tf" else msg["timestamp"]
             )
-            assert stamp["sec"] * 1_000_000_000 + stamp["nsec"] == message.log_time
+            assert stamp["sec"] * 1_000_000_000 + stamp["nsec"] == message.log_time - start
             if channel.topic == "/us/probe_pose":
                 q = msg["pose"]["orientation"]
                 poses.append([q["w"], q["x"], q["y"], q["z"]])
@@ -157,6 +172,8 @@ def test_ecosystem_decoders_read_the_images_with_foxglove_s_own_schema(log_path)
     official = {(f.name, f.number, f.type) for f in RawImage.DESCRIPTOR.fields}
     seen = 0
     with open(log_path, "rb") as f:
+        start = recording_start_ns(make_reader(f))
+        f.seek(0)
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
         for schema, _, message, image in reader.iter_decoded_messages(topics=["/us/image"]):
             ours = {(d.name, d.number, d.type) for d in protobuf_class(schema).DESCRIPTOR.fields}
@@ -170,7 +187,7 @@ def test_ecosystem_decoders_read_the_images_with_foxglove_s_own_schema(log_path)
             )
             pixels = np.frombuffer(image.data, np.uint8).reshape(224, 224)
             np.testing.assert_array_equal(pixels, expected_image(e, i))
-            assert image.timestamp.ToNanoseconds() == message.log_time
+            assert image.timestamp.ToNanoseconds() == message.log_time - start
             # The official class parses our bytes to the same message.
             assert RawImage.FromString(message.data).data == image.data
             seen += 1

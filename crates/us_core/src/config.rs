@@ -449,7 +449,16 @@ pub struct LoggingConfig {
     /// literals without entropy coding: on speckle images -1 reads back
     /// 2.2x faster than 1 (2.9 vs 1.3 GB/s) for files 9 % larger.
     pub zstd_level: i32,
+    /// Wall-clock start of a recording, ns since the Unix epoch (UTC): MCAP log times are
+    /// this plus the sim time, so viewers show when it was recorded. Absent: the clock when
+    /// the file is created; pinned, the same run writes the same bytes.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub start_time_ns: Option<u64>,
 }
+
+/// Latest accepted `logging.start_time_ns`: 2100-01-01T00:00:00Z, so that a start plus any
+/// sim time stays far inside `u64` nanoseconds.
+pub const MAX_START_TIME_NS: u64 = 4_102_444_800_000_000_000;
 
 impl Default for LoggingConfig {
     fn default() -> Self {
@@ -458,6 +467,7 @@ impl Default for LoggingConfig {
             compression: "zstd".into(),
             chunk_size_bytes: 4 * 1024 * 1024,
             zstd_level: -1,
+            start_time_ns: None,
         }
     }
 }
@@ -884,6 +894,16 @@ impl Config {
             1024.0 * 1024.0 * 1024.0,
         )?;
         check_range("logging.zstd_level", l.zstd_level as f64, -7.0, 19.0)?;
+        if let Some(t) = l.start_time_ns.filter(|&t| t >= MAX_START_TIME_NS) {
+            return Err(ConfigError::OutOfRange {
+                key: "logging.start_time_ns".into(),
+                value: t.to_string(),
+                allowed: format!(
+                    "nanoseconds since the Unix epoch before 2100-01-01 (< {MAX_START_TIME_NS}), \
+                     or no key (the clock when the file is created)"
+                ),
+            });
+        }
         let st = &self.start;
         // 10 cm reaches the edge of the phantom's skin patch from its kidney.
         check_range("start.distance_min_m", st.distance_min_m, 0.0, 0.1)?;
@@ -1033,6 +1053,30 @@ mod tests {
                 "{msg}"
             );
         }
+    }
+
+    #[test]
+    fn recording_start_is_optional_and_checked() {
+        assert_eq!(Config::default().logging.start_time_ns, None);
+        assert!(!Config::default().to_toml().contains("start_time_ns"));
+        let pinned =
+            Config::parse("[logging]\nstart_time_ns = 1700000000000000000\n", "t").unwrap();
+        assert_eq!(
+            pinned.logging.start_time_ns,
+            Some(1_700_000_000_000_000_000)
+        );
+        assert_eq!(Config::parse(&pinned.to_toml(), "again").unwrap(), pinned);
+        let err = Config::parse("[logging]\nstart_time_ns = 4102444800000000000\n", "t")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("logging.start_time_ns") && err.contains("2100"),
+            "{err}"
+        );
+        let err = Config::parse("[logging]\nstart_time_ns = -1\n", "t")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("start_time_ns"), "{err}");
     }
 
     #[test]

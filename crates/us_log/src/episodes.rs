@@ -1,10 +1,14 @@
 //! [`read_episodes`]: a recording as per-episode columnar arrays, the form
 //! the training side wants (one contiguous buffer per field, sample-major).
 //!
-//! A sample is the set of messages sharing one log time inside an episode;
+//! A sample is the set of messages sharing one sim time inside an episode;
 //! it is kept only when image, pose, joints, wrench, action and label are
 //! all present (a crash can cut the last one short). `/us/quality` is
 //! optional (NaN where absent).
+//!
+//! Times are the sim times the messages carry (their `timestamp`, inside
+//! CRC-checked chunks), not their MCAP log times, which add the recording's
+//! wall-clock start: a damaged or missing `us.recording` record cannot shift them.
 
 use std::path::Path;
 
@@ -102,6 +106,7 @@ enum Pixels {
 /// protobuf): `data` is the base64 of the pixels.
 #[derive(Deserialize)]
 struct JsonRawImage<'a> {
+    timestamp: Option<schemas::Time>,
     width: u32,
     height: u32,
     #[serde(borrow)]
@@ -120,16 +125,19 @@ fn check_image(c: &ChannelInfo, encoding: &str, len: usize, w: u32, h: u32) -> R
     Ok(())
 }
 
-fn decode_image(c: &ChannelInfo, data: &[u8]) -> Result<Msg, String> {
+fn decode_image(c: &ChannelInfo, data: &[u8]) -> Result<(Option<u64>, Msg), String> {
     if c.message_encoding == schemas::PROTOBUF_ENCODING {
         let m = crate::proto::decode_raw_image(data)
             .map_err(|e| format!("{} ({}): {e}", c.topic, c.schema_name))?;
         check_image(c, m.encoding, m.data.len(), m.width, m.height)?;
-        return Ok(Msg::Image {
-            w: m.width,
-            h: m.height,
-            pixels: Pixels::InPayload(m.data),
-        });
+        return Ok((
+            Some(m.time_ns),
+            Msg::Image {
+                w: m.width,
+                h: m.height,
+                pixels: Pixels::InPayload(m.data),
+            },
+        ));
     }
     let m: JsonRawImage = serde_json::from_slice(data)
         .map_err(|e| format!("{} ({}): {e}", c.topic, c.schema_name))?;
@@ -137,38 +145,61 @@ fn decode_image(c: &ChannelInfo, data: &[u8]) -> Result<Msg, String> {
         .decode_to_vec(m.data.as_bytes())
         .map_err(|e| format!("{}: image data is not base64: {e}", c.topic))?;
     check_image(c, &m.encoding, bytes.len(), m.width, m.height)?;
-    Ok(Msg::Image {
-        w: m.width,
-        h: m.height,
-        pixels: Pixels::Owned(bytes),
-    })
+    Ok((
+        m.timestamp.map(schemas::Time::to_ns),
+        Msg::Image {
+            w: m.width,
+            h: m.height,
+            pixels: Pixels::Owned(bytes),
+        },
+    ))
 }
 
-fn decode(c: &ChannelInfo, _t: u64, data: &[u8]) -> Msg {
+/// A message's sim time (its `timestamp`; `None` where it has none) and what it holds.
+type Timed = (Option<u64>, Msg);
+
+fn decode(c: &ChannelInfo, _t: u64, data: &[u8]) -> Timed {
     fn parse<'a, T: Deserialize<'a>>(c: &ChannelInfo, data: &'a [u8]) -> Result<T, String> {
         serde_json::from_slice(data).map_err(|e| format!("{} ({}): {e}", c.topic, c.schema_name))
     }
+    let at = |t: schemas::Time| Some(t.to_ns());
     let r = match c.topic.as_str() {
         t if t == schemas::IMAGE.topic => decode_image(c, data),
-        t if t == schemas::PROBE_POSE.topic => parse::<schemas::PoseInFrame>(c, data)
-            .map(|m| Msg::Pose(m.pose.position.to_array(), m.pose.orientation.to_wxyz())),
-        t if t == schemas::JOINT_STATE.topic => parse(c, data).map(Msg::Joints),
+        t if t == schemas::PROBE_POSE.topic => parse::<schemas::PoseInFrame>(c, data).map(|m| {
+            (
+                at(m.timestamp),
+                Msg::Pose(m.pose.position.to_array(), m.pose.orientation.to_wxyz()),
+            )
+        }),
+        t if t == schemas::JOINT_STATE.topic => {
+            parse::<schemas::JointState>(c, data).map(|m| (at(m.timestamp), Msg::Joints(m)))
+        }
         t if t == schemas::WRENCH.topic => parse::<schemas::Wrench>(c, data).map(|m| {
             let (f, q) = (m.force, m.torque);
-            Msg::Wrench([f[0], f[1], f[2], q[0], q[1], q[2]])
+            (
+                at(m.timestamp),
+                Msg::Wrench([f[0], f[1], f[2], q[0], q[1], q[2]]),
+            )
         }),
         t if t == schemas::ACTION.topic => parse::<schemas::Action>(c, data).map(|m| {
             let (p, o) = (m.dp, m.d_o);
-            Msg::Action([p[0], p[1], p[2], o[0], o[1], o[2], o[3]], m.executed)
+            (
+                at(m.timestamp),
+                Msg::Action([p[0], p[1], p[2], o[0], o[1], o[2], o[3]], m.executed),
+            )
         }),
-        t if t == schemas::LABEL.topic => parse(c, data).map(Msg::Label),
-        t if t == schemas::QUALITY.topic => {
-            parse::<schemas::Quality>(c, data).map(|m| Msg::Quality(m.q))
+        t if t == schemas::LABEL.topic => {
+            parse::<schemas::Label>(c, data).map(|m| (at(m.timestamp), Msg::Label(m)))
         }
-        t if t == schemas::EPISODE.topic => parse(c, data).map(Msg::Episode),
-        _ => Ok(Msg::Other),
+        t if t == schemas::QUALITY.topic => {
+            parse::<schemas::Quality>(c, data).map(|m| (at(m.timestamp), Msg::Quality(m.q)))
+        }
+        t if t == schemas::EPISODE.topic => {
+            parse::<schemas::Episode>(c, data).map(|m| (at(m.timestamp), Msg::Episode(m)))
+        }
+        _ => Ok((None, Msg::Other)),
     };
-    r.unwrap_or_else(Msg::Bad)
+    r.unwrap_or_else(|why| (None, Msg::Bad(why)))
 }
 
 /// The messages of one sample gathered so far.
@@ -265,7 +296,18 @@ impl Builder {
         ep.quality.push(p.quality.unwrap_or(f64::NAN));
     }
 
-    fn push(&mut self, t: u64, payload: &[u8], m: Msg) {
+    /// Takes one message: `log_t` is its log time less the recording start, `t` the sim
+    /// time it carries (preferred: it is inside the CRC-checked chunk).
+    fn push(&mut self, log_t: u64, payload: &[u8], (t, m): Timed) {
+        let m = match m {
+            Msg::Other => return,
+            Msg::Bad(why) => {
+                self.bad_messages.push(why);
+                return;
+            }
+            m => m,
+        };
+        let t = t.unwrap_or(log_t);
         if self.pending.any && t != self.pending.time_ns {
             self.flush_sample();
         }
@@ -273,11 +315,6 @@ impl Builder {
             Msg::Episode(e) => {
                 self.flush_sample();
                 self.on_episode(t, e);
-                return;
-            }
-            Msg::Other => return,
-            Msg::Bad(why) => {
-                self.bad_messages.push(why);
                 return;
             }
             m => m,

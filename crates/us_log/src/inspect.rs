@@ -135,9 +135,14 @@ pub struct InspectReport {
     pub config_bytes: usize,
     /// Messages read.
     pub messages: u64,
-    /// First message time, s.
+    /// Wall-clock start of the recording, ns since the Unix epoch (`None`: not recorded,
+    /// a file from before log times were wall-clock).
+    pub recording_start_ns: Option<u64>,
+    /// The same start as an RFC 3339 UTC date.
+    pub recording_start_utc: Option<String>,
+    /// First message sim time, s.
     pub start_s: Option<f64>,
-    /// Last message time, s.
+    /// Last message sim time, s.
     pub end_s: Option<f64>,
     /// Per channel, in channel-id order.
     pub channels: Vec<ChannelCount>,
@@ -364,6 +369,8 @@ pub fn inspect(path: impl AsRef<Path>) -> Result<InspectReport, LogError> {
         config_embedded: config.is_some(),
         config_bytes: config.map_or(0, str::len),
         messages: scan.messages,
+        recording_start_ns: scan.recording_start_ns,
+        recording_start_utc: scan.recording_start_ns.map(crate::clock::utc_rfc3339),
         start_s: scan.first_time_ns.map(|t| t as f64 * 1e-9),
         end_s: scan.last_time_ns.map(|t| t as f64 * 1e-9),
         channels,
@@ -419,6 +426,14 @@ impl InspectReport {
                 "absent".into()
             }
         );
+        match &self.recording_start_utc {
+            Some(utc) => {
+                let _ = writeln!(o, "  recorded {utc} (log time = this + sim time t)");
+            }
+            None => {
+                let _ = writeln!(o, "  recording start not recorded (log time = sim time t)");
+            }
+        }
         if let (Some(a), Some(b)) = (self.start_s, self.end_s) {
             let _ = writeln!(
                 o,

@@ -1,5 +1,6 @@
 //! `us_log`: MCAP schemas, writer and reader of `us` recordings.
 //!
+//! - [`clock`]: the wall-clock start of a recording and its UTC date.
 //! - [`schemas`]: topics, Foxglove and `us.*` JSON schemas, message types.
 //! - [`proto`]: `/us/image` as Foxglove's protobuf `foxglove.RawImage`.
 //! - [`writer`]: [`LogWriter`], one file per recording, episodes one after another.
@@ -16,6 +17,7 @@
 
 use std::path::Path;
 
+pub mod clock;
 pub mod episodes;
 pub mod inspect;
 pub mod latency;

@@ -123,9 +123,12 @@ pub struct ScanReport {
     pub uncompressed_bytes: u64,
     /// Messages handed to the consumer.
     pub messages: u64,
-    /// Earliest message log time, ns.
+    /// The recording's wall-clock start, ns since the Unix epoch (metadata `us.recording`;
+    /// `None` in files written before it was recorded, whose log times are sim times).
+    pub recording_start_ns: Option<u64>,
+    /// Earliest message sim time (log time minus the recording start), ns.
     pub first_time_ns: Option<u64>,
-    /// Latest message log time, ns.
+    /// Latest message sim time, ns.
     pub last_time_ns: Option<u64>,
     /// Channels by id.
     pub channels: BTreeMap<u16, ChannelInfo>,
@@ -145,6 +148,15 @@ impl ScanReport {
             .find(|(n, _)| n == name)
             .and_then(|(_, m)| m.get(key))
             .map(String::as_str)
+    }
+
+    /// The recording start a metadata list records (`us.recording` / `start_time_ns`).
+    pub(crate) fn start_in(metadata: &[(String, BTreeMap<String, String>)]) -> Option<u64> {
+        metadata
+            .iter()
+            .find(|(n, _)| n == crate::schemas::RECORDING_METADATA_NAME)
+            .and_then(|(_, m)| m.get(crate::schemas::RECORDING_START_KEY))
+            .and_then(|v| v.parse().ok())
     }
 
     /// Complete: a footer and nothing wrong.
@@ -940,6 +952,10 @@ struct Ready<T> {
 /// The second stage: declarations, counts, and the ordered hand-over.
 struct Scanner {
     report: ScanReport,
+    /// The recording start subtracted from log times (0 until the walk has found it).
+    start_ns: u64,
+    /// Messages handed over before any start was known.
+    before_start: u64,
     schemas: HashMap<u16, (String, String)>,
     orphans: u64,
     first_orphan_offset: Option<u64>,
@@ -1002,7 +1018,8 @@ impl Scanner {
                             } => messages.push((
                                 offset.unwrap_or(u64::MAX),
                                 channel_id,
-                                log_time,
+                                // Consumers see sim time: log time minus the recording start.
+                                log_time.saturating_sub(self.start_ns),
                                 b,
                                 data,
                             )),
@@ -1067,6 +1084,7 @@ impl Scanner {
                     self.first_orphan_offset.get_or_insert(offset);
                 }
                 Some(v) => {
+                    self.before_start += u64::from(self.start_ns == 0);
                     let r = &mut self.report;
                     r.messages += 1;
                     r.first_time_ns = Some(r.first_time_ns.map_or(t, |f| f.min(t)));
@@ -1224,6 +1242,8 @@ where
             file_size,
             ..ScanReport::default()
         },
+        start_ns: 0,
+        before_start: 0,
         schemas: HashMap::new(),
         orphans: 0,
         first_orphan_offset: None,
@@ -1241,6 +1261,10 @@ where
         );
         let batch = batch.map_err(|e| LogError::io(path, e))?;
         s.report.problems.append(&mut walk.problems);
+        // The start precedes every message chunk (the writer's layout): known before they are.
+        if s.start_ns == 0 {
+            s.start_ns = ScanReport::start_in(&walk.metadata).unwrap_or(0);
+        }
         ready = Some(s.register(batch, &decode, &mut walk.tail));
         if walk.done {
             break;
@@ -1286,6 +1310,21 @@ impl Scanner {
         r.library = walk.library;
         r.has_footer = walk.has_footer;
         r.metadata = walk.metadata;
+        r.recording_start_ns = ScanReport::start_in(&r.metadata);
+        if let Some(start) = r.recording_start_ns.filter(|&s| s != self.start_ns) {
+            if self.before_start > 0 {
+                r.problems.push(Problem {
+                    kind: ProblemKind::BadMessage,
+                    offset: 0,
+                    message: format!(
+                        "the recording start ({start} ns, metadata {}) was found only at the end \
+                         of the file: {} messages read before it carry log times, not sim times",
+                        crate::schemas::RECORDING_METADATA_NAME,
+                        self.before_start
+                    ),
+                });
+            }
+        }
         r.summary_message_count = walk.summary_message_count;
         if self.orphans > 0 {
             let offset = self.first_orphan_offset.unwrap_or(0);

@@ -14,9 +14,10 @@
 //! has held still at the target for `sonographer.hold_s` (outcome `reached`) or at
 //! `sim.max_episode_s` (outcome `timeout`).
 //!
-//! Log time is monotonic over the file: episode `k` starts one sample period
+//! Sim time is monotonic over the file: episode `k` starts one sample period
 //! after episode `k - 1` ended, and its samples are at that offset plus the
-//! env's time since reset. Demonstrations are simulated in parallel (rayon,
+//! env's time since reset (the MCAP log time adds the recording's wall-clock
+//! start, `logging.start_time_ns` or the clock at creation). Demonstrations are simulated in parallel (rayon,
 //! one batch per core at a time, so memory stays bounded) and written in order.
 
 use std::path::{Path, PathBuf};
@@ -293,6 +294,7 @@ pub fn log_options(cfg: &Config, joint_names: Vec<String>) -> Result<LogOptions,
         config_toml: Some(cfg.to_toml()),
         quality: writes_quality(cfg),
         loop_latency: false,
+        start_time_ns: cfg.logging.start_time_ns,
     })
 }
 

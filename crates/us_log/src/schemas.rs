@@ -44,6 +44,12 @@ pub const FT_SENSOR_FRAME: &str = "ft_sensor";
 pub const CONFIG_METADATA_NAME: &str = "us.config";
 /// Key of the TOML text inside [`CONFIG_METADATA_NAME`].
 pub const CONFIG_METADATA_KEY: &str = "toml";
+/// Metadata record of the recording's wall-clock start (log time = start + sim time).
+pub const RECORDING_METADATA_NAME: &str = "us.recording";
+/// Key of the start, decimal ns since the Unix epoch, inside [`RECORDING_METADATA_NAME`].
+pub const RECORDING_START_KEY: &str = "start_time_ns";
+/// Key of the same start as an RFC 3339 UTC date, for people.
+pub const RECORDING_START_UTC_KEY: &str = "start_utc";
 
 /// One logged channel: topic, schema name, encoding and (JSON) schema text.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

@@ -225,6 +225,10 @@ pub fn transforms(i: u32) -> Vec<(String, String, Isometry3<f64>)> {
         .collect()
 }
 
+/// Wall-clock start of every synthetic recording, ns since the Unix epoch
+/// (2027-01-15T08:00:00Z): pinned, so that a synthetic file is the same bytes every time.
+pub const START_TIME_NS: u64 = 1_800_000_000_000_000_000;
+
 /// Options the synthetic recordings are written with.
 pub fn options(compression: crate::Compression, chunk_size_bytes: u64) -> LogOptions {
     LogOptions {
@@ -233,6 +237,7 @@ pub fn options(compression: crate::Compression, chunk_size_bytes: u64) -> LogOpt
         joint_names: JOINT_NAMES.iter().map(|s| s.to_string()).collect(),
         config_toml: Some("[sim]\nseed = 7\n".to_string()),
         quality: true,
+        start_time_ns: Some(START_TIME_NS),
         ..LogOptions::default()
     }
 }

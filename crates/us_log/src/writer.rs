@@ -1,7 +1,8 @@
 //! [`LogWriter`]: one MCAP file per recording, episodes one after another.
 //!
 //! Layout of a file: header (library `us-runtime <version>`), a first chunk
-//! with every schema and channel, the run config as metadata `us.config`,
+//! with every schema and channel, the run config as metadata `us.config`, the
+//! recording's wall-clock start as metadata `us.recording`,
 //! then chunks of messages (zstd by default), and on [`LogWriter::finish`]
 //! the summary and footer. Chunks are built in memory and written whole
 //! (`disable_seeking`), so a writer killed at any moment leaves a file whose
@@ -11,6 +12,11 @@
 //! [`LogOptions::chunk_size_bytes`] ([`FIRST_CHUNK_BYTES`] first), and ends
 //! its last chunk: a file cut anywhere keeps every sample but those of the
 //! chunk being written, even inside an episode's first megabytes.
+//!
+//! Times: every message carries its sim time inside (its `timestamp`, data); its MCAP
+//! log and publish times are the recording's wall-clock start
+//! ([`LogOptions::start_time_ns`], recorded in `us.recording`) plus that sim time, so a
+//! viewer's timeline shows when it was recorded. The reader subtracts the start again.
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -82,6 +88,10 @@ pub struct LogOptions {
     /// Declare `/us/loop_latency`: only a live session (`us-runtime`) has a control loop whose
     /// latency is measured; offline recordings leave it out.
     pub loop_latency: bool,
+    /// Wall-clock start, ns since the Unix epoch: log time = this + sim time. `None`: the
+    /// clock at [`LogWriter::create`]; pinned (`logging.start_time_ns`), a run's file is
+    /// the same bytes every time.
+    pub start_time_ns: Option<u64>,
 }
 
 impl Default for LogOptions {
@@ -95,6 +105,7 @@ impl Default for LogOptions {
             config_toml: None,
             quality: false,
             loop_latency: false,
+            start_time_ns: None,
         }
     }
 }
@@ -139,7 +150,7 @@ pub struct ActionRecord {
 /// Everything logged at one sample, as plain data borrowed from the caller.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SampleRecord<'a> {
-    /// Sim time, ns; every message of the sample carries it as log and publish time.
+    /// Sim time, ns; every message of the sample carries it (log time: the start plus it).
     pub time_ns: u64,
     /// B-mode image, row-major `height x width`, mono8.
     pub image: &'a [u8],
@@ -212,6 +223,8 @@ pub struct LogWriter {
     chunk_limit: u64,
     /// The configured chunk size (the mcap writer closes chunks at it).
     chunk_size: u64,
+    /// Wall-clock start, ns since the Unix epoch (log time = this + sim time).
+    start_ns: u64,
 }
 
 fn channel_index(def: &ChannelDef) -> usize {
@@ -284,7 +297,7 @@ impl LogWriter {
             );
         }
         // Metadata closes the chunk holding schemas and channels: a reader of
-        // a crashed file always finds them before any message.
+        // a crashed file always finds them, and the start, before any message.
         let mut metadata = BTreeMap::new();
         if let Some(toml) = &options.config_toml {
             metadata.insert(schemas::CONFIG_METADATA_KEY.to_string(), toml.clone());
@@ -293,6 +306,22 @@ impl LogWriter {
             .write_metadata(&mcap::records::Metadata {
                 name: schemas::CONFIG_METADATA_NAME.to_string(),
                 metadata,
+            })
+            .map_err(|e| LogError::mcap(&path, e))?;
+        let start_ns = options.start_time_ns.unwrap_or_else(crate::clock::now_ns);
+        writer
+            .write_metadata(&mcap::records::Metadata {
+                name: schemas::RECORDING_METADATA_NAME.to_string(),
+                metadata: BTreeMap::from([
+                    (
+                        schemas::RECORDING_START_KEY.to_string(),
+                        start_ns.to_string(),
+                    ),
+                    (
+                        schemas::RECORDING_START_UTC_KEY.to_string(),
+                        crate::clock::utc_rfc3339(start_ns),
+                    ),
+                ]),
             })
             .map_err(|e| LogError::mcap(&path, e))?;
         writer.flush().map_err(|e| LogError::mcap(&path, e))?;
@@ -309,7 +338,13 @@ impl LogWriter {
             chunk_bytes: 0,
             chunk_limit: FIRST_CHUNK_BYTES.min(options.chunk_size_bytes),
             chunk_size: options.chunk_size_bytes,
+            start_ns,
         })
+    }
+
+    /// The recording's wall-clock start, ns since the Unix epoch (log time = this + sim time).
+    pub fn start_time_ns(&self) -> u64 {
+        self.start_ns
     }
 
     /// Path of the file being written.
@@ -361,11 +396,20 @@ impl LogWriter {
                 def.topic
             )));
         };
+        let log_time = self.start_ns.checked_add(time_ns).ok_or_else(|| {
+            LogError::InvalidInput(format!(
+                "{}: sim time {time_ns} ns + start {} ns overflows u64 ns: expected a sim \
+                 time below {} ns",
+                def.topic,
+                self.start_ns,
+                u64::MAX - self.start_ns
+            ))
+        })?;
         let header = mcap::records::MessageHeader {
             channel_id,
             sequence: self.sequences[i],
-            log_time: time_ns,
-            publish_time: time_ns,
+            log_time,
+            publish_time: log_time,
         };
         self.sequences[i] = self.sequences[i].wrapping_add(1);
         self.writer

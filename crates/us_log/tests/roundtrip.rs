@@ -260,6 +260,8 @@ fn official_reader_sees_foxglove_schemas_and_valid_messages() {
             ch.topic
         );
         assert_eq!(m.log_time, m.publish_time);
+        // Log time is the recording's wall-clock start plus the sim time the message carries.
+        let sim_ns = m.log_time - synthetic::START_TIME_NS;
         if ch.topic == "/us/image" {
             // Foxglove's protobuf foxglove.RawImage: a FileDescriptorSet schema.
             assert_eq!(schema.encoding, "protobuf");
@@ -269,7 +271,7 @@ fn official_reader_sees_foxglove_schemas_and_valid_messages() {
                 &us_log::proto::raw_image_descriptor_set()[..]
             );
             let img = us_log::proto::decode_raw_image(&m.data).unwrap();
-            assert_eq!(img.time_ns, m.log_time);
+            assert_eq!(img.time_ns, sim_ns);
             assert_eq!((img.encoding, img.frame_id), ("mono8", "probe"));
             assert_eq!((img.width, img.height, img.step), (224, 224, 224));
             assert_eq!(img.data.len(), 224 * 224);
@@ -281,13 +283,13 @@ fn official_reader_sees_foxglove_schemas_and_valid_messages() {
         let schema_json: serde_json::Value = serde_json::from_slice(&schema.data).unwrap();
         let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
         validate(&schema_json, &v, &ch.topic);
-        // Every message carries its log time as its timestamp.
+        // Every message carries its sim time as its timestamp.
         let ts = v
             .get("timestamp")
             .or_else(|| v["transforms"][0].get("timestamp"));
         let ts = ts.unwrap_or_else(|| panic!("{}: no timestamp", ch.topic));
         let ns = ts["sec"].as_u64().unwrap() * 1_000_000_000 + ts["nsec"].as_u64().unwrap();
-        assert_eq!(ns, m.log_time, "{}", ch.topic);
+        assert_eq!(ns, sim_ns, "{}", ch.topic);
         match ch.topic.as_str() {
             "/us/probe_pose" => {
                 assert_eq!(v["frame_id"], "base");
@@ -814,4 +816,119 @@ fn loop_latency_is_logged_per_period_and_inspect_summarises_it() {
         err.to_string().contains("LogOptions.loop_latency = false"),
         "{err}"
     );
+}
+
+/// Writes `spec` with the recording start `start` (`None`: the clock at creation).
+fn write_started(path: &Path, spec: &SyntheticSpec, start: Option<u64>) {
+    let options = us_log::LogOptions {
+        start_time_ns: start,
+        ..synthetic::options(Compression::Zstd, 200_000)
+    };
+    synthetic::write_synthetic(path, spec, &options).unwrap();
+}
+
+#[test]
+fn log_times_are_the_wall_clock_start_plus_the_sim_time_messages_carry() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("now.mcap");
+    let before = us_log::clock::now_ns();
+    write_started(&path, &spec(), None);
+    let after = us_log::clock::now_ns();
+    let bytes = std::fs::read(&path).unwrap();
+    // The start is recorded as metadata, in ns and as a UTC date.
+    let summary = mcap::Summary::read(&bytes).unwrap().expect("a summary");
+    let index = summary
+        .metadata_indexes
+        .iter()
+        .find(|m| m.name == schemas::RECORDING_METADATA_NAME)
+        .expect("a us.recording metadata record");
+    let meta = mcap::read::metadata(&bytes, index).unwrap().metadata;
+    let start: u64 = meta[schemas::RECORDING_START_KEY].parse().unwrap();
+    assert!(
+        (before..=after).contains(&start),
+        "{before} <= {start} <= {after}"
+    );
+    assert_eq!(
+        meta[schemas::RECORDING_START_UTC_KEY],
+        us_log::clock::utc_rfc3339(start)
+    );
+    // Foxglove's timeline is log time: now, not 1970.
+    let stats = summary.stats.as_ref().unwrap();
+    assert_eq!(
+        stats.message_start_time,
+        start + synthetic::episode_start_ns(&spec(), 0)
+    );
+    let mut n = 0;
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        if m.channel.topic == schemas::EPISODE.topic {
+            let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+            let ts = &v["timestamp"];
+            let sim = ts["sec"].as_u64().unwrap() * 1_000_000_000 + ts["nsec"].as_u64().unwrap();
+            assert_eq!(m.log_time, start + sim);
+            n += 1;
+        }
+    }
+    assert_eq!(n, 2 * spec().episodes);
+    // Readers give sim times back, the same as from a file with any other start.
+    let pinned = dir.path().join("pinned.mcap");
+    write_started(&pinned, &spec(), Some(synthetic::START_TIME_NS));
+    let (a, b) = (
+        us_log::read_episodes(&path).unwrap(),
+        us_log::read_episodes(&pinned).unwrap(),
+    );
+    assert_eq!(a, b);
+    assert_eq!(a[0].start_time_ns, synthetic::episode_start_ns(&spec(), 0));
+    for (e, ep) in a.iter().enumerate() {
+        for i in 0..ep.n {
+            assert_sample_matches(ep, &spec(), e as u32, i);
+        }
+    }
+    // inspect: the start as a UTC date, and sim times.
+    let r = us_log::inspect(&path).unwrap();
+    assert_eq!(r.status, Status::Complete, "{:?}", r.problems);
+    assert_eq!(r.recording_start_ns, Some(start));
+    let utc = us_log::clock::utc_rfc3339(start);
+    assert_eq!(r.recording_start_utc.as_deref(), Some(utc.as_str()));
+    assert!(
+        r.to_text().contains(&format!("recorded {utc}")),
+        "{}",
+        r.to_text()
+    );
+    let first_s = synthetic::episode_start_ns(&spec(), 0) as f64 * 1e-9;
+    assert_eq!(r.start_s, Some(first_s));
+    assert_eq!(r.episodes[0].start_s, first_s);
+    let again = us_log::inspect(&pinned).unwrap();
+    assert_eq!((again.start_s, again.end_s), (r.start_s, r.end_s));
+    assert_eq!(again.episodes, r.episodes);
+}
+
+#[test]
+fn a_pinned_start_writes_the_same_bytes_and_a_damaged_start_shifts_no_sample() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b, c) = (
+        dir.path().join("a.mcap"),
+        dir.path().join("b.mcap"),
+        dir.path().join("c.mcap"),
+    );
+    write_started(&a, &spec(), Some(1_700_000_000_000_000_000));
+    std::thread::sleep(std::time::Duration::from_millis(5));
+    write_started(&b, &spec(), Some(1_700_000_000_000_000_000));
+    write_started(&c, &spec(), Some(1_700_000_000_000_000_001));
+    let bytes = std::fs::read(&a).unwrap();
+    assert_eq!(bytes, std::fs::read(&b).unwrap(), "same start, same bytes");
+    assert_ne!(bytes, std::fs::read(&c).unwrap());
+    // A start that does not parse (the metadata record is outside any CRC'd chunk): the
+    // episodes keep the sim times their messages carry.
+    let digits = b"1700000000000000000";
+    let at = bytes
+        .windows(digits.len())
+        .position(|w| w == digits)
+        .expect("the start in the metadata");
+    let mut damaged = bytes.clone();
+    damaged[at] = b'x';
+    std::fs::write(&c, &damaged).unwrap();
+    let r = us_log::episodes::read_episodes_with_report(&c).unwrap();
+    assert_eq!(r.report.recording_start_ns, None);
+    assert_eq!(r.episodes, us_log::read_episodes(&a).unwrap());
 }

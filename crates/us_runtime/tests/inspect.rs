@@ -232,3 +232,59 @@ fn fifos_and_directories_exit_1_at_once_naming_what_was_expected() {
         "{err}"
     );
 }
+
+#[test]
+fn a_recording_is_dated_by_its_wall_clock_start_and_inspect_prints_it_in_utc() {
+    let dir = scratch();
+    let cfg = dir.path().join("short.toml");
+    let record = |name: &str, logging: &str| {
+        std::fs::write(&cfg, format!("[sim]\nmax_episode_s = 1.0\n{logging}")).unwrap();
+        let path = dir.path().join(name);
+        let out = us_runtime(&[
+            "--config",
+            cfg.to_str().unwrap(),
+            "record",
+            "--demos",
+            "1",
+            "--out",
+            path.to_str().unwrap(),
+        ]);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let out = us_runtime(&["inspect", path.to_str().unwrap(), "--json"]);
+        assert!(out.status.success());
+        let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+        let text = us_runtime(&["inspect", path.to_str().unwrap()]).stdout;
+        (v, String::from_utf8_lossy(&text).into_owned())
+    };
+    let before = us_log::clock::now_ns();
+    let (now, _) = record("now.mcap", "");
+    let after = us_log::clock::now_ns();
+    let start = now["recording_start_ns"]
+        .as_u64()
+        .expect("a recorded start");
+    assert!(
+        (before..=after).contains(&start),
+        "{before} <= {start} <= {after}"
+    );
+    // Pinned by the config: that date, and the same sim times.
+    let (pinned, text) = record(
+        "pinned.mcap",
+        "[logging]\nstart_time_ns = 1700000000123456789\n",
+    );
+    assert_eq!(pinned["recording_start_ns"], 1_700_000_000_123_456_789u64);
+    assert_eq!(
+        pinned["recording_start_utc"],
+        "2023-11-14T22:13:20.123456789Z"
+    );
+    assert!(
+        text.contains("recorded 2023-11-14T22:13:20.123456789Z"),
+        "{text}"
+    );
+    assert_eq!(pinned["start_s"], 0.0);
+    assert_eq!(pinned["episodes"], now["episodes"]);
+    assert!(text.contains("t = 0.000 .. "), "{text}");
+}

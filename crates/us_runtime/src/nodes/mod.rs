@@ -65,13 +65,13 @@ pub const POLL: Duration = Duration::from_micros(200);
 #[repr(C)]
 #[type_name("us::ControlTick")]
 pub struct TickMsg {
-    /// Log time of the observation the action must answer, ns.
+    /// Sim time of the observation the action must answer, ns.
     pub time_ns: u64,
     /// Control period number over the whole session, from 0.
     pub period: u64,
     /// Episode index.
     pub episode: u64,
-    /// Log time of the episode's first sample, ns (episode time = `time_ns - episode_start_ns`).
+    /// Sim time of the episode's first sample, ns (episode time = `time_ns - episode_start_ns`).
     pub episode_start_ns: u64,
     /// Phantom seed of the episode (a simulated sonographer needs the patient).
     pub phantom_seed: u64,
@@ -123,7 +123,7 @@ impl CommandKind {
 #[repr(C)]
 #[type_name("us::Command")]
 pub struct CommandMsg {
-    /// Log time of the observation it answers, ns.
+    /// Sim time of the observation it answers, ns.
     pub time_ns: u64,
     /// Control period it is for.
     pub period: u64,
@@ -148,7 +148,7 @@ impl TopicMessage for CommandMsg {
 #[repr(C)]
 #[type_name("us::SampleMeta")]
 pub struct SampleMetaMsg {
-    /// Log time of the sample, ns.
+    /// Sim time of the sample, ns.
     pub time_ns: u64,
     /// Sample number over the session.
     pub sequence: u64,
@@ -237,7 +237,7 @@ pub struct EpisodeMsg {
     pub event: u64,
     /// Episode index.
     pub index: u64,
-    /// Log time: first sample (begin) or last state (end), ns.
+    /// Sim time: first sample (begin) or last state (end), ns.
     pub time_ns: u64,
     /// Phantom seed.
     pub phantom_seed: u64,
