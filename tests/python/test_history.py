@@ -125,7 +125,7 @@ def test_the_graphs_motion_is_the_training_datas():
     np.testing.assert_allclose(got[:, 3:], want[:, 3:], atol=1e-6)
 
 
-@pytest.mark.parametrize("since_start", [False, True])
+@pytest.mark.parametrize("since_start", ["off", "translation"])
 def test_an_exported_memory_policy_steps_like_the_closed_loop(tmp_path, since_start):
     import onnxruntime as ort
     from us_train.train import export
@@ -145,7 +145,7 @@ def test_an_exported_memory_policy_steps_like_the_closed_loop(tmp_path, since_st
     assert [i.name for i in sess.get_inputs()] == export.policy_input_names(model)
     assert [o.name for o in sess.get_outputs()] == export.policy_output_names(model)
     names = export.state_names(model)
-    assert len(names) == (6 if since_start else 4)
+    assert len(names) == (6 if since_start != "off" else 4)
 
     def onnx_scan(steps):
         state = {
@@ -176,7 +176,7 @@ def test_an_exported_memory_policy_steps_like_the_closed_loop(tmp_path, since_st
     np.testing.assert_allclose(got, np.asarray(want), rtol=1e-4, atol=1e-6)
     assert state["memory_steps"][0, 0] == len(ep["images"])
     np.testing.assert_array_equal(state["memory_images"][0, -1], ep["images"][-1])
-    if since_start:  # the scan's first pose, kept from the first step on
+    if since_start != "off":  # the scan's first pose, kept from the first step on
         np.testing.assert_array_equal(state["memory_start_position"][0], ep["position"][0])
     # The memory matters: from reset, the last observation gets another action.
     runner.reset()
@@ -216,7 +216,7 @@ def test_a_direction_memory_sees_which_way_the_probe_went_not_how_fast():
 def test_a_since_start_memory_sees_how_far_the_scan_has_gone_as_training_does():
     torch.manual_seed(0)
     ep = synthetic_episode(6, 10)
-    cfg = {**DengConfig.tiny().to_dict(), "history_lag": 2, "history_since_start": True}
+    cfg = {**DengConfig.tiny().to_dict(), "history_lag": 2, "history_since_start": "translation"}
     model = DengPolicy(DengConfig(**cfg))
     model.set_stats(compute_stats([ep], 2))
     model.eval()
@@ -253,4 +253,14 @@ def test_a_since_start_memory_sees_how_far_the_scan_has_gone_as_training_does():
     runner.act(obs)
     np.testing.assert_array_equal(runner.last_inputs[2][0], [0, 0, 0])
     with pytest.raises(ValueError, match="history_since_start"):
-        DengConfig(history_since_start=True)
+        DengConfig(history_since_start="translation")
+    with pytest.raises(ValueError, match="history_since_start"):
+        DengConfig(history_lag=2, history_since_start="speed")
+    # "distance" reads how far, not which way: a sweep 15 mm to -y looks like one to +y.
+    dist = DengPolicy(DengConfig(**{**cfg, "history_since_start": "distance"})).eval()
+    with torch.no_grad():
+        plus = dist(img, o, w, img, m, since_start=torch.tensor([[0.0, 0.015, 0.0]]))
+        minus = dist(img, o, w, img, m, since_start=torch.tensor([[0.0, -0.015, 0.0]]))
+        home = dist(img, o, w, img, m, since_start=torch.zeros(1, 3))
+    torch.testing.assert_close(plus, minus)
+    assert float((plus - home).abs().max()) > 1e-7

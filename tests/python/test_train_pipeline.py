@@ -263,7 +263,7 @@ def test_the_rust_loop_scans_like_the_python_evaluation(
             **DengConfig.tiny().to_dict(),
             "history_lag": 2,
             "history_motion": "direction",
-            "history_since_start": True,  # the scan's start pose is state too
+            "history_since_start": "distance",  # the scan's start pose is state too
         }
         bc.run(
             bc.BCConfig(

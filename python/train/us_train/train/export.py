@@ -268,7 +268,7 @@ def sidecar(
             "control steps since reset (0: reset, the next step fills the memory)",
         ),
     ]
-    if model.config.history_since_start:
+    if model.config.carries_start:
         specs += [
             (["N", 3], "float64", "the scan's first probe position in base, m"),
             (["N", 4], "float32", "the scan's first orientation [w, x, y, z]"),

@@ -22,6 +22,8 @@ DIRECTION_SCALE_M = 5e-4
 #: the scan's first observation divided by this, m: the searching hand's longest wrong-way
 #: sweep (us_sim::sonographer::SEARCH_MAX_M, 15 mm) reads 1.5.
 START_SCALE_M = 0.01
+#: Values of ``DengConfig.history_since_start``.
+SINCE_START_INPUTS = ("off", "translation", "distance")
 #: The oracle input (``DengConfig.oracle``): the standard position in the probe frame, m,
 #: divided by this (the training starts' 1-3 cm become 1-3).
 ORACLE_SCALE_M = 0.01
@@ -69,11 +71,13 @@ class DengConfig:
     history_motion: str = "full"
     #: Convolutions of the history branch over the stacked frame pair, as ``image_convs``.
     history_convs: list[list[int]] = field(default_factory=lambda: [[16, 3, 2, 0], [32, 3, 2, 0]])
-    #: The history branch also reads where the probe is relative to where the scan began (its
-    #: translation since the first observation, probe frame now, over ``START_SCALE_M``), so
-    #: "I have swept 15 mm and seen nothing" is something it can see: a pair of frames 4
-    #: actions apart cannot tell how far a sweep over an empty image has gone.
-    history_since_start: bool = False
+    #: The history branch also reads where the probe is relative to where the scan began, so
+    #: "I have swept 15 mm and seen nothing" is something it can see (a pair of frames 4
+    #: actions apart cannot tell how far a sweep over an empty image has gone): ``"off"``;
+    #: ``"translation"``, the translation since the first observation (probe frame now, over
+    #: ``START_SCALE_M``); ``"distance"``, its absolute value per axis, how far but not which
+    #: way, so the action cannot copy the way the scan has been going.
+    history_since_start: str = "off"
     #: Diagnostic only (issue #13 item 4): the action head also reads the ground truth, where
     #: the standard position lies in the probe frame (``VecEnv.ground_truth()``'s
     #: ``target_in_probe_m``), which no deployed policy has. Trained and evaluated like the
@@ -103,10 +107,15 @@ class DengConfig:
             )
         if self.history_lag < 0:
             raise ValueError(f"DengConfig.history_lag = {self.history_lag}: expected >= 0")
-        if self.history_since_start and self.history_lag == 0:
+        if self.history_since_start not in SINCE_START_INPUTS:
             raise ValueError(
-                "DengConfig: history_since_start = true needs a memory (history_lag > 0); "
-                "expected history_lag >= 1"
+                f"DengConfig.history_since_start = {self.history_since_start!r}: expected one "
+                f"of {SINCE_START_INPUTS}"
+            )
+        if self.carries_start and self.history_lag == 0:
+            raise ValueError(
+                f"DengConfig: history_since_start = {self.history_since_start!r} needs a memory "
+                "(history_lag > 0); expected history_lag >= 1"
             )
         if self.oracle and self.history_lag > 0:
             raise ValueError(
@@ -120,6 +129,11 @@ class DengConfig:
                 f"output size {side}x{side} (image_size {self.image_size}); the legacy ONNX "
                 "exporter needs an adaptive pool whose output divides its input"
             )
+
+    @property
+    def carries_start(self) -> bool:
+        """Whether the memory keeps the scan's start pose (``history_since_start`` is not off)."""
+        return self.history_since_start != "off"
 
     def conv_output_size(self) -> int:
         """Side length of the image branch's feature map before the adaptive pool."""

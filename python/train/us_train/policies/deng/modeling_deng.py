@@ -238,7 +238,7 @@ class DengPolicy(nn.Module):
             half = cfg.feature_dim // 2
             self.history_image_branch = nn.Sequential(*pair, _mlp([flat, half], 0.0, True))
             motion_in = 3 if cfg.history_motion == "direction" else MOTION_DIM
-            motion_in += 3 if cfg.history_since_start else 0
+            motion_in += 3 if cfg.carries_start else 0
             self.history_motion_branch = _mlp([motion_in, cfg.state_hidden, half], 0.0, True)
             action_in += 2 * half
         self.oracle_branch: nn.Module | None = None
@@ -312,13 +312,17 @@ class DengPolicy(nn.Module):
             m = torch.tanh(motion[:, :3].to(torch.float32) / DIRECTION_SCALE_M)
         else:
             m = (motion.to(torch.float32) - self.motion_mean) / self.motion_std
-        if self.config.history_since_start:
+        if self.config.carries_start:
             if since_start is None:
                 raise ValueError(
-                    "this policy has history_since_start = true: give since_start, the probe's "
-                    "translation since the scan's first observation (us_train.data.history)"
+                    f"this policy has history_since_start = {self.config.history_since_start!r}: "
+                    "give since_start, the probe's translation since the scan's first "
+                    "observation (us_train.data.history)"
                 )
-            m = torch.cat([m, since_start[:, :3].to(torch.float32) / START_SCALE_M], dim=1)
+            s = since_start[:, :3].to(torch.float32) / START_SCALE_M
+            if self.config.history_since_start == "distance":
+                s = s.abs()
+            m = torch.cat([m, s], dim=1)
         return torch.cat([self.history_image_branch(pair), self.history_motion_branch(m)], dim=1)
 
     def policy_normalized(
@@ -542,14 +546,12 @@ class MemoryState:
     ) -> MemoryState:
         """The state after reset of ``model``'s memory."""
         cfg = model.config
-        return cls.zeros(
-            n, cfg.history_lag, cfg.image_size, image_dtype, device, cfg.history_since_start
-        )
+        return cls.zeros(n, cfg.history_lag, cfg.image_size, image_dtype, device, cfg.carries_start)
 
     @staticmethod
     def names_for(config: DengConfig) -> tuple[str, ...]:
         """The state tensors' names of a memory configured by ``config``, in graph order."""
-        return MemoryState.NAMES + (MemoryState.START_NAMES if config.history_since_start else ())
+        return MemoryState.NAMES + (MemoryState.START_NAMES if config.carries_start else ())
 
     def tensors(self) -> tuple[torch.Tensor, ...]:
         """The tensors in ``names_for`` order (the start pose last, when carried)."""
