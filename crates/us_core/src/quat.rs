@@ -1,6 +1,6 @@
 //! Quaternion conventions at the boundary: `[w, x, y, z]`, unit norm, `w >= 0`.
 
-use nalgebra::{Quaternion, UnitQuaternion};
+use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 
 /// Converts a unit quaternion to `[w, x, y, z]` with the sign chosen so `w >= 0`.
 pub fn to_wxyz(q: &UnitQuaternion<f64>) -> [f64; 4] {
@@ -20,6 +20,16 @@ pub fn from_wxyz(wxyz: [f64; 4]) -> Option<UnitQuaternion<f64>> {
         return None;
     }
     Some(UnitQuaternion::from_quaternion(q))
+}
+
+/// The pose at `position` (m) with orientation `[w, x, y, z]`; `None` if the position is
+/// not finite or the quaternion is not usable ([`from_wxyz`]).
+pub fn pose(position: [f64; 3], wxyz: [f64; 4]) -> Option<Isometry3<f64>> {
+    if position.iter().any(|v| !v.is_finite()) {
+        return None;
+    }
+    let [x, y, z] = position;
+    from_wxyz(wxyz).map(|r| Isometry3::from_parts(Translation3::new(x, y, z), r))
 }
 
 /// `normalize(o + d_o)` with the sign kept so `w >= 0`: how an action's `dO`
@@ -58,6 +68,19 @@ mod tests {
         assert!(w[0] >= 0.0);
         let back = from_wxyz(w).unwrap();
         assert!(back.angle_to(&q) < 1e-12);
+    }
+
+    #[test]
+    fn a_pose_is_built_from_position_and_wxyz_or_refused() {
+        let o = to_wxyz(&UnitQuaternion::from_euler_angles(0.1, -0.2, 0.3));
+        let iso = pose([0.4, -0.1, 0.25], o).unwrap();
+        assert_eq!(
+            iso.translation.vector,
+            nalgebra::Vector3::new(0.4, -0.1, 0.25)
+        );
+        assert!(iso.rotation.angle_to(&from_wxyz(o).unwrap()) < 1e-15);
+        assert!(pose([f64::NAN, 0.0, 0.0], o).is_none());
+        assert!(pose([0.0; 3], [0.0; 4]).is_none());
     }
 
     #[test]

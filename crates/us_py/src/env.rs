@@ -232,15 +232,12 @@ fn pose_in_base(
         "start_pose orientation [w, x, y, z]",
         &[Some(4)],
     )?;
-    let q = us_core::quat::from_wxyz([o[0], o[1], o[2], o[3]]).ok_or_else(|| {
+    us_core::quat::pose([p[0], p[1], p[2]], [o[0], o[1], o[2], o[3]]).ok_or_else(|| {
         value_error(format!(
-            "start_pose orientation {o:?}: expected a finite quaternion [w, x, y, z] of non-zero norm"
+            "start_pose {p:?} {o:?}: expected a finite position and a finite quaternion \
+             [w, x, y, z] of non-zero norm"
         ))
-    })?;
-    Ok(nalgebra::Isometry3::from_parts(
-        nalgebra::Translation3::new(p[0], p[1], p[2]),
-        q,
-    ))
+    })
 }
 
 /// Position (3,) and orientation (4,) `[w,x,y,z]` of an isometry.

@@ -1,7 +1,6 @@
 //! `us_py.Robot`: the UR5e + F/T sensor + probe model of `us_core::robot`
 //! (forward and inverse kinematics, Jacobian) for Python.
 
-use nalgebra::{Isometry3, Translation3};
 use numpy::{PyArray1, PyArray2};
 use pyo3::prelude::*;
 use us_core::robot::{IkError, Robot, RobotError};
@@ -174,9 +173,10 @@ impl PyRobot {
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let p = f64_vector::<3>(position, "position")?;
         let o = f64_vector::<4>(orientation, "orientation")?;
-        let rot = us_core::quat::from_wxyz(o).ok_or_else(|| {
+        let target = us_core::quat::pose(p, o).ok_or_else(|| {
             value_error(format!(
-                "orientation must be a non-zero [w, x, y, z] quaternion, got {o:?}"
+                "position {p:?} / orientation {o:?}: expected a finite position and a non-zero \
+                 [w, x, y, z] quaternion"
             ))
         })?;
         let seed = match seed {
@@ -184,7 +184,6 @@ impl PyRobot {
             None if self.inner.dof() == DEFAULT_IK_SEED.len() => DEFAULT_IK_SEED.to_vec(),
             None => vec![0.0; self.inner.dof()],
         };
-        let target = Isometry3::from_parts(Translation3::new(p[0], p[1], p[2]), rot);
         let robot = &self.inner;
         let link = link.to_string();
         let q = py

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
 use clap::Args;
-use nalgebra::{Isometry3, Translation3};
+use nalgebra::Isometry3;
 use serde_json::json;
 
 use us_core::config::Config;
@@ -116,10 +116,9 @@ pub fn probe_in_world(
             if p.iter().any(|v| !v.is_finite()) {
                 bail!("--position {p:?} is not finite");
             }
-            let rot = quat::from_wxyz(*o).with_context(|| {
+            let in_base = quat::pose(*p, *o).with_context(|| {
                 format!("--orientation {o:?} is not a usable quaternion: expected 4 finite values w,x,y,z with non-zero norm")
             })?;
-            let in_base = Isometry3::from_parts(Translation3::new(p[0], p[1], p[2]), rot);
             Ok(scene::base_to_world(&in_base))
         }
     }

@@ -10,7 +10,6 @@
 use std::time::Instant;
 
 use anyhow::{bail, Context};
-use nalgebra::{Isometry3, Translation3};
 use us_core::config::{Config, ScanSpec};
 use us_core::controller::{ActionStatus, ControllerCounters, Joints};
 use us_core::{quat, Action, Pose, Wrench};
@@ -506,10 +505,12 @@ impl SimNode {
         else {
             return Ok(StartPose::Sampled { seed: start_seed });
         };
-        let rotation = quat::from_wxyz(o).with_context(|| {
-            format!("policy.scans[{index}].start_orientation {o:?}: expected a unit quaternion")
+        let in_base = quat::pose(p, o).with_context(|| {
+            format!(
+                "policy.scans[{index}] start pose {p:?} {o:?}: expected a finite position and a \
+                 unit quaternion [w, x, y, z]"
+            )
         })?;
-        let in_base = Isometry3::from_parts(Translation3::new(p[0], p[1], p[2]), rotation);
         Ok(StartPose::InWorld(base_to_world(&in_base)))
     }
 
