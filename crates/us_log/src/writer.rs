@@ -94,6 +94,21 @@ pub struct LogOptions {
     pub start_time_ns: Option<u64>,
 }
 
+/// A channel a log declares only when asked: its definition, the [`LogOptions`] field that
+/// asks for it, and how to read that field.
+type OptionalChannel = (&'static ChannelDef, &'static str, fn(&LogOptions) -> bool);
+
+/// Every optional channel; all others are always declared.
+const OPTIONAL_CHANNELS: [OptionalChannel; 2] = [
+    (&schemas::QUALITY, "quality", |o| o.quality),
+    (&schemas::LOOP_LATENCY, "loop_latency", |o| o.loop_latency),
+];
+
+/// The optional channel on `topic`, if it is one.
+fn optional_channel(topic: &str) -> Option<&'static OptionalChannel> {
+    OPTIONAL_CHANNELS.iter().find(|(c, _, _)| c.topic == topic)
+}
+
 impl Default for LogOptions {
     fn default() -> Self {
         Self {
@@ -277,14 +292,7 @@ impl LogWriter {
             .map_err(|e| LogError::mcap(&path, e))?;
         let mut channel_ids = [None; schemas::CHANNELS.len()];
         for (i, c) in schemas::CHANNELS.iter().enumerate() {
-            let declared = if c.topic == schemas::QUALITY.topic {
-                options.quality
-            } else if c.topic == schemas::LOOP_LATENCY.topic {
-                options.loop_latency
-            } else {
-                true
-            };
-            if !declared {
+            if !optional_channel(c.topic).is_none_or(|(_, _, asked)| asked(options)) {
                 continue;
             }
             let schema_id = writer
@@ -385,11 +393,7 @@ impl LogWriter {
     fn write_encoded(&mut self, def: &ChannelDef, time_ns: u64) -> Result<(), LogError> {
         let i = channel_index(def);
         let Some(channel_id) = self.channel_ids[i] else {
-            let option = if def.topic == schemas::LOOP_LATENCY.topic {
-                "loop_latency"
-            } else {
-                "quality"
-            };
+            let option = optional_channel(def.topic).map_or("?", |(_, name, _)| name);
             return Err(LogError::InvalidInput(format!(
                 "{} is not declared in this log (LogOptions.{option} = false): expected no \
                  such messages, or a writer created with {option} = true",
