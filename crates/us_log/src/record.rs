@@ -31,7 +31,7 @@ use us_core::config::Config;
 use us_core::controller::{ActionStatus, ControllerCounters};
 use us_core::IMAGE_SIZE;
 use us_sim::env::{Env, EnvError, StartPose};
-use us_sim::sonographer::{ExpertParams, Sonographer};
+use us_sim::sonographer::Sonographer;
 
 /// Phantom seeds below this are training patients (config docs: >= 1000 are evaluation).
 pub const TRAINING_PHANTOMS: u64 = us_sim::phantom::EVALUATION_SEED_START;
@@ -208,8 +208,7 @@ fn simulate(cfg: &Config, seed: u64, k: u32) -> Result<Demo, EnvError> {
     let sample_hz = cfg.sim.sample_rate_hz;
     env.set_control_rate_hz(sample_hz)?;
     let obs = env.reset(phantom_seed, StartPose::Sampled { seed: start_seed })?;
-    let params = ExpertParams::from_config(&cfg.sonographer, 1.0 / sample_hz);
-    let mut hand = Sonographer::with_params(&cfg.sonographer, params, hand_seed);
+    let mut hand = Sonographer::at_sample_rate(&cfg.sonographer, sample_hz, hand_seed);
     let hold_samples = (cfg.sonographer.hold_s * sample_hz).round() as u32;
     let mut state = StateRecord {
         time_ns: obs.time_ns,

@@ -131,8 +131,7 @@ pub fn searching_teacher(env: &Env) -> Sonographer {
         search_probability: 1.0,
         ..env.config().sonographer.without_imperfections()
     };
-    let params = ExpertParams::from_config(&hand, 1.0 / env.config().sim.sample_rate_hz);
-    Sonographer::with_params(&hand, params, 0)
+    Sonographer::at_sample_rate(&hand, env.config().sim.sample_rate_hz, 0)
 }
 
 /// The searching teacher's next action for the env's current state (it remembers the scan).

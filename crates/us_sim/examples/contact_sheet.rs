@@ -12,7 +12,7 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use us_core::config::Config;
 use us_core::IMAGE_SIZE;
 use us_sim::env::{Env, StartPose};
-use us_sim::sonographer::{ExpertParams, Sonographer};
+use us_sim::sonographer::Sonographer;
 use us_sim::ultrasound::IMAGE_PIXELS;
 
 fn write_png(path: &std::path::Path, w: usize, h: usize, data: &[u8]) -> std::io::Result<()> {
@@ -47,8 +47,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let hz = cfg.sim.sample_rate_hz;
     env.set_control_rate_hz(hz)?;
     env.reset(seed, StartPose::Sampled { seed: 7 })?;
-    let params = ExpertParams::from_config(&cfg.sonographer, 1.0 / hz);
-    let mut hand = Sonographer::with_params(&cfg.sonographer, params, seed);
+    let mut hand = Sonographer::at_sample_rate(&cfg.sonographer, hz, seed);
     // The whole demonstration, then its start, middle and end.
     let mut frames = vec![env.image().to_vec()];
     let mut first_acceptable = None;

@@ -212,6 +212,17 @@ impl Sonographer {
         Self::with_params(cfg, ExpertParams::default(), seed)
     }
 
+    /// The sonographer of one demonstration or teaching episode: its hand tuned from `cfg`
+    /// for actions that each span one sample interval at `sample_rate_hz` (what a trained
+    /// policy's action spans), its imperfections drawn from `seed`.
+    pub fn at_sample_rate(cfg: &SonographerConfig, sample_rate_hz: f64, seed: u64) -> Self {
+        Self::with_params(
+            cfg,
+            ExpertParams::from_config(cfg, 1.0 / sample_rate_hz),
+            seed,
+        )
+    }
+
     /// [`Sonographer::new`] with explicit hand tuning (e.g. another sample period).
     pub fn with_params(cfg: &SonographerConfig, params: ExpertParams, seed: u64) -> Self {
         let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x736f_6e6f_6772_6170);

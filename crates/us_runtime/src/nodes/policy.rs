@@ -16,7 +16,7 @@ use us_core::{quat, Action, Observation};
 use us_sim::ground_truth::standard_plane;
 use us_sim::phantom::{Breathing, Phantom};
 use us_sim::scene::world_to_base;
-use us_sim::sonographer::{ExpertParams, Sonographer};
+use us_sim::sonographer::Sonographer;
 
 use super::{EpisodeEvent, EpisodeMsg, NodeKind, RoleLock, StopFlag, TickMsg, PEER_TIMEOUT, POLL};
 use crate::ipc::{
@@ -64,11 +64,9 @@ impl PolicySource for SonographerSource {
         }
         // Its action spans one sample interval, as a trained policy's does
         // (executed over one control period by the controller).
-        let params =
-            ExpertParams::from_config(&self.cfg.sonographer, 1.0 / self.cfg.sim.sample_rate_hz);
-        self.hand = Some(Sonographer::with_params(
+        self.hand = Some(Sonographer::at_sample_rate(
             &self.cfg.sonographer,
-            params,
+            self.cfg.sim.sample_rate_hz,
             hand_seed,
         ));
         Ok(())
