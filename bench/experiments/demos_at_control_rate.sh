@@ -11,6 +11,9 @@
 #                                                         policy/teacher direction cosine 0.56, 0.25, -0.07
 #   its rounds 1 / 2 (100 scans; round 1 on all 200)     61.5 % [54.6-68.0] / 34 %   round 1 vs the demo's
 #                                                         policy: McNemar 37 / 58, p = 0.040
+#   beta held at 0.5 after round 1 (rounds 2, 3 as one-round runs from it, their labels kept)
+#                                                         57.5 % [50.6-64.1] / 63.0 % [56.1-69.4]
+#                                                         round 3 vs the demo's policy: 34 / 52, p = 0.066
 # Run from the repository root after `make demo` (it reads runs/demo/default); ~45 min on 2 cores.
 set -euo pipefail
 D=runs/demo/default; E=${OUT:-runs/exp}/demos_2hz; TR=.venv/bin/us-train
@@ -30,3 +33,17 @@ echo "{\"scans\": 200, \"phantom_seed_start\": 1000, \"start_seed\": 20210, \"ma
  \"policies\": {\"memory+dagger\": \"$D/dagger/final\", \"2hz+dagger\": \"$E/dagger/final\", \"2hz_bc\": \"$E/bc/best\"},
  \"out\": \"$E/eval\"}" > "$E/eval.json"
 $TR eval --config "$E/eval.json"
+# beta held at 0.5: rounds 2 and 3 as one-round DAgger runs from round 1, the labels so far kept.
+prev=$E/dagger/rounds/01; data="\"$E/search-2hz-n1000.mcap\", \"$E/dagger/round00\""
+for r in 2 3; do
+  echo "{\"teacher\": \"searching\", \"rounds\": 1, \"scans_per_round\": 64, \"beta\": 0.5, \"epochs_per_round\": 2,
+   \"lr\": 0.0003, \"seed\": $((r - 1)), \"device\": \"cpu\", \"policy_checkpoint\": \"$prev\", \"demos\": [$data],
+   \"sim_config\": \"$X\", \"out\": \"$E/hold$r\"}" > "$E/hold$r.json"
+  [ -f "$E/hold$r/results.json" ] || $TR dagger --config "$E/hold$r.json"
+  prev=$E/hold$r/final; data="$data, \"$E/hold$r/round00\""
+done
+echo "{\"scans\": 200, \"phantom_seed_start\": 1000, \"start_seed\": 20210, \"max_steps\": 60, \"num_envs\": 16,
+ \"video_scans\": 0, \"device\": \"cpu\", \"quality_checkpoint\": \"$D/quality/best\", \"sim_config\": \"configs/demo/sim.toml\",
+ \"policies\": {\"round1\": \"$E/dagger/rounds/01\", \"hold2\": \"$E/hold2/final\", \"hold3\": \"$E/hold3/final\"},
+ \"out\": \"$E/eval_hold\"}" > "$E/eval_hold.json"
+$TR eval --config "$E/eval_hold.json"
