@@ -9,7 +9,8 @@ the probe's position and a ``MemoryState`` (the last k observations' frames, pos
 orientations, how many steps were taken since reset, and with ``history_since_start`` the
 scan's first pose), and returns the action and the next state. Python's closed loop
 (``us_train.rollout.PolicyRunner``) and the exported ONNX graph (``MemoryExport``, run by
-crates/us_infer) run this same function, so they act alike step by step. A zero state is the state after reset: the first observation then fills the memory.
+crates/us_infer) run this same function, so they act alike step by step. A zero state is the
+state after reset: the first observation then fills the memory.
 
 Quaternion hemisphere: a probe pointing down into the patient is a near half-turn from
 ``base``, so its quaternion has w ~ 0 and the boundary convention (w >= 0) flips the sign of
