@@ -68,7 +68,8 @@ def test_the_runner_feeds_the_closed_loop_what_the_dataset_feeds_training():
         obs = {k: ep[k][i] for k in ("orientation", "wrench", "position")}
         obs["image"] = ep["images"][i]
         runner.act(obs)
-        pi, m, _ = runner.last_inputs
+        pi, m, since_start = runner.last_inputs
+        assert since_start is None  # this memory does not read it, so nothing is recorded
         np.testing.assert_array_equal(pi[0], ep["images"][prev[i]])
         np.testing.assert_allclose(m[0], motion[i], atol=1e-6)
     # And the action is the model's on those inputs, as in training.

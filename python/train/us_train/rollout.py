@@ -80,8 +80,8 @@ class PolicyRunner:
         self.lag = int(model.config.history_lag)
         self.state: MemoryState | None = None
         #: The history inputs of the last ``act``: (previous frames (n, H, W), motion (n, 6),
-        #: translation since the scan began (n, 3), zeros for a memory without it).
-        self.last_inputs: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        #: translation since the scan began (n, 3), None for a memory that does not read it).
+        self.last_inputs: tuple[np.ndarray, np.ndarray, np.ndarray | None] | None = None
 
     def reset(self) -> None:
         """Forgets the history (a new scan starts)."""
@@ -107,9 +107,7 @@ class PolicyRunner:
         out = memory_step(self.model, image, o, w, pos, self.state)
         self.state = out.state
         since_start = (
-            np.zeros((image.shape[0], 3), np.float32)
-            if out.since_start is None
-            else out.since_start.cpu().numpy().astype(np.float32)
+            None if out.since_start is None else out.since_start.cpu().numpy().astype(np.float32)
         )
         self.last_inputs = (
             out.prev_image[:, 0].cpu().numpy(),

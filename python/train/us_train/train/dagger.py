@@ -129,7 +129,7 @@ def rollout_batch(
             rec["label"][j].append(bool(gt["acceptable"][j]))
             rec["time_ns"][j].append(int(np.asarray(obs["time_ns"]).reshape(-1)[j]))
             if runner.last_inputs is not None:
-                hist[j].append(tuple(x[j] for x in runner.last_inputs))
+                hist[j].append(tuple(None if x is None else x[j] for x in runner.last_inputs))
             u, v = a_pol[j, :3], label[j, :3]
             nu, nv = np.linalg.norm(u), np.linalg.norm(v)
             if nu > 0 and nv > 0:
@@ -141,7 +141,12 @@ def rollout_batch(
     episodes, stats = [], []
     for j, (phantom, start) in enumerate(scans):
         steps = len(rec["action"][j])
-        history = tuple([h[i] for h in hist[j]] for i in range(3)) if hist[j] else None
+        # A memory without the since-start input records none (a rebuild beats fake zeros).
+        history = (
+            tuple([h[i] for h in hist[j] if h[i] is not None] for i in range(3))
+            if hist[j]
+            else None
+        )
         ep = closed_loop_episode({k: v[j] for k, v in rec.items()}, phantom, history)
         episodes.append(ep)
         stats.append(

@@ -172,7 +172,8 @@ def explore_episode(
         if runner.last_inputs is not None:  # what a policy with memory saw here
             rec["prev_images"].append(runner.last_inputs[0][0])
             rec["motion"].append(runner.last_inputs[1][0])
-            rec["since_start"].append(runner.last_inputs[2][0])
+            if runner.last_inputs[2] is not None:
+                rec["since_start"].append(runner.last_inputs[2][0])
         a_h = np.asarray(env.sonographer_action(), dtype=np.float64)
         q_s = quality_of(quality, obs)
         snap = env.snapshot()
