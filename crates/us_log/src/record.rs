@@ -17,8 +17,9 @@
 //! Sim time is monotonic over the file: episode `k` starts one sample period
 //! after episode `k - 1` ended, and its samples are at that offset plus the
 //! env's time since reset (the MCAP log time adds the recording's wall-clock
-//! start, `logging.start_time_ns` or the clock at creation). Demonstrations are simulated in parallel (rayon,
-//! one batch per core at a time, so memory stays bounded) and written in order.
+//! start, `logging.start_time_ns` or the clock at creation). Demonstrations are
+//! simulated in parallel (rayon, one batch per core at a time, so memory stays
+//! bounded) and written in order.
 
 use std::path::{Path, PathBuf};
 
