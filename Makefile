@@ -9,7 +9,7 @@ export CARGO_TARGET_DIR ?= $(CURDIR)/target
 export PYTHONHASHSEED := 0
 SCALE ?= default
 
-.PHONY: setup venv build py-bindings test lint cargo-test pytest bench soak fuzz demo clean
+.PHONY: setup venv build py-bindings test lint cargo-test pytest bench soak fuzz demo clean lerobot test-lerobot
 
 ## setup: Python venv at .venv with the training stack, the Rust build, and the us_py bindings (idempotent)
 setup: venv build py-bindings
@@ -28,6 +28,24 @@ build:
 py-bindings: venv
 	VIRTUAL_ENV=$(CURDIR)/$(VENV) PATH=$(CURDIR)/$(VENV)/bin:$$PATH \
 	  $(VENV)/bin/maturin develop -q --manifest-path crates/us_py/Cargo.toml
+
+## lerobot: a second venv, .venv-lerobot, with `lerobot` (it pins its own torch) and us_train +
+## us_py, for `us-train export-dataset --format lerobot` and LeRobot's own tools (optional)
+LEROBOT_VENV := .venv-lerobot
+lerobot: $(LEROBOT_VENV)/.installed
+
+$(LEROBOT_VENV)/.installed: python/train/pyproject.toml venv
+	test -x $(LEROBOT_VENV)/bin/python || python3 -m venv $(LEROBOT_VENV)
+	$(LEROBOT_VENV)/bin/pip install -q --upgrade pip
+	$(LEROBOT_VENV)/bin/pip install -q "lerobot==0.4.4" "mcap>=1.2" "pytest>=8"
+	$(LEROBOT_VENV)/bin/pip install -q --no-deps -e python/train
+	VIRTUAL_ENV=$(CURDIR)/$(LEROBOT_VENV) PATH=$(CURDIR)/$(LEROBOT_VENV)/bin:$$PATH \
+	  $(VENV)/bin/maturin develop -q --manifest-path crates/us_py/Cargo.toml
+	touch $@
+
+## test-lerobot: our dataset in LeRobot's loader and its training script (not part of `make test`)
+test-lerobot: lerobot
+	HF_HUB_OFFLINE=1 $(LEROBOT_VENV)/bin/python -m pytest -q tests/lerobot
 
 ## lint: rustfmt, clippy (warnings are errors), ruff
 lint: venv

@@ -1,4 +1,5 @@
-"""``us-train``: bc | quality | post-opt | dagger | eval | export | ingest (one per step)."""
+"""``us-train``: bc | quality | post-opt | dagger | eval | export | export-dataset | ingest (one
+per step)."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ COMMANDS = {
     "dagger": ("us_train.train.dagger", "DAgger: the policy scans, a teacher labels its states"),
     "eval": ("us_train.train.eval", "closed-loop evaluation on held-out phantoms"),
     "export": ("us_train.train.export", "ONNX export of policy and quality, checked"),
+    "export-dataset": ("us_train.data.lerobot", "demonstrations as a LeRobot dataset"),
     "ingest": ("us_train.cli", "recorded video + pose/force CSV -> .npz episode"),
 }
 
@@ -46,7 +48,7 @@ def main(argv: list[str] | None = None) -> int:
     if not argv or argv[0] in ("-h", "--help"):
         print("usage: us-train {" + "|".join(COMMANDS) + "} [options]\n")
         for name, (_, helptext) in COMMANDS.items():
-            print(f"  {name:9s} {helptext}")
+            print(f"  {name:14s} {helptext}")
         return 0 if argv else 2
     cmd, rest = argv[0], argv[1:]
     if cmd not in COMMANDS:

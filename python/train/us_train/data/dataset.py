@@ -203,8 +203,9 @@ class DemoDataset(Dataset):
     Every sample also carries its history (``us_train.data.history``): the frame
     ``history_lag`` samples earlier in its episode and the probe's motion since (with lag 0,
     the frame itself and no motion), which a policy with memory reads and others ignore; and,
-    given each phantom's standard-plane position (``us_train.data.oracle``), the oracle
-    diagnostic's input (zeros otherwise).
+    given each phantom's standard-plane position (``us_train.data.oracle``), the standard
+    position in the probe frame: the oracle diagnostic's input and the auxiliary offset
+    head's target (zeros otherwise).
     """
 
     def __init__(
@@ -268,6 +269,8 @@ class DemoDataset(Dataset):
             for e in episodes
         ]
         self.oracle = torch.from_numpy(np.concatenate(oracle))
+        #: Whether ``oracle`` holds the true standard position (plane positions were given).
+        self.has_plane = plane_positions is not None
         self.augment = augment
         self.seed = seed
         self.epoch = 0

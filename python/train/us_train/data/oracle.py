@@ -1,5 +1,6 @@
-"""The oracle diagnostic's input (``DengConfig.oracle``): where the standard position lies in
-the probe frame at every sample, from the simulator's ground truth (issue #13 item 4).
+"""The oracle diagnostic's input (``DengConfig.oracle``) and the auxiliary offset head's target
+(``DengConfig.offset_loss_weight``): where the standard position lies in the probe frame at every
+sample, from the simulator's ground truth (issue #13 item 4).
 
 With breathing off the standard plane of a phantom is fixed, so a demonstration's oracle input
 follows from its probe poses and its phantom's plane (``us_py.Env.standard_plane``); in closed
@@ -13,21 +14,28 @@ from collections.abc import Iterable
 import numpy as np
 import torch
 
+from us_train.policies.deng import DengConfig
 from us_train.policies.deng.modeling_deng import to_probe_frame
 
 
-def plane_positions(
-    phantom_seeds: Iterable[int], sim_config_toml: str = ""
-) -> dict[int, np.ndarray]:
-    """The standard-plane position (base, m) of every phantom, from the simulator."""
+def plane_positions(phantom_seeds: Iterable[int], sim_config: str = "") -> dict[int, np.ndarray]:
+    """The standard-plane position (base, m) of every phantom, from the simulator (``sim_config``:
+    its TOML file, empty for the defaults)."""
     import us_py
 
-    env = us_py.Env(config_toml=sim_config_toml or None)
-    out = {}
-    for seed in sorted(set(int(s) for s in phantom_seeds)):
-        env.reset(seed, 0)
-        out[seed] = np.asarray(env.standard_plane()[0], np.float64)
-    return out
+    seeds = sorted(set(int(s) for s in phantom_seeds))
+    missing = [s for s in seeds if (sim_config, s) not in _PLANES]
+    if missing:
+        env = us_py.Env(config_path=sim_config or None)
+        for seed in missing:
+            env.reset(seed, 0)
+            _PLANES[sim_config, seed] = np.asarray(env.standard_plane()[0], np.float64)
+    return {s: _PLANES[sim_config, s] for s in seeds}
+
+
+# A phantom's plane depends only on its seed and the simulator config (DAgger and
+# post-optimization ask again every round).
+_PLANES: dict[tuple[str, int], np.ndarray] = {}
 
 
 def target_in_probe(
@@ -40,3 +48,13 @@ def target_in_probe(
     o = o / np.linalg.norm(o, axis=1, keepdims=True)
     v = np.asarray(target, np.float64)[None, :] - p
     return to_probe_frame(torch.from_numpy(o), torch.from_numpy(v)).numpy().astype(np.float32)
+
+
+def planes_for(
+    config: DengConfig, episodes: Iterable[dict], sim_config: str = ""
+) -> dict[int, np.ndarray] | None:
+    """The plane positions of the episodes' phantoms where a policy of ``config`` trains on
+    them (the oracle input, the auxiliary offset head's target), None where it does not."""
+    if not config.needs_plane:
+        return None
+    return plane_positions((e["phantom_seed"] for e in episodes), sim_config)

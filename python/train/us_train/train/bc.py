@@ -46,6 +46,7 @@ from us_train.data import (
 from us_train.data.history import episode_history, episode_since_start
 from us_train.data.oracle import target_in_probe
 from us_train.policies.deng import DengConfig, DengPolicy
+from us_train.policies.deng.configuration_deng import ORACLE_SCALE_M
 from us_train.train.distributed import DistInfo, all_mean, barrier, init_distributed, shutdown
 
 
@@ -155,10 +156,21 @@ class _NormalizedPolicy(torch.nn.Module):
         self.model = model
 
     def forward(self, image, orientation, wrench, prev_image, motion, oracle, since_start):
-        """Normalised action (N, 7)."""
-        return self.model.policy_normalized(
+        """Normalised action (N, 7), and the auxiliary offset (N, 3) or None without the head."""
+        f = self.model.policy_features(
             image, orientation, wrench, prev_image, motion, oracle, since_start
         )
+        offset = self.model.offset_normalized(f) if self.model.offset_head is not None else None
+        return self.model.action_normalized(f), offset
+
+
+def offset_loss(model: DengPolicy, offset: torch.Tensor | None, batch: dict) -> torch.Tensor:
+    """The auxiliary term (``DengConfig.offset_loss_weight`` times the MSE of the predicted
+    standard position, over ``ORACLE_SCALE_M``); zero for a policy without the head."""
+    if offset is None:
+        return torch.zeros((), device=batch["action"].device)
+    target = batch["oracle"].to(torch.float32) / ORACLE_SCALE_M
+    return model.config.offset_loss_weight * F.mse_loss(offset, target)
 
 
 #: The batch keys ``_NormalizedPolicy`` takes, in order.
@@ -178,26 +190,35 @@ def evaluate_policy(
     weights: torch.Tensor | None = None,
 ) -> dict[str, Any]:
     """Validation MSE (normalised units, weighted as in training), zero-action baseline (same
-    weighting), the plain MSE, and per-dim RMSE in raw units and normalised units."""
+    weighting), the plain MSE, and per-dim RMSE in raw units and normalised units (and the
+    auxiliary head's per-axis RMSE of the standard position, m, where the policy has one)."""
     model.eval()
     sq = torch.zeros(7, dtype=torch.float64)
     sq_zero = torch.zeros(7, dtype=torch.float64)
     sq_raw = torch.zeros(7, dtype=torch.float64)
+    sq_offset = torch.zeros(3, dtype=torch.float64)
+    with_offset = model.offset_head is not None and dataset.has_plane
     n = 0
     for start in range(0, len(dataset), batch_size):
         b = _to(dataset.__getitems__(range(start, min(len(dataset), start + batch_size))), device)
         o = b["orientation"]
         target = model.normalize_action(b["action"], o)
-        pred = model.policy_normalized(
+        f = model.policy_features(
             b["image"], o, b["wrench"], b["prev_image"], b["motion"], b["oracle"], b["since_start"]
         )
+        pred = model.action_normalized(f)
+        if with_offset:
+            err = model.offset_normalized(f) * ORACLE_SCALE_M - b["oracle"].to(torch.float32)
+            sq_offset += (err**2).sum(0).double().cpu()
         zero = model.normalize_action(torch.zeros_like(b["action"]), o)
         sq += ((pred - target) ** 2).sum(0).double().cpu()
         sq_zero += ((zero - target) ** 2).sum(0).double().cpu()
         sq_raw += ((model.denormalize_action(pred, o) - b["action"]) ** 2).sum(0).double().cpu()
         n += len(target)
     w = torch.ones(7, dtype=torch.float64) if weights is None else weights.double().cpu()
+    offset = {"offset_rmse_m": (sq_offset / n).sqrt().tolist()} if with_offset else {}
     return {
+        **offset,
         "val_loss": float((sq * w).sum() / (7 * n)),
         "zero_action_loss": float((sq_zero * w).sum() / (7 * n)),
         "val_loss_unweighted": float(sq.sum() / (7 * n)),
@@ -242,6 +263,12 @@ def train_epochs(
         raise ValueError(
             f"training split has {len(train_ds)} samples, fewer than one batch of {batch_size}"
         )
+    if model.offset_head is not None and not train_ds.has_plane:
+        raise ValueError(
+            f"{desc}: this policy has offset_loss_weight = {model.config.offset_loss_weight} but "
+            "the training set has no standard-plane positions; expected a DemoDataset built "
+            "with plane_positions (us_train.data.oracle.plane_positions)"
+        )
     history = history if history is not None else []
     for epoch in range(start_epoch, epochs):
         model.train()
@@ -257,8 +284,9 @@ def train_epochs(
             if step >= steps:
                 break
             b = _to(batch, info.device)
-            pred = net(*(b[k] for k in _NET_INPUTS))
+            pred, offset = net(*(b[k] for k in _NET_INPUTS))
             loss = action_mse(pred, model.normalize_action(b["action"], b["orientation"]), weights)
+            loss = loss + offset_loss(model, offset, b)
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             optimizer.step()
@@ -337,9 +365,7 @@ def _run(cfg: BCConfig, info: DistInfo) -> dict[str, Any]:
     model_cfg = cfg.model_config()
     lag = model_cfg.history_lag
     stats = compute_stats(train_eps, lag)
-    planes = (
-        oracle.plane_positions(e["phantom_seed"] for e in episodes) if model_cfg.oracle else None
-    )
+    planes = oracle.planes_for(model_cfg, episodes)
     train_ds = DemoDataset(
         train_eps, cfg.augment_config(), seed=cfg.seed, history_lag=lag, plane_positions=planes
     )
@@ -404,6 +430,7 @@ def _run(cfg: BCConfig, info: DistInfo) -> dict[str, Any]:
         "best_val_loss": best.get("val_loss"),
         "best_epoch": best.get("epoch"),
         "val_rmse_raw": history[-1]["rmse_raw"] if history else None,
+        "val_offset_rmse_m": history[-1].get("offset_rmse_m") if history else None,
         "samples_per_s": float(np.mean([h["samples_per_s"] for h in history])) if history else 0,
         "num_parameters": model.num_parameters("policy"),
         "train_samples": len(train_ds),

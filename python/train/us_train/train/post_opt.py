@@ -63,6 +63,7 @@ from us_train.data import (
     load_episodes,
     save_episode_npz,
 )
+from us_train.data.oracle import planes_for
 from us_train.rollout import PolicyRunner, quality_of
 from us_train.train.bc import loss_weights, train_epochs
 from us_train.train.distributed import DistInfo
@@ -282,6 +283,7 @@ def run(cfg: PostOptConfig) -> dict[str, Any]:
             augment=AugmentConfig() if cfg.augment else None,
             seed=cfg.seed + r,
             history_lag=policy.config.history_lag,
+            plane_positions=planes_for(policy.config, demos + aggregated, cfg.sim_config),
         )
         hist, optimizer = train_epochs(
             policy, train_ds, None,

@@ -83,6 +83,12 @@ class DengConfig:
     #: ``target_in_probe_m``), which no deployed policy has. Trained and evaluated like the
     #: reference's network, it measures how much of the gap to the sonographer is perception.
     oracle: bool = False
+    #: Auxiliary task, training only (privileged information, as in "learning by cheating",
+    #: Chen et al. 2019): a head on the action head's input predicts where the standard
+    #: position lies in the probe frame (the oracle's quantity over ``ORACLE_SCALE_M``), and its
+    #: MSE times this weight joins the action loss, so the features must localise the plane.
+    #: 0 = off. The exported graph leaves the head out: what runs reads the image as before.
+    offset_loss_weight: float = 0.0
 
     def __post_init__(self) -> None:
         if self.norm not in ("batch", "none"):
@@ -122,6 +128,16 @@ class DengConfig:
                 "DengConfig: oracle = true with history_lag > 0: the oracle diagnostic is the "
                 "reference's single frame plus the ground truth; expected history_lag = 0"
             )
+        if not 0.0 <= self.offset_loss_weight < float("inf"):
+            raise ValueError(
+                f"DengConfig.offset_loss_weight = {self.offset_loss_weight}: expected a finite "
+                "number >= 0 (0 = no auxiliary offset head)"
+            )
+        if self.oracle and self.offset_loss_weight > 0:
+            raise ValueError(
+                "DengConfig: oracle = true with offset_loss_weight > 0: the oracle reads the "
+                "offset the auxiliary head would predict; expected offset_loss_weight = 0"
+            )
         side = self.conv_output_size()
         if side < self.image_pool or side % self.image_pool != 0:
             raise ValueError(
@@ -134,6 +150,16 @@ class DengConfig:
     def carries_start(self) -> bool:
         """Whether the memory keeps the scan's start pose (``history_since_start`` is not off)."""
         return self.history_since_start != "off"
+
+    @property
+    def predicts_offset(self) -> bool:
+        """Whether the policy has the auxiliary offset head (``offset_loss_weight`` > 0)."""
+        return self.offset_loss_weight > 0
+
+    @property
+    def needs_plane(self) -> bool:
+        """Whether training needs each phantom's standard-plane position (oracle or offset)."""
+        return self.oracle or self.predicts_offset
 
     def conv_output_size(self) -> int:
         """Side length of the image branch's feature map before the adaptive pool."""

@@ -248,6 +248,9 @@ class DengPolicy(nn.Module):
             self.oracle_branch = _mlp([3, cfg.state_hidden, half], 0.0, True)
             action_in += half
         self.action_head = _mlp([action_in, *cfg.action_hidden, ACTION_DIM], cfg.dropout, False)
+        self.offset_head: nn.Module | None = None
+        if cfg.predicts_offset:
+            self.offset_head = _mlp([action_in, cfg.state_hidden, 3], 0.0, False)
         self.quality_head = _mlp([joint, *cfg.quality_hidden, 1], cfg.dropout, False)
         for name, dim in (
             ("orientation_reference", ORIENTATION_DIM),
@@ -340,6 +343,31 @@ class DengPolicy(nn.Module):
         (N, 3): the standard position in the probe frame, m (``DengConfig.oracle`` only);
         ``since_start`` (N, 3): the translation since the scan began, m
         (``DengConfig.history_since_start`` only)."""
+        return self.action_head(
+            self.policy_features(
+                image, orientation, wrench, prev_image, motion, oracle, since_start
+            )
+        )
+
+    def offset_normalized(self, policy_features: torch.Tensor) -> torch.Tensor:
+        """The auxiliary head's guess (N, 3) of the standard position in the probe frame, over
+        ``ORACLE_SCALE_M``, from :meth:`policy_features` (``offset_loss_weight`` > 0 only)."""
+        if self.offset_head is None:
+            raise RuntimeError("offset_normalized: this policy has offset_loss_weight = 0")
+        return self.offset_head(policy_features)
+
+    def policy_features(
+        self,
+        image: torch.Tensor,
+        orientation: torch.Tensor,
+        wrench: torch.Tensor,
+        prev_image: torch.Tensor | None = None,
+        motion: torch.Tensor | None = None,
+        oracle: torch.Tensor | None = None,
+        since_start: torch.Tensor | None = None,
+    ) -> torch.Tensor:
+        """The action head's input: the front feature, then the memory's and the oracle's
+        where the policy has them (arguments as :meth:`policy_normalized`)."""
         f = self.features(image, orientation, wrench)
         if self.uses_history:
             if prev_image is None or motion is None:
@@ -356,7 +384,7 @@ class DengPolicy(nn.Module):
                 )
             o = oracle.to(torch.float32) / ORACLE_SCALE_M
             f = torch.cat([f, self.oracle_branch(o)], dim=1)
-        return self.action_head(f)
+        return f
 
     def hemisphere_sign(self, orientation: torch.Tensor) -> torch.Tensor:
         """(N, 1) of +1 / -1 putting each orientation in the reference's hemisphere."""
@@ -431,8 +459,10 @@ class DengPolicy(nn.Module):
             if branch is not None:
                 action += sum(p.numel() for p in branch.parameters())
         quality = sum(p.numel() for p in self.quality_head.parameters())
+        # The training-only offset head counts in "all", not in what runs.
+        aux = sum(p.numel() for p in self.offset_head.parameters()) if self.offset_head else 0
         counts = {
-            "all": front + action + quality,
+            "all": front + action + quality + aux,
             "front": front,
             "policy": front + action,
             "quality": front + quality,
