@@ -37,7 +37,7 @@ lerobot: $(LEROBOT_VENV)/.installed
 $(LEROBOT_VENV)/.installed: python/train/pyproject.toml venv
 	test -x $(LEROBOT_VENV)/bin/python || python3 -m venv $(LEROBOT_VENV)
 	$(LEROBOT_VENV)/bin/pip install -q --upgrade pip
-	$(LEROBOT_VENV)/bin/pip install -q "lerobot==0.4.4" "mcap>=1.2" "pytest>=8"
+	$(LEROBOT_VENV)/bin/pip install -q "lerobot==0.4.4" "mcap>=1.2" "matplotlib>=3.8" "pytest>=8"
 	$(LEROBOT_VENV)/bin/pip install -q --no-deps -e python/train
 	VIRTUAL_ENV=$(CURDIR)/$(LEROBOT_VENV) PATH=$(CURDIR)/$(LEROBOT_VENV)/bin:$$PATH \
 	  $(VENV)/bin/maturin develop -q --manifest-path crates/us_py/Cargo.toml

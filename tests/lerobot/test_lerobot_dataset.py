@@ -78,10 +78,12 @@ def test_lerobot_loads_the_demonstrations_as_they_were_recorded(exported):
     assert "probe.position" not in inputs and "label.acceptable" not in inputs
 
 
-def test_lerobot_train_runs_act_on_the_dataset(exported, tmp_path):
+@pytest.fixture(scope="module")
+def act_run(exported, tmp_path_factory):
+    """A small ACT trained from scratch by `lerobot-train` (no pretrained backbone can be
+    downloaded here): (its output directory, its log)."""
     _, root = exported
-    out = tmp_path / "act"
-    # A small ACT from scratch (no pretrained backbone can be downloaded here).
+    out = tmp_path_factory.mktemp("act") / "run"
     cmd = [
         str(Path(sys.executable).with_name("lerobot-train")),
         "--dataset.repo_id=us/kidney-scan", f"--dataset.root={root}",
@@ -95,9 +97,37 @@ def test_lerobot_train_runs_act_on_the_dataset(exported, tmp_path):
     ]  # fmt: skip
     res = subprocess.run(cmd, env=OFFLINE, capture_output=True, text=True, check=False)
     assert res.returncode == 0, (res.stdout + res.stderr)[-3000:]
-    log = res.stdout + res.stderr
+    return out, res.stdout + res.stderr
+
+
+def test_lerobot_train_runs_act_on_the_dataset(act_run):
+    out, log = act_run
     assert "step:2" in log and "loss:" in log
     assert (out / "checkpoints" / "last" / "pretrained_model" / "model.safetensors").is_file()
+
+
+def test_a_lerobot_policy_scans_in_our_evaluation(act_run, tmp_path):
+    # The peer runs through `us-train eval` on held-out scans, like our own policies.
+    from us_train import common
+    from us_train.policies.deng import DengConfig, DengPolicy
+    from us_train.policies.lerobot_peer import is_checkpoint
+    from us_train.train import eval as evaluation
+
+    ckpt = act_run[0] / "checkpoints" / "last" / "pretrained_model"
+    assert is_checkpoint(ckpt) and not is_checkpoint(tmp_path)
+    common.save_model(tmp_path / "q", DengPolicy(DengConfig.tiny()), {"kind": "test"})
+    res = evaluation.run(
+        evaluation.EvalConfig(
+            policies={"act": str(ckpt)}, quality_checkpoint=str(tmp_path / "q"), scans=2,
+            max_steps=3, num_envs=2, video_scans=0, device="cpu", out=str(tmp_path / "eval"),
+        )
+    )  # fmt: skip
+    eps = res["policies"]["act"]["episodes"]
+    assert len(eps) == 2 and all(e["steps"] == 3 for e in eps)
+    actions = np.asarray([e["action_trace"] for e in eps])
+    assert actions.shape == (2, 3, 7) and np.isfinite(actions).all()
+    # Two scans, two images: the peer reads what it is shown.
+    assert np.abs(actions[0, 0] - actions[1, 0]).max() > 0
 
 
 def test_export_refuses_what_lerobot_cannot_hold(tmp_path):

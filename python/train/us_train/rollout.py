@@ -11,7 +11,7 @@ from us_train.policies.deng import DengPolicy
 from us_train.policies.deng.modeling_deng import MemoryState, memory_step
 
 
-def _frames(image: Any) -> tuple[np.ndarray, bool]:
+def as_frames(image: Any) -> tuple[np.ndarray, bool]:
     """Image(s) -> (N, H, W) uint8 and whether a single frame was given.
 
     Accepts us_py's (H, W) / stacked (N, H, W) and the gym env's (H, W, 1) / (N, H, W, 1).
@@ -32,7 +32,7 @@ def obs_tensors(
     obs: dict[str, Any], device: torch.device | str = "cpu"
 ) -> tuple[torch.Tensor, ...]:
     """An observation dict (single or stacked) -> (image (N,1,H,W) uint8, orientation, wrench)."""
-    img, _ = _frames(obs["image"])
+    img, _ = as_frames(obs["image"])
     image = torch.from_numpy(np.ascontiguousarray(img)).unsqueeze(1).to(device)
     o = torch.as_tensor(np.atleast_2d(obs["orientation"]), dtype=torch.float32, device=device)
     w = torch.as_tensor(np.atleast_2d(obs["wrench"]), dtype=torch.float32, device=device)
@@ -52,7 +52,7 @@ def policy_action(
         o = np.atleast_2d(np.asarray(oracle, np.float32))
         extra["oracle"] = torch.from_numpy(o).to(device)
     a = model(*obs_tensors(obs, device), **extra).cpu().numpy().astype(np.float64)
-    return a[0] if _frames(obs["image"])[1] else a
+    return a[0] if as_frames(obs["image"])[1] else a
 
 
 @torch.no_grad()
@@ -61,7 +61,7 @@ def quality_of(model: DengPolicy, obs: dict[str, Any]) -> float | np.ndarray:
     model.eval()
     device = next(model.parameters()).device
     q = model.quality(*obs_tensors(obs, device)).squeeze(1).cpu().numpy().astype(np.float64)
-    return float(q[0]) if _frames(obs["image"])[1] else q
+    return float(q[0]) if as_frames(obs["image"])[1] else q
 
 
 class PolicyRunner:
@@ -115,4 +115,24 @@ class PolicyRunner:
             since_start,
         )
         a = out.action.cpu().numpy().astype(np.float64)
-        return a[0] if _frames(obs["image"])[1] else a
+        return a[0] if as_frames(obs["image"])[1] else a
+
+
+def load_policy(path: str, device: torch.device | str = "cpu") -> Any:
+    """A policy checkpoint: ours (``common.load_model``) or a LeRobot peer's
+    (``us_train.policies.lerobot_peer``, a ``lerobot-train`` ``pretrained_model`` directory)."""
+    from us_train import common
+    from us_train.policies import lerobot_peer
+
+    if lerobot_peer.is_checkpoint(path):
+        return lerobot_peer.load(path, device)
+    return common.load_model(path, device)
+
+
+def make_runner(policy: Any) -> Any:
+    """The closed-loop runner of a policy ``load_policy`` gave (``reset``, ``act``)."""
+    from us_train.policies import lerobot_peer
+
+    if isinstance(policy, lerobot_peer.LeRobotPolicy):
+        return lerobot_peer.LeRobotRunner(policy)
+    return PolicyRunner(policy)

@@ -41,7 +41,7 @@ import us_py
 from tqdm import tqdm
 
 from us_train import common, stats
-from us_train.rollout import PolicyRunner, quality_of
+from us_train.rollout import load_policy, make_runner, quality_of
 
 SONOGRAPHER = "sonographer"
 SEARCHING = "searching"
@@ -199,7 +199,7 @@ def rollout_batch(
             "breath_held",
         )
     }
-    runner = None if policy is None else PolicyRunner(policy)
+    runner = None if policy is None else make_runner(policy)
     q0 = np.atleast_1d(quality_of(quality, obs))
     for j in range(n):
         traces["q"][j].append(float(q0[j]))
@@ -327,7 +327,7 @@ def run(cfg: EvalConfig) -> dict[str, Any]:
     sim = us_py.VecEnv(batch, config_toml=sim_config_toml(cfg))
     results: dict[str, Any] = {"config": common.to_jsonable(cfg), "policies": {}, "pairs": {}}
     for name, ckpt in cfg.policies.items():
-        policy = None if name in TEACHERS else common.load_model(ckpt, device)
+        policy = None if name in TEACHERS else load_policy(ckpt, device)
         eps: list[dict[str, Any]] = []
         bar = tqdm(total=len(scans), desc=f"eval {name}", unit="scan")
         for i in range(0, len(scans), batch):
