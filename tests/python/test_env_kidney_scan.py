@@ -8,7 +8,6 @@ import pytest
 import us_py  # noqa: E402  (required: make py-bindings builds it)
 from gymnasium.utils.env_checker import check_env
 from us_train.envs import ENV_ID, KidneyScanEnv  # noqa: E402
-from us_train.envs.kidney_scan import ACTION_HIGH  # noqa: E402
 
 
 @pytest.mark.parametrize("layout", ["hwc", "chw"])
@@ -50,7 +49,7 @@ def test_step_clips_actions_and_rewards_progress():
     env.reset(seed=3)
     obs, r, term, trunc, info = env.step(np.full(7, 1.0, np.float32))  # far out of bounds
     assert env.observation_space.contains(obs)
-    assert np.all(np.abs(info["executed_action"]) <= ACTION_HIGH + 1e-9)
+    assert np.all(np.abs(info["executed_action"]) <= env.action_high + 1e-9)
     assert isinstance(r, float) and not term
     # Following the sonographer earns more reward than moving away from where it points.
     env.reset(seed=4)
@@ -104,3 +103,23 @@ def test_batched_vec_env_matches_single_envs_and_autoresets_together():
     assert np.all(trunc | term)  # the shared step limit ends every scan
     obs, rew, term, trunc, info = vec.step(a)  # next-step autoreset of the whole batch
     assert not term.any() and not trunc.any() and np.all(rew == 0)
+
+
+def test_action_bounds_come_from_the_controller_config():
+    # One source of the limits: the sim config's controller, not a second constant.
+    default = KidneyScanEnv(max_steps=2)
+    np.testing.assert_allclose(default.action_high[:3], 0.01)
+    np.testing.assert_allclose(default.action_high[3:], 2 * np.sin(0.1 / 4), rtol=1e-6)
+    tight = "[controller]\nmax_translation_m = 0.002\nmax_rotation_rad = 0.02\n"
+    env = KidneyScanEnv(config_toml=tight, max_steps=2)
+    np.testing.assert_allclose(env.action_high[:3], 0.002)
+    np.testing.assert_allclose(env.action_high[3:], 2 * np.sin(0.02 / 4), rtol=1e-6)
+    assert env.action_space.high[0] == pytest.approx(0.002)
+    env.reset(seed=0)
+    *_, info = env.step(np.full(7, 1.0, np.float32))
+    assert np.all(np.abs(info["executed_action"]) <= env.action_high + 1e-9)
+    from us_train.envs.vector import KidneyScanVecEnv
+
+    vec = KidneyScanVecEnv(2, config_toml=tight, max_steps=2)
+    np.testing.assert_array_equal(vec.action_high, env.action_high)
+    assert vec.single_action_space.high[0] == pytest.approx(0.002)

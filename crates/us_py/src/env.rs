@@ -767,6 +767,12 @@ impl PyVecEnv {
         self.envs[0].config().sim.sample_rate_hz
     }
 
+    /// The validated config of every env, as TOML text.
+    #[getter]
+    fn config_toml(&self) -> String {
+        self.envs[0].config().to_toml()
+    }
+
     fn __repr__(&self) -> String {
         format!("VecEnv(num_envs={})", self.envs.len())
     }

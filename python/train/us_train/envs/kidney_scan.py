@@ -12,10 +12,11 @@ Observation (Dict):
 Position is hidden from the policy, as in the reference method.
 
 Action: Box float32 (7,) [dpx, dpy, dpz, dow, dox, doy, doz], the per-sample pose change of
-the reference method. Bounds: |dp| <= 0.01 m per axis (configs/sim.toml
-controller.max_translation_m) and |dO| <= 0.05 per component (a rotation by theta changes a
-unit quaternion by at most sin(theta / 2) ~ 0.05 for controller.max_rotation_rad = 0.1).
-Actions outside the bounds are clipped here; the controller clamps further and counts it.
+the reference method. Bounds, from the env's own config (``action_high``): |dp| <=
+``controller.max_translation_m`` per axis (0.01 m by default) and |dO| <= 2 sin(theta / 4) per
+component for theta = ``controller.max_rotation_rad`` (a rotation by theta moves a unit
+quaternion by that chord; 0.05 for the default 0.1 rad). Actions outside the bounds are
+clipped here; the controller clamps further and counts it.
 
 Reward (``reward=``):
     "ground_truth" (default): progress towards the standard plane,
@@ -41,8 +42,6 @@ from gymnasium import spaces
 
 from us_train import common
 
-#: Per-component action bounds: 3 x translation (m), 4 x quaternion change.
-ACTION_HIGH = np.array([0.01] * 3 + [0.05] * 4, dtype=np.float32)
 #: Observation bounds of the wrench: forces (N), torques (N m).
 WRENCH_HIGH = np.array([200.0] * 3 + [20.0] * 3, dtype=np.float32)
 #: Normalisers of the ground-truth error: 1 cm of distance, 0.1 rad of angle.
@@ -55,6 +54,15 @@ EVAL_SEED_START = common.EVALUATION_SEED_START
 #: The env's own step limit by default: the sim's episode limit (``sim.max_episode_s`` = 30 s)
 #: at its control rate (``sim.control_rate_hz`` = 2 Hz), configs/sim.toml.
 MAX_STEPS = 60
+
+
+def action_high(config_toml: str) -> np.ndarray:
+    """Per-component action bounds (7,) of a simulator config (TOML text, as
+    ``us_py.Env.config_toml``): 3 x translation (m), 4 x quaternion change (see the module)."""
+    controller = common.tomllib.loads(config_toml)["controller"]
+    dp = float(controller["max_translation_m"])
+    d_o = 2.0 * np.sin(float(controller["max_rotation_rad"]) / 4.0)
+    return np.array([dp] * 3 + [d_o] * 4, dtype=np.float32)
 
 
 class KidneyScanEnv(gym.Env):
@@ -109,7 +117,9 @@ class KidneyScanEnv(gym.Env):
                 "wrench": spaces.Box(-WRENCH_HIGH, WRENCH_HIGH, dtype=np.float32),
             }
         )
-        self.action_space = spaces.Box(-ACTION_HIGH, ACTION_HIGH, dtype=np.float32)
+        #: The action bounds of this env's controller (``action_high``).
+        self.action_high = action_high(self.sim.config_toml)
+        self.action_space = spaces.Box(-self.action_high, self.action_high, dtype=np.float32)
         self._raw: dict[str, Any] | None = None
         self._steps = 0
         self._held = 0
@@ -159,7 +169,7 @@ class KidneyScanEnv(gym.Env):
         a = np.asarray(action, dtype=np.float64).reshape(-1)
         if a.shape != (7,) or not np.isfinite(a).all():
             raise ValueError(f"action: expected 7 finite numbers, got {np.asarray(action)!r}")
-        a = np.clip(a, -ACTION_HIGH, ACTION_HIGH)
+        a = np.clip(a, -self.action_high, self.action_high)
         self._raw, info = self.sim.step(a)
         self._steps += 1
         acceptable = bool(info["acceptable"])

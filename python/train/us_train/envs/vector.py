@@ -20,11 +20,11 @@ from gymnasium.vector.utils import batch_space
 
 from us_train.envs.kidney_scan import (
     ACCEPT_BONUS,
-    ACTION_HIGH,
     ANGLE_SCALE_RAD,
     DISTANCE_SCALE_M,
     EVAL_SEED_START,
     WRENCH_HIGH,
+    action_high,
 )
 
 
@@ -61,7 +61,11 @@ class KidneyScanVecEnv(gym.vector.VectorEnv):
                 "wrench": gym.spaces.Box(-WRENCH_HIGH, WRENCH_HIGH, dtype=np.float32),
             }
         )
-        self.single_action_space = gym.spaces.Box(-ACTION_HIGH, ACTION_HIGH, dtype=np.float32)
+        #: The action bounds of the envs' controller (``action_high``).
+        self.action_high = action_high(self.sim.config_toml)
+        self.single_action_space = gym.spaces.Box(
+            -self.action_high, self.action_high, dtype=np.float32
+        )
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
         self._rng = np.random.default_rng()
@@ -114,7 +118,7 @@ class KidneyScanVecEnv(gym.vector.VectorEnv):
         a = np.asarray(actions, np.float64).reshape(self.num_envs, 7)
         if not np.isfinite(a).all():
             raise ValueError("actions: expected finite numbers, got NaN or infinity")
-        a = np.clip(a, -ACTION_HIGH, ACTION_HIGH)
+        a = np.clip(a, -self.action_high, self.action_high)
         a[~self._active] = 0.0
         raw, info = self.sim.step(a)
         self._steps += 1
