@@ -56,6 +56,16 @@ EVAL_SEED_START = common.EVALUATION_SEED_START
 MAX_STEPS = 60
 
 
+def pose_error(gt: dict[str, Any]) -> np.ndarray | float:
+    """The ground-truth reward's error e of ``ground_truth()`` (one env: a float; a batch: an
+    array): one unit per ``DISTANCE_SCALE_M`` of distance and per ``ANGLE_SCALE_RAD`` of angle."""
+    e = (
+        np.asarray(gt["distance_m"], np.float64) / DISTANCE_SCALE_M
+        + np.asarray(gt["angle_rad"], np.float64) / ANGLE_SCALE_RAD
+    )
+    return float(e) if e.ndim == 0 else e
+
+
 def action_high(config_toml: str) -> np.ndarray:
     """Per-component action bounds (7,) of a simulator config (TOML text, as
     ``us_py.Env.config_toml``): 3 x translation (m), 4 x quaternion change (see the module)."""
@@ -135,10 +145,6 @@ class KidneyScanEnv(gym.Env):
             "wrench": np.clip(np.asarray(raw["wrench"], np.float32), -WRENCH_HIGH, WRENCH_HIGH),
         }
 
-    @staticmethod
-    def _err(gt: dict[str, Any]) -> float:
-        return float(gt["distance_m"]) / DISTANCE_SCALE_M + float(gt["angle_rad"]) / ANGLE_SCALE_RAD
-
     def _quality_of(self, raw: dict[str, Any]) -> float:
         from us_train.rollout import quality_of
 
@@ -155,7 +161,7 @@ class KidneyScanEnv(gym.Env):
         self._steps = 0
         self._held = 0
         gt = self.sim.ground_truth()
-        self._error = self._err(gt)
+        self._error = pose_error(gt)
         info = {"phantom_seed": phantom, "start_seed": start, **gt}
         if self._quality is not None:
             self._q = self._quality_of(self._raw)
@@ -174,7 +180,7 @@ class KidneyScanEnv(gym.Env):
         self._steps += 1
         acceptable = bool(info["acceptable"])
         self._held = self._held + 1 if acceptable else 0
-        err = self._err(info)
+        err = pose_error(info)
         info = dict(info)
         if self._quality is not None:
             q = self._quality_of(self._raw)

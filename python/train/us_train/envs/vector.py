@@ -20,11 +20,10 @@ from gymnasium.vector.utils import batch_space
 
 from us_train.envs.kidney_scan import (
     ACCEPT_BONUS,
-    ANGLE_SCALE_RAD,
-    DISTANCE_SCALE_M,
     EVAL_SEED_START,
     WRENCH_HIGH,
     action_high,
+    pose_error,
 )
 
 
@@ -102,10 +101,7 @@ class KidneyScanVecEnv(gym.vector.VectorEnv):
         self._held[:] = 0
         self._steps = 0
         gt = self.sim.ground_truth()
-        self._error = (
-            np.asarray(gt["distance_m"], np.float64) / DISTANCE_SCALE_M
-            + np.asarray(gt["angle_rad"], np.float64) / ANGLE_SCALE_RAD
-        )
+        self._error = pose_error(gt)
         return self._observe(raw), {"phantom_seed": phantoms, "start_seed": starts}
 
     def step(self, actions):
@@ -123,10 +119,7 @@ class KidneyScanVecEnv(gym.vector.VectorEnv):
         raw, info = self.sim.step(a)
         self._steps += 1
         acceptable = np.asarray(info["acceptable"], bool)
-        err = (
-            np.asarray(info["distance_m"], np.float64) / DISTANCE_SCALE_M
-            + np.asarray(info["angle_rad"], np.float64) / ANGLE_SCALE_RAD
-        )
+        err = pose_error(info)
         reward = np.where(self._active, self._error - err + ACCEPT_BONUS * acceptable, 0.0)
         self._error = err
         self._held = np.where(acceptable & self._active, self._held + 1, 0)
