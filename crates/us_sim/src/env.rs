@@ -190,12 +190,26 @@ pub struct EnvSnapshot {
     controller: ControllerState,
     control_rate_hz: f64,
     contact: ContactSnapshot,
+    episode: EpisodeState,
+}
+
+/// What an episode changes in the env besides the controller and the contact: the one value
+/// that a snapshot copies (the robot, phantom, renderer and config stay as they are).
+#[derive(Clone, Debug)]
+struct EpisodeState {
+    /// Servo ticks since the episode began.
     tick: u64,
+    /// The last measured contact force, probe frame, N.
     force_in_probe: Vector3<f64>,
+    /// Probe pose (base) at the last sample.
     last_sample_pose: Isometry3<f64>,
+    /// The last rendered B-mode frame.
     image: Vec<u8>,
+    /// Ground-truth errors at the last sample.
     errors: Errors,
+    /// Whether the last sample was an acceptable standard plane.
     acceptable: bool,
+    /// What the controller did with the last action.
     last_outcome: ActionOutcome,
 }
 
@@ -211,13 +225,7 @@ pub struct Env {
     ft_in_probe: UnitQuaternion<f64>,
     render_images: bool,
     ticks_per_sample: u64,
-    tick: u64,
-    force_in_probe: Vector3<f64>,
-    last_sample_pose: Isometry3<f64>,
-    image: Vec<u8>,
-    errors: Errors,
-    acceptable: bool,
-    last_outcome: ActionOutcome,
+    episode: EpisodeState,
     has_episode: bool,
 }
 
@@ -289,16 +297,18 @@ impl Env {
             phantom,
             render_images: true,
             ticks_per_sample: (cfg.sim.servo_rate_hz / cfg.sim.sample_rate_hz).round() as u64,
-            tick: 0,
-            force_in_probe: Vector3::zeros(),
-            last_sample_pose: pose,
-            image: vec![0; IMAGE_PIXELS],
-            errors,
-            acceptable: false,
-            last_outcome: ActionOutcome {
-                executed: Action::default(),
-                status: us_core::controller::ActionStatus::Accepted,
-                force_setpoint_n: cfg.controller.force_setpoint_n,
+            episode: EpisodeState {
+                tick: 0,
+                force_in_probe: Vector3::zeros(),
+                last_sample_pose: pose,
+                image: vec![0; IMAGE_PIXELS],
+                errors,
+                acceptable: false,
+                last_outcome: ActionOutcome {
+                    executed: Action::default(),
+                    status: us_core::controller::ActionStatus::Accepted,
+                    force_setpoint_n: cfg.controller.force_setpoint_n,
+                },
             },
             has_episode: false,
         })
@@ -372,11 +382,11 @@ impl Env {
         for _ in 0..SETTLE_TICKS {
             self.contact.step(&world, dt);
         }
-        self.force_in_probe = self.ft_in_probe * self.contact.tared_force();
-        self.tick = 0;
-        self.last_sample_pose = pose;
+        self.episode.force_in_probe = self.ft_in_probe * self.contact.tared_force();
+        self.episode.tick = 0;
+        self.episode.last_sample_pose = pose;
         self.has_episode = true;
-        self.last_outcome = ActionOutcome {
+        self.episode.last_outcome = ActionOutcome {
             executed: Action::default(),
             status: us_core::controller::ActionStatus::Accepted,
             force_setpoint_n: self.controller.force_setpoint_n(),
@@ -463,7 +473,9 @@ impl Env {
         mut on_sample: impl FnMut(&SampleRecord, &[u8]),
     ) -> Result<StepResult, EnvError> {
         let render = self.render_at(RenderAt::EverySample);
-        self.step_inner(action, render, |env, record| on_sample(record, &env.image))
+        self.step_inner(action, render, |env, record| {
+            on_sample(record, &env.episode.image)
+        })
     }
 
     /// [`Env::step`] that renders nothing itself: at every sample tick
@@ -546,41 +558,43 @@ impl Env {
             return Err(EnvError::NotReset);
         }
         let outcome = self.controller.set_action(action, &self.robot);
-        self.last_outcome = outcome;
+        self.episode.last_outcome = outcome;
         let dt = 1.0 / self.cfg.sim.servo_rate_hz;
         let n = self.controller.ticks_per_action();
-        let end_tick = self.tick + u64::from(n);
+        let end_tick = self.episode.tick + u64::from(n);
         let mut samples = Vec::new();
         let mut max_normal: f64 = 0.0;
         let mut max_axial: f64 = 0.0;
         for _ in 0..n {
-            let q = self.controller.servo(&self.force_in_probe, &self.robot);
+            let q = self
+                .controller
+                .servo(&self.episode.force_in_probe, &self.robot);
             let pose = self.robot.probe_in_base(&q);
             let state = self.contact.step(&base_to_world(&pose), dt);
             // The controller reads the tared sensor (zeroed in air at reset), as a real
             // force loop does: a bias of either sign cannot hide force from the limit.
-            self.force_in_probe = self.ft_in_probe * self.contact.tared_force();
+            self.episode.force_in_probe = self.ft_in_probe * self.contact.tared_force();
             max_normal = max_normal.max(state.normal_force_n);
             max_axial = max_axial.max(axial_force_n(&state.true_wrench, &self.ft_in_probe));
-            self.tick += 1;
-            if self.tick % self.ticks_per_sample == 0 {
+            self.episode.tick += 1;
+            if self.episode.tick % self.ticks_per_sample == 0 {
                 let rendered = match render {
                     RenderAt::EverySample => true,
-                    RenderAt::LastSample => self.tick + self.ticks_per_sample > end_tick,
+                    RenderAt::LastSample => self.episode.tick + self.ticks_per_sample > end_tick,
                     RenderAt::Never => false,
                 };
                 self.measure(&pose, rendered)?;
                 let record = self.sample_record(&q, &pose, &state, outcome.executed);
                 on_sample(self, &record);
                 samples.push(record);
-                self.last_sample_pose = pose;
+                self.episode.last_sample_pose = pose;
             }
         }
         Ok(StepResult {
             observation: self.observation(),
             samples,
-            errors: self.errors,
-            acceptable: self.acceptable,
+            errors: self.episode.errors,
+            acceptable: self.episode.acceptable,
             outcome,
             counters: *self.controller.counters(),
             contact: *self.contact.last_state(),
@@ -599,11 +613,11 @@ impl Env {
     fn measure(&mut self, pose: &Isometry3<f64>, render: bool) -> Result<(), EnvError> {
         let t = self.time_s();
         let world = base_to_world(pose);
-        self.errors = self.ground_truth.errors(&self.phantom, &world, t);
+        self.episode.errors = self.ground_truth.errors(&self.phantom, &world, t);
         let c = self.contact.last_state();
         let contact_ok =
             c.contact_fraction >= CONTACT_OK_FRACTION && c.normal_force_n >= CONTACT_OK_FORCE_N;
-        self.acceptable = is_acceptable(&self.errors, contact_ok);
+        self.episode.acceptable = is_acceptable(&self.episode.errors, contact_ok);
         if render {
             let coupling = *c;
             self.renderer.render(
@@ -611,7 +625,7 @@ impl Env {
                 &world,
                 t,
                 coupling.coupling(),
-                &mut self.image,
+                &mut self.episode.image,
             )?;
         }
         Ok(())
@@ -625,8 +639,8 @@ impl Env {
         commanded: Action,
     ) -> SampleRecord {
         let o = quat::to_wxyz(&pose.rotation);
-        let o_prev = quat::to_wxyz(&self.last_sample_pose.rotation);
-        let dp = pose.translation.vector - self.last_sample_pose.translation.vector;
+        let o_prev = quat::to_wxyz(&self.episode.last_sample_pose.rotation);
+        let dp = pose.translation.vector - self.episode.last_sample_pose.translation.vector;
         SampleRecord {
             time_ns: self.time_ns(),
             joints: *q,
@@ -640,8 +654,8 @@ impl Env {
                 d_o: quat::delta(o_prev, o),
             },
             commanded,
-            errors: self.errors,
-            acceptable: self.acceptable,
+            errors: self.episode.errors,
+            acceptable: self.episode.acceptable,
         }
     }
 
@@ -650,7 +664,7 @@ impl Env {
         let pose = self.probe_in_base();
         Observation {
             time_ns: self.time_ns(),
-            image: self.image.clone(),
+            image: self.episode.image.clone(),
             orientation: quat::to_wxyz(&pose.rotation),
             wrench: self.contact.last_state().measured_wrench.to_array(),
             position: [pose.translation.x, pose.translation.y, pose.translation.z],
@@ -660,12 +674,12 @@ impl Env {
     /// Sim time since reset, ns.
     pub fn time_ns(&self) -> u64 {
         // Exact for servo rates that divide 1e9 ns (500 Hz: 2 ms per tick).
-        (self.tick as f64 * 1e9 / self.cfg.sim.servo_rate_hz).round() as u64
+        (self.episode.tick as f64 * 1e9 / self.cfg.sim.servo_rate_hz).round() as u64
     }
 
     /// Sim time since reset, s.
     pub fn time_s(&self) -> f64 {
-        self.tick as f64 / self.cfg.sim.servo_rate_hz
+        self.episode.tick as f64 / self.cfg.sim.servo_rate_hz
     }
 
     /// Joint positions, rad.
@@ -732,12 +746,12 @@ impl Env {
 
     /// Ground-truth errors of the current pose.
     pub fn errors(&self) -> Errors {
-        self.errors
+        self.episode.errors
     }
 
     /// Ground-truth label of the current pose.
     pub fn acceptable(&self) -> bool {
-        self.acceptable
+        self.episode.acceptable
     }
 
     /// The last contact state.
@@ -752,8 +766,8 @@ impl Env {
 
     /// The last rendered image (row-major `IMAGE_SIZE` x `IMAGE_SIZE`).
     pub fn image(&self) -> &[u8] {
-        debug_assert_eq!(self.image.len(), IMAGE_SIZE * IMAGE_SIZE);
-        &self.image
+        debug_assert_eq!(self.episode.image.len(), IMAGE_SIZE * IMAGE_SIZE);
+        &self.episode.image
     }
 
     /// Everything needed to continue this episode bit-identically.
@@ -764,13 +778,7 @@ impl Env {
             controller: self.controller.state(),
             control_rate_hz: self.controller.control_rate_hz(),
             contact: self.contact.snapshot(),
-            tick: self.tick,
-            force_in_probe: self.force_in_probe,
-            last_sample_pose: self.last_sample_pose,
-            image: self.image.clone(),
-            errors: self.errors,
-            acceptable: self.acceptable,
-            last_outcome: self.last_outcome,
+            episode: self.episode.clone(),
         }
     }
 
@@ -806,13 +814,7 @@ impl Env {
         self.controller.set_control_rate_hz(snap.control_rate_hz)?;
         self.controller.restore(&snap.controller);
         self.contact.restore(&snap.contact)?;
-        self.tick = snap.tick;
-        self.force_in_probe = snap.force_in_probe;
-        self.last_sample_pose = snap.last_sample_pose;
-        self.image.clone_from(&snap.image);
-        self.errors = snap.errors;
-        self.acceptable = snap.acceptable;
-        self.last_outcome = snap.last_outcome;
+        self.episode.clone_from(&snap.episode);
         self.has_episode = true;
         Ok(())
     }
