@@ -1,4 +1,4 @@
-"""A log written by the Rust side (us_log, via `us-runtime log-selftest`) read with the
+"""A log written by the Rust side (us_log, via `us-testkit log-selftest`) read with the
 official Python `mcap` package: schemas, JSON messages, protobuf images, metadata, header.
 
 `/us/image` is protobuf with Foxglove's official `foxglove.RawImage` schema: the schema
@@ -19,7 +19,7 @@ from mcap.reader import make_reader
 
 ROOT = Path(__file__).resolve().parents[2]
 TARGET = Path(os.environ.get("CARGO_TARGET_DIR", ROOT / "target"))
-BINARY = TARGET / "debug" / "us-runtime"
+BINARY = TARGET / "debug" / "us-testkit"
 
 EPISODES, SAMPLES = 2, 5
 

@@ -29,12 +29,6 @@ pub enum Command {
     /// Robot model: forward and inverse kinematics.
     #[command(subcommand)]
     Robot(commands::robot::RobotCommand),
-    /// Print a checksum line per received image (IPC tests and debugging).
-    #[command(hide = true)]
-    IpcEcho(crate::ipc::cli::EchoArgs),
-    /// Publish synthetic images of known content (IPC tests and debugging).
-    #[command(hide = true)]
-    IpcPublish(crate::ipc::cli::PublishArgs),
     /// Summarise an MCAP recording: episodes, channels, force, labels, damage
     /// (exit 0 complete, 2 partially recovered, 1 unreadable).
     Inspect(commands::inspect::InspectArgs),
@@ -44,9 +38,6 @@ pub enum Command {
     Render(commands::render::RenderArgs),
     /// Run one node of a session (sim, policy, controller, logger) as its own process.
     Node(commands::node::NodeArgs),
-    /// Write a synthetic recording of known content (log tests).
-    #[command(hide = true)]
-    LogSelftest(commands::log_selftest::LogSelftestArgs),
 }
 
 /// Parses the command line, runs it, and maps errors to a message and exit code 1.
@@ -70,12 +61,9 @@ pub fn main() -> ExitCode {
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Some(Command::Robot(cmd)) => commands::robot::run(cmd, cli.config.as_deref()),
-        Some(Command::IpcEcho(args)) => crate::ipc::cli::echo(&args),
-        Some(Command::IpcPublish(args)) => crate::ipc::cli::publish(&args),
         Some(Command::Inspect(args)) => commands::inspect::run(&args),
         Some(Command::Record(args)) => commands::record::run(&args, cli.config.as_deref()),
         Some(Command::Render(args)) => commands::render::run(&args, cli.config.as_deref()),
-        Some(Command::LogSelftest(args)) => commands::log_selftest::run(&args),
         Some(Command::Node(args)) => commands::node::run(&args, cli.config.as_deref()),
         None => commands::session::run(cli.config.as_deref(), cli.summary.as_deref()),
     }

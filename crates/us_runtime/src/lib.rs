@@ -6,3 +6,4 @@ pub mod commands;
 pub mod ipc;
 pub mod log;
 pub mod nodes;
+pub mod testkit;

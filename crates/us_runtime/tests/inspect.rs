@@ -6,10 +6,10 @@ use std::path::Path;
 use serde_json::Value;
 
 mod common;
-use common::{scratch, us_runtime};
+use common::{scratch, us_runtime, us_testkit};
 
 fn write_log(path: &Path, episodes: u32, samples: u32) {
-    let out = us_runtime(&[
+    let out = us_testkit(&[
         "log-selftest",
         "--out",
         path.to_str().unwrap(),

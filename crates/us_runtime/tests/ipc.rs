@@ -48,7 +48,7 @@ impl Drop for TestDomain {
     }
 }
 
-/// A child `us-runtime` whose stdout JSON lines arrive on a channel; killed on drop.
+/// A child `us-testkit` whose stdout JSON lines arrive on a channel; killed on drop.
 struct Proc {
     child: Child,
     lines: Receiver<Value>,
@@ -56,7 +56,7 @@ struct Proc {
 
 impl Proc {
     fn spawn(cfg: &IpcConfig, sub: &str, extra: &[&str]) -> Self {
-        let mut cmd = Command::new(env!("CARGO_BIN_EXE_us-runtime"));
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_us-testkit"));
         cmd.arg(sub).args(["--prefix", &cfg.prefix]);
         if let Some(d) = &cfg.domain {
             cmd.args(["--domain", d]);
@@ -66,7 +66,7 @@ impl Proc {
             .stdout(Stdio::piped())
             .stderr(Stdio::inherit())
             .spawn()
-            .expect("spawn us-runtime");
+            .expect("spawn us-testkit");
         let stdout = child.stdout.take().unwrap();
         let (tx, lines) = mpsc::channel();
         std::thread::spawn(move || {
@@ -509,14 +509,20 @@ fn sensor_topics_carry_their_values_and_late_subscribers_get_the_latest() {
 }
 
 #[test]
-fn ipc_subcommands_are_hidden_and_reject_bad_input_clearly() {
-    let bin = env!("CARGO_BIN_EXE_us-runtime");
-    let help = Command::new(bin).arg("--help").output().unwrap();
+fn ipc_tools_live_outside_the_product_binary_and_reject_bad_input_clearly() {
+    let product = env!("CARGO_BIN_EXE_us-runtime");
+    let help = Command::new(product).arg("--help").output().unwrap();
     let help = String::from_utf8_lossy(&help.stdout);
     assert!(
         !help.contains("ipc-echo") && !help.contains("ipc-publish"),
         "{help}"
     );
+    let out = Command::new(product)
+        .args(["ipc-echo", "--prefix", "us/x"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success(), "us-runtime still has ipc-echo");
+    let bin = env!("CARGO_BIN_EXE_us-testkit");
 
     let domain_guard = TestDomain::new("badargs");
     let cfg = domain_guard.cfg.clone();

@@ -23,7 +23,7 @@ fn sigkilled_writer_leaves_a_log_readable_up_to_its_last_chunk() {
     let dir = scratch();
     let path = dir.path().join("killed.mcap");
     let (episodes, samples) = (2u32, 40u32);
-    let child = Command::new(env!("CARGO_BIN_EXE_us-runtime"))
+    let child = Command::new(env!("CARGO_BIN_EXE_us-testkit"))
         .args(["log-selftest", "--out"])
         .arg(&path)
         .args([
@@ -36,7 +36,7 @@ fn sigkilled_writer_leaves_a_log_readable_up_to_its_last_chunk() {
         .args(["--chunk-size", "200000", "--hang"])
         .stdout(Stdio::piped())
         .spawn()
-        .expect("us-runtime starts");
+        .expect("us-testkit starts");
     let mut child = KillOnDrop(child);
     let mut line = String::new();
     BufReader::new(child.0.stdout.take().unwrap())
@@ -109,7 +109,7 @@ fn writer_killed_while_writing_leaves_an_exact_prefix() {
         with_quality: true,
         speckle: false,
     };
-    let child = Command::new(env!("CARGO_BIN_EXE_us-runtime"))
+    let child = Command::new(env!("CARGO_BIN_EXE_us-testkit"))
         .args(["log-selftest", "--out"])
         .arg(&path)
         .args([
@@ -123,7 +123,7 @@ fn writer_killed_while_writing_leaves_an_exact_prefix() {
         .args(["--sample-delay-ms", "1", "--hang"])
         .stdout(Stdio::piped())
         .spawn()
-        .expect("us-runtime starts");
+        .expect("us-testkit starts");
     let mut child = KillOnDrop(child);
     let mut line = String::new();
     BufReader::new(child.0.stdout.take().unwrap())

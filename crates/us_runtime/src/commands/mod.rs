@@ -1,7 +1,6 @@
 //! One module per `us-runtime` subcommand.
 
 pub mod inspect;
-pub mod log_selftest;
 pub mod node;
 pub mod record;
 pub mod render;

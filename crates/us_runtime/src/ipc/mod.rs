@@ -31,7 +31,6 @@
 //! and is not meant to be shared between threads: open one [`IpcNode`] per
 //! thread and keep its ports there.
 
-pub mod cli;
 pub mod messages;
 
 use core::time::Duration;

@@ -13,6 +13,14 @@ pub fn us_runtime(args: &[&str]) -> Output {
         .expect("us-runtime runs")
 }
 
+/// Runs the built `us-testkit` binary (the test tools) with `args` to completion.
+pub fn us_testkit(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_us-testkit"))
+        .args(args)
+        .output()
+        .expect("us-testkit runs")
+}
+
 /// The JSON object a successful run printed on stdout (panics with its stderr otherwise).
 pub fn json_stdout(out: &Output) -> Value {
     assert!(

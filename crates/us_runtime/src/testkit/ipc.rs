@@ -1,6 +1,6 @@
-//! Hidden `us-runtime ipc-echo` / `ipc-publish` subcommands: a subscriber and a
-//! publisher of the image topic in their own process, for cross-process tests
-//! and for checking a live session by hand. Both print JSON lines on stdout.
+//! `us-testkit ipc-echo` / `ipc-publish`: a subscriber and a publisher of the image topic in
+//! their own process, for cross-process tests and for checking a live session by hand. Both
+//! print JSON lines on stdout.
 
 use core::time::Duration;
 use std::time::Instant;
@@ -9,7 +9,7 @@ use anyhow::{bail, Context};
 use clap::Args;
 use serde_json::json;
 
-use super::{checksum, synthetic_image, IpcConfig, IpcNode};
+use crate::ipc::{checksum, synthetic_image, IpcConfig, IpcNode};
 
 /// Sim-time step between synthetic frames: the reference 10 Hz sample rate.
 const SYNTHETIC_FRAME_NS: u64 = 100_000_000;

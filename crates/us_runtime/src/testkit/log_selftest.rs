@@ -1,4 +1,4 @@
-//! `us-runtime log-selftest` (hidden): writes a synthetic recording whose
+//! `us-testkit log-selftest`: writes a synthetic recording whose
 //! every value is known in closed form (`us_log::synthetic`), for the crash
 //! test (`--hang`: stop before finishing and wait to be killed) and for the
 //! Python test that reads it with the official `mcap` package.
