@@ -1,6 +1,7 @@
 """Our demonstrations in LeRobot's own tools (issue #17 item 1): `us-train export-dataset
 --format lerobot` on a small recording by the real simulator, loaded by `lerobot`'s
-`LeRobotDataset` and trained on by its `lerobot-train` script.
+`LeRobotDataset`, trained on by its `lerobot-train` script (ACT and Diffusion Policy), and the
+trained peers run in our evaluation.
 
 `lerobot` pins its own torch, so these tests run in its venv (`make test-lerobot`); in the
 main venv they are skipped."""
@@ -78,51 +79,64 @@ def test_lerobot_loads_the_demonstrations_as_they_were_recorded(exported):
     assert "probe.position" not in inputs and "label.acceptable" not in inputs
 
 
-@pytest.fixture(scope="module")
-def act_run(exported, tmp_path_factory):
-    """A small ACT trained from scratch by `lerobot-train` (no pretrained backbone can be
-    downloaded here): (its output directory, its log)."""
+#: Small peers trained from scratch (no pretrained backbone can be downloaded here): the
+#: arguments `lerobot-train` gets for each policy type beyond the common ones.
+PEERS = {
+    "act": [
+        "--policy.dim_model=64", "--policy.dim_feedforward=128", "--policy.n_heads=2",
+        "--policy.n_encoder_layers=1", "--policy.n_decoder_layers=1", "--policy.chunk_size=5",
+        "--policy.n_action_steps=5", "--policy.use_vae=false",
+    ],
+    "diffusion": [
+        "--policy.down_dims=[32,64]", "--policy.horizon=8", "--policy.n_action_steps=1",
+        "--policy.crop_shape=[192,192]", "--policy.num_inference_steps=4",
+        "--policy.use_group_norm=true",
+    ],
+}  # fmt: skip
+
+
+@pytest.fixture(scope="module", params=sorted(PEERS))
+def peer_run(request, exported, tmp_path_factory):
+    """A small peer of each type trained by `lerobot-train`: (type, output directory, log)."""
     _, root = exported
-    out = tmp_path_factory.mktemp("act") / "run"
+    out = tmp_path_factory.mktemp(request.param) / "run"
     cmd = [
         str(Path(sys.executable).with_name("lerobot-train")),
         "--dataset.repo_id=us/kidney-scan", f"--dataset.root={root}",
-        "--policy.type=act", "--policy.device=cpu", "--policy.push_to_hub=false",
-        "--policy.pretrained_backbone_weights=null", "--policy.dim_model=64",
-        "--policy.dim_feedforward=128", "--policy.n_heads=2", "--policy.n_encoder_layers=1",
-        "--policy.n_decoder_layers=1", "--policy.chunk_size=5", "--policy.n_action_steps=5",
-        "--policy.use_vae=false", "--steps=2", "--batch_size=2", "--num_workers=0",
-        "--log_freq=1", "--save_freq=2", "--eval_freq=0", "--wandb.enable=false",
-        f"--output_dir={out}",
+        f"--policy.type={request.param}", "--policy.device=cpu", "--policy.push_to_hub=false",
+        "--policy.pretrained_backbone_weights=null", *PEERS[request.param],
+        "--steps=2", "--batch_size=2", "--num_workers=0", "--log_freq=1", "--save_freq=2",
+        "--eval_freq=0", "--wandb.enable=false", f"--output_dir={out}",
     ]  # fmt: skip
     res = subprocess.run(cmd, env=OFFLINE, capture_output=True, text=True, check=False)
     assert res.returncode == 0, (res.stdout + res.stderr)[-3000:]
-    return out, res.stdout + res.stderr
+    return request.param, out, res.stdout + res.stderr
 
 
-def test_lerobot_train_runs_act_on_the_dataset(act_run):
-    out, log = act_run
+def test_lerobot_train_runs_on_the_dataset(peer_run):
+    _, out, log = peer_run
     assert "step:2" in log and "loss:" in log
     assert (out / "checkpoints" / "last" / "pretrained_model" / "model.safetensors").is_file()
 
 
-def test_a_lerobot_policy_scans_in_our_evaluation(act_run, tmp_path):
+def test_a_lerobot_policy_scans_in_our_evaluation(peer_run, tmp_path):
     # The peer runs through `us-train eval` on held-out scans, like our own policies.
     from us_train import common
     from us_train.policies.deng import DengConfig, DengPolicy
     from us_train.policies.lerobot_peer import is_checkpoint
     from us_train.train import eval as evaluation
 
-    ckpt = act_run[0] / "checkpoints" / "last" / "pretrained_model"
+    kind, out, _ = peer_run
+    ckpt = out / "checkpoints" / "last" / "pretrained_model"
     assert is_checkpoint(ckpt) and not is_checkpoint(tmp_path)
     common.save_model(tmp_path / "q", DengPolicy(DengConfig.tiny()), {"kind": "test"})
     res = evaluation.run(
         evaluation.EvalConfig(
-            policies={"act": str(ckpt)}, quality_checkpoint=str(tmp_path / "q"), scans=2,
+            policies={kind: str(ckpt)}, quality_checkpoint=str(tmp_path / "q"), scans=2,
             max_steps=3, num_envs=2, video_scans=0, device="cpu", out=str(tmp_path / "eval"),
         )
     )  # fmt: skip
-    eps = res["policies"]["act"]["episodes"]
+    eps = res["policies"][kind]["episodes"]
     assert len(eps) == 2 and all(e["steps"] == 3 for e in eps)
     actions = np.asarray([e["action_trace"] for e in eps])
     assert actions.shape == (2, 3, 7) and np.isfinite(actions).all()

@@ -88,6 +88,8 @@ class DengConfig:
     #: position lies in the probe frame (the oracle's quantity over ``ORACLE_SCALE_M``), and its
     #: MSE times this weight joins the action loss, so the features must localise the plane.
     #: 0 = off. The exported graph leaves the head out: what runs reads the image as before.
+    #: The target is each phantom's plane at rest (``us_train.data.oracle``), as for the oracle:
+    #: train it on breath-held demonstrations. The training loss reported includes the term.
     offset_loss_weight: float = 0.0
 
     def __post_init__(self) -> None:
