@@ -3,22 +3,23 @@
 # evaluated on its 200 held-out scans (phantoms 1000-1199, breathing off) beside the
 # reference's behaviour cloning and post-optimization:
 #   - ACT (lerobot 0.4.4) from scratch (no pretrained backbone can be downloaded), through our
-#     LeRobot export; a CPU-sized ACT (dim 256, 4 encoder layers, chunk 10, replanned every
-#     control step), STEPS optimizer steps of batch 8;
+#     LeRobot export at 64 x 64 (our network average-pools the 224 x 224 frame to 56 x 56
+#     before its convolutions); a CPU-sized ACT (dim 256, 4 encoder layers, chunk 10,
+#     replanned every control step), STEPS optimizer steps of batch 16;
 #   - textbook DAgger with the ground-truth sonographer as expert, our network, as many expert
 #     queries as the demo's post-optimization (3 rounds x 6 scans x 60 steps = 1,080).
 # Results: see the README's peer table. Needs `make demo` and `make lerobot`.
 set -euo pipefail
-D=runs/demo/default; E=${OUT:-runs/peers}; STEPS=${STEPS:-1000}
+D=runs/demo/default; E=${OUT:-runs/peers}; STEPS=${STEPS:-3000}
 LR=.venv-lerobot/bin; export HF_HUB_OFFLINE=1 HF_DATASETS_OFFLINE=1
 mkdir -p "$E"
-[ -d "$E/lerobot-n300" ] || $LR/us-train export-dataset "$D/logs/demos-seed0-n300.mcap" --out "$E/lerobot-n300"
+[ -d "$E/lerobot-n300-64" ] || $LR/us-train export-dataset "$D/logs/demos-seed0-n300.mcap" --out "$E/lerobot-n300-64" --image-size 64
 if [ ! -f "$E/act/checkpoints/last/pretrained_model/model.safetensors" ]; then
-  /usr/bin/time -v -o "$E/act_time.txt" $LR/lerobot-train --dataset.repo_id=us/kidney-scan --dataset.root="$E/lerobot-n300" \
+  /usr/bin/time -v -o "$E/act_time.txt" $LR/lerobot-train --dataset.repo_id=us/kidney-scan --dataset.root="$E/lerobot-n300-64" \
     --policy.type=act --policy.device=cpu --policy.push_to_hub=false --policy.pretrained_backbone_weights=null \
     --policy.dim_model=256 --policy.dim_feedforward=1024 --policy.n_heads=8 --policy.chunk_size=10 \
     --policy.n_action_steps=1 --policy.optimizer_lr=1e-4 --policy.optimizer_lr_backbone=1e-4 \
-    --steps="$STEPS" --batch_size=8 --num_workers=1 --log_freq=50 --save_freq="$STEPS" --eval_freq=0 \
+    --steps="$STEPS" --batch_size=16 --num_workers=1 --log_freq=50 --save_freq="$STEPS" --eval_freq=0 \
     --wandb.enable=false --seed=0 --output_dir="$E/act" > "$E/act_train.log" 2>&1
 fi
 echo "{\"teacher\": \"sonographer\", \"rounds\": 3, \"scans_per_round\": 6, \"beta\": 0.5, \"epochs_per_round\": 2,

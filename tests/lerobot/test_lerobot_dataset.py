@@ -27,17 +27,44 @@ SHORT_SCANS = "[sim]\nmax_episode_s = 5.0\n"
 OFFLINE = {**os.environ, "HF_HUB_OFFLINE": "1", "HF_DATASETS_OFFLINE": "1"}
 
 
-@pytest.fixture(scope="module")
-def exported(tmp_path_factory):
-    d = tmp_path_factory.mktemp("lerobot")
-    log = us_py.record_demos(str(d / "demos.mcap"), 3, SHORT_SCANS, 0)
-    root = d / "dataset"
-    out = subprocess.run(
-        [sys.executable, "-m", "us_train.cli", "export-dataset", log, "--out", str(root)],
-        env=OFFLINE, capture_output=True, text=True, check=False,
-    )  # fmt: skip
+def export_cli(log: str, root: Path, *extra: str) -> None:
+    """``us-train export-dataset LOG --out ROOT [extra]`` as a user runs it."""
+    cmd = [sys.executable, "-m", "us_train.cli", "export-dataset", log, "--out", str(root)]
+    out = subprocess.run([*cmd, *extra], env=OFFLINE, capture_output=True, text=True, check=False)
     assert out.returncode == 0, out.stderr[-2000:]
-    return load_episodes(log), root
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory):
+    d = tmp_path_factory.mktemp("lerobot")
+    return us_py.record_demos(str(d / "demos.mcap"), 3, SHORT_SCANS, 0)
+
+
+@pytest.fixture(scope="module")
+def exported(recording):
+    root = Path(recording).parent / "dataset"
+    export_cli(recording, root)
+    return load_episodes(recording), root
+
+
+@pytest.fixture(scope="module")
+def exported_small(recording):
+    """The same demonstrations with 64 x 64 frames, what the peers train on here."""
+    root = Path(recording).parent / "dataset64"
+    export_cli(recording, root, "--image-size", "64")
+    return load_episodes(recording), root
+
+
+def test_a_resized_export_holds_the_area_averaged_frames(exported_small):
+    import cv2
+
+    episodes, root = exported_small
+    ds = lerobot_dataset.LeRobotDataset("us/kidney-scan", root=root)
+    assert tuple(ds.meta.features[export.IMAGE_KEY]["shape"]) == (64, 64, 3)
+    img = ds[3][export.IMAGE_KEY].numpy()
+    want = cv2.resize(episodes[0]["images"][3], (64, 64), interpolation=cv2.INTER_AREA)
+    assert img.shape == (3, 64, 64)
+    np.testing.assert_array_equal(np.rint(img[1] * 255).astype(np.uint8), want)
 
 
 def test_lerobot_loads_the_demonstrations_as_they_were_recorded(exported):
@@ -89,16 +116,17 @@ PEERS = {
     ],
     "diffusion": [
         "--policy.down_dims=[32,64]", "--policy.horizon=8", "--policy.n_action_steps=1",
-        "--policy.crop_shape=[192,192]", "--policy.num_inference_steps=4",
+        "--policy.crop_shape=[56,56]", "--policy.num_inference_steps=4",
         "--policy.use_group_norm=true",
     ],
 }  # fmt: skip
 
 
 @pytest.fixture(scope="module", params=sorted(PEERS))
-def peer_run(request, exported, tmp_path_factory):
-    """A small peer of each type trained by `lerobot-train`: (type, output directory, log)."""
-    _, root = exported
+def peer_run(request, exported_small, tmp_path_factory):
+    """A small peer of each type trained by `lerobot-train` on 64 x 64 frames: (type, output
+    directory, log)."""
+    _, root = exported_small
     out = tmp_path_factory.mktemp(request.param) / "run"
     cmd = [
         str(Path(sys.executable).with_name("lerobot-train")),
@@ -140,7 +168,8 @@ def test_a_lerobot_policy_scans_in_our_evaluation(peer_run, tmp_path):
     assert len(eps) == 2 and all(e["steps"] == 3 for e in eps)
     actions = np.asarray([e["action_trace"] for e in eps])
     assert actions.shape == (2, 3, 7) and np.isfinite(actions).all()
-    # Two scans, two images: the peer reads what it is shown.
+    # Two scans, two images: the peer reads what it is shown (224 x 224 frames resized to the
+    # 64 x 64 it was trained on).
     assert np.abs(actions[0, 0] - actions[1, 0]).max() > 0
 
 
@@ -152,5 +181,9 @@ def test_export_refuses_what_lerobot_cannot_hold(tmp_path):
             [{"time_ns": np.arange(3) * 100_000_000}, {"time_ns": np.arange(3) * 50_000_000}]
         )
     (tmp_path / "taken").mkdir()
+    with pytest.raises(ValueError, match="image_size"):
+        export.write_lerobot(
+            [{"images": np.zeros((1, 224, 224), np.uint8)}], tmp_path / "n", image_size=4
+        )
     with pytest.raises(FileExistsError, match="taken"):
         export.write_lerobot([{"images": np.zeros((1, 224, 224), np.uint8)}], tmp_path / "taken")

@@ -4,8 +4,10 @@ statistics and its training script (``lerobot-train``) take them as they take an
 
 What each frame holds (one demonstration sample at the log's sample rate):
 
-- ``observation.images.ultrasound``: the B-mode frame, 224 x 224, the grey level copied into
-  three channels (LeRobot's image statistics and vision backbones are per RGB channel);
+- ``observation.images.ultrasound``: the B-mode frame, 224 x 224 (or resized, area-averaged,
+  to ``image_size``: a vision backbone trained from scratch on a CPU can afford 64 x 64, and
+  our own network average-pools to 56 x 56 before its convolutions), the grey level copied
+  into three channels (LeRobot's image statistics and vision backbones are per RGB channel);
 - ``observation.state``: the reference's state without the image, orientation ``[w,x,y,z]``
   (probe in ``base``) then the wrench ``[fx,fy,fz,tx,ty,tz]`` (N, N m, probe frame);
 - ``action``: the demonstrated ``(dP, dO)`` over one sample interval (``base``, m; quaternion
@@ -75,9 +77,19 @@ def sample_rate_hz(episodes: Sequence[dict]) -> int:
     return rates.pop()
 
 
-def frames(ep: dict) -> list[dict[str, Any]]:
-    """One episode as LeRobot frames (``add_frame``'s dicts)."""
+def resized(image: np.ndarray, size: int) -> np.ndarray:
+    """A grey frame (H, W) uint8 at ``size`` x ``size``, area-averaged (as is where it fits)."""
+    if image.shape == (size, size):
+        return image
+    import cv2
+
+    return cv2.resize(image, (size, size), interpolation=cv2.INTER_AREA)
+
+
+def frames(ep: dict, image_size: int | None = None) -> list[dict[str, Any]]:
+    """One episode as LeRobot frames (``add_frame``'s dicts), images at ``image_size``."""
     images = np.asarray(ep["images"], np.uint8)
+    size = image_size or images.shape[-1]
     state = np.concatenate(
         [np.asarray(ep["orientation"], np.float32), np.asarray(ep["wrench"], np.float32)], axis=1
     )
@@ -85,7 +97,7 @@ def frames(ep: dict) -> list[dict[str, Any]]:
     for k in range(len(images)):
         out.append(
             {
-                IMAGE_KEY: np.repeat(images[k][:, :, None], 3, axis=2),
+                IMAGE_KEY: np.repeat(resized(images[k], size)[:, :, None], 3, axis=2),
                 "observation.state": state[k],
                 "action": np.asarray(ep["action"][k], np.float32),
                 "probe.position": np.asarray(ep["position"][k], np.float32),
@@ -101,9 +113,10 @@ def write_lerobot(
     root: str | Path,
     repo_id: str = "us/kidney-scan",
     video: bool = False,
+    image_size: int | None = None,
 ) -> Path:
     """Writes ``episodes`` (``load_episodes``' dicts) as a LeRobot dataset at ``root`` (which
-    must not exist yet); returns ``root``."""
+    must not exist yet), frames resized to ``image_size`` (None: as recorded); returns ``root``."""
     try:
         from lerobot.datasets.lerobot_dataset import LeRobotDataset
     except ImportError as e:
@@ -117,7 +130,9 @@ def write_lerobot(
     root = Path(root)
     if root.exists():
         raise FileExistsError(f"{root} exists: expected a new directory for the LeRobot dataset")
-    size = int(np.asarray(episodes[0]["images"]).shape[-1])
+    if image_size is not None and not 8 <= image_size <= 1024:
+        raise ValueError(f"image_size = {image_size}: expected 8..1024 pixels (or None)")
+    size = image_size or int(np.asarray(episodes[0]["images"]).shape[-1])
     ds = LeRobotDataset.create(
         repo_id=repo_id,
         fps=sample_rate_hz(episodes),
@@ -130,7 +145,7 @@ def write_lerobot(
     from tqdm import tqdm
 
     for ep in tqdm(episodes, desc="lerobot export", mininterval=1.0):
-        for frame in frames(ep):
+        for frame in frames(ep, size):
             ds.add_frame(frame)
         ds.save_episode()
     ds.finalize()
@@ -152,9 +167,13 @@ def main(argv: list[str] | None = None) -> Path:
         "--video", action="store_true",
         help="frames as AV1 video (lossy) instead of PNG images (lossless, the default)",
     )  # fmt: skip
+    p.add_argument(
+        "--image-size", type=int, default=None,
+        help="resize frames to this many pixels square (area-averaged; default: as recorded)",
+    )  # fmt: skip
     a = p.parse_args(argv)
     from us_train.data import load_episodes
 
-    root = write_lerobot(load_episodes(a.data), a.out, a.repo_id, a.video)
+    root = write_lerobot(load_episodes(a.data), a.out, a.repo_id, a.video, a.image_size)
     print(root)
     return root

@@ -3,10 +3,10 @@ checkpoint written by ``lerobot-train`` on our LeRobot export (``us_train.data.l
 in ``us-train eval`` on the same held-out scans as ours, through its own pre- and
 post-processors (normalisation with the dataset's statistics).
 
-It sees what the export gave it: the frame (grey in three channels, [0, 1]) and
-``observation.state`` = orientation + wrench. One ``select_action`` per control step; a
-chunking policy (ACT) executes its queued actions one per step, as LeRobot's own evaluation
-does. Needs the ``lerobot`` venv (``make lerobot``).
+It sees what the export gave it: the frame (grey in three channels, [0, 1], resized as the
+export resized it) and ``observation.state`` = orientation + wrench. One ``select_action`` per
+control step; a chunking policy (ACT) executes its queued actions one per step, as LeRobot's
+own evaluation does. Needs the ``lerobot`` venv (``make lerobot``).
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from us_train.data.lerobot import IMAGE_KEY, TASK
+from us_train.data.lerobot import IMAGE_KEY, TASK, resized
 
 
 def is_checkpoint(path: str | Path) -> bool:
@@ -70,6 +70,9 @@ class LeRobotRunner:
 
     def __init__(self, loaded: LeRobotPolicy):
         self.loaded = loaded
+        # The frame size the policy was trained on (the export may have resized the frames).
+        feature = loaded.policy.config.input_features[IMAGE_KEY]
+        self.image_size = int(feature.shape[-1])
         #: No memory inputs to record (DAgger and post-optimization read this).
         self.last_inputs = None
         self.reset()
@@ -85,6 +88,7 @@ class LeRobotRunner:
         from us_train.rollout import as_frames
 
         img, single = as_frames(obs["image"])
+        img = np.stack([resized(f, self.image_size) for f in img])
         frames = torch.from_numpy(np.ascontiguousarray(img)).to(torch.float32) / 255.0
         state = np.concatenate(
             [np.atleast_2d(obs["orientation"]), np.atleast_2d(obs["wrench"])], axis=1
