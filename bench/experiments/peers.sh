@@ -10,7 +10,7 @@
 #     queries as the demo's post-optimization (3 rounds x 6 scans x 60 steps = 1,080).
 # Results: see the README's peer table. Needs `make demo` and `make lerobot`.
 set -euo pipefail
-D=runs/demo/default; E=${OUT:-runs/peers}; STEPS=${STEPS:-3000}
+D=runs/demo/default; E=${OUT:-runs/peers}; STEPS=${STEPS:-1500}
 LR=.venv-lerobot/bin; export HF_HUB_OFFLINE=1 HF_DATASETS_OFFLINE=1
 mkdir -p "$E"
 [ -d "$E/lerobot-n300-64" ] || $LR/us-train export-dataset "$D/logs/demos-seed0-n300.mcap" --out "$E/lerobot-n300-64" --image-size 64
@@ -25,10 +25,11 @@ fi
 echo "{\"teacher\": \"sonographer\", \"rounds\": 3, \"scans_per_round\": 6, \"beta\": 0.5, \"epochs_per_round\": 2,
  \"lr\": 0.0003, \"seed\": 0, \"device\": \"cpu\", \"policy_checkpoint\": \"$D/bc/best\",
  \"demos\": [\"$D/logs/demos-seed0-n300.mcap\"], \"sim_config\": \"configs/demo/sim.toml\", \"out\": \"$E/dagger_matched\"}" > "$E/dagger_matched.json"
-[ -f "$E/dagger_matched/results.json" ] || .venv/bin/us-train dagger --config "$E/dagger_matched.json"
+[ -f "$E/dagger_matched/results.json" ] || /usr/bin/time -v -o "$E/dagger_matched_time.txt" .venv/bin/us-train dagger --config "$E/dagger_matched.json"
 echo "{\"scans\": 200, \"phantom_seed_start\": 1000, \"start_seed\": 20210, \"max_steps\": 60, \"num_envs\": 16,
  \"video_scans\": 0, \"device\": \"cpu\", \"quality_checkpoint\": \"$D/quality/best\", \"sim_config\": \"configs/demo/sim.toml\",
  \"policies\": {\"pre-trained\": \"$D/bc/best\", \"optimized\": \"$D/post_opt/final\",
  \"dagger (1,080 queries)\": \"$E/dagger_matched/final\", \"act\": \"$E/act/checkpoints/last/pretrained_model\"},
  \"out\": \"$E/eval\"}" > "$E/eval.json"
 [ -f "$E/eval/eval.json" ] || $LR/us-train eval --config "$E/eval.json"
+.venv/bin/python bench/experiments/peers_table.py "$E/eval/eval.json" "$D/timings.json" "$E/act_time.txt" docs/figures/peers.json

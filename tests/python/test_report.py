@@ -338,3 +338,43 @@ def test_report_shows_the_experiment_rows_labelled_as_such(tmp_path):
     assert row in md
     assert "100 demonstrations 33.0 % [27-40], 300 demonstrations 51.5 % [45-58]" in md
     assert "Not available" in report.to_markdown(report.experiments_section(tmp_path, tmp_path))
+
+
+def test_report_shows_the_peer_table_from_the_peer_script(tmp_path):
+    """Issue #17: bench/experiments/peers_table.py turns the peers' evaluation into the table the
+    report shows (labelled as an experiment), with each row's training time and paired test."""
+    import subprocess
+    import sys
+
+    q = [0.1, 0.5, 0.9]
+    eps = [_episode(1000 + i, True, False, 0.001, q) for i in range(4)]
+    worse = [_episode(1000 + i, i == 0, False, 0.001 if i == 0 else 0.02, q) for i in range(4)]
+    ev = {
+        "config": {"phantom_seed_start": 1000, "start_seed": 20210},
+        "policies": {
+            "pre-trained": {"summary": _summary(eps), "episodes": eps},
+            "act": {"summary": _summary(worse), "episodes": worse},
+        },
+        "pairs": {
+            "pre-trained vs act": {"mcnemar": {"a_only": 3, "b_only": 0, "p": 0.25}},
+        },
+    }
+    _write(tmp_path / "peers" / "eval" / "eval.json", ev)
+    _write(tmp_path / "timings.json", {"stages": {"bc": 374.4, "post_opt": 369.0}})
+    elapsed = "\tElapsed (wall clock) time (h:mm:ss or m:ss): 1:02:03.5\n"
+    (tmp_path / "act_time.txt").write_text(elapsed)
+    figs = tmp_path / "figures"
+    figs.mkdir()
+    script = ROOT / "bench" / "experiments" / "peers_table.py"
+    args = [tmp_path / "peers" / "eval" / "eval.json", tmp_path / "timings.json",
+            tmp_path / "act_time.txt", figs / "peers.json"]  # fmt: skip
+    subprocess.run([sys.executable, str(script), *map(str, args)], check=True)
+    table = json.loads((figs / "peers.json").read_text())
+    act = next(r for r in table["rows"] if r["policy"] == "act")
+    assert act["train_wall_s"] == pytest.approx(3723.5)
+    assert act["vs_pre_trained"]["a_only"] == 3
+    md = report.to_markdown(report.peers_section(figs))
+    assert "(experiment script)" in md
+    assert "| pre-trained | 4 | 100.0 % [51-100] |" in md and "| 374 | — |" in md
+    assert "| act | 4 | 25.0 % [5-70] |" in md and "| 3724 | 3 / 0, p = 0.25 |" in md
+    assert "Not available" in report.to_markdown(report.peers_section(tmp_path / "none"))

@@ -41,7 +41,7 @@ POLICY_LABEL = {
 #: Files of the report directory this generator writes (and removes before writing).
 OWNED_PREFIXES = ("bc_", "confidence_", "optimized_", "success_", "experiment_", "breathing_")
 #: Committed results of the experiment scripts (bench/experiments) the report shows, labelled
-#: as such: the learning curve and the oracle row (issue #13, items 4 and 6).
+#: as such: the learning curve and the oracle row (issue #13, items 4 and 6), the peers (#17).
 FIGURES = Path(__file__).resolve().parents[3] / "docs" / "figures"
 #: Frames in an image strip.
 STRIP_FRAMES = 8
@@ -827,6 +827,42 @@ def experiments_section(out: Path, figures: Path = FIGURES) -> list[Block]:
     return blocks
 
 
+def peers_section(figures: Path = FIGURES) -> list[Block]:
+    """The peer benchmark (issue #17): LeRobot's ACT and textbook DAgger beside the reference's
+    rows on the same held-out scans, measured by ``bench/experiments/peers.sh``."""
+    blocks: list[Block] = [Heading(2, "Peers on the same benchmark (experiment script)")]
+    peers = _read_json(figures / "peers.json")
+    if peers is None:
+        return blocks + [Para(f"Not available: no peer results in {figures}.")]
+    rows = []
+    for r in peers["rows"]:
+        mc = r.get("vs_pre_trained")
+        test = "—" if mc is None else f"{mc['a_only']} / {mc['b_only']}, p = {mc['p']:.2g}"
+        train = r.get("train_wall_s")
+        rows.append(
+            [r["policy"], str(r["scans"]), ci(r), pct(r.get("overshoot_rate")),
+             num(r.get("median_final_distance_m"), ".1f", 1e3),
+             num(r.get("median_final_angle_rad"), ".1f", 180 / np.pi),
+             "—" if train is None else f"{train:.0f}", test]
+        )  # fmt: skip
+    header = ["policy", "scans", "success [95 % CI]", "overshoot", "median final distance (mm)",
+              "median final angle (deg)", "training wall time (s)",
+              "McNemar vs pre-trained (it only / other only)"]  # fmt: skip
+    blocks.append(Table(header, rows))
+    blocks.append(
+        Para(
+            f"All on the same held-out scans (phantoms from {peers.get('phantom_seed_start')}, "
+            f"start seed {peers.get('start_seed')}: this report's breathing-off scans), trained "
+            "on the same 300 demonstrations, by `" + peers["source"] + "` (not by this run). "
+            "ACT is LeRobot's, trained from scratch by `lerobot-train` on our LeRobot export at "
+            "64 x 64 (no pretrained backbone can be downloaded here); the DAgger row is "
+            "textbook DAgger with the ground-truth sonographer as expert, our network, as many "
+            "expert queries as the post-optimization. Wall times are on this 2-core CPU."
+        )
+    )
+    return blocks
+
+
 def _tracking_figure(evals: dict[str, dict[str, Any] | None], out: Path) -> list[Block]:
     """The distance from the moving plane over time through the breaths, both protocols."""
     from us_train import plots
@@ -964,6 +1000,7 @@ def build(run: Path, out: Path, timings: dict[str, Any] | None = None) -> list[B
     blocks += comparison_section(evals)
     blocks += breathing_section(evals, out)
     blocks += experiments_section(out)
+    blocks += peers_section()
     blocks += start_distance_section(run, out, evals)
     blocks += confidence_section(run, out, list(shown))
     blocks += strips_section(run, out, shown)
