@@ -5,7 +5,8 @@
 #   - ACT (lerobot 0.4.4) from scratch (no pretrained backbone can be downloaded), through our
 #     LeRobot export at 64 x 64 (our network average-pools the 224 x 224 frame to 56 x 56
 #     before its convolutions); a CPU-sized ACT (dim 256, 4 encoder layers, chunk 10,
-#     replanned every control step), STEPS optimizer steps of batch 16;
+#     replanned every control step), STEPS optimizer steps of batch 16 (a checkpoint every 100:
+#     the run can be stopped at a wall-clock budget and its last checkpoint evaluated);
 #   - textbook DAgger with the ground-truth sonographer as expert, our network, as many expert
 #     queries as the demo's post-optimization (3 rounds x 6 scans x 60 steps = 1,080).
 # Results: see the README's peer table. Needs `make demo` and `make lerobot`.
@@ -19,8 +20,9 @@ if [ ! -f "$E/act/checkpoints/last/pretrained_model/model.safetensors" ]; then
     --policy.type=act --policy.device=cpu --policy.push_to_hub=false --policy.pretrained_backbone_weights=null \
     --policy.dim_model=256 --policy.dim_feedforward=1024 --policy.n_heads=8 --policy.chunk_size=10 \
     --policy.n_action_steps=1 --policy.optimizer_lr=1e-4 --policy.optimizer_lr_backbone=1e-4 \
-    --steps="$STEPS" --batch_size=16 --num_workers=1 --log_freq=50 --save_freq="$STEPS" --eval_freq=0 \
-    --wandb.enable=false --seed=0 --output_dir="$E/act" > "$E/act_train.log" 2>&1
+    --steps="$STEPS" --batch_size=16 --num_workers=1 --log_freq=25 --save_freq=100 --eval_freq=0 \
+    --wandb.enable=false --seed=0 --output_dir="$E/act" > "$E/act_train.log" 2>&1 ||
+    [ -f "$E/act/checkpoints/last/pretrained_model/model.safetensors" ]  # stopped at a budget
 fi
 echo "{\"teacher\": \"sonographer\", \"rounds\": 3, \"scans_per_round\": 6, \"beta\": 0.5, \"epochs_per_round\": 2,
  \"lr\": 0.0003, \"seed\": 0, \"device\": \"cpu\", \"policy_checkpoint\": \"$D/bc/best\",
