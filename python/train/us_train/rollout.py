@@ -118,12 +118,49 @@ class PolicyRunner:
         return a[0] if as_frames(obs["image"])[1] else a
 
 
+#: The file that makes a directory an ensemble of policies (``load_policy``).
+ENSEMBLE_FILE = "ensemble.json"
+
+
+class EnsembleRunner:
+    """Runs several policies side by side on the same observations, each with its own memory,
+    and executes the mean of their raw actions (an ensemble's variance is lower than each
+    member's)."""
+
+    def __init__(self, members: list[Any]):
+        if not members:
+            raise ValueError("an ensemble needs at least one member")
+        self.members = [make_runner(m) for m in members]
+        #: No single history to record (DAgger and post-optimization read this).
+        self.last_inputs = None
+
+    def reset(self) -> None:
+        """Forgets every member's history (a new scan starts)."""
+        for m in self.members:
+            m.reset()
+
+    def act(self, obs: dict[str, Any], truth: dict[str, Any] | None = None) -> np.ndarray:
+        """The mean of the members' raw actions."""
+        return np.mean([np.asarray(m.act(obs, truth=truth)) for m in self.members], axis=0)
+
+
 def load_policy(path: str, device: torch.device | str = "cpu") -> Any:
-    """A policy checkpoint: ours (``common.load_model``) or a LeRobot peer's
-    (``us_train.policies.lerobot_peer``, a ``lerobot-train`` ``pretrained_model`` directory)."""
+    """A policy checkpoint: ours (``common.load_model``), a LeRobot peer's
+    (``us_train.policies.lerobot_peer``, a ``lerobot-train`` ``pretrained_model`` directory), or
+    an ensemble (a directory whose ``ensemble.json`` lists member checkpoints: ``{"members":
+    [PATH, ...]}``, paths relative to the repository root or absolute)."""
+    import json
+    from pathlib import Path
+
     from us_train import common
     from us_train.policies import lerobot_peer
 
+    spec = Path(path) / ENSEMBLE_FILE
+    if spec.is_file():
+        members = json.loads(spec.read_text()).get("members")
+        if not isinstance(members, list) or not members:
+            raise ValueError(f'{spec}: expected {{"members": [CHECKPOINT, ...]}}, not empty')
+        return [load_policy(str(m), device) for m in members]
     if lerobot_peer.is_checkpoint(path):
         return lerobot_peer.load(path, device)
     return common.load_model(path, device)
@@ -133,6 +170,8 @@ def make_runner(policy: Any) -> Any:
     """The closed-loop runner of a policy ``load_policy`` gave (``reset``, ``act``)."""
     from us_train.policies import lerobot_peer
 
+    if isinstance(policy, list):
+        return EnsembleRunner(policy)
     if isinstance(policy, lerobot_peer.LeRobotPolicy):
         return lerobot_peer.LeRobotRunner(policy)
     return PolicyRunner(policy)

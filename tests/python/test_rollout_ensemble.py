@@ -1,0 +1,44 @@
+"""An ensemble of policies (a directory with ``ensemble.json``) in the closed loop: each member
+keeps its own memory, the executed action is the mean of theirs."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+import us_py
+from conftest import SHORT_SCANS
+from us_train import common
+from us_train.policies.deng import DengConfig, DengPolicy
+from us_train.rollout import PolicyRunner, load_policy, make_runner
+
+
+def test_an_ensemble_executes_the_mean_of_its_members(tmp_path):
+    members = []
+    for seed, lag in ((0, 0), (1, 2)):  # a single frame and a memory, side by side
+        torch.manual_seed(seed)
+        model = DengPolicy(DengConfig(**{**DengConfig.tiny().to_dict(), "history_lag": lag}))
+        common.save_model(tmp_path / f"m{seed}", model, {"kind": "test"})
+        members.append(str(tmp_path / f"m{seed}"))
+    (tmp_path / "ens").mkdir()
+    (tmp_path / "ens" / "ensemble.json").write_text(json.dumps({"members": members}))
+    ensemble = make_runner(load_policy(str(tmp_path / "ens")))
+    alone = [PolicyRunner(common.load_model(m)) for m in members]
+    sim = us_py.VecEnv(2, config_toml=SHORT_SCANS)
+    obs = sim.reset([1000, 1001], [3, 4])
+    for _ in range(4):
+        a = ensemble.act(obs)
+        each = [r.act(obs) for r in alone]
+        np.testing.assert_allclose(a, np.mean(each, axis=0), rtol=1e-12, atol=0)
+        assert np.abs(each[0] - each[1]).max() > 0  # two different members
+        obs, _ = sim.step(a)
+    ensemble.reset()
+    assert all(m.state is None for m in ensemble.members)
+
+
+def test_an_ensemble_without_members_is_refused(tmp_path):
+    (tmp_path / "ensemble.json").write_text(json.dumps({"members": []}))
+    with pytest.raises(ValueError, match="members"):
+        load_policy(str(tmp_path))
