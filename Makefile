@@ -77,9 +77,13 @@ fuzz:
 	PROPTEST_CASES=20000 cargo test -p us_core --test fuzz_inputs -- --nocapture
 	PROPTEST_CASES=2000 cargo test -p us_sim --test force_limit
 
-## demo: the main job, end to end (record -> train -> evaluate -> report/index.md); SCALE=default|paper
+## demo: the main job, end to end (record -> train -> evaluate -> report/index.md); SCALE=default|paper;
+## PEERS=1 adds the peer benchmark (LeRobot's ACT, textbook DAgger; bench/experiments/peers.sh)
 demo: setup
 	$(PY) -m us_train.demo --scale $(SCALE)
+	if [ "$(PEERS)" = 1 ]; then \
+	  $(MAKE) lerobot && DEMO_RUN=runs/demo/$(SCALE) bench/experiments/peers.sh && \
+	  $(PY) -m us_train.report --run runs/demo/$(SCALE) --out report; fi
 
 clean:
 	cargo clean
