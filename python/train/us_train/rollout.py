@@ -1,7 +1,10 @@
-"""Running a trained network on ``us_py`` observations (one state at a time, CPU or GPU)."""
+"""Running trained policies (ours, LeRobot peers, ensembles) on ``us_py`` observations (one
+state at a time, CPU or GPU)."""
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -148,10 +151,7 @@ def load_policy(path: str, device: torch.device | str = "cpu") -> Any:
     """A policy checkpoint: ours (``common.load_model``), a LeRobot peer's
     (``us_train.policies.lerobot_peer``, a ``lerobot-train`` ``pretrained_model`` directory), or
     an ensemble (a directory whose ``ensemble.json`` lists member checkpoints: ``{"members":
-    [PATH, ...]}``, paths relative to the repository root or absolute)."""
-    import json
-    from pathlib import Path
-
+    [PATH, ...]}``, paths absolute or relative to the working directory)."""
     from us_train import common
     from us_train.policies import lerobot_peer
 
