@@ -11,7 +11,7 @@
 #     queries as the demo's post-optimization (3 rounds x 6 scans x 60 steps = 1,080).
 # Results: see the README's peer table. Needs `make demo` and `make lerobot`.
 set -euo pipefail
-D=runs/demo/default; E=${OUT:-runs/peers}; STEPS=${STEPS:-1500}
+D=${DEMO_RUN:-runs/demo/default}; E=${OUT:-runs/peers}; STEPS=${STEPS:-1500}
 LR=.venv-lerobot/bin; export HF_HUB_OFFLINE=1 HF_DATASETS_OFFLINE=1
 mkdir -p "$E"
 [ -d "$E/lerobot-n300-64" ] || $LR/us-train export-dataset "$D/logs/demos-seed0-n300.mcap" --out "$E/lerobot-n300-64" --image-size 64
