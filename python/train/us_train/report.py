@@ -847,7 +847,7 @@ def peers_section(figures: Path = FIGURES) -> list[Block]:
         )  # fmt: skip
     header = ["policy", "scans", "success [95 % CI]", "overshoot", "median final distance (mm)",
               "median final angle (deg)", "training wall time (s)",
-              "McNemar vs pre-trained (it only / other only)"]  # fmt: skip
+              "McNemar vs pre-trained (pre-trained only / it only)"]  # fmt: skip
     blocks.append(Table(header, rows))
     blocks.append(
         Para(
