@@ -32,15 +32,16 @@ py-bindings: venv
 ## lerobot: a second venv, .venv-lerobot, with `lerobot` (it pins its own torch) and us_train +
 ## us_py, for `us-train export-dataset --format lerobot` and LeRobot's own tools (optional)
 LEROBOT_VENV := .venv-lerobot
+# The bindings every time, as py-bindings does for .venv (cargo rebuilds only what changed).
 lerobot: $(LEROBOT_VENV)/.installed
+	VIRTUAL_ENV=$(CURDIR)/$(LEROBOT_VENV) PATH=$(CURDIR)/$(LEROBOT_VENV)/bin:$$PATH \
+	  $(VENV)/bin/maturin develop -q --manifest-path crates/us_py/Cargo.toml
 
-$(LEROBOT_VENV)/.installed: python/train/pyproject.toml venv
+$(LEROBOT_VENV)/.installed: python/train/pyproject.toml | venv
 	test -x $(LEROBOT_VENV)/bin/python || python3 -m venv $(LEROBOT_VENV)
 	$(LEROBOT_VENV)/bin/pip install -q --upgrade pip
 	$(LEROBOT_VENV)/bin/pip install -q "lerobot==0.4.4" "mcap>=1.2" "matplotlib>=3.8" "pytest>=8"
 	$(LEROBOT_VENV)/bin/pip install -q --no-deps -e python/train
-	VIRTUAL_ENV=$(CURDIR)/$(LEROBOT_VENV) PATH=$(CURDIR)/$(LEROBOT_VENV)/bin:$$PATH \
-	  $(VENV)/bin/maturin develop -q --manifest-path crates/us_py/Cargo.toml
 	touch $@
 
 ## test-lerobot: our dataset in LeRobot's loader and its training script (not part of `make test`)
