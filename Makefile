@@ -88,4 +88,4 @@ demo: setup
 
 clean:
 	cargo clean
-	rm -rf $(VENV)
+	rm -rf $(VENV) $(LEROBOT_VENV)
