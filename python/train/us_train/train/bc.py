@@ -5,16 +5,8 @@ Single process: ``us-train bc --config bc.toml``. Data-parallel:
 ``torchrun --nproc_per_node=2 -m us_train.bc --config bc.toml`` (DDP, gloo on CPU / NCCL on
 GPU, DistributedSampler; ``batch_size`` is the global batch, split evenly over the ranks).
 
-Measured notes (compact model, 8 s demos of the ideal sonographer, eval on phantoms 1000-1007
-at 2 Hz, 60 steps): 40 -> 120 demonstrations lowered the best validation MSE relative to the
-zero-action baseline from 0.39 to 0.35 (best epoch 8 -> 2) and gave 2/8 instead of 1/8
-successes (21 vs 20 mm mean final distance: within noise). Offline the policy's lateral
-direction is right on held-out demo states (cosine 0.96), yet in closed loop it drifts away
-(at 10 Hz over 25 s to 20-65 mm): compounding error on states the straight-line demos never
-visit, which post-optimization's relabelling of visited states addresses. Column-shift
-augmentation is off by default (``augment_lateral_shift_px``): it contradicts the lateral
-action label. Measured with 40 demos: without it 0/8 successes, 31 mm; with +-4 px 1/8, 20 mm;
-best validation MSE 0.339 vs 0.352: 8 scans (final distances 2-39 mm) cannot separate them.
+Column-shift augmentation is off by default (``augment_lateral_shift_px``): it contradicts the
+lateral action label. What early runs measured: docs/FINDINGS.md.
 """
 
 from __future__ import annotations

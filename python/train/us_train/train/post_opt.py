@@ -14,16 +14,7 @@ are aggregated over rounds, together with the original demonstrations, and the p
 retrained on them with MSE (reference: 200 epochs, lr 1e-3) and the same augmentation as
 behaviour cloning.
 
-Measured (80 demos, compact, 3 rounds x 6 scans x 60 steps, 2 epochs per round at 3e-4;
-10 held-out scans, phantoms 1000-1009, 60 steps at 2 Hz, breathing off): with ties labelled
-by the sonographer (DAgger far from the target) the optimized policy fell from the
-pre-trained 20-40 % success to 0-10 % in four runs; retraining on the demonstrations alone
-kept it (30 %), so those labels were the harm: at the policy's own states its direction
-agreed with the sonographer's with cosine 0.26 (0.93 on held-out demonstration states), and
-the 18 explored scans fit to 0.85 but did not carry to new phantoms. Skipping ties (about
-half of the states were labelled) gave 40 % success and 10 % overshoot against the
-pre-trained 20 % and 30 %: the reference's effect, labels only where q discriminates, i.e.
-near the target, teaching the policy to stop there.
+What early runs measured with each choice: docs/FINDINGS.md.
 
 Which action continues the scan (``execute``): ``policy`` (default) executes the policy's own
 action, as the reference lets the policy scan under supervision; this is what makes the
@@ -36,9 +27,7 @@ carry orientation corrections far outside the demonstrations' distribution (the 
 hold a settled orientation, so dO's normalisation std is small; measured ~55x the demos'
 normalised second moment in dox/doy). With the plain MSE they dominate retraining and the
 position skill degrades; the default down-weights dO 5x (success needs 5 mm but tolerates
-10 deg). Measured (120 demos, compact, 3 rounds x 8 scans x 40 steps, 2 epochs per round;
-16 held-out scans: phantoms 1000-1015, two start-seed streams, 60 steps at 2 Hz): pre-trained
-4/16 successes, mean final distance 25 mm; plain MSE 1/16, 23 mm; dO weight 0.2: 5/16, 17 mm.
+10 deg; measured: docs/FINDINGS.md).
 
 The quality network is a separate frozen copy (loaded from its own checkpoint), so
 retraining the policy's front network cannot move the reward.
