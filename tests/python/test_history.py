@@ -126,8 +126,12 @@ def test_the_graphs_motion_is_the_training_datas():
     np.testing.assert_allclose(got[:, 3:], want[:, 3:], atol=1e-6)
 
 
-@pytest.mark.parametrize("since_start", ["off", "translation"])
-def test_an_exported_memory_policy_steps_like_the_closed_loop(tmp_path, since_start):
+@pytest.mark.parametrize(
+    ("since_start", "execution_scale"), [("off", 1.0), ("translation", 1.0), ("off", 2.5)]
+)
+def test_an_exported_memory_policy_steps_like_the_closed_loop(
+    tmp_path, since_start, execution_scale
+):
     import onnxruntime as ort
     from us_train.train import export
 
@@ -137,6 +141,7 @@ def test_an_exported_memory_policy_steps_like_the_closed_loop(tmp_path, since_st
         "history_lag": 3,
         "history_motion": "full",
         "history_since_start": since_start,
+        "execution_scale": execution_scale,
     }
     model = DengPolicy(DengConfig(**cfg))
     model.set_stats(compute_stats([ep], 3))

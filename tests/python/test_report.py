@@ -227,6 +227,22 @@ def test_a_half_configured_memory_stage_is_refused(tmp_path):
         demo.load_scale(p)
 
 
+def test_demo_runs_a_range_of_stages_without_the_report(tmp_path, monkeypatch):
+    """``--from A --to B`` runs A..B in order, times them, and writes no report."""
+    cfg = demo.load_scale(ROOT / "configs" / "demo" / "default.toml")
+    cfg = {**cfg, "out": str(tmp_path / "run"), "report": str(tmp_path / "report")}
+    pipeline = demo.Pipeline(cfg, ROOT)
+    ran: list[str] = []
+    for stage in [*demo.STAGES, "report"]:
+        monkeypatch.setattr(pipeline, stage, lambda stage=stage: ran.append(stage))
+    pipeline.run("bc", "dagger")
+    assert ran == ["bc", "quality", "post_opt", "memory_bc", "dagger"]
+    timings = json.loads((tmp_path / "run" / "timings.json").read_text())
+    assert set(timings["stages"]) == set(ran) and "total_s" not in timings
+    with pytest.raises(SystemExit, match="--to bc comes before --from dagger"):
+        demo.main(["--from", "dagger", "--to", "bc"])
+
+
 def test_demo_config_errors_name_the_problem(tmp_path):
     """A missing table and an unknown key are errors that name them."""
     p = tmp_path / "bad.toml"

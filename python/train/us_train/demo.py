@@ -13,7 +13,7 @@ Each stage's table of ``configs/demo/<scale>.toml`` is written as the JSON ``--c
 stage (``OUT/configs/<stage>.json``), with the paths that chain the stages filled in here, so
 the report can give the exact command of every stage. Seeds are fixed in the scale config.
 
-``python -m us_train.demo [--scale default|paper] [--config FILE] [--from STAGE]``
+``python -m us_train.demo [--scale default|paper] [--config FILE] [--from STAGE] [--to STAGE]``
 """
 
 from __future__ import annotations
@@ -365,16 +365,22 @@ class Pipeline:
 
         report.generate(self.out, Path(self.cfg["report"]), timings=self.timings)
 
-    def run(self, start: str = "record") -> None:
-        """Runs the stages from ``start`` on, then the report."""
+    def run(self, start: str = "record", stop: str | None = None) -> None:
+        """Runs the stages from ``start`` on (to ``stop`` included, then no report; else to
+        the end, then the report)."""
         t0 = time.perf_counter()
         if start == "record":
             self.timings = {"stages": {}, "commands": {}}
             for old in (self.out / "logs").glob("*.log"):  # logs of an earlier run
                 old.unlink()
         todo = [] if start == "report" else STAGES[STAGES.index(start) :]
+        if stop is not None:
+            todo = todo[: todo.index(stop) + 1] if stop in todo else []
         for stage in todo:
             self.timed(stage, getattr(self, stage))
+        if stop is not None:  # a partial run: its stages' times, no report
+            self.save_timings()
+            return
         self.timings["total_s"] = round(  # every stage of the last full run, report excluded
             sum(v for k, v in self.timings["stages"].items() if k != "report"), 2
         )
@@ -391,12 +397,18 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--scale", default="default", help="configs/demo/<SCALE>.toml")
     p.add_argument("--config", help="a scale config file (overrides --scale)")
     p.add_argument("--from", dest="start", default="record", choices=[*STAGES, "report"])
+    p.add_argument("--to", dest="stop", choices=STAGES, help="last stage to run (no report)")
     a = p.parse_args(argv)
+    early = a.stop is not None and (
+        a.start == "report" or STAGES.index(a.stop) < STAGES.index(a.start)
+    )
+    if early:
+        raise SystemExit(f"demo: --to {a.stop} comes before --from {a.start}; expected later")
     root = Path.cwd()
     path = a.config or root / "configs" / "demo" / f"{a.scale}.toml"
     if not Path(path).exists():
         raise SystemExit(f"demo: no config {path}; expected configs/demo/{{default,paper}}.toml")
-    Pipeline(load_scale(path), root).run(a.start)
+    Pipeline(load_scale(path), root).run(a.start, a.stop)
 
 
 if __name__ == "__main__":

@@ -11,7 +11,7 @@ import numpy as np
 import torch
 
 from us_train.policies.deng import DengPolicy
-from us_train.policies.deng.modeling_deng import MemoryState, memory_step
+from us_train.policies.deng.modeling_deng import MemoryState, memory_step, scale_action
 
 
 def as_frames(image: Any) -> tuple[np.ndarray, bool]:
@@ -65,6 +65,18 @@ def quality_of(model: DengPolicy, obs: dict[str, Any]) -> float | np.ndarray:
     device = next(model.parameters()).device
     q = model.quality(*obs_tensors(obs, device)).squeeze(1).cpu().numpy().astype(np.float64)
     return float(q[0]) if as_frames(obs["image"])[1] else q
+
+
+def executed(model: DengPolicy, action: np.ndarray, inverse: bool = False) -> np.ndarray:
+    """A sample's action (a label: the sonographer's, the teacher's) as ``model`` executes its
+    own over one control period (``DengConfig.execution_scale`` samples' worth); ``inverse``:
+    an executed action back to the sample's, the form a label takes."""
+    k = float(model.config.execution_scale)
+    if k == 1.0:
+        return action
+    a = torch.as_tensor(np.atleast_2d(action), dtype=torch.float64)
+    out = scale_action(a, 1.0 / k if inverse else k).numpy()
+    return out.reshape(np.shape(action))
 
 
 class PolicyRunner:

@@ -41,7 +41,7 @@ from us_train.data import (
     save_episode_npz,
 )
 from us_train.data.oracle import planes_for
-from us_train.rollout import PolicyRunner
+from us_train.rollout import PolicyRunner, executed
 from us_train.train.bc import loss_weights, train_epochs
 from us_train.train.distributed import DistInfo
 
@@ -135,7 +135,8 @@ def rollout_batch(
             nu, nv = np.linalg.norm(u), np.linalg.norm(v)
             if nu > 0 and nv > 0:
                 agree.append(float(u @ v / (nu * nv)))
-        obs, info = sim.step(np.where(by_teacher[:, None], label, a_pol))
+        # The teacher's step runs at the policy's execution scale (a label is one sample's).
+        obs, info = sim.step(np.where(by_teacher[:, None], executed(policy, label), a_pol))
         if bool(np.all(info["done"])):
             break
     final = sim.ground_truth()

@@ -53,7 +53,7 @@ from us_train.data import (
     save_episode_npz,
 )
 from us_train.data.oracle import planes_for
-from us_train.rollout import PolicyRunner, quality_of
+from us_train.rollout import PolicyRunner, executed, quality_of
 from us_train.train.bc import loss_weights, train_epochs
 from us_train.train.distributed import DistInfo
 
@@ -164,14 +164,14 @@ def explore_episode(
             rec["motion"].append(runner.last_inputs[1][0])
             if runner.last_inputs[2] is not None:
                 rec["since_start"].append(runner.last_inputs[2][0])
-        a_h = np.asarray(env.sonographer_action(), dtype=np.float64)
+        a_h = np.asarray(env.sonographer_action(), dtype=np.float64)  # one sample's step
         q_s = quality_of(quality, obs)
         snap = env.snapshot()
         obs_a, info_a = env.step(a)
         q_a = quality_of(quality, obs_a)
         snap_a = env.snapshot()
         env.restore(snap)
-        obs_h, info_h = env.step(a_h)
+        obs_h, info_h = env.step(executed(policy, a_h))  # at the policy's execution scale
         q_h = quality_of(quality, obs_h)
         ra, rh = q_a - q_s, q_h - q_s
         tie = abs(ra - rh) <= tie_margin
@@ -180,7 +180,7 @@ def explore_episode(
             rec[k].append(np.asarray(obs[src]))
         rec["position"].append(np.asarray(obs["position"]))
         time_ns.append(int(obs["time_ns"]))
-        labels.append(a_h if human else a)
+        labels.append(a_h if human else executed(policy, a, inverse=True))
         acceptable.append(bool(gt["acceptable"]))
         human_won.append(human)
         ties.append(tie)

@@ -91,6 +91,13 @@ class DengConfig:
     #: The target is each phantom's plane at rest (``us_train.data.oracle``), as for the oracle:
     #: train it on breath-held demonstrations. The training loss reported includes the term.
     offset_loss_weight: float = 0.0
+    #: What one action covers when it runs: the network learns the hand's step over one
+    #: demonstration sample (10 Hz, ``sim.sample_rate_hz``) and the loop executes it over one
+    #: control period (2 Hz), so at 1 the policy moves at a fifth of the hand's speed. The raw
+    #: action is this many samples' worth: dP times it, dO's rotation angle times it (to second
+    #: order in the angle, ``scale_action``). Training is unaffected (the loss is on the
+    #: sample's action); the exported graph and every closed loop execute the scaled action.
+    execution_scale: float = 1.0
 
     def __post_init__(self) -> None:
         if self.norm not in ("batch", "none"):
@@ -139,6 +146,11 @@ class DengConfig:
             raise ValueError(
                 "DengConfig: oracle = true with offset_loss_weight > 0: the oracle reads the "
                 "offset the auxiliary head would predict; expected offset_loss_weight = 0"
+            )
+        if not 0.0 < self.execution_scale <= 10.0:
+            raise ValueError(
+                f"DengConfig.execution_scale = {self.execution_scale}: expected a number in "
+                "(0, 10] (samples of the hand's step one action covers; 1 = one sample)"
             )
         side = self.conv_output_size()
         if side < self.image_pool or side % self.image_pool != 0:

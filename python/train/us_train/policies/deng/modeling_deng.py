@@ -437,7 +437,7 @@ class DengPolicy(nn.Module):
         a_n = self.policy_normalized(
             image, orientation, wrench, prev_image, motion, oracle, since_start
         )
-        return self.denormalize_action(a_n, orientation)
+        return scale_action(self.denormalize_action(a_n, orientation), self.config.execution_scale)
 
     def quality_logit(
         self, image: torch.Tensor, orientation: torch.Tensor, wrench: torch.Tensor
@@ -470,6 +470,21 @@ class DengPolicy(nn.Module):
         if part not in counts:
             raise ValueError(f"unknown part {part!r}: expected one of {sorted(counts)}")
         return counts[part]
+
+
+def scale_action(action: torch.Tensor, scale: float) -> torch.Tensor:
+    """``action`` (N, 7) as ``scale`` actions' worth: dP times ``scale``, and dO = [w, v] as
+    [w, scale v] rescaled to dO's norm, whose rotation angle is ``scale`` times dO's to second
+    order in the angle (a step's rotation is about a degree); exactly undone by ``1 / scale``.
+    The identity at ``scale`` = 1 (so such a policy's graph is unchanged)."""
+    if scale == 1.0:
+        return action
+    d_o = action[:, 3:]
+    scaled = torch.cat([d_o[:, :1], d_o[:, 1:] * scale], dim=1)
+    # Plain ops (no ReduceL2) so the exported graph stays within what tract runs.
+    norm = (d_o * d_o).sum(1, keepdim=True).sqrt()
+    scaled = scaled * (norm / (scaled * scaled).sum(1, keepdim=True).sqrt().clamp_min(1e-12))
+    return torch.cat([action[:, :3] * scale, scaled], dim=1)
 
 
 def _quat_mul(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
