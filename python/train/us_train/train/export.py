@@ -315,7 +315,9 @@ def sidecar(
                 "name": out_name,
                 "shape": out_shape,
                 "dtype": "float32",
-                "meaning": "[dpx, dpy, dpz, dow, dox, doy, doz] per sample (m, quaternion units)"
+                "meaning": "[dpx, dpy, dpz, dow, dox, doy, doz] to execute over one control "
+                f"period, {model.config.execution_scale:g} demonstration sample(s) of the hand's "
+                "step (m, quaternion units)"
                 if kind == "policy"
                 else "probability that the state is an acceptable standard plane",
             },
