@@ -31,6 +31,7 @@ BENCHMARKS: list[tuple[str, list[str]]] = [
     ("contact", cargo_example("us_sim", "bench_contact")),
     ("env", cargo_example("us_sim", "bench_env")),
     ("log", cargo_example("us_log", "bench_log")),
+    ("record", cargo_example("us_record", "bench_record")),
     ("ipc", cargo_example("us_runtime", "bench_ipc")),
     # A correctness soak, not a speed figure: the dev profile (our crates at opt-level 3,
     # as `make test` builds them) spares a release build of the world.

@@ -1,22 +1,19 @@
-//! MCAP write throughput (zstd), `read_episodes` speed and the recording
-//! real-time factor.
+//! MCAP write throughput (zstd) and `read_episodes` speed on a synthetic recording.
 //!
-//! `cargo run --release -p us_log --example bench_log -- [--json] [--episodes N] [--samples N] [--demos N]`
+//! `cargo run --release -p us_log --example bench_log -- [--json] [--episodes N] [--samples N]`
 //!
-//! 1. writes a synthetic speckle recording of `--episodes` x `--samples`
-//!    224x224 samples (default 20 x 200) and times the writer alone (the
-//!    samples are built before the clock starts), then `read_episodes` on it;
-//! 2. records `--demos` simulated sonographer demonstrations (default 20,
-//!    `us_log::record::record_demos`, what `us-runtime record` runs): the
-//!    real-time factor is sim seconds recorded per wall second; then times
-//!    `read_episodes` on that real recording.
+//! Writes a synthetic speckle recording of `--episodes` x `--samples` 224x224
+//! samples (default 20 x 200) and times the writer alone (the samples are
+//! built before the clock starts), then `read_episodes` on it. The recording
+//! real-time factor and `read_episodes` on a real (simulated) recording are
+//! `us_record`'s `bench_record` example: this crate never runs the simulator.
 //!
 //! Without `--json` it prints one JSON object with every measurement; with
 //! `--json` the last stdout line is the figure list bench/collect.py merges.
-//! `--out DIR` keeps the two recordings in DIR (`synthetic.mcap`,
-//! `demos.mcap`). `bench_log read FILE.mcap` (or `--read FILE.mcap`) only times
-//! `read_episodes` on an existing recording. Reads are best of five; the
-//! figures per CPU second (all threads) are steadier on a shared machine.
+//! `--out DIR` keeps the recording in DIR (`synthetic.mcap`). `bench_log read
+//! FILE.mcap` (or `--read FILE.mcap`) only times `read_episodes` on an
+//! existing recording. Reads are best of five; the figures per CPU second (all
+//! threads) are steadier on a shared machine.
 
 use std::path::Path;
 use std::time::Instant;
@@ -161,32 +158,6 @@ fn synthetic_bench(
     Ok((v, write_mb_s, write_image_mb_s, read))
 }
 
-/// Records `demos` demonstrations: (measurements, real-time factor, read of the file).
-fn record_bench(
-    dir: &Path,
-    demos: u32,
-) -> Result<(serde_json::Value, f64, ReadTiming), Box<dyn std::error::Error>> {
-    let cfg = us_core::config::Config::default();
-    let path = dir.join("demos.mcap");
-    let t = Instant::now();
-    let stats = us_log::record::record_demos(&cfg, &path, demos, cfg.sim.seed)?;
-    let wall_s = t.elapsed().as_secs_f64();
-    let sim_s = stats.samples as f64 / cfg.sim.sample_rate_hz;
-    let rtf = sim_s / wall_s;
-    let read = time_read(&path)?;
-    let mut v = json!({
-        "demos": demos,
-        "record_samples": stats.samples,
-        "record_sim_s": sim_s,
-        "record_wall_s": wall_s,
-        "record_real_time_factor": rtf,
-    });
-    if let (Some(o), serde_json::Value::Object(r)) = (v.as_object_mut(), read.json()) {
-        o.extend(r);
-    }
-    Ok((v, rtf, read))
-}
-
 fn figure(name: &str, value: f64, unit: &str, note: &str) -> serde_json::Value {
     json!({"name": name, "value": value, "unit": unit, "note": note})
 }
@@ -195,7 +166,6 @@ struct Args {
     json: bool,
     episodes: u32,
     samples: u32,
-    demos: u32,
     read: Option<String>,
     out: Option<String>,
 }
@@ -205,7 +175,6 @@ fn parse_args() -> Result<Args, String> {
         json: false,
         episodes: 20,
         samples: 200,
-        demos: 20,
         read: None,
         out: None,
     };
@@ -222,16 +191,17 @@ fn parse_args() -> Result<Args, String> {
             "--json" => a.json = true,
             "--episodes" => a.episodes = num("--episodes", it.next())?,
             "--samples" => a.samples = num("--samples", it.next())?,
-            "--demos" => a.demos = num("--demos", it.next())?,
             "--out" => a.out = Some(it.next().ok_or("--out needs DIR")?.clone()),
             "--read" | "read" => {
                 a.read = Some(it.next().ok_or("read needs FILE.mcap")?.clone());
             }
-            "-h" | "--help" => return Err(
-                "usage: bench_log [--json] [--episodes N] [--samples N] [--demos N] [--out DIR] \
+            "-h" | "--help" => {
+                return Err(
+                    "usage: bench_log [--json] [--episodes N] [--samples N] [--out DIR] \
                      | bench_log read FILE.mcap"
-                    .into(),
-            ),
+                        .into(),
+                )
+            }
             s if s.starts_with('-') => return Err(format!("unknown option {s:?} (see --help)")),
             s => positional.push(s.to_string()),
         }
@@ -291,20 +261,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         None => std::env::temp_dir().join(format!("us_log_bench_{}", std::process::id())),
     };
     std::fs::create_dir_all(&dir)?;
-    let result = (|| -> Result<_, Box<dyn std::error::Error>> {
-        let syn = synthetic_bench(&dir, args.episodes, args.samples)?;
-        let rec = if args.demos > 0 {
-            Some(record_bench(&dir, args.demos)?)
-        } else {
-            None
-        };
-        Ok((syn, rec))
-    })();
+    let result = synthetic_bench(&dir, args.episodes, args.samples);
     if args.out.is_none() {
         std::fs::remove_dir_all(&dir)?;
     }
-    let ((syn, write_mb_s, write_image_mb_s, syn_read), rec) = result?;
-    let all = json!({"synthetic": syn, "record": rec.as_ref().map(|r| &r.0), "threads": threads});
+    let (syn, write_mb_s, write_image_mb_s, syn_read) = result?;
+    let all = json!({"synthetic": syn, "threads": threads});
     if !args.json {
         println!("{all}");
         return Ok(());
@@ -314,7 +276,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         "synthetic speckle recording, {} x {} samples of 224x224, zstd, {threads} threads",
         args.episodes, args.samples
     );
-    let mut figs = vec![
+    let figs = vec![
         figure("log_write_mb_per_s", write_mb_s, "MB/s", &syn_note),
         figure(
             "log_write_image_mb_per_s",
@@ -335,30 +297,6 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             &syn_note,
         ),
     ];
-    if let Some((_, rtf, read)) = &rec {
-        let note = format!(
-            "us_log::record::record_demos, {} demos, default config, {} samples, {threads} threads",
-            args.demos, read.samples
-        );
-        figs.push(figure(
-            "record_real_time_factor",
-            *rtf,
-            "sim s / wall s",
-            &note,
-        ));
-        figs.push(figure(
-            "log_read_samples_per_s",
-            read.samples_per_s(),
-            "samples/s",
-            &format!("read_episodes on the recording of {note} (issue target >= 20000)"),
-        ));
-        figs.push(figure(
-            "log_read_samples_per_cpu_s",
-            read.samples_per_cpu_s(),
-            "samples/cpu-s",
-            &note,
-        ));
-    }
     println!("{}", serde_json::Value::from(figs));
     Ok(())
 }

@@ -9,9 +9,10 @@
 //! - [`inspect`](mod@inspect): [`inspect()`](fn@inspect::inspect), the report behind `us-runtime inspect`.
 //! - [`latency`]: [`LatencyStats`], the control loop's latency percentiles (`/us/loop_latency`).
 //! - [`synthetic`]: deterministic synthetic recordings for tests and benchmarks.
-//! - [`record`]: sonographer demonstrations simulated and written to a log.
+//! - [`options`]: [`log_options`], writer options from a run's `[logging]` section.
 //!
-//! The writer and reader take plain data; only [`record`] runs the simulator.
+//! The writer and reader take plain data; the crate never runs the simulator (the
+//! `us_record` crate simulates sonographer demonstrations and writes them through it).
 
 #![warn(missing_docs)]
 
@@ -21,9 +22,9 @@ pub mod clock;
 pub mod episodes;
 pub mod inspect;
 pub mod latency;
+pub mod options;
 pub mod proto;
 pub mod reader;
-pub mod record;
 mod resync;
 pub mod schemas;
 pub mod synthetic;
@@ -33,6 +34,7 @@ pub mod writer;
 pub use episodes::{read_episodes, EpisodeData};
 pub use inspect::{inspect, InspectReport, Status};
 pub use latency::LatencyStats;
+pub use options::{log_options, writes_quality};
 pub use writer::{
     ActionRecord, Compression, EpisodeStart, LabelRecord, LinkTransform, LogOptions, LogWriter,
     SampleRecord, WriteStats,

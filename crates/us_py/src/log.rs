@@ -181,14 +181,14 @@ pub fn record_demos(
         }
     }
     let stats = py
-        .detach(|| us_log::record::record_demos(&cfg, &out_path, num_demos, seed))
+        .detach(|| us_record::record_demos(&cfg, &out_path, num_demos, seed))
         .map_err(record_error)?;
     Ok(stats.path.display().to_string())
 }
 
 /// Maps a recording error to the exception of its cause.
-fn record_error(e: us_log::record::RecordError) -> PyErr {
-    use us_log::record::RecordError;
+fn record_error(e: us_record::RecordError) -> PyErr {
+    use us_record::RecordError;
     match e {
         RecordError::Log(l) => log_error(l),
         RecordError::Env { source, .. } => crate::env::env_error(source),

@@ -8,7 +8,7 @@ use anyhow::Context;
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use us_core::config::Config;
-use us_log::record::{record_demos_with_progress, DemoSummary};
+use us_record::{record_demos_with_progress, DemoSummary};
 
 /// Arguments of `us-runtime record`.
 #[derive(Debug, Args)]

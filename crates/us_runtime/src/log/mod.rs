@@ -4,7 +4,7 @@
 //!
 //! Writer: [`LogWriter`] (`create`, `begin_episode`, `write_sample`,
 //! `end_episode`, `finish`), with options from the run's `[logging]` section
-//! by [`record::log_options`]. Reader: [`read_episodes`] (columnar, per
+//! by [`log_options`]. Reader: [`read_episodes`] (columnar, per
 //! episode) and [`inspect()`] (what `us-runtime inspect` prints).
 
 pub use us_log::*;

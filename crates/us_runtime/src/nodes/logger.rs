@@ -1,7 +1,7 @@
 //! The logger node: subscribes to every topic of the session and writes one
 //! MCAP file through [`us_log::LogWriter`], with the same channels, schemas
 //! and per-sample mapping as the offline recorder
-//! ([`us_log::record::write_state`]) and the config embedded.
+//! ([`us_record::write_state`]) and the config embedded.
 //!
 //! A sample is written once its five parts (image, pose, wrench, joint
 //! state, sample meta) have arrived and the *next* sample of the same
@@ -21,8 +21,8 @@ use std::time::Instant;
 use anyhow::Context;
 use us_core::config::Config;
 use us_core::robot::Robot;
-use us_log::record::{log_options, write_state, StateRecord};
-use us_log::{ActionRecord, EpisodeStart, LabelRecord, LogWriter};
+use us_log::{log_options, ActionRecord, EpisodeStart, LabelRecord, LogWriter};
+use us_record::{write_state, StateRecord};
 
 use super::{
     EpisodeEvent, EpisodeMsg, NodeKind, Outcome, RoleLock, SampleMetaMsg, StopFlag, PEER_TIMEOUT,

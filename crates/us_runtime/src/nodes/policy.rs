@@ -57,7 +57,7 @@ impl SonographerSource {
 impl PolicySource for SonographerSource {
     fn begin_episode(&mut self, tick: &TickMsg) -> anyhow::Result<()> {
         let index = u32::try_from(tick.episode).context("episode index exceeds u32")?;
-        let (_, _, hand_seed) = us_log::record::demo_seeds(&self.cfg, self.cfg.sim.seed, index);
+        let (_, _, hand_seed) = us_record::demo_seeds(&self.cfg, self.cfg.sim.seed, index);
         if self.phantom.as_ref().map(|p| p.seed()) != Some(tick.phantom_seed) {
             let breathing = Breathing::for_patient(&self.cfg.phantom, tick.phantom_seed)?;
             self.phantom = Some(Phantom::from_seed(tick.phantom_seed, breathing));

@@ -487,7 +487,7 @@ impl SimNode {
         match self.cfg.policy.scans.get(index as usize) {
             Some(s) => (s.phantom_seed, s.start_seed),
             None => {
-                let (p, s, _) = us_log::record::demo_seeds(&self.cfg, self.cfg.sim.seed, index);
+                let (p, s, _) = us_record::demo_seeds(&self.cfg, self.cfg.sim.seed, index);
                 (p, s)
             }
         }
