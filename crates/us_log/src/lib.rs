@@ -25,10 +25,8 @@ pub mod latency;
 pub mod options;
 pub mod proto;
 pub mod reader;
-mod resync;
 pub mod schemas;
 pub mod synthetic;
-mod tail;
 pub mod writer;
 
 pub use episodes::{read_episodes, EpisodeData};

@@ -15,7 +15,7 @@ use std::path::Path;
 
 use mcap::records::{self, op};
 
-use crate::reader::{ChannelInfo, Problem, ProblemKind};
+use super::{ChannelInfo, Problem, ProblemKind};
 
 /// Footer record and trailing magic: opcode, length, summary start, summary
 /// offset start, summary CRC, magic.

@@ -10,8 +10,9 @@ use std::fs::File;
 
 use mcap::records::op;
 
-use crate::reader::{decode_chunk, MAX_RECORD_LEN};
-use crate::tail::read_at;
+use super::chunk::decode_chunk;
+use super::tail::read_at;
+use super::MAX_RECORD_LEN;
 
 /// Bytes of a chunk header that [`chunk_header_check`] reads, at most: record
 /// header, times, sizes, CRC, a compression name of up to 16 bytes, compressed size.
