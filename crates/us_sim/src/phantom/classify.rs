@@ -11,7 +11,7 @@
 
 use nalgebra::{Point3, Vector3};
 
-use super::{Anatomy, Phantom, Tissue, TissueSample, TISSUE_COUNT};
+use super::{Anatomy, Phantom, Tissue, TissueSample};
 
 /// `sin(x)` to ~1e-3 (parabolic approximation with one refinement step), in
 /// single precision for `|x| < 2^24`: texture only (libm's `sin` was a sixth
@@ -131,25 +131,25 @@ pub struct Classifier<'a> {
     phantom: &'a Phantom,
     shift_x: f64,
     /// The tissue below the skin of a homogeneous phantom.
-    homogeneous: Option<Tissue>,
-    skin_z0: f32,
-    inv_skin_a: f32,
-    skin_b: f32,
-    skin_slope_x: f32,
+    pub(super) homogeneous: Option<Tissue>,
+    pub(super) skin_z0: f32,
+    pub(super) inv_skin_a: f32,
+    pub(super) skin_b: f32,
+    pub(super) skin_slope_x: f32,
     /// Depths below the skin where dermis, fat and wall end.
     dermis: f32,
     fat_end: f32,
     wall: f32,
     /// Up to four ribs (a radius of 0 never contains a point).
-    rib_x: [f32; 4],
-    rib_dxdy: [f32; 4],
-    rib_depth: [f32; 4],
+    pub(super) rib_x: [f32; 4],
+    pub(super) rib_dxdy: [f32; 4],
+    pub(super) rib_depth: [f32; 4],
     rib_r2: [f32; 4],
-    n_ribs: usize,
+    pub(super) n_ribs: usize,
     rib_reach: f32,
     liver_x: f32,
-    liver_slope: f32,
-    liver_tip_depth: f32,
+    pub(super) liver_slope: f32,
+    pub(super) liver_tip_depth: f32,
     liver_end: f32,
     deep_muscle_depth: f32,
     septa_phase: [f32; 4],
@@ -157,14 +157,14 @@ pub struct Classifier<'a> {
     kidney_centre: [f32; 3],
     /// World -> kidney-local rotation, row-major.
     kidney_rot_inv: [[f32; 3]; 3],
-    kidney_inv_semi2: [f32; 3],
+    pub(super) kidney_inv_semi2: [f32; 3],
     /// `rho^2` inside which the kidney is not capsule.
     capsule_inner2: f32,
-    sinus_inv: [f32; 3],
+    pub(super) sinus_inv: [f32; 3],
     pelvis2: f32,
     pelvis_z: f32,
-    pyramids: [[f32; 3]; MAX_PYRAMIDS],
-    n_pyramids: usize,
+    pub(super) pyramids: [[f32; 3]; MAX_PYRAMIDS],
+    pub(super) n_pyramids: usize,
     pyramid_r2: f32,
 }
 
@@ -334,20 +334,6 @@ impl<'a> Classifier<'a> {
             kidney_apex: f3(&u0),
             kidney_dir: f3(&ud),
         }
-    }
-
-    /// `y / a` of the skin's elliptic profile at lateral position `y`,
-    /// clamped as [`Phantom::skin_height`] clamps it.
-    #[inline(always)]
-    fn skin_u(&self, y: f32) -> f32 {
-        (y * self.inv_skin_a).clamp(-0.98, 0.98)
-    }
-
-    /// Depth of `(x, y, z)` (world) below the skin straight above it.
-    #[inline(always)]
-    fn depth_below_skin(&self, x: f32, y: f32, z: f32) -> f32 {
-        let u = self.skin_u(y);
-        self.skin_z0 + self.skin_b * (1.0 - u * u).sqrt() + self.skin_slope_x * x - z
     }
 
     /// The kidney parts at the points `(x[k], y[k], z[k])` (world) of the
@@ -597,7 +583,7 @@ impl<'a> Classifier<'a> {
 /// One scan line through a [`Phantom`], from [`Classifier::scan_line`].
 #[derive(Clone, Debug)]
 pub struct ScanLine<'c> {
-    classifier: &'c Classifier<'c>,
+    pub(super) classifier: &'c Classifier<'c>,
     apex: Point3<f64>,
     dir: Vector3<f64>,
     /// Ranges along the line that can be inside the kidney, and inside each
@@ -607,154 +593,13 @@ pub struct ScanLine<'c> {
     pyramids: u32,
     /// The line in single precision: apex and direction in `world`, and in
     /// kidney-local coordinates (`u = kidney_apex + kidney_dir * r`).
-    apex32: [f32; 3],
-    dir32: [f32; 3],
-    kidney_apex: [f32; 3],
-    kidney_dir: [f32; 3],
-}
-
-/// The surface an interface between two tissues lies on (one case each of
-/// [`Phantom::interface_normal`] and [`ScanLine::interface_cos`]).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub(super) enum Surface {
-    Skin,
-    Rib,
-    KidneyOuter,
-    Pyramid,
-    Sinus,
-    Liver,
-}
-
-/// [`Surface`] of the interface between tissues `a` and `b`.
-pub(super) const fn surface_between(a: Tissue, b: Tissue) -> Surface {
-    const fn has(a: Tissue, b: Tissue, t: Tissue) -> bool {
-        a as usize == t as usize || b as usize == t as usize
-    }
-    const fn kidney(t: Tissue) -> bool {
-        matches!(
-            t,
-            Tissue::Capsule | Tissue::Cortex | Tissue::Medulla | Tissue::Sinus | Tissue::Blood
-        )
-    }
-    if has(a, b, Tissue::Bone) {
-        Surface::Rib
-    } else if kidney(a) != kidney(b) || has(a, b, Tissue::Capsule) {
-        Surface::KidneyOuter
-    } else if has(a, b, Tissue::Medulla) {
-        Surface::Pyramid
-    } else if has(a, b, Tissue::Sinus) || has(a, b, Tissue::Blood) {
-        Surface::Sinus
-    } else if has(a, b, Tissue::Liver) {
-        Surface::Liver
-    } else {
-        Surface::Skin
-    }
-}
-
-/// `SURFACE[a * TISSUE_COUNT + b]`: [`surface_between`] of every pair.
-const SURFACE: [Surface; TISSUE_COUNT * TISSUE_COUNT] = {
-    let mut t = [Surface::Skin; TISSUE_COUNT * TISSUE_COUNT];
-    let mut i = 0;
-    while i < TISSUE_COUNT {
-        let mut j = 0;
-        while j < TISSUE_COUNT {
-            t[i * TISSUE_COUNT + j] = surface_between(Tissue::ALL[i], Tissue::ALL[j]);
-            j += 1;
-        }
-        i += 1;
-    }
-    t
-};
-
-/// `|a . b| / |b|`, or `fallback` where `b` is (numerically) zero.
-#[inline(always)]
-fn abs_cos(a: [f32; 3], b: [f32; 3], fallback: f32) -> f32 {
-    let n2 = b[0] * b[0] + b[1] * b[1] + b[2] * b[2];
-    if n2 > 1e-24 {
-        (a[0] * b[0] + a[1] * b[1] + a[2] * b[2]).abs() / n2.sqrt()
-    } else {
-        fallback
-    }
+    pub(super) apex32: [f32; 3],
+    pub(super) dir32: [f32; 3],
+    pub(super) kidney_apex: [f32; 3],
+    pub(super) kidney_dir: [f32; 3],
 }
 
 impl ScanLine<'_> {
-    /// `|cos|` of the angle between the line and the interface between
-    /// tissues `a` and `b` at range `r`: `|Phantom::interface_normal . dir|`
-    /// computed in single precision from the line's own frames (the
-    /// renderer asks for it at every interface, ~2 000 per image).
-    #[inline]
-    pub fn interface_cos(&self, r: f64, a: Tissue, b: Tissue) -> f32 {
-        let c = &self.classifier;
-        let r = r as f32;
-        let d = self.dir32;
-        let p: [f32; 3] = std::array::from_fn(|i| self.apex32[i] + d[i] * r);
-        // The fallback of every degenerate normal is +z.
-        let fallback = d[2].abs();
-        let skin = || {
-            // n ~ (-s, -h', 1) with h' = -K u / sqrt(Q), K = b / a, Q = 1 - u^2:
-            // |n . d| = |A sqrt(Q) + B| / sqrt(N) with A = dz - s dx,
-            // B = K u dy, N = (s^2 + 1) Q + K^2 u^2 (two square roots that
-            // do not wait for each other, one division).
-            let u = c.skin_u(p[1]);
-            let k = c.skin_b * c.inv_skin_a;
-            let s = c.skin_slope_x;
-            let q = 1.0 - u * u;
-            let a = d[2] - s * d[0];
-            let b = k * u * d[1];
-            let n = (s * s + 1.0) * q + k * k * u * u;
-            (a * q.sqrt() + b).abs() / n.sqrt()
-        };
-        if c.homogeneous.is_some() {
-            return skin();
-        }
-        let surface = SURFACE[a.index() * TISSUE_COUNT + b.index()];
-        if surface == Surface::Rib {
-            // Nearest rib: radial direction in the (x, depth) plane.
-            let depth = c.depth_below_skin(p[0], p[1], p[2]);
-            let mut best = (f32::INFINITY, [0.0f32, 0.0, 1.0]);
-            for j in 0..c.n_ribs {
-                let dx = p[0] - (c.rib_x[j] + c.rib_dxdy[j] * p[1]);
-                let dd = depth - c.rib_depth[j];
-                let r2 = dx * dx + dd * dd;
-                if r2 < best.0 {
-                    best = (r2, [dx, 0.0, -dd]);
-                }
-            }
-            return abs_cos(d, best.1, fallback);
-        }
-        let u: [f32; 3] = std::array::from_fn(|i| self.kidney_apex[i] + self.kidney_dir[i] * r);
-        let ud = self.kidney_dir;
-        if surface == Surface::KidneyOuter {
-            let w = c.kidney_inv_semi2;
-            return abs_cos(ud, [u[0] * w[0], u[1] * w[1], u[2] * w[2]], fallback);
-        }
-        if surface == Surface::Pyramid {
-            let mut best = (f32::INFINITY, [0.0f32; 3]);
-            for py in &c.pyramids[..c.n_pyramids] {
-                let v = [u[0] - py[0], u[1] - py[1], u[2] - py[2]];
-                let d2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
-                if d2 < best.0 {
-                    best = (d2, v);
-                }
-            }
-            return abs_cos(ud, best.1, fallback);
-        }
-        if surface == Surface::Sinus {
-            let s = c.sinus_inv;
-            return abs_cos(
-                ud,
-                [u[0] * s[0] * s[0], u[1] * s[1] * s[1], u[2] * s[2] * s[2]],
-                fallback,
-            );
-        }
-        if surface == Surface::Liver {
-            let depth = c.depth_below_skin(p[0], p[1], p[2]);
-            let sgn = if depth > c.liver_tip_depth { 1.0 } else { -1.0 };
-            return abs_cos(d, [1.0, 0.0, c.liver_slope * sgn], fallback);
-        }
-        skin()
-    }
-
     /// The tissue at `apex + dir * ranges[k]` for every `k` into `out[k]`
     /// (equal to [`Phantom::sample_with_shift`] at each point).
     ///
@@ -856,60 +701,6 @@ mod tests {
         }
         assert!(kidney > 1000, "only {kidney} kidney samples tested");
     }
-
-    #[test]
-    fn interface_cos_matches_the_interface_normal() {
-        // Every interface along fans of lines through the anatomy, of every
-        // kind (layers, septa, ribs, liver, capsule, pyramids, sinus).
-        let mut kinds = std::collections::HashSet::new();
-        for seed in [0u64, 7, 31] {
-            let p = Phantom::from_seed(seed, Breathing::new(0.015, 4.0).unwrap());
-            let c = p.kidney_centre(0.0);
-            let rib = p.ribs()[0];
-            let ranges: Vec<f64> = (0..2000).map(|k| 0.05 + k as f64 * 0.0001).collect();
-            let mut out = vec![p.sample(&Point3::origin(), 0.0); ranges.len()];
-            for i in 0..60 {
-                let a = (i as f64 - 30.0) * 0.012;
-                let dir = Vector3::new(a.sin(), 0.2 * a.cos() * a, -1.0).normalize();
-                // Half the lines over the kidney, half over the first rib.
-                let x = if i % 2 == 0 { c.x } else { rib.x_at(c.y) };
-                let top = p.skin_height(x, c.y) + 0.01;
-                let apex = Point3::new(x - 0.02 + i as f64 * 0.0007, c.y, top + 0.05);
-                let shift = p.breathing_offset(i as f64 * 0.37).x;
-                let classifier = p.classifier(shift);
-                let line = classifier.scan_line(&apex, &dir);
-                line.sample(&ranges, &mut out);
-                for k in 1..ranges.len() {
-                    let (ta, tb) = (out[k - 1].tissue, out[k].tissue);
-                    if ta == tb {
-                        continue;
-                    }
-                    let q = apex + dir * ranges[k];
-                    let want = p.interface_normal(&q, shift, ta, tb).dot(&dir).abs() as f32;
-                    let got = line.interface_cos(ranges[k], ta, tb);
-                    assert!(
-                        (got - want).abs() < 1e-3,
-                        "seed {seed} line {i} {ta:?}/{tb:?}: {got} vs {want}"
-                    );
-                    kinds.insert((ta.min(tb), ta.max(tb)));
-                }
-            }
-        }
-        for t in [
-            Tissue::Septum,
-            Tissue::Bone,
-            Tissue::Liver,
-            Tissue::Capsule,
-            Tissue::Medulla,
-            Tissue::Sinus,
-        ] {
-            assert!(
-                kinds.iter().any(|&(a, b)| a == t || b == t),
-                "no interface of {t:?} tested: {kinds:?}"
-            );
-        }
-    }
-
     #[test]
     fn fast_sin_is_close_to_sin() {
         for i in -2000..2000 {

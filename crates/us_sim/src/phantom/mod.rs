@@ -23,12 +23,12 @@
 //! training and demonstrations must use seeds below it.
 
 mod classify;
+mod surface;
 mod tissue;
 
 pub use classify::{Classifier, ScanLine};
 pub use tissue::{reflection_coefficient, AcousticProperties, Tissue, TISSUE_COUNT};
 
-use classify::Surface;
 use nalgebra::{Point3, Rotation3, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -508,30 +508,6 @@ impl Phantom {
         )
     }
 
-    /// World z of the skin above (x, y), metres.
-    #[inline]
-    pub fn skin_height(&self, x: f64, y: f64) -> f64 {
-        let u = (y / self.skin_a).clamp(-0.98, 0.98);
-        self.skin_z0 + self.skin_b * (1.0 - u * u).sqrt() + self.skin_slope_x * x
-    }
-
-    /// Outward unit normal of the skin above (x, y), `world`.
-    #[inline]
-    pub fn skin_normal(&self, _x: f64, y: f64) -> Vector3<f64> {
-        let u = (y / self.skin_a).clamp(-0.98, 0.98);
-        let dh_dy = -self.skin_b * u / (self.skin_a * (1.0 - u * u).sqrt());
-        let inv_norm = 1.0 / (self.skin_slope_x * self.skin_slope_x + dh_dy * dh_dy + 1.0).sqrt();
-        Vector3::new(-self.skin_slope_x, -dh_dy, 1.0) * inv_norm
-    }
-
-    /// Signed distance of `p` (world) from the skin: positive outside (air),
-    /// negative inside. First order in the distance (exact for a plane; the
-    /// skin's radii of curvature are > 0.2 m, so it is within 1 % for |d| < 2 cm).
-    pub fn skin_signed_distance(&self, p: &Point3<f64>) -> f64 {
-        let n = self.skin_normal(p.x, p.y);
-        (p.z - self.skin_height(p.x, p.y)) * n.z
-    }
-
     /// The skin patch (`SKIN_PATCH_X` x `SKIN_PATCH_Y`) as a triangle mesh with
     /// `nx` x `ny` vertices (each at least 2).
     pub fn skin_mesh(&self, nx: usize, ny: usize) -> SkinMesh {
@@ -647,70 +623,6 @@ impl Phantom {
     fn kidney_local(&self, p: &Point3<f64>, t_s: f64) -> Vector3<f64> {
         let c = self.kidney_centre0 + self.breathing_offset(t_s);
         self.kidney_rot_inv * (p.coords - c)
-    }
-
-    /// Unit normal (world, either orientation) of the interface between
-    /// tissues `a` and `b` at `p`, used for the incidence-angle falloff of
-    /// specular reflection.
-    #[inline]
-    pub fn interface_normal(
-        &self,
-        p: &Point3<f64>,
-        shift_x: f64,
-        a: Tissue,
-        b: Tissue,
-    ) -> Vector3<f64> {
-        let skin_n = || self.skin_normal(p.x, p.y);
-        if matches!(self.anatomy, Anatomy::Homogeneous(_)) {
-            return skin_n();
-        }
-        let surface = classify::surface_between(a, b);
-        if surface == Surface::Rib {
-            // Nearest rib: radial direction in the (x, depth) plane; depth grows downwards.
-            let d = self.skin_height(p.x, p.y) - p.z;
-            let mut best = (f64::INFINITY, Vector3::z());
-            for rib in &self.ribs {
-                let dx = p.x - rib.x_at(p.y);
-                let dd = d - rib.depth_m;
-                let r = (dx * dx + dd * dd).sqrt();
-                if r < best.0 {
-                    best = (r, Vector3::new(dx, 0.0, -dd));
-                }
-            }
-            return best.1.try_normalize(1e-12).unwrap_or_else(Vector3::z);
-        }
-        let c = self.kidney_centre0 + Vector3::new(shift_x, 0.0, 0.0);
-        let u = self.kidney_rot_inv * (p.coords - c);
-        if surface == Surface::KidneyOuter {
-            let g = u.component_mul(&self.kidney_inv_semi2);
-            return (self.kidney_rot * g)
-                .try_normalize(1e-12)
-                .unwrap_or_else(Vector3::z);
-        }
-        if surface == Surface::Pyramid {
-            let nearest = self
-                .pyramids
-                .iter()
-                .min_by(|x, y| (u - *x).norm_squared().total_cmp(&(u - *y).norm_squared()))
-                .copied()
-                .unwrap_or_else(Vector3::zeros);
-            return (self.kidney_rot * (u - nearest))
-                .try_normalize(1e-12)
-                .unwrap_or_else(Vector3::z);
-        }
-        if surface == Surface::Sinus {
-            let s = self.kidney_semi.component_mul(&self.sinus_frac);
-            let g = u.component_div(&s.component_mul(&s));
-            return (self.kidney_rot * g)
-                .try_normalize(1e-12)
-                .unwrap_or_else(Vector3::z);
-        }
-        if surface == Surface::Liver {
-            let d = self.skin_height(p.x, p.y) - p.z;
-            let sgn = if d > self.liver_tip_depth { 1.0 } else { -1.0 };
-            return Vector3::new(1.0, 0.0, self.liver_slope * sgn).normalize();
-        }
-        skin_n()
     }
 }
 
