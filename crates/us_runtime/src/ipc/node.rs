@@ -1,5 +1,7 @@
 //! A process's (or thread's) node and the ports it opens on the session's services.
 
+use core::time::Duration;
+
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 
@@ -52,6 +54,18 @@ impl IpcNode {
     /// What the stale-node cleanup at open found.
     pub fn cleanup_report(&self) -> &CleanupReport {
         &self.cleanup
+    }
+
+    /// Sleeps one `cycle` of a polling loop through iceoryx2's own
+    /// [`Node::wait`], as its event loops do.
+    ///
+    /// A signal only cuts the wait short: the node leaves SIGINT and SIGTERM
+    /// to the process (`SignalHandlingMode::Disabled`, see [`Self::open`]),
+    /// so iceoryx2 never reports a termination request here, and every loop
+    /// re-checks its stop flag and deadline on waking, as after a full cycle.
+    pub fn wait(&self, cycle: Duration) {
+        // Err(Interrupt): woken early by a signal, which the loop's own checks handle.
+        let _ = self.node.wait(cycle);
     }
 
     /// The full name of `topic`, as text (for messages) and as iceoryx2 takes it.

@@ -132,7 +132,7 @@ pub struct ControllerNode {
     force_n: f64,
     orientation: [f64; 4],
     report: ControllerReport,
-    _node: IpcNode,
+    node: IpcNode,
     // After the node: the role is released once every port of it is gone.
     _role: RoleLock,
 }
@@ -162,7 +162,7 @@ impl ControllerNode {
             force_n: 0.0,
             orientation: [1.0, 0.0, 0.0, 0.0],
             report: ControllerReport::default(),
-            _node: node,
+            node,
             _role: role,
         })
     }
@@ -199,7 +199,7 @@ impl ControllerNode {
                 }
             }
             if answer.is_none() {
-                std::thread::sleep(POLL);
+                self.node.wait(POLL);
             }
         }
         self.update_sensors()?;
@@ -246,7 +246,7 @@ impl ControllerNode {
                 );
             } else {
                 self.update_sensors()?;
-                std::thread::sleep(POLL);
+                self.node.wait(POLL);
             }
         }
     }

@@ -190,7 +190,7 @@ pub struct LoggerNode {
     /// The last control period whose loop latency was written.
     latency_period: Option<u64>,
     report: LoggerReport,
-    _node: IpcNode,
+    node: IpcNode,
     // After the node: the role is released once every port of it is gone.
     _role: RoleLock,
 }
@@ -236,7 +236,7 @@ impl LoggerNode {
                 path: path.to_path_buf(),
                 ..LoggerReport::default()
             },
-            _node: node,
+            node,
             _role: role,
         })
     }
@@ -439,7 +439,7 @@ impl LoggerNode {
                      on the same prefix?"
                 );
             }
-            std::thread::sleep(POLL);
+            self.node.wait(POLL);
         }
     }
 }

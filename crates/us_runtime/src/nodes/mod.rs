@@ -55,7 +55,8 @@ pub const SMALL_ROTATION_RAD: f64 = std::f64::consts::PI / 180.0;
 pub const QUALITY_ACCEPTABLE: f64 = 0.5;
 /// How long a node waits for its peers to connect, or for a message the protocol guarantees.
 pub const PEER_TIMEOUT: Duration = Duration::from_secs(60);
-/// Poll interval of the node loops: short, as every node is waiting on another.
+/// Cycle of the node loops' [`IpcNode::wait`](crate::ipc::IpcNode::wait): short, as every
+/// node is waiting on another.
 pub const POLL: Duration = Duration::from_micros(200);
 
 /// A sample-period tick that asks for an action: the observation at

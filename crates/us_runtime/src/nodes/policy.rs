@@ -191,7 +191,7 @@ pub struct PolicyNode {
     episode: Option<u64>,
     act_s: f64,
     report: PolicyReport,
-    _node: IpcNode,
+    node: IpcNode,
     // After the node: the role is released once every port of it is gone.
     _role: RoleLock,
 }
@@ -217,7 +217,7 @@ impl PolicyNode {
             episode: None,
             act_s: 0.0,
             report: PolicyReport::default(),
-            _node: node,
+            node,
             _role: role,
         })
     }
@@ -267,7 +267,7 @@ impl PolicyNode {
                     tick.time_ns
                 );
             }
-            std::thread::sleep(POLL);
+            self.node.wait(POLL);
         };
         if self.episode != Some(tick.episode) {
             self.source.begin_episode(tick)?;
@@ -324,7 +324,7 @@ impl PolicyNode {
                     );
                 }
                 self.update_sensors()?;
-                std::thread::sleep(POLL);
+                self.node.wait(POLL);
             }
         }
     }

@@ -334,7 +334,7 @@ pub struct SimNode {
     /// The latency of the command `step` is about to execute (set by `wait_command`).
     command_latency_s: Option<f64>,
     // Last: the ports above must be dropped before their node.
-    _node: IpcNode,
+    node: IpcNode,
     // After the node: the role is released once every port of it is gone.
     _role: RoleLock,
 }
@@ -385,7 +385,7 @@ impl SimNode {
             tick_sent: None,
             latencies: Vec::new(),
             command_latency_s: None,
-            _node: node,
+            node,
             _role: role,
         })
     }
@@ -405,7 +405,7 @@ impl SimNode {
                     self.episodes.service_name()
                 );
             }
-            std::thread::sleep(super::POLL);
+            self.node.wait(super::POLL);
         }
         Ok(())
     }
@@ -562,7 +562,7 @@ impl SimNode {
                     PEER_TIMEOUT
                 );
             }
-            std::thread::sleep(super::POLL);
+            self.node.wait(super::POLL);
         }
     }
 
