@@ -12,4 +12,4 @@ pub mod robot;
 pub mod tissue;
 pub mod types;
 
-pub use types::{Action, Observation, Pose, Twist, Wrench, IMAGE_SIZE};
+pub use types::{Action, Label, Observation, Pose, Sample, Twist, Wrench, IMAGE_SIZE};

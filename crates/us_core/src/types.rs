@@ -4,6 +4,7 @@
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
+use crate::controller::Joints;
 use crate::quat;
 
 /// Side of the square B-mode image, in pixels (DESIGN.md: 224x224x1).
@@ -138,4 +139,54 @@ pub struct Observation {
     pub wrench: [f64; 6],
     /// Probe position in `base`, metres (a policy sees only its motion, through its memory).
     pub position: [f64; 3],
+}
+
+/// One sample of an episode (at `sim.sample_rate_hz`), the one sample type from the env to
+/// the log: `us_sim`'s env measures it at a sample tick, a `us-runtime` session carries it as
+/// one message per topic and its logger puts it back together, and `us_log`'s writer writes
+/// it. The image is not in it: it stays where it was rendered (the env's buffer, a loaned
+/// shared-memory sample) and goes beside it, so no sample copies it.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Sample {
+    /// Sim time, ns: the env's, since the episode's reset; on a session's topics (so in its
+    /// logger) the episode's offset is added, so that time grows over the whole session.
+    pub time_ns: u64,
+    /// Joint positions, rad.
+    pub joints: Joints,
+    /// Joint velocities over the last sample interval, rad/s (zero at reset).
+    pub joint_velocities: Joints,
+    /// Probe position in `base`, m.
+    pub position: [f64; 3],
+    /// Probe orientation in `base`, `[w, x, y, z]`, `w >= 0`.
+    pub orientation: [f64; 4],
+    /// Measured wrench in `ft_sensor`, `[fx, fy, fz, tx, ty, tz]`.
+    pub wrench: [f64; 6],
+    /// True normal contact force, N.
+    pub normal_force_n: f64,
+    /// The motion executed since the previous sample, as an action: `(P[i] - P[i-1],
+    /// O[i] - O[i-1])` in `base` (the reference method's action of sample `i-1` is this field
+    /// of sample `i`; zero at reset).
+    pub motion_since_previous: Action,
+    /// The command of the control step that led here ran as asked (not clamped, not
+    /// rejected); true at reset. Every sample of a step shares it and the two counts below.
+    pub executed: bool,
+    /// Times the translation limit clamped that command (0 or 1).
+    pub translation_clamps: u32,
+    /// Times the rotation limit clamped that command (0 or 1).
+    pub rotation_clamps: u32,
+    /// Ground-truth label.
+    pub label: Label,
+}
+
+/// Ground-truth label of one sample.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Label {
+    /// The image shows an acceptable standard plane.
+    pub acceptable: bool,
+    /// Distance of the image plane from the standard plane, m.
+    pub distance_m: f64,
+    /// Angle between image plane and standard plane, rad.
+    pub angle_rad: f64,
+    /// Offset of the kidney centroid from the image centre line, mm.
+    pub centroid_offset_mm: f64,
 }

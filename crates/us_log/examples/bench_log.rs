@@ -103,7 +103,7 @@ fn synthetic_bench(
     let path = dir.join("synthetic.mcap");
     // The samples are built before the clock starts: only the writer is timed.
     let options = synthetic::options(Compression::Zstd, 4 * 1024 * 1024);
-    let built: Vec<Vec<synthetic::OwnedSample>> = (0..episodes)
+    let built: Vec<Vec<synthetic::SyntheticSample>> = (0..episodes)
         .map(|e| {
             (0..samples)
                 .map(|i| synthetic::sample(&spec, e, i))
@@ -119,13 +119,13 @@ fn synthetic_bench(
             index: e as u32,
             time_ns: synthetic::episode_start_ns(&spec, e as u32),
             phantom_seed: e as u64,
-            start_position: ep[0].position,
-            start_orientation: ep[0].orientation,
+            start_position: ep[0].sample.position,
+            start_orientation: ep[0].sample.orientation,
         })?;
         for s in ep {
             synthetic::write_sample(&mut w, s, &tf)?;
         }
-        w.end_episode(ep.last().unwrap().time_ns, "reached")?;
+        w.end_episode(ep.last().unwrap().sample.time_ns, "reached")?;
     }
     let stats = w.finish()?;
     let write_s = t0.elapsed().as_secs_f64();

@@ -11,8 +11,10 @@
 //! - [`synthetic`]: deterministic synthetic recordings for tests and benchmarks.
 //! - [`options`]: [`log_options`], writer options from a run's `[logging]` section.
 //!
-//! The writer and reader take plain data; the crate never runs the simulator (the
-//! `us_record` crate simulates sonographer demonstrations and writes them through it).
+//! The writer takes the simulator's sample type, [`us_core::Sample`], by reference (in a
+//! [`SampleView`], with the image beside it), and the reader returns plain data; the crate
+//! never runs the simulator (the `us_record` crate simulates sonographer demonstrations and
+//! writes them through it).
 
 #![warn(missing_docs)]
 
@@ -34,8 +36,8 @@ pub use inspect::{inspect, InspectReport, Status};
 pub use latency::LatencyStats;
 pub use options::{log_options, writes_quality};
 pub use writer::{
-    ActionRecord, Compression, EpisodeStart, LabelRecord, LinkTransform, LogOptions, LogWriter,
-    SampleRecord, WriteStats,
+    Compression, EpisodeStart, LinkTransform, LogOptions, LogWriter, LoggedAction, SampleView,
+    WriteStats,
 };
 
 /// Why a log could not be written or read.

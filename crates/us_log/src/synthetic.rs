@@ -8,10 +8,10 @@
 use std::path::Path;
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use us_core::{Label, Sample};
 
 use crate::writer::{
-    ActionRecord, EpisodeStart, LabelRecord, LinkTransform, LogOptions, LogWriter, SampleRecord,
-    WriteStats,
+    EpisodeStart, LinkTransform, LogOptions, LogWriter, LoggedAction, SampleView, WriteStats,
 };
 use crate::LogError;
 
@@ -56,29 +56,18 @@ impl Default for SyntheticSpec {
     }
 }
 
-/// One sample with owned data.
+/// One synthetic sample with what the writer takes beside it.
 #[derive(Clone, Debug, PartialEq)]
-pub struct OwnedSample {
-    /// Sim time, ns.
-    pub time_ns: u64,
+pub struct SyntheticSample {
+    /// The sample, its time on the log's clock; what a log does not write (normal force,
+    /// motion since the previous sample, the command's outcome) is left at zero.
+    pub sample: Sample,
     /// Image, `size * size`.
     pub image: Vec<u8>,
     /// Image side.
     pub size: u32,
-    /// Probe position in base, m.
-    pub position: [f64; 3],
-    /// Probe orientation `[w, x, y, z]`.
-    pub orientation: [f64; 4],
-    /// Joint angles, rad.
-    pub joint_positions: [f64; 6],
-    /// Joint velocities, rad/s.
-    pub joint_velocities: [f64; 6],
-    /// Wrench `[fx, fy, fz, tx, ty, tz]`.
-    pub wrench: [f64; 6],
     /// Action and its execution.
-    pub action: ActionRecord,
-    /// Label.
-    pub label: LabelRecord,
+    pub action: LoggedAction,
     /// q(s).
     pub quality: Option<f64>,
 }
@@ -132,7 +121,7 @@ fn orientation(e: u32, i: u32) -> [f64; 4] {
 }
 
 /// Sample `i` of episode `e`.
-pub fn sample(spec: &SyntheticSpec, e: u32, i: u32) -> OwnedSample {
+pub fn sample(spec: &SyntheticSpec, e: u32, i: u32) -> SyntheticSample {
     let n = spec.image_size;
     let image = if spec.speckle {
         speckle_image(e, i, n)
@@ -155,23 +144,32 @@ pub fn sample(spec: &SyntheticSpec, e: u32, i: u32) -> OwnedSample {
     }
     let o = orientation(e, i);
     let o_next = orientation(e, i + 1);
-    OwnedSample {
-        time_ns: episode_start_ns(spec, e) + (u64::from(i) + 1) * SAMPLE_PERIOD_NS,
+    SyntheticSample {
+        sample: Sample {
+            time_ns: episode_start_ns(spec, e) + (u64::from(i) + 1) * SAMPLE_PERIOD_NS,
+            position: [0.4 + 0.001 * fi, -0.1 + 0.05 * fe, 0.12 - 0.0001 * fi],
+            orientation: o,
+            joints: joint_positions,
+            joint_velocities,
+            wrench: [
+                0.1 * (fi * 0.7).sin(),
+                -0.2 + 0.01 * fe,
+                -(5.0 + f64::from(i % 10)),
+                0.001 * fi,
+                -0.002,
+                1e-4 * fe,
+            ],
+            label: Label {
+                acceptable: i % 3 == 0,
+                distance_m: 0.001 * f64::from(i % 3),
+                angle_rad: 0.01 * f64::from(i % 5),
+                centroid_offset_mm: 0.5 * f64::from(i % 4),
+            },
+            ..Sample::default()
+        },
         image,
         size: n,
-        position: [0.4 + 0.001 * fi, -0.1 + 0.05 * fe, 0.12 - 0.0001 * fi],
-        orientation: o,
-        joint_positions,
-        joint_velocities,
-        wrench: [
-            0.1 * (fi * 0.7).sin(),
-            -0.2 + 0.01 * fe,
-            -(5.0 + f64::from(i % 10)),
-            0.001 * fi,
-            -0.002,
-            1e-4 * fe,
-        ],
-        action: ActionRecord {
+        action: LoggedAction {
             action: [
                 0.001,
                 -0.0005 * fe,
@@ -184,12 +182,6 @@ pub fn sample(spec: &SyntheticSpec, e: u32, i: u32) -> OwnedSample {
             executed: i % 7 != 0,
             translation_clamps: u32::from(i % 7 == 0),
             rotation_clamps: 0,
-        },
-        label: LabelRecord {
-            acceptable: i % 3 == 0,
-            distance_m: 0.001 * f64::from(i % 3),
-            angle_rad: 0.01 * f64::from(i % 5),
-            centroid_offset_mm: 0.5 * f64::from(i % 4),
         },
         quality: spec
             .with_quality
@@ -242,10 +234,10 @@ pub fn options(compression: crate::Compression, chunk_size_bytes: u64) -> LogOpt
     }
 }
 
-/// Writes one owned sample with its link transforms.
+/// Writes one synthetic sample with its link transforms.
 pub fn write_sample(
     w: &mut LogWriter,
-    s: &OwnedSample,
+    s: &SyntheticSample,
     tf: &[(String, String, Isometry3<f64>)],
 ) -> Result<(), LogError> {
     let links: Vec<LinkTransform<'_>> = tf
@@ -256,19 +248,14 @@ pub fn write_sample(
             transform: *iso,
         })
         .collect();
-    w.write_sample(&SampleRecord {
-        time_ns: s.time_ns,
+    w.write_sample(&SampleView {
+        time_ns: s.sample.time_ns,
+        sample: &s.sample,
         image: &s.image,
         width: s.size,
         height: s.size,
-        position: s.position,
-        orientation: s.orientation,
-        joint_positions: &s.joint_positions,
-        joint_velocities: &s.joint_velocities,
         transforms: &links,
-        wrench: s.wrench,
         action: s.action,
-        label: s.label,
         quality: s.quality,
     })
 }
@@ -286,8 +273,8 @@ pub fn write_episodes(
             index: e,
             time_ns: episode_start_ns(spec, e),
             phantom_seed: 100 + u64::from(e),
-            start_position: first.position,
-            start_orientation: first.orientation,
+            start_position: first.sample.position,
+            start_orientation: first.sample.orientation,
         })?;
         for i in 0..spec.samples {
             write_sample(w, &sample(spec, e, i), &transforms(i))?;

@@ -24,6 +24,7 @@ use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
 use nalgebra::Isometry3;
+use us_core::Sample;
 
 use crate::schemas::{self, ChannelDef, Time};
 use crate::LogError;
@@ -78,7 +79,7 @@ pub struct LogOptions {
     pub zstd_level: i32,
     /// MCAP header `library` field, e.g. `us-runtime 0.1.0`.
     pub library: String,
-    /// Names of the arm joints, in the order of [`SampleRecord::joint_positions`].
+    /// Names of the arm joints, in the order of [`Sample::joints`].
     pub joint_names: Vec<String>,
     /// Run configuration as TOML text, embedded as metadata `us.config` / `toml`.
     pub config_toml: Option<String>,
@@ -136,22 +137,10 @@ pub struct LinkTransform<'a> {
     pub transform: Isometry3<f64>,
 }
 
-/// Ground-truth label of one sample.
+/// How the controller treated the action logged with a sample, and the action: the motion
+/// executed over the sample's interval.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct LabelRecord {
-    /// The image shows an acceptable standard plane.
-    pub acceptable: bool,
-    /// Distance of the image plane from the standard plane, m.
-    pub distance_m: f64,
-    /// Angle between image plane and standard plane, rad.
-    pub angle_rad: f64,
-    /// Offset of the kidney centroid from the image centre line, mm.
-    pub centroid_offset_mm: f64,
-}
-
-/// The executed action of one sample and how the limits treated it.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct ActionRecord {
+pub struct LoggedAction {
     /// `[dpx, dpy, dpz, dow, dox, doy, doz]` (dp in `base`, m; dO of the `[w, x, y, z]` quaternion).
     pub action: [f64; 7],
     /// True when executed as asked.
@@ -162,33 +151,27 @@ pub struct ActionRecord {
     pub rotation_clamps: u32,
 }
 
-/// Everything logged at one sample, as plain data borrowed from the caller.
+/// One sample as the writer takes it: the simulator's [`Sample`] by reference, with what it
+/// does not hold (the image, which stays where it was rendered; the tf tree; the action
+/// executed from it, known only at the next sample; q). Nothing here is copied.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct SampleRecord<'a> {
-    /// Sim time, ns; every message of the sample carries it (log time: the start plus it).
+pub struct SampleView<'a> {
+    /// Sim time on the log's clock, ns (an episode's offset plus the env's time since reset):
+    /// every message of the sample carries it, and the MCAP log time adds the start. The
+    /// writer reads it instead of `sample.time_ns`, which may be on the env's clock.
     pub time_ns: u64,
+    /// The sample: pose, joints (in the order of [`LogOptions::joint_names`]), wrench, label.
+    pub sample: &'a Sample,
     /// B-mode image, row-major `height x width`, mono8.
     pub image: &'a [u8],
     /// Image columns.
     pub width: u32,
     /// Image rows.
     pub height: u32,
-    /// Probe position in `base`, m.
-    pub position: [f64; 3],
-    /// Probe orientation in `base`, `[w, x, y, z]`.
-    pub orientation: [f64; 4],
-    /// Joint angles, rad, in the order of [`LogOptions::joint_names`].
-    pub joint_positions: &'a [f64],
-    /// Joint velocities, rad/s, same order.
-    pub joint_velocities: &'a [f64],
     /// Link transforms for `/tf` (world -> base and every link parent -> child).
     pub transforms: &'a [LinkTransform<'a>],
-    /// Tissue wrench on the probe in `ft_sensor`, `[fx, fy, fz, tx, ty, tz]`.
-    pub wrench: [f64; 6],
     /// The action executed over this sample interval.
-    pub action: ActionRecord,
-    /// Ground-truth label.
-    pub label: LabelRecord,
+    pub action: LoggedAction,
     /// q(s) when a state-quality network runs.
     pub quality: Option<f64>,
 }
@@ -491,35 +474,36 @@ impl LogWriter {
     }
 
     /// Writes every message of one sample of the open episode.
-    pub fn write_sample(&mut self, s: &SampleRecord<'_>) -> Result<(), LogError> {
+    pub fn write_sample(&mut self, v: &SampleView<'_>) -> Result<(), LogError> {
         if self.episode.is_none() {
             return Err(LogError::InvalidInput(
                 "write_sample without an open episode: call begin_episode first".into(),
             ));
         }
-        let expected = s.width as usize * s.height as usize;
-        if s.image.len() != expected || expected == 0 {
+        let s = v.sample;
+        let expected = v.width as usize * v.height as usize;
+        if v.image.len() != expected || expected == 0 {
             return Err(LogError::InvalidInput(format!(
                 "image has {} bytes: expected width * height = {} * {} = {expected} (> 0)",
-                s.image.len(),
-                s.width,
-                s.height
+                v.image.len(),
+                v.width,
+                v.height
             )));
         }
         let n = self.joint_names.len();
-        if s.joint_positions.len() != n || s.joint_velocities.len() != n {
+        if s.joints.len() != n || s.joint_velocities.len() != n {
             return Err(LogError::InvalidInput(format!(
                 "{} joint positions and {} velocities: expected {n} each (LogOptions::joint_names)",
-                s.joint_positions.len(),
+                s.joints.len(),
                 s.joint_velocities.len()
             )));
         }
         check_finite("position", &s.position)?;
         check_finite("orientation", &s.orientation)?;
-        check_finite("joint_positions", s.joint_positions)?;
-        check_finite("joint_velocities", s.joint_velocities)?;
+        check_finite("joint_positions", &s.joints)?;
+        check_finite("joint_velocities", &s.joint_velocities)?;
         check_finite("wrench", &s.wrench)?;
-        check_finite("action", &s.action.action)?;
+        check_finite("action", &v.action.action)?;
         check_finite(
             "label",
             &[
@@ -528,15 +512,15 @@ impl LogWriter {
                 s.label.centroid_offset_mm,
             ],
         )?;
-        if let Some(q) = s.quality {
+        if let Some(q) = v.quality {
             if !(0.0..=1.0).contains(&q) {
                 return Err(LogError::InvalidInput(format!(
                     "quality q = {q} is out of range: expected a number in [0, 1]"
                 )));
             }
         }
-        self.check_time(s.time_ns)?;
-        let t = s.time_ns;
+        self.check_time(v.time_ns)?;
+        let t = v.time_ns;
         let ts = Time::from_ns(t);
 
         self.json.clear();
@@ -544,11 +528,11 @@ impl LogWriter {
             &mut self.json,
             t,
             schemas::PROBE_FRAME,
-            s.width,
-            s.height,
+            v.width,
+            v.height,
             "mono8",
-            s.width,
-            s.image,
+            v.width,
+            v.image,
         );
         self.write_encoded(&schemas::IMAGE, t)?;
 
@@ -563,7 +547,7 @@ impl LogWriter {
         self.write_json(&schemas::PROBE_POSE, t, &pose)?;
 
         let tf = schemas::FrameTransforms {
-            transforms: s
+            transforms: v
                 .transforms
                 .iter()
                 .map(|l| {
@@ -585,7 +569,7 @@ impl LogWriter {
         let joints = schemas::JointState {
             timestamp: ts,
             name: self.joint_names.clone(),
-            position: s.joint_positions.to_vec(),
+            position: s.joints.to_vec(),
             velocity: s.joint_velocities.to_vec(),
         };
         self.write_json(&schemas::JOINT_STATE, t, &joints)?;
@@ -599,15 +583,15 @@ impl LogWriter {
         };
         self.write_json(&schemas::WRENCH, t, &wrench)?;
 
-        let a = s.action.action;
+        let a = v.action.action;
         let action = schemas::Action {
             timestamp: ts,
             frame_id: schemas::BASE_FRAME.into(),
             dp: [a[0], a[1], a[2]],
             d_o: [a[3], a[4], a[5], a[6]],
-            executed: s.action.executed,
-            translation_clamps: s.action.translation_clamps,
-            rotation_clamps: s.action.rotation_clamps,
+            executed: v.action.executed,
+            translation_clamps: v.action.translation_clamps,
+            rotation_clamps: v.action.rotation_clamps,
         };
         self.write_json(&schemas::ACTION, t, &action)?;
 
@@ -620,7 +604,7 @@ impl LogWriter {
         };
         self.write_json(&schemas::LABEL, t, &label)?;
 
-        if let Some(q) = s.quality {
+        if let Some(q) = v.quality {
             let quality = schemas::Quality { timestamp: ts, q };
             self.write_json(&schemas::QUALITY, t, &quality)?;
         }

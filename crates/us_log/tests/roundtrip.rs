@@ -50,22 +50,26 @@ fn official_recovered_messages(path: &Path) -> u64 {
 fn assert_sample_matches(ep: &us_log::EpisodeData, spec: &SyntheticSpec, e: u32, i: usize) {
     let s = synthetic::sample(spec, e, i as u32);
     let px = (s.size * s.size) as usize;
-    assert_eq!(ep.time_ns[i], s.time_ns, "time of e{e} s{i}");
+    assert_eq!(ep.time_ns[i], s.sample.time_ns, "time of e{e} s{i}");
     assert!(
         ep.images[i * px..(i + 1) * px] == s.image[..],
         "image of e{e} s{i}"
     );
     assert_eq!(
         ep.position[i * 3..i * 3 + 3],
-        s.position,
+        s.sample.position,
         "position e{e} s{i}"
     );
     assert_eq!(
         ep.orientation[i * 4..i * 4 + 4],
-        s.orientation,
+        s.sample.orientation,
         "orientation e{e} s{i}"
     );
-    assert_eq!(ep.wrench[i * 6..i * 6 + 6], s.wrench, "wrench e{e} s{i}");
+    assert_eq!(
+        ep.wrench[i * 6..i * 6 + 6],
+        s.sample.wrench,
+        "wrench e{e} s{i}"
+    );
     assert_eq!(
         ep.action[i * 7..i * 7 + 7],
         s.action.action,
@@ -74,14 +78,20 @@ fn assert_sample_matches(ep: &us_log::EpisodeData, spec: &SyntheticSpec, e: u32,
     assert_eq!(ep.action_executed[i], s.action.executed);
     assert_eq!(
         ep.joints[i * 6..i * 6 + 6],
-        s.joint_positions,
+        s.sample.joints,
         "joints e{e} s{i}"
     );
-    assert_eq!(ep.joint_velocities[i * 6..i * 6 + 6], s.joint_velocities);
-    assert_eq!(ep.label[i], s.label.acceptable);
-    assert_eq!(ep.label_distance_m[i], s.label.distance_m);
-    assert_eq!(ep.label_angle_rad[i], s.label.angle_rad);
-    assert_eq!(ep.label_centroid_offset_mm[i], s.label.centroid_offset_mm);
+    assert_eq!(
+        ep.joint_velocities[i * 6..i * 6 + 6],
+        s.sample.joint_velocities
+    );
+    assert_eq!(ep.label[i], s.sample.label.acceptable);
+    assert_eq!(ep.label_distance_m[i], s.sample.label.distance_m);
+    assert_eq!(ep.label_angle_rad[i], s.sample.label.angle_rad);
+    assert_eq!(
+        ep.label_centroid_offset_mm[i],
+        s.sample.label.centroid_offset_mm
+    );
     match s.quality {
         Some(q) => assert_eq!(ep.quality[i], q),
         None => assert!(ep.quality[i].is_nan()),
@@ -108,8 +118,8 @@ fn episodes_read_back_exactly_every_field() {
             Some(if e % 2 == 0 { "reached" } else { "timeout" })
         );
         let first = synthetic::sample(&spec, e, 0);
-        assert_eq!(ep.start_position, first.position);
-        assert_eq!(ep.start_orientation, first.orientation);
+        assert_eq!(ep.start_position, first.sample.position);
+        assert_eq!(ep.start_orientation, first.sample.orientation);
         assert_eq!(ep.joint_names, synthetic::JOINT_NAMES);
         for i in 0..ep.n {
             assert_sample_matches(ep, &spec, e, i);
@@ -681,19 +691,22 @@ fn bad_writer_input_names_the_field() {
     let mut w =
         us_log::LogWriter::create(&path, &synthetic::options(Compression::Zstd, 100_000)).unwrap();
     let s = synthetic::sample(&spec(), 0, 0);
-    let mk = |image: &'static [u8]| us_log::SampleRecord {
+    let sample = us_core::Sample {
         time_ns: 10,
+        joints: [0.0; 6],
+        joint_velocities: [0.0; 6],
+        ..s.sample
+    };
+    let mut nan_wrench = sample;
+    nan_wrench.wrench[2] = f64::NAN;
+    let mk = |image: &'static [u8]| us_log::SampleView {
+        time_ns: 10,
+        sample: &sample,
         image,
         width: 224,
         height: 224,
-        position: s.position,
-        orientation: s.orientation,
-        joint_positions: &[0.0; 6],
-        joint_velocities: &[0.0; 6],
         transforms: &[],
-        wrench: s.wrench,
         action: s.action,
-        label: s.label,
         quality: None,
     };
     let img: &'static [u8] = Box::leak(vec![0u8; 224 * 224].into_boxed_slice());
@@ -703,14 +716,16 @@ fn bad_writer_input_names_the_field() {
         index: 0,
         time_ns: 5,
         phantom_seed: 1,
-        start_position: s.position,
-        start_orientation: s.orientation,
+        start_position: s.sample.position,
+        start_orientation: s.sample.orientation,
     })
     .unwrap();
     let err = w.write_sample(&mk(&img[..100])).unwrap_err();
     assert!(err.to_string().contains("expected width * height"), "{err}");
-    let mut bad = mk(img);
-    bad.wrench[2] = f64::NAN;
+    let bad = us_log::SampleView {
+        sample: &nan_wrench,
+        ..mk(img)
+    };
     let err = w.write_sample(&bad).unwrap_err();
     assert!(err.to_string().contains("wrench[2]"), "{err}");
     let mut bad = mk(img);
@@ -754,21 +769,21 @@ fn loop_latency_is_logged_per_period_and_inspect_summarises_it() {
             index: 0,
             time_ns: synthetic::episode_start_ns(&spec, 0),
             phantom_seed: 7,
-            start_position: first.position,
-            start_orientation: first.orientation,
+            start_position: first.sample.position,
+            start_orientation: first.sample.orientation,
         })
         .unwrap();
         let mut result = Ok(());
         for (i, &l) in latencies.iter().enumerate() {
             let s = synthetic::sample(&spec, 0, i as u32);
             synthetic::write_sample(&mut w, &s, &synthetic::transforms(i as u32)).unwrap();
-            result = result.and(w.write_loop_latency(s.time_ns, 40 + i as u64, l));
+            result = result.and(w.write_loop_latency(s.sample.time_ns, 40 + i as u64, l));
         }
         (w, path, result)
     };
     let (mut w, path, result) = write("latency.mcap", true);
     result.unwrap();
-    let t = synthetic::sample(&spec, 0, 4).time_ns;
+    let t = synthetic::sample(&spec, 0, 4).sample.time_ns;
     for bad in [f64::NAN, -1e-3, f64::INFINITY] {
         let err = w.write_loop_latency(t, 50, bad).unwrap_err();
         assert!(

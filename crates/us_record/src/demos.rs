@@ -25,12 +25,12 @@ use std::path::{Path, PathBuf};
 
 use rayon::prelude::*;
 use us_core::config::Config;
-use us_core::controller::{ActionStatus, ControllerCounters};
-use us_log::{log_options, ActionRecord, EpisodeStart, LabelRecord, LogOptions, LogWriter};
+use us_core::Sample;
+use us_log::{log_options, EpisodeStart, LogOptions, LogWriter};
 use us_sim::env::{Env, EnvError, StartPose};
 use us_sim::sonographer::Sonographer;
 
-use crate::{demo_seeds, write_state, RecordError, StateRecord};
+use crate::{demo_seeds, write_sample, RecordError};
 
 /// What a recording wrote.
 #[derive(Clone, Debug, PartialEq)]
@@ -45,40 +45,21 @@ pub struct RecordStats {
     pub reached: u32,
 }
 
-/// A logged sample: a state and the action executed from it.
-#[derive(Clone, Debug)]
-struct Sample {
-    state: StateRecord,
-    action: ActionRecord,
-}
-
 /// One simulated demonstration, in memory.
 #[derive(Clone, Debug)]
 struct Demo {
     phantom_seed: u64,
-    start_position: [f64; 3],
-    start_orientation: [f64; 4],
-    samples: Vec<Sample>,
-    end_time_ns: u64,
+    /// Every sample from the reset to the end, each with its image: all but the last are
+    /// logged (the last has no next sample, so no executed action).
+    samples: Vec<(Sample, Vec<u8>)>,
     outcome: &'static str,
 }
 
-fn label_of(env: &Env) -> LabelRecord {
-    let e = env.errors();
-    LabelRecord {
-        acceptable: env.acceptable(),
-        distance_m: e.distance_m,
-        angle_rad: e.angle_rad,
-        centroid_offset_mm: e.centroid_offset_mm(),
+impl Demo {
+    /// Samples the log gets.
+    fn logged(&self) -> u64 {
+        self.samples.len() as u64 - 1
     }
-}
-
-fn clamps(before: &ControllerCounters, after: &ControllerCounters) -> (u32, u32) {
-    // One action per step, so each difference is 0 or 1.
-    (
-        (after.clamped_translation - before.clamped_translation) as u32,
-        (after.clamped_rotation - before.clamped_rotation) as u32,
-    )
 }
 
 /// Runs demonstration `k` to its end.
@@ -90,60 +71,18 @@ fn simulate(cfg: &Config, seed: u64, k: u32) -> Result<Demo, EnvError> {
     let obs = env.reset(phantom_seed, StartPose::Sampled { seed: start_seed })?;
     let mut hand = Sonographer::at_sample_rate(&cfg.sonographer, sample_hz, hand_seed);
     let hold_samples = (cfg.sonographer.hold_s * sample_hz).round() as u32;
-    let mut state = StateRecord {
-        time_ns: obs.time_ns,
-        image: obs.image,
-        position: obs.position,
-        orientation: obs.orientation,
-        joints: env.joints(),
-        joint_velocities: [0.0; 6],
-        wrench: obs.wrench,
-        label: label_of(&env),
-    };
-    let (start_position, start_orientation) = (state.position, state.orientation);
-    let mut samples = Vec::new();
+    let mut samples = vec![(env.sample(), obs.image)];
     let mut held = 0u32;
     let outcome = loop {
         let visible = Some(env.errors().kidney_visible_fraction);
         let action =
             hand.action_for_view(&env.probe_in_base(), &env.standard_plane_in_base(), visible);
-        let before = *env.controller().counters();
         let r = env.step(&action)?;
-        let rec = r
+        let sample = *r
             .samples
             .last()
             .expect("control rate = sample rate gives one sample per step");
-        let (tc, rc) = clamps(&before, &r.counters);
-        let mut jv = [0.0; 6];
-        for (j, v) in jv.iter_mut().enumerate() {
-            *v = (rec.joints[j] - state.joints[j]) * sample_hz;
-        }
-        let next = StateRecord {
-            time_ns: rec.time_ns,
-            image: env.image().to_vec(),
-            position: rec.position,
-            orientation: rec.orientation,
-            joints: rec.joints,
-            joint_velocities: jv,
-            wrench: rec.wrench,
-            label: LabelRecord {
-                acceptable: rec.acceptable,
-                distance_m: rec.errors.distance_m,
-                angle_rad: rec.errors.angle_rad,
-                centroid_offset_mm: rec.errors.centroid_offset_mm(),
-            },
-        };
-        let moved = rec.motion_since_previous.to_array();
-        let done_state = std::mem::replace(&mut state, next);
-        samples.push(Sample {
-            state: done_state,
-            action: ActionRecord {
-                action: moved,
-                executed: r.outcome.status == ActionStatus::Accepted,
-                translation_clamps: tc,
-                rotation_clamps: rc,
-            },
-        });
+        samples.push((sample, env.image().to_vec()));
         held = if hand.is_holding() { held + 1 } else { 0 };
         if held >= hold_samples {
             break "reached";
@@ -154,10 +93,7 @@ fn simulate(cfg: &Config, seed: u64, k: u32) -> Result<Demo, EnvError> {
     };
     Ok(Demo {
         phantom_seed,
-        start_position,
-        start_orientation,
         samples,
-        end_time_ns: state.time_ns,
         outcome,
     })
 }
@@ -172,24 +108,31 @@ fn write_demo(
     offset_ns: u64,
     period_ns: u64,
 ) -> Result<u64, RecordError> {
+    let (first, _) = &demo.samples[0];
     w.begin_episode(EpisodeStart {
         index,
         time_ns: offset_ns,
         phantom_seed: demo.phantom_seed,
-        start_position: demo.start_position,
-        start_orientation: demo.start_orientation,
+        start_position: first.position,
+        start_orientation: first.orientation,
     })?;
-    for s in &demo.samples {
-        write_state(
+    for pair in demo.samples.windows(2) {
+        let ((sample, image), (next, _)) = (&pair[0], &pair[1]);
+        write_sample(
             w,
             robot,
-            offset_ns + s.state.time_ns,
-            &s.state,
-            s.action,
+            offset_ns + sample.time_ns,
+            sample,
+            image,
+            next,
             None,
         )?;
     }
-    let end = offset_ns + demo.end_time_ns;
+    let (last, _) = demo
+        .samples
+        .last()
+        .expect("a demonstration starts with a sample");
+    let end = offset_ns + last.time_ns;
     w.end_episode(end, demo.outcome)?;
     Ok(end + period_ns)
 }
@@ -260,11 +203,11 @@ pub fn record_demos_with_progress(
         for (k, demo) in (k0..k1).zip(&demos) {
             offset_ns = write_demo(&mut w, &robot, k, demo, offset_ns, period_ns)?;
             stats.episodes += 1;
-            stats.samples += demo.samples.len() as u64;
+            stats.samples += demo.logged();
             stats.reached += u32::from(demo.outcome == "reached");
             progress(&DemoSummary {
                 index: k,
-                samples: demo.samples.len() as u64,
+                samples: demo.logged(),
                 reached: demo.outcome == "reached",
             });
         }

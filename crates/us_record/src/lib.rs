@@ -3,8 +3,8 @@
 //!
 //! - [`seeds`]: [`demo_seeds`], the phantom, start pose and sonographer of episode `k`
 //!   (the runtime's sim and policy nodes seed a session's episodes by it too).
-//! - [`state`]: [`StateRecord`] and [`write_state`], one sample's messages, shared with
-//!   the runtime's logger node.
+//! - [`sample`]: [`write_sample`], one sample's messages, shared with the runtime's logger
+//!   node.
 //! - [`demos`]: [`record_demos`], the demonstrations simulated in parallel and written in order.
 //!
 //! The crate sits above `us_sim` (the env and the sonographer) and `us_log` (the writer),
@@ -16,12 +16,12 @@ use us_log::LogError;
 use us_sim::env::EnvError;
 
 pub mod demos;
+pub mod sample;
 pub mod seeds;
-pub mod state;
 
 pub use demos::{record_demos, record_demos_with_progress, DemoSummary, RecordStats};
+pub use sample::write_sample;
 pub use seeds::{demo_seeds, mix, TRAINING_PHANTOMS};
-pub use state::{write_state, StateRecord};
 
 /// Why a recording failed.
 #[derive(Debug, thiserror::Error)]

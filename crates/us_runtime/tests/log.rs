@@ -78,9 +78,9 @@ fn sigkilled_writer_leaves_a_log_readable_up_to_its_last_chunk() {
     for (e, ep) in r.episodes.iter().enumerate() {
         for i in 0..ep.n {
             let s = synthetic::sample(&spec, e as u32, i as u32);
-            assert_eq!(ep.time_ns[i], s.time_ns);
+            assert_eq!(ep.time_ns[i], s.sample.time_ns);
             assert!(ep.images[i * 224 * 224..(i + 1) * 224 * 224] == s.image[..]);
-            assert_eq!(ep.wrench[i * 6..i * 6 + 6], s.wrench);
+            assert_eq!(ep.wrench[i * 6..i * 6 + 6], s.sample.wrench);
             assert_eq!(ep.action[i * 7..i * 7 + 7], s.action.action);
         }
     }
@@ -155,12 +155,12 @@ fn writer_killed_while_writing_leaves_an_exact_prefix() {
     );
     for i in 0..ep.n {
         let s = synthetic::sample(&spec, 0, i as u32);
-        assert_eq!(ep.time_ns[i], s.time_ns, "sample {i}");
+        assert_eq!(ep.time_ns[i], s.sample.time_ns, "sample {i}");
         assert!(
             ep.images[i * 224 * 224..(i + 1) * 224 * 224] == s.image[..],
             "image {i}"
         );
-        assert_eq!(ep.position[i * 3..i * 3 + 3], s.position);
+        assert_eq!(ep.position[i * 3..i * 3 + 3], s.sample.position);
     }
     let out = Command::new(env!("CARGO_BIN_EXE_us-runtime"))
         .arg("inspect")

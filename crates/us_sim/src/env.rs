@@ -5,8 +5,8 @@
 //! action and the last measured force into joint targets, FK gives the probe
 //! in `base` and, through [`crate::scene::BASE_IN_WORLD`], in `world`, and the
 //! contact model returns the wrench and the gel coupling. At every sample tick
-//! (`sim.sample_rate_hz`) a [`SampleRecord`] is taken for logging, with the
-//! ground-truth errors and label, and the B-mode image is rendered into the
+//! (`sim.sample_rate_hz`) a [`Sample`] is taken for logging, with the
+//! ground-truth label, and the B-mode image is rendered into the
 //! env's one reusable buffer ([`Env::step`] renders only the last sample
 //! tick's image, the one the observation shows: rendering is a pure function
 //! of pose, time and coupling, so skipping the others changes no byte; a
@@ -25,12 +25,12 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use us_core::config::{Config, ConfigError};
 use us_core::controller::{
-    axial_force_n, ActionOutcome, CartesianController, ControllerCounters, ControllerError,
-    ControllerState, Joints, ProbeKinematics,
+    axial_force_n, ActionOutcome, ActionStatus, CartesianController, ControllerCounters,
+    ControllerError, ControllerState, Joints, ProbeKinematics,
 };
 use us_core::quat;
 use us_core::robot::Robot;
-use us_core::{Action, Observation, IMAGE_SIZE};
+use us_core::{Action, Label, Observation, Sample, IMAGE_SIZE};
 
 use crate::contact::law::indentation_for_force_m;
 use crate::contact::{
@@ -103,42 +103,13 @@ pub enum StartPose {
     Joints(Joints),
 }
 
-/// One sample (at `sim.sample_rate_hz`) inside a step, for logging.
-#[derive(Clone, Debug, PartialEq)]
-pub struct SampleRecord {
-    /// Sim time, ns.
-    pub time_ns: u64,
-    /// Joint positions, rad.
-    pub joints: Joints,
-    /// Probe position in `base`, m.
-    pub position: [f64; 3],
-    /// Probe orientation in `base`, `[w, x, y, z]`, w >= 0.
-    pub orientation: [f64; 4],
-    /// Measured wrench in `ft_sensor`, `[fx, fy, fz, tx, ty, tz]`.
-    pub wrench: [f64; 6],
-    /// True (noise-free) wrench in `ft_sensor`.
-    pub true_wrench: [f64; 6],
-    /// True normal contact force, N.
-    pub normal_force_n: f64,
-    /// The motion executed since the previous sample, as an action:
-    /// `(P[i] - P[i-1], O[i] - O[i-1])` in `base` (the reference method's
-    /// action of sample `i-1` is this field of sample `i`).
-    pub motion_since_previous: Action,
-    /// The action the controller was executing (clamped) during this sample interval.
-    pub commanded: Action,
-    /// Ground-truth errors from the standard plane.
-    pub errors: Errors,
-    /// Acceptable standard plane (ground-truth label).
-    pub acceptable: bool,
-}
-
 /// What one [`Env::step`] returns.
 #[derive(Clone, Debug)]
 pub struct StepResult {
     /// Observation at the end of the control period (image of the last sample tick).
     pub observation: Observation,
-    /// Sample records taken inside the period (at the sample rate).
-    pub samples: Vec<SampleRecord>,
+    /// Samples taken inside the period (at the sample rate).
+    pub samples: Vec<Sample>,
     /// Ground-truth errors at the last sample tick.
     pub errors: Errors,
     /// Acceptable standard plane at the last sample tick.
@@ -203,6 +174,10 @@ struct EpisodeState {
     force_in_probe: Vector3<f64>,
     /// Probe pose (base) at the last sample.
     last_sample_pose: Isometry3<f64>,
+    /// Joints at the last sample.
+    last_sample_joints: Joints,
+    /// Translation and rotation clamps of the last action (0 or 1 each).
+    last_clamps: (u32, u32),
     /// The last rendered B-mode frame.
     image: Vec<u8>,
     /// Ground-truth errors at the last sample.
@@ -301,12 +276,14 @@ impl Env {
                 tick: 0,
                 force_in_probe: Vector3::zeros(),
                 last_sample_pose: pose,
+                last_sample_joints: HOME_JOINTS,
+                last_clamps: (0, 0),
                 image: vec![0; IMAGE_PIXELS],
                 errors,
                 acceptable: false,
                 last_outcome: ActionOutcome {
                     executed: Action::default(),
-                    status: us_core::controller::ActionStatus::Accepted,
+                    status: ActionStatus::Accepted,
                     force_setpoint_n: cfg.controller.force_setpoint_n,
                 },
             },
@@ -385,10 +362,12 @@ impl Env {
         self.episode.force_in_probe = self.ft_in_probe * self.contact.tared_force();
         self.episode.tick = 0;
         self.episode.last_sample_pose = pose;
+        self.episode.last_sample_joints = q;
+        self.episode.last_clamps = (0, 0);
         self.has_episode = true;
         self.episode.last_outcome = ActionOutcome {
             executed: Action::default(),
-            status: us_core::controller::ActionStatus::Accepted,
+            status: ActionStatus::Accepted,
             force_setpoint_n: self.controller.force_setpoint_n(),
         };
         self.measure_and_render(&pose)?;
@@ -464,32 +443,32 @@ impl Env {
         self.step_inner(action, render, |_, _| {})
     }
 
-    /// [`Env::step`] that also hands every sample record with its image
+    /// [`Env::step`] that also hands every sample with its image
     /// (the env's reusable buffer; black when rendering is off) to `on_sample`,
     /// e.g. to copy it into a loaned shared-memory sample.
     pub fn step_with(
         &mut self,
         action: &Action,
-        mut on_sample: impl FnMut(&SampleRecord, &[u8]),
+        mut on_sample: impl FnMut(&Sample, &[u8]),
     ) -> Result<StepResult, EnvError> {
         let render = self.render_at(RenderAt::EverySample);
-        self.step_inner(action, render, |env, record| {
-            on_sample(record, &env.episode.image)
+        self.step_inner(action, render, |env, sample| {
+            on_sample(sample, &env.episode.image)
         })
     }
 
     /// [`Env::step`] that renders nothing itself: at every sample tick
-    /// `on_sample` gets the record and a [`SampleImage`] that renders that
+    /// `on_sample` gets the sample and a [`SampleImage`] that renders that
     /// tick's image straight into the caller's buffer (e.g. a loaned
     /// shared-memory sample), so no env-side image and no copy exist. The
     /// env's own image buffer (and so `Observation::image`) is left untouched.
     pub fn step_rendering_into(
         &mut self,
         action: &Action,
-        mut on_sample: impl FnMut(&SampleRecord, &mut SampleImage<'_>),
+        mut on_sample: impl FnMut(&Sample, &mut SampleImage<'_>),
     ) -> Result<StepResult, EnvError> {
-        self.step_inner(action, RenderAt::Never, |env, record| {
-            on_sample(record, &mut SampleImage { env })
+        self.step_inner(action, RenderAt::Never, |env, sample| {
+            on_sample(sample, &mut SampleImage { env })
         })
     }
 
@@ -552,13 +531,20 @@ impl Env {
         &mut self,
         action: &Action,
         render: RenderAt,
-        mut on_sample: impl FnMut(&mut Env, &SampleRecord),
+        mut on_sample: impl FnMut(&mut Env, &Sample),
     ) -> Result<StepResult, EnvError> {
         if !self.has_episode {
             return Err(EnvError::NotReset);
         }
+        let before = *self.controller.counters();
         let outcome = self.controller.set_action(action, &self.robot);
+        let after = self.controller.counters();
         self.episode.last_outcome = outcome;
+        // Only set_action counts clamps, once per action: each difference is 0 or 1.
+        self.episode.last_clamps = (
+            (after.clamped_translation - before.clamped_translation) as u32,
+            (after.clamped_rotation - before.clamped_rotation) as u32,
+        );
         let dt = 1.0 / self.cfg.sim.servo_rate_hz;
         let n = self.controller.ticks_per_action();
         let end_tick = self.episode.tick + u64::from(n);
@@ -584,10 +570,11 @@ impl Env {
                     RenderAt::Never => false,
                 };
                 self.measure(&pose, rendered)?;
-                let record = self.sample_record(&q, &pose, &state, outcome.executed);
-                on_sample(self, &record);
-                samples.push(record);
+                let sample = self.sample_at(&q, &pose, &state);
+                on_sample(self, &sample);
+                samples.push(sample);
                 self.episode.last_sample_pose = pose;
+                self.episode.last_sample_joints = q;
             }
         }
         Ok(StepResult {
@@ -631,31 +618,46 @@ impl Env {
         Ok(())
     }
 
-    fn sample_record(
-        &self,
-        q: &Joints,
-        pose: &Isometry3<f64>,
-        state: &ContactState,
-        commanded: Action,
-    ) -> SampleRecord {
+    /// The current state as a sample, with the motion and joint velocities since the last
+    /// sample tick: right after reset, an episode's first sample (no motion, zero joint velocities).
+    pub fn sample(&self) -> Sample {
+        self.sample_at(
+            &self.controller.joints(),
+            &self.probe_in_base(),
+            self.contact.last_state(),
+        )
+    }
+
+    /// The sample of joints `q`, probe `pose` (in `base`) and contact `state` now, with the
+    /// ground truth last measured and the last action's outcome.
+    fn sample_at(&self, q: &Joints, pose: &Isometry3<f64>, state: &ContactState) -> Sample {
         let o = quat::to_wxyz(&pose.rotation);
         let o_prev = quat::to_wxyz(&self.episode.last_sample_pose.rotation);
         let dp = pose.translation.vector - self.episode.last_sample_pose.translation.vector;
-        SampleRecord {
+        let sample_hz = self.cfg.sim.sample_rate_hz;
+        let last_q = &self.episode.last_sample_joints;
+        let e = &self.episode.errors;
+        Sample {
             time_ns: self.time_ns(),
             joints: *q,
+            joint_velocities: std::array::from_fn(|j| (q[j] - last_q[j]) * sample_hz),
             position: [pose.translation.x, pose.translation.y, pose.translation.z],
             orientation: o,
             wrench: state.measured_wrench.to_array(),
-            true_wrench: state.true_wrench.to_array(),
             normal_force_n: state.normal_force_n,
             motion_since_previous: Action {
                 dp: [dp.x, dp.y, dp.z],
                 d_o: quat::delta(o_prev, o),
             },
-            commanded,
-            errors: self.episode.errors,
-            acceptable: self.episode.acceptable,
+            executed: self.episode.last_outcome.status == ActionStatus::Accepted,
+            translation_clamps: self.episode.last_clamps.0,
+            rotation_clamps: self.episode.last_clamps.1,
+            label: Label {
+                acceptable: self.episode.acceptable,
+                distance_m: e.distance_m,
+                angle_rad: e.angle_rad,
+                centroid_offset_mm: e.centroid_offset_mm(),
+            },
         }
     }
 

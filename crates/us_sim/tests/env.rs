@@ -202,13 +202,14 @@ fn force_loop_tracks_the_setpoint_within_one_newton_on_a_flat_phantom() {
             })
             .unwrap();
         if k >= 15 {
-            for smp in &r.samples {
-                let f = axial_force_n(&us_core::Wrench::from_array(smp.true_wrench), &ft_in_probe);
-                let e = (f - cfg.controller.force_setpoint_n).abs();
-                worst = worst.max(e);
-                sum += e;
-                n += 1.0;
-            }
+            // Control rate = sample rate: the step's one sample is its last tick, whose
+            // contact (true wrench included) the step returns.
+            assert_eq!(r.samples.len(), 1);
+            let f = axial_force_n(&r.contact.true_wrench, &ft_in_probe);
+            let e = (f - cfg.controller.force_setpoint_n).abs();
+            worst = worst.max(e);
+            sum += e;
+            n += 1.0;
         }
     }
     eprintln!("flat phantom: worst {worst:.3} N, mean {:.3} N", sum / n);

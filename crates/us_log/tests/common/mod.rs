@@ -52,17 +52,18 @@ pub fn check_recovered(spec: &SyntheticSpec, episodes: &[EpisodeData]) -> Result
             }
             let s = synthetic::sample(spec, e, i);
             let same = ep.images[j * px..(j + 1) * px] == s.image[..]
-                && ep.position[j * 3..j * 3 + 3] == s.position
-                && ep.orientation[j * 4..j * 4 + 4] == s.orientation
-                && ep.wrench[j * 6..j * 6 + 6] == s.wrench
+                && ep.position[j * 3..j * 3 + 3] == s.sample.position
+                && ep.orientation[j * 4..j * 4 + 4] == s.sample.orientation
+                && ep.wrench[j * 6..j * 6 + 6] == s.sample.wrench
                 && ep.action[j * 7..j * 7 + 7] == s.action.action
                 && ep.action_executed[j] == s.action.executed
-                && ep.joints[j * 6..j * 6 + 6] == s.joint_positions
-                && ep.joint_velocities[j * 6..j * 6 + 6] == s.joint_velocities
-                && ep.label[j] == s.label.acceptable
-                && ep.label_distance_m[j].to_bits() == s.label.distance_m.to_bits()
-                && ep.label_angle_rad[j].to_bits() == s.label.angle_rad.to_bits()
-                && ep.label_centroid_offset_mm[j].to_bits() == s.label.centroid_offset_mm.to_bits()
+                && ep.joints[j * 6..j * 6 + 6] == s.sample.joints
+                && ep.joint_velocities[j * 6..j * 6 + 6] == s.sample.joint_velocities
+                && ep.label[j] == s.sample.label.acceptable
+                && ep.label_distance_m[j].to_bits() == s.sample.label.distance_m.to_bits()
+                && ep.label_angle_rad[j].to_bits() == s.sample.label.angle_rad.to_bits()
+                && ep.label_centroid_offset_mm[j].to_bits()
+                    == s.sample.label.centroid_offset_mm.to_bits()
                 && s.quality.map_or(ep.quality[j].is_nan(), |q| {
                     ep.quality[j].to_bits() == q.to_bits()
                 });

@@ -1,7 +1,7 @@
 //! The logger node: subscribes to every topic of the session and writes one
 //! MCAP file through [`us_log::LogWriter`], with the same channels, schemas
 //! and per-sample mapping as the offline recorder
-//! ([`us_record::write_state`]) and the config embedded.
+//! ([`us_record::write_sample`]) and the config embedded.
 //!
 //! A sample is written once its five parts (image, pose, wrench, joint
 //! state, sample meta) have arrived and the *next* sample of the same
@@ -21,9 +21,11 @@ use std::time::Instant;
 use anyhow::Context;
 use us_core::config::Config;
 use us_core::robot::Robot;
-use us_log::{log_options, ActionRecord, EpisodeStart, LabelRecord, LogWriter};
-use us_record::{write_state, StateRecord};
+use us_core::Sample;
+use us_log::{log_options, EpisodeStart, LogWriter};
+use us_record::write_sample;
 
+use super::sample::SampleMessages;
 use super::{
     EpisodeEvent, EpisodeMsg, NodeKind, Outcome, RoleLock, SampleMetaMsg, StopFlag, PEER_TIMEOUT,
     POLL,
@@ -58,6 +60,7 @@ pub struct LoggerReport {
     pub sequence_gaps: u64,
 }
 
+/// The parts of one sample received so far, keyed by its time in `LoggerNode::pending`.
 #[derive(Default)]
 struct Partial {
     image: Option<Vec<u8>>,
@@ -67,9 +70,10 @@ struct Partial {
     meta: Option<SampleMetaMsg>,
 }
 
+/// A sample with every part in: the sample, its image and the session's stamp on it.
 struct Complete {
-    time_ns: u64,
-    state: StateRecord,
+    sample: Sample,
+    image: Vec<u8>,
     meta: SampleMetaMsg,
 }
 
@@ -91,29 +95,20 @@ impl Partial {
             && self.meta.is_some()
     }
 
-    fn complete(&mut self, time_ns: u64) -> Option<Complete> {
+    fn complete(&mut self) -> Option<Complete> {
         if !self.is_complete() {
             return None;
         }
-        let (pose, wrench, joints, meta) = (self.pose?, self.wrench?, self.joints?, self.meta?);
+        let messages = SampleMessages {
+            pose: self.pose?,
+            wrench: self.wrench?,
+            joints: self.joints?,
+            meta: self.meta?,
+        };
         Some(Complete {
-            time_ns,
-            state: StateRecord {
-                time_ns,
-                image: self.image.take()?,
-                position: pose.position,
-                orientation: pose.orientation,
-                joints: joints.position,
-                joint_velocities: joints.velocity,
-                wrench: wrench.wrench,
-                label: LabelRecord {
-                    acceptable: meta.acceptable != 0,
-                    distance_m: meta.distance_m,
-                    angle_rad: meta.angle_rad,
-                    centroid_offset_mm: meta.centroid_offset_mm,
-                },
-            },
-            meta,
+            sample: messages.sample(),
+            image: self.image.take()?,
+            meta: messages.meta,
         })
     }
 }
@@ -332,7 +327,7 @@ impl LoggerNode {
                 self.report.incomplete += 1 + u64::from(self.held.take().is_some());
                 continue;
             }
-            let Some(c) = self.pending.remove(&t).and_then(|mut p| p.complete(t)) else {
+            let Some(c) = self.pending.remove(&t).and_then(|mut p| p.complete()) else {
                 return Ok(());
             };
             let episode = c.meta.episode;
@@ -358,30 +353,34 @@ impl LoggerNode {
                 self.open = Some(episode);
             } else if let Some(prev) = self.held.take() {
                 let m = &c.meta;
-                let action = ActionRecord {
-                    action: m.motion_since_previous,
-                    executed: m.executed != 0,
-                    translation_clamps: m.translation_clamps as u32,
-                    rotation_clamps: m.rotation_clamps as u32,
-                };
+                let t_prev = prev.sample.time_ns;
                 // q from a policy whose network this config does not name has no channel.
                 let quality = self
                     .qualities
-                    .get(&prev.time_ns)
+                    .get(&t_prev)
                     .copied()
                     .filter(|_| self.quality_declared);
                 let w = self
                     .writer
                     .as_mut()
                     .context("the log is already finished")?;
-                write_state(w, &self.robot, prev.time_ns, &prev.state, action, quality)?;
+                // As in the recorder, prev's action is the motion executed to this sample.
+                write_sample(
+                    w,
+                    &self.robot,
+                    t_prev,
+                    &prev.sample,
+                    &prev.image,
+                    &c.sample,
+                    quality,
+                )?;
                 // The first sample of a period carries its command's latency; the command
                 // acted on `prev`, so it is logged at prev's time.
                 if self.latency_period != Some(m.period) && m.command_latency_s.is_finite() {
-                    w.write_loop_latency(prev.time_ns, m.period, m.command_latency_s)?;
+                    w.write_loop_latency(t_prev, m.period, m.command_latency_s)?;
                     self.latency_period = Some(m.period);
                 }
-                self.qualities = self.qualities.split_off(&(prev.time_ns + 1));
+                self.qualities = self.qualities.split_off(&(t_prev + 1));
                 self.report.samples += 1;
                 self.episode_samples += 1;
             }
@@ -409,7 +408,7 @@ impl LoggerNode {
                 self.close_episode(open)?;
             } else {
                 // The sim stopped mid-episode: keep its samples, marked as such.
-                let t = self.held.take().map_or(0, |h| h.time_ns);
+                let t = self.held.take().map_or(0, |h| h.sample.time_ns);
                 self.writer()?.end_episode(t, "aborted")?;
                 self.report.episodes += 1;
             }

@@ -33,6 +33,7 @@
 pub mod controller;
 pub mod logger;
 pub mod policy;
+pub mod sample;
 pub mod sim;
 
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -144,7 +145,8 @@ impl TopicMessage for CommandMsg {
     const TOPIC: &'static str = "command";
 }
 
-/// Per-sample data that is not a sensor reading: what was executed and the ground truth.
+/// Per-sample data that is not a sensor reading: what was executed and the ground truth
+/// (with the session's stamp; [`sample::SampleMessages`] maps it to and from a sample).
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
 #[repr(C)]
 #[type_name("us::SampleMeta")]

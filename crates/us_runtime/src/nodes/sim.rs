@@ -11,14 +11,14 @@ use std::time::Instant;
 
 use anyhow::{bail, Context};
 use us_core::config::{Config, ScanSpec};
-use us_core::controller::{ActionStatus, ControllerCounters, Joints};
-use us_core::{quat, Action, Pose, Wrench};
+use us_core::controller::ActionStatus;
+use us_core::{quat, Action, Sample};
 use us_log::LatencyStats;
-use us_sim::env::{Env, EnvError, SampleRecord, StartPose};
-use us_sim::ground_truth::Errors;
+use us_sim::env::{Env, EnvError, StartPose};
 use us_sim::metrics::{scan_metrics, ScanTrace};
 use us_sim::scene::base_to_world;
 
+use super::sample::{SampleMessages, SessionStamp};
 use super::{
     sample_period_ns, CommandMsg, EpisodeEvent, EpisodeMsg, NodeKind, Outcome, RoleLock,
     SampleMetaMsg, StopFlag, TickMsg, PEER_TIMEOUT, QUALITY_ACCEPTABLE, SMALL_ROTATION_RAD,
@@ -163,51 +163,6 @@ pub struct SimReport {
     pub loop_latency: LatencyStats,
 }
 
-/// One sample's data, from a [`SampleRecord`] or from the env right after reset.
-struct SampleData {
-    time_ns: u64,
-    joints: Joints,
-    position: [f64; 3],
-    orientation: [f64; 4],
-    wrench: [f64; 6],
-    motion: Action,
-    errors: Errors,
-    acceptable: bool,
-    normal_force_n: f64,
-}
-
-impl SampleData {
-    fn from_record(r: &SampleRecord) -> Self {
-        Self {
-            time_ns: r.time_ns,
-            joints: r.joints,
-            position: r.position,
-            orientation: r.orientation,
-            wrench: r.wrench,
-            motion: r.motion_since_previous,
-            errors: r.errors,
-            acceptable: r.acceptable,
-            normal_force_n: r.normal_force_n,
-        }
-    }
-
-    fn from_env(env: &Env) -> Self {
-        let pose = env.probe_in_base();
-        let c = env.contact_state();
-        Self {
-            time_ns: env.time_ns(),
-            joints: env.joints(),
-            position: [pose.translation.x, pose.translation.y, pose.translation.z],
-            orientation: quat::to_wxyz(&pose.rotation),
-            wrench: c.measured_wrench.to_array(),
-            motion: Action::default(),
-            errors: env.errors(),
-            acceptable: env.acceptable(),
-            normal_force_n: c.normal_force_n,
-        }
-    }
-}
-
 /// The per-sample publishers.
 struct Outputs {
     images: ImagePublisher,
@@ -219,79 +174,27 @@ struct Outputs {
     messages: u64,
 }
 
-/// Step-level facts every sample of a control period shares.
-#[derive(Clone, Copy)]
-struct StepFacts {
-    episode: u64,
-    period: u64,
-    command_latency_s: f64,
-    offset_ns: u64,
-    executed: bool,
-    translation_clamps: u64,
-    rotation_clamps: u64,
-}
-
 impl Outputs {
-    /// Publishes one sample's sensors (the image rendered by `render` into
-    /// the loan, then pose, wrench, joints); returns its sequence number.
-    fn publish_sensors(
+    /// Publishes one sample: its image, rendered by `render` into the loan, then its
+    /// messages (pose, wrench, joints, meta).
+    fn publish(
         &mut self,
-        s: &SampleData,
-        joint_velocity: [f64; 6],
-        offset_ns: u64,
+        sample: &Sample,
+        stamp: SessionStamp,
         render: impl FnOnce(&mut [u8]) -> Result<(), EnvError>,
-    ) -> anyhow::Result<u64> {
-        let t = offset_ns + s.time_ns;
-        let seq = self.sequence;
+    ) -> anyhow::Result<()> {
+        let t = stamp.offset_ns + sample.time_ns;
         self.images.publish_with(t, render).map_err(|e| match e {
             PublishError::Render(e) => anyhow::Error::new(e).context("rendering into the loan"),
             PublishError::Ipc(e) => anyhow::Error::new(e),
         })?;
-        let orientation = quat::from_wxyz(s.orientation).with_context(|| {
-            format!(
-                "probe orientation {:?} is not a unit quaternion",
-                s.orientation
-            )
-        })?;
-        let pose = Pose {
-            parent: "base".into(),
-            position: s.position.into(),
-            orientation,
-        };
-        self.poses
-            .publish(ProbePoseMsg::from_pose(t, seq, &pose)?)?;
-        self.wrenches
-            .publish(WrenchMsg::new(t, seq, &Wrench::from_array(s.wrench)))?;
-        self.joints.publish(JointStateMsg {
-            time_ns: t,
-            sequence: seq,
-            position: s.joints,
-            velocity: joint_velocity,
-        })?;
+        let m = SampleMessages::new(sample, self.sequence, stamp)?;
+        self.poses.publish(m.pose)?;
+        self.wrenches.publish(m.wrench)?;
+        self.joints.publish(m.joints)?;
+        self.meta.publish(m.meta)?;
         self.sequence += 1;
-        self.messages += 4;
-        Ok(seq)
-    }
-
-    /// Publishes the executed motion and ground truth of sample `seq`.
-    fn publish_meta(&mut self, s: &SampleData, seq: u64, facts: StepFacts) -> anyhow::Result<()> {
-        self.meta.publish(SampleMetaMsg {
-            time_ns: facts.offset_ns + s.time_ns,
-            sequence: seq,
-            episode: facts.episode,
-            motion_since_previous: s.motion.to_array(),
-            executed: u64::from(facts.executed),
-            translation_clamps: facts.translation_clamps,
-            rotation_clamps: facts.rotation_clamps,
-            acceptable: u64::from(s.acceptable),
-            distance_m: s.errors.distance_m,
-            angle_rad: s.errors.angle_rad,
-            centroid_offset_mm: s.errors.centroid_offset_mm(),
-            normal_force_n: s.normal_force_n,
-            period: facts.period,
-            command_latency_s: facts.command_latency_s,
-        })?;
-        self.messages += 1;
+        self.messages += 5;
         Ok(())
     }
 }
@@ -311,7 +214,6 @@ struct Episode {
     samples: u64,
     peak_force_n: f64,
     settled: u32,
-    last_joints: Joints,
     last_sample_ns: u64,
 }
 
@@ -438,21 +340,16 @@ impl SimNode {
             start_orientation: obs.orientation,
             ..EpisodeMsg::default()
         })?;
-        let data = SampleData::from_env(&self.env);
-        let facts = StepFacts {
+        let sample = self.env.sample();
+        let stamp = SessionStamp {
+            offset_ns,
             episode: u64::from(index),
             period: self.period,
             command_latency_s: f64::NAN,
-            offset_ns,
-            executed: true,
-            translation_clamps: 0,
-            rotation_clamps: 0,
         };
         let env = &mut self.env;
-        let seq = self
-            .out
-            .publish_sensors(&data, [0.0; 6], offset_ns, |buf| env.render_into(buf))?;
-        self.out.publish_meta(&data, seq, facts)?;
+        self.out
+            .publish(&sample, stamp, |buf| env.render_into(buf))?;
         let errors = self.env.errors();
         let trace = ScanTrace {
             start_distance_m: errors.distance_m,
@@ -472,10 +369,9 @@ impl SimNode {
             offset_ns,
             steps: 0,
             samples: 1,
-            peak_force_n: data.normal_force_n,
+            peak_force_n: sample.normal_force_n,
             settled: 0,
-            last_joints: data.joints,
-            last_sample_ns: offset_ns + data.time_ns,
+            last_sample_ns: offset_ns + sample.time_ns,
         });
         self.latest_q = None;
         self.publish_tick()
@@ -583,29 +479,24 @@ impl SimNode {
             env, out, episode, ..
         } = self;
         let ep = episode.as_mut().context("step without an episode")?;
-        let before: ControllerCounters = *env.controller().counters();
-        let sample_hz = self.cfg.sim.sample_rate_hz;
         let orientation_before = quat::to_wxyz(&env.probe_in_base().rotation);
+        let stamp = SessionStamp {
+            offset_ns: ep.offset_ns,
+            episode: u64::from(ep.index),
+            period: self.period,
+            command_latency_s: self.command_latency_s.take().unwrap_or(f64::NAN),
+        };
         let mut failure: Option<anyhow::Error> = None;
-        // The sensors go out inside the step, as each tick is rendered; the
-        // meta (executed status, clamps) only once the step has said what it did.
-        let mut published: Vec<(SampleData, u64)> = Vec::new();
+        // Each sample goes out inside the step, as its tick is rendered into the loan.
         let r = env
-            .step_rendering_into(&action, |rec, img| {
+            .step_rendering_into(&action, |sample, img| {
                 if failure.is_some() {
                     return;
                 }
-                let data = SampleData::from_record(rec);
-                let mut jv = [0.0; 6];
-                for (j, v) in jv.iter_mut().enumerate() {
-                    *v = (data.joints[j] - ep.last_joints[j]) * sample_hz;
-                }
-                ep.last_joints = data.joints;
-                match out.publish_sensors(&data, jv, ep.offset_ns, |buf| img.render_into(buf)) {
-                    Ok(seq) => {
-                        ep.last_sample_ns = ep.offset_ns + data.time_ns;
+                match out.publish(sample, stamp, |buf| img.render_into(buf)) {
+                    Ok(()) => {
+                        ep.last_sample_ns = ep.offset_ns + sample.time_ns;
                         ep.samples += 1;
-                        published.push((data, seq));
                     }
                     Err(e) => failure = Some(e),
                 }
@@ -613,19 +504,6 @@ impl SimNode {
             .context("stepping the env")?;
         if let Some(e) = failure {
             return Err(e);
-        }
-        let after = r.counters;
-        let facts = StepFacts {
-            episode: u64::from(ep.index),
-            period: self.period,
-            command_latency_s: self.command_latency_s.take().unwrap_or(f64::NAN),
-            offset_ns: ep.offset_ns,
-            executed: r.outcome.status == ActionStatus::Accepted,
-            translation_clamps: after.clamped_translation - before.clamped_translation,
-            rotation_clamps: after.clamped_rotation - before.clamped_rotation,
-        };
-        for (data, seq) in &published {
-            out.publish_meta(data, *seq, facts)?;
         }
         self.period += 1;
         ep.steps += 1;

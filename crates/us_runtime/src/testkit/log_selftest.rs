@@ -54,8 +54,8 @@ fn write_slowly(
             index: e,
             time_ns: synthetic::episode_start_ns(spec, e),
             phantom_seed: 100 + u64::from(e),
-            start_position: first.position,
-            start_orientation: first.orientation,
+            start_position: first.sample.position,
+            start_orientation: first.sample.orientation,
         })?;
         for i in 0..spec.samples {
             synthetic::write_sample(w, &synthetic::sample(spec, e, i), &synthetic::transforms(i))?;
