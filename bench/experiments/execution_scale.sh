@@ -17,7 +17,6 @@ rescale() {  # checkpoint SRC -> DST, the same weights executed at scale K
   $PY -c 'import json, sys; m = json.load(open(sys.argv[1])); m["model"]["execution_scale"] = float(sys.argv[3]); json.dump(m, open(sys.argv[2], "w"), indent=2)' \
     "$1/config.json" "$2/config.json" "$K"
 }
-rescale "$D/dagger/final" "$E/demo_policy_k$K"
 rescale "$D/memory_bc/best" "$E/memory_bc_k$K"
 $PY - "$D/configs/dagger.json" "$E" "$K" <<'PY'
 import json, sys
@@ -27,6 +26,7 @@ json.dump(c, open(f"{sys.argv[2]}/dagger_k{sys.argv[3]}.json", "w"), indent=2)
 PY
 [ -f "$E/dagger_k$K/results.json" ] || /usr/bin/time -v -o "$E/dagger_k${K}_time.txt" \
   .venv/bin/us-train dagger --config "$E/dagger_k$K.json" > "$E/dagger_k$K.log" 2>&1
+rescale "$D/dagger/final" "$E/demo_policy_k$K"  # the demo's own DAgger must have finished
 echo "{\"scans\": 200, \"phantom_seed_start\": 1000, \"start_seed\": 20210, \"max_steps\": 60, \"num_envs\": 16,
  \"video_scans\": 0, \"device\": \"cpu\", \"quality_checkpoint\": \"$D/quality/best\", \"sim_config\": \"configs/demo/sim.toml\",
  \"policies\": {\"memory+dagger\": \"$D/dagger/final\", \"memory+dagger at x$K\": \"$E/demo_policy_k$K\",

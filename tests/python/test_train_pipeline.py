@@ -264,6 +264,7 @@ def test_the_rust_loop_scans_like_the_python_evaluation(
             "history_lag": 2,
             "history_motion": "direction",
             "history_since_start": "distance",  # the scan's start pose is state too
+            "execution_scale": 2.0,  # the graph executes two samples' worth per action
         }
         bc.run(
             bc.BCConfig(
