@@ -27,10 +27,11 @@ done
 for p in "${pids[@]}"; do wait "$p"; done
 pol=""
 for s in $SEEDS; do pol="$pol \"x1 seed $s\": \"$E/k1_s$s/final\", \"x$K seed $s\": \"$E/k${K}_s$s/final\","; done
+V=$E/eval_s${SEEDS// /_}  # one evaluation per seed set
 echo "{\"scans\": 200, \"phantom_seed_start\": 1000, \"start_seed\": 20210, \"max_steps\": 60, \"num_envs\": 16,
  \"video_scans\": 0, \"device\": \"cpu\", \"quality_checkpoint\": \"$D/quality/best\", \"sim_config\": \"configs/demo/sim.toml\",
- \"policies\": {${pol%,}}, \"out\": \"$E/eval\"}" > "$E/eval.json"
-[ -f "$E/eval/eval.json" ] || $TR eval --config "$E/eval.json" > "$E/eval.log" 2>&1
+ \"policies\": {${pol%,}}, \"out\": \"$V\"}" > "$V.json"
+[ -f "$V/eval.json" ] || $TR eval --config "$V.json" > "$V.log" 2>&1
 for s in $SEEDS; do
-  $PY bench/experiments/pair_evals.py "$E/eval/eval.json" "x1 seed $s" "$E/eval/eval.json" "x$K seed $s"
+  $PY bench/experiments/pair_evals.py "$V/eval.json" "x1 seed $s" "$V/eval.json" "x$K seed $s"
 done
