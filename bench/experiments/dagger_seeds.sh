@@ -27,7 +27,7 @@ done
 for p in "${pids[@]}"; do wait "$p"; done
 pol=""
 for s in $SEEDS; do pol="$pol \"x1 seed $s\": \"$E/k1_s$s/final\", \"x$K seed $s\": \"$E/k${K}_s$s/final\","; done
-V=$E/eval_s${SEEDS// /_}  # one evaluation per seed set
+V=$E/eval_s${SEEDS// /_}$([ "$K" = 2 ] || echo "_k$K")  # one evaluation per seed set and K
 echo "{\"scans\": 200, \"phantom_seed_start\": 1000, \"start_seed\": 20210, \"max_steps\": 60, \"num_envs\": 16,
  \"video_scans\": 0, \"device\": \"cpu\", \"quality_checkpoint\": \"$D/quality/best\", \"sim_config\": \"configs/demo/sim.toml\",
  \"policies\": {${pol%,}}, \"out\": \"$V\"}" > "$V.json"
