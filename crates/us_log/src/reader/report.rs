@@ -20,6 +20,22 @@ pub struct ChannelInfo {
     pub message_encoding: String,
 }
 
+impl ChannelInfo {
+    /// The channel record `c` with its schema's `(name, encoding)` (empty for none).
+    pub(crate) fn declared(
+        c: mcap::records::Channel,
+        (schema_name, schema_encoding): (String, String),
+    ) -> Self {
+        Self {
+            id: c.id,
+            topic: c.topic,
+            schema_name,
+            schema_encoding,
+            message_encoding: c.message_encoding,
+        }
+    }
+}
+
 /// What kind of damage a [`Problem`] is.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]

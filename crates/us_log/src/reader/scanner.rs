@@ -55,18 +55,10 @@ impl Scanner {
     }
 
     fn add_channel(&mut self, c: records::Channel) {
-        let (schema_name, schema_encoding) =
-            self.schemas.get(&c.schema_id).cloned().unwrap_or_default();
-        self.report.channels.insert(
-            c.id,
-            ChannelInfo {
-                id: c.id,
-                topic: c.topic,
-                schema_name,
-                schema_encoding,
-                message_encoding: c.message_encoding,
-            },
-        );
+        let schema = self.schemas.get(&c.schema_id).cloned().unwrap_or_default();
+        self.report
+            .channels
+            .insert(c.id, ChannelInfo::declared(c, schema));
     }
 
     /// Takes in a decompressed batch in file order (declarations first, so

@@ -135,17 +135,8 @@ fn parse_summary(mut b: &[u8]) -> Option<Tail> {
         }
     }
     for c in channels {
-        let (schema_name, schema_encoding) = schemas.get(&c.schema_id).cloned().unwrap_or_default();
-        tail.channels.insert(
-            c.id,
-            ChannelInfo {
-                id: c.id,
-                topic: c.topic,
-                schema_name,
-                schema_encoding,
-                message_encoding: c.message_encoding,
-            },
-        );
+        let schema = schemas.get(&c.schema_id).cloned().unwrap_or_default();
+        tail.channels.insert(c.id, ChannelInfo::declared(c, schema));
     }
     Some(tail)
 }
