@@ -394,3 +394,30 @@ def test_report_shows_the_peer_table_from_the_peer_script(tmp_path):
     assert "| pre-trained | 4 | 100.0 % [51-100] |" in md and "| 374 | — |" in md
     assert "| act | 4 | 25.0 % [5-70] |" in md and "| 3724 | 3 / 0, p = 0.25 |" in md
     assert "Not available" in report.to_markdown(report.peers_section(tmp_path / "none"))
+
+
+def test_report_dagger_section_shows_each_round_and_the_policy_kept(tmp_path):
+    run = make_run(tmp_path)
+    per_round = [
+        {"round": r, "validation_success_rate": k / 4, "validation_successes": k,
+         "validation_median_final_distance_m": d}
+        for r, k, d in ((0, 1, 0.02), (1, 3, 0.002), (2, 2, 0.003))
+    ]  # fmt: skip
+    rounds = [
+        {"round": r, "beta": 0.5**r, "labelled_states": 120, "exploration_success_rate": 0.5,
+         "direction_cosine": 0.8, **per_round[r]}
+        for r in (1, 2)
+    ]  # fmt: skip
+    validation = {"scans": 4, "phantom_seeds": [900, 903], "per_round": per_round}
+    res = {"rounds": rounds, "selected_round": 1, "validation": validation}
+    _write(run / "dagger" / "results.json", res)
+    md = report.generate(run, tmp_path / "report").read_text()
+    # 3 of 4 with its Wilson interval, the median distance in mm, and the kept round marked.
+    assert "| 1 | 0.500 | 120 | 50.0 % | 0.80 | 75.0 % [30-95] | 2.0 | yes |" in md
+    assert "| 2 | 0.250 | 120 | 50.0 % | 0.80 | 50.0 % [15-85] | 3.0 |  |" in md
+    assert "| 0 (start) | — | — | — | — | 25.0 % [5-70] | 20.0 |  |" in md
+    assert "phantoms 900-903" in md and "(round 1)" in md
+    assert (tmp_path / "report" / "dagger_rounds.png").stat().st_size > 5000
+    # A run without the policy with memory has no such section.
+    (run / "dagger" / "results.json").unlink()
+    assert "DAgger rounds" not in report.generate(run, tmp_path / "r2").read_text()

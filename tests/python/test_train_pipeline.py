@@ -218,6 +218,66 @@ def test_dagger_labels_the_states_the_policy_reaches_with_the_teacher(
     assert any(not torch.equal(before[k], after[k]) for k in before if "action_head" in k)
 
 
+def test_dagger_returns_the_policy_of_the_sequence_best_on_validation(
+    trained, sim_config, tmp_path
+):
+    from us_train.train import dagger
+
+    root, _, _ = trained
+    cfg = dagger.DaggerConfig(
+        policy_checkpoint=str(root / "bc" / "best"),
+        out=str(tmp_path / "val"),
+        sim_config=sim_config,
+        rounds=2,
+        scans_per_round=2,
+        num_envs=2,
+        max_steps=4,
+        beta=0.0,
+        epochs_per_round=1,
+        batch_size=4,
+        phantom_seed_max=997,
+        validation_scans=3,
+    )
+    res = dagger.run(cfg)
+    val = res["validation"]
+    # The start and both rounds ran the same validation phantoms, never drawn for training.
+    assert [v["round"] for v in val["per_round"]] == [0, 1, 2]
+    assert val["phantom_seeds"] == [997, 999]
+    train_phantoms = [ep["phantom_seed"] for r in ("round00", "round01")
+                      for ep in load_episodes(tmp_path / "val" / r)]  # fmt: skip
+    assert all(p < 997 for p in train_phantoms)
+    # Each validation figure is the policy of that round driving alone on those scans.
+    sim = us_py.VecEnv(3, config_path=sim_config)
+    for v in val["per_round"]:
+        ckpt = common.load_model(tmp_path / "val" / "rounds" / f"{v['round']:02d}")
+        again = dagger.validate(ckpt, cfg.validation_list(), cfg, {3: sim})
+        assert again["validation_successes"] == v["validation_successes"]
+        assert again["validation_median_final_distance_m"] == pytest.approx(
+            v["validation_median_final_distance_m"], abs=1e-9
+        )
+    # final is the selected round's policy, last the last round's.
+    sel = res["selected_round"]
+    assert sel == dagger.select_round(val["per_round"])
+    final = common.load_model(tmp_path / "val" / "final").state_dict()
+    chosen = common.load_model(tmp_path / "val" / "rounds" / f"{sel:02d}").state_dict()
+    assert all(torch.equal(final[k], chosen[k]) for k in final)
+    assert common.read_meta(tmp_path / "val" / "final")["round"] == sel
+
+
+def test_dagger_selection_prefers_success_then_distance_then_the_later_round():
+    from us_train.train.dagger import DaggerConfig, select_round
+
+    def e(r, s, d):
+        return {"round": r, "validation_success_rate": s, "validation_median_final_distance_m": d}
+
+    assert select_round([e(0, 0.2, 0.01), e(1, 0.8, 0.02), e(2, 0.6, 0.001)]) == 1
+    assert select_round([e(0, 0.2, 0.01), e(1, 0.8, 0.02), e(2, 0.8, 0.003)]) == 2
+    assert select_round([e(1, 0.5, 0.002), e(2, 0.5, 0.002)]) == 2
+    with pytest.raises(ValueError, match="held-out seeds"):
+        DaggerConfig(validation_scans=1)  # phantom 1000 is held out for evaluation
+    assert DaggerConfig(phantom_seed_max=900, validation_scans=100).validation_list()[-1][0] == 999
+
+
 def test_the_searching_teacher_first_moves_to_the_probe_plus_y_side():
     n = 16
     sim = us_py.VecEnv(n, config_toml=SHORT_SCANS)

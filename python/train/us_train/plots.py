@@ -169,3 +169,31 @@ def plot_learning_curve(
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
+
+
+def plot_dagger_rounds(
+    path: str | os.PathLike, points: list[tuple[int, int, int]], selected: int
+) -> None:
+    """Validation success with 95 % Wilson intervals of each DAgger policy, (round, successes,
+    scans) with round 0 the start; the kept policy (``selected``) is circled."""
+    from us_train.stats import wilson_interval
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    xs = [r for r, _, _ in points]
+    ys = [k / n for _, k, n in points]
+    w = [wilson_interval(k, n) for _, k, n in points]
+    lo = [max(0.0, y - a) for y, (a, _) in zip(ys, w, strict=True)]
+    hi = [max(0.0, b - y) for y, (_, b) in zip(ys, w, strict=True)]
+    ax.errorbar(xs, ys, yerr=[lo, hi], color="C0", marker="o", capsize=3, label="validation")
+    if selected in xs:
+        i = xs.index(selected)
+        ax.plot([selected], [ys[i]], "o", ms=14, mfc="none", mec="C3", label="kept")
+    ax.set_xticks(xs)
+    ax.set_ylim(-0.02, 1.02)
+    ax.set_xlabel("DAgger round (0 = behaviour-cloned start)")
+    ax.set_ylabel("validation success rate")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)

@@ -26,6 +26,8 @@ from typing import Any
 
 import numpy as np
 
+from us_train.stats import wilson_interval
+
 #: Deng et al. 2021 (shared/reference/deng2021-method.md): quality-network accuracy, percent.
 REFERENCE_QUALITY_ACC = {"train": 98.52, "val": 95.04}
 #: Order of the policies in the comparison table.
@@ -39,7 +41,9 @@ POLICY_LABEL = {
     "sonographer": "sonographer (reference)",
 }
 #: Files of the report directory this generator writes (and removes before writing).
-OWNED_PREFIXES = ("bc_", "confidence_", "optimized_", "success_", "experiment_", "breathing_")
+OWNED_PREFIXES = (
+    "bc_", "confidence_", "optimized_", "success_", "experiment_", "breathing_", "dagger_",
+)  # fmt: skip
 #: Committed results of the experiment scripts (bench/experiments) the report shows, labelled
 #: as such: the learning curve and the oracle row (issue #13, items 4 and 6), the peers (#17).
 FIGURES = Path(__file__).resolve().parents[3] / "docs" / "figures"
@@ -406,6 +410,67 @@ def verdict(ev: dict[str, Any], a: str = "pre-trained", b: str = "optimized") ->
         f"{1e3 * d['mean']:+.1f} mm, 95 % bootstrap interval [{1e3 * d['lo']:+.1f}, "
         f"{1e3 * d['hi']:+.1f}])"
     )
+
+
+def dagger_section(run: Path, out: Path) -> list[Block]:
+    """DAgger rounds of the policy with memory: what each explored, and which policy is kept."""
+    res = _read_json(run / "dagger" / "results.json")
+    if res is None:
+        return []  # a scale without the policy with memory
+    blocks: list[Block] = [Heading(2, "DAgger rounds (the policy with memory)")]
+    val = {v["round"]: v for v in (res.get("validation") or {}).get("per_round", [])}
+    n_val = (res.get("validation") or {}).get("scans")
+    selected = res.get("selected_round")
+
+    def validation(r: int) -> list[str]:
+        v = val.get(r)
+        if v is None or not n_val:
+            return ["—", "—"]
+        lo, hi = wilson_interval(int(v["validation_successes"]), int(n_val))
+        rate = f"{pct(v['validation_success_rate'])} [{100 * lo:.0f}-{100 * hi:.0f}]"
+        return [rate, num(v["validation_median_final_distance_m"], ".1f", 1e3)]
+
+    rows = []
+    if 0 in val:
+        rows.append(
+            ["0 (start)", "—", "—", "—", "—", *validation(0), "yes" if selected == 0 else ""]
+        )
+    for e in res.get("rounds", []):
+        r = int(e["round"])
+        rows.append(
+            [
+                str(r),
+                num(e.get("beta"), ".3f"),
+                str(e.get("labelled_states", "—")),
+                pct(e.get("exploration_success_rate")),
+                num(e.get("direction_cosine"), ".2f"),
+                *validation(r),
+                "yes" if selected == r else "",
+            ]
+        )
+    header = ["round", "β (teacher executes)", "labelled states", "explored success",
+              "policy/teacher direction cosine", "validation success [95 % CI]",
+              "validation median final distance (mm)", "kept"]  # fmt: skip
+    blocks.append(Table(header, rows))
+    if val and n_val:
+        from us_train import plots
+
+        name = "dagger_rounds.png"
+        pts = [(r, int(v["validation_successes"]), int(n_val)) for r, v in sorted(val.items())]
+        plots.plot_dagger_rounds(out / name, pts, int(selected))
+        seeds = res["validation"].get("phantom_seeds", ["?", "?"])
+        blocks.append(Image(name, "validation success per DAgger round"))
+        blocks.append(
+            Para(
+                f"Each policy of the sequence scanned the same {n_val} validation scans "
+                f"(phantoms {seeds[0]}-{seeds[1]}: never drawn for training, not the held-out "
+                f"ones below) alone; the one kept (round {selected}) is the best there "
+                "(Ross et al. 2011 bound the best policy of the sequence, not the last). "
+                "Explored success is the round's own scans, where the teacher executed "
+                "with probability β."
+            )
+        )
+    return blocks
 
 
 def comparison_section(evals: dict[str, dict[str, Any] | None]) -> list[Block]:
@@ -997,6 +1062,7 @@ def build(run: Path, out: Path, timings: dict[str, Any] | None = None) -> list[B
     blocks += bc_section(run, out)
     blocks += quality_section(run)
     blocks += post_opt_section(run)
+    blocks += dagger_section(run, out)
     blocks += comparison_section(evals)
     blocks += breathing_section(evals, out)
     blocks += experiments_section(out)

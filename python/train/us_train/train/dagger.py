@@ -19,6 +19,14 @@ rounds visit the policy's own mistakes. The teacher
 
 A policy with memory (``history_lag`` > 0) stores the history it saw at each labelled state
 (``prev_images``, ``motion``, ``since_start``), as post-optimization does.
+
+Which policy DAgger returns: Ross et al. (2011, Theorem 3.2) bound the best policy of the
+sequence on the learner's own state distribution, not the last one, and prescribe picking it
+on validation. With ``validation_scans`` > 0 every policy of the sequence (the start, then
+each round's) scans the same validation phantoms, seeds ``phantom_seed_max`` onwards (never
+drawn for training, below the held-out evaluation's), with no teacher executing, and
+``final`` is the one with the highest success there (ties: the smaller median final
+distance, then the later round); ``last`` is always the last round's.
 """
 
 from __future__ import annotations
@@ -78,6 +86,9 @@ class DaggerConfig:
     augment: bool = True
     #: Per-dimension weights of the retraining MSE (as BCConfig.action_loss_weights).
     action_loss_weights: list[float] = field(default_factory=list)
+    #: Validation scans each policy of the sequence runs (0: off, ``final`` is the last
+    #: round's): phantoms ``phantom_seed_max`` .. ``phantom_seed_max + validation_scans - 1``.
+    validation_scans: int = 0
 
     def __post_init__(self) -> None:
         if isinstance(self.demos, str):
@@ -95,6 +106,20 @@ class DaggerConfig:
         for k in ("rounds", "scans_per_round", "max_steps", "num_envs", "epochs_per_round"):
             if int(getattr(self, k)) < 1:
                 raise ValueError(f"DaggerConfig.{k} = {getattr(self, k)}: expected >= 1")
+        end = self.phantom_seed_max + self.validation_scans
+        if self.validation_scans < 0 or end > common.EVALUATION_SEED_START:
+            raise ValueError(
+                f"DaggerConfig.validation_scans = {self.validation_scans}: expected 0 or a "
+                f"count whose phantoms {self.phantom_seed_max}..{end - 1} stay below the "
+                f"held-out seeds ({common.EVALUATION_SEED_START}); lower phantom_seed_max to "
+                "make room"
+            )
+
+    def validation_list(self) -> list[tuple[int, int]]:
+        """The validation scans (phantom seed, start seed), the same for every round."""
+        rng = np.random.default_rng([self.seed, 0x7A11D])
+        starts = rng.integers(0, 2**31 - 1, size=self.validation_scans)
+        return [(self.phantom_seed_max + i, int(s)) for i, s in enumerate(starts)]
         loss_weights(self.action_loss_weights)
 
 
@@ -167,6 +192,44 @@ def rollout_batch(
     return episodes, [{**s, **summary} for s in stats]
 
 
+def validate(
+    policy, scans: list[tuple[int, int]], cfg: DaggerConfig, sims: dict[int, Any]
+) -> dict[str, Any]:
+    """Success and median final distance of ``policy`` driving alone on ``scans``; ``sims``
+    caches a VecEnv per batch size."""
+    import us_py
+
+    stats = []
+    rng = np.random.default_rng(0)  # unused: beta = 0, no teacher executes
+    for b in range(0, len(scans), cfg.num_envs):
+        batch = scans[b : b + cfg.num_envs]
+        if len(batch) not in sims:
+            sims[len(batch)] = us_py.VecEnv(len(batch), config_path=cfg.sim_config or None)
+        _, st = rollout_batch(sims[len(batch)], policy, cfg.teacher, batch, cfg.max_steps, 0.0, rng)
+        stats += st
+    return {
+        "validation_success_rate": float(np.mean([s["final_acceptable"] for s in stats])),
+        "validation_successes": int(sum(s["final_acceptable"] for s in stats)),
+        "validation_median_final_distance_m": float(
+            np.median([s["final_distance_m"] for s in stats])
+        ),
+    }
+
+
+def select_round(log: list[dict[str, Any]]) -> int:
+    """The round (0 = the start) of the best validation success; ties: the smaller median
+    final distance, then the later round."""
+    best = max(
+        log,
+        key=lambda e: (
+            e["validation_success_rate"],
+            -e["validation_median_final_distance_m"],
+            e["round"],
+        ),
+    )
+    return int(best["round"])
+
+
 def run(cfg: DaggerConfig) -> dict[str, Any]:
     """Runs the DAgger rounds; returns (and writes) the per-round log."""
     import us_py
@@ -182,6 +245,15 @@ def run(cfg: DaggerConfig) -> dict[str, Any]:
     log: list[dict[str, Any]] = []
     optimizer = None
     run_meta = {"kind": "dagger", "train_config": common.to_jsonable(cfg)}
+    val_scans = cfg.validation_list()
+    val_sims: dict[int, Any] = {}
+    validation: list[dict[str, Any]] = []
+    if val_scans:
+        validation.append({"round": 0, **validate(policy, val_scans, cfg, val_sims)})
+        common.save_model(out / "rounds" / "00", policy, {**run_meta, "round": 0})
+        tqdm.write(
+            f"dagger start: validation success {validation[0]['validation_success_rate']:.0%}"
+        )
     for r in range(cfg.rounds):
         beta = cfg.beta ** (r + 1)
         seeds = rng.integers(0, [cfg.phantom_seed_max, 2**31 - 1], size=(cfg.scans_per_round, 2))
@@ -223,18 +295,32 @@ def run(cfg: DaggerConfig) -> dict[str, Any]:
             "direction_cosine": float(np.nanmean([s["direction_cosine"] for s in round_stats])),
             "final_train_loss": hist[-1]["train_loss"],
         }
+        if val_scans:
+            v = validate(policy, val_scans, cfg, val_sims)
+            entry.update(v)
+            validation.append({"round": r + 1, **v})
         log.append(entry)
         tqdm.write(
             f"dagger round {r + 1} (beta {beta:.2f}): explored success "
             f"{entry['exploration_success_rate']:.0%}, policy/teacher direction cosine "
             f"{entry['direction_cosine']:.2f}, loss {entry['final_train_loss']:.4f}"
+            + (f", validation success {entry['validation_success_rate']:.0%}" if val_scans else "")
         )
         common.save_model(out / "last", policy, {**run_meta, "round": r + 1})
         # Every round's policy, so success over rounds can be evaluated afterwards.
         common.save_model(out / "rounds" / f"{r + 1:02d}", policy, {**run_meta, "round": r + 1})
         common.write_json(out / "rounds.json", log)
-    common.save_model(out / "final", policy, {**run_meta, "round": cfg.rounds})
-    results = {"rounds": log}
+    selected = select_round(validation) if validation else cfg.rounds
+    if selected != cfg.rounds:
+        policy = common.load_model(out / "rounds" / f"{selected:02d}", device)
+    common.save_model(out / "final", policy, {**run_meta, "round": selected})
+    results: dict[str, Any] = {"rounds": log, "selected_round": selected}
+    if validation:
+        results["validation"] = {
+            "scans": len(val_scans),
+            "phantom_seeds": [val_scans[0][0], val_scans[-1][0]],
+            "per_round": validation,
+        }
     common.write_json(out / "results.json", results)
     return results
 
@@ -254,6 +340,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     p.add_argument("--epochs-per-round", dest="epochs_per_round", type=int)
     p.add_argument("--lr", type=float)
     p.add_argument("--seed", type=int)
+    p.add_argument("--validation-scans", dest="validation_scans", type=int)
     a = vars(p.parse_args(argv))
     return run(common.load_config(DaggerConfig, a.pop("config"), a))
 
