@@ -243,6 +243,22 @@ def test_demo_runs_a_range_of_stages_without_the_report(tmp_path, monkeypatch):
         demo.main(["--from", "dagger", "--to", "bc"])
 
 
+def test_demo_set_overrides_keys_of_the_scale_config_through_its_tables():
+    path = ROOT / "configs" / "demo" / "default.toml"
+    base = demo.load_scale(path)
+    sets = ["dagger.rounds=2", "memory_bc.model.history_lag=3", "record.demos=20",
+            "eval_far.start_tilt_deg=[4.0, 8.0]"]  # fmt: skip
+    cfg = demo.load_scale(path, sets)
+    assert cfg["dagger"]["rounds"] == 2 and cfg["record"]["demos"] == 20
+    assert cfg["memory_bc"]["model"] == {**base["memory_bc"]["model"], "history_lag": 3}
+    assert cfg["eval_far"]["start_tilt_deg"] == [4.0, 8.0]
+    assert demo.load_scale(path) == base  # the file is untouched
+    with pytest.raises(ValueError, match="record.demos must be >= 2"):
+        demo.load_scale(path, ["record.demos=1"])
+    with pytest.raises(ValueError, match=r"unknown keys \['dager'\]"):
+        demo.load_scale(path, ["dager.rounds=2"])
+
+
 def test_demo_config_errors_name_the_problem(tmp_path):
     """A missing table and an unknown key are errors that name them."""
     p = tmp_path / "bad.toml"

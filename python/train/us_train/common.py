@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import argparse
+import copy
 import dataclasses
 import hashlib
 import json
@@ -37,8 +39,73 @@ TRAIN_STATE = "train_state.safetensors"
 TRAIN_META = "train_state.json"
 
 
-def load_config(cls: type[T], path: str | os.PathLike | None, overrides: dict | None = None) -> T:
-    """Reads a dataclass config from TOML or JSON; unknown keys are errors naming them."""
+def add_config_options(parser: argparse.ArgumentParser, cls: type) -> None:
+    """``--config FILE`` and repeatable ``--set KEY=VALUE`` (dotted keys reach into nested
+    tables, e.g. ``--set model.history_lag=4``) for a command whose config is ``cls``."""
+    parser.add_argument("--config", help=f"TOML or JSON file of {cls.__name__} keys")
+    parser.add_argument(
+        "--set", dest="set", action="append", default=[], metavar="KEY=VALUE",
+        help="override one key after the file and the options: a dotted key reaches into a "
+        "nested table (model.history_lag=4); VALUE is a TOML value (3e-4, true, [1, 2], "
+        "'text'; a bare word is a string); repeatable",
+    )  # fmt: skip
+
+
+def _parse_value(text: str) -> Any:
+    """A ``--set`` value: a TOML value, or the text itself where it is none (a bare word)."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def apply_sets(cls: type | None, data: dict[str, Any], sets: list[str]) -> dict[str, Any]:
+    """``data`` with each ``KEY=VALUE`` of ``sets`` applied; a dotted key walks nested tables,
+    and where ``cls`` (the config dataclass, None for a plain table) has a model given as a
+    preset name, it becomes that preset's table before a key of it is set."""
+    data = copy.deepcopy(data)  # the caller's dict stays as it was
+    hints = typing.get_type_hints(cls) if cls is not None else {}
+    for item in sets:
+        key, sep, text = item.partition("=")
+        parts = key.strip().split(".")
+        if not sep or not all(parts):
+            raise ValueError(f"--set {item!r}: expected KEY=VALUE, e.g. model.history_lag=4")
+        head = parts[0]
+        # The model key (a preset name, a table of DengConfig fields, or a DengConfig).
+        if (
+            cls is not None
+            and len(parts) > 1
+            and (head == "model" or hints.get(head) is DengConfig)
+        ):
+            cur = data.get(head)
+            if cur is None:
+                default = next(f for f in dataclasses.fields(cls) if f.name == head).default
+                cur = default if isinstance(default, str) else "compact"
+            if isinstance(cur, str):
+                data[head] = DengConfig.preset(cur).to_dict()
+            elif isinstance(cur, DengConfig):
+                data[head] = cur.to_dict()
+        node = data
+        for i, part in enumerate(parts[:-1]):
+            nxt = node.setdefault(part, {})
+            if not isinstance(nxt, dict):
+                raise ValueError(
+                    f"--set {item!r}: {'.'.join(parts[: i + 1])} is {nxt!r}, not a table; "
+                    "expected a dotted key through tables only"
+                )
+            node = nxt
+        node[parts[-1]] = _parse_value(text.strip())
+    return data
+
+
+def load_config(
+    cls: type[T],
+    path: str | os.PathLike | None,
+    overrides: dict | None = None,
+    sets: list[str] | None = None,
+) -> T:
+    """Reads a dataclass config from TOML or JSON, then the command-line ``overrides`` (None:
+    not given) and ``--set`` items; unknown keys are errors naming them."""
     data: dict[str, Any] = {}
     if path is not None:
         p = Path(path)
@@ -51,6 +118,7 @@ def load_config(cls: type[T], path: str | os.PathLike | None, overrides: dict | 
         else:
             raise ValueError(f"config file {p}: expected a .toml or .json file")
     data.update({k: v for k, v in (overrides or {}).items() if v is not None})
+    data = apply_sets(cls, data, sets or [])
     return config_from_dict(cls, data, origin=str(path or "<defaults>"))
 
 

@@ -13,7 +13,8 @@ Each stage's table of ``configs/demo/<scale>.toml`` is written as the JSON ``--c
 stage (``OUT/configs/<stage>.json``), with the paths that chain the stages filled in here, so
 the report can give the exact command of every stage. Seeds are fixed in the scale config.
 
-``python -m us_train.demo [--scale default|paper] [--config FILE] [--from STAGE] [--to STAGE]``
+``python -m us_train.demo [--scale default|paper] [--config FILE] [--from STAGE] [--to STAGE]
+[--set KEY=VALUE ...]``
 """
 
 from __future__ import annotations
@@ -60,10 +61,11 @@ OPTIONAL_KEYS = [
 ]
 
 
-def load_scale(path: str | os.PathLike) -> dict[str, Any]:
-    """Reads a scale config and checks it has every key and table the pipeline needs."""
+def load_scale(path: str | os.PathLike, sets: list[str] | None = None) -> dict[str, Any]:
+    """Reads a scale config, applies ``--set`` items (``dagger.rounds=3``), and checks it has
+    every key and table the pipeline needs."""
     with open(path, "rb") as f:
-        cfg = tomllib.load(f)
+        cfg = common.apply_sets(None, tomllib.load(f), sets or [])
     missing = [k for k in REQUIRED + TABLES if k not in cfg]
     known = set(REQUIRED) | set(TABLES) | set(OPTIONAL_TABLES) | set(OPTIONAL_KEYS)
     unknown = sorted(set(cfg) - known)
@@ -398,6 +400,11 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--config", help="a scale config file (overrides --scale)")
     p.add_argument("--from", dest="start", default="record", choices=[*STAGES, "report"])
     p.add_argument("--to", dest="stop", choices=STAGES, help="last stage to run (no report)")
+    p.add_argument(
+        "--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
+        help="override a key of the scale config, dotted through its tables "
+        "(dagger.rounds=3, memory_bc.model.history_lag=2); VALUE is a TOML value; repeatable",
+    )  # fmt: skip
     a = p.parse_args(argv)
     early = a.stop is not None and (
         a.start == "report" or STAGES.index(a.stop) < STAGES.index(a.start)
@@ -408,7 +415,7 @@ def main(argv: list[str] | None = None) -> None:
     path = a.config or root / "configs" / "demo" / f"{a.scale}.toml"
     if not Path(path).exists():
         raise SystemExit(f"demo: no config {path}; expected configs/demo/{{default,paper}}.toml")
-    Pipeline(load_scale(path), root).run(a.start, a.stop)
+    Pipeline(load_scale(path, a.sets), root).run(a.start, a.stop)
 
 
 if __name__ == "__main__":

@@ -93,6 +93,7 @@ class BCConfig:
         if not self.lr > 0:
             raise ValueError(f"BCConfig.lr = {self.lr}: expected > 0")
         loss_weights(self.action_loss_weights)  # validates early, with the key's name
+        self.model_config()  # an unknown or out-of-range model key fails here, named
 
     def model_config(self) -> DengConfig:
         """The DengConfig named or given by ``model``."""
@@ -447,7 +448,7 @@ def _run(cfg: BCConfig, info: DistInfo) -> dict[str, Any]:
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """CLI flags of ``us-train bc`` (each overrides the config file)."""
-    p.add_argument("--config", help="TOML or JSON file of BCConfig keys")
+    common.add_config_options(p, BCConfig)
     p.add_argument("--data", nargs="+", help="MCAP logs, .npz episodes or directories")
     p.add_argument("--out", help="output directory")
     p.add_argument("--model", help="model preset: compact, paper or tiny")
@@ -468,7 +469,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     p = argparse.ArgumentParser(prog="us-train bc", description=__doc__)
     add_arguments(p)
     a = vars(p.parse_args(argv))
-    cfg = common.load_config(BCConfig, a.pop("config"), a)
+    path, sets = a.pop("config"), a.pop("set")
+    cfg = common.load_config(BCConfig, path, a, sets)
     return run(cfg)
 
 

@@ -328,7 +328,7 @@ def run(cfg: DaggerConfig) -> dict[str, Any]:
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     """Entry point of ``us-train dagger``."""
     p = argparse.ArgumentParser(prog="us-train dagger", description=__doc__)
-    p.add_argument("--config", help="TOML or JSON file of DaggerConfig keys")
+    common.add_config_options(p, DaggerConfig)
     p.add_argument("--policy", dest="policy_checkpoint")
     p.add_argument("--demos", nargs="+")
     p.add_argument("--out")
@@ -342,7 +342,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     p.add_argument("--seed", type=int)
     p.add_argument("--validation-scans", dest="validation_scans", type=int)
     a = vars(p.parse_args(argv))
-    return run(common.load_config(DaggerConfig, a.pop("config"), a))
+    path, sets = a.pop("config"), a.pop("set")
+    return run(common.load_config(DaggerConfig, path, a, sets))
 
 
 if __name__ == "__main__":

@@ -363,7 +363,7 @@ def run(cfg: EvalConfig) -> dict[str, Any]:
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     """Entry point of ``us-train eval``."""
     p = argparse.ArgumentParser(prog="us-train eval", description=__doc__.split("\n\n")[0])
-    p.add_argument("--config", help="TOML or JSON file of EvalConfig keys")
+    common.add_config_options(p, EvalConfig)
     p.add_argument(
         "--policy", action="append", metavar="NAME=CHECKPOINT",
         help="policy to evaluate (repeatable); NAME 'sonographer' or 'searching' (the "
@@ -390,7 +390,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         a["policies"] = pol
     else:
         a.pop("policy", None)
-    res = run(common.load_config(EvalConfig, a.pop("config"), a))
+    path, sets = a.pop("config"), a.pop("set")
+    res = run(common.load_config(EvalConfig, path, a, sets))
     for name, r in res["policies"].items():
         s = r["summary"]
         lo, hi = s["success_ci95"]

@@ -356,14 +356,15 @@ def run(cfg: ExportConfig) -> dict[str, Any]:
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     """Entry point of ``us-train export``."""
     p = argparse.ArgumentParser(prog="us-train export", description=__doc__)
-    p.add_argument("--config", help="TOML or JSON file of ExportConfig keys")
+    common.add_config_options(p, ExportConfig)
     p.add_argument("--policy", dest="policy_checkpoint", help="policy checkpoint directory")
     p.add_argument("--quality", dest="quality_checkpoint", help="quality checkpoint directory")
     p.add_argument("--out")
     p.add_argument("--opset", type=int)
     p.add_argument("--image-dtype", dest="image_dtype", choices=["float32", "uint8"])
     a = vars(p.parse_args(argv))
-    res = run(common.load_config(ExportConfig, a.pop("config"), a))
+    path, sets = a.pop("config"), a.pop("set")
+    res = run(common.load_config(ExportConfig, path, a, sets))
     for kind, r in res.items():
         print(f"{kind}: {r['path']} (onnxruntime max |diff| {r['max_abs_diff']:.2e})")
     return res

@@ -320,7 +320,7 @@ def run(cfg: PostOptConfig) -> dict[str, Any]:
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     """Entry point of ``us-train post-opt``."""
     p = argparse.ArgumentParser(prog="us-train post-opt", description=__doc__)
-    p.add_argument("--config", help="TOML or JSON file of PostOptConfig keys")
+    common.add_config_options(p, PostOptConfig)
     p.add_argument("--policy", dest="policy_checkpoint")
     p.add_argument("--quality", dest="quality_checkpoint")
     p.add_argument("--demos", nargs="+")
@@ -341,7 +341,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         metavar="W", help="weights of the retraining MSE, [dpx,dpy,dpz,dow,dox,doy,doz]",
     )  # fmt: skip
     a = vars(p.parse_args(argv))
-    return run(common.load_config(PostOptConfig, a.pop("config"), a))
+    path, sets = a.pop("config"), a.pop("set")
+    return run(common.load_config(PostOptConfig, path, a, sets))
 
 
 if __name__ == "__main__":

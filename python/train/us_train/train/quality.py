@@ -187,7 +187,7 @@ def run(cfg: QualityConfig) -> dict[str, Any]:
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """CLI flags of ``us-train quality``."""
-    p.add_argument("--config", help="TOML or JSON file of QualityConfig keys")
+    common.add_config_options(p, QualityConfig)
     p.add_argument("--bc-checkpoint", dest="bc_checkpoint")
     p.add_argument("--data", nargs="+")
     p.add_argument("--out")
@@ -202,7 +202,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     p = argparse.ArgumentParser(prog="us-train quality", description=__doc__)
     add_arguments(p)
     a = vars(p.parse_args(argv))
-    return run(common.load_config(QualityConfig, a.pop("config"), a))
+    path, sets = a.pop("config"), a.pop("set")
+    return run(common.load_config(QualityConfig, path, a, sets))
 
 
 if __name__ == "__main__":
