@@ -5,14 +5,13 @@ use core::ops::Deref;
 use core::time::Duration;
 use std::time::Instant;
 
-use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::sample::Sample;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 use us_core::types::IMAGE_SIZE;
 
 use super::error::iox_err;
-use super::port::{wait_for_count, PublisherPort};
+use super::port::{PublisherPort, SubscriberPort};
 use super::{ImageHeader, IpcError, PublishError, IMAGE_LEN};
 
 /// Port factory of the image service: `[u8]` pixels behind an [`ImageHeader`].
@@ -125,39 +124,27 @@ impl ImageSample {
 
 /// Receives images published on `<prefix>/image`.
 pub struct ImageSubscriber {
-    pub(super) name: String,
-    pub(super) factory: ImageFactory,
-    pub(super) subscriber: Subscriber<ipc::Service, [u8], ImageHeader>,
+    pub(super) port: SubscriberPort<[u8], ImageHeader>,
+}
+
+/// The port's own methods (name, publishers, waiting for them) are the image subscriber's.
+impl Deref for ImageSubscriber {
+    type Target = SubscriberPort<[u8], ImageHeader>;
+
+    fn deref(&self) -> &Self::Target {
+        &self.port
+    }
 }
 
 impl ImageSubscriber {
-    /// Full service name.
-    pub fn service_name(&self) -> &str {
-        &self.name
-    }
-
-    /// Publishers currently registered with the service.
-    pub fn publisher_count(&self) -> usize {
-        self.factory.dynamic_config().number_of_publishers()
-    }
-
-    /// Blocks until at least `n` publishers are registered.
-    pub fn wait_for_publishers(&self, n: usize, timeout: Duration) -> Result<(), IpcError> {
-        wait_for_count(
-            format!("{n} publisher(s) on {}", self.name),
-            n,
-            timeout,
-            || self.publisher_count(),
-        )
-    }
-
     /// The oldest queued image, if any; never blocks. A frame whose header
     /// or length is not 224x224 is an error (a foreign or corrupt publisher).
     pub fn receive(&self) -> Result<Option<ImageSample>, IpcError> {
         let Some(sample) = self
+            .port
             .subscriber
             .receive()
-            .map_err(|e| iox_err("receive", &self.name, e))?
+            .map_err(|e| iox_err("receive", &self.port.name, e))?
         else {
             return Ok(None);
         };
@@ -170,7 +157,7 @@ impl ImageSubscriber {
                 "image {} on {} is {}x{} with {} bytes, expected {IMAGE_SIZE}x{IMAGE_SIZE} with \
                  {IMAGE_LEN} bytes",
                 h.sequence,
-                self.name,
+                self.port.name,
                 h.width,
                 h.height,
                 sample.payload().len()

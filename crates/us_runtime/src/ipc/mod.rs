@@ -55,7 +55,7 @@ pub use messages::{
     ProbePoseMsg, QualityMsg, TopicMessage, WrenchMsg, IMAGE_LEN, JOINTS,
 };
 pub use node::IpcNode;
-pub use port::PublisherPort;
+pub use port::{PublisherPort, SubscriberPort};
 pub use topic::{TopicPublisher, TopicSubscriber};
 
 /// Topic (last service-name segment) of the B-mode image.

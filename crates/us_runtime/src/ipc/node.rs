@@ -7,7 +7,7 @@ use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFac
 
 use super::error::iox_err;
 use super::image::ImageFactory;
-use super::port::{with_qos, PublisherPort};
+use super::port::{with_qos, PublisherPort, SubscriberPort};
 use super::{
     cleanup_stale_nodes, CleanupReport, ImageHeader, ImagePublisher, ImageSubscriber, IpcConfig,
     IpcError, TopicMessage, TopicPublisher, TopicSubscriber, IMAGE_LEN, IMAGE_TOPIC,
@@ -130,9 +130,11 @@ impl IpcNode {
             .create()
             .map_err(|e| iox_err("subscriber create", &name, e))?;
         Ok(ImageSubscriber {
-            name,
-            factory,
-            subscriber,
+            port: SubscriberPort {
+                name,
+                factory,
+                subscriber,
+            },
         })
     }
 
@@ -163,9 +165,11 @@ impl IpcNode {
             .create()
             .map_err(|e| iox_err("subscriber create", &name, e))?;
         Ok(TopicSubscriber {
-            name,
-            factory,
-            subscriber,
+            port: SubscriberPort {
+                name,
+                factory,
+                subscriber,
+            },
         })
     }
 }

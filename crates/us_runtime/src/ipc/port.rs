@@ -1,12 +1,14 @@
-//! What every port of a session shares: one quality of service, and the
-//! publisher side's own methods (name, subscribers, waiting for them,
-//! connecting late ones), written once for the image and the topic publishers.
+//! What every port of a session shares: one quality of service, and each
+//! side's own methods (name, the other side's count, waiting for it; a
+//! publisher also connects late subscribers), written once for the image and
+//! the topic ports.
 
 use core::fmt::Debug;
 use core::time::Duration;
 use std::time::Instant;
 
 use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 use iceoryx2::service::builder::publish_subscribe::Builder as PubSubBuilder;
@@ -94,5 +96,36 @@ impl<P: Debug + IceoryxSend + ?Sized + 'static, H: Debug + ZeroCopySend> Publish
         self.publisher
             .update_connections()
             .map_err(|e| iox_err("update connections", &self.name, e))
+    }
+}
+
+/// A subscriber port with its service: what [`ImageSubscriber`](super::ImageSubscriber)
+/// and [`TopicSubscriber`](super::TopicSubscriber) both are, whose methods they
+/// offer through `Deref` (each adds only how it reads a sample).
+pub struct SubscriberPort<P: Debug + IceoryxSend + ?Sized + 'static, H: Debug + ZeroCopySend> {
+    pub(super) name: String,
+    pub(super) factory: PubSubFactory<ipc::Service, P, H>,
+    pub(super) subscriber: Subscriber<ipc::Service, P, H>,
+}
+
+impl<P: Debug + IceoryxSend + ?Sized + 'static, H: Debug + ZeroCopySend> SubscriberPort<P, H> {
+    /// Full service name.
+    pub fn service_name(&self) -> &str {
+        &self.name
+    }
+
+    /// Publishers currently registered with the service.
+    pub fn publisher_count(&self) -> usize {
+        self.factory.dynamic_config().number_of_publishers()
+    }
+
+    /// Blocks until at least `n` publishers are registered.
+    pub fn wait_for_publishers(&self, n: usize, timeout: Duration) -> Result<(), IpcError> {
+        wait_for_count(
+            format!("{n} publisher(s) on {}", self.name),
+            n,
+            timeout,
+            || self.publisher_count(),
+        )
     }
 }

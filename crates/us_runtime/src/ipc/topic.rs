@@ -3,12 +3,8 @@
 
 use core::ops::Deref;
 
-use iceoryx2::port::subscriber::Subscriber;
-use iceoryx2::prelude::*;
-use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
-
 use super::error::iox_err;
-use super::port::PublisherPort;
+use super::port::{PublisherPort, SubscriberPort};
 use super::{IpcError, TopicMessage};
 
 /// Publishes a fixed-size message type on its topic.
@@ -42,28 +38,26 @@ impl<T: TopicMessage> TopicPublisher<T> {
 
 /// Receives a fixed-size message type from its topic.
 pub struct TopicSubscriber<T: TopicMessage> {
-    pub(super) name: String,
-    pub(super) factory: PubSubFactory<ipc::Service, T, ()>,
-    pub(super) subscriber: Subscriber<ipc::Service, T, ()>,
+    pub(super) port: SubscriberPort<T, ()>,
+}
+
+/// The port's own methods (name, publishers, waiting for them) are the topic subscriber's.
+impl<T: TopicMessage> Deref for TopicSubscriber<T> {
+    type Target = SubscriberPort<T, ()>;
+
+    fn deref(&self) -> &Self::Target {
+        &self.port
+    }
 }
 
 impl<T: TopicMessage> TopicSubscriber<T> {
-    /// Full service name.
-    pub fn service_name(&self) -> &str {
-        &self.name
-    }
-
-    /// Publishers currently registered with the service.
-    pub fn publisher_count(&self) -> usize {
-        self.factory.dynamic_config().number_of_publishers()
-    }
-
     /// The oldest queued message, copied out (they are a few dozen bytes); never blocks.
     pub fn receive(&self) -> Result<Option<T>, IpcError> {
         Ok(self
+            .port
             .subscriber
             .receive()
-            .map_err(|e| iox_err("receive", &self.name, e))?
+            .map_err(|e| iox_err("receive", &self.port.name, e))?
             .map(|s| *s.payload()))
     }
 
