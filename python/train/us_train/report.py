@@ -954,9 +954,12 @@ def _tracking_figure(evals: dict[str, dict[str, Any] | None], out: Path) -> list
     return [Image("breathing_tracking.png", alt)]
 
 
-def breathing_section(evals: dict[str, dict[str, Any] | None], out: Path) -> list[Block]:
+def breathing_section(
+    evals: dict[str, dict[str, Any] | None], out: Path, memory_scale: float | None = None
+) -> list[Block]:
     """The breathing patient: each protocol's success definition and, per policy, success
-    and how closely the probe followed the moving plane (a figure over time, into ``out``)."""
+    and how closely the probe followed the moving plane (a figure over time, into ``out``);
+    ``memory_scale``: the memory policy's ``execution_scale`` (None: no such policy)."""
     blocks: list[Block] = [Heading(2, "A breathing patient (free breathing and breath hold)")]
     rows = []
     for tag in BREATHING_EVALS:
@@ -995,9 +998,15 @@ def breathing_section(evals: dict[str, dict[str, Any] | None], out: Path) -> lis
             "hand's 10 Hz loop is the sonographer as it records demonstrations (0.2 s "
             "reaction lag, extrapolating the plane's motion, up to twice its hand speed); the "
             "other rows run the policies' 2 Hz loop, where an action is a per-image motion "
-            "(the sonographer's: 0.8 mm) executed over 0.5 s, about 1.6 mm/s: far below the "
-            "breath's peak, so no policy of the reference's design follows free breathing in "
-            "that loop, and the breath hold is the protocol it can use."
+            "(the sonographer's: 0.8 mm) executed over 0.5 s, about 1.6 mm/s"
+            + (
+                f" ({1.6 * memory_scale:.1f} mm/s for the memory policy, which executes "
+                f"{memory_scale:g} samples' worth per action)"
+                if memory_scale and memory_scale != 1.0
+                else ""
+            )
+            + ": far below the breath's peak, so no policy of the reference's design follows "
+            "free breathing in that loop, and the breath hold is the protocol it can use."
         )
     )
     return blocks
@@ -1064,7 +1073,9 @@ def build(run: Path, out: Path, timings: dict[str, Any] | None = None) -> list[B
     blocks += post_opt_section(run)
     blocks += dagger_section(run, out)
     blocks += comparison_section(evals)
-    blocks += breathing_section(evals, out)
+    memory = _read_json(run / "dagger" / "final" / "config.json")
+    scale = float(memory["model"].get("execution_scale", 1.0)) if memory else None
+    blocks += breathing_section(evals, out, scale)
     blocks += experiments_section(out)
     blocks += peers_section()
     blocks += start_distance_section(run, out, evals)
