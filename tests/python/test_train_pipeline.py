@@ -275,6 +275,8 @@ def test_dagger_selection_prefers_success_then_distance_then_the_later_round():
     assert select_round([e(1, 0.5, 0.002), e(2, 0.5, 0.002)]) == 2
     with pytest.raises(ValueError, match="held-out seeds"):
         DaggerConfig(validation_scans=1)  # phantom 1000 is held out for evaluation
+    with pytest.raises(ValueError, match="action_loss_weights"):
+        DaggerConfig(phantom_seed_max=900, validation_scans=100, action_loss_weights=[1.0, 2.0])
     assert DaggerConfig(phantom_seed_max=900, validation_scans=100).validation_list()[-1][0] == 999
 
 

@@ -20,9 +20,9 @@ rounds visit the policy's own mistakes. The teacher
 A policy with memory (``history_lag`` > 0) stores the history it saw at each labelled state
 (``prev_images``, ``motion``, ``since_start``), as post-optimization does.
 
-Which policy DAgger returns: Ross et al. (2011, Theorem 3.2) bound the best policy of the
-sequence on the learner's own state distribution, not the last one, and prescribe picking it
-on validation. With ``validation_scans`` > 0 every policy of the sequence (the start, then
+Which policy DAgger returns: Ross et al. (2011) bound the best policy of the sequence on the
+learner's own state distribution, not the last one, and their Algorithm 1 ends "return best
+policy on validation". With ``validation_scans`` > 0 every policy of the sequence (the start, then
 each round's) scans the same validation phantoms, seeds ``phantom_seed_max`` onwards (never
 drawn for training, below the held-out evaluation's), with no teacher executing, and
 ``final`` is the one with the highest success there (ties: the smaller median final
@@ -114,13 +114,13 @@ class DaggerConfig:
                 f"held-out seeds ({common.EVALUATION_SEED_START}); lower phantom_seed_max to "
                 "make room"
             )
+        loss_weights(self.action_loss_weights)
 
     def validation_list(self) -> list[tuple[int, int]]:
         """The validation scans (phantom seed, start seed), the same for every round."""
         rng = np.random.default_rng([self.seed, 0x7A11D])
         starts = rng.integers(0, 2**31 - 1, size=self.validation_scans)
         return [(self.phantom_seed_max + i, int(s)) for i, s in enumerate(starts)]
-        loss_weights(self.action_loss_weights)
 
 
 @torch.no_grad()
