@@ -277,7 +277,12 @@ def test_dagger_selection_prefers_success_then_distance_then_the_later_round():
         DaggerConfig(validation_scans=1)  # phantom 1000 is held out for evaluation
     with pytest.raises(ValueError, match="action_loss_weights"):
         DaggerConfig(phantom_seed_max=900, validation_scans=100, action_loss_weights=[1.0, 2.0])
-    assert DaggerConfig(phantom_seed_max=900, validation_scans=100).validation_list()[-1][0] == 999
+    val = DaggerConfig(phantom_seed_max=900, validation_scans=100).validation_list()
+    assert val[-1][0] == 999
+    # Another DAgger seed is judged on the same scans; another validation seed is not.
+    assert DaggerConfig(phantom_seed_max=900, validation_scans=100, seed=3).validation_list() == val
+    other = DaggerConfig(phantom_seed_max=900, validation_scans=100, validation_seed=1)
+    assert other.validation_list() != val
 
 
 def test_the_searching_teacher_first_moves_to_the_probe_plus_y_side():

@@ -89,6 +89,9 @@ class DaggerConfig:
     #: Validation scans each policy of the sequence runs (0: off, ``final`` is the last
     #: round's): phantoms ``phantom_seed_max`` .. ``phantom_seed_max + validation_scans - 1``.
     validation_scans: int = 0
+    #: Seed of the validation scans' start poses: fixed apart from ``seed``, so that runs of
+    #: different DAgger seeds are judged on the same scans.
+    validation_seed: int = 0
 
     def __post_init__(self) -> None:
         if isinstance(self.demos, str):
@@ -118,7 +121,7 @@ class DaggerConfig:
 
     def validation_list(self) -> list[tuple[int, int]]:
         """The validation scans (phantom seed, start seed), the same for every round."""
-        rng = np.random.default_rng([self.seed, 0x7A11D])
+        rng = np.random.default_rng([self.validation_seed, 0x7A11D])
         starts = rng.integers(0, 2**31 - 1, size=self.validation_scans)
         return [(self.phantom_seed_max + i, int(s)) for i, s in enumerate(starts)]
 
