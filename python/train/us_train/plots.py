@@ -109,30 +109,38 @@ def plot_tracking(
     plt.close(fig)
 
 
+def _rates_with_intervals(
+    ax, points: list[tuple[float, int, int]], color: str, label: str
+) -> list[float]:
+    """Plots (x, successes, scans) points as rates with their 95 % Wilson intervals; returns
+    the rates."""
+    from us_train.stats import wilson_interval
+
+    xs = [x for x, _, _ in points]
+    ys = [k / n for _, k, n in points]
+    w = [wilson_interval(k, n) for _, k, n in points]
+    # Wilson's bounds equal 0 or 1 only up to rounding (k = 0 or k = n).
+    lo = [max(0.0, y - a) for y, (a, _) in zip(ys, w, strict=True)]
+    hi = [max(0.0, b - y) for y, (_, b) in zip(ys, w, strict=True)]
+    ax.errorbar(xs, ys, yerr=[lo, hi], color=color, marker="o", capsize=3, label=label)
+    return ys
+
+
 def plot_success_vs_start(
     path: str | os.PathLike, scans: dict[str, list[tuple[float, bool]]], bin_m: float = 0.005
 ) -> None:
     """Success rate with 95 % Wilson intervals per start-distance bin, one line per policy."""
-    from us_train.stats import wilson_interval
-
     fig, ax = plt.subplots(figsize=(7, 4))
     for i, (name, pts) in enumerate(scans.items()):
         d = np.array([p[0] for p in pts])
         ok = np.array([p[1] for p in pts], bool)
         edges = np.arange(np.floor(d.min() / bin_m) * bin_m, d.max() + bin_m, bin_m)
-        xs, ys, lo, hi = [], [], [], []
+        bins = []
         for a, b in zip(edges[:-1], edges[1:], strict=True):
             m = (d >= a) & (d < b)
-            if m.sum() < 3:
-                continue
-            k, n = int(ok[m].sum()), int(m.sum())
-            w = wilson_interval(k, n)
-            xs.append(1e3 * (a + b) / 2)
-            ys.append(k / n)
-            # Wilson's bounds equal 0 or 1 only up to rounding (k = 0 or k = n).
-            lo.append(max(0.0, k / n - w[0]))
-            hi.append(max(0.0, w[1] - k / n))
-        ax.errorbar(xs, ys, yerr=[lo, hi], color=f"C{i}", marker="o", capsize=3, label=name)
+            if m.sum() >= 3:
+                bins.append((1e3 * (a + b) / 2, int(ok[m].sum()), int(m.sum())))
+        _rates_with_intervals(ax, bins, f"C{i}", name)
     ax.axvspan(10, 30, color="gray", alpha=0.12, label="training starts")
     ax.set_ylim(-0.02, 1.02)
     ax.set_xlabel("start distance from the standard position (mm)")
@@ -149,17 +157,9 @@ def plot_learning_curve(
 ) -> None:
     """Held-out success with 95 % Wilson intervals against the number of demonstrations;
     ``curves`` maps a policy to its (demonstrations, successes, scans) points."""
-    from us_train.stats import wilson_interval
-
     fig, ax = plt.subplots(figsize=(6, 4))
     for i, (name, pts) in enumerate(curves.items()):
-        pts = sorted(pts)
-        xs = [p[0] for p in pts]
-        ys = [p[1] / p[2] for p in pts]
-        w = [wilson_interval(k, n) for _, k, n in pts]
-        lo = [max(0.0, y - a) for y, (a, _) in zip(ys, w, strict=True)]
-        hi = [max(0.0, b - y) for y, (_, b) in zip(ys, w, strict=True)]
-        ax.errorbar(xs, ys, yerr=[lo, hi], color=f"C{i}", marker="o", capsize=3, label=name)
+        _rates_with_intervals(ax, sorted(pts), f"C{i}", name)
     ax.set_xscale("log")
     ax.set_ylim(-0.02, 1.02)
     ax.set_xlabel("demonstrations")
@@ -176,15 +176,9 @@ def plot_dagger_rounds(
 ) -> None:
     """Validation success with 95 % Wilson intervals of each DAgger policy, (round, successes,
     scans) with round 0 the start; the kept policy (``selected``) is circled."""
-    from us_train.stats import wilson_interval
-
     fig, ax = plt.subplots(figsize=(6, 4))
     xs = [r for r, _, _ in points]
-    ys = [k / n for _, k, n in points]
-    w = [wilson_interval(k, n) for _, k, n in points]
-    lo = [max(0.0, y - a) for y, (a, _) in zip(ys, w, strict=True)]
-    hi = [max(0.0, b - y) for y, (_, b) in zip(ys, w, strict=True)]
-    ax.errorbar(xs, ys, yerr=[lo, hi], color="C0", marker="o", capsize=3, label="validation")
+    ys = _rates_with_intervals(ax, points, "C0", "validation")
     if selected in xs:
         i = xs.index(selected)
         ax.plot([selected], [ys[i]], "o", ms=14, mfc="none", mec="C3", label="kept")
