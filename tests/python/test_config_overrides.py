@@ -58,6 +58,8 @@ def test_values_are_toml_and_bare_words_are_strings():
 def test_bad_sets_name_what_is_wrong():
     with pytest.raises(ValueError, match=r"unknown DaggerConfig keys \['round'\]"):
         _parse(DaggerConfig, ["--set", "round=4"])
+    with pytest.raises(ValueError, match=r"unknown DaggerConfig keys \['model'\]"):
+        _parse(DaggerConfig, ["--set", "model.history_lag=4"])  # its model is the checkpoint's
     with pytest.raises(ValueError, match=r"unknown DengConfig keys \['history_lags'\]"):
         _parse(BCConfig, ["--set", "model.history_lags=4"])
     with pytest.raises(ValueError, match="expected KEY=VALUE"):

@@ -64,6 +64,7 @@ def apply_sets(cls: type | None, data: dict[str, Any], sets: list[str]) -> dict[
     and where ``cls`` (the config dataclass, None for a plain table) has a model given as a
     preset name, it becomes that preset's table before a key of it is set."""
     data = copy.deepcopy(data)  # the caller's dict stays as it was
+    fields = {f.name: f for f in dataclasses.fields(cls)} if cls is not None else {}
     hints = typing.get_type_hints(cls) if cls is not None else {}
     for item in sets:
         key, sep, text = item.partition("=")
@@ -71,15 +72,12 @@ def apply_sets(cls: type | None, data: dict[str, Any], sets: list[str]) -> dict[
         if not sep or not all(parts):
             raise ValueError(f"--set {item!r}: expected KEY=VALUE, e.g. model.history_lag=4")
         head = parts[0]
-        # The model key (a preset name, a table of DengConfig fields, or a DengConfig).
-        if (
-            cls is not None
-            and len(parts) > 1
-            and (head == "model" or hints.get(head) is DengConfig)
-        ):
+        # The model key (a preset name, a table of DengConfig fields, or a DengConfig); a
+        # config without one reports the key as unknown (config_from_dict).
+        if len(parts) > 1 and head in fields and (head == "model" or hints[head] is DengConfig):
             cur = data.get(head)
             if cur is None:
-                default = next(f for f in dataclasses.fields(cls) if f.name == head).default
+                default = fields[head].default
                 cur = default if isinstance(default, str) else "compact"
             if isinstance(cur, str):
                 data[head] = DengConfig.preset(cur).to_dict()
