@@ -9,6 +9,7 @@ import torch
 from conftest import synthetic_episode
 from us_train.data import DemoDataset, compute_stats
 from us_train.data.history import (
+    episode_best_view,
     episode_history,
     episode_since_start,
     motion_in_probe,
@@ -68,8 +69,9 @@ def test_the_runner_feeds_the_closed_loop_what_the_dataset_feeds_training():
         obs = {k: ep[k][i] for k in ("orientation", "wrench", "position")}
         obs["image"] = ep["images"][i]
         runner.act(obs)
-        pi, m, since_start = runner.last_inputs
-        assert since_start is None  # this memory does not read it, so nothing is recorded
+        pi, m, since_start, best_view = runner.last_inputs
+        # This memory reads neither, so nothing is recorded.
+        assert since_start is None and best_view is None
         np.testing.assert_array_equal(pi[0], ep["images"][prev[i]])
         np.testing.assert_allclose(m[0], motion[i], atol=1e-6)
     # And the action is the model's on those inputs, as in training.
@@ -126,11 +128,29 @@ def test_the_graphs_motion_is_the_training_datas():
     np.testing.assert_allclose(got[:, 3:], want[:, 3:], atol=1e-6)
 
 
+def best_view_policy(ep: dict, **cfg) -> DengPolicy:
+    """A tiny policy with a best-view memory whose scorer is another tiny network (random
+    weights, the episode's stats), as ``train.bc.with_view_scorer`` builds one."""
+    torch.manual_seed(1)
+    scorer = DengPolicy(DengConfig.tiny())
+    scorer.set_stats(compute_stats([ep]))
+    torch.manual_seed(0)
+    config = {**DengConfig.tiny().to_dict(), "history_lag": 2, **cfg}
+    config.update(history_best_view=True, view_scorer=scorer.config.to_dict())
+    model = DengPolicy(DengConfig(**config))
+    model.set_stats(compute_stats([ep], config["history_lag"]))
+    assert model.view_scorer is not None
+    model.view_scorer.load_state_dict(scorer.state_dict())
+    return model.eval()
+
+
 @pytest.mark.parametrize(
-    ("since_start", "execution_scale"), [("off", 1.0), ("translation", 1.0), ("off", 2.5)]
-)
+    ("since_start", "execution_scale", "best_view"),
+    [("off", 1.0, False), ("translation", 1.0, False), ("off", 2.5, False),
+     ("translation", 1.0, True)],
+)  # fmt: skip
 def test_an_exported_memory_policy_steps_like_the_closed_loop(
-    tmp_path, since_start, execution_scale
+    tmp_path, since_start, execution_scale, best_view
 ):
     import onnxruntime as ort
     from us_train.train import export
@@ -143,15 +163,18 @@ def test_an_exported_memory_policy_steps_like_the_closed_loop(
         "history_since_start": since_start,
         "execution_scale": execution_scale,
     }
-    model = DengPolicy(DengConfig(**cfg))
-    model.set_stats(compute_stats([ep], 3))
-    model.eval()
+    if best_view:
+        model = best_view_policy(ep, **cfg)
+    else:
+        model = DengPolicy(DengConfig(**cfg))
+        model.set_stats(compute_stats([ep], 3))
+        model.eval()
     path = export.export_model(model, "policy", tmp_path / "policy.onnx", image_dtype="uint8")
     sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
     assert [i.name for i in sess.get_inputs()] == export.policy_input_names(model)
     assert [o.name for o in sess.get_outputs()] == export.policy_output_names(model)
     names = export.state_names(model)
-    assert len(names) == (6 if since_start != "off" else 4)
+    assert len(names) == 4 + 2 * (since_start != "off") + 2 * best_view
 
     def onnx_scan(steps):
         state = {
@@ -184,6 +207,11 @@ def test_an_exported_memory_policy_steps_like_the_closed_loop(
     np.testing.assert_array_equal(state["memory_images"][0, -1], ep["images"][-1])
     if since_start != "off":  # the scan's first pose, kept from the first step on
         np.testing.assert_array_equal(state["memory_start_position"][0], ep["position"][0])
+    if best_view:  # the best score of the scan and where it was seen, as training has it
+        logits = episode_best_view(ep, model)[:, 0]
+        best = len(logits) - 1 - int(np.argmax(logits[::-1]))  # ties: the newer
+        np.testing.assert_allclose(state["memory_best_logit"][0, 0], logits[best], atol=1e-5)
+        np.testing.assert_array_equal(state["memory_best_position"][0], ep["position"][best])
     # The memory matters: from reset, the last observation gets another action.
     runner.reset()
     last = {k: ep[k][-1] for k in ("orientation", "wrench", "position")}
@@ -270,3 +298,58 @@ def test_a_since_start_memory_sees_how_far_the_scan_has_gone_as_training_does():
         home = dist(img, o, w, img, m, since_start=torch.zeros(1, 3))
     torch.testing.assert_close(plus, minus)
     assert float((plus - home).abs().max()) > 1e-7
+
+
+def test_a_best_view_memory_remembers_where_the_view_was_best_as_training_does():
+    ep = synthetic_episode(7, 12)
+    model = best_view_policy(ep)
+    want = episode_best_view(ep, model)
+    img = torch.from_numpy(ep["images"]).unsqueeze(1)
+    o = torch.as_tensor(ep["orientation"], dtype=torch.float32)
+    w = torch.as_tensor(ep["wrench"], dtype=torch.float32)
+    with torch.no_grad():
+        logits = model.view_scorer.quality_logit(img, o, w)[:, 0].numpy()
+    # The score now, its shortfall from the best so far (itself included) and the way there.
+    np.testing.assert_allclose(want[:, 0], logits, atol=1e-6)
+    np.testing.assert_allclose(want[:, 1], np.maximum.accumulate(logits) - logits, atol=1e-6)
+    assert np.all(want[:, 1] >= 0)
+    for i in range(12):
+        best = i - int(np.argmax(logits[: i + 1][::-1]))  # ties: the newer
+        to_best = motion_in_probe(ep["position"][i], ep["orientation"][i],
+                                  ep["position"][best], ep["orientation"][i])[0, :3]  # fmt: skip
+        np.testing.assert_allclose(want[i, 2:], to_best, atol=1e-6)
+    np.testing.assert_array_equal(want[0, 1:], [0, 0, 0, 0])
+    # Training reads the same input, and the closed loop feeds it step by step.
+    ds = DemoDataset([ep], history_lag=2, view_scorer=model)
+    np.testing.assert_allclose(ds.__getitems__(range(12))["best_view"].numpy(), want)
+    runner = PolicyRunner(model)
+    for i in range(12):
+        obs = {k: ep[k][i] for k in ("orientation", "wrench", "position")}
+        obs["image"] = ep["images"][i]
+        runner.act(obs)
+        np.testing.assert_allclose(runner.last_inputs[3][0], want[i], atol=1e-5)
+    # A reset forgets the best view: the next scan's first frame is its own best.
+    runner.reset()
+    obs = {k: ep[k][5] for k in ("orientation", "wrench", "position")}
+    obs["image"] = ep["images"][5]
+    runner.act(obs)
+    np.testing.assert_allclose(runner.last_inputs[3][0, 1:], [0, 0, 0, 0], atol=1e-7)
+    # The input is read: the same frame with the best view 10 mm across the plane.
+    m = torch.zeros(1, 6)
+    with torch.no_grad():
+        here = model(img[:1], o[:1], w[:1], img[:1], m, best_view=torch.zeros(1, 5))
+        away = model(img[:1], o[:1], w[:1], img[:1], m,
+                     best_view=torch.tensor([[0.0, 4.0, 0.0, 0.01, 0.0]]))  # fmt: skip
+        with pytest.raises(ValueError, match="best_view"):
+            model(img[:1], o[:1], w[:1], img[:1], m)
+    assert float((here - away).abs().max()) > 1e-7
+    # The scorer is frozen: no gradient, and eval mode while the policy trains.
+    model.train()
+    assert not model.view_scorer.training
+    assert not any(p.requires_grad for p in model.view_scorer.parameters())
+    with pytest.raises(ValueError, match="history_lag"):
+        DengConfig(history_best_view=True)
+    with pytest.raises(ValueError, match="view_scorer"):
+        DengPolicy(DengConfig(history_lag=2, history_best_view=True))
+    with pytest.raises(ValueError, match="stateless quality network"):
+        DengConfig(view_scorer=DengConfig(history_lag=2).to_dict())

@@ -354,11 +354,24 @@ fn uint8_image_graph_matches_torch() {
 /// otherwise on the same observation), and reset starts the scan over exactly.
 #[test]
 fn memory_policy_matches_torch_over_a_scan() {
-    let dir = data_dir().join("memory");
+    memory_scan_matches_torch("memory", 4);
+}
+
+/// The same for a memory that also carries the scan's start pose and its best view (a frozen
+/// quality network inside the graph scores every frame; the best score and where it was seen
+/// are state).
+#[test]
+fn best_view_memory_policy_matches_torch_over_a_scan() {
+    memory_scan_matches_torch("memory_best", 8);
+}
+
+fn memory_scan_matches_torch(name: &str, state_tensors: usize) {
+    let dir = data_dir().join(name);
     let mut p = PolicyNetwork::from_dir(&dir).unwrap();
     assert!(p.is_stateful());
-    let obs = observations_in("memory");
-    let want = Npy::read("memory/action.npy").f32();
+    assert_eq!(p.network().sidecar().state.len(), state_tensors);
+    let obs = observations_in(name);
+    let want = Npy::read(&format!("{name}/action.npy")).f32();
     assert!(obs.len() >= 4, "the scan must run past the lag (2)");
     let mut got = Vec::new();
     for (t, o) in obs.iter().enumerate() {

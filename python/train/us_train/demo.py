@@ -254,6 +254,8 @@ class Pipeline:
             **self.cfg["memory_bc"],
             "data": [str(self.search_demos_path)],
             "out": str(self.out / "memory_bc"),
+            # The best-view memory's frozen scorer (DengConfig.history_best_view; else unused).
+            "view_scorer_checkpoint": str(self.out / "quality" / "best"),
         }
         self.sh("memory_bc", [self.us_train, "bc", "--config", self.write_config("memory_bc", c)])
 

@@ -17,6 +17,10 @@ running statistics, exports it through the project's exporter (legacy, opset 17)
         observations: image.npy (S,224,224) u8, orientation.npy (S,4) f32, wrench.npy (S,6)
         f32, position.npy (S,3) f64, and action.npy (S,7) f32, torch's actions stepped from
         reset through the scan (``modeling_deng.memory_step``, batch 1).
+    memory_best/...
+        the same scan through a micro policy whose memory also carries the scan's start pose
+        (``history_since_start``) and its best view (``history_best_view``, scored by a frozen
+        micro quality network inside the graph): eight state tensors.
 
 The Rust test ``crates/us_infer/tests/parity.rs`` checks tract's outputs against these.
 Everything is deterministic given the seed (torch CPU kernels, fixed numpy generator).
@@ -105,9 +109,18 @@ def write_pair(
 MEMORY_STEPS = 6
 
 
-def write_memory_scan(out: Path, seed: int) -> None:
-    """The ``memory/`` vectors of the module docstring."""
-    cfg = DengConfig(**{**micro_config().to_dict(), "history_lag": 2, "history_motion": "full"})
+def write_memory_scan(out: Path, seed: int, best_view: bool = False) -> None:
+    """The ``memory/`` vectors of the module docstring (``best_view``: ``memory_best/``)."""
+    extra: dict = {}
+    if best_view:
+        extra = {
+            "history_since_start": "translation",
+            "history_best_view": True,
+            "view_scorer": micro_config().to_dict(),
+        }
+    cfg = DengConfig(
+        **{**micro_config().to_dict(), "history_lag": 2, "history_motion": "full", **extra}
+    )
     stats = NormStats(
         **{
             **STATS.to_dict(),
@@ -117,6 +130,8 @@ def write_memory_scan(out: Path, seed: int) -> None:
     )
     model = build(cfg, seed + 30)
     model.set_stats(stats)
+    if model.view_scorer is not None:
+        model.view_scorer.set_stats(STATS)
     write_pair(model, out, seed)
     feeds = export.sample_inputs(model, MEMORY_STEPS, seed + 31)
     # A scan: the probe moves ~1 mm per step across the image plane and turns a little.
@@ -188,6 +203,7 @@ def main(argv: list[str] | None = None) -> None:
         np.save(out / "u8" / "action.npy", u8_model(*t).numpy().astype(np.float32))
 
     write_memory_scan(out / "memory", a.seed)
+    write_memory_scan(out / "memory_best", a.seed, best_view=True)
 
     total = sum(f.stat().st_size for f in out.rglob("*") if f.is_file())
     print(f"wrote {out} ({total / 1e6:.2f} MB); action[0] = {action[0].tolist()}")

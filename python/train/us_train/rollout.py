@@ -95,8 +95,11 @@ class PolicyRunner:
         self.lag = int(model.config.history_lag)
         self.state: MemoryState | None = None
         #: The history inputs of the last ``act``: (previous frames (n, H, W), motion (n, 6),
-        #: translation since the scan began (n, 3), None for a memory that does not read it).
-        self.last_inputs: tuple[np.ndarray, np.ndarray, np.ndarray | None] | None = None
+        #: translation since the scan began (n, 3), best-view input (n, 5); each of the last
+        #: two None for a memory that does not read it).
+        self.last_inputs: (
+            tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None] | None
+        ) = None
 
     def reset(self) -> None:
         """Forgets the history (a new scan starts)."""
@@ -121,13 +124,15 @@ class PolicyRunner:
             self.state = MemoryState.for_model(self.model, image.shape[0], torch.uint8, device)
         out = memory_step(self.model, image, o, w, pos, self.state)
         self.state = out.state
-        since_start = (
-            None if out.since_start is None else out.since_start.cpu().numpy().astype(np.float32)
-        )
+
+        def optional(t: torch.Tensor | None) -> np.ndarray | None:
+            return None if t is None else t.cpu().numpy().astype(np.float32)
+
         self.last_inputs = (
             out.prev_image[:, 0].cpu().numpy(),
             out.motion.cpu().numpy().astype(np.float32),
-            since_start,
+            optional(out.since_start),
+            optional(out.best_view),
         )
         a = out.action.cpu().numpy().astype(np.float64)
         return a[0] if as_frames(obs["image"])[1] else a

@@ -21,9 +21,11 @@ import torch
 from torch.utils.data import Dataset, DistributedSampler
 
 from us_train.data.augment import AugmentConfig, augment_image, augment_wrench
-from us_train.data.history import episode_history, episode_since_start
+from us_train.data.history import episode_best_view, episode_history, episode_since_start
 from us_train.data.oracle import target_in_probe
 from us_train.policies.deng import NormStats
+from us_train.policies.deng.configuration_deng import BEST_VIEW_DIM
+from us_train.policies.deng.modeling_deng import DengPolicy
 
 #: Per-sample array keys of an episode and their trailing shapes.
 EPISODE_ARRAYS: dict[str, tuple[int, ...]] = {
@@ -45,6 +47,9 @@ OPTIONAL_ARRAYS: dict[str, tuple[int, ...]] = {"prev_images": (224, 224), "motio
 #: Recorded beside them by a memory with ``history_since_start`` (the probe's translation since
 #: the scan began, which states that do not start at reset cannot rebuild); optional alone.
 SINCE_START_SHAPE = (3,)
+#: Recorded beside them by a memory with ``history_best_view`` (the best view since reset is
+#: not in the states' neighbours either); optional alone.
+BEST_VIEW_SHAPE = (BEST_VIEW_DIM,)
 
 
 def closed_loop_episode(
@@ -56,7 +61,8 @@ def closed_loop_episode(
     images, orientation, wrench, position, action (the labels), label (acceptable) and
     time_ns; joints are unknown (NaN). ``history`` = (previous frames, motions[, translations
     since the scan began]) a policy with memory saw at each state, stored as ``prev_images`` /
-    ``motion`` / ``since_start`` (none: omitted)."""
+    ``motion`` / ``since_start`` (none: omitted); a fourth list, the best-view inputs, as
+    ``best_view``."""
     n = len(steps["action"])
     ep = {
         "images": np.stack(steps["images"]).astype(np.uint8),
@@ -74,6 +80,8 @@ def closed_loop_episode(
         ep["motion"] = np.stack(history[1]).astype(np.float32)
         if len(history) > 2 and history[2]:
             ep["since_start"] = np.stack(history[2]).astype(np.float32)
+        if len(history) > 3 and history[3]:
+            ep["best_view"] = np.stack(history[3]).astype(np.float32)
     return ep
 
 
@@ -114,14 +122,14 @@ def validate_episode(ep: dict[str, Any], origin: str = "episode") -> dict[str, A
             if a.shape != (n, *tail):
                 raise ValueError(f"{origin}: {key} has shape {a.shape}, expected {(n, *tail)}")
             out[key] = np.ascontiguousarray(a, np.uint8 if key == "prev_images" else np.float32)
-    if "since_start" in ep:
-        a = np.asarray(ep["since_start"])
-        if a.shape != (n, *SINCE_START_SHAPE) or not np.isfinite(a).all():
-            raise ValueError(
-                f"{origin}: since_start has shape {a.shape}: expected {(n, *SINCE_START_SHAPE)} "
-                "finite numbers"
-            )
-        out["since_start"] = np.ascontiguousarray(a, np.float32)
+    for key, tail in (("since_start", SINCE_START_SHAPE), ("best_view", BEST_VIEW_SHAPE)):
+        if key in ep:
+            a = np.asarray(ep[key])
+            if a.shape != (n, *tail) or not np.isfinite(a).all():
+                raise ValueError(
+                    f"{origin}: {key} has shape {a.shape}: expected {(n, *tail)} finite numbers"
+                )
+            out[key] = np.ascontiguousarray(a, np.float32)
     return out
 
 
@@ -205,7 +213,9 @@ class DemoDataset(Dataset):
     the frame itself and no motion), which a policy with memory reads and others ignore; and,
     given each phantom's standard-plane position (``us_train.data.oracle``), the standard
     position in the probe frame: the oracle diagnostic's input and the auxiliary offset
-    head's target (zeros otherwise).
+    head's target (zeros otherwise); given ``view_scorer`` (a policy with
+    ``history_best_view``), the best-view input its frozen scorer gives each sample
+    (``us_train.data.history.episode_best_view``; zeros otherwise).
     """
 
     def __init__(
@@ -216,6 +226,7 @@ class DemoDataset(Dataset):
         actions: Sequence[np.ndarray] | None = None,
         history_lag: int = 0,
         plane_positions: dict[int, np.ndarray] | None = None,
+        view_scorer: DengPolicy | None = None,
     ):
         if not episodes:
             raise ValueError("DemoDataset: no episodes")
@@ -257,6 +268,19 @@ class DemoDataset(Dataset):
                     e["since_start"].astype(np.float32)
                     if "since_start" in e
                     else episode_since_start(e)
+                    for e in episodes
+                ]
+            )
+        )
+        # Recorded in closed loop, rebuilt by the scorer otherwise, zeros where not asked for.
+        self.best_view = torch.from_numpy(
+            np.concatenate(
+                [
+                    e["best_view"].astype(np.float32)
+                    if "best_view" in e
+                    else episode_best_view(e, view_scorer)
+                    if view_scorer is not None
+                    else np.zeros((len(e["images"]), BEST_VIEW_DIM), np.float32)
                     for e in episodes
                 ]
             )
@@ -331,6 +355,7 @@ class DemoDataset(Dataset):
             "prev_image": prev_images.unsqueeze(1),
             "motion": self.motion[idx],
             "since_start": self.since_start[idx],
+            "best_view": self.best_view[idx],
             "oracle": self.oracle[idx],
             "orientation": self.orientation[idx],
             "wrench": wrench,

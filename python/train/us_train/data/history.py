@@ -17,10 +17,15 @@ import numpy as np
 import torch
 
 from us_train.policies.deng.configuration_deng import MOTION_DIM
-from us_train.policies.deng.modeling_deng import motion_in_probe_torch
+from us_train.policies.deng.modeling_deng import (
+    DengPolicy,
+    best_view_input,
+    motion_in_probe_torch,
+)
 
 __all__ = [
     "MOTION_DIM",
+    "episode_best_view",
     "episode_history",
     "episode_since_start",
     "motion_in_probe",
@@ -66,3 +71,30 @@ def episode_since_start(ep: dict) -> np.ndarray:
     first = np.zeros(n, np.int64)
     p, o = ep["position"], ep["orientation"]
     return motion_in_probe(p[first], o[first], p, o)[:, :3]
+
+
+@torch.no_grad()
+def episode_best_view(ep: dict, model: DengPolicy, batch_size: int = 256) -> np.ndarray:
+    """(N, 5) float32: the ``history_best_view`` input of every sample of an episode (the
+    episode starting at reset): ``model``'s view score of each frame, the best score of the
+    samples so far (itself included; ties: the newer) and where it was seen, through
+    ``best_view_input``, the exported graph's own function."""
+    n = len(ep["images"])
+    device = next(model.parameters()).device
+    was_training = model.training
+    model.eval()
+    logits = []
+    for s in range(0, n, batch_size):
+        img = torch.from_numpy(ep["images"][s : s + batch_size]).unsqueeze(1).to(device)
+        o = torch.as_tensor(ep["orientation"][s : s + batch_size], device=device)
+        w = torch.as_tensor(ep["wrench"][s : s + batch_size], device=device)
+        logits.append(model.view_logit(img, o, w).cpu())
+    model.train(was_training)
+    q = torch.cat(logits).to(torch.float32)  # (N, 1)
+    best_at = np.zeros(n, np.int64)
+    for i in range(1, n):
+        best_at[i] = i if q[i, 0] >= q[best_at[i - 1], 0] else best_at[i - 1]
+    p = torch.from_numpy(np.asarray(ep["position"], np.float64))
+    o = torch.from_numpy(np.asarray(ep["orientation"], np.float32))
+    idx = torch.from_numpy(best_at)
+    return best_view_input(q, q[idx], p, o, p[idx]).numpy().astype(np.float32)

@@ -12,6 +12,7 @@ lateral action label. What early runs measured: docs/FINDINGS.md.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -35,10 +36,10 @@ from us_train.data import (
     oracle,
     split_by_episode,
 )
-from us_train.data.history import episode_history, episode_since_start
+from us_train.data.history import episode_best_view, episode_history, episode_since_start
 from us_train.data.oracle import target_in_probe
 from us_train.policies.deng import DengConfig, DengPolicy
-from us_train.policies.deng.configuration_deng import ORACLE_SCALE_M
+from us_train.policies.deng.configuration_deng import BEST_VIEW_DIM, ORACLE_SCALE_M
 from us_train.train.distributed import DistInfo, all_mean, barrier, init_distributed, shutdown
 
 
@@ -83,6 +84,9 @@ class BCConfig:
     plots: bool = True
     #: Continue from ``out/last`` (weights, optimizer, RNG, history).
     resume: bool = False
+    #: The quality network whose frozen copy scores every frame for the best-view memory
+    #: (``DengConfig.history_best_view``; required then, unused otherwise).
+    view_scorer_checkpoint: str = ""
 
     def __post_init__(self) -> None:
         if isinstance(self.data, str):
@@ -93,7 +97,12 @@ class BCConfig:
         if not self.lr > 0:
             raise ValueError(f"BCConfig.lr = {self.lr}: expected > 0")
         loss_weights(self.action_loss_weights)  # validates early, with the key's name
-        self.model_config()  # an unknown or out-of-range model key fails here, named
+        # An unknown or out-of-range model key fails here, named.
+        if self.model_config().history_best_view and not self.view_scorer_checkpoint:
+            raise ValueError(
+                "BCConfig.view_scorer_checkpoint is empty: the model has history_best_view = "
+                "true; expected a quality network's checkpoint (e.g. runs/.../quality/best)"
+            )
 
     def model_config(self) -> DengConfig:
         """The DengConfig named or given by ``model``."""
@@ -148,10 +157,12 @@ class _NormalizedPolicy(torch.nn.Module):
         super().__init__()
         self.model = model
 
-    def forward(self, image, orientation, wrench, prev_image, motion, oracle, since_start):
+    def forward(
+        self, image, orientation, wrench, prev_image, motion, oracle, since_start, best_view
+    ):
         """Normalised action (N, 7), and the auxiliary offset (N, 3) or None without the head."""
         f = self.model.policy_features(
-            image, orientation, wrench, prev_image, motion, oracle, since_start
+            image, orientation, wrench, prev_image, motion, oracle, since_start, best_view
         )
         offset = self.model.offset_normalized(f) if self.model.offset_head is not None else None
         return self.model.action_normalized(f), offset
@@ -167,7 +178,9 @@ def offset_loss(model: DengPolicy, offset: torch.Tensor | None, batch: dict) -> 
 
 
 #: The batch keys ``_NormalizedPolicy`` takes, in order.
-_NET_INPUTS = ("image", "orientation", "wrench", "prev_image", "motion", "oracle", "since_start")
+_NET_INPUTS = (
+    "image", "orientation", "wrench", "prev_image", "motion", "oracle", "since_start", "best_view"
+)  # fmt: skip
 
 
 def _to(batch: dict[str, torch.Tensor], device: torch.device) -> dict[str, torch.Tensor]:
@@ -196,9 +209,7 @@ def evaluate_policy(
         b = _to(dataset.__getitems__(range(start, min(len(dataset), start + batch_size))), device)
         o = b["orientation"]
         target = model.normalize_action(b["action"], o)
-        f = model.policy_features(
-            b["image"], o, b["wrench"], b["prev_image"], b["motion"], b["oracle"], b["since_start"]
-        )
+        f = model.policy_features(*(b[k] for k in _NET_INPUTS))
         pred = model.action_normalized(f)
         if with_offset:
             err = model.offset_normalized(f) * ORACLE_SCALE_M - b["oracle"].to(torch.float32)
@@ -314,6 +325,11 @@ def predict_episode(
     model.eval()
     prev, motion = episode_history(ep, model.config.history_lag)
     since_start = episode_since_start(ep)
+    best_view = (
+        episode_best_view(ep, model)
+        if model.config.history_best_view
+        else np.zeros((len(ep["images"]), BEST_VIEW_DIM), np.float32)
+    )
     oracle = (
         target_in_probe(ep["position"], ep["orientation"], plane)
         if plane is not None
@@ -329,8 +345,22 @@ def predict_episode(
             m = torch.from_numpy(motion[s : s + 256]).to(device)
             ora = torch.from_numpy(oracle[s : s + 256]).to(device)
             st = torch.from_numpy(since_start[s : s + 256]).to(device)
-            out.append(model(img, o, w, pi, m, ora, st).cpu().numpy())
+            bv = torch.from_numpy(best_view[s : s + 256]).to(device)
+            out.append(model(img, o, w, pi, m, ora, st, bv).cpu().numpy())
     return np.concatenate(out).astype(np.float64)
+
+
+def with_view_scorer(config: DengConfig, stats, scorer_checkpoint: str) -> DengPolicy:
+    """A new policy of ``config``; with ``history_best_view``, its frozen view scorer is a copy
+    of the quality network at ``scorer_checkpoint`` (config and weights)."""
+    if not config.history_best_view:
+        return DengPolicy(config, stats)
+    quality = common.load_model(scorer_checkpoint)
+    config = dataclasses.replace(config, view_scorer=quality.config.to_dict())
+    model = DengPolicy(config, stats)
+    assert model.view_scorer is not None
+    model.view_scorer.load_state_dict(quality.state_dict())
+    return model
 
 
 def run(cfg: BCConfig) -> dict[str, Any]:
@@ -359,11 +389,13 @@ def _run(cfg: BCConfig, info: DistInfo) -> dict[str, Any]:
     lag = model_cfg.history_lag
     stats = compute_stats(train_eps, lag)
     planes = oracle.planes_for(model_cfg, episodes)
+    model = with_view_scorer(model_cfg, stats, cfg.view_scorer_checkpoint).to(info.device)
+    scorer = model if model.view_scorer is not None else None
     train_ds = DemoDataset(
-        train_eps, cfg.augment_config(), seed=cfg.seed, history_lag=lag, plane_positions=planes
-    )
-    val_ds = DemoDataset(val_eps, history_lag=lag, plane_positions=planes)
-    model = DengPolicy(model_cfg, stats).to(info.device)
+        train_eps, cfg.augment_config(), seed=cfg.seed, history_lag=lag, plane_positions=planes,
+        view_scorer=scorer,
+    )  # fmt: skip
+    val_ds = DemoDataset(val_eps, history_lag=lag, plane_positions=planes, view_scorer=scorer)
     weights = loss_weights(cfg.action_loss_weights)
     history: list[dict] = []
     start_epoch = 0

@@ -18,7 +18,7 @@ rounds visit the policy's own mistakes. The teacher
   predicted from what the policy sees).
 
 A policy with memory (``history_lag`` > 0) stores the history it saw at each labelled state
-(``prev_images``, ``motion``, ``since_start``), as post-optimization does.
+(``prev_images``, ``motion``, ``since_start``, ``best_view``), as post-optimization does.
 
 Which policy DAgger returns: Ross et al. (2011) bound the best policy of the sequence on the
 learner's own state distribution, not the last one, and their Algorithm 1 ends "return best
@@ -171,9 +171,9 @@ def rollout_batch(
     episodes, stats = [], []
     for j, (phantom, start) in enumerate(scans):
         steps = len(rec["action"][j])
-        # A memory without the since-start input records none (a rebuild beats fake zeros).
+        # A memory without the since-start or best-view input records none of it.
         history = (
-            tuple([h[i] for h in hist[j] if h[i] is not None] for i in range(3))
+            tuple([h[i] for h in hist[j] if h[i] is not None] for i in range(4))
             if hist[j]
             else None
         )
@@ -278,6 +278,7 @@ def run(cfg: DaggerConfig) -> dict[str, Any]:
             seed=cfg.seed + r,
             history_lag=policy.config.history_lag,
             plane_positions=planes_for(policy.config, demos + aggregated, cfg.sim_config),
+            view_scorer=policy if policy.view_scorer is not None else None,
         )
         hist, optimizer = train_epochs(
             policy, train_ds, None,

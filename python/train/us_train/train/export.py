@@ -273,6 +273,11 @@ def sidecar(
             (["N", 3], "float64", "the scan's first probe position in base, m"),
             (["N", 4], "float32", "the scan's first orientation [w, x, y, z]"),
         ]
+    if model.config.history_best_view:
+        specs += [
+            (["N", 1], "float32", "the best view score since reset (clamped quality logit)"),
+            (["N", 3], "float64", "the probe position in base where it was seen, m"),
+        ]
     state = [
         {"input": n, "output": n + NEXT, "shape": shape, "dtype": dtype, "meaning": meaning}
         for n, (shape, dtype, meaning) in zip(state_names(model), specs, strict=True)

@@ -152,6 +152,7 @@ def explore_episode(
             "prev_images",
             "motion",
             "since_start",
+            "best_view",
         )
     }
     labels, acceptable, human_won, r_pol, r_hum, q_trace, ties = [], [], [], [], [], [], []
@@ -162,8 +163,9 @@ def explore_episode(
         if runner.last_inputs is not None:  # what a policy with memory saw here
             rec["prev_images"].append(runner.last_inputs[0][0])
             rec["motion"].append(runner.last_inputs[1][0])
-            if runner.last_inputs[2] is not None:
-                rec["since_start"].append(runner.last_inputs[2][0])
+            for key, x in zip(("since_start", "best_view"), runner.last_inputs[2:], strict=True):
+                if x is not None:
+                    rec[key].append(x[0])
         a_h = np.asarray(env.sonographer_action(), dtype=np.float64)  # one sample's step
         q_s = quality_of(quality, obs)
         snap = env.snapshot()
@@ -197,7 +199,7 @@ def explore_episode(
     final = env.ground_truth()
     steps = {k: rec[k] for k in ("images", "orientation", "wrench", "position")}
     steps.update(action=labels, label=acceptable, time_ns=time_ns)
-    history = (rec["prev_images"], rec["motion"], rec["since_start"])
+    history = (rec["prev_images"], rec["motion"], rec["since_start"], rec["best_view"])
     episode = closed_loop_episode(steps, phantom_seed, history)
     episode["tie"] = np.array(ties, bool)
     stats = {
@@ -273,6 +275,7 @@ def run(cfg: PostOptConfig) -> dict[str, Any]:
             seed=cfg.seed + r,
             history_lag=policy.config.history_lag,
             plane_positions=planes_for(policy.config, demos + aggregated, cfg.sim_config),
+            view_scorer=policy if policy.view_scorer is not None else None,
         )
         hist, optimizer = train_epochs(
             policy, train_ds, None,

@@ -24,6 +24,16 @@ DIRECTION_SCALE_M = 5e-4
 START_SCALE_M = 0.01
 #: Values of ``DengConfig.history_since_start``.
 SINCE_START_INPUTS = ("off", "translation", "distance")
+#: The best-view input (``DengConfig.history_best_view``): the view score now, how far below
+#: the best of the scan it is, and the translation to where the best was seen (probe frame).
+BEST_VIEW_DIM = 5
+#: The view score is the quality network's logit clamped to +-this, read divided by
+#: ``VIEW_LOGIT_SCALE``. The demo's network on 80 searching demonstrations (2026-12-22): median
+#: logit 6.2 within 2 mm of the plane (across it), -0.8 at 2-4 mm, -3.3 at 4-7, -5.0 at 7-10,
+#: -7.7 at 15-20; its 10th percentile 20-30 mm away is -13, where it tells nothing more.
+VIEW_LOGIT_CLAMP = 12.0
+#: See ``VIEW_LOGIT_CLAMP``.
+VIEW_LOGIT_SCALE = 4.0
 #: The oracle input (``DengConfig.oracle``): the standard position in the probe frame, m,
 #: divided by this (the training starts' 1-3 cm become 1-3).
 ORACLE_SCALE_M = 0.01
@@ -78,6 +88,18 @@ class DengConfig:
     #: ``START_SCALE_M``); ``"distance"``, its absolute value per axis, how far but not which
     #: way, so the action cannot copy the way the scan has been going.
     history_since_start: str = "off"
+    #: The memory also keeps the best view of the scan (a sonographer remembers where the
+    #: image was best and goes back there when it gets worse): every frame is scored by a
+    #: frozen copy of the reference's state-quality network, and the history branch reads the
+    #: score now, how far it is below the best since reset, and the translation from the probe
+    #: to where that best was seen (probe frame now, over ``START_SCALE_M``). One frame pair
+    #: cannot tell a section shrinking because the probe passed the plane from one shrinking on
+    #: the way in; the best view can.
+    history_best_view: bool = False
+    #: The scorer of ``history_best_view``: the quality network's own ``DengConfig`` as a dict
+    #: (its weights are this policy's ``view_scorer.*`` tensors); filled in by the trainer from
+    #: ``BCConfig.view_scorer_checkpoint``, saved with every checkpoint.
+    view_scorer: dict[str, Any] | None = None
     #: Diagnostic only (issue #13 item 4): the action head also reads the ground truth, where
     #: the standard position lies in the probe frame (``VecEnv.ground_truth()``'s
     #: ``target_in_probe_m``), which no deployed policy has. Trained and evaluated like the
@@ -132,6 +154,18 @@ class DengConfig:
                 f"DengConfig: history_since_start = {self.history_since_start!r} needs a memory "
                 "(history_lag > 0); expected history_lag >= 1"
             )
+        if self.history_best_view and self.history_lag == 0:
+            raise ValueError(
+                "DengConfig: history_best_view = true needs a memory (history_lag > 0); "
+                "expected history_lag >= 1"
+            )
+        if self.view_scorer is not None:
+            scorer = DengConfig.from_dict(self.view_scorer)
+            if scorer.history_lag or scorer.oracle or scorer.view_scorer is not None:
+                raise ValueError(
+                    "DengConfig.view_scorer: expected the config of a stateless quality "
+                    "network (history_lag = 0, no oracle, no scorer of its own)"
+                )
         if self.oracle and self.history_lag > 0:
             raise ValueError(
                 "DengConfig: oracle = true with history_lag > 0: the oracle diagnostic is the "

@@ -6,8 +6,9 @@ and returns a raw action [dpx,dpy,dpz,dow,dox,doy,doz] (m, quaternion units per 
 
 Memory (``history_lag`` = k > 0) as an explicit state: ``memory_step`` takes the observation,
 the probe's position and a ``MemoryState`` (the last k observations' frames, positions and
-orientations, how many steps were taken since reset, and with ``history_since_start`` the
-scan's first pose), and returns the action and the next state. Python's closed loop
+orientations, how many steps were taken since reset, with ``history_since_start`` the
+scan's first pose, with ``history_best_view`` the best view score so far and where it was
+seen), and returns the action and the next state. Python's closed loop
 (``us_train.rollout.PolicyRunner``) and the exported ONNX graph (``MemoryExport``, run by
 crates/us_infer) run this same function, so they act alike step by step. A zero state is the
 state after reset: the first observation then fills the memory.
@@ -32,11 +33,14 @@ from torch import nn
 
 from us_train.policies.deng.configuration_deng import (
     ACTION_DIM,
+    BEST_VIEW_DIM,
     DIRECTION_SCALE_M,
     MOTION_DIM,
     ORACLE_SCALE_M,
     ORIENTATION_DIM,
     START_SCALE_M,
+    VIEW_LOGIT_CLAMP,
+    VIEW_LOGIT_SCALE,
     WRENCH_DIM,
     DengConfig,
 )
@@ -240,6 +244,7 @@ class DengPolicy(nn.Module):
             self.history_image_branch = nn.Sequential(*pair, _mlp([flat, half], 0.0, True))
             motion_in = 3 if cfg.history_motion == "direction" else MOTION_DIM
             motion_in += 3 if cfg.carries_start else 0
+            motion_in += BEST_VIEW_DIM if cfg.history_best_view else 0
             self.history_motion_branch = _mlp([motion_in, cfg.state_hidden, half], 0.0, True)
             action_in += 2 * half
         self.oracle_branch: nn.Module | None = None
@@ -252,6 +257,16 @@ class DengPolicy(nn.Module):
         if cfg.predicts_offset:
             self.offset_head = _mlp([action_in, cfg.state_hidden, 3], 0.0, False)
         self.quality_head = _mlp([joint, *cfg.quality_hidden, 1], cfg.dropout, False)
+        self.view_scorer: DengPolicy | None = None
+        if cfg.history_best_view:
+            if cfg.view_scorer is None:
+                raise ValueError(
+                    "DengConfig: history_best_view = true without view_scorer: train it with "
+                    "BCConfig.view_scorer_checkpoint, a quality network's checkpoint"
+                )
+            # Frozen: its weights come from the quality network and are never trained here.
+            self.view_scorer = DengPolicy(DengConfig.from_dict(cfg.view_scorer))
+            self.view_scorer.requires_grad_(False)
         for name, dim in (
             ("orientation_reference", ORIENTATION_DIM),
             ("image_mean", 1),
@@ -267,6 +282,23 @@ class DengPolicy(nn.Module):
         ):
             self.register_buffer(name, torch.zeros(dim))
         self.set_stats(stats or NormStats())
+
+    def train(self, mode: bool = True) -> DengPolicy:
+        """``nn.Module.train``, except that a frozen view scorer stays in eval mode."""
+        super().train(mode)
+        if self.view_scorer is not None:
+            self.view_scorer.eval()
+        return self
+
+    def view_logit(
+        self, image: torch.Tensor, orientation: torch.Tensor, wrench: torch.Tensor
+    ) -> torch.Tensor:
+        """The best-view memory's score of a frame (N, 1): the frozen scorer's quality logit,
+        clamped to +-``VIEW_LOGIT_CLAMP``."""
+        if self.view_scorer is None:
+            raise RuntimeError("view_logit: this policy has history_best_view = false")
+        logit = self.view_scorer.quality_logit(image, orientation, wrench)
+        return logit.clamp(-VIEW_LOGIT_CLAMP, VIEW_LOGIT_CLAMP)
 
     def set_stats(self, stats: NormStats) -> None:
         """Copies normalisation statistics into the module's buffers."""
@@ -302,9 +334,11 @@ class DengPolicy(nn.Module):
         prev_image: torch.Tensor,
         motion: torch.Tensor,
         since_start: torch.Tensor | None = None,
+        best_view: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """The history branch's feature of the frame pair and the probe's motion since (and its
-        translation since the scan began, (N, 3) m, with ``history_since_start``)."""
+        translation since the scan began, (N, 3) m, with ``history_since_start``; the best-view
+        input (N, 5) of ``best_view_input``, with ``history_best_view``)."""
         if self.history_image_branch is None or self.history_motion_branch is None:
             raise RuntimeError("history_features: this policy has no memory (history_lag = 0)")
         if image.dim() == 3:
@@ -327,6 +361,14 @@ class DengPolicy(nn.Module):
             if self.config.history_since_start == "distance":
                 s = s.abs()
             m = torch.cat([m, s], dim=1)
+        if self.config.history_best_view:
+            if best_view is None:
+                raise ValueError(
+                    "this policy has history_best_view = true: give best_view, the view score "
+                    "now, its shortfall from the best and the way there (best_view_input)"
+                )
+            bv = best_view.to(torch.float32)
+            m = torch.cat([m, bv[:, :2] / VIEW_LOGIT_SCALE, bv[:, 2:] / START_SCALE_M], dim=1)
         return torch.cat([self.history_image_branch(pair), self.history_motion_branch(m)], dim=1)
 
     def policy_normalized(
@@ -338,14 +380,16 @@ class DengPolicy(nn.Module):
         motion: torch.Tensor | None = None,
         oracle: torch.Tensor | None = None,
         since_start: torch.Tensor | None = None,
+        best_view: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """The action (N, 7) in normalised units (what the MSE is computed on); ``oracle``
         (N, 3): the standard position in the probe frame, m (``DengConfig.oracle`` only);
         ``since_start`` (N, 3): the translation since the scan began, m
-        (``DengConfig.history_since_start`` only)."""
+        (``DengConfig.history_since_start`` only); ``best_view`` (N, 5): ``best_view_input``
+        (``DengConfig.history_best_view`` only)."""
         return self.action_head(
             self.policy_features(
-                image, orientation, wrench, prev_image, motion, oracle, since_start
+                image, orientation, wrench, prev_image, motion, oracle, since_start, best_view
             )
         )
 
@@ -365,6 +409,7 @@ class DengPolicy(nn.Module):
         motion: torch.Tensor | None = None,
         oracle: torch.Tensor | None = None,
         since_start: torch.Tensor | None = None,
+        best_view: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """The action head's input: the front feature, then the memory's and the oracle's
         where the policy has them (arguments as :meth:`policy_normalized`)."""
@@ -375,7 +420,8 @@ class DengPolicy(nn.Module):
                     f"this policy has history_lag = {self.config.history_lag}: give prev_image "
                     "and motion (us_train.data.history)"
                 )
-            f = torch.cat([f, self.history_features(image, prev_image, motion, since_start)], dim=1)
+            h = self.history_features(image, prev_image, motion, since_start, best_view)
+            f = torch.cat([f, h], dim=1)
         if self.oracle_branch is not None:
             if oracle is None:
                 raise ValueError(
@@ -431,11 +477,12 @@ class DengPolicy(nn.Module):
         motion: torch.Tensor | None = None,
         oracle: torch.Tensor | None = None,
         since_start: torch.Tensor | None = None,
+        best_view: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """Raw action (N, 7) for raw inputs (and the history inputs when it has a memory, the
         oracle input when it is the oracle diagnostic)."""
         a_n = self.policy_normalized(
-            image, orientation, wrench, prev_image, motion, oracle, since_start
+            image, orientation, wrench, prev_image, motion, oracle, since_start, best_view
         )
         return scale_action(self.denormalize_action(a_n, orientation), self.config.execution_scale)
 
@@ -455,7 +502,12 @@ class DengPolicy(nn.Module):
         """Parameters of ``all``, ``front``, ``policy`` (front + action head) or ``quality``."""
         front = sum(p.numel() for m in self.front_modules() for p in m.parameters())
         action = sum(p.numel() for p in self.action_head.parameters())
-        for branch in (self.history_image_branch, self.history_motion_branch, self.oracle_branch):
+        for branch in (
+            self.history_image_branch,
+            self.history_motion_branch,
+            self.oracle_branch,
+            self.view_scorer,  # runs with the policy (frozen)
+        ):
             if branch is not None:
                 action += sum(p.numel() for p in branch.parameters())
         quality = sum(p.numel() for p in self.quality_head.parameters())
@@ -544,7 +596,9 @@ class MemoryState:
     ``orientations`` (N, k, 4) float32 [w,x,y,z]: the last k observations, oldest first;
     ``steps`` (N, 1) float32: steps taken since reset (0: empty, filled by the next step);
     with ``history_since_start``, also the scan's first observation's pose,
-    ``start_position`` (N, 3) float64 m and ``start_orientation`` (N, 4) float32.
+    ``start_position`` (N, 3) float64 m and ``start_orientation`` (N, 4) float32; with
+    ``history_best_view``, the best view score since reset ``best_logit`` (N, 1) float32 and
+    where the probe was when it was seen, ``best_position`` (N, 3) float64 m.
     """
 
     images: torch.Tensor
@@ -553,11 +607,15 @@ class MemoryState:
     steps: torch.Tensor
     start_position: torch.Tensor | None = None
     start_orientation: torch.Tensor | None = None
+    best_logit: torch.Tensor | None = None
+    best_position: torch.Tensor | None = None
 
     #: Names of the four tensors as the ONNX graph's state inputs (outputs add ``_next``).
     NAMES = ("memory_images", "memory_positions", "memory_orientations", "memory_steps")
     #: Names of the two start-pose tensors of a policy with ``history_since_start``.
     START_NAMES = ("memory_start_position", "memory_start_orientation")
+    #: Names of the two best-view tensors of a policy with ``history_best_view``.
+    BEST_NAMES = ("memory_best_logit", "memory_best_position")
 
     @classmethod
     def zeros(
@@ -568,8 +626,10 @@ class MemoryState:
         image_dtype: torch.dtype = torch.uint8,
         device="cpu",
         since_start: bool = False,
+        best_view: bool = False,
     ) -> MemoryState:
-        """The state after reset (``since_start``: with the start-pose tensors)."""
+        """The state after reset (``since_start``: with the start-pose tensors; ``best_view``:
+        with the best-view tensors)."""
         start = (
             (
                 torch.zeros(n, 3, dtype=torch.float64, device=device),
@@ -578,12 +638,21 @@ class MemoryState:
             if since_start
             else (None, None)
         )
+        best = (
+            (
+                torch.zeros(n, 1, dtype=torch.float32, device=device),
+                torch.zeros(n, 3, dtype=torch.float64, device=device),
+            )
+            if best_view
+            else (None, None)
+        )
         return cls(
             torch.zeros(n, lag, size, size, dtype=image_dtype, device=device),
             torch.zeros(n, lag, 3, dtype=torch.float64, device=device),
             torch.zeros(n, lag, 4, dtype=torch.float32, device=device),
             torch.zeros(n, 1, dtype=torch.float32, device=device),
             *start,
+            *best,
         )
 
     @classmethod
@@ -592,19 +661,47 @@ class MemoryState:
     ) -> MemoryState:
         """The state after reset of ``model``'s memory."""
         cfg = model.config
-        return cls.zeros(n, cfg.history_lag, cfg.image_size, image_dtype, device, cfg.carries_start)
+        return cls.zeros(
+            n,
+            cfg.history_lag,
+            cfg.image_size,
+            image_dtype,
+            device,
+            cfg.carries_start,
+            cfg.history_best_view,
+        )
 
     @staticmethod
     def names_for(config: DengConfig) -> tuple[str, ...]:
         """The state tensors' names of a memory configured by ``config``, in graph order."""
-        return MemoryState.NAMES + (MemoryState.START_NAMES if config.carries_start else ())
+        return (
+            MemoryState.NAMES
+            + (MemoryState.START_NAMES if config.carries_start else ())
+            + (MemoryState.BEST_NAMES if config.history_best_view else ())
+        )
+
+    @classmethod
+    def from_tensors(cls, config: DengConfig, tensors: tuple[torch.Tensor, ...]) -> MemoryState:
+        """The state of the tensors in ``names_for(config)`` order (the export's inputs)."""
+        names = cls.names_for(config)
+        if len(tensors) != len(names):
+            raise ValueError(f"MemoryState: {len(tensors)} tensors for the state {names}")
+        t = dict(zip(names, tensors, strict=True))
+        return cls(
+            *(t[k] for k in cls.NAMES),
+            *(t.get(k) for k in cls.START_NAMES),
+            *(t.get(k) for k in cls.BEST_NAMES),
+        )
 
     def tensors(self) -> tuple[torch.Tensor, ...]:
-        """The tensors in ``names_for`` order (the start pose last, when carried)."""
-        base = (self.images, self.positions, self.orientations, self.steps)
-        if self.start_position is None or self.start_orientation is None:
-            return base
-        return (*base, self.start_position, self.start_orientation)
+        """The tensors in ``names_for`` order (the start pose, then the best view, when
+        carried)."""
+        out: tuple[torch.Tensor, ...] = (self.images, self.positions, self.orientations, self.steps)
+        if self.start_position is not None and self.start_orientation is not None:
+            out = (*out, self.start_position, self.start_orientation)
+        if self.best_logit is not None and self.best_position is not None:
+            out = (*out, self.best_logit, self.best_position)
+        return out
 
 
 @dataclass
@@ -618,6 +715,26 @@ class MemoryStep:
     motion: torch.Tensor
     #: The translation since the scan's first observation (N, 3), m (None without it).
     since_start: torch.Tensor | None = None
+    #: The best-view input (N, 5) of ``best_view_input`` (None without it).
+    best_view: torch.Tensor | None = None
+
+
+def best_view_input(
+    logit: torch.Tensor,
+    best_logit: torch.Tensor,
+    position: torch.Tensor,
+    orientation: torch.Tensor,
+    best_position: torch.Tensor,
+) -> torch.Tensor:
+    """The best-view memory's input (N, 5): the view score now (N, 1), how far it is below the
+    best so far, and the translation from the probe (``position`` (N, 3) float64 m, at
+    ``orientation`` (N, 4) [w,x,y,z]) to where the best was seen, in the probe frame, m. The
+    one definition: the training data (``us_train.data.history.episode_best_view``) and the
+    exported graph both run it."""
+    o = orientation.to(torch.float32)
+    o = o / o.norm(dim=1, keepdim=True)
+    to_best = to_probe_frame(o, (best_position - position).to(torch.float32))
+    return torch.cat([logit, best_logit - logit, to_best], dim=1)
 
 
 def memory_step(
@@ -647,7 +764,18 @@ def memory_step(
         start_p = torch.where(fresh, position, start_p)
         start_o = torch.where(fresh, ori32, start_o)
         since_start = motion_in_probe_torch(start_p, start_o, position, ori32)[:, :3]
-    action = model(image, orientation, wrench, prev_image, motion, since_start=since_start)
+    best_q, best_p, best_view = state.best_logit, state.best_position, None
+    if best_q is not None and best_p is not None:
+        q = model.view_logit(image, orientation, wrench)
+        # The best so far includes this frame (ties: the newer pose), as the data's running max.
+        better = fresh | (q >= best_q)
+        best_q = torch.where(better, q, best_q)
+        best_p = torch.where(better, position, best_p)
+        best_view = best_view_input(q, best_q, position, ori32, best_p)
+    action = model(
+        image, orientation, wrench, prev_image, motion, since_start=since_start,
+        best_view=best_view,
+    )  # fmt: skip
     nxt = MemoryState(
         torch.cat([imgs[:, 1:], frame], dim=1),
         torch.cat([pos[:, 1:], position[:, None, :]], dim=1),
@@ -655,8 +783,10 @@ def memory_step(
         state.steps + 1.0,
         start_p,
         start_o,
+        best_q,
+        best_p,
     )
-    return MemoryStep(action, nxt, prev_image, motion, since_start)
+    return MemoryStep(action, nxt, prev_image, motion, since_start, best_view)
 
 
 class PolicyExport(nn.Module):
@@ -682,7 +812,7 @@ class MemoryExport(nn.Module):
     def forward(self, image, orientation, wrench, position, *state_tensors):
         """(action (N, 7), *next state tensors) of raw inputs and a state (the tensors of
         ``MemoryState.names_for``, in that order)."""
-        state = MemoryState(*state_tensors)
+        state = MemoryState.from_tensors(self.model.config, state_tensors)
         out = memory_step(self.model, image, orientation, wrench, position, state)
         return (out.action, *out.state.tensors())
 
