@@ -331,13 +331,16 @@ def test_the_rust_loop_scans_like_the_python_evaluation(
             "history_lag": 2,
             "history_motion": "direction",
             "history_since_start": "distance",  # the scan's start pose is state too
+            # So are the best view and where it was (a frozen quality network in the graph).
+            "history_best_view": True,
             "execution_scale": 2.0,  # the graph executes two samples' worth per action
         }
         bc.run(
             bc.BCConfig(
-                data=[demo_log], out=str(tmp_path / "mem"), model=cfg, epochs=2, batch_size=32
+                data=[demo_log], out=str(tmp_path / "mem"), model=cfg, epochs=2, batch_size=32,
+                view_scorer_checkpoint=str(root / "q" / "best"),
             )
-        )
+        )  # fmt: skip
         policy = tmp_path / "mem" / "best"
     export.run(
         export.ExportConfig(
