@@ -70,6 +70,38 @@ def test_quality_head_beats_the_majority_class(bc_run, synthetic_dir, tmp_path):
         assert (a == b).all()
 
 
+def test_a_quality_network_trained_end_to_end_learns_with_its_own_front(
+    bc_run, synthetic_dir, tmp_path
+):
+    out, _ = bc_run
+    cfg = quality.QualityConfig(
+        bc_checkpoint=str(out / "best"), data=[str(synthetic_dir)], out=str(tmp_path / "q"),
+        epochs=6, batch_size=32, lr=1e-3, front_lr=1e-3, train_front=True,
+    )  # fmt: skip
+    res = quality.run(cfg)
+    assert res["train_front"] is True
+    assert res["best_val"]["balanced_accuracy"] > 0.75
+    # Its front trained (no longer the policy's); the policy's action head is untouched.
+    bcm = common.load_model(out / "best")
+    qm = common.load_model(tmp_path / "q" / "best")
+    pairs = zip(bcm.image_branch.parameters(), qm.image_branch.parameters(), strict=True)
+    assert any(not (a == b).all() for a, b in pairs)
+    for a, b in zip(bcm.action_head.parameters(), qm.action_head.parameters(), strict=True):
+        assert (a == b).all()
+    # The saved probabilities are the checkpoint's own: re-scored from disk, same accuracy.
+    from us_train.data import DemoDataset, load_episodes
+
+    meta = common.read_meta(tmp_path / "q" / "best")
+    eps = load_episodes([str(synthetic_dir)])
+    val = DemoDataset([eps[i] for i in meta["val_episodes"]])
+    prob = quality.dataset_probs(qm, val, "cpu")
+    hist = json.loads((tmp_path / "q" / "history.json").read_text())
+    want = hist[meta["epoch"] - 1]["val"]["accuracy"]
+    assert quality.classification_metrics(prob, val.label.numpy())["accuracy"] == want
+    with pytest.raises(ValueError, match="front_lr"):
+        quality.QualityConfig(front_lr=0.0)
+
+
 def test_config_file_rejects_unknown_keys(tmp_path):
     p = tmp_path / "bc.toml"
     p.write_text('data = ["x"]\nepochz = 3\n')

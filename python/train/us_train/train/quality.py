@@ -6,6 +6,10 @@ the minority (reference: 4,055 of 21,221), so the loss weighs positives by n_neg
 Accuracy and balanced accuracy (mean of the two class recalls) are reported for both splits
 (reference: 98.52 % train, 95.04 % validation accuracy). The front is frozen and runs in eval
 mode, so its 384-d features are computed once and the head trains on them.
+
+Beyond the reference, ``train_front = true`` trains the front network with the head, end to
+end on (augmented) images: the checkpoint's front then differs from the policy's, so its q(s)
+is a network of its own (its action head is the policy's, untouched and unused).
 """
 
 from __future__ import annotations
@@ -21,7 +25,8 @@ import torch.nn.functional as F
 from tqdm import tqdm
 
 from us_train import common
-from us_train.data import DemoDataset, load_episodes, split_by_episode
+from us_train.data import DemoDataset, load_episodes, make_loader, split_by_episode
+from us_train.data.augment import AugmentConfig
 from us_train.policies.deng import DengPolicy
 
 
@@ -44,16 +49,38 @@ class QualityConfig:
     device: str = "auto"
     num_threads: int = 0
     resume: bool = False
+    #: Train the front network with the head (end to end, augmented images) instead of the
+    #: reference's frozen front; ``front_lr`` is its learning rate (the head's is ``lr``).
+    train_front: bool = False
+    front_lr: float = 1e-4
 
     def __post_init__(self) -> None:
         if isinstance(self.data, str):
             self.data = [self.data]
+        if not self.front_lr > 0:
+            raise ValueError(f"QualityConfig.front_lr = {self.front_lr}: expected > 0")
         if self.balance not in ("pos_weight", "sampler"):
             raise ValueError(
                 f"QualityConfig.balance = {self.balance!r}: expected 'pos_weight' or 'sampler'"
             )
         if self.epochs < 1 or self.batch_size < 1 or not self.lr > 0:
             raise ValueError(f"QualityConfig: epochs, batch_size and lr must be positive ({self})")
+
+
+@torch.no_grad()
+def dataset_probs(
+    model: DengPolicy, ds: DemoDataset, device: torch.device, batch: int = 256
+) -> np.ndarray:
+    """q(s) (eval mode) of every sample of ``ds``."""
+    model.eval()
+    out = []
+    for s in range(0, len(ds), batch):
+        b = ds.__getitems__(range(s, min(len(ds), s + batch)))
+        q = model.quality(
+            b["image"].to(device), b["orientation"].to(device), b["wrench"].to(device)
+        )
+        out.append(q.squeeze(1).cpu().numpy())
+    return np.concatenate(out)
 
 
 @torch.no_grad()
@@ -101,8 +128,14 @@ def run(cfg: QualityConfig) -> dict[str, Any]:
     model = common.load_model(src, device)
     episodes = load_episodes(cfg.data)
     train_ids, val_ids = split_by_episode(len(episodes), cfg.val_fraction, cfg.seed)
-    f_tr, y_tr = front_features(model, DemoDataset([episodes[i] for i in train_ids]), device)
-    f_va, y_va = front_features(model, DemoDataset([episodes[i] for i in val_ids]), device)
+    ds_tr = DemoDataset([episodes[i] for i in train_ids])
+    ds_va = DemoDataset([episodes[i] for i in val_ids])
+    if cfg.train_front:
+        y_tr, y_va = ds_tr.label, ds_va.label
+        f_tr = f_va = torch.zeros(0)
+    else:
+        f_tr, y_tr = front_features(model, ds_tr, device)
+        f_va, y_va = front_features(model, ds_va, device)
     n_pos = int(y_tr.sum())
     n_neg = len(y_tr) - n_pos
     if n_pos == 0 or n_neg == 0:
@@ -110,12 +143,16 @@ def run(cfg: QualityConfig) -> dict[str, Any]:
             f"training split has {n_pos} acceptable and {n_neg} unacceptable states: "
             "the quality head needs both classes"
         )
-    for m in model.front_modules():
-        m.requires_grad_(False)
-    model.action_head.requires_grad_(False)
+    front = [p for m in model.front_modules() for p in m.parameters()]
+    model.requires_grad_(False)
     head = model.quality_head
     head.requires_grad_(True)
-    opt = torch.optim.Adam(head.parameters(), lr=cfg.lr)
+    groups = [{"params": list(head.parameters()), "lr": cfg.lr}]
+    if cfg.train_front:
+        for p in front:
+            p.requires_grad_(True)
+        groups.append({"params": front, "lr": cfg.front_lr})
+    opt = torch.optim.Adam(groups)
     history: list[dict] = []
     start = 0
     if cfg.resume:
@@ -138,7 +175,23 @@ def run(cfg: QualityConfig) -> dict[str, Any]:
         with torch.no_grad():
             return torch.sigmoid(head(f.to(device))).squeeze(1).cpu().numpy()
 
+    pw = None if pos_weight is None else pos_weight.to(device)
+    if cfg.train_front:
+        ds_tr.augment = AugmentConfig()
     for epoch in tqdm(range(start, cfg.epochs), desc="quality", leave=False):
+        if cfg.train_front:
+            total = _train_front_epoch(model, ds_tr, cfg, epoch, opt, pw, device, n_pos, n_neg)
+            rec = {
+                "epoch": epoch + 1,
+                "train_loss": total,
+                "train": classification_metrics(
+                    _unaugmented_probs(model, ds_tr, device), y_tr.numpy()
+                ),
+                "val": classification_metrics(dataset_probs(model, ds_va, device), y_va.numpy()),
+            }
+            history.append(rec)
+            best = _save_epoch(model, opt, out, run_meta, history, best)
+            continue
         head.train()
         if cfg.balance == "sampler":
             w = torch.where(y_tr.cpu() > 0.5, 0.5 / n_pos, 0.5 / n_neg)
@@ -149,9 +202,7 @@ def run(cfg: QualityConfig) -> dict[str, Any]:
         for s in range(0, len(order), cfg.batch_size):
             idx = order[s : s + cfg.batch_size].to(device)
             logit = head(f_tr[idx]).squeeze(1)
-            loss = F.binary_cross_entropy_with_logits(
-                logit, y_tr[idx], pos_weight=None if pos_weight is None else pos_weight.to(device)
-            )
+            loss = F.binary_cross_entropy_with_logits(logit, y_tr[idx], pos_weight=pw)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
@@ -163,12 +214,7 @@ def run(cfg: QualityConfig) -> dict[str, Any]:
             "val": classification_metrics(probs(f_va), y_va.numpy()),
         }
         history.append(rec)
-        common.save_model(out / "last", model, run_meta)
-        common.save_train_state(out / "last", opt, {"epoch": epoch + 1, "history": history})
-        if rec["val"]["balanced_accuracy"] > best:
-            best = rec["val"]["balanced_accuracy"]
-            common.save_model(out / "best", model, {**run_meta, "epoch": epoch + 1})
-        common.write_json(out / "history.json", history)
+        best = _save_epoch(model, opt, out, run_meta, history, best)
     final = history[-1]
     best_rec = max(history, key=lambda h: h["val"]["balanced_accuracy"])
     results = {
@@ -180,9 +226,70 @@ def run(cfg: QualityConfig) -> dict[str, Any]:
         "balance": cfg.balance,
         "reference_accuracy": {"train": 0.9852, "val": 0.9504},
         "num_parameters_head": sum(p.numel() for p in head.parameters()),
+        "train_front": cfg.train_front,
     }
     common.write_json(out / "results.json", results)
     return results
+
+
+def _save_epoch(model, opt, out: Path, run_meta: dict, history: list[dict], best: float) -> float:
+    """Writes ``last`` (and ``best`` when this epoch's balanced validation accuracy is the best
+    so far) and the history; returns the best balanced accuracy."""
+    rec = history[-1]
+    common.save_model(out / "last", model, run_meta)
+    common.save_train_state(out / "last", opt, {"epoch": rec["epoch"], "history": history})
+    if rec["val"]["balanced_accuracy"] > best:
+        best = rec["val"]["balanced_accuracy"]
+        common.save_model(out / "best", model, {**run_meta, "epoch": rec["epoch"]})
+    common.write_json(out / "history.json", history)
+    return best
+
+
+def _train_front_epoch(
+    model: DengPolicy,
+    ds: DemoDataset,
+    cfg: QualityConfig,
+    epoch: int,
+    opt: torch.optim.Optimizer,
+    pos_weight: torch.Tensor | None,
+    device: torch.device,
+    n_pos: int,
+    n_neg: int,
+) -> float:
+    """One end-to-end epoch (``train_front``) over augmented images; the mean loss."""
+    ds.set_epoch(epoch)
+    if cfg.balance == "sampler":
+        w = torch.where(ds.label > 0.5, 0.5 / n_pos, 0.5 / n_neg)
+        g = torch.Generator().manual_seed(cfg.seed + epoch)
+        order = torch.multinomial(w, len(ds), replacement=True, generator=g).tolist()
+        batches = [order[s : s + cfg.batch_size] for s in range(0, len(order), cfg.batch_size)]
+        loader = (ds.__getitems__(b) for b in batches)
+    else:
+        loader = iter(make_loader(ds, cfg.batch_size, shuffle=True, seed=cfg.seed + epoch))
+    model.train()
+    total, count = 0.0, 0
+    for b in loader:
+        logit = model.quality_logit(
+            b["image"].to(device), b["orientation"].to(device), b["wrench"].to(device)
+        ).squeeze(1)
+        loss = F.binary_cross_entropy_with_logits(
+            logit, b["label"].to(device), pos_weight=pos_weight
+        )
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        total += float(loss.item()) * len(logit)
+        count += len(logit)
+    return total / max(1, count)
+
+
+def _unaugmented_probs(model: DengPolicy, ds: DemoDataset, device: torch.device) -> np.ndarray:
+    """q(s) of the training split's own frames (the augmentation switched off meanwhile)."""
+    aug, ds.augment = ds.augment, None
+    try:
+        return dataset_probs(model, ds, device)
+    finally:
+        ds.augment = aug
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
