@@ -131,6 +131,7 @@ def test_report_tables_come_from_the_run(tmp_path):
     assert "| acceptable (standard plane) | 75 |" in md
     # Quality accuracy beside the reference's numbers.
     assert "| validation | 10 | 80.0 % | 85.0 % | 55.0 % | 95.04 % |" in md
+    assert "head trained on the policy's frozen front" in md  # results.json has no train_front
     # Comparison: 0/2 vs 1/2 successes with their Wilson intervals, 1/2 vs 0/2 overshoots,
     # median final distances 25.0 / 6.0 mm.
     assert "| breathing off | behaviour-cloned | 2 | 0.0 % [0-66] | 50.0 % | 25.0 |" in md

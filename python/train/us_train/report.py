@@ -285,6 +285,13 @@ def quality_section(run: Path) -> list[Block]:
             "Majority class: the accuracy of always answering the more frequent label, the "
             "floor an accuracy must beat. Reference: Deng et al. 2021, 98.52 % train / "
             "95.04 % validation."
+            + (
+                " This network trained its front with the head, end to end "
+                "(`QualityConfig.train_front`); the reference trains the head on the policy's "
+                "frozen front."
+                if res.get("train_front")
+                else " As in the reference, the head trained on the policy's frozen front."
+            )
         )
     )
     return blocks
