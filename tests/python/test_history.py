@@ -77,7 +77,7 @@ def test_the_runner_feeds_the_closed_loop_what_the_dataset_feeds_training():
     # And the action is the model's on those inputs, as in training.
     with torch.no_grad():
         model.eval()
-        want = model(
+        want = model.action(
             torch.from_numpy(ep["images"][-1:]).unsqueeze(1),
             torch.as_tensor(ep["orientation"][-1:], dtype=torch.float32),
             torch.as_tensor(ep["wrench"][-1:], dtype=torch.float32),
@@ -98,8 +98,8 @@ def test_a_policy_with_memory_needs_its_history_and_keeps_the_quality_head():
     o = torch.tensor([[0.0, 1.0, 0.0, 0.0]] * 2)
     w = torch.zeros(2, 6)
     with pytest.raises(ValueError, match="history_lag = 3"):
-        model(img, o, w)
-    assert model(img, o, w, img, torch.zeros(2, 6)).shape == (2, 7)
+        model.action(img, o, w)
+    assert model.action(img, o, w, img, torch.zeros(2, 6)).shape == (2, 7)
     # q(s) reads the reference's single frame: the memory is the action head's.
     assert model.quality(img, o, w).shape == (2, 1)
     plain = DengPolicy(DengConfig.tiny())
@@ -275,10 +275,10 @@ def test_a_since_start_memory_sees_how_far_the_scan_has_gone_as_training_does():
     w = torch.as_tensor(ep["wrench"][:1], dtype=torch.float32)
     m = torch.zeros(1, 6)
     with torch.no_grad():
-        near = model(img, o, w, img, m, since_start=torch.zeros(1, 3))
-        far = model(img, o, w, img, m, since_start=torch.tensor([[0.0, 0.015, 0.0]]))
+        near = model.action(img, o, w, img, m, since_start=torch.zeros(1, 3))
+        far = model.action(img, o, w, img, m, since_start=torch.tensor([[0.0, 0.015, 0.0]]))
         with pytest.raises(ValueError, match="since_start"):
-            model(img, o, w, img, m)
+            model.action(img, o, w, img, m)
     assert float((near - far).abs().max()) > 1e-7
     # A reset forgets the start: the first observation of the next scan is its own start.
     runner.reset()
@@ -293,9 +293,9 @@ def test_a_since_start_memory_sees_how_far_the_scan_has_gone_as_training_does():
     # "distance" reads how far, not which way: a sweep 15 mm to -y looks like one to +y.
     dist = DengPolicy(DengConfig(**{**cfg, "history_since_start": "distance"})).eval()
     with torch.no_grad():
-        plus = dist(img, o, w, img, m, since_start=torch.tensor([[0.0, 0.015, 0.0]]))
-        minus = dist(img, o, w, img, m, since_start=torch.tensor([[0.0, -0.015, 0.0]]))
-        home = dist(img, o, w, img, m, since_start=torch.zeros(1, 3))
+        plus = dist.action(img, o, w, img, m, since_start=torch.tensor([[0.0, 0.015, 0.0]]))
+        minus = dist.action(img, o, w, img, m, since_start=torch.tensor([[0.0, -0.015, 0.0]]))
+        home = dist.action(img, o, w, img, m, since_start=torch.zeros(1, 3))
     torch.testing.assert_close(plus, minus)
     assert float((plus - home).abs().max()) > 1e-7
 
@@ -337,11 +337,11 @@ def test_a_best_view_memory_remembers_where_the_view_was_best_as_training_does()
     # The input is read: the same frame with the best view 10 mm across the plane.
     m = torch.zeros(1, 6)
     with torch.no_grad():
-        here = model(img[:1], o[:1], w[:1], img[:1], m, best_view=torch.zeros(1, 5))
-        away = model(img[:1], o[:1], w[:1], img[:1], m,
+        here = model.action(img[:1], o[:1], w[:1], img[:1], m, best_view=torch.zeros(1, 5))
+        away = model.action(img[:1], o[:1], w[:1], img[:1], m,
                      best_view=torch.tensor([[0.0, 4.0, 0.0, 0.01, 0.0]]))  # fmt: skip
         with pytest.raises(ValueError, match="best_view"):
-            model(img[:1], o[:1], w[:1], img[:1], m)
+            model.action(img[:1], o[:1], w[:1], img[:1], m)
     assert float((here - away).abs().max()) > 1e-7
     # The scorer is frozen: no gradient, and eval mode while the policy trains.
     model.train()

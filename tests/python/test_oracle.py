@@ -64,7 +64,7 @@ def test_oracle_and_memory_do_not_mix():
     model = DengPolicy(DengConfig(**{**DengConfig.tiny().to_dict(), "oracle": True}))
     img = torch.zeros(1, 1, 224, 224, dtype=torch.uint8)
     with pytest.raises(ValueError, match="oracle"):
-        model(img, torch.tensor([[0.0, 1.0, 0.0, 0.0]]), torch.zeros(1, 6))
+        model.action(img, torch.tensor([[0.0, 1.0, 0.0, 0.0]]), torch.zeros(1, 6))
 
 
 def test_the_offset_head_learns_the_plane_and_the_export_leaves_it_out(demo_log, tmp_path):

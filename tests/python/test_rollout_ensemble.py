@@ -35,7 +35,7 @@ def test_an_ensemble_executes_the_mean_of_its_members(tmp_path):
         assert np.abs(each[0] - each[1]).max() > 0  # two different members
         obs, _ = sim.step(a)
     ensemble.reset()
-    assert all(m.state is None for m in ensemble.members)
+    assert all(m.last_inputs is None for m in ensemble.members)
 
 
 def test_an_ensemble_without_members_is_refused(tmp_path):

@@ -7,6 +7,7 @@ import json
 import numpy as np
 import pytest
 from us_train import common
+from us_train.policies.deng.modeling_deng import action_mse
 from us_train.train import bc, quality
 
 
@@ -137,9 +138,9 @@ def test_action_loss_weights_rescale_to_mean_one_and_weight_the_mse():
     pred = torch.zeros(4, 7)
     target = torch.zeros(4, 7)
     target[:, 0] = 1.0  # all the error sits in dpx
-    plain = float(bc.action_mse(pred, target, None))
+    plain = float(action_mse(pred, target, None))
     assert plain == pytest.approx(1.0 / 7.0)
-    assert float(bc.action_mse(pred, target, w)) == pytest.approx(float(w[0]) / 7.0)
+    assert float(action_mse(pred, target, w)) == pytest.approx(float(w[0]) / 7.0)
     for bad in ([1, 2, 3], [1, 1, 1, 1, 1, 1, -1], [0] * 7):
         with pytest.raises(ValueError, match="action_loss_weights"):
             bc.BCConfig(data=["x"], action_loss_weights=bad)

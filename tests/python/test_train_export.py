@@ -50,7 +50,7 @@ def test_export_matches_torch_and_writes_sidecars(checkpoint, tmp_path, image_dt
         got = ort.InferenceSession(str(path)).run(None, feeds)[0]
         t = [torch.from_numpy(feeds[k]) for k in ("image", "orientation", "wrench")]
         with torch.no_grad():
-            want = (model(*t) if kind == "policy" else model.quality(*t)).numpy()
+            want = (model.action(*t) if kind == "policy" else model.quality(*t)).numpy()
         assert got.shape == (5, width)
         np.testing.assert_allclose(got, want, atol=1e-4, rtol=0)
         meta = json.loads((out / f"{kind}.json").read_text())

@@ -29,7 +29,7 @@ def test_three_branches_of_128_features_concatenate_to_384():
     assert f.shape == (3, 384)
     assert m.image_branch(torch.zeros(1, 1, 224, 224)).shape == (1, 128)
     assert m.orientation_branch(o).shape == (3, 128) and m.wrench_branch(w).shape == (3, 128)
-    assert m(img, o, w).shape == (3, 7)
+    assert m.action(img, o, w).shape == (3, 7)
     q = m.quality(img, o, w)
     assert q.shape == (3, 1) and torch.all((q >= 0) & (q <= 1))
 
@@ -52,13 +52,13 @@ def test_normalisation_lives_in_the_module():
     o = torch.tensor(st.orientation_mean).repeat(2, 1)
     w = torch.tensor(st.wrench_mean).repeat(2, 1)
     with torch.no_grad():
-        raw = m(img, o, w)
+        raw = m.action(img, o, w)
         a_n = m.action_normalized(m.features(img, o, w))
         # Raw output = normalised head output * std + mean, i.e. raw action units.
         expect = a_n * torch.tensor(st.action_std) + torch.tensor(st.action_mean)
         torch.testing.assert_close(raw, expect)
         # uint8 and float pixel inputs are the same input.
-        torch.testing.assert_close(m(img.float(), o, w), raw)
+        torch.testing.assert_close(m.action(img.float(), o, w), raw)
     back = m.stats()
     np.testing.assert_allclose(back.wrench_std, st.wrench_std, rtol=1e-6)
     assert back.image_mean == pytest.approx(0.3, rel=1e-6)
@@ -101,7 +101,7 @@ def test_sign_flipped_orientation_is_the_same_state():
     o = torch.as_tensor(q[:4], dtype=torch.float32)
     w = torch.randn(4, 6)
     with torch.no_grad():
-        a, a_flip = m(img, o, w), m(img, -o, w)
+        a, a_flip = m.action(img, o, w), m.action(img, -o, w)
         torch.testing.assert_close(m.features(img, o, w), m.features(img, -o, w))
     torch.testing.assert_close(a_flip[:, :3], a[:, :3])
     torch.testing.assert_close(a_flip[:, 3:], -a[:, 3:])

@@ -103,10 +103,10 @@ def bench_torch(model: DengPolicy, feeds: dict, runs: int) -> tuple[dict, np.nda
     times = []
     with torch.inference_mode():
         for _ in range(max(1, runs // 10)):
-            out = model(*args)
+            out = model.action(*args)
         for _ in range(runs):
             t0 = time.perf_counter()
-            out = model(*args)
+            out = model.action(*args)
             times.append(time.perf_counter() - t0)
     return _stats(times), out[0].numpy()
 

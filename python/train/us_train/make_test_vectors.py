@@ -178,7 +178,7 @@ def main(argv: list[str] | None = None) -> None:
     image = feeds["image"][:, 0].astype(np.uint8)
     with torch.no_grad():
         t = [torch.from_numpy(feeds[k]) for k in export.INPUT_NAMES]
-        action = model(*t).numpy().astype(np.float32)
+        action = model.action(*t).numpy().astype(np.float32)
         quality = model.quality(*t).numpy().astype(np.float32)
     np.save(out / "image.npy", image)
     np.save(out / "orientation.npy", feeds["orientation"].astype(np.float32))
@@ -200,7 +200,7 @@ def main(argv: list[str] | None = None) -> None:
             torch.from_numpy(image[:, None]),
             *(torch.from_numpy(feeds[k]) for k in export.INPUT_NAMES[1:]),
         ]
-        np.save(out / "u8" / "action.npy", u8_model(*t).numpy().astype(np.float32))
+        np.save(out / "u8" / "action.npy", u8_model.action(*t).numpy().astype(np.float32))
 
     write_memory_scan(out / "memory", a.seed)
     write_memory_scan(out / "memory_best", a.seed, best_view=True)

@@ -11,35 +11,20 @@ import numpy as np
 import torch
 
 from us_train.policies.deng import DengPolicy
-from us_train.policies.deng.modeling_deng import MemoryState, memory_step, scale_action
+from us_train.policies.deng.modeling_deng import as_frames, obs_tensors, scale_action
 
-
-def as_frames(image: Any) -> tuple[np.ndarray, bool]:
-    """Image(s) -> (N, H, W) uint8 and whether a single frame was given.
-
-    Accepts us_py's (H, W) / stacked (N, H, W) and the gym env's (H, W, 1) / (N, H, W, 1).
-    """
-    img = np.asarray(image)
-    if img.dtype != np.uint8:
-        raise ValueError(f"observation image: expected uint8, got {img.dtype}")
-    if img.ndim >= 3 and img.shape[-1] == 1:
-        img = img[..., 0]
-    if img.ndim == 2:
-        return img[None], True
-    if img.ndim == 3:
-        return img, False
-    raise ValueError(f"observation image: expected (H, W) or (N, H, W)[, 1], got {img.shape}")
-
-
-def obs_tensors(
-    obs: dict[str, Any], device: torch.device | str = "cpu"
-) -> tuple[torch.Tensor, ...]:
-    """An observation dict (single or stacked) -> (image (N,1,H,W) uint8, orientation, wrench)."""
-    img, _ = as_frames(obs["image"])
-    image = torch.from_numpy(np.ascontiguousarray(img)).unsqueeze(1).to(device)
-    o = torch.as_tensor(np.atleast_2d(obs["orientation"]), dtype=torch.float32, device=device)
-    w = torch.as_tensor(np.atleast_2d(obs["wrench"]), dtype=torch.float32, device=device)
-    return image, o, w
+__all__ = [
+    "ENSEMBLE_FILE",
+    "EnsembleRunner",
+    "PolicyRunner",
+    "as_frames",
+    "executed",
+    "load_policy",
+    "make_runner",
+    "obs_tensors",
+    "policy_action",
+    "quality_of",
+]
 
 
 @torch.no_grad()
@@ -54,7 +39,7 @@ def policy_action(
     if oracle is not None:
         o = np.atleast_2d(np.asarray(oracle, np.float32))
         extra["oracle"] = torch.from_numpy(o).to(device)
-    a = model(*obs_tensors(obs, device), **extra).cpu().numpy().astype(np.float64)
+    a = model.action(*obs_tensors(obs, device), **extra).cpu().numpy().astype(np.float64)
     return a[0] if as_frames(obs["image"])[1] else a
 
 
@@ -80,62 +65,31 @@ def executed(model: DengPolicy, action: np.ndarray, inverse: bool = False) -> np
 
 
 class PolicyRunner:
-    """Runs a policy in closed loop over a batch of ``n`` envs, feeding a policy with memory
-    (``history_lag`` = k > 0) the observation of k control steps ago and the probe's motion
-    since (``us_train.data.history``), as the demonstrations' samples carry them: before k
-    steps have passed, the scan's first observation. The memory is a ``MemoryState`` stepped
-    by ``memory_step``, the function the exported ONNX graph runs in Rust.
-
-    ``reset()`` at the start of the scans, then ``act(obs)`` once per control step with the
-    observation just received.
+    """The closed-loop runner of one of our policies: ``reset()`` at the start of the scans,
+    then ``act(obs)`` once per control step with the observation just received. The policy
+    itself carries its memory (``DengPolicy.select_action`` / ``reset``, as a LeRobot policy
+    does); this is the interface the ensemble's and the LeRobot peers' runners share.
     """
 
     def __init__(self, model: DengPolicy):
         self.model = model
-        self.lag = int(model.config.history_lag)
-        self.state: MemoryState | None = None
-        #: The history inputs of the last ``act``: (previous frames (n, H, W), motion (n, 6),
-        #: translation since the scan began (n, 3), best-view input (n, 5); each of the last
-        #: two None for a memory that does not read it).
-        self.last_inputs: (
-            tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None] | None
-        ) = None
+        model.reset()
+
+    @property
+    def last_inputs(
+        self,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None] | None:
+        """What the history branch read at the last ``act`` (``DengPolicy.last_inputs``)."""
+        return self.model.last_inputs
 
     def reset(self) -> None:
         """Forgets the history (a new scan starts)."""
-        self.state = None
-        self.last_inputs = None
+        self.model.reset()
 
-    @torch.no_grad()
     def act(self, obs: dict[str, Any], truth: dict[str, Any] | None = None) -> np.ndarray:
         """The policy's raw action(s) now: (7,) for one env, (n, 7) for a batch. ``truth``
         (``VecEnv.ground_truth()``) feeds the oracle diagnostic (``DengConfig.oracle``)."""
-        if self.model.config.oracle:
-            if truth is None:
-                raise ValueError("an oracle policy acts on the ground truth: pass truth=")
-            return policy_action(self.model, obs, oracle=truth["target_in_probe_m"])
-        if not self.model.uses_history:
-            return policy_action(self.model, obs)
-        self.model.eval()
-        device = next(self.model.parameters()).device
-        image, o, w = obs_tensors(obs, device)
-        pos = torch.as_tensor(np.atleast_2d(np.asarray(obs["position"], np.float64)), device=device)
-        if self.state is None:
-            self.state = MemoryState.for_model(self.model, image.shape[0], torch.uint8, device)
-        out = memory_step(self.model, image, o, w, pos, self.state)
-        self.state = out.state
-
-        def optional(t: torch.Tensor | None) -> np.ndarray | None:
-            return None if t is None else t.cpu().numpy().astype(np.float32)
-
-        self.last_inputs = (
-            out.prev_image[:, 0].cpu().numpy(),
-            out.motion.cpu().numpy().astype(np.float32),
-            optional(out.since_start),
-            optional(out.best_view),
-        )
-        a = out.action.cpu().numpy().astype(np.float64)
-        return a[0] if as_frames(obs["image"])[1] else a
+        return self.model.select_action(obs, truth)
 
 
 #: The file that makes a directory an ensemble of policies (``load_policy``).

@@ -21,7 +21,6 @@ from typing import Any
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 from safetensors.torch import save_file
 from torch.nn.parallel import DistributedDataParallel as DDP
 from tqdm import tqdm
@@ -40,6 +39,7 @@ from us_train.data.history import episode_best_view, episode_history, episode_si
 from us_train.data.oracle import target_in_probe
 from us_train.policies.deng import DengConfig, DengPolicy
 from us_train.policies.deng.configuration_deng import BEST_VIEW_DIM, ORACLE_SCALE_M
+from us_train.policies.deng.modeling_deng import BATCH_INPUTS
 from us_train.train.distributed import DistInfo, all_mean, barrier, init_distributed, shutdown
 
 
@@ -141,48 +141,6 @@ def loss_weights(weights: list[float] | None) -> torch.Tensor | None:
     return w * (7.0 / w.sum())
 
 
-def action_mse(
-    pred: torch.Tensor, target: torch.Tensor, weights: torch.Tensor | None
-) -> torch.Tensor:
-    """Mean squared error over samples and action dimensions, optionally weighted per dim."""
-    if weights is None:
-        return F.mse_loss(pred, target)
-    return (((pred - target) ** 2) * weights.to(pred.device)).mean()
-
-
-class _NormalizedPolicy(torch.nn.Module):
-    """The policy path only (front + action head) in normalised action units, for DDP."""
-
-    def __init__(self, model: DengPolicy):
-        super().__init__()
-        self.model = model
-
-    def forward(
-        self, image, orientation, wrench, prev_image, motion, oracle, since_start, best_view
-    ):
-        """Normalised action (N, 7), and the auxiliary offset (N, 3) or None without the head."""
-        f = self.model.policy_features(
-            image, orientation, wrench, prev_image, motion, oracle, since_start, best_view
-        )
-        offset = self.model.offset_normalized(f) if self.model.offset_head is not None else None
-        return self.model.action_normalized(f), offset
-
-
-def offset_loss(model: DengPolicy, offset: torch.Tensor | None, batch: dict) -> torch.Tensor:
-    """The auxiliary term (``DengConfig.offset_loss_weight`` times the MSE of the predicted
-    standard position, over ``ORACLE_SCALE_M``); zero for a policy without the head."""
-    if offset is None:
-        return torch.zeros((), device=batch["action"].device)
-    target = batch["oracle"].to(torch.float32) / ORACLE_SCALE_M
-    return model.config.offset_loss_weight * F.mse_loss(offset, target)
-
-
-#: The batch keys ``_NormalizedPolicy`` takes, in order.
-_NET_INPUTS = (
-    "image", "orientation", "wrench", "prev_image", "motion", "oracle", "since_start", "best_view"
-)  # fmt: skip
-
-
 def _to(batch: dict[str, torch.Tensor], device: torch.device) -> dict[str, torch.Tensor]:
     return {k: v.to(device, non_blocking=True) for k, v in batch.items()}
 
@@ -209,7 +167,7 @@ def evaluate_policy(
         b = _to(dataset.__getitems__(range(start, min(len(dataset), start + batch_size))), device)
         o = b["orientation"]
         target = model.normalize_action(b["action"], o)
-        f = model.policy_features(*(b[k] for k in _NET_INPUTS))
+        f = model.policy_features(*(b[k] for k in BATCH_INPUTS))
         pred = model.action_normalized(f)
         if with_offset:
             err = model.offset_normalized(f) * ORACLE_SCALE_M - b["oracle"].to(torch.float32)
@@ -257,7 +215,7 @@ def train_epochs(
     params = [p for p in model.parameters() if p.requires_grad]
     if optimizer is None:
         optimizer = torch.optim.Adam(params, lr=lr, weight_decay=weight_decay)
-    net: torch.nn.Module = _NormalizedPolicy(model)
+    net: torch.nn.Module = model
     if info.distributed:
         net = DDP(net, device_ids=[info.device.index] if info.device.type == "cuda" else None)
     loader = make_loader(
@@ -288,14 +246,12 @@ def train_epochs(
             if step >= steps:
                 break
             b = _to(batch, info.device)
-            pred, offset = net(*(b[k] for k in _NET_INPUTS))
-            loss = action_mse(pred, model.normalize_action(b["action"], b["orientation"]), weights)
-            loss = loss + offset_loss(model, offset, b)
+            loss, _ = net(b, weights)
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             optimizer.step()
-            total += float(loss.item()) * len(pred)
-            count += len(pred)
+            total += float(loss.item()) * len(b["action"])
+            count += len(b["action"])
             bar.set_postfix(loss=f"{loss.item():.4f}")
         dt = time.perf_counter() - t0
         rec: dict[str, Any] = {
@@ -346,7 +302,7 @@ def predict_episode(
             ora = torch.from_numpy(oracle[s : s + 256]).to(device)
             st = torch.from_numpy(since_start[s : s + 256]).to(device)
             bv = torch.from_numpy(best_view[s : s + 256]).to(device)
-            out.append(model(img, o, w, pi, m, ora, st, bv).cpu().numpy())
+            out.append(model.action(img, o, w, pi, m, ora, st, bv).cpu().numpy())
     return np.concatenate(out).astype(np.float64)
 
 

@@ -240,7 +240,7 @@ def onnx_parity(
     got = sess.run(None, {k: feeds[k] for k in INPUT_NAMES})[0]
     with torch.no_grad():
         t = [torch.from_numpy(feeds[k]) for k in INPUT_NAMES]
-        want = (model(*t) if kind == "policy" else model.quality(*t)).numpy()
+        want = (model.action(*t) if kind == "policy" else model.quality(*t)).numpy()
     if got.shape != want.shape:
         raise AssertionError(f"{path}: onnxruntime output {got.shape}, torch {want.shape}")
     return float(np.abs(got - want).max())

@@ -9,7 +9,7 @@ the probe's position and a ``MemoryState`` (the last k observations' frames, pos
 orientations, how many steps were taken since reset, with ``history_since_start`` the
 scan's first pose, with ``history_best_view`` the best view score so far and where it was
 seen), and returns the action and the next state. Python's closed loop
-(``us_train.rollout.PolicyRunner``) and the exported ONNX graph (``MemoryExport``, run by
+(``DengPolicy.select_action``) and the exported ONNX graph (``MemoryExport``, run by
 crates/us_infer) run this same function, so they act alike step by step. A zero state is the
 state after reset: the first observation then fills the memory.
 
@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from us_train.policies.deng.configuration_deng import (
@@ -44,6 +45,12 @@ from us_train.policies.deng.configuration_deng import (
     WRENCH_DIM,
     DengConfig,
 )
+
+#: The batch keys (``us_train.data.DemoDataset``) the action path reads, in the argument order
+#: of :meth:`DengPolicy.policy_features`.
+BATCH_INPUTS = (
+    "image", "orientation", "wrench", "prev_image", "motion", "oracle", "since_start", "best_view"
+)  # fmt: skip
 
 #: A standard deviation below this is treated as a constant input (divide by 1 instead).
 _MIN_STD = 1e-8
@@ -207,11 +214,52 @@ def _conv_stack(
     return nn.Sequential(*convs), in_ch * pool * pool
 
 
+def as_frames(image: Any) -> tuple[np.ndarray, bool]:
+    """Image(s) -> (N, H, W) uint8 and whether a single frame was given.
+
+    Accepts us_py's (H, W) / stacked (N, H, W) and the gym env's (H, W, 1) / (N, H, W, 1).
+    """
+    img = np.asarray(image)
+    if img.dtype != np.uint8:
+        raise ValueError(f"observation image: expected uint8, got {img.dtype}")
+    if img.ndim >= 3 and img.shape[-1] == 1:
+        img = img[..., 0]
+    if img.ndim == 2:
+        return img[None], True
+    if img.ndim == 3:
+        return img, False
+    raise ValueError(f"observation image: expected (H, W) or (N, H, W)[, 1], got {img.shape}")
+
+
+def obs_tensors(
+    obs: dict[str, Any], device: torch.device | str = "cpu"
+) -> tuple[torch.Tensor, ...]:
+    """An observation dict (single or stacked) -> (image (N,1,H,W) uint8, orientation, wrench)."""
+    img, _ = as_frames(obs["image"])
+    image = torch.from_numpy(np.ascontiguousarray(img)).unsqueeze(1).to(device)
+    o = torch.as_tensor(np.atleast_2d(obs["orientation"]), dtype=torch.float32, device=device)
+    w = torch.as_tensor(np.atleast_2d(obs["wrench"]), dtype=torch.float32, device=device)
+    return image, o, w
+
+
+def action_mse(
+    pred: torch.Tensor, target: torch.Tensor, weights: torch.Tensor | None
+) -> torch.Tensor:
+    """Mean squared error over samples and action dimensions, optionally weighted per dim."""
+    if weights is None:
+        return F.mse_loss(pred, target)
+    return (((pred - target) ** 2) * weights.to(pred.device)).mean()
+
+
 class DengPolicy(nn.Module):
     """Front network (image CNN, orientation MLP, wrench MLP, 128-d each) + two heads.
 
-    ``forward(image, orientation, wrench)`` returns the raw action; ``quality(...)`` the
-    probability that the state is an acceptable standard plane.
+    Shaped like a LeRobot policy: ``forward(batch)`` returns the training loss of a batch
+    (``us_train.data.DemoDataset`` keys) and its outputs; ``select_action(obs)`` the raw action
+    to execute for a ``us_py`` observation, carrying the memory from call to call, and
+    ``reset()`` forgets it (a new scan). ``action(image, orientation, wrench, ...)`` is the raw
+    action of raw tensors (what the ONNX graph computes); ``quality(...)`` the probability
+    that the state is an acceptable standard plane.
     """
 
     def __init__(self, config: DengConfig | None = None, stats: NormStats | None = None):
@@ -267,6 +315,14 @@ class DengPolicy(nn.Module):
             # Frozen: its weights come from the quality network and are never trained here.
             self.view_scorer = DengPolicy(DengConfig.from_dict(cfg.view_scorer))
             self.view_scorer.requires_grad_(False)
+        # The closed loop's memory (``select_action``); not weights, not saved.
+        self._memory: MemoryState | None = None
+        #: The history inputs of the last ``select_action``: (previous frames (n, H, W), motion
+        #: (n, 6), translation since the scan began (n, 3), best-view input (n, 5); each of
+        #: the last two None for a memory that does not read it); None without a memory.
+        self.last_inputs: (
+            tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None] | None
+        ) = None
         for name, dim in (
             ("orientation_reference", ORIENTATION_DIM),
             ("image_mean", 1),
@@ -468,7 +524,7 @@ class DengPolicy(nn.Module):
         a = action_n * self.action_std + self.action_mean
         return self._flip_d_o(a, self.hemisphere_sign(orientation))
 
-    def forward(
+    def action(
         self,
         image: torch.Tensor,
         orientation: torch.Tensor,
@@ -480,11 +536,73 @@ class DengPolicy(nn.Module):
         best_view: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """Raw action (N, 7) for raw inputs (and the history inputs when it has a memory, the
-        oracle input when it is the oracle diagnostic)."""
+        oracle input when it is the oracle diagnostic), at the execution scale."""
         a_n = self.policy_normalized(
             image, orientation, wrench, prev_image, motion, oracle, since_start, best_view
         )
         return scale_action(self.denormalize_action(a_n, orientation), self.config.execution_scale)
+
+    def forward(
+        self, batch: dict[str, torch.Tensor], weights: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, dict[str, torch.Tensor | None]]:
+        """The behaviour-cloning loss of a batch (``DemoDataset`` keys): the MSE of the
+        normalised action against the label's (per dimension ``weights``, None = plain), plus
+        ``offset_loss_weight`` times the auxiliary head's MSE; and the outputs
+        (``action_normalized`` (N, 7), ``offset_normalized`` (N, 3) or None without the head)."""
+        f = self.policy_features(*(batch[k] for k in BATCH_INPUTS))
+        pred = self.action_normalized(f)
+        loss = action_mse(
+            pred, self.normalize_action(batch["action"], batch["orientation"]), weights
+        )
+        offset = None
+        if self.offset_head is not None:
+            offset = self.offset_normalized(f)
+            target = batch["oracle"].to(torch.float32) / ORACLE_SCALE_M
+            loss = loss + self.config.offset_loss_weight * F.mse_loss(offset, target)
+        return loss, {"action_normalized": pred, "offset_normalized": offset}
+
+    def reset(self) -> None:
+        """Forgets the closed loop's memory (a new scan starts)."""
+        self._memory = None
+        self.last_inputs = None
+
+    @torch.no_grad()
+    def select_action(self, obs: dict[str, Any], truth: dict[str, Any] | None = None) -> np.ndarray:
+        """The raw action(s) to execute now for a ``us_py`` observation (one state or stacked):
+        (7,) for one env, (N, 7) for a batch. A policy with memory (``history_lag`` = k > 0)
+        steps its ``MemoryState`` by ``memory_step``, the function the exported ONNX graph runs
+        in Rust, and records what its history branch read in ``last_inputs``; ``truth``
+        (``VecEnv.ground_truth()``) feeds the oracle diagnostic (``DengConfig.oracle``)."""
+        self.eval()
+        device = next(self.parameters()).device
+        image, o, w = obs_tensors(obs, device)
+        single = as_frames(obs["image"])[1]
+        if not self.uses_history:
+            extra = {}
+            if self.config.oracle:
+                if truth is None:
+                    raise ValueError("an oracle policy acts on the ground truth: pass truth=")
+                t = np.atleast_2d(np.asarray(truth["target_in_probe_m"], np.float32))
+                extra["oracle"] = torch.from_numpy(t).to(device)
+            a = self.action(image, o, w, **extra).cpu().numpy().astype(np.float64)
+            return a[0] if single else a
+        pos = torch.as_tensor(np.atleast_2d(np.asarray(obs["position"], np.float64)), device=device)
+        if self._memory is None:
+            self._memory = MemoryState.for_model(self, image.shape[0], torch.uint8, device)
+        out = memory_step(self, image, o, w, pos, self._memory)
+        self._memory = out.state
+
+        def optional(t: torch.Tensor | None) -> np.ndarray | None:
+            return None if t is None else t.cpu().numpy().astype(np.float32)
+
+        self.last_inputs = (
+            out.prev_image[:, 0].cpu().numpy(),
+            out.motion.cpu().numpy().astype(np.float32),
+            optional(out.since_start),
+            optional(out.best_view),
+        )
+        a = out.action.cpu().numpy().astype(np.float64)
+        return a[0] if single else a
 
     def quality_logit(
         self, image: torch.Tensor, orientation: torch.Tensor, wrench: torch.Tensor
@@ -772,7 +890,7 @@ def memory_step(
         best_q = torch.where(better, q, best_q)
         best_p = torch.where(better, position, best_p)
         best_view = best_view_input(q, best_q, position, ori32, best_p)
-    action = model(
+    action = model.action(
         image, orientation, wrench, prev_image, motion, since_start=since_start,
         best_view=best_view,
     )  # fmt: skip
@@ -798,7 +916,7 @@ class PolicyExport(nn.Module):
 
     def forward(self, image, orientation, wrench):
         """Raw action (N, 7) of raw inputs."""
-        return self.model(image, orientation, wrench)
+        return self.model.action(image, orientation, wrench)
 
 
 class MemoryExport(nn.Module):
