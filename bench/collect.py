@@ -39,9 +39,9 @@ BENCHMARKS: list[tuple[str, list[str]]] = [
         "force_soak",
         ["cargo", "run", "-q", "-p", "us_sim", "--example", "soak_force_limit", "--", "--json"],
     ),
-    ("train", [sys.executable, "-m", "us_train.bench", "--json"]),
-    ("infer", [sys.executable, "-m", "us_train.bench_infer", "--json"]),
-    ("loop", [sys.executable, "-m", "us_train.bench_loop", "--json"]),
+    ("train", [sys.executable, "python/train/scripts/bench_train.py", "--json"]),
+    ("infer", [sys.executable, "python/train/scripts/bench_infer.py", "--json"]),
+    ("loop", [sys.executable, "python/train/scripts/bench_loop.py", "--json"]),
 ]
 
 

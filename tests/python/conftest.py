@@ -11,6 +11,7 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 import torch  # noqa: E402
+
 from us_train.data import save_episode_npz  # noqa: E402
 
 # Two cores on CI: keep torch from oversubscribing them.

@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 
 import pytest
+
 from us_train import common
 from us_train.policies.deng import DengConfig
 from us_train.train.bc import BCConfig

@@ -5,8 +5,9 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import pytest
-import us_py  # noqa: E402  (required: make py-bindings builds it)
 from gymnasium.utils.env_checker import check_env
+
+import us_py  # noqa: E402  (required: make py-bindings builds it)
 from us_train.envs import ENV_ID, KidneyScanEnv  # noqa: E402
 
 

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+
 from us_train import stats
 from us_train.train import eval as evaluate
 

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import torch
 from conftest import synthetic_episode
+
 from us_train.data import compute_stats
 from us_train.policies.deng import DengConfig, DengPolicy
 from us_train.policies.deng.modeling_deng import scale_action

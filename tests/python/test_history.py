@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import torch
 from conftest import synthetic_episode
+
 from us_train.data import DemoDataset, compute_stats
 from us_train.data.history import (
     episode_best_view,
@@ -153,6 +154,7 @@ def test_an_exported_memory_policy_steps_like_the_closed_loop(
     tmp_path, since_start, execution_scale, best_view
 ):
     import onnxruntime as ort
+
     from us_train.train import export
 
     ep = synthetic_episode(5, 9)

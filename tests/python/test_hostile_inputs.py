@@ -9,6 +9,7 @@ import sys
 import textwrap
 
 import pytest
+
 import us_py
 
 SHORT = "[sim]\nmax_episode_s = 3.0\n"

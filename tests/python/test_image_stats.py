@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import tomllib
+
 import us_py  # noqa: E402  (required: make py-bindings builds it)
 
 #: Fully developed speckle: the envelope is Rayleigh distributed, mean/std = 1.91 (Wagner et al.

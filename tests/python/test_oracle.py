@@ -7,8 +7,9 @@ import numpy as np
 import onnx
 import pytest
 import torch
-import us_py
 from conftest import SHORT_SCANS
+
+import us_py
 from us_train.data import load_episodes
 from us_train.data.dataset import DemoDataset
 from us_train.data.oracle import plane_positions, target_in_probe

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from us_train import demo, report
 from us_train.data.video import Mp4Writer
 from us_train.train import eval as evaluate

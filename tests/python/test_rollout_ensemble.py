@@ -8,8 +8,9 @@ import json
 import numpy as np
 import pytest
 import torch
-import us_py
 from conftest import SHORT_SCANS
+
+import us_py
 from us_train import common
 from us_train.policies.deng import DengConfig, DengPolicy
 from us_train.rollout import PolicyRunner, load_policy, make_runner

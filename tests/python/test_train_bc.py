@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pytest
+
 from us_train import common
 from us_train.policies.deng.modeling_deng import action_mse
 from us_train.train import bc, quality

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import torch
 from conftest import synthetic_episode
+
 from us_train.data import (
     AugmentConfig,
     DemoDataset,

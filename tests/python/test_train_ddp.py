@@ -10,6 +10,7 @@ import sys
 import numpy as np
 from conftest import synthetic_episode
 from safetensors.numpy import load_file
+
 from us_train import common
 from us_train.data import save_episode_npz
 from us_train.policies.deng import DengConfig, DengPolicy

@@ -10,6 +10,7 @@ import onnxruntime as ort
 import pytest
 import torch
 from test_train_model import _stats
+
 from us_train import common
 from us_train.policies.deng import DengConfig, DengPolicy
 from us_train.train.export import ExportConfig, run, sample_inputs

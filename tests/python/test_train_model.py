@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+
 from us_train.policies.deng import DengConfig, DengPolicy, NormStats
 
 

@@ -8,8 +8,9 @@ import json
 import numpy as np
 import pytest
 import torch
-import us_py  # noqa: E402,F401  (required: make py-bindings builds it)
 from conftest import NUM_DEMOS, SHORT_SCANS
+
+import us_py  # noqa: E402,F401  (required: make py-bindings builds it)
 from us_train import common  # noqa: E402
 from us_train.data import load_episodes  # noqa: E402
 from us_train.train import bc, export, post_opt, quality  # noqa: E402

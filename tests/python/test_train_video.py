@@ -7,6 +7,7 @@ import csv
 import cv2
 import numpy as np
 import pytest
+
 from us_train.cli import main as cli_main
 from us_train.data import load_episodes, preprocess_frame, write_mp4
 from us_train.data.video import CSV_COLUMNS, DEFAULT_ROI, quaternion_deltas

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 import us_py  # noqa: E402  (the bindings are required: make py-bindings builds them)
 from us_train.data.video import quaternion_deltas
 

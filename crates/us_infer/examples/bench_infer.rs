@@ -4,7 +4,7 @@
 //! `cargo run --release -p us_infer --example bench_infer -- [--json] [--runs N]
 //! [--input FILE] MODEL_DIR` loads `MODEL_DIR/policy.onnx` + `policy.json` and times
 //! `PolicyNetwork::act`. `--input` is a raw little-endian file: 224*224 u8 pixels, then 4 f32
-//! orientation `[w, x, y, z]`, then 6 f32 wrench (what python/train/us_train/bench_infer.py
+//! orientation `[w, x, y, z]`, then 6 f32 wrench (what python/train/scripts/bench_infer.py
 //! writes, so every runtime sees the same input). The last stdout line is JSON: the result
 //! object (what bench_infer.py reads and turns into bench/collect.py figures).
 //!

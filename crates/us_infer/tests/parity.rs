@@ -1,5 +1,5 @@
 //! tract vs torch on the committed vectors (regenerate with
-//! `python -m us_train.make_test_vectors`), and the load/run error paths.
+//! `python python/train/scripts/make_test_vectors.py`), and the load/run error paths.
 
 mod common;
 

@@ -16,9 +16,9 @@ from typing import Any, TypeVar
 
 import numpy as np
 import torch
-import us_py
 from safetensors.torch import load_file, save_file
 
+import us_py
 from us_train.policies.deng import DengConfig, DengPolicy, NormStats
 
 #: Phantom seeds from here on are held-out evaluation patients, below it training ones: the

@@ -12,7 +12,7 @@ pub fn data_dir() -> PathBuf {
 }
 
 /// A minimal `.npy` reader (format 1.0/2.0, C order, little-endian `<f4` or `|u1`): the
-/// committed vectors are written by numpy.save in python/train/us_train/make_test_vectors.py.
+/// committed vectors are written by numpy.save in python/train/scripts/make_test_vectors.py.
 pub struct Npy {
     /// Shape from the header.
     pub shape: Vec<usize>,

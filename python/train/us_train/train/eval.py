@@ -37,9 +37,9 @@ from typing import Any
 
 import numpy as np
 import torch
-import us_py
 from tqdm import tqdm
 
+import us_py
 from us_train import common, stats
 from us_train.rollout import load_policy, make_runner, quality_of
 

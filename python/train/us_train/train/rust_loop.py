@@ -24,8 +24,8 @@ from typing import Any
 
 import numpy as np
 import torch
-import us_py
 
+import us_py
 from us_train import common
 from us_train.rollout import PolicyRunner
 

@@ -1,6 +1,7 @@
 """One policy step (batch 1, one thread) in tract vs onnxruntime vs torch, same model and input.
 
-``python -m us_train.bench_infer [--json] [--runs N] [--checkpoint DIR]`` exports the compact
+``python python/train/scripts/bench_infer.py [--json] [--runs N] [--checkpoint DIR]`` exports
+the compact
 ``DengPolicy`` (a trained checkpoint with ``--checkpoint``, else a seeded random one: latency
 does not depend on the weights' values) through the project's exporter into a temporary
 directory, writes one input, then times
@@ -157,7 +158,9 @@ def figures(tract: dict, ort_s: dict, torch_s: dict, agree: float, params: int) 
 
 def main(argv: list[str] | None = None) -> list[dict]:
     """Exports, times the three runtimes, prints the figures."""
-    p = argparse.ArgumentParser(prog="python -m us_train.bench_infer", description=__doc__)
+    p = argparse.ArgumentParser(
+        prog="python python/train/scripts/bench_infer.py", description=__doc__
+    )
     p.add_argument("--json", action="store_true", help="print only the figures' JSON line")
     p.add_argument("--runs", type=int, default=1000)
     p.add_argument("--checkpoint", help="trained checkpoint (default: a random compact model)")

@@ -1,6 +1,7 @@
 """Micro benchmark: training samples/s of the compact and paper models, log/npz read samples/s.
 
-``python -m us_train.bench [--threads N] [--log PATH] [--json]`` prints one JSON object (with
+``python python/train/scripts/bench_train.py [--threads N] [--log PATH] [--json]`` prints one
+JSON object (with
 ``--json``: the full object on stderr and, as the last stdout line, the figure list that
 bench/collect.py merges). The training number is forward + backward + Adam step of the policy
 path on random 224x224 inputs (no data loading), so it is the model's ceiling on this machine.
@@ -118,7 +119,9 @@ def figures(result: dict) -> list[dict]:
 
 def main(argv: list[str] | None = None) -> dict:
     """Runs the benchmarks and prints their JSON."""
-    p = argparse.ArgumentParser(prog="python -m us_train.bench", description=__doc__)
+    p = argparse.ArgumentParser(
+        prog="python python/train/scripts/bench_train.py", description=__doc__
+    )
     p.add_argument("--threads", type=int, default=2, help="torch intra-op threads")
     p.add_argument("--log", help="MCAP log or npz to time reading (default: a temporary npz)")
     p.add_argument("--paper-steps", type=int, default=2)

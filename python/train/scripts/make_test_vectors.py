@@ -1,6 +1,6 @@
 """Regenerates the Rust inference parity vectors in tests/data/infer/.
 
-``python -m us_train.make_test_vectors [--out tests/data/infer]`` builds a small seeded
+``python python/train/scripts/make_test_vectors.py [--out tests/data/infer]`` builds a small seeded
 ``DengPolicy`` (the ``tiny`` preset) with non-trivial normalisation statistics and batch-norm
 running statistics, exports it through the project's exporter (legacy, opset 17) and writes:
 
@@ -39,7 +39,7 @@ from us_train.policies.deng import DengConfig, DengPolicy, NormStats
 from us_train.policies.deng.modeling_deng import memory_step
 from us_train.train import export
 
-#: Repository root (this file is python/train/us_train/make_test_vectors.py).
+#: Repository root (this file is python/train/scripts/make_test_vectors.py).
 ROOT = Path(__file__).resolve().parents[3]
 
 #: Plausible training-split statistics: probe pointing down into the flank (orientation near
@@ -155,7 +155,9 @@ def write_memory_scan(out: Path, seed: int, best_view: bool = False) -> None:
 
 def main(argv: list[str] | None = None) -> None:
     """Writes every file listed in the module docstring."""
-    p = argparse.ArgumentParser(prog="python -m us_train.make_test_vectors", description=__doc__)
+    p = argparse.ArgumentParser(
+        prog="python python/train/scripts/make_test_vectors.py", description=__doc__
+    )
     p.add_argument("--out", default=str(ROOT / "tests" / "data" / "infer"))
     p.add_argument("--samples", type=int, default=4)
     p.add_argument("--seed", type=int, default=20210)

@@ -2,7 +2,8 @@
 publication by the sim node to the controller's command arriving back at it (the policy
 node's ONNX inference, the gate, and the IPC hops between three nodes).
 
-``python -m us_train.bench_loop [--json] [--models DIR] [--scans N]`` runs ``us-runtime`` in
+``python python/train/scripts/bench_loop.py [--json] [--models DIR] [--scans N]`` runs
+``us-runtime`` in
 real-time mode (``policy.lockstep = false``: a late action would be replaced by a hold) on N
 held-out scans with the exported networks of the default demo (``runs/demo/default/models``)
 when they exist, else the committed test networks (``tests/data/infer``, a tiny policy), and
@@ -25,7 +26,9 @@ ROOT = Path(__file__).resolve().parents[3]
 
 def main(argv: list[str] | None = None) -> list[dict]:
     """Entry point."""
-    p = argparse.ArgumentParser(prog="python -m us_train.bench_loop", description=__doc__)
+    p = argparse.ArgumentParser(
+        prog="python python/train/scripts/bench_loop.py", description=__doc__
+    )
     p.add_argument("--json", action="store_true")
     p.add_argument("--models", default="")
     p.add_argument("--scans", type=int, default=4)
