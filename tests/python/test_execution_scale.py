@@ -67,3 +67,44 @@ def test_a_scaled_policy_executes_k_samples_worth_and_labels_stay_one_samples():
 def test_an_execution_scale_out_of_range_is_refused(bad):
     with pytest.raises(ValueError, match="execution_scale"):
         DengConfig(execution_scale=bad)
+
+
+def test_the_rotation_can_run_at_its_own_scale(tmp_path):
+    import onnxruntime as ort
+
+    from us_train.train import export
+
+    d_o = _turn(np.radians(1.0), [0.3, -1.0, 0.2])
+    a = torch.tensor([[8e-4, -2e-4, 1e-5, *d_o]], dtype=torch.float64)
+    out = scale_action(a, 2.0, 1.0).numpy()[0]
+    np.testing.assert_allclose(out[:3], 2.0 * a[0, :3].numpy(), rtol=1e-12)
+    np.testing.assert_array_equal(out[3:], d_o)  # the rotation as one sample's
+    half = scale_action(a, 2.0, 0.5).numpy()[0]
+    np.testing.assert_allclose(_angle(half[3:]), 0.5 * np.radians(1.0), rtol=2e-4)
+    torch.manual_seed(0)
+    ep = synthetic_episode(7, 3)
+    cfg = {**DengConfig.tiny().to_dict(), "execution_scale": 2.0, "rotation_execution_scale": 1.0}
+    model = DengPolicy(DengConfig.from_dict(cfg))
+    model.set_stats(compute_stats([ep], 3))
+    model.eval()
+    assert model.config.rotation_scale == 1.0
+    assert DengConfig(execution_scale=2.0).rotation_scale == 2.0
+    obs = {k: ep[k][0] for k in ("orientation", "wrench", "position")}
+    obs["image"] = ep["images"][0]
+    act = PolicyRunner(model).act(obs)
+    # Labels (one sample's) execute as the policy's own actions do, and map back.
+    label = executed(model, act, inverse=True)
+    np.testing.assert_allclose(label[:3], act[:3] / 2.0, rtol=1e-9)
+    np.testing.assert_allclose(label[3:], act[3:], rtol=1e-9)
+    np.testing.assert_allclose(executed(model, label), act, rtol=1e-9, atol=1e-12)
+    # The exported graph carries both scales.
+    path = export.export_model(model, "policy", tmp_path / "p.onnx")
+    sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    feeds = {
+        "image": ep["images"][:1, None].astype(np.float32),
+        "orientation": ep["orientation"][:1].astype(np.float32),
+        "wrench": ep["wrench"][:1].astype(np.float32),
+    }
+    np.testing.assert_allclose(sess.run(None, feeds)[0][0], act, rtol=1e-4, atol=1e-7)
+    with pytest.raises(ValueError, match="rotation_execution_scale"):
+        DengConfig(rotation_execution_scale=0.0)

@@ -56,11 +56,11 @@ def executed(model: DengPolicy, action: np.ndarray, inverse: bool = False) -> np
     """A sample's action (a label: the sonographer's, the teacher's) as ``model`` executes its
     own over one control period (``DengConfig.execution_scale`` samples' worth); ``inverse``:
     an executed action back to the sample's, the form a label takes."""
-    k = float(model.config.execution_scale)
-    if k == 1.0:
+    k, r = float(model.config.execution_scale), float(model.config.rotation_scale)
+    if k == 1.0 and r == 1.0:
         return action
     a = torch.as_tensor(np.atleast_2d(action), dtype=torch.float64)
-    out = scale_action(a, 1.0 / k if inverse else k).numpy()
+    out = scale_action(a, *((1.0 / k, 1.0 / r) if inverse else (k, r))).numpy()
     return out.reshape(np.shape(action))
 
 

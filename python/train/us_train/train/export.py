@@ -323,6 +323,11 @@ def sidecar(
                 "meaning": "[dpx, dpy, dpz, dow, dox, doy, doz] to execute over one control "
                 f"period, {model.config.execution_scale:g} demonstration sample(s) of the hand's "
                 "step (m, quaternion units)"
+                + (
+                    f", its rotation {model.config.rotation_scale:g} sample(s)"
+                    if model.config.rotation_scale != model.config.execution_scale
+                    else ""
+                )
                 if kind == "policy"
                 else "probability that the state is an acceptable standard plane",
             },

@@ -120,6 +120,9 @@ class DengConfig:
     #: order in the angle, ``scale_action``). Training is unaffected (the loss is on the
     #: sample's action); the exported graph and every closed loop execute the scaled action.
     execution_scale: float = 1.0
+    #: The rotation's own execution scale (dO's angle times it), where it should differ from
+    #: the translation's; None = ``execution_scale`` for both.
+    rotation_execution_scale: float | None = None
 
     def __post_init__(self) -> None:
         if self.norm not in ("batch", "none"):
@@ -186,6 +189,12 @@ class DengConfig:
                 f"DengConfig.execution_scale = {self.execution_scale}: expected a number in "
                 "(0, 10] (samples of the hand's step one action covers; 1 = one sample)"
             )
+        r = self.rotation_execution_scale
+        if r is not None and not 0.0 < r <= 10.0:
+            raise ValueError(
+                f"DengConfig.rotation_execution_scale = {r}: expected a number in (0, 10] or "
+                "none (the same as execution_scale)"
+            )
         side = self.conv_output_size()
         if side < self.image_pool or side % self.image_pool != 0:
             raise ValueError(
@@ -193,6 +202,12 @@ class DengConfig:
                 f"output size {side}x{side} (image_size {self.image_size}); the legacy ONNX "
                 "exporter needs an adaptive pool whose output divides its input"
             )
+
+    @property
+    def rotation_scale(self) -> float:
+        """How many samples' worth of rotation one action executes."""
+        r = self.rotation_execution_scale
+        return self.execution_scale if r is None else r
 
     @property
     def carries_start(self) -> bool:

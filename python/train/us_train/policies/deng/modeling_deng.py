@@ -540,7 +540,9 @@ class DengPolicy(nn.Module):
         a_n = self.policy_normalized(
             image, orientation, wrench, prev_image, motion, oracle, since_start, best_view
         )
-        return scale_action(self.denormalize_action(a_n, orientation), self.config.execution_scale)
+        cfg = self.config
+        raw = self.denormalize_action(a_n, orientation)
+        return scale_action(raw, cfg.execution_scale, cfg.rotation_scale)
 
     def forward(
         self, batch: dict[str, torch.Tensor], weights: torch.Tensor | None = None
@@ -642,15 +644,21 @@ class DengPolicy(nn.Module):
         return counts[part]
 
 
-def scale_action(action: torch.Tensor, scale: float) -> torch.Tensor:
+def scale_action(
+    action: torch.Tensor, scale: float, rotation_scale: float | None = None
+) -> torch.Tensor:
     """``action`` (N, 7) as ``scale`` actions' worth: dP times ``scale``, and dO = [w, v] as
-    [w, scale v] rescaled to dO's norm, whose rotation angle is ``scale`` times dO's to second
-    order in the angle (a step's rotation is about a degree); exactly undone by ``1 / scale``.
-    The identity at ``scale`` = 1 (so such a policy's graph is unchanged)."""
-    if scale == 1.0:
+    [w, r v] rescaled to dO's norm, whose rotation angle is r times dO's to second order in
+    the angle (a step's rotation is about a degree), r = ``rotation_scale`` (None: ``scale``);
+    exactly undone by the reciprocals. The identity at 1 (so such a policy's graph is
+    unchanged)."""
+    r = scale if rotation_scale is None else rotation_scale
+    if scale == 1.0 and r == 1.0:
         return action
     d_o = action[:, 3:]
-    scaled = torch.cat([d_o[:, :1], d_o[:, 1:] * scale], dim=1)
+    if r == 1.0:
+        return torch.cat([action[:, :3] * scale, d_o], dim=1)
+    scaled = torch.cat([d_o[:, :1], d_o[:, 1:] * r], dim=1)
     # Plain ops (no ReduceL2) so the exported graph stays within what tract runs.
     norm = (d_o * d_o).sum(1, keepdim=True).sqrt()
     scaled = scaled * (norm / (scaled * scaled).sum(1, keepdim=True).sqrt().clamp_min(1e-12))
