@@ -1,0 +1,37 @@
+#!/usr/bin/env bash
+# Issue #13: the translation executed at K = 2 samples' worth, the rotation at one sample's
+# (DengConfig.rotation_execution_scale = 1). Under the demo's DAgger the policy's orientation
+# drifts round by round (median final angle 1.5 deg after round 1, 3.0 deg after round 5; the
+# teacher's dox / doy labels reach 30 times the demonstrations' second moment,
+# label_moments.py), and at K = 2 every step's rotation error counts twice. From the demo's
+# memory behaviour cloning (the same weights, the rotation scale set in its config), with
+# dagger_rotation_weights.sh's dO-weighted DAgger, for each DAgger seed of SEEDS (default
+# "0"); paired against dagger_rotation_weights.sh's policy of the same seed. Results: see the
+# README.
+set -euo pipefail
+D=${DEMO_RUN:-runs/demo/default}; E=${OUT:-runs/exp13/rotation_scale}; TR=.venv/bin/us-train
+PY=.venv/bin/python; P=bench/experiments/pair_evals.py; SEEDS=${SEEDS:-0}
+W=${WEIGHTED:-runs/exp13/dagger_rotation_weights}
+mkdir -p "$E/memory_bc"
+cp "$D/memory_bc/best/model.safetensors" "$E/memory_bc/"
+$PY -c 'import json, sys; m = json.load(open(sys.argv[1])); m["model"]["rotation_execution_scale"] = 1.0; json.dump(m, open(sys.argv[2], "w"), indent=2)' \
+  "$D/memory_bc/best/config.json" "$E/memory_bc/config.json"
+POLICIES=""
+for SEED in $SEEDS; do
+  [ -f "$E/dagger_s$SEED/results.json" ] || $TR dagger --config "$D/configs/dagger.json" \
+    --set "action_loss_weights=[1.0, 1.0, 1.0, 0.2, 0.2, 0.2, 0.2]" \
+    --set "policy_checkpoint='$E/memory_bc'" --set "out='$E/dagger_s$SEED'" --set seed=$SEED \
+    > "$E/dagger_s$SEED.log" 2>&1
+  POLICIES="$POLICIES${POLICIES:+, }\"rotation x1 s$SEED\": \"$E/dagger_s$SEED/final\""
+done
+cat > "$E/eval.json" <<JSON
+{"scans": 200, "phantom_seed_start": 1000, "start_seed": 20210, "max_steps": 60, "num_envs": 16,
+ "video_scans": 0, "device": "cpu", "quality_checkpoint": "$D/quality/best",
+ "sim_config": "configs/demo/sim.toml", "out": "$E/eval", "policies": {$POLICIES}}
+JSON
+[ -f "$E/eval/eval.json" ] || $TR eval --config "$E/eval.json" > "$E/eval.log" 2>&1
+for SEED in $SEEDS; do
+  echo "seed $SEED: kept round $($PY -c "import json; print(json.load(open('$E/dagger_s$SEED/results.json'))['selected_round'])")"
+  $PY $P "$D/eval_breathing_off/eval.json" pre-trained "$E/eval/eval.json" "rotation x1 s$SEED"
+  [ -f "$W/eval/eval.json" ] && $PY $P "$W/eval/eval.json" "dO 0.2 s$SEED" "$E/eval/eval.json" "rotation x1 s$SEED"
+done
