@@ -205,6 +205,16 @@ def collate_batch(batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
     return batch
 
 
+def _best_view_of(ep: dict, view_scorer: DengPolicy | None) -> np.ndarray:
+    """The best-view input of an episode's samples: recorded where its states were visited in
+    closed loop, rebuilt by the scorer otherwise, zeros where not asked for."""
+    if "best_view" in ep:
+        return ep["best_view"].astype(np.float32)
+    if view_scorer is not None:
+        return episode_best_view(ep, view_scorer)
+    return np.zeros((len(ep["images"]), BEST_VIEW_DIM), np.float32)
+
+
 class DemoDataset(Dataset):
     """Samples of many episodes, concatenated; batches are gathered at once (``__getitems__``).
 
@@ -272,18 +282,8 @@ class DemoDataset(Dataset):
                 ]
             )
         )
-        # Recorded in closed loop, rebuilt by the scorer otherwise, zeros where not asked for.
         self.best_view = torch.from_numpy(
-            np.concatenate(
-                [
-                    e["best_view"].astype(np.float32)
-                    if "best_view" in e
-                    else episode_best_view(e, view_scorer)
-                    if view_scorer is not None
-                    else np.zeros((len(e["images"]), BEST_VIEW_DIM), np.float32)
-                    for e in episodes
-                ]
-            )
+            np.concatenate([_best_view_of(e, view_scorer) for e in episodes])
         )
         # The oracle diagnostic's input (us_train.data.oracle), zeros where not asked for.
         oracle = [
