@@ -22,25 +22,8 @@ __all__ = [
     "load_policy",
     "make_runner",
     "obs_tensors",
-    "policy_action",
     "quality_of",
 ]
-
-
-@torch.no_grad()
-def policy_action(
-    model: DengPolicy, obs: dict[str, Any], oracle: np.ndarray | None = None
-) -> np.ndarray:
-    """The policy's raw action(s) for an observation: (7,) for one state, (N, 7) for stacked;
-    ``oracle``: the oracle diagnostic's input (``DengConfig.oracle``)."""
-    model.eval()
-    device = next(model.parameters()).device
-    extra = {}
-    if oracle is not None:
-        o = np.atleast_2d(np.asarray(oracle, np.float32))
-        extra["oracle"] = torch.from_numpy(o).to(device)
-    a = model.action(*obs_tensors(obs, device), **extra).cpu().numpy().astype(np.float64)
-    return a[0] if as_frames(obs["image"])[1] else a
 
 
 @torch.no_grad()

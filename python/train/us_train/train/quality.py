@@ -194,8 +194,7 @@ def run(cfg: QualityConfig) -> dict[str, Any]:
             continue
         head.train()
         if cfg.balance == "sampler":
-            w = torch.where(y_tr.cpu() > 0.5, 0.5 / n_pos, 0.5 / n_neg)
-            order = torch.multinomial(w, len(y_tr), replacement=True, generator=g)
+            order = balanced_order(y_tr.cpu(), n_pos, n_neg, g)
         else:
             order = torch.randperm(len(y_tr), generator=g)
         total = 0.0
@@ -232,6 +231,15 @@ def run(cfg: QualityConfig) -> dict[str, Any]:
     return results
 
 
+def balanced_order(
+    labels: torch.Tensor, n_pos: int, n_neg: int, generator: torch.Generator
+) -> torch.Tensor:
+    """An epoch's sample order for ``balance = "sampler"``: drawn with replacement, each class
+    half of the draws."""
+    w = torch.where(labels > 0.5, 0.5 / n_pos, 0.5 / n_neg)
+    return torch.multinomial(w, len(labels), replacement=True, generator=generator)
+
+
 def _save_epoch(model, opt, out: Path, run_meta: dict, history: list[dict], best: float) -> float:
     """Writes ``last`` (and ``best`` when this epoch's balanced validation accuracy is the best
     so far) and the history; returns the best balanced accuracy."""
@@ -259,9 +267,8 @@ def _train_front_epoch(
     """One end-to-end epoch (``train_front``) over augmented images; the mean loss."""
     ds.set_epoch(epoch)
     if cfg.balance == "sampler":
-        w = torch.where(ds.label > 0.5, 0.5 / n_pos, 0.5 / n_neg)
         g = torch.Generator().manual_seed(cfg.seed + epoch)
-        order = torch.multinomial(w, len(ds), replacement=True, generator=g).tolist()
+        order = balanced_order(ds.label, n_pos, n_neg, g).tolist()
         batches = [order[s : s + cfg.batch_size] for s in range(0, len(order), cfg.batch_size)]
         loader = (ds.__getitems__(b) for b in batches)
     else:
