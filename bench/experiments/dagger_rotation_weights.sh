@@ -5,8 +5,8 @@
 # demonstrations' range: the normalised second moment of dox / doy grew 1.2 / 1.4 (round 1)
 # -> 7.1 / 7.4 -> 16 / 18 -> 32 / 36 (round 5) against 1.0 in the demonstrations, and the
 # retraining loss rose with it (0.44 -> 1.52). From the demo's memory behaviour cloning, for
-# each DAgger seed of SEEDS (default "0 1"), the kept policy on the 200 held-out scans, paired
-# against the demo's recipe of the same seed (seed 0: the demo's run; seed 1:
+# each DAgger seed of SEEDS (default "0 1"), the kept policy on the demo's 200 held-out scans
+# (its own eval config), paired against the demo's recipe of the same seed (seed 0: the demo's run; seed 1:
 # runs/exp12/dagger_s1). Results: see the README.
 set -euo pipefail
 D=${DEMO_RUN:-runs/demo/default}; E=${OUT:-runs/exp13/dagger_rotation_weights}; TR=.venv/bin/us-train
@@ -17,14 +17,10 @@ for SEED in $SEEDS; do
   [ -f "$E/dagger_s$SEED/results.json" ] || $TR dagger --config "$D/configs/dagger.json" \
     --set "action_loss_weights=[1.0, 1.0, 1.0, 0.2, 0.2, 0.2, 0.2]" \
     --set "out='$E/dagger_s$SEED'" --set seed=$SEED > "$E/dagger_s$SEED.log" 2>&1
-  POLICIES="$POLICIES${POLICIES:+, }\"dO 0.2 s$SEED\": \"$E/dagger_s$SEED/final\""
+  POLICIES="$POLICIES${POLICIES:+, }\"dO 0.2 s$SEED\" = \"$E/dagger_s$SEED/final\""
 done
-cat > "$E/eval.json" <<JSON
-{"scans": 200, "phantom_seed_start": 1000, "start_seed": 20210, "max_steps": 60, "num_envs": 16,
- "video_scans": 0, "device": "cpu", "quality_checkpoint": "$D/quality/best",
- "sim_config": "configs/demo/sim.toml", "out": "$E/eval", "policies": {$POLICIES}}
-JSON
-[ -f "$E/eval/eval.json" ] || $TR eval --config "$E/eval.json" > "$E/eval.log" 2>&1
+[ -f "$E/eval/eval.json" ] || $TR eval --config "$D/configs/eval_breathing_off.json" \
+  --set "policies={$POLICIES}" --set "out='$E/eval'" --set video_scans=0 > "$E/eval.log" 2>&1
 B=$D/eval_breathing_off/eval.json
 for SEED in $SEEDS; do
   echo "seed $SEED: kept round $(.venv/bin/python -c "import json; print(json.load(open('$E/dagger_s$SEED/results.json'))['selected_round'])")"

@@ -22,14 +22,10 @@ for SEED in $SEEDS; do
     --set "action_loss_weights=[1.0, 1.0, 1.0, 0.2, 0.2, 0.2, 0.2]" \
     --set "policy_checkpoint='$E/memory_bc'" --set "out='$E/dagger_s$SEED'" --set seed=$SEED \
     > "$E/dagger_s$SEED.log" 2>&1
-  POLICIES="$POLICIES${POLICIES:+, }\"rotation x1 s$SEED\": \"$E/dagger_s$SEED/final\""
+  POLICIES="$POLICIES${POLICIES:+, }\"rotation x1 s$SEED\" = \"$E/dagger_s$SEED/final\""
 done
-cat > "$E/eval.json" <<JSON
-{"scans": 200, "phantom_seed_start": 1000, "start_seed": 20210, "max_steps": 60, "num_envs": 16,
- "video_scans": 0, "device": "cpu", "quality_checkpoint": "$D/quality/best",
- "sim_config": "configs/demo/sim.toml", "out": "$E/eval", "policies": {$POLICIES}}
-JSON
-[ -f "$E/eval/eval.json" ] || $TR eval --config "$E/eval.json" > "$E/eval.log" 2>&1
+[ -f "$E/eval/eval.json" ] || $TR eval --config "$D/configs/eval_breathing_off.json" \
+  --set "policies={$POLICIES}" --set "out='$E/eval'" --set video_scans=0 > "$E/eval.log" 2>&1
 for SEED in $SEEDS; do
   echo "seed $SEED: kept round $($PY -c "import json; print(json.load(open('$E/dagger_s$SEED/results.json'))['selected_round'])")"
   $PY $P "$D/eval_breathing_off/eval.json" pre-trained "$E/eval/eval.json" "rotation x1 s$SEED"
