@@ -33,6 +33,25 @@ pub const ACCEPT_VISIBLE_FRACTION: f64 = 0.8;
 /// Grid step of the area integration of the kidney section, metres.
 const AREA_STEP_M: f64 = 0.002;
 
+/// Centres of the `AREA_STEP_M` grid's cells that lie inside the fan, probe frame (y = 0).
+fn area_cells(g: &FanGeometry) -> Vec<Point3<f64>> {
+    let rmax = g.radius_m + g.depth_m;
+    let half_w = rmax * g.half_angle_rad.sin();
+    let nx = (2.0 * half_w / AREA_STEP_M).ceil() as usize;
+    let nz = ((g.depth_m - g.z_top_m()) / AREA_STEP_M).ceil() as usize;
+    let mut cells = Vec::with_capacity(nx * nz);
+    for iz in 0..nz {
+        let z = g.z_top_m() + (iz as f64 + 0.5) * AREA_STEP_M;
+        for ix in 0..nx {
+            let x = -half_w + (ix as f64 + 0.5) * AREA_STEP_M;
+            if g.contains(x, z) {
+                cells.push(Point3::new(x, 0.0, z));
+            }
+        }
+    }
+    cells
+}
+
 /// How far a probe pose is from the standard plane.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Errors {
@@ -84,6 +103,9 @@ pub fn standard_plane(phantom: &Phantom, t_s: f64) -> Isometry3<f64> {
 #[derive(Clone, Debug)]
 pub struct GroundTruth {
     geometry: FanGeometry,
+    /// Centres of the area grid's cells inside the fan (probe frame, y = 0): fixed by the
+    /// probe, so the fan test runs once per phantom instead of at every sample tick.
+    area_cells: Vec<Point3<f64>>,
     reference_area_m2: f64,
 }
 
@@ -92,6 +114,7 @@ impl GroundTruth {
     pub fn new(phantom: &Phantom, probe: &ProbeConfig) -> Self {
         let geometry = FanGeometry::new(probe);
         let mut gt = Self {
+            area_cells: area_cells(&geometry),
             geometry,
             reference_area_m2: 0.0,
         };
@@ -117,25 +140,14 @@ impl GroundTruth {
         probe_in_world: &Isometry3<f64>,
         t_s: f64,
     ) -> f64 {
-        let g = &self.geometry;
-        let rmax = g.radius_m + g.depth_m;
-        let half_w = rmax * g.half_angle_rad.sin();
-        let nx = (2.0 * half_w / AREA_STEP_M).ceil() as usize;
-        let nz = ((g.depth_m - g.z_top_m()) / AREA_STEP_M).ceil() as usize;
-        let mut count = 0usize;
-        for iz in 0..nz {
-            let z = g.z_top_m() + (iz as f64 + 0.5) * AREA_STEP_M;
-            for ix in 0..nx {
-                let x = -half_w + (ix as f64 + 0.5) * AREA_STEP_M;
-                if !g.contains(x, z) {
-                    continue;
-                }
-                let p = probe_in_world * Point3::new(x, 0.0, z);
-                if phantom.is_in_kidney(&p, t_s) {
-                    count += 1;
-                }
-            }
-        }
+        let Some(kidney) = phantom.kidney_in_frame(probe_in_world, t_s) else {
+            return 0.0;
+        };
+        let count = self
+            .area_cells
+            .iter()
+            .filter(|p| kidney.contains(p))
+            .count();
         count as f64 * AREA_STEP_M * AREA_STEP_M
     }
 

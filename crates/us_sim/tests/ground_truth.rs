@@ -157,3 +157,37 @@ fn ground_truth_is_deterministic() {
     let b = GroundTruth::new(&q, &ProbeConfig::default()).errors(&q, &pose, 1.7);
     assert_eq!(a, b);
 }
+
+#[test]
+fn kidney_in_frame_agrees_with_the_world_point_test() {
+    // The section area tests probe-frame points through one affine map; it must classify
+    // every point as the world-point test does, breathing included.
+    let p = Phantom::from_seed(5, Breathing::new(0.01, 4.0).unwrap());
+    let std = standard_plane(&p, 0.0);
+    let (mut inside, mut tested) = (0, 0);
+    for (k, t_s) in [0.0, 0.7, 1.9].into_iter().enumerate() {
+        let pose = turned(
+            &moved(&std, 0.004 * k as f64, -0.006),
+            Vector3::new(1.0, 2.0, 0.5),
+            0.1,
+        );
+        let kidney = p.kidney_in_frame(&pose, t_s).expect("a kidney phantom");
+        for ix in -40..=40 {
+            for iz in 0..80 {
+                let local = nalgebra::Point3::new(ix as f64 * 1.3e-3, 0.0, iz as f64 * 1.9e-3);
+                let world = pose * local;
+                assert_eq!(
+                    kidney.contains(&local),
+                    p.is_in_kidney(&world, t_s),
+                    "t = {t_s} s, point {local}"
+                );
+                inside += usize::from(kidney.contains(&local));
+                tested += 1;
+            }
+        }
+    }
+    assert!(
+        inside > 500 && inside < tested,
+        "{inside} of {tested} inside: not a boundary test"
+    );
+}

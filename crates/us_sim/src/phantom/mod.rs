@@ -29,7 +29,7 @@ mod tissue;
 pub use classify::{Classifier, ScanLine};
 pub use tissue::{reflection_coefficient, AcousticProperties, Tissue, TISSUE_COUNT};
 
-use nalgebra::{Point3, Rotation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -609,6 +609,21 @@ impl Phantom {
         u.component_mul(&u).dot(&self.kidney_inv_semi2) <= 1.0
     }
 
+    /// The kidney capsule at time `t_s` as a test of points given in `frame` (world <- frame),
+    /// [`Phantom::is_in_kidney`] with the frame change folded into one affine map, for tests
+    /// of many points of one frame (the section area); `None` for a phantom without a kidney.
+    pub fn kidney_in_frame(&self, frame: &Isometry3<f64>, t_s: f64) -> Option<KidneyInFrame> {
+        if matches!(self.anatomy, Anatomy::Homogeneous(_)) {
+            return None;
+        }
+        let c = self.kidney_centre0 + self.breathing_offset(t_s);
+        Some(KidneyInFrame {
+            linear: self.kidney_rot_inv.matrix() * frame.rotation.to_rotation_matrix().matrix(),
+            offset: self.kidney_rot_inv * (frame.translation.vector - c),
+            inv_semi2: self.kidney_inv_semi2,
+        })
+    }
+
     /// Offset of this phantom's speckle lattice (fractions of one lattice period).
     pub fn speckle_offset(&self) -> Vector3<f64> {
         self.speckle_offset
@@ -623,6 +638,23 @@ impl Phantom {
     fn kidney_local(&self, p: &Point3<f64>, t_s: f64) -> Vector3<f64> {
         let c = self.kidney_centre0 + self.breathing_offset(t_s);
         self.kidney_rot_inv * (p.coords - c)
+    }
+}
+
+/// The kidney capsule seen from one frame at one time ([`Phantom::kidney_in_frame`]).
+#[derive(Clone, Copy, Debug)]
+pub struct KidneyInFrame {
+    linear: Matrix3<f64>,
+    offset: Vector3<f64>,
+    inv_semi2: Vector3<f64>,
+}
+
+impl KidneyInFrame {
+    /// True when `p` (in the frame) lies inside the kidney capsule.
+    #[inline]
+    pub fn contains(&self, p: &Point3<f64>) -> bool {
+        let u = self.linear * p.coords + self.offset;
+        u.component_mul(&u).dot(&self.inv_semi2) <= 1.0
     }
 }
 
