@@ -1,0 +1,32 @@
+#!/usr/bin/env bash
+# Issue #13: the demo's DAgger (dO weighted 0.2) with a Huber retraining loss
+# (DaggerConfig.action_loss_huber_delta = DELTA normalised units, default 1): the teacher's
+# labels on the policy's own states reach far outside the demonstrations' range
+# (label_moments.py: by round 5 half of them beyond 5 sigma), and the late rounds fall back;
+# beyond DELTA a label's pull stays bounded. From the demo's memory behaviour cloning, for each
+# DAgger seed of SEEDS (default 0), the kept policy on the demo's 200 held-out scans (its own
+# eval config), paired against the demo's policy (seed 0, the same recipe with the MSE) and
+# against runs given as BASELINE_S<seed>=EVAL.json:NAME. Results: see the README.
+set -euo pipefail
+D=${DEMO_RUN:-runs/demo/default}; DELTA=${DELTA:-1.0}; E=${OUT:-runs/exp14/dagger_huber_$DELTA}
+TR=.venv/bin/us-train; P=bench/experiments/pair_evals.py; SEEDS=${SEEDS:-0}
+mkdir -p "$E"
+POLICIES=""
+for SEED in $SEEDS; do
+  [ -f "$E/dagger_s$SEED/results.json" ] || $TR dagger --config "$D/configs/dagger.json" \
+    --set "action_loss_huber_delta=$DELTA" \
+    --set "out='$E/dagger_s$SEED'" --set seed=$SEED > "$E/dagger_s$SEED.log" 2>&1
+  POLICIES="$POLICIES${POLICIES:+, }\"huber s$SEED\" = \"$E/dagger_s$SEED/final\""
+done
+[ -f "$E/eval/eval.json" ] || $TR eval --config "$D/configs/eval_breathing_off.json" \
+  --set "policies={$POLICIES}" --set "out='$E/eval'" --set video_scans=0 > "$E/eval.log" 2>&1
+B=$D/eval_breathing_off/eval.json
+for SEED in $SEEDS; do
+  echo "seed $SEED: kept round $(.venv/bin/python -c "import json; print(json.load(open('$E/dagger_s$SEED/results.json'))['selected_round'])")"
+  .venv/bin/python $P "$B" pre-trained "$E/eval/eval.json" "huber s$SEED"
+  if [ "$SEED" = 0 ]; then .venv/bin/python $P "$B" memory+dagger "$E/eval/eval.json" "huber s0"; fi
+  base=BASELINE_S$SEED
+  if [ -n "${!base:-}" ]; then
+    .venv/bin/python $P "${!base%%:*}" "${!base#*:}" "$E/eval/eval.json" "huber s$SEED"
+  fi
+done
