@@ -145,3 +145,22 @@ def test_action_loss_weights_rescale_to_mean_one_and_weight_the_mse():
     for bad in ([1, 2, 3], [1, 1, 1, 1, 1, 1, -1], [0] * 7):
         with pytest.raises(ValueError, match="action_loss_weights"):
             bc.BCConfig(data=["x"], action_loss_weights=bad)
+
+
+def test_huber_action_loss_is_the_mse_near_the_label_and_linear_far_from_it():
+    import torch
+
+    from us_train.train.dagger import DaggerConfig
+
+    pred = torch.zeros(2, 7)
+    target = torch.zeros(2, 7)
+    target[0, 0] = 0.5  # within delta = 1: the squared error
+    target[1, 1] = 10.0  # beyond: 2 * delta * (|e| - delta / 2) = 19, not 100
+    per_sample = [float(action_mse(pred[i : i + 1], target[i : i + 1], None, 1.0)) for i in (0, 1)]
+    assert per_sample[0] == pytest.approx(0.25 / 7.0)
+    assert per_sample[1] == pytest.approx(19.0 / 7.0)
+    w = bc.loss_weights([1, 4, 1, 1, 1, 1, 1])
+    weighted = float(action_mse(pred[1:], target[1:], w, 1.0))
+    assert weighted == pytest.approx(float(w[1]) * 19.0 / 7.0)
+    with pytest.raises(ValueError, match="action_loss_huber_delta"):
+        DaggerConfig(action_loss_huber_delta=-1.0)

@@ -179,7 +179,7 @@ def test_dagger_labels_the_states_the_policy_reaches_with_the_teacher(
 
     root, _, _ = trained
 
-    def run(out: str, beta: float):
+    def run(out: str, beta: float, **kw):
         return dagger.run(
             dagger.DaggerConfig(
                 policy_checkpoint=str(root / "bc" / "best"),
@@ -192,6 +192,7 @@ def test_dagger_labels_the_states_the_policy_reaches_with_the_teacher(
                 beta=beta,
                 epochs_per_round=1,
                 batch_size=4,
+                **kw,
             )
         )
 
@@ -214,7 +215,7 @@ def test_dagger_labels_the_states_the_policy_reaches_with_the_teacher(
         sim.step(a)
     # beta = 0: the policy drives, and retraining on its labelled states changes it.
     before = common.load_model(root / "bc" / "best").state_dict()
-    run("own", 0.0)
+    run("own", 0.0, action_loss_huber_delta=1.0)  # the robust retraining loss's path too
     after = common.load_model(tmp_path / "own" / "final").state_dict()
     assert any(not torch.equal(before[k], after[k]) for k in before if "action_head" in k)
 

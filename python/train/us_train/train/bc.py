@@ -208,8 +208,10 @@ def train_epochs(
     on_epoch_end=None,
     desc: str = "bc",
     weights: torch.Tensor | None = None,
+    huber_delta: float = 0.0,
 ) -> tuple[list[dict], torch.optim.Optimizer]:
-    """The MSE training loop shared by behaviour cloning and post-optimization."""
+    """The MSE training loop shared by behaviour cloning, post-optimization and DAgger
+    (``weights``, ``huber_delta``: as ``action_mse``)."""
     model.to(info.device)
     model.quality_head.requires_grad_(False)  # BC trains front + action head only
     params = [p for p in model.parameters() if p.requires_grad]
@@ -246,7 +248,7 @@ def train_epochs(
             if step >= steps:
                 break
             b = _to(batch, info.device)
-            loss, _ = net(b, weights)
+            loss, _ = net(b, weights, huber_delta)
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             optimizer.step()

@@ -86,6 +86,10 @@ class DaggerConfig:
     augment: bool = True
     #: Per-dimension weights of the retraining MSE (as BCConfig.action_loss_weights).
     action_loss_weights: list[float] = field(default_factory=list)
+    #: Huber threshold of the retraining loss, normalised action units (0: the plain MSE):
+    #: the teacher's labels on the policy's own states reach far outside the demonstrations'
+    #: range (``bench/experiments/label_moments.py``), and beyond it their pull stays bounded.
+    action_loss_huber_delta: float = 0.0
     #: Validation scans each policy of the sequence runs (0: off, ``final`` is the last
     #: round's): phantoms ``phantom_seed_max`` .. ``phantom_seed_max + validation_scans - 1``.
     validation_scans: int = 0
@@ -118,6 +122,11 @@ class DaggerConfig:
                 "make room"
             )
         loss_weights(self.action_loss_weights)
+        if not self.action_loss_huber_delta >= 0.0:
+            raise ValueError(
+                f"DaggerConfig.action_loss_huber_delta = {self.action_loss_huber_delta}: "
+                "expected 0 (the plain MSE) or a positive threshold in normalised units"
+            )
 
     def validation_list(self) -> list[tuple[int, int]]:
         """The validation scans (phantom seed, start seed), the same for every round."""
@@ -285,6 +294,7 @@ def run(cfg: DaggerConfig) -> dict[str, Any]:
             epochs=cfg.epochs_per_round, batch_size=min(cfg.batch_size, len(train_ds)),
             lr=cfg.lr, seed=cfg.seed + r, info=info, optimizer=optimizer,
             desc=f"dagger retrain {r + 1}", weights=loss_weights(cfg.action_loss_weights),
+            huber_delta=cfg.action_loss_huber_delta,
         )  # fmt: skip
         entry = {
             "round": r + 1,

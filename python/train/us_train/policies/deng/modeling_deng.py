@@ -243,12 +243,22 @@ def obs_tensors(
 
 
 def action_mse(
-    pred: torch.Tensor, target: torch.Tensor, weights: torch.Tensor | None
+    pred: torch.Tensor,
+    target: torch.Tensor,
+    weights: torch.Tensor | None,
+    huber_delta: float = 0.0,
 ) -> torch.Tensor:
-    """Mean squared error over samples and action dimensions, optionally weighted per dim."""
+    """Mean squared error over samples and action dimensions, optionally weighted per dim;
+    ``huber_delta`` > 0: squared within that many normalised units of the label, linear
+    beyond (twice the Huber loss, so small errors cost what they cost in the MSE and a label
+    far outside the demonstrations' range pulls with a bounded gradient)."""
+    if huber_delta > 0:
+        err = 2.0 * F.huber_loss(pred, target, reduction="none", delta=huber_delta)
+    else:
+        err = (pred - target) ** 2
     if weights is None:
-        return F.mse_loss(pred, target)
-    return (((pred - target) ** 2) * weights.to(pred.device)).mean()
+        return err.mean()
+    return (err * weights.to(pred.device)).mean()
 
 
 class DengPolicy(nn.Module):
@@ -545,17 +555,20 @@ class DengPolicy(nn.Module):
         return scale_action(raw, cfg.execution_scale, cfg.rotation_scale)
 
     def forward(
-        self, batch: dict[str, torch.Tensor], weights: torch.Tensor | None = None
+        self,
+        batch: dict[str, torch.Tensor],
+        weights: torch.Tensor | None = None,
+        huber_delta: float = 0.0,
     ) -> tuple[torch.Tensor, dict[str, torch.Tensor | None]]:
         """The behaviour-cloning loss of a batch (``DemoDataset`` keys): the MSE of the
-        normalised action against the label's (per dimension ``weights``, None = plain), plus
-        ``offset_loss_weight`` times the auxiliary head's MSE; and the outputs
-        (``action_normalized`` (N, 7), ``offset_normalized`` (N, 3) or None without the head)."""
+        normalised action against the label's (per dimension ``weights``, None = plain; Huber
+        beyond ``huber_delta`` > 0, ``action_mse``), plus ``offset_loss_weight`` times the
+        auxiliary head's MSE; and the outputs (``action_normalized`` (N, 7),
+        ``offset_normalized`` (N, 3) or None without the head)."""
         f = self.policy_features(*(batch[k] for k in BATCH_INPUTS))
         pred = self.action_normalized(f)
-        loss = action_mse(
-            pred, self.normalize_action(batch["action"], batch["orientation"]), weights
-        )
+        target = self.normalize_action(batch["action"], batch["orientation"])
+        loss = action_mse(pred, target, weights, huber_delta)
         offset = None
         if self.offset_head is not None:
             offset = self.offset_normalized(f)
