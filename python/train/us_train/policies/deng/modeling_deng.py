@@ -389,10 +389,16 @@ class DengPolicy(nn.Module):
         """Whether the action head needs the previous frame and the motion since."""
         return self.config.history_lag > 0
 
-    def _normalize_image(self, image: torch.Tensor) -> torch.Tensor:
-        # One multiply-add per pixel: (x / 255 - mean) / std folded into scale and offset.
+    def _image_branch_on(self, branch: nn.Sequential, image: torch.Tensor) -> torch.Tensor:
+        """``branch`` on raw 0..255 frames: (x / 255 - mean) / std is one multiply-add, and
+        an average pool commutes with it, so the branch's leading pool runs first on the raw
+        values and the multiply-add touches a pool's fraction of the pixels (1/16 at the
+        compact model's 4x: this was the policy step's largest single cost on CPU)."""
+        x = image.to(torch.float32)
+        if isinstance(branch[0], nn.AvgPool2d):
+            x, branch = branch[0](x), branch[1:]
         scale = 1.0 / (255.0 * self.image_std)
-        return image.to(torch.float32) * scale - self.image_mean / self.image_std
+        return branch(x * scale - self.image_mean / self.image_std)
 
     def history_features(
         self,
@@ -411,7 +417,7 @@ class DengPolicy(nn.Module):
             image = image.unsqueeze(1)
         if prev_image.dim() == 3:
             prev_image = prev_image.unsqueeze(1)
-        pair = self._normalize_image(torch.cat([image, prev_image], dim=1))
+        pair = torch.cat([image, prev_image], dim=1)
         if self.config.history_motion == "direction":
             m = torch.tanh(motion[:, :3].to(torch.float32) / DIRECTION_SCALE_M)
         else:
@@ -435,7 +441,8 @@ class DengPolicy(nn.Module):
                 )
             bv = best_view.to(torch.float32)
             m = torch.cat([m, bv[:, :2] / VIEW_LOGIT_SCALE, bv[:, 2:] / START_SCALE_M], dim=1)
-        return torch.cat([self.history_image_branch(pair), self.history_motion_branch(m)], dim=1)
+        seen = self._image_branch_on(self.history_image_branch, pair)
+        return torch.cat([seen, self.history_motion_branch(m)], dim=1)
 
     def policy_normalized(
         self,
@@ -512,12 +519,16 @@ class DengPolicy(nn.Module):
         """The concatenated 384-d feature of raw inputs; image (N,1,H,W) or (N,H,W), 0..255."""
         if image.dim() == 3:
             image = image.unsqueeze(1)
-        x = self._normalize_image(image)
         o = orientation.to(torch.float32) * self.hemisphere_sign(orientation)
         o = (o - self.orientation_mean) / self.orientation_std
         w = (wrench.to(torch.float32) - self.wrench_mean) / self.wrench_std
         return torch.cat(
-            [self.image_branch(x), self.orientation_branch(o), self.wrench_branch(w)], dim=1
+            [
+                self._image_branch_on(self.image_branch, image),
+                self.orientation_branch(o),
+                self.wrench_branch(w),
+            ],
+            dim=1,
         )
 
     def action_normalized(self, features: torch.Tensor) -> torch.Tensor:
