@@ -324,7 +324,13 @@ def run(cfg: EvalConfig) -> dict[str, Any]:
     quality = common.load_model(cfg.quality_checkpoint, device)
     scans = cfg.scan_list()
     batch = min(cfg.num_envs, len(scans))
-    sim = us_py.VecEnv(batch, config_toml=sim_config_toml(cfg))
+    sims: dict[int, Any] = {}  # one VecEnv per batch size: the last batch is not padded
+
+    def sim_of(n: int):
+        if n not in sims:
+            sims[n] = us_py.VecEnv(n, config_toml=sim_config_toml(cfg))
+        return sims[n]
+
     results: dict[str, Any] = {"config": common.to_jsonable(cfg), "policies": {}, "pairs": {}}
     for name, ckpt in cfg.policies.items():
         policy = None if name in TEACHERS else load_policy(ckpt, device)
@@ -332,7 +338,6 @@ def run(cfg: EvalConfig) -> dict[str, Any]:
         bar = tqdm(total=len(scans), desc=f"eval {name}", unit="scan")
         for i in range(0, len(scans), batch):
             chunk = scans[i : i + batch]
-            padded = chunk + [chunk[-1]] * (batch - len(chunk))  # the VecEnv's size is fixed
             writers = {
                 j: Mp4Writer(out / "videos" / f"{name}_phantom{chunk[j][0]}_{i + j}.mp4", fps=2.0)
                 for j in range(len(chunk))
@@ -340,8 +345,8 @@ def run(cfg: EvalConfig) -> dict[str, Any]:
             }
             try:
                 eps += rollout_batch(
-                    sim, policy, quality, padded, cfg.max_steps, writers, teacher=name
-                )[: len(chunk)]
+                    sim_of(len(chunk)), policy, quality, chunk, cfg.max_steps, writers, name
+                )
             finally:
                 for w in writers.values():
                     w.close()
