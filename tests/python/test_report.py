@@ -436,6 +436,14 @@ def test_report_dagger_section_shows_each_round_and_the_policy_kept(tmp_path):
     assert "| 0 (start) | — | — | — | — | 25.0 % [5-70] | 20.0 |  |" in md
     assert "phantoms 900-903" in md and "(round 1)" in md
     assert (tmp_path / "report" / "dagger_rounds.png").stat().st_size > 5000
+    # The mean of the rounds' weights as one more candidate, here the one kept.
+    mean = {"averaged_rounds": [1, 2], "validation_success_rate": 1.0, "validation_successes": 4,
+            "validation_median_final_distance_m": 0.001}  # fmt: skip
+    _write(run / "dagger" / "results.json", {**res, "selected_round": "mean", "mean": mean})
+    md = report.generate(run, tmp_path / "r_mean").read_text()
+    assert "| mean of rounds 1-2 (weights) | — | — | — | — | 100.0 % [51-100] | 1.0 | yes |" in md
+    assert "| 1 | 0.500 | 120 | 50.0 % | 0.80 | 75.0 % [30-95] | 2.0 |  |" in md
+    assert "(the mean of the rounds)" in md and "one more candidate" in md
     # A run without the policy with memory has no such section.
     (run / "dagger" / "results.json").unlink()
     assert "DAgger rounds" not in report.generate(run, tmp_path / "r2").read_text()

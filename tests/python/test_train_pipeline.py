@@ -266,6 +266,42 @@ def test_dagger_returns_the_policy_of_the_sequence_best_on_validation(
     assert common.read_meta(tmp_path / "val" / "final")["round"] == sel
 
 
+def test_dagger_mean_of_rounds_averages_every_weight_and_running_statistic(
+    trained, sim_config, tmp_path
+):
+    from us_train.train import dagger
+
+    root, _, _ = trained
+    cfg = dagger.DaggerConfig(
+        policy_checkpoint=str(root / "bc" / "best"), out=str(tmp_path / "avg"),
+        sim_config=sim_config, rounds=2, scans_per_round=2, num_envs=2, max_steps=4, beta=0.0,
+        epochs_per_round=1, batch_size=4, phantom_seed_max=997, validation_scans=3,
+        average_rounds=True,
+    )  # fmt: skip
+    res = dagger.run(cfg)
+    rounds = [common.load_model(tmp_path / "avg" / "rounds" / f"{r:02d}").state_dict()
+              for r in (1, 2)]  # fmt: skip
+    mean = common.load_model(tmp_path / "avg" / "mean").state_dict()
+    moved = 0
+    for k, v in mean.items():
+        if v.is_floating_point():
+            torch.testing.assert_close(v, (rounds[0][k] + rounds[1][k]) / 2)
+            moved += int(not torch.equal(rounds[0][k], rounds[1][k]))
+        else:
+            assert torch.equal(v, rounds[0][k])
+    assert moved > 0, "the two rounds' weights are equal: not a test of the mean"
+    # Validated like the rounds, and a candidate of the selection.
+    assert res["mean"]["averaged_rounds"] == [1, 2]
+    assert 0 <= res["mean"]["validation_successes"] <= 3
+    assert [v["round"] for v in res["validation"]["per_round"]] == [0, 1, 2]
+    cands = [*res["validation"]["per_round"], {"round": "mean", **res["mean"]}]
+    assert res["selected_round"] == dagger.select_round(cands)
+    sel = res["selected_round"]
+    kept = tmp_path / "avg" / ("mean" if sel == "mean" else f"rounds/{sel:02d}")
+    final = common.load_model(tmp_path / "avg" / "final").state_dict()
+    assert all(torch.equal(final[k], common.load_model(kept).state_dict()[k]) for k in final)
+
+
 def test_dagger_selection_prefers_success_then_distance_then_the_later_round():
     from us_train.train.dagger import DaggerConfig, select_round
 
@@ -275,6 +311,9 @@ def test_dagger_selection_prefers_success_then_distance_then_the_later_round():
     assert select_round([e(0, 0.2, 0.01), e(1, 0.8, 0.02), e(2, 0.6, 0.001)]) == 1
     assert select_round([e(0, 0.2, 0.01), e(1, 0.8, 0.02), e(2, 0.8, 0.003)]) == 2
     assert select_round([e(1, 0.5, 0.002), e(2, 0.5, 0.002)]) == 2
+    # The rounds' mean is one more candidate: kept on a tie, not over a better round.
+    assert select_round([e(1, 0.8, 0.002), e("mean", 0.8, 0.002), e(2, 0.8, 0.002)]) == "mean"
+    assert select_round([e(1, 0.9, 0.002), e("mean", 0.8, 0.001)]) == 1
     with pytest.raises(ValueError, match="held-out seeds"):
         DaggerConfig(validation_scans=1)  # phantom 1000 is held out for evaluation
     with pytest.raises(ValueError, match="action_loss_weights"):

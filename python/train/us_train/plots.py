@@ -172,13 +172,22 @@ def plot_learning_curve(
 
 
 def plot_dagger_rounds(
-    path: str | os.PathLike, points: list[tuple[int, int, int]], selected: int
+    path: str | os.PathLike,
+    points: list[tuple[int, int, int]],
+    selected: int | str,
+    mean: tuple[int, int] | None = None,
 ) -> None:
     """Validation success with 95 % Wilson intervals of each DAgger policy, (round, successes,
-    scans) with round 0 the start; the kept policy (``selected``) is circled."""
+    scans) with round 0 the start, and of the rounds' mean (successes, scans) as a line; the
+    kept policy (``selected``: a round or ``"mean"``) is circled."""
     fig, ax = plt.subplots(figsize=(6, 4))
     xs = [r for r, _, _ in points]
     ys = _rates_with_intervals(ax, points, "C0", "validation")
+    if mean is not None:
+        rate = mean[0] / mean[1]
+        style = {"lw": 2.5} if selected == "mean" else {"lw": 1.2}
+        label = "mean of the rounds' weights" + (" (kept)" if selected == "mean" else "")
+        ax.axhline(rate, color="C2", ls="--", label=label, **style)
     if selected in xs:
         i = xs.index(selected)
         ax.plot([selected], [ys[i]], "o", ms=14, mfc="none", mec="C3", label="kept")

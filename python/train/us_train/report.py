@@ -429,9 +429,11 @@ def dagger_section(run: Path, out: Path) -> list[Block]:
     n_val = (res.get("validation") or {}).get("scans")
     selected = res.get("selected_round")
 
-    def validation(r: int) -> list[str]:
-        v = val.get(r)
-        if v is None or not n_val:
+    mean = res.get("mean")
+
+    def validation(r: int | str) -> list[str]:
+        v = mean if r == "mean" else val.get(r)
+        if v is None or "validation_successes" not in v or not n_val:
             return ["—", "—"]
         lo, hi = wilson_interval(int(v["validation_successes"]), int(n_val))
         rate = f"{pct(v['validation_success_rate'])} [{100 * lo:.0f}-{100 * hi:.0f}]"
@@ -455,6 +457,12 @@ def dagger_section(run: Path, out: Path) -> list[Block]:
                 "yes" if selected == r else "",
             ]
         )
+    if mean:
+        span = mean["averaged_rounds"]
+        rows.append(
+            [f"mean of rounds {span[0]}-{span[-1]} (weights)", "—", "—", "—", "—",
+             *validation("mean"), "yes" if selected == "mean" else ""]
+        )  # fmt: skip
     header = ["round", "β (teacher executes)", "labelled states", "explored success",
               "policy/teacher direction cosine", "validation success [95 % CI]",
               "validation median final distance (mm)", "kept"]  # fmt: skip
@@ -464,15 +472,23 @@ def dagger_section(run: Path, out: Path) -> list[Block]:
 
         name = "dagger_rounds.png"
         pts = [(r, int(v["validation_successes"]), int(n_val)) for r, v in sorted(val.items())]
-        plots.plot_dagger_rounds(out / name, pts, int(selected))
+        mean_pt = (
+            (int(mean["validation_successes"]), int(n_val))
+            if mean and "validation_successes" in mean
+            else None
+        )
+        plots.plot_dagger_rounds(out / name, pts, selected, mean_pt)
         seeds = res["validation"].get("phantom_seeds", ["?", "?"])
+        kept = "the mean of the rounds" if selected == "mean" else f"round {selected}"
         blocks.append(Image(name, "validation success per DAgger round"))
         blocks.append(
             Para(
                 f"Each policy of the sequence scanned the same {n_val} validation scans "
                 f"(phantoms {seeds[0]}-{seeds[1]}: never drawn for training, not the held-out "
-                f"ones below) alone; the one kept (round {selected}) is the best there "
-                "(Ross et al. 2011 bound the best policy of the sequence, not the last). "
+                f"ones below) alone; the one kept ({kept}) is the best there "
+                "(Ross et al. 2011 bound the best policy of the sequence, not the last"
+                + ("; the mean of the rounds' weights is one more candidate" if mean else "")
+                + "). "
                 "Explored success is the round's own scans, where the teacher executed "
                 "with probability β."
             )

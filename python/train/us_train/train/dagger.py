@@ -26,7 +26,8 @@ policy on validation". With ``validation_scans`` > 0 every policy of the sequenc
 each round's) scans the same validation phantoms, seeds ``phantom_seed_max`` onwards (never
 drawn for training, below the held-out evaluation's), with no teacher executing, and
 ``final`` is the one with the highest success there (ties: the smaller median final
-distance, then the later round); ``last`` is always the last round's.
+distance, then the later round); ``last`` is always the last round's. With
+``average_rounds`` the mean of the rounds' weights (``mean``) is one more candidate.
 """
 
 from __future__ import annotations
@@ -96,6 +97,11 @@ class DaggerConfig:
     #: Seed of the validation scans' start poses: fixed apart from ``seed``, so that runs of
     #: different DAgger seeds are judged on the same scans.
     validation_seed: int = 0
+    #: The mean of every round's weights (rounds 1..``rounds``; each round fine-tunes the
+    #: last, so they share one basin: stochastic weight averaging, Izmailov et al. 2018,
+    #: across rounds) is one more candidate of the selection, validated like the rounds and
+    #: kept on a tie; without validation it is ``final``.
+    average_rounds: bool = False
 
     def __post_init__(self) -> None:
         if isinstance(self.demos, str):
@@ -228,18 +234,39 @@ def validate(
     }
 
 
-def select_round(log: list[dict[str, Any]]) -> int:
-    """The round (0 = the start) of the best validation success; ties: the smaller median
-    final distance, then the later round."""
+#: ``selected_round`` of a DAgger run that kept the mean of its rounds (``average_rounds``).
+MEAN = "mean"
+
+
+def select_round(log: list[dict[str, Any]]) -> int | str:
+    """The round (0 = the start; ``MEAN``: the rounds' mean) of the best validation success;
+    ties: the smaller median final distance, then the mean, then the later round."""
     best = max(
         log,
         key=lambda e: (
             e["validation_success_rate"],
             -e["validation_median_final_distance_m"],
-            e["round"],
+            e["round"] == MEAN,
+            e["round"] if e["round"] != MEAN else -1,
         ),
     )
-    return int(best["round"])
+    return best["round"] if best["round"] == MEAN else int(best["round"])
+
+
+def mean_policy(checkpoints: list[Path], device: torch.device | str = "cpu"):
+    """The first checkpoint's policy with every floating tensor of its state (weights and
+    BatchNorm running statistics) the mean over ``checkpoints`` (integer counters: the
+    first's)."""
+    if not checkpoints:
+        raise ValueError("mean_policy: expected at least one checkpoint")
+    models = [common.load_model(c, device) for c in checkpoints]
+    states = [m.state_dict() for m in models]
+    mean = {
+        k: torch.stack([st[k] for st in states]).mean(0) if v.is_floating_point() else v
+        for k, v in states[0].items()
+    }
+    models[0].load_state_dict(mean)
+    return models[0]
 
 
 def run(cfg: DaggerConfig) -> dict[str, Any]:
@@ -324,11 +351,29 @@ def run(cfg: DaggerConfig) -> dict[str, Any]:
         # Every round's policy, so success over rounds can be evaluated afterwards.
         common.save_model(out / "rounds" / f"{r + 1:02d}", policy, {**run_meta, "round": r + 1})
         common.write_json(out / "rounds.json", log)
-    selected = select_round(validation) if validation else cfg.rounds
-    if selected != cfg.rounds:
+    results: dict[str, Any] = {"rounds": log}
+    candidates = list(validation)
+    if cfg.average_rounds:
+        averaged = list(range(1, cfg.rounds + 1))
+        mean = mean_policy([out / "rounds" / f"{r:02d}" for r in averaged], device)
+        common.save_model(out / MEAN, mean, {**run_meta, "round": MEAN, "averaged": averaged})
+        results["mean"] = {"averaged_rounds": averaged}
+        if val_scans:
+            v = validate(mean, val_scans, cfg, val_sims)
+            results["mean"].update(v)
+            candidates.append({"round": MEAN, **v})
+            tqdm.write(
+                f"dagger mean of rounds: validation success {v['validation_success_rate']:.0%}"
+            )
+    selected = (
+        select_round(candidates) if candidates else MEAN if cfg.average_rounds else cfg.rounds
+    )
+    if selected == MEAN:
+        policy = common.load_model(out / MEAN, device)
+    elif selected != cfg.rounds:
         policy = common.load_model(out / "rounds" / f"{selected:02d}", device)
     common.save_model(out / "final", policy, {**run_meta, "round": selected})
-    results: dict[str, Any] = {"rounds": log, "selected_round": selected}
+    results["selected_round"] = selected
     if validation:
         results["validation"] = {
             "scans": len(val_scans),
