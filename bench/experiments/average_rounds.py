@@ -7,6 +7,7 @@ Izmailov et al. 2018, across rounds instead of epochs) may vary less than any on
 averaged alike) saved as a checkpoint ``OUT/avg_<set>``, then scanned on the DAgger run's own
 validation scans (its config's ``validation_list``), next to the single rounds' validation
 success the run recorded. Held-out scans are left to ``us-train eval``.
+``DaggerConfig.average_rounds`` does the same for all of a run's rounds, inside the run.
 """
 
 from __future__ import annotations
@@ -15,10 +16,8 @@ import json
 import sys
 from pathlib import Path
 
-import torch
-
 from us_train import common
-from us_train.train.dagger import DaggerConfig, validate
+from us_train.train.dagger import DaggerConfig, mean_policy, validate
 
 
 def parse_set(spec: str) -> list[int]:
@@ -27,19 +26,6 @@ def parse_set(spec: str) -> list[int]:
         lo, hi = (int(v) for v in spec.split("-"))
         return list(range(lo, hi + 1))
     return [int(v) for v in spec.split(",")]
-
-
-def average(paths: list[Path]) -> torch.nn.Module:
-    """The first checkpoint with every floating tensor of its state replaced by the mean over
-    ``paths`` (integer counters: the first's)."""
-    models = [common.load_model(p) for p in paths]
-    states = [m.state_dict() for m in models]
-    mean = {
-        k: (torch.stack([s[k] for s in states]).mean(0) if v.is_floating_point() else v)
-        for k, v in states[0].items()
-    }
-    models[0].load_state_dict(mean)
-    return models[0]
 
 
 def main(argv: list[str]) -> None:
@@ -54,7 +40,7 @@ def main(argv: list[str]) -> None:
     scans, sims = cfg.validation_list(), {}
     for spec in sets:
         rounds = parse_set(spec)
-        model = average([run / "rounds" / f"{r:02d}" for r in rounds])
+        model = mean_policy([run / "rounds" / f"{r:02d}" for r in rounds])
         d = common.save_model(out / f"avg_{spec}", model, {**meta, "averaged_rounds": rounds})
         v = validate(model, scans, cfg, sims)
         print(
