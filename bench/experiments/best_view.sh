@@ -20,21 +20,12 @@ mkdir -p "$E"
 [ -f "$E/memory_bc/results.json" ] || $TR bc --config "$D/configs/memory_bc.json" \
   --set model.history_best_view=true --set "model.history_since_start=\"$SINCE_START\"" \
   --set "view_scorer_checkpoint='$D/quality/best'" --set "out='$E/memory_bc'" > "$E/memory_bc.log" 2>&1
-POLICIES=""
-for SEED in $SEEDS; do
-  [ -f "$E/dagger_s$SEED/results.json" ] || $TR dagger --config "$D/configs/dagger.json" \
-    --set "policy_checkpoint='$E/memory_bc/best'" --set "out='$E/dagger_s$SEED'" --set seed=$SEED \
-    > "$E/dagger_s$SEED.log" 2>&1
-  POLICIES="$POLICIES${POLICIES:+, }\"$NAME s$SEED\" = \"$E/dagger_s$SEED/final\""
-done
-[ -f "$E/eval/eval.json" ] || $TR eval --config "$D/configs/eval_breathing_off.json" \
-  --set "policies={$POLICIES}" --set "out='$E/eval'" --set video_scans=0 > "$E/eval.log" 2>&1
 B=$D/eval_breathing_off/eval.json
-for SEED in $SEEDS; do
-  echo "seed $SEED: kept round $(.venv/bin/python -c "import json; print(json.load(open('$E/dagger_s$SEED/results.json'))['selected_round'])")"
-  .venv/bin/python $P "$B" pre-trained "$E/eval/eval.json" "$NAME s$SEED"
-  if [ "$SEED" = 0 ]; then .venv/bin/python $P "$B" memory+dagger "$E/eval/eval.json" "$NAME s0"; fi
-  if [ -f "runs/exp12/dagger_s$SEED/eval/eval.json" ]; then
-    .venv/bin/python $P "runs/exp12/dagger_s$SEED/eval/eval.json" kept "$E/eval/eval.json" "$NAME s$SEED"
+extra_pairs() {
+  if [ "$1" = 0 ]; then .venv/bin/python $P "$B" memory+dagger "$E/eval/eval.json" "$NAME s0"; fi
+  if [ -f "runs/exp12/dagger_s$1/eval/eval.json" ]; then
+    .venv/bin/python $P "runs/exp12/dagger_s$1/eval/eval.json" kept "$E/eval/eval.json" "$NAME s$1"
   fi
-done
+}
+. bench/experiments/dagger_variant.sh
+dagger_variant "$E" "$NAME" --set "policy_checkpoint='$E/memory_bc/best'"

@@ -9,24 +9,14 @@
 # against runs given as BASELINE_S<seed>=EVAL.json:NAME. Results: see the README.
 set -euo pipefail
 D=${DEMO_RUN:-runs/demo/default}; DELTA=${DELTA:-1.0}; E=${OUT:-runs/exp14/dagger_huber_$DELTA}
-TR=.venv/bin/us-train; P=bench/experiments/pair_evals.py; SEEDS=${SEEDS:-0}
-mkdir -p "$E"
-POLICIES=""
-for SEED in $SEEDS; do
-  [ -f "$E/dagger_s$SEED/results.json" ] || $TR dagger --config "$D/configs/dagger.json" \
-    --set "action_loss_huber_delta=$DELTA" \
-    --set "out='$E/dagger_s$SEED'" --set seed=$SEED > "$E/dagger_s$SEED.log" 2>&1
-  POLICIES="$POLICIES${POLICIES:+, }\"huber s$SEED\" = \"$E/dagger_s$SEED/final\""
-done
-[ -f "$E/eval/eval.json" ] || $TR eval --config "$D/configs/eval_breathing_off.json" \
-  --set "policies={$POLICIES}" --set "out='$E/eval'" --set video_scans=0 > "$E/eval.log" 2>&1
+P=bench/experiments/pair_evals.py; SEEDS=${SEEDS:-0}
 B=$D/eval_breathing_off/eval.json
-for SEED in $SEEDS; do
-  echo "seed $SEED: kept round $(.venv/bin/python -c "import json; print(json.load(open('$E/dagger_s$SEED/results.json'))['selected_round'])")"
-  .venv/bin/python $P "$B" pre-trained "$E/eval/eval.json" "huber s$SEED"
-  if [ "$SEED" = 0 ]; then .venv/bin/python $P "$B" memory+dagger "$E/eval/eval.json" "huber s0"; fi
-  base=BASELINE_S$SEED
+extra_pairs() {
+  if [ "$1" = 0 ]; then .venv/bin/python $P "$B" memory+dagger "$E/eval/eval.json" "huber s0"; fi
+  local base=BASELINE_S$1
   if [ -n "${!base:-}" ]; then
-    .venv/bin/python $P "${!base%%:*}" "${!base#*:}" "$E/eval/eval.json" "huber s$SEED"
+    .venv/bin/python $P "${!base%%:*}" "${!base#*:}" "$E/eval/eval.json" "huber s$1"
   fi
-done
+}
+. bench/experiments/dagger_variant.sh
+dagger_variant "$E" huber --set "action_loss_huber_delta=$DELTA"

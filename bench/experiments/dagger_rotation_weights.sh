@@ -9,24 +9,14 @@
 # (its own eval config), paired against the demo's recipe of the same seed (seed 0: the demo's run; seed 1:
 # runs/exp12/dagger_s1). Results: see the README.
 set -euo pipefail
-D=${DEMO_RUN:-runs/demo/default}; E=${OUT:-runs/exp13/dagger_rotation_weights}; TR=.venv/bin/us-train
+D=${DEMO_RUN:-runs/demo/default}; E=${OUT:-runs/exp13/dagger_rotation_weights}
 P=bench/experiments/pair_evals.py; SEEDS=${SEEDS:-0 1}
-mkdir -p "$E"
-POLICIES=""
-for SEED in $SEEDS; do
-  [ -f "$E/dagger_s$SEED/results.json" ] || $TR dagger --config "$D/configs/dagger.json" \
-    --set "action_loss_weights=[1.0, 1.0, 1.0, 0.2, 0.2, 0.2, 0.2]" \
-    --set "out='$E/dagger_s$SEED'" --set seed=$SEED > "$E/dagger_s$SEED.log" 2>&1
-  POLICIES="$POLICIES${POLICIES:+, }\"dO 0.2 s$SEED\" = \"$E/dagger_s$SEED/final\""
-done
-[ -f "$E/eval/eval.json" ] || $TR eval --config "$D/configs/eval_breathing_off.json" \
-  --set "policies={$POLICIES}" --set "out='$E/eval'" --set video_scans=0 > "$E/eval.log" 2>&1
 B=$D/eval_breathing_off/eval.json
-for SEED in $SEEDS; do
-  echo "seed $SEED: kept round $(.venv/bin/python -c "import json; print(json.load(open('$E/dagger_s$SEED/results.json'))['selected_round'])")"
-  .venv/bin/python $P "$B" pre-trained "$E/eval/eval.json" "dO 0.2 s$SEED"
-  if [ "$SEED" = 0 ]; then .venv/bin/python $P "$B" memory+dagger "$E/eval/eval.json" "dO 0.2 s0"; fi
-  if [ -f "runs/exp12/dagger_s$SEED/eval/eval.json" ]; then
-    .venv/bin/python $P "runs/exp12/dagger_s$SEED/eval/eval.json" kept "$E/eval/eval.json" "dO 0.2 s$SEED"
+extra_pairs() {
+  if [ "$1" = 0 ]; then .venv/bin/python $P "$B" memory+dagger "$E/eval/eval.json" "dO 0.2 s0"; fi
+  if [ -f "runs/exp12/dagger_s$1/eval/eval.json" ]; then
+    .venv/bin/python $P "runs/exp12/dagger_s$1/eval/eval.json" kept "$E/eval/eval.json" "dO 0.2 s$1"
   fi
-done
+}
+. bench/experiments/dagger_variant.sh
+dagger_variant "$E" "dO 0.2" --set "action_loss_weights=[1.0, 1.0, 1.0, 0.2, 0.2, 0.2, 0.2]"

@@ -16,18 +16,11 @@ mkdir -p "$E/memory_bc"
 cp "$D/memory_bc/best/model.safetensors" "$E/memory_bc/"
 $PY -c 'import json, sys; m = json.load(open(sys.argv[1])); m["model"]["rotation_execution_scale"] = 1.0; json.dump(m, open(sys.argv[2], "w"), indent=2)' \
   "$D/memory_bc/best/config.json" "$E/memory_bc/config.json"
-POLICIES=""
-for SEED in $SEEDS; do
-  [ -f "$E/dagger_s$SEED/results.json" ] || $TR dagger --config "$D/configs/dagger.json" \
-    --set "action_loss_weights=[1.0, 1.0, 1.0, 0.2, 0.2, 0.2, 0.2]" \
-    --set "policy_checkpoint='$E/memory_bc'" --set "out='$E/dagger_s$SEED'" --set seed=$SEED \
-    > "$E/dagger_s$SEED.log" 2>&1
-  POLICIES="$POLICIES${POLICIES:+, }\"rotation x1 s$SEED\" = \"$E/dagger_s$SEED/final\""
-done
-[ -f "$E/eval/eval.json" ] || $TR eval --config "$D/configs/eval_breathing_off.json" \
-  --set "policies={$POLICIES}" --set "out='$E/eval'" --set video_scans=0 > "$E/eval.log" 2>&1
-for SEED in $SEEDS; do
-  echo "seed $SEED: kept round $($PY -c "import json; print(json.load(open('$E/dagger_s$SEED/results.json'))['selected_round'])")"
-  $PY $P "$D/eval_breathing_off/eval.json" pre-trained "$E/eval/eval.json" "rotation x1 s$SEED"
-  [ -f "$W/eval/eval.json" ] && $PY $P "$W/eval/eval.json" "dO 0.2 s$SEED" "$E/eval/eval.json" "rotation x1 s$SEED"
-done
+extra_pairs() {
+  if [ -f "$W/eval/eval.json" ]; then
+    $PY $P "$W/eval/eval.json" "dO 0.2 s$1" "$E/eval/eval.json" "rotation x1 s$1"
+  fi
+}
+. bench/experiments/dagger_variant.sh
+dagger_variant "$E" "rotation x1" --set "action_loss_weights=[1.0, 1.0, 1.0, 0.2, 0.2, 0.2, 0.2]" \
+  --set "policy_checkpoint='$E/memory_bc'"
