@@ -27,6 +27,17 @@ from us_train.envs.kidney_scan import (
 )
 
 
+def sized_vec_env(cache: dict[int, Any], n: int, **config: Any) -> Any:
+    """A ``us_py.VecEnv`` of ``n`` envs from ``cache`` (one per size, built on first use with
+    ``config``: its ``config_toml`` / ``config_path``), so that the last, shorter batch of a
+    list of scans runs on envs of its own size instead of padding."""
+    if n not in cache:
+        import us_py
+
+        cache[n] = us_py.VecEnv(n, **config)
+    return cache[n]
+
+
 class KidneyScanVecEnv(gym.vector.VectorEnv):
     """Batched ``us/KidneyScan-v0`` over ``us_py.VecEnv`` with synchronous episodes."""
 

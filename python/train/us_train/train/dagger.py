@@ -50,6 +50,7 @@ from us_train.data import (
     save_episode_npz,
 )
 from us_train.data.oracle import planes_for
+from us_train.envs.vector import sized_vec_env
 from us_train.rollout import PolicyRunner, executed
 from us_train.train.bc import loss_weights, train_epochs
 from us_train.train.distributed import DistInfo
@@ -215,15 +216,12 @@ def validate(
 ) -> dict[str, Any]:
     """Success and median final distance of ``policy`` driving alone on ``scans``; ``sims``
     caches a VecEnv per batch size."""
-    import us_py
-
     stats = []
     rng = np.random.default_rng(0)  # unused: beta = 0, no teacher executes
     for b in range(0, len(scans), cfg.num_envs):
         batch = scans[b : b + cfg.num_envs]
-        if len(batch) not in sims:
-            sims[len(batch)] = us_py.VecEnv(len(batch), config_path=cfg.sim_config or None)
-        _, st = rollout_batch(sims[len(batch)], policy, cfg.teacher, batch, cfg.max_steps, 0.0, rng)
+        sim = sized_vec_env(sims, len(batch), config_path=cfg.sim_config or None)
+        _, st = rollout_batch(sim, policy, cfg.teacher, batch, cfg.max_steps, 0.0, rng)
         stats += st
     return {
         "validation_success_rate": float(np.mean([s["final_acceptable"] for s in stats])),

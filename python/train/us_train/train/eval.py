@@ -41,6 +41,7 @@ from tqdm import tqdm
 
 import us_py
 from us_train import common, stats
+from us_train.envs.vector import sized_vec_env
 from us_train.rollout import load_policy, make_runner, quality_of
 
 SONOGRAPHER = "sonographer"
@@ -325,12 +326,7 @@ def run(cfg: EvalConfig) -> dict[str, Any]:
     scans = cfg.scan_list()
     batch = min(cfg.num_envs, len(scans))
     sims: dict[int, Any] = {}  # one VecEnv per batch size: the last batch is not padded
-
-    def sim_of(n: int):
-        if n not in sims:
-            sims[n] = us_py.VecEnv(n, config_toml=sim_config_toml(cfg))
-        return sims[n]
-
+    sim_toml = sim_config_toml(cfg)
     results: dict[str, Any] = {"config": common.to_jsonable(cfg), "policies": {}, "pairs": {}}
     for name, ckpt in cfg.policies.items():
         policy = None if name in TEACHERS else load_policy(ckpt, device)
@@ -345,7 +341,13 @@ def run(cfg: EvalConfig) -> dict[str, Any]:
             }
             try:
                 eps += rollout_batch(
-                    sim_of(len(chunk)), policy, quality, chunk, cfg.max_steps, writers, name
+                    sized_vec_env(sims, len(chunk), config_toml=sim_toml),
+                    policy,
+                    quality,
+                    chunk,
+                    cfg.max_steps,
+                    writers,
+                    name,
                 )
             finally:
                 for w in writers.values():
