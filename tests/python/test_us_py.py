@@ -303,26 +303,33 @@ def test_vec_env_matches_single_envs():
 
 
 def test_vec_env_releases_the_gil_while_stepping():
-    vec = us_py.VecEnv(2)  # default 2 Hz: each step is 250 servo ticks and one render
+    vec = us_py.VecEnv(2)
+    # 0.2 Hz: each step is 2,500 servo ticks per env, long enough (tens of ms even on a
+    # fast machine) for a 1 ms counter to tick many times if, and only if, the GIL is free.
+    vec.set_control_rate_hz(0.2)
     vec.reset([0, 1], [0, 1])
-    ticks = 0
+    stamps = []
+    running = threading.Event()
     stop = threading.Event()
 
     def count():
-        nonlocal ticks
+        running.set()
         while not stop.is_set():
-            ticks += 1
+            stamps.append(time.perf_counter())
             time.sleep(0.001)
 
     t = threading.Thread(target=count)
     t.start()
+    running.wait()
     t0 = time.perf_counter()
     vec.step(np.zeros((2, 7)))
-    elapsed = time.perf_counter() - t0
+    t1 = time.perf_counter()
     stop.set()
     t.join()
-    # With the GIL held the counter could not run at all during the step.
-    assert ticks >= max(3, int(0.2 * elapsed / 0.001)), (ticks, elapsed)
+    # With the GIL held the counter could not run at all inside [t0, t1].
+    inside = sum(t0 < s < t1 for s in stamps)
+    assert t1 - t0 > 0.02, f"the step took {t1 - t0:.4f} s, too short to tell"
+    assert inside >= 3, (inside, t1 - t0)
 
 
 def test_env_bad_inputs_raise_clear_errors():
