@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import json
+import signal
+import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -229,20 +232,88 @@ def test_a_half_configured_memory_stage_is_refused(tmp_path):
         demo.load_scale(p)
 
 
+def _stub_pipeline(tmp_path, monkeypatch, jobs, stage_fn):
+    cfg = demo.load_scale(ROOT / "configs" / "demo" / "default.toml")
+    cfg = {**cfg, "out": str(tmp_path / "run"), "report": str(tmp_path / "report"), "jobs": jobs}
+    pipeline = demo.Pipeline(cfg, ROOT)
+    for stage in [*demo.STAGES, "report"]:
+        monkeypatch.setattr(pipeline, stage, lambda stage=stage: stage_fn(stage))
+    return pipeline
+
+
 def test_demo_runs_a_range_of_stages_without_the_report(tmp_path, monkeypatch):
     """``--from A --to B`` runs A..B in order, times them, and writes no report."""
-    cfg = demo.load_scale(ROOT / "configs" / "demo" / "default.toml")
-    cfg = {**cfg, "out": str(tmp_path / "run"), "report": str(tmp_path / "report")}
-    pipeline = demo.Pipeline(cfg, ROOT)
     ran: list[str] = []
-    for stage in [*demo.STAGES, "report"]:
-        monkeypatch.setattr(pipeline, stage, lambda stage=stage: ran.append(stage))
+    pipeline = _stub_pipeline(tmp_path, monkeypatch, 1, ran.append)
     pipeline.run("bc", "dagger")
     assert ran == ["bc", "quality", "post_opt", "memory_bc", "dagger"]
     timings = json.loads((tmp_path / "run" / "timings.json").read_text())
     assert set(timings["stages"]) == set(ran) and "total_s" not in timings
     with pytest.raises(SystemExit, match="--to bc comes before --from dagger"):
         demo.main(["--from", "dagger", "--to", "bc"])
+
+
+def test_demo_runs_the_two_training_chains_side_by_side(tmp_path, monkeypatch):
+    """With 2 jobs, bc and memory_bc run at the same time (each waits for the other at a
+    barrier, which would time out if they ran one after the other); each chain stays in order,
+    and the whole run counts the slower chain, not the sum."""
+    import threading
+
+    meet = threading.Barrier(2, timeout=10)
+    ran: list[str] = []
+
+    def stage(name):
+        if name in ("bc", "memory_bc"):
+            meet.wait()
+        ran.append(name)
+
+    pipeline = _stub_pipeline(tmp_path, monkeypatch, 2, stage)
+    assert pipeline.schedule(demo.STAGES)[2] == [list(lane) for lane in demo.LANES]
+    pipeline.run()
+    assert sorted(set(ran)) == sorted([*demo.STAGES, "report"])
+    for lane in demo.LANES:
+        assert [s for s in ran if s in lane] == list(lane)
+    assert ran.index("dagger") < ran.index("export") and ran.index("post_opt") < ran.index("export")
+    pipeline.timings["stages"] = {s: 1.0 for s in demo.STAGES}
+    pipeline.timings["stages"].update(quality=10.0, dagger=20.0)
+    # record, inspect, then max(bc + quality + post_opt, memory_bc + dagger), then the rest.
+    assert pipeline.whole_run_s() == 2 + 21 + 3
+    # Each Python stage gets its share of the cores, unless its table says otherwise.
+    assert json.loads(Path(pipeline.write_config("bc", {})).read_text()) == {
+        "num_threads": pipeline.threads
+    }
+    assert json.loads(Path(pipeline.write_config("bc", {"num_threads": 3})).read_text()) == {
+        "num_threads": 3
+    }
+
+
+def test_demo_stops_the_other_chain_when_one_fails(tmp_path, monkeypatch):
+    """A failing stage terminates the command running beside it, and the run fails."""
+    codes: dict[str, int] = {}
+    pipeline = _stub_pipeline(tmp_path, monkeypatch, 2, lambda s: None)
+
+    def failing():
+        time.sleep(0.5)  # the other chain's command is running by now
+        pipeline.sh("bc", [sys.executable, "-c", "raise SystemExit(3)"])
+
+    def slow():
+        codes["memory_bc"] = pipeline.sh("memory_bc", ["sleep", "60"], check=False)[0]
+
+    monkeypatch.setattr(pipeline, "bc", failing)
+    monkeypatch.setattr(pipeline, "memory_bc", slow)
+    with pytest.raises(SystemExit, match=r"stage bc failed \(exit 3\)"):
+        pipeline.run("bc", "dagger")
+    assert codes["memory_bc"] == -signal.SIGTERM  # stopped, not waited out
+    assert "dagger" not in pipeline.timings["stages"]  # nothing after it started
+
+
+def test_demo_jobs_key_is_checked(tmp_path):
+    p = tmp_path / "jobs.toml"
+    text = (ROOT / "configs" / "demo" / "default.toml").read_text()
+    assert "\njobs = 2" in text
+    p.write_text(text.replace("\njobs = 2", "\njobs = 0"))
+    with pytest.raises(ValueError, match="jobs = 0; expected an integer >= 1"):
+        demo.load_scale(p)
 
 
 def test_demo_set_overrides_keys_of_the_scale_config_through_its_tables():

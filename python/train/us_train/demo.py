@@ -9,6 +9,13 @@ Rust closed loop (``us-runtime --config`` in lockstep on the first eval scans, c
 the Python evaluation of the same policy on them; reported as not available when it fails)
 -> report.
 
+With ``jobs`` >= 2 (the scale config's top-level key, default 2), the reference's chain
+(bc -> quality -> post-opt) runs beside the memory policy's (memory_bc -> dagger), and the
+evaluations run ``jobs`` at a time; every Python stage then gets ``cpu_count // jobs`` torch
+threads (``num_threads``). On a 2-core CPU one torch thread trains as fast as two (the
+compact model is bound by memory traffic, not arithmetic), so two 1-thread processes
+side by side do about 1.35x the work of one.
+
 Each stage's table of ``configs/demo/<scale>.toml`` is written as the JSON ``--config`` of that
 stage (``OUT/configs/<stage>.json``), with the paths that chain the stages filled in here, so
 the report can give the exact command of every stage. Seeds are fixed in the scale config.
@@ -20,11 +27,13 @@ the report can give the exact command of every stage. Seeds are fixed in the sca
 from __future__ import annotations
 
 import argparse
+import concurrent.futures
 import json
 import os
 import shlex
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -43,6 +52,9 @@ STAGES = [
     "record", "inspect", "bc", "quality", "post_opt", "memory_bc", "dagger", "export", "eval",
     "rust_eval",
 ]  # fmt: skip
+#: Chains of stages that need each other's outputs only from ``export`` on; with ``jobs`` >= 2
+#: they run side by side (unless the memory reads the quality network: ``history_best_view``).
+LANES = (("bc", "quality", "post_opt"), ("memory_bc", "dagger"))
 #: Keys the scale config must have at its top level.
 REQUIRED = ["scale", "out", "report", "sim_config", "sim_config_breathing"]
 #: Tables of the scale config, one per stage that takes a config.
@@ -54,6 +66,7 @@ TABLES = ["record", "bc", "quality", "post_opt", "export", "eval", "rust_eval"]
 OPTIONAL_TABLES = ["eval_far", "eval_breathing", "eval_hand", "memory_bc", "dagger"]
 #: Optional top-level keys (the searching demonstrations' and the breathing evaluations' sims).
 OPTIONAL_KEYS = [
+    "jobs",
     "sim_config_search",
     "sim_config_breath_hold",
     "sim_config_hand_breathing",
@@ -81,6 +94,9 @@ def load_scale(path: str | os.PathLike, sets: list[str] | None = None) -> dict[s
             f"demo config {path}: missing keys/tables {missing}, unknown keys {unknown}; "
             f"expected keys {REQUIRED}, tables {TABLES} and optionally {OPTIONAL_TABLES}"
         )
+    jobs = cfg.get("jobs", 2)
+    if not isinstance(jobs, int) or isinstance(jobs, bool) or jobs < 1:
+        raise ValueError(f"demo config {path}: jobs = {jobs!r}; expected an integer >= 1")
     if int(cfg["record"].get("demos", 0)) < 2:
         raise ValueError(f"demo config {path}: record.demos must be >= 2 (train and val split)")
     return cfg
@@ -121,13 +137,23 @@ class Pipeline:
         self.us_runtime = os.environ.get("US_RUNTIME", str(root / "target/debug/us-runtime"))
         self.us_train = str(self.bin_dir / "us-train")
         self.timings_path = self.out / "timings.json"
+        #: Stages / evaluations run side by side, and each Python stage's torch threads.
+        self.jobs = int(cfg.get("jobs", 2))
+        self.threads = max(1, (os.cpu_count() or 1) // self.jobs)
+        self._lock = threading.Lock()
+        self._children: set[subprocess.Popen] = set()
+        self._aborted = threading.Event()
         self.timings: dict[str, Any] = {"stages": {}, "commands": {}}
         if self.timings_path.exists():
             self.timings = json.loads(self.timings_path.read_text())
 
     # -- helpers -----------------------------------------------------------------------------
-    def write_config(self, stage: str, table: dict[str, Any]) -> str:
-        """Writes a stage's config file and returns its path."""
+    def write_config(self, stage: str, table: dict[str, Any], side_by_side: bool = True) -> str:
+        """Writes a stage's config file and returns its path; a stage that may run
+        ``side_by_side`` gets ``num_threads`` (its share of the cores, unless the table sets
+        it) when ``jobs`` > 1."""
+        if self.jobs > 1 and side_by_side:
+            table = {"num_threads": self.threads, **table}
         path = self.out / "configs" / f"{stage}.json"
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(json.dumps(table, indent=2) + "\n")
@@ -137,23 +163,34 @@ class Pipeline:
         """Prints a stage's command and keeps it for the report's reproduction list."""
         cmd = shlex.join(argv)
         print(f"[demo] {stage}: {cmd}", flush=True)
-        self.timings["commands"].setdefault(stage, [])
-        if cmd not in self.timings["commands"][stage]:
-            self.timings["commands"][stage].append(cmd)
+        with self._lock:
+            self.timings["commands"].setdefault(stage, [])
+            if cmd not in self.timings["commands"][stage]:
+                self.timings["commands"][stage].append(cmd)
         return cmd
 
-    def sh(self, stage: str, argv: list[str], check: bool = True) -> tuple[int, str]:
-        """Runs one command, teeing its output to OUT/logs/<stage>.log; returns (rc, stdout)."""
-        log = self.out / "logs" / f"{stage}.log"
+    def sh(
+        self, stage: str, argv: list[str], check: bool = True, log_name: str | None = None
+    ) -> tuple[int, str]:
+        """Runs one command, teeing its output to OUT/logs/<log_name or stage>.log; returns
+        (rc, stdout)."""
+        if self._aborted.is_set():
+            raise SystemExit(f"[demo] stage {stage} not started: a stage beside it failed")
+        log = self.out / "logs" / f"{log_name or stage}.log"
         log.parent.mkdir(parents=True, exist_ok=True)
         cmd = self.note_command(stage, argv)
         env = dict(os.environ, PYTHONHASHSEED="0")
         with open(log, "a") as lf:
             lf.write(f"$ {cmd}\n")
             lf.flush()  # before the child writes its stderr to the same file
-            p = subprocess.run(argv, stdout=subprocess.PIPE, stderr=lf, text=True, env=env)
-            lf.write(p.stdout)
-        sys.stdout.write(p.stdout[-2000:])
+            p = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=lf, text=True, env=env)
+            with self._lock:
+                self._children.add(p)
+            stdout, _ = p.communicate()
+            with self._lock:
+                self._children.discard(p)
+            lf.write(stdout)
+        sys.stdout.write(stdout[-2000:])
         if check and p.returncode != 0:
             raise SystemExit(
                 f"[demo] stage {stage} failed (exit {p.returncode}): {cmd}\n  see {log}"
@@ -162,16 +199,63 @@ class Pipeline:
 
     def timed(self, stage: str, fn) -> None:
         """Runs one stage and stores its wall time."""
+        if self._aborted.is_set():
+            raise SystemExit(f"[demo] stage {stage} not started: a stage beside it failed")
         t0 = time.perf_counter()
         fn()
-        self.timings["stages"][stage] = round(time.perf_counter() - t0, 2)
+        with self._lock:
+            self.timings["stages"][stage] = round(time.perf_counter() - t0, 2)
         self.save_timings()
 
     def save_timings(self) -> None:
         """Writes OUT/timings.json (stage wall times and exact commands)."""
-        self.timings["scale"] = self.cfg["scale"]
-        self.timings_path.parent.mkdir(parents=True, exist_ok=True)
-        self.timings_path.write_text(json.dumps(self.timings, indent=2) + "\n")
+        with self._lock:
+            self.timings["scale"] = self.cfg["scale"]
+            self.timings["jobs"] = self.jobs
+            self.timings_path.parent.mkdir(parents=True, exist_ok=True)
+            self.timings_path.write_text(json.dumps(self.timings, indent=2) + "\n")
+
+    def side_by_side(self, tasks: list) -> None:
+        """Runs the callables ``tasks`` on ``jobs`` threads; on the first failure, stops every
+        running child command and re-raises it once the others have returned."""
+        if self.jobs <= 1 or len(tasks) <= 1:
+            for task in tasks:
+                task()
+            return
+        with concurrent.futures.ThreadPoolExecutor(min(self.jobs, len(tasks))) as pool:
+            futures = [pool.submit(task) for task in tasks]
+            done, _ = concurrent.futures.wait(
+                futures, return_when=concurrent.futures.FIRST_EXCEPTION
+            )
+            failed = [f for f in done if f.exception() is not None]
+            if failed:
+                self._aborted.set()
+                with self._lock:
+                    for child in self._children:
+                        child.terminate()
+            concurrent.futures.wait(futures)
+        self._aborted.clear()
+        if failed:
+            raise failed[0].exception()
+
+    def schedule(self, todo: list[str]) -> list[list[list[str]]]:
+        """``todo`` as steps run one after the other; each step is a list of lanes run side by
+        side, each lane a list of stages run in order."""
+        best_view = False
+        if self.with_memory:
+            from us_train.train.bc import BCConfig
+
+            best_view = BCConfig(**self.cfg["memory_bc"]).model_config().history_best_view
+        lanes = [[s for s in lane if s in todo] for lane in LANES]
+        lanes = [lane for lane in lanes if lane]
+        steps: list[list[list[str]]] = []
+        for stage in todo:
+            if self.jobs > 1 and not best_view and any(stage in lane for lane in lanes):
+                if lanes not in steps:
+                    steps.append(lanes)
+            else:
+                steps.append([[stage]])
+        return steps
 
     # -- paths -------------------------------------------------------------------------------
     @property
@@ -281,7 +365,9 @@ class Pipeline:
             "quality_checkpoint": str(self.out / "quality" / "best"),
             "out": str(self.out / "models"),
         }
-        self.sh("export", [self.us_train, "export", "--config", self.write_config("export", c)])
+        self.sh(
+            "export", [self.us_train, "export", "--config", self.write_config("export", c, False)]
+        )
 
     def eval(self) -> None:
         """Closed-loop evaluation on the same held-out scans for every policy: breathing off
@@ -303,6 +389,7 @@ class Pipeline:
             ("eval_hand_breathing", "sim_config_hand_breathing", at_10hz, hand),
             ("eval_hand_breath_hold", "sim_config_hand_breath_hold", at_10hz, hand),
         ]  # fmt: skip
+        commands: list[tuple[str, list[str]]] = []
         for name, sim, overrides, pols in runs:
             if sim not in self.cfg:
                 continue  # a scale without that simulator
@@ -316,7 +403,11 @@ class Pipeline:
                 "sim_config": self.cfg[sim],
                 "out": str(self.out / name),
             }
-            self.sh("eval", [self.us_train, "eval", "--config", self.write_config(name, c)])
+            commands.append((name, [self.us_train, "eval", "--config", self.write_config(name, c)]))
+        # Each evaluation in its own log: side by side, their progress bars would interleave.
+        self.side_by_side(
+            [lambda n=n, argv=argv: self.sh("eval", argv, log_name=n) for n, argv in commands]
+        )
 
     def rust_eval(self) -> None:
         """The exported policy in the Rust loop (us-runtime, lockstep) on the first
@@ -369,6 +460,15 @@ class Pipeline:
 
         report.generate(self.out, Path(self.cfg["report"]), timings=self.timings)
 
+    def whole_run_s(self) -> float:
+        """A full run's wall time from the stage times (report excluded): each step of the
+        schedule takes as long as its slowest lane."""
+        t = self.timings["stages"]
+        return sum(
+            max(sum(float(t.get(s, 0.0)) for s in lane) for lane in step)
+            for step in self.schedule(STAGES)
+        )
+
     def run(self, start: str = "record", stop: str | None = None) -> None:
         """Runs the stages from ``start`` on (to ``stop`` included, then no report; else to
         the end, then the report)."""
@@ -380,14 +480,17 @@ class Pipeline:
         todo = [] if start == "report" else STAGES[STAGES.index(start) :]
         if stop is not None:
             todo = todo[: todo.index(stop) + 1] if stop in todo else []
-        for stage in todo:
-            self.timed(stage, getattr(self, stage))
+        for step in self.schedule(todo):
+            self.side_by_side(
+                [
+                    lambda lane=lane: [self.timed(stage, getattr(self, stage)) for stage in lane]
+                    for lane in step
+                ]
+            )
         if stop is not None:  # a partial run: its stages' times, no report
             self.save_timings()
             return
-        self.timings["total_s"] = round(  # every stage of the last full run, report excluded
-            sum(v for k, v in self.timings["stages"].items() if k != "report"), 2
-        )
+        self.timings["total_s"] = round(self.whole_run_s(), 2)
         self.timings["this_invocation_s"] = round(time.perf_counter() - t0, 2)
         self.save_timings()
         self.timed("report", self.report)

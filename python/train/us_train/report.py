@@ -1052,10 +1052,21 @@ def timing_section(run: Path, timings: dict[str, Any] | None) -> list[Block]:
         return blocks + [Para("Not available: timings.json is missing.")]
     stages = timings.get("stages", {})
     rows = [[k, f"{v:.1f}"] for k, v in stages.items()]
-    total = sum(float(v) for v in stages.values())
+    if "total_s" in timings:  # the run's own account, which knows what ran side by side
+        total = float(timings["total_s"]) + float(stages.get("report", 0.0))
+    else:
+        total = sum(float(v) for v in stages.values())
     rows.append(["**whole demo** (record → report)", f"**{total:.1f}**"])
     blocks.append(Table(["stage", "wall time (s)"], rows))
-    blocks.append(Para("Measured on the machine that ran it; `make setup` (build) not included."))
+    note = "Measured on the machine that ran it; `make setup` (build) not included."
+    jobs = int(timings.get("jobs", 1))
+    if jobs > 1:
+        note += (
+            f" {jobs} jobs: bc → quality → post_opt ran beside memory_bc → dagger, and the "
+            f"evaluations {jobs} at a time, so stage times overlap; the whole demo counts each "
+            "step's slowest lane."
+        )
+    blocks.append(Para(note))
     cwd = str(Path.cwd()) + "/"
     cmds = [
         f"make demo SCALE={timings.get('scale', 'default')}   # all of the below, then the report"
