@@ -291,6 +291,7 @@ def test_demo_stops_the_other_chain_when_one_fails(tmp_path, monkeypatch):
     """A failing stage terminates the command running beside it, and the run fails."""
     codes: dict[str, int] = {}
     pipeline = _stub_pipeline(tmp_path, monkeypatch, 2, lambda s: None)
+    assert pipeline.sh("bc", [sys.executable, "-c", "print('to stdout')"]) == (0, "to stdout\n")
 
     def failing():
         time.sleep(0.5)  # the other chain's command is running by now

@@ -195,7 +195,7 @@ class Pipeline:
             raise SystemExit(
                 f"[demo] stage {stage} failed (exit {p.returncode}): {cmd}\n  see {log}"
             )
-        return p.returncode, p.stdout
+        return p.returncode, stdout
 
     def timed(self, stage: str, fn) -> None:
         """Runs one stage and stores its wall time."""
