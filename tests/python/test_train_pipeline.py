@@ -302,6 +302,28 @@ def test_dagger_mean_of_rounds_averages_every_weight_and_running_statistic(
     assert all(torch.equal(final[k], common.load_model(kept).state_dict()[k]) for k in final)
 
 
+def test_dagger_background_validation_changes_nothing_but_where_it_runs(
+    trained, sim_config, tmp_path
+):
+    """Validating in a background process (beside the next round) gives the same rounds,
+    validations, mean and selection as validating between rounds."""
+    from us_train.train import dagger
+
+    root, _, _ = trained
+    kw = dict(
+        policy_checkpoint=str(root / "bc" / "best"), sim_config=sim_config, rounds=2,
+        scans_per_round=2, num_envs=2, max_steps=4, beta=0.0, epochs_per_round=1, batch_size=4,
+        phantom_seed_max=997, validation_scans=3, average_rounds=True, num_threads=1,
+    )  # fmt: skip
+    here = dagger.run(dagger.DaggerConfig(out=str(tmp_path / "here"), **kw))
+    away = dagger.run(
+        dagger.DaggerConfig(out=str(tmp_path / "away"), background_validation=True, **kw)
+    )
+    assert away == here
+    assert all("validation_successes" in e for e in away["rounds"])
+    assert json.loads((tmp_path / "away" / "rounds.json").read_text()) == away["rounds"]
+
+
 def test_dagger_selection_prefers_success_then_distance_then_the_later_round():
     from us_train.train.dagger import DaggerConfig, select_round
 

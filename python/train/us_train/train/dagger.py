@@ -33,6 +33,8 @@ distance, then the later round); ``last`` is always the last round's. With
 from __future__ import annotations
 
 import argparse
+import multiprocessing
+from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -103,6 +105,10 @@ class DaggerConfig:
     #: across rounds) is one more candidate of the selection, validated like the rounds and
     #: kept on a tie; without validation it is ``final``.
     average_rounds: bool = False
+    #: Validate each policy of the sequence in a background process, beside the next round's
+    #: scans and retraining (with ``num_threads`` torch threads; results unchanged), instead
+    #: of between rounds: on a 2-core CPU retraining leaves one core idle.
+    background_validation: bool = False
 
     def __post_init__(self) -> None:
         if isinstance(self.demos, str):
@@ -232,6 +238,73 @@ def validate(
     }
 
 
+#: The background validation worker's VecEnvs, one per batch size (state of that process).
+_WORKER_SIMS: dict[int, Any] = {}
+
+
+def _validate_checkpoint(
+    checkpoint: str, scans: list[tuple[int, int]], cfg: DaggerConfig
+) -> dict[str, Any]:
+    """``validate`` of a saved policy: the background worker's job."""
+    if cfg.num_threads > 0:
+        torch.set_num_threads(cfg.num_threads)
+    policy = common.load_model(checkpoint, common.pick_device(cfg.device))
+    return validate(policy, scans, cfg, _WORKER_SIMS)
+
+
+class Validation:
+    """The validation of every policy of the sequence, by key (round number or ``MEAN``): at
+    once, or in one background process (``DaggerConfig.background_validation``), where the
+    policy is read back from its saved checkpoint."""
+
+    def __init__(self, cfg: DaggerConfig, scans: list[tuple[int, int]]):
+        self.cfg, self.scans = cfg, scans
+        self.results: dict[int | str, dict[str, Any] | Future] = {}
+        self._sims: dict[int, Any] = {}
+        self._pool = (
+            ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"))
+            if cfg.background_validation and scans
+            else None
+        )
+
+    def submit(self, key: int | str, policy, checkpoint: Path) -> None:
+        """Validates ``policy``, saved at ``checkpoint`` (read back in the background)."""
+        if not self.scans:
+            return
+        if self._pool is None:
+            self.results[key] = validate(policy, self.scans, self.cfg, self._sims)
+            self.report(key)
+        else:
+            self.results[key] = self._pool.submit(
+                _validate_checkpoint, str(checkpoint), self.scans, self.cfg
+            )
+
+    def done(self, key: int | str) -> bool:
+        """Whether ``key``'s validation has finished."""
+        r = self.results.get(key)
+        return r is not None and (not isinstance(r, Future) or r.done())
+
+    def result(self, key: int | str) -> dict[str, Any]:
+        """``key``'s validation (waits for it)."""
+        r = self.results[key]
+        if isinstance(r, Future):
+            r = self.results[key] = r.result()
+            self.report(key)
+        return r
+
+    def report(self, key: int | str) -> None:
+        """Prints ``key``'s validation success."""
+        name = "start" if key == 0 else "mean of rounds" if key == MEAN else f"round {key}"
+        result = self.results[key]
+        assert isinstance(result, dict)
+        tqdm.write(f"dagger {name}: validation success {result['validation_success_rate']:.0%}")
+
+    def close(self) -> None:
+        """Stops the background worker."""
+        if self._pool is not None:
+            self._pool.shutdown()
+
+
 #: ``selected_round`` of a DAgger run that kept the mean of its rounds (``average_rounds``).
 MEAN = "mean"
 
@@ -269,28 +342,41 @@ def mean_policy(checkpoints: list[Path], device: torch.device | str = "cpu"):
 
 def run(cfg: DaggerConfig) -> dict[str, Any]:
     """Runs the DAgger rounds; returns (and writes) the per-round log."""
-    import us_py
-
     device = common.prepare_run(cfg.num_threads, cfg.seed, cfg.device)
     info = DistInfo(device=device)
-    out = Path(cfg.out)
     policy = common.load_model(cfg.policy_checkpoint, device)
     demos = load_episodes(cfg.demos) if cfg.demos else []
+    run_meta = {"kind": "dagger", "train_config": common.to_jsonable(cfg)}
+    val_scans = cfg.validation_list()
+    validation = Validation(cfg, val_scans)
+    try:
+        return _rounds(cfg, policy, demos, run_meta, validation, info)
+    finally:
+        validation.close()
+
+
+def _rounds(
+    cfg: DaggerConfig,
+    policy,
+    demos: list[dict[str, Any]],
+    run_meta: dict[str, Any],
+    validation: Validation,
+    info: DistInfo,
+) -> dict[str, Any]:
+    """``run``'s rounds, the mean and the selection, with the start ``policy``."""
+    import us_py
+
+    out = Path(cfg.out)
+    device = info.device
     sim = None
     rng = np.random.default_rng([cfg.seed, 0xDA66])
     aggregated: list[dict[str, Any]] = []
     log: list[dict[str, Any]] = []
     optimizer = None
-    run_meta = {"kind": "dagger", "train_config": common.to_jsonable(cfg)}
-    val_scans = cfg.validation_list()
-    val_sims: dict[int, Any] = {}
-    validation: list[dict[str, Any]] = []
+    val_scans = validation.scans
     if val_scans:
-        validation.append({"round": 0, **validate(policy, val_scans, cfg, val_sims)})
         common.save_model(out / "rounds" / "00", policy, {**run_meta, "round": 0})
-        tqdm.write(
-            f"dagger start: validation success {validation[0]['validation_success_rate']:.0%}"
-        )
+        validation.submit(0, policy, out / "rounds" / "00")
     for r in range(cfg.rounds):
         beta = cfg.beta ** (r + 1)
         seeds = rng.integers(0, [cfg.phantom_seed_max, 2**31 - 1], size=(cfg.scans_per_round, 2))
@@ -334,35 +420,37 @@ def run(cfg: DaggerConfig) -> dict[str, Any]:
             "direction_cosine": float(np.nanmean([s["direction_cosine"] for s in round_stats])),
             "final_train_loss": hist[-1]["train_loss"],
         }
-        if val_scans:
-            v = validate(policy, val_scans, cfg, val_sims)
-            entry.update(v)
-            validation.append({"round": r + 1, **v})
         log.append(entry)
         tqdm.write(
             f"dagger round {r + 1} (beta {beta:.2f}): explored success "
             f"{entry['exploration_success_rate']:.0%}, policy/teacher direction cosine "
             f"{entry['direction_cosine']:.2f}, loss {entry['final_train_loss']:.4f}"
-            + (f", validation success {entry['validation_success_rate']:.0%}" if val_scans else "")
         )
         common.save_model(out / "last", policy, {**run_meta, "round": r + 1})
         # Every round's policy, so success over rounds can be evaluated afterwards.
         common.save_model(out / "rounds" / f"{r + 1:02d}", policy, {**run_meta, "round": r + 1})
+        validation.submit(r + 1, policy, out / "rounds" / f"{r + 1:02d}")
+        for e in log:  # the validations finished so far
+            if validation.done(e["round"]):
+                e.update(validation.result(e["round"]))
         common.write_json(out / "rounds.json", log)
     results: dict[str, Any] = {"rounds": log}
-    candidates = list(validation)
     if cfg.average_rounds:
         averaged = list(range(1, cfg.rounds + 1))
         mean = mean_policy([out / "rounds" / f"{r:02d}" for r in averaged], device)
         common.save_model(out / MEAN, mean, {**run_meta, "round": MEAN, "averaged": averaged})
         results["mean"] = {"averaged_rounds": averaged}
-        if val_scans:
-            v = validate(mean, val_scans, cfg, val_sims)
-            results["mean"].update(v)
-            candidates.append({"round": MEAN, **v})
-            tqdm.write(
-                f"dagger mean of rounds: validation success {v['validation_success_rate']:.0%}"
-            )
+        validation.submit(MEAN, mean, out / MEAN)
+    candidates: list[dict[str, Any]] = []
+    if val_scans:
+        candidates = [{"round": 0, **validation.result(0)}]
+        for e in log:
+            e.update(validation.result(e["round"]))
+            candidates.append({"round": e["round"], **validation.result(e["round"])})
+        common.write_json(out / "rounds.json", log)
+        if cfg.average_rounds:
+            results["mean"].update(validation.result(MEAN))
+            candidates.append({"round": MEAN, **validation.result(MEAN)})
     selected = (
         select_round(candidates) if candidates else MEAN if cfg.average_rounds else cfg.rounds
     )
@@ -372,11 +460,11 @@ def run(cfg: DaggerConfig) -> dict[str, Any]:
         policy = common.load_model(out / "rounds" / f"{selected:02d}", device)
     common.save_model(out / "final", policy, {**run_meta, "round": selected})
     results["selected_round"] = selected
-    if validation:
+    if val_scans:
         results["validation"] = {
             "scans": len(val_scans),
             "phantom_seeds": [val_scans[0][0], val_scans[-1][0]],
-            "per_round": validation,
+            "per_round": [c for c in candidates if c["round"] != MEAN],
         }
     common.write_json(out / "results.json", results)
     return results
