@@ -186,6 +186,8 @@ class Pipeline:
             p = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=lf, text=True, env=env)
             with self._lock:
                 self._children.add(p)
+                if self._aborted.is_set():  # a peer failed between the check above and now
+                    p.terminate()
             stdout, _ = p.communicate()
             with self._lock:
                 self._children.discard(p)
@@ -229,8 +231,8 @@ class Pipeline:
             )
             failed = [f for f in done if f.exception() is not None]
             if failed:
-                self._aborted.set()
                 with self._lock:
+                    self._aborted.set()
                     for child in self._children:
                         child.terminate()
             concurrent.futures.wait(futures)
