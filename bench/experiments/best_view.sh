@@ -14,18 +14,12 @@
 # plane (11 -> 46), and the best view is the way back. Results: see the README.
 set -euo pipefail
 D=${DEMO_RUN:-runs/demo/default}; E=${OUT:-runs/exp13/best_view}; TR=.venv/bin/us-train
-P=bench/experiments/pair_evals.py; SEEDS=${SEEDS:-0 1}; SINCE_START=${SINCE_START:-off}
+SEEDS=${SEEDS:-0 1}; SINCE_START=${SINCE_START:-off}
 NAME="best view"; [ "$SINCE_START" = off ] || NAME="best view + $SINCE_START"
 mkdir -p "$E"
 [ -f "$E/memory_bc/results.json" ] || $TR bc --config "$D/configs/memory_bc.json" \
   --set model.history_best_view=true --set "model.history_since_start=\"$SINCE_START\"" \
   --set "view_scorer_checkpoint='$D/quality/best'" --set "out='$E/memory_bc'" > "$E/memory_bc.log" 2>&1
-B=$D/eval_breathing_off/eval.json
-extra_pairs() {
-  if [ "$1" = 0 ]; then .venv/bin/python $P "$B" memory+dagger "$E/eval/eval.json" "$NAME s0"; fi
-  if [ -f "runs/exp12/dagger_s$1/eval/eval.json" ]; then
-    .venv/bin/python $P "runs/exp12/dagger_s$1/eval/eval.json" kept "$E/eval/eval.json" "$NAME s$1"
-  fi
-}
+extra_pairs() { pair_if_present "runs/exp12/dagger_s$1/eval/eval.json" kept "$1"; }
 . bench/experiments/dagger_variant.sh
 dagger_variant "$E" "$NAME" --set "policy_checkpoint='$E/memory_bc/best'"

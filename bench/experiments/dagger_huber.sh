@@ -9,14 +9,10 @@
 # against runs given as BASELINE_S<seed>=EVAL.json:NAME. Results: see the README.
 set -euo pipefail
 D=${DEMO_RUN:-runs/demo/default}; DELTA=${DELTA:-1.0}; E=${OUT:-runs/exp14/dagger_huber_$DELTA}
-P=bench/experiments/pair_evals.py; SEEDS=${SEEDS:-0}
-B=$D/eval_breathing_off/eval.json
+SEEDS=${SEEDS:-0}
 extra_pairs() {
-  if [ "$1" = 0 ]; then .venv/bin/python $P "$B" memory+dagger "$E/eval/eval.json" "huber s0"; fi
   local base=BASELINE_S$1
-  if [ -n "${!base:-}" ]; then
-    .venv/bin/python $P "${!base%%:*}" "${!base#*:}" "$E/eval/eval.json" "huber s$1"
-  fi
+  if [ -n "${!base:-}" ]; then pair_if_present "${!base%%:*}" "${!base#*:}" "$1"; fi
 }
 . bench/experiments/dagger_variant.sh
 dagger_variant "$E" huber --set "action_loss_huber_delta=$DELTA"

@@ -7,11 +7,5 @@
 # at two epochs a round). Results: see the README.
 set -euo pipefail
 D=${DEMO_RUN:-runs/demo/default}; E=${OUT:-runs/exp15/dagger_one_epoch}; SEEDS=${SEEDS:-0}
-extra_pairs() {
-  if [ "$1" = 0 ]; then
-    .venv/bin/python bench/experiments/pair_evals.py "$D/eval_breathing_off/eval.json" \
-      memory+dagger "$E/eval/eval.json" "one epoch s0"
-  fi
-}
 . bench/experiments/dagger_variant.sh
 dagger_variant "$E" "one epoch" --set epochs_per_round=1

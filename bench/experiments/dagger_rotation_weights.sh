@@ -10,13 +10,7 @@
 # runs/exp12/dagger_s1). Results: see the README.
 set -euo pipefail
 D=${DEMO_RUN:-runs/demo/default}; E=${OUT:-runs/exp13/dagger_rotation_weights}
-P=bench/experiments/pair_evals.py; SEEDS=${SEEDS:-0 1}
-B=$D/eval_breathing_off/eval.json
-extra_pairs() {
-  if [ "$1" = 0 ]; then .venv/bin/python $P "$B" memory+dagger "$E/eval/eval.json" "dO 0.2 s0"; fi
-  if [ -f "runs/exp12/dagger_s$1/eval/eval.json" ]; then
-    .venv/bin/python $P "runs/exp12/dagger_s$1/eval/eval.json" kept "$E/eval/eval.json" "dO 0.2 s$1"
-  fi
-}
+SEEDS=${SEEDS:-0 1}
+extra_pairs() { pair_if_present "runs/exp12/dagger_s$1/eval/eval.json" kept "$1"; }
 . bench/experiments/dagger_variant.sh
 dagger_variant "$E" "dO 0.2" --set "action_loss_weights=[1.0, 1.0, 1.0, 0.2, 0.2, 0.2, 0.2]"

@@ -2,9 +2,19 @@
 # `dagger_variant OUT NAME [--set KEY=VALUE ...]`: the demo's DAgger stage (its config) with the
 # given overrides for each DAgger seed of $SEEDS into OUT/dagger_s<seed>, every kept policy on
 # the demo's 200 held-out scans (its own eval config) as "NAME s<seed>" in OUT/eval, then per
-# seed its kept round, its pair against the demo's behaviour cloning and, where the script
-# defines a function `extra_pairs`, `extra_pairs SEED`. Needs $D (the demo run) and $SEEDS;
-# runs that finished are not run again.
+# seed its kept round, its pair against the demo's behaviour cloning, for seed 0 (the demo's
+# own DAgger seed) its pair against the demo's policy, and, where the script defines a
+# function `extra_pairs`, `extra_pairs SEED` (which may call `pair_if_present`). Needs $D (the
+# demo run) and $SEEDS; runs that finished are not run again.
+
+# `pair_if_present EVAL NAME SEED` (inside `extra_pairs`): EVAL's policy NAME against this
+# variant's policy of SEED on the same scans, where EVAL exists.
+pair_if_present() {
+  if [ -f "$1" ]; then
+    .venv/bin/python bench/experiments/pair_evals.py "$1" "$2" "$e/eval/eval.json" "$name s$3"
+  fi
+}
+
 dagger_variant() {
   local e=$1 name=$2 policies="" seed
   shift 2
@@ -21,6 +31,7 @@ dagger_variant() {
     echo "seed $seed: kept round $(.venv/bin/python -c 'import json, sys; print(json.load(open(sys.argv[1]))["selected_round"])' "$e/dagger_s$seed/results.json")"
     .venv/bin/python bench/experiments/pair_evals.py "$D/eval_breathing_off/eval.json" pre-trained \
       "$e/eval/eval.json" "$name s$seed"
+    if [ "$seed" = 0 ]; then pair_if_present "$D/eval_breathing_off/eval.json" memory+dagger 0; fi
     if declare -F extra_pairs > /dev/null; then extra_pairs "$seed"; fi
   done
 }

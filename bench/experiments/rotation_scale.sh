@@ -10,17 +10,13 @@
 # README.
 set -euo pipefail
 D=${DEMO_RUN:-runs/demo/default}; E=${OUT:-runs/exp13/rotation_scale}; TR=.venv/bin/us-train
-PY=.venv/bin/python; P=bench/experiments/pair_evals.py; SEEDS=${SEEDS:-0}
+PY=.venv/bin/python; SEEDS=${SEEDS:-0}
 W=${WEIGHTED:-runs/exp13/dagger_rotation_weights}
 mkdir -p "$E/memory_bc"
 cp "$D/memory_bc/best/model.safetensors" "$E/memory_bc/"
 $PY -c 'import json, sys; m = json.load(open(sys.argv[1])); m["model"]["rotation_execution_scale"] = 1.0; json.dump(m, open(sys.argv[2], "w"), indent=2)' \
   "$D/memory_bc/best/config.json" "$E/memory_bc/config.json"
-extra_pairs() {
-  if [ -f "$W/eval/eval.json" ]; then
-    $PY $P "$W/eval/eval.json" "dO 0.2 s$1" "$E/eval/eval.json" "rotation x1 s$1"
-  fi
-}
+extra_pairs() { pair_if_present "$W/eval/eval.json" "dO 0.2 s$1" "$1"; }
 . bench/experiments/dagger_variant.sh
 dagger_variant "$E" "rotation x1" --set "action_loss_weights=[1.0, 1.0, 1.0, 0.2, 0.2, 0.2, 0.2]" \
   --set "policy_checkpoint='$E/memory_bc'"
