@@ -364,11 +364,9 @@ def _rounds(
     info: DistInfo,
 ) -> dict[str, Any]:
     """``run``'s rounds, the mean and the selection, with the start ``policy``."""
-    import us_py
-
     out = Path(cfg.out)
     device = info.device
-    sim = None
+    sims: dict[int, Any] = {}
     rng = np.random.default_rng([cfg.seed, 0xDA66])
     aggregated: list[dict[str, Any]] = []
     log: list[dict[str, Any]] = []
@@ -384,8 +382,7 @@ def _rounds(
         round_eps, round_stats = [], []
         for b in tqdm(range(0, len(scans), cfg.num_envs), desc=f"dagger round {r + 1}"):
             batch = scans[b : b + cfg.num_envs]
-            if sim is None or len(sim) != len(batch):
-                sim = us_py.VecEnv(len(batch), config_path=cfg.sim_config or None)
+            sim = sized_vec_env(sims, len(batch), config_path=cfg.sim_config or None)
             eps, st = rollout_batch(sim, policy, cfg.teacher, batch, cfg.max_steps, beta, rng)
             round_eps += eps
             round_stats += st
@@ -443,14 +440,13 @@ def _rounds(
         validation.submit(MEAN, mean, out / MEAN)
     candidates: list[dict[str, Any]] = []
     if val_scans:
-        candidates = [{"round": 0, **validation.result(0)}]
+        keys = [0, *(e["round"] for e in log), *([MEAN] if cfg.average_rounds else [])]
+        candidates = [{"round": k, **validation.result(k)} for k in keys]
         for e in log:
             e.update(validation.result(e["round"]))
-            candidates.append({"round": e["round"], **validation.result(e["round"])})
         common.write_json(out / "rounds.json", log)
         if cfg.average_rounds:
             results["mean"].update(validation.result(MEAN))
-            candidates.append({"round": MEAN, **validation.result(MEAN)})
     selected = (
         select_round(candidates) if candidates else MEAN if cfg.average_rounds else cfg.rounds
     )
