@@ -217,7 +217,10 @@ def test_demo_scale_configs_load(scale):
         from us_train.train.dagger import DaggerConfig
 
         DaggerConfig(**cfg["dagger"])
-        assert DengConfig(**cfg["memory_bc"]["model"]).history_lag > 0
+        model = DengConfig(**cfg["memory_bc"]["model"])
+        assert model.history_lag > 0
+        # The searching row is the memory policy's ceiling at its own speed.
+        assert ev.teacher_execution_scale == model.execution_scale
         assert (ROOT / cfg["sim_config_search"]).is_file()
 
 
@@ -246,7 +249,7 @@ def test_demo_runs_a_range_of_stages_without_the_report(tmp_path, monkeypatch):
     ran: list[str] = []
     pipeline = _stub_pipeline(tmp_path, monkeypatch, 1, ran.append)
     pipeline.run("bc", "dagger")
-    assert ran == ["bc", "quality", "post_opt", "memory_bc", "dagger"]
+    assert ran == ["bc", "quality", "post_opt", "eval_reference", "memory_bc", "dagger"]
     timings = json.loads((tmp_path / "run" / "timings.json").read_text())
     assert set(timings["stages"]) == set(ran) and "total_s" not in timings
     with pytest.raises(SystemExit, match="--to bc comes before --from dagger"):
@@ -260,15 +263,20 @@ def test_demo_runs_the_two_training_chains_side_by_side(tmp_path, monkeypatch):
     import threading
 
     meet = threading.Barrier(2, timeout=10)
+    last = threading.Barrier(2, timeout=10)
     ran: list[str] = []
 
     def stage(name):
         if name in ("bc", "memory_bc"):
             meet.wait()
+        if name in ("eval", "rust_eval"):  # the last evaluations beside the Rust loop
+            last.wait()
         ran.append(name)
 
     pipeline = _stub_pipeline(tmp_path, monkeypatch, 2, stage)
-    assert pipeline.schedule(demo.STAGES)[2] == [list(lane) for lane in demo.LANES]
+    steps = pipeline.schedule(demo.STAGES)
+    assert steps[2] == [list(lane) for lane in demo.LANES]
+    assert steps[-1] == [list(lane) for lane in demo.FINAL_LANES]
     pipeline.run()
     assert sorted(set(ran)) == sorted([*demo.STAGES, "report"])
     for lane in demo.LANES:
@@ -276,8 +284,9 @@ def test_demo_runs_the_two_training_chains_side_by_side(tmp_path, monkeypatch):
     assert ran.index("dagger") < ran.index("export") and ran.index("post_opt") < ran.index("export")
     pipeline.timings["stages"] = {s: 1.0 for s in demo.STAGES}
     pipeline.timings["stages"].update(quality=10.0, dagger=20.0)
-    # record, inspect, then max(bc + quality + post_opt, memory_bc + dagger), then the rest.
-    assert pipeline.whole_run_s() == 2 + 21 + 3
+    # record, inspect, max(bc + quality + post_opt + eval_reference, memory_bc + dagger),
+    # export, then max(eval, rust_eval).
+    assert pipeline.whole_run_s() == 2 + 21 + 1 + 1
     # Each Python stage gets its share of the cores, unless its table says otherwise.
     assert json.loads(Path(pipeline.write_config("bc", {})).read_text()) == {
         "num_threads": pipeline.threads
@@ -285,6 +294,32 @@ def test_demo_runs_the_two_training_chains_side_by_side(tmp_path, monkeypatch):
     assert json.loads(Path(pipeline.write_config("bc", {"num_threads": 3})).read_text()) == {
         "num_threads": 3
     }
+
+
+def test_demo_evaluates_the_reference_policies_first_and_reuses_them(tmp_path, monkeypatch):
+    """``eval_reference`` evaluates every policy but the memory one's into reference_evals/;
+    ``eval`` then evaluates every policy, pointing each evaluation at its earlier results."""
+    pipeline = _stub_pipeline(tmp_path, monkeypatch, 2, lambda s: None)
+    monkeypatch.undo()  # the real eval_reference / eval; only their commands are stubbed
+    argvs: list[list[str]] = []
+    monkeypatch.setattr(pipeline, "sh", lambda stage, argv, **kw: argvs.append(argv) or (0, ""))
+    pipeline.eval_reference()
+    early = {Path(a[-1]).stem: json.loads(Path(a[-1]).read_text()) for a in argvs}
+    assert set(early) == {f"{name}_reference" for name, _ in pipeline.eval_runs()}
+    off = early["eval_breathing_off_reference"]
+    assert set(off["policies"]) == {"pre-trained", "optimized", "sonographer", "searching"}
+    assert Path(off["out"]) == pipeline.reference_eval_dir("eval_breathing_off")
+    # Only the breathing-off evaluation has results to reuse here.
+    (Path(off["out"]) / "eval.json").parent.mkdir(parents=True)
+    (Path(off["out"]) / "eval.json").write_text("{}")
+    argvs.clear()
+    pipeline.eval()
+    final = {Path(a[-1]).stem: json.loads(Path(a[-1]).read_text()) for a in argvs}
+    assert "memory+dagger" in final["eval_breathing_off"]["policies"]
+    assert final["eval_breathing_off"]["reuse"] == [str(Path(off["out"]) / "eval.json")]
+    assert final["eval_far"]["reuse"] == []
+    assert Path(final["eval_far"]["out"]) == Path(pipeline.out) / "eval_far"
+    assert pipeline._breathing_off_done.is_set()  # the Rust loop beside it may go on
 
 
 def test_demo_stops_the_other_chain_when_one_fails(tmp_path, monkeypatch):

@@ -158,6 +158,41 @@ def test_post_opt_eval_and_export(trained, sim_config, tmp_path):
     with pytest.raises(ValueError, match="held-out seeds >= 1000"):
         evaluate.EvalConfig(phantom_seeds=[3])
 
+    # A later evaluation on the same scans takes the results of the same weights as they are
+    # (and their videos), and runs the rest; other weights or settings are run again.
+    def later(**kw):
+        c = dict(
+            policies={
+                "pre-trained": str(root / "bc" / "best"),
+                "optimized": str(tmp_path / "po" / "final"),
+                "sonographer": "",
+            },
+            quality_checkpoint=str(root / "q" / "best"),
+            phantom_seeds=[1000],
+            max_steps=4,
+            sim_config=sim_config,
+            out=str(tmp_path / "ev2"),
+            video_scans=1,
+            reuse=[str(tmp_path / "ev" / "eval.json")],
+        )
+        return evaluate.EvalConfig(**{**c, **kw})
+
+    assert sorted(evaluate.reusable(later())) == ["optimized", "pre-trained"]
+    assert evaluate.reusable(later(max_steps=5)) == {}
+    swapped = {
+        "pre-trained": str(tmp_path / "po" / "final"),
+        "optimized": str(root / "bc" / "best"),
+    }
+    assert evaluate.reusable(later(policies=swapped)) == {}
+    ev2 = evaluate.run(later())
+    for name in ("pre-trained", "optimized"):
+        assert ev2["policies"][name] == ev["policies"][name]
+    assert ev2["policies"]["sonographer"]["summary"]["episodes"] == 1
+    assert "pre-trained vs sonographer" in ev2["pairs"]
+    assert len(list((tmp_path / "ev2" / "videos").glob("*.mp4"))) == 3
+    with pytest.raises(ValueError, match="EvalConfig.reuse"):
+        evaluate.reusable(later(reuse=[str(tmp_path / "nothing.json")]))
+
     res = export.run(
         export.ExportConfig(
             policy_checkpoint=str(tmp_path / "po" / "final"),
@@ -369,6 +404,24 @@ def test_the_searching_teacher_first_moves_to_the_probe_plus_y_side():
     # Reset starts a new search: the same first move again.
     sim.reset(list(range(1000, 1000 + n)), list(range(n)))
     np.testing.assert_allclose(np.asarray(sim.teacher_actions()), teacher, atol=1e-12)
+
+
+def test_the_searching_row_executes_the_teacher_at_the_policy_speed_it_is_set_to(trained):
+    """``teacher_execution_scale`` k: the searching teacher's first executed step is k samples'
+    worth of its action (dP times k), the first action being the same at any speed."""
+    root, _, _ = trained
+    quality = common.load_model(root / "q" / "best")
+    firsts = []
+    for k in (1.0, 2.0):
+        sim = us_py.VecEnv(2, config_toml=SHORT_SCANS)
+        eps = evaluate.rollout_batch(
+            sim, None, quality, [(1000, 0), (1001, 1)], 1, {}, evaluate.SEARCHING, k
+        )
+        firsts.append(np.asarray([e["action_trace"][0] for e in eps]))
+    np.testing.assert_allclose(firsts[1][:, :3], 2.0 * firsts[0][:, :3], rtol=1e-12)
+    assert np.abs(firsts[0][:, :3]).max() > 1e-4
+    with pytest.raises(ValueError, match="teacher_execution_scale = 0"):
+        evaluate.EvalConfig(teacher_execution_scale=0)
 
 
 @pytest.mark.parametrize("memory", [False, True], ids=["single_frame", "memory"])

@@ -2,19 +2,21 @@
 
 Stages (each one a real CLI run, timed, its output kept in ``OUT/logs/<stage>.log``):
 record (``us-runtime record``) -> inspect (``us-runtime inspect --json``) -> bc -> quality ->
-post-opt -> memory_bc -> dagger (the policy with memory, beyond the reference; with the
-scale's ``[memory_bc]`` / ``[dagger]``) -> export of the best policy -> eval with breathing off
-and on (``us-train eval``, the same held-out phantoms and start poses for every policy) ->
-Rust closed loop (``us-runtime --config`` in lockstep on the first eval scans, compared with
-the Python evaluation of the same policy on them; reported as not available when it fails)
--> report.
+post-opt -> eval_reference (the evaluations of the reference's policies and the teachers) ->
+memory_bc -> dagger (the policy with memory, beyond the reference; with the scale's
+``[memory_bc]`` / ``[dagger]``) -> export of the best policy -> eval with breathing off and on
+(``us-train eval``, the same held-out phantoms and start poses for every policy; the results
+of eval_reference reused) -> Rust closed loop (``us-runtime --config`` in lockstep on the
+first eval scans, compared with the Python evaluation of the same policy on them; reported as
+not available when it fails) -> report.
 
-With ``jobs`` >= 2 (the scale config's top-level key, default 2), the reference's chain
-(bc -> quality -> post-opt) runs beside the memory policy's (memory_bc -> dagger), and the
-evaluations run ``jobs`` at a time; every Python stage then gets ``cpu_count // jobs`` torch
-threads (``num_threads``). On a 2-core CPU one torch thread trains as fast as two (the
-compact model is bound by memory traffic, not arithmetic), so two 1-thread processes
-side by side do about 1.35x the work of one.
+With ``jobs`` >= 2 (the scale config's top-level key, default 2), the two recordings run side
+by side, the reference's chain (bc -> quality -> post-opt -> eval_reference) beside the memory
+policy's (memory_bc -> dagger), and the last evaluations ``jobs`` at a time beside the Rust
+loop; every Python stage then gets ``cpu_count // jobs`` torch threads (``num_threads``). On
+a 2-core CPU one torch thread trains as fast as two (the compact model is bound by memory
+traffic, not arithmetic), so two 1-thread processes side by side do about 1.35x the work of
+one.
 
 Each stage's table of ``configs/demo/<scale>.toml`` is written as the JSON ``--config`` of that
 stage (``OUT/configs/<stage>.json``), with the paths that chain the stages filled in here, so
@@ -49,12 +51,18 @@ except ModuleNotFoundError:  # Python 3.10
 
 #: The stages, in order; ``--from`` restarts at one of them (earlier outputs must exist).
 STAGES = [
-    "record", "inspect", "bc", "quality", "post_opt", "memory_bc", "dagger", "export", "eval",
-    "rust_eval",
+    "record", "inspect", "bc", "quality", "post_opt", "eval_reference", "memory_bc", "dagger",
+    "export", "eval", "rust_eval",
 ]  # fmt: skip
 #: Chains of stages that need each other's outputs only from ``export`` on; with ``jobs`` >= 2
-#: they run side by side (unless the memory reads the quality network: ``history_best_view``).
-LANES = (("bc", "quality", "post_opt"), ("memory_bc", "dagger"))
+#: they run side by side (unless the memory reads the quality network: ``history_best_view``):
+#: the reference's policies are trained and evaluated while DAgger trains.
+LANES = (("bc", "quality", "post_opt", "eval_reference"), ("memory_bc", "dagger"))
+#: The last evaluations and the Rust loop, side by side with ``jobs`` >= 2 (the Rust loop's
+#: comparison waits for the Python evaluation of its scans).
+FINAL_LANES = (("eval",), ("rust_eval",))
+#: Policies of ``eval`` that ``eval_reference`` evaluates first (not the memory policy's).
+REFERENCE_POLICIES = ("pre-trained", "optimized", "sonographer", "searching")
 #: Keys the scale config must have at its top level.
 REQUIRED = ["scale", "out", "report", "sim_config", "sim_config_breathing"]
 #: Tables of the scale config, one per stage that takes a config.
@@ -143,6 +151,9 @@ class Pipeline:
         self._lock = threading.Lock()
         self._children: set[subprocess.Popen] = set()
         self._aborted = threading.Event()
+        #: Set once this run's breathing-off evaluation is written (the Rust loop's reference).
+        self._breathing_off_done = threading.Event()
+        self._breathing_off_done.set()
         self.timings: dict[str, Any] = {"stages": {}, "commands": {}}
         if self.timings_path.exists():
             self.timings = json.loads(self.timings_path.read_text())
@@ -248,11 +259,12 @@ class Pipeline:
             from us_train.train.bc import BCConfig
 
             best_view = BCConfig(**self.cfg["memory_bc"]).model_config().history_best_view
-        lanes = [[s for s in lane if s in todo] for lane in LANES]
-        lanes = [lane for lane in lanes if lane]
         steps: list[list[list[str]]] = []
         for stage in todo:
-            if self.jobs > 1 and not best_view and any(stage in lane for lane in lanes):
+            group = next((g for g in (LANES, FINAL_LANES) if any(stage in ln for ln in g)), None)
+            if self.jobs > 1 and group is not None and not (group is LANES and best_view):
+                lanes = [[s for s in lane if s in todo] for lane in group]
+                lanes = [lane for lane in lanes if lane]
                 if lanes not in steps:
                     steps.append(lanes)
             else:
@@ -287,14 +299,19 @@ class Pipeline:
         runs = [(self.cfg["sim_config"], self.demos_path)]
         if self.with_memory:
             runs.append((self.cfg["sim_config_search"], self.search_demos_path))
-        for sim, path in runs:
-            self.sh(
-                "record",
-                [
-                    self.us_runtime, "record", "--demos", str(int(r["demos"])),
-                    "--seed", str(int(r.get("seed", 0))), "--config", sim, "--out", str(path),
-                ],
-            )  # fmt: skip
+        self.side_by_side(
+            [
+                lambda sim=sim, path=path: self.sh(
+                    "record",
+                    [
+                        self.us_runtime, "record", "--demos", str(int(r["demos"])),
+                        "--seed", str(int(r.get("seed", 0))), "--config", sim, "--out", str(path),
+                    ],
+                    log_name=f"record_{path.stem}",
+                )
+                for sim, path in runs
+            ]
+        )  # fmt: skip
 
     def inspect(self) -> None:
         """Dataset statistics of the recording (validates the file too)."""
@@ -371,9 +388,11 @@ class Pipeline:
             "export", [self.us_train, "export", "--config", self.write_config("export", c, False)]
         )
 
-    def eval(self) -> None:
-        """Closed-loop evaluation on the same held-out scans for every policy: breathing off
-        (the main comparison), starts beyond the training range, and breathing on."""
+    def eval_runs(self) -> list[tuple[str, dict[str, Any]]]:
+        """Every evaluation of ``eval`` as (name, config table): breathing off (the main
+        comparison), starts beyond the training range, breathing on, the breath-hold protocol
+        and the sonographer's own 10 Hz loop on both; the same held-out scans for every
+        policy of one evaluation."""
         policies = {
             "pre-trained": str(self.out / "bc" / "best"),
             "optimized": str(self.out / "post_opt" / "final"),
@@ -391,7 +410,7 @@ class Pipeline:
             ("eval_hand_breathing", "sim_config_hand_breathing", at_10hz, hand),
             ("eval_hand_breath_hold", "sim_config_hand_breath_hold", at_10hz, hand),
         ]  # fmt: skip
-        commands: list[tuple[str, list[str]]] = []
+        out = []
         for name, sim, overrides, pols in runs:
             if sim not in self.cfg:
                 continue  # a scale without that simulator
@@ -405,11 +424,46 @@ class Pipeline:
                 "sim_config": self.cfg[sim],
                 "out": str(self.out / name),
             }
+            out.append((name, c))
+        return out
+
+    def reference_eval_dir(self, name: str) -> Path:
+        """Where ``eval_reference`` writes the evaluation ``name`` of the reference's policies."""
+        return self.out / "reference_evals" / name
+
+    def eval_reference(self) -> None:
+        """The evaluations of the policies that do not wait for DAgger (``REFERENCE_POLICIES``),
+        one at a time (DAgger trains beside them); ``eval`` takes their results as they are."""
+        for name, c in self.eval_runs():
+            pols = {k: v for k, v in c["policies"].items() if k in REFERENCE_POLICIES}
+            if not pols:
+                continue
+            c = {**c, "policies": pols, "out": str(self.reference_eval_dir(name))}
+            stage = f"{name}_reference"
+            argv = [self.us_train, "eval", "--config", self.write_config(stage, c)]
+            self.sh("eval_reference", argv, log_name=stage)
+
+    def eval(self) -> None:
+        """Closed-loop evaluation on the same held-out scans for every policy (``eval_runs``),
+        ``jobs`` at a time, breathing off first (the Rust loop waits for it); results of
+        ``eval_reference`` on the same weights and scans are reused."""
+        commands: list[tuple[str, list[str]]] = []
+        for name, c in self.eval_runs():
+            earlier = self.reference_eval_dir(name) / "eval.json"
+            c = {**c, "reuse": [str(earlier)] if earlier.exists() else []}
             commands.append((name, [self.us_train, "eval", "--config", self.write_config(name, c)]))
-        # Each evaluation in its own log: side by side, their progress bars would interleave.
-        self.side_by_side(
-            [lambda n=n, argv=argv: self.sh("eval", argv, log_name=n) for n, argv in commands]
-        )
+
+        def task(name: str, argv: list[str]) -> None:
+            try:
+                self.sh("eval", argv, log_name=name)  # its own log: progress bars interleave
+            finally:
+                if name == "eval_breathing_off":
+                    self._breathing_off_done.set()
+
+        try:
+            self.side_by_side([lambda n=n, argv=argv: task(n, argv) for n, argv in commands])
+        finally:
+            self._breathing_off_done.set()
 
     def rust_eval(self) -> None:
         """The exported policy in the Rust loop (us-runtime, lockstep) on the first
@@ -436,6 +490,7 @@ class Pipeline:
             result["reason"] = str(e)
         else:
             rust = rust_loop.episodes(summary)
+            self._breathing_off_done.wait()  # the evaluation beside this one, in this run
             ev = json.loads((self.out / "eval_breathing_off" / "eval.json").read_text())
             python = ev["policies"][name]["episodes"][:n]
             std = common.load_model(self.best_policy).stats().action_std
@@ -483,6 +538,8 @@ class Pipeline:
         if stop is not None:
             todo = todo[: todo.index(stop) + 1] if stop in todo else []
         for step in self.schedule(todo):
+            if any("eval" in lane for lane in step):
+                self._breathing_off_done.clear()
             self.side_by_side(
                 [
                     lambda lane=lane: [self.timed(stage, getattr(self, stage)) for stage in lane]

@@ -30,7 +30,10 @@ learns from it.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import itertools
+import json
+import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -42,6 +45,7 @@ from tqdm import tqdm
 import us_py
 from us_train import common, stats
 from us_train.envs.vector import sized_vec_env
+from us_train.policies.deng.modeling_deng import scale_action
 from us_train.rollout import load_policy, make_runner, quality_of
 
 SONOGRAPHER = "sonographer"
@@ -86,6 +90,15 @@ class EvalConfig:
     video_scans: int = 0
     device: str = "auto"
     num_threads: int = 0
+    #: Samples' worth of its action the ``searching`` teacher executes per control period, as
+    #: a policy with ``DengConfig.execution_scale`` does its own (1: one sample's, as the
+    #: ``sonographer`` row): its row is then the ceiling of that policy at that speed.
+    teacher_execution_scale: float = 1.0
+    #: Earlier ``eval.json`` files whose results are taken as they are for a policy of the same
+    #: name and weights (``checkpoint_digest``) run on the same scans under the same settings
+    #: (``REUSE_KEYS``), its videos copied; every other policy runs. ``us_train.demo``
+    #: evaluates the reference's policies while DAgger trains, then the rest with this.
+    reuse: list[str] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         bad = [s for s in self.phantom_seeds if int(s) < HELD_OUT_START]
@@ -104,6 +117,11 @@ class EvalConfig:
         ):
             if int(getattr(self, name)) < lo:
                 raise ValueError(f"EvalConfig.{name} = {getattr(self, name)}: expected >= {lo}")
+        if not 0.0 < float(self.teacher_execution_scale) <= 10.0:
+            raise ValueError(
+                f"EvalConfig.teacher_execution_scale = {self.teacher_execution_scale}: expected "
+                "a number in (0, 10]"
+            )
         for name in ("start_distance_m", "start_tilt_deg"):
             v = getattr(self, name)
             if v and (len(v) != 2 or not 0 <= v[0] <= v[1]):
@@ -178,10 +196,18 @@ def scan_metrics(
 
 @torch.no_grad()
 def rollout_batch(
-    sim, policy, quality, scans: list[tuple[int, int]], max_steps: int, writers, teacher: str = ""
+    sim,
+    policy,
+    quality,
+    scans: list[tuple[int, int]],
+    max_steps: int,
+    writers,
+    teacher: str = "",
+    teacher_scale: float = 1.0,
 ):
     """Runs one batch of scans on ``sim`` (a us_py.VecEnv of len(scans) envs); ``policy`` None
-    runs the teacher named ``teacher`` (``TEACHERS``)."""
+    runs the teacher named ``teacher`` (``TEACHERS``), the searching one's actions executed
+    ``teacher_scale`` samples' worth (``EvalConfig.teacher_execution_scale``)."""
     n = len(scans)
     obs = sim.reset([p for p, _ in scans], [s for _, s in scans])
     gt = sim.ground_truth()
@@ -208,8 +234,11 @@ def rollout_batch(
         for j, w in writers.items():
             w.write(np.asarray(obs["image"][j]), f"step {t} q={traces['q'][j][-1]:.2f}")
         if policy is None:
-            acts = sim.teacher_actions() if teacher == SEARCHING else sim.sonographer_actions()
-            a = np.asarray(acts, np.float64)
+            if teacher == SEARCHING:
+                acts = torch.as_tensor(np.asarray(sim.teacher_actions(), np.float64))
+                a = scale_action(acts, float(teacher_scale)).numpy()
+            else:
+                a = np.asarray(sim.sonographer_actions(), np.float64)
         else:
             a = np.atleast_2d(runner.act(obs, truth=gt))
         for j in range(n):
@@ -313,6 +342,47 @@ def compare(a: list[dict[str, Any]], b: list[dict[str, Any]]) -> dict[str, Any]:
     return {"mcnemar": mc, "final_distance_diff_m": boot}
 
 
+#: The ``EvalConfig`` keys that decide a scan's outcome: a reused result must share them.
+REUSE_KEYS = (
+    "phantom_seeds", "scans", "phantom_seed_start", "starts_per_phantom", "start_seed",
+    "max_steps", "start_distance_m", "start_tilt_deg", "num_envs", "device",
+    "teacher_execution_scale",
+)  # fmt: skip
+
+
+def checkpoint_digest(ckpt: str) -> str:
+    """SHA-256 over a checkpoint directory's files (names and bytes); "" for a teacher."""
+    if not ckpt:
+        return ""
+    h = hashlib.sha256()
+    for f in sorted(p for p in Path(ckpt).rglob("*") if p.is_file()):
+        h.update(f.relative_to(ckpt).as_posix().encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()
+
+
+def reusable(cfg: EvalConfig) -> dict[str, dict[str, Any]]:
+    """The results of ``cfg.reuse`` that ``cfg`` may take as its own, by policy name (a policy
+    of the same name and weights, the same ``REUSE_KEYS``, simulator and quality network);
+    each with the directory it came from under ``"from"``."""
+    found: dict[str, dict[str, Any]] = {}
+    sim, quality = sim_config_toml(cfg), checkpoint_digest(cfg.quality_checkpoint)
+    for path in cfg.reuse:
+        try:
+            old = json.loads(Path(path).read_text())
+        except (OSError, ValueError) as e:
+            raise ValueError(f"EvalConfig.reuse {path!r}: {e}; expected an eval.json") from e
+        c = old.get("config", {})
+        same = all(c.get(k) == common.to_jsonable(getattr(cfg, k)) for k in REUSE_KEYS)
+        if not same or (old.get("sim_config_toml"), old.get("quality_digest")) != (sim, quality):
+            continue
+        for name, r in old["policies"].items():
+            ckpt = cfg.policies.get(name)
+            if ckpt is not None and r.get("checkpoint_digest") == checkpoint_digest(ckpt):
+                found.setdefault(name, {**r, "from": str(Path(path).parent)})
+    return found
+
+
 def run(cfg: EvalConfig) -> dict[str, Any]:
     """Evaluates every policy on the same held-out scans; writes eval.json and the plot."""
     from us_train import plots
@@ -327,8 +397,23 @@ def run(cfg: EvalConfig) -> dict[str, Any]:
     batch = min(cfg.num_envs, len(scans))
     sims: dict[int, Any] = {}  # one VecEnv per batch size: the last batch is not padded
     sim_toml = sim_config_toml(cfg)
-    results: dict[str, Any] = {"config": common.to_jsonable(cfg), "policies": {}, "pairs": {}}
+    results: dict[str, Any] = {
+        "config": common.to_jsonable(cfg),
+        "sim_config_toml": sim_toml,
+        "quality_digest": checkpoint_digest(cfg.quality_checkpoint),
+        "policies": {},
+        "pairs": {},
+    }
+    earlier = reusable(cfg)
     for name, ckpt in cfg.policies.items():
+        if name in earlier:
+            r = earlier[name]
+            for video in sorted((Path(r.pop("from")) / "videos").glob(f"{name}_phantom*.mp4")):
+                (out / "videos").mkdir(parents=True, exist_ok=True)
+                shutil.copyfile(video, out / "videos" / video.name)
+            results["policies"][name] = r
+            print(f"eval {name}: reused from {cfg.reuse}", flush=True)
+            continue
         policy = None if name in TEACHERS else load_policy(ckpt, device)
         eps: list[dict[str, Any]] = []
         bar = tqdm(total=len(scans), desc=f"eval {name}", unit="scan")
@@ -348,6 +433,7 @@ def run(cfg: EvalConfig) -> dict[str, Any]:
                     cfg.max_steps,
                     writers,
                     name,
+                    cfg.teacher_execution_scale,
                 )
             finally:
                 for w in writers.values():
@@ -355,7 +441,12 @@ def run(cfg: EvalConfig) -> dict[str, Any]:
             bar.update(len(chunk))
             bar.set_postfix(success=f"{np.mean([e['success'] for e in eps]):.0%}")
         bar.close()
-        results["policies"][name] = {"checkpoint": ckpt, "summary": summarize(eps), "episodes": eps}
+        results["policies"][name] = {
+            "checkpoint": ckpt,
+            "checkpoint_digest": checkpoint_digest(ckpt),
+            "summary": summarize(eps),
+            "episodes": eps,
+        }
     names = list(results["policies"])
     for a, b in itertools.combinations(names, 2):
         results["pairs"][f"{a} vs {b}"] = compare(
