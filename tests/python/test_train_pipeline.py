@@ -406,6 +406,24 @@ def test_the_searching_teacher_first_moves_to_the_probe_plus_y_side():
     np.testing.assert_allclose(np.asarray(sim.teacher_actions()), teacher, atol=1e-12)
 
 
+def test_the_searching_teacher_finds_a_kidney_out_of_view_from_beyond_the_training_starts():
+    """From 4-5 cm (beyond the training starts), where the kidney is often out of the image,
+    the searching teacher (DAgger's) finds the plane at its own 10 Hz and holds it at the end
+    of the scan: the far starts' ceiling."""
+    n = 8
+    sim = us_py.VecEnv(
+        n,
+        config_toml="[sim]\ncontrol_rate_hz = 10.0\n"
+        "[start]\ndistance_min_m = 0.04\ndistance_max_m = 0.05\n",
+    )
+    sim.reset(list(range(1000, 1000 + n)), list(range(n)))
+    unseen = np.asarray(sim.ground_truth()["kidney_visible_fraction"]) <= 0.0
+    assert unseen.sum() >= 2, "too few starts with the kidney out of view to test the survey"
+    for _ in range(300):  # the 30 s scan
+        _, info = sim.step(np.asarray(sim.teacher_actions()))
+    assert np.all(info["acceptable"]), sim.ground_truth()["distance_m"]
+
+
 def test_the_searching_row_executes_the_teacher_at_the_policy_speed_it_is_set_to(trained):
     """``teacher_execution_scale`` k: the searching teacher's first executed step is k samples'
     worth of its action (dP times k), the first action being the same at any speed."""

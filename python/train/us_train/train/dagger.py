@@ -267,11 +267,12 @@ class Validation:
             else None
         )
 
-    def submit(self, key: int | str, policy, checkpoint: Path) -> None:
-        """Validates ``policy``, saved at ``checkpoint`` (read back in the background)."""
+    def submit(self, key: int | str, policy, checkpoint: Path, here: bool = False) -> None:
+        """Validates ``policy``, saved at ``checkpoint`` (read back in the background), or in
+        this process if ``here`` (the last one, beside the background's last)."""
         if not self.scans:
             return
-        if self._pool is None:
+        if self._pool is None or here:
             self.results[key] = validate(policy, self.scans, self.cfg, self._sims)
             self.report(key)
         else:
@@ -437,7 +438,8 @@ def _rounds(
         mean = mean_policy([out / "rounds" / f"{r:02d}" for r in averaged], device)
         common.save_model(out / MEAN, mean, {**run_meta, "round": MEAN, "averaged": averaged})
         results["mean"] = {"averaged_rounds": averaged}
-        validation.submit(MEAN, mean, out / MEAN)
+        # Here, while the background validates the last round: nothing else is left to do.
+        validation.submit(MEAN, mean, out / MEAN, here=True)
     candidates: list[dict[str, Any]] = []
     if val_scans:
         keys = [0, *(e["round"] for e in log), *([MEAN] if cfg.average_rounds else [])]
