@@ -322,6 +322,37 @@ def test_demo_evaluates_the_reference_policies_first_and_reuses_them(tmp_path, m
     assert pipeline._breathing_off_done.is_set()  # the Rust loop beside it may go on
 
 
+def test_demo_reference_evaluations_take_a_second_core_once_the_other_lane_is_done(
+    tmp_path, monkeypatch
+):
+    """While a lane runs beside it, ``eval_reference`` runs one evaluation at a time; once the
+    other lane has finished, two."""
+    import threading
+
+    pipeline = _stub_pipeline(tmp_path, monkeypatch, 2, lambda s: None)
+    monkeypatch.undo()
+    lock, running, most = threading.Lock(), [0], []
+
+    def sh(stage, argv, **kw):
+        with lock:
+            running[0] += 1
+            most.append(running[0])
+        time.sleep(0.15)
+        with lock:
+            running[0] -= 1
+        return 0, ""
+
+    monkeypatch.setattr(pipeline, "sh", sh)
+    pipeline._lane_finished.clear()  # DAgger's lane still runs
+    t = threading.Thread(target=pipeline.eval_reference)
+    t.start()
+    time.sleep(0.4)
+    beside = list(most)
+    pipeline._lane_finished.set()  # it is done
+    t.join(timeout=10)
+    assert len(most) == len(pipeline.eval_runs()) and max(beside) == 1 and max(most) == 2
+
+
 def test_demo_stops_the_other_chain_when_one_fails(tmp_path, monkeypatch):
     """A failing stage terminates the command running beside it, and the run fails."""
     codes: dict[str, int] = {}

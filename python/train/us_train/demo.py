@@ -29,6 +29,7 @@ the report can give the exact command of every stage. Seeds are fixed in the sca
 from __future__ import annotations
 
 import argparse
+import collections
 import concurrent.futures
 import json
 import os
@@ -151,6 +152,10 @@ class Pipeline:
         self._lock = threading.Lock()
         self._children: set[subprocess.Popen] = set()
         self._aborted = threading.Event()
+        #: Set while no lane of a step runs beside another (a core is free): ``eval_reference``
+        #: then runs a second evaluation.
+        self._lane_finished = threading.Event()
+        self._lane_finished.set()
         #: Set once this run's breathing-off evaluation is written (the Rust loop's reference).
         self._breathing_off_done = threading.Event()
         self._breathing_off_done.set()
@@ -433,15 +438,31 @@ class Pipeline:
 
     def eval_reference(self) -> None:
         """The evaluations of the policies that do not wait for DAgger (``REFERENCE_POLICIES``),
-        one at a time (DAgger trains beside them); ``eval`` takes their results as they are."""
+        one at a time while DAgger trains beside them and ``jobs`` at a time once it is done;
+        ``eval`` takes their results as they are."""
+        pending: collections.deque[tuple[str, list[str]]] = collections.deque()
         for name, c in self.eval_runs():
             pols = {k: v for k, v in c["policies"].items() if k in REFERENCE_POLICIES}
-            if not pols:
-                continue
-            c = {**c, "policies": pols, "out": str(self.reference_eval_dir(name))}
-            stage = f"{name}_reference"
-            argv = [self.us_train, "eval", "--config", self.write_config(stage, c)]
-            self.sh("eval_reference", argv, log_name=stage)
+            if pols:
+                c = {**c, "policies": pols, "out": str(self.reference_eval_dir(name))}
+                stage = f"{name}_reference"
+                pending.append(
+                    (stage, [self.us_train, "eval", "--config", self.write_config(stage, c)])
+                )
+
+        def worker(once_a_core_is_free: bool) -> None:
+            while once_a_core_is_free and not self._lane_finished.wait(0.2):
+                if not pending:
+                    return
+            while True:
+                try:
+                    stage, argv = pending.popleft()
+                except IndexError:
+                    return
+                self.sh("eval_reference", argv, log_name=stage)
+
+        extra = [lambda: worker(True)] * (self.jobs - 1)
+        self.side_by_side([lambda: worker(False), *extra])
 
     def eval(self) -> None:
         """Closed-loop evaluation on the same held-out scans for every policy (``eval_runs``),
@@ -526,6 +547,14 @@ class Pipeline:
             for step in self.schedule(STAGES)
         )
 
+    def _run_lane(self, lane: list[str]) -> None:
+        """Runs one lane's stages in order, timed; says when it is done (a core is free)."""
+        try:
+            for stage in lane:
+                self.timed(stage, getattr(self, stage))
+        finally:
+            self._lane_finished.set()
+
     def run(self, start: str = "record", stop: str | None = None) -> None:
         """Runs the stages from ``start`` on (to ``stop`` included, then no report; else to
         the end, then the report)."""
@@ -540,12 +569,10 @@ class Pipeline:
         for step in self.schedule(todo):
             if any("eval" in lane for lane in step):
                 self._breathing_off_done.clear()
-            self.side_by_side(
-                [
-                    lambda lane=lane: [self.timed(stage, getattr(self, stage)) for stage in lane]
-                    for lane in step
-                ]
-            )
+            if len(step) > 1:
+                self._lane_finished.clear()
+            self.side_by_side([lambda lane=lane: self._run_lane(lane) for lane in step])
+            self._lane_finished.set()
         if stop is not None:  # a partial run: its stages' times, no report
             self.save_timings()
             return
