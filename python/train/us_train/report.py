@@ -1062,9 +1062,11 @@ def timing_section(run: Path, timings: dict[str, Any] | None) -> list[Block]:
     jobs = int(timings.get("jobs", 1))
     if jobs > 1:
         note += (
-            f" {jobs} jobs: bc → quality → post_opt ran beside memory_bc → dagger, and the "
-            f"evaluations {jobs} at a time, so stage times overlap; the whole demo counts each "
-            "step's slowest lane."
+            f" {jobs} jobs: the recordings ran side by side, bc → quality → post_opt → "
+            "eval_reference (the reference's policies' and the teachers' evaluations, on a second "
+            "core once dagger was done) beside memory_bc → dagger, and eval (the memory "
+            f"policy's evaluations {jobs} at a time, the others' results reused) beside "
+            "rust_eval, so stage times overlap; the whole demo counts each step's slowest lane."
         )
     blocks.append(Para(note))
     cwd = str(Path.cwd()) + "/"
