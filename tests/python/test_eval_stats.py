@@ -128,3 +128,15 @@ def test_the_start_range_goes_into_the_sim_config(tmp_path):
 
     env = us_py.Env(config_toml=text)
     assert "distance_max_m = 0.05" in env.config_toml and "seed = 3" in env.config_toml
+
+
+def test_force_tracking_judges_every_period_after_the_contact_settles():
+    """The largest error over each period's smallest and largest true normal force against the
+    setpoint, from FORCE_SETTLE_S on (at 2 Hz: the first two periods are not judged)."""
+    lo = [5.0, 7.5, 7.6, 7.9, 6.8]
+    hi = [8.1, 8.2, 8.4, 8.1, 8.0]
+    sp = [8.0] * 5
+    t = evaluate.force_tracking(lo, hi, sp, 2.0)
+    assert t["max_force_error_n"] == pytest.approx(1.2)  # the last period's 6.8 N
+    assert t["force_in_band_share"] == pytest.approx(2 / 3)
+    assert evaluate.force_tracking(lo[:2], hi[:2], sp[:2], 2.0)["max_force_error_n"] is None

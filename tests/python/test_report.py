@@ -470,6 +470,7 @@ def test_report_breathing_section_reads_each_protocol_and_its_breath(tmp_path):
     ):
         eps = [_episode(1000, True, False, 0.002, [0.5] * 6)]
         eps[0]["tracking_rms_m"] = rms
+        eps[0].update(max_force_error_n=0.42, force_in_band_share=1.0)
         ev = {
             "config": {"sim_config": str(root / sim)},
             "policies": {"pre-trained": {"summary": _summary(eps), "episodes": eps}},
@@ -478,8 +479,10 @@ def test_report_breathing_section_reads_each_protocol_and_its_breath(tmp_path):
         _write(run / d / "eval.json", ev)
     md = report.generate(run, tmp_path / "report").read_text()
     assert "## A breathing patient (free breathing and breath hold)" in md
-    assert "| free breathing | behaviour-cloned | 1 | 100.0 % [21-100] | 6.1 | 2.0 |" in md
+    row = "| free breathing | behaviour-cloned | 1 | 100.0 % [21-100] | 6.1 | 2.0 | 0.42 / 0.42 |"
+    assert row + " 100.0 % |" in md
     assert "| breath-hold protocol | behaviour-cloned | 1 | 100.0 % [21-100] | 1.2 | 2.0 |" in md
+    assert "periods within ±1 N" in md and "from 1 s into the scan on" in md
     assert "±10 mm cranio-caudally with a 4 s breath (peak speed 15.7 mm/s)" in md
     assert "holds at end-expiration for 12 s, breathes 2 times" in md
     # The distance from the moving plane over time, both protocols, at the sims' 2 Hz.

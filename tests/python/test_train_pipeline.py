@@ -4,6 +4,7 @@ post-optimization -> evaluation on held-out phantoms -> ONNX export."""
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -422,6 +423,34 @@ def test_the_searching_teacher_finds_a_kidney_out_of_view_from_beyond_the_traini
     for _ in range(300):  # the 30 s scan
         _, info = sim.step(np.asarray(sim.teacher_actions()))
     assert np.all(info["acceptable"]), sim.ground_truth()["distance_m"]
+
+
+def test_the_force_loop_holds_its_setpoint_while_the_breathing_tissue_moves():
+    """Issue #16, contact under motion: on a breathing patient (10 mm / 4 s) with the probe
+    following the moving plane at the hand's 10 Hz, the true normal force stays within about
+    1 N of the setpoint on every servo tick once the contact has settled, by the evaluation's
+    own measure (``force_tracking``)."""
+    root = Path(__file__).resolve().parents[2]
+    n = 8
+    sim = us_py.VecEnv(n, config_path=str(root / "configs/demo/sim_hand_breathing.toml"))
+    sim.reset(list(range(1000, 1000 + n)), list(range(n)))
+    lo, hi, sp = [], [], []
+    for _ in range(300):  # the 30 s scan: 7.5 breaths
+        _, info = sim.step(np.asarray(sim.teacher_actions()))
+        lo.append(info["min_normal_force_n"])
+        hi.append(info["max_normal_force_n"])
+        sp.append(info["force_setpoint_n"])
+    lo, hi, sp = (np.asarray(v) for v in (lo, hi, sp))
+    assert np.all(lo <= hi)
+    tracked = [
+        evaluate.force_tracking(lo[:, j], hi[:, j], sp[:, j], sim.control_rate_hz) for j in range(n)
+    ]
+    assert np.mean([t["force_in_band_share"] for t in tracked]) > 0.995
+    assert max(t["max_force_error_n"] for t in tracked) < 1.5
+    assert np.median([t["max_force_error_n"] for t in tracked]) < 0.6
+    # Before it settles the error is larger: the band starts at FORCE_SETTLE_S for a reason.
+    first = np.maximum(np.abs(hi[0] - sp[0]), np.abs(lo[0] - sp[0]))
+    assert first.max() > evaluate.FORCE_BAND_N
 
 
 def test_the_searching_row_executes_the_teacher_at_the_policy_speed_it_is_set_to(trained):

@@ -60,6 +60,8 @@ pub struct Info {
     pub normal_force_n: f64,
     /// Largest normal contact force during the period, N.
     pub max_normal_force_n: f64,
+    /// Smallest normal contact force during the period, N.
+    pub min_normal_force_n: f64,
     /// Episode reached `sim.max_episode_s`.
     pub done: bool,
     /// The action as executed (after clamps; axial part went to the force setpoint).
@@ -87,6 +89,7 @@ impl Info {
             centroid_offset_mm: r.errors.centroid_offset_mm(),
             normal_force_n: r.contact.normal_force_n,
             max_normal_force_n: r.max_normal_force_n,
+            min_normal_force_n: r.min_normal_force_n,
             done: r.done,
             executed_action: r.outcome.executed.to_array(),
             rejected_actions: c.rejected_non_finite + c.rejected_degenerate,
@@ -185,6 +188,7 @@ fn info_dict<'py>(py: Python<'py>, i: &Info) -> PyResult<Bound<'py, PyDict>> {
     d.set_item("centroid_offset_mm", i.centroid_offset_mm)?;
     d.set_item("normal_force_n", i.normal_force_n)?;
     d.set_item("max_normal_force_n", i.max_normal_force_n)?;
+    d.set_item("min_normal_force_n", i.min_normal_force_n)?;
     d.set_item("done", i.done)?;
     d.set_item(
         "executed_action",
@@ -542,6 +546,7 @@ fn stacked_info<'py>(py: Python<'py>, infos: &[Info]) -> PyResult<Bound<'py, PyD
     d.set_item("centroid_offset_mm", col(|i| i.centroid_offset_mm))?;
     d.set_item("normal_force_n", col(|i| i.normal_force_n))?;
     d.set_item("max_normal_force_n", col(|i| i.max_normal_force_n))?;
+    d.set_item("min_normal_force_n", col(|i| i.min_normal_force_n))?;
     d.set_item("force_setpoint_n", col(|i| i.force_setpoint_n))?;
     d.set_item(
         "done",

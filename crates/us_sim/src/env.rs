@@ -122,6 +122,9 @@ pub struct StepResult {
     pub contact: ContactState,
     /// Largest true normal contact force on any servo tick of the period, N.
     pub max_normal_force_n: f64,
+    /// Smallest true normal contact force on any servo tick of the period, N (with
+    /// `max_normal_force_n`, how well the force loop held its setpoint over the period).
+    pub min_normal_force_n: f64,
     /// Largest true compressive force along the probe axis on any servo tick of the period, N.
     pub max_axial_force_n: f64,
     /// The episode has reached `sim.max_episode_s`.
@@ -550,6 +553,7 @@ impl Env {
         let end_tick = self.episode.tick + u64::from(n);
         let mut samples = Vec::new();
         let mut max_normal: f64 = 0.0;
+        let mut min_normal = f64::INFINITY;
         let mut max_axial: f64 = 0.0;
         for _ in 0..n {
             let q = self
@@ -561,6 +565,7 @@ impl Env {
             // force loop does: a bias of either sign cannot hide force from the limit.
             self.episode.force_in_probe = self.ft_in_probe * self.contact.tared_force();
             max_normal = max_normal.max(state.normal_force_n);
+            min_normal = min_normal.min(state.normal_force_n);
             max_axial = max_axial.max(axial_force_n(&state.true_wrench, &self.ft_in_probe));
             self.episode.tick += 1;
             if self.episode.tick % self.ticks_per_sample == 0 {
@@ -586,6 +591,7 @@ impl Env {
             counters: *self.controller.counters(),
             contact: *self.contact.last_state(),
             max_normal_force_n: max_normal,
+            min_normal_force_n: if n == 0 { 0.0 } else { min_normal },
             max_axial_force_n: max_axial,
             done: self.time_s() >= self.cfg.sim.max_episode_s - 0.5 * dt,
         })

@@ -421,6 +421,9 @@ fn adversarial_force_run(n: usize, control_rate_hz: f64, hold_max: usize) -> (f6
                 r.max_axial_force_n
             );
             assert!(r.observation.wrench.iter().all(|v| v.is_finite()));
+            // The period's force range holds its last tick's force.
+            let last = r.contact.normal_force_n;
+            assert!(r.min_normal_force_n <= last && last <= r.max_normal_force_n);
             done += 1;
         }
     }

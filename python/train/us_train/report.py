@@ -985,21 +985,28 @@ def breathing_section(
     ``memory_scale``: the memory policy's ``execution_scale`` (None: no such policy)."""
     blocks: list[Block] = [Heading(2, "A breathing patient (free breathing and breath hold)")]
     rows = []
+    band, settle = 1.0, 1.0  # us_train.train.eval.FORCE_BAND_N / FORCE_SETTLE_S, as it wrote them
     for tag in BREATHING_EVALS:
         ev = evals.get(tag)
         if ev is None:
             continue
         for name in _ordered(ev["policies"]):
             s = ev["policies"][name]["summary"]
+            band, settle = s.get("force_band_n", band), s.get("force_settle_s", settle)
             rows.append(
                 [EVALS[tag][1], POLICY_LABEL.get(name, name), str(s.get("episodes")), ci(s),
                  num(s.get("median_tracking_rms_m"), ".1f", 1e3),
-                 num(s.get("median_final_distance_m"), ".1f", 1e3)]
+                 num(s.get("median_final_distance_m"), ".1f", 1e3),
+                 f"{num(s.get('median_max_force_error_n'), '.2f')} / "
+                 f"{num(s.get('max_force_error_n'), '.2f')}",
+                 pct(s.get("force_in_band_share"))]
             )  # fmt: skip
     if not rows:
         return blocks + [Para("Not available: no breathing evaluation ran.")]
     header = ["condition", "policy", "scans", "success [95 % CI]",
-              "median tracking RMS (mm)", "median final distance (mm)"]  # fmt: skip
+              "median tracking RMS (mm)", "median final distance (mm)",
+              "force error, median / worst scan (N)",
+              f"periods within ±{band:g} N"]  # fmt: skip
     blocks.append(Table(header, rows))
     blocks += _tracking_figure(evals, out)
     phantom = _sim_table(evals.get("on") or evals.get("hand_on"), "phantom")
@@ -1029,7 +1036,12 @@ def breathing_section(
                 else ""
             )
             + ": far below the breath's peak, so no policy of the reference's design follows "
-            "free breathing in that loop, and the breath hold is the protocol it can use."
+            "free breathing in that loop, and the breath hold is the protocol it can use. "
+            "Contact under motion: the force error is the largest difference between the true "
+            "normal force on any servo tick and the force setpoint, from "
+            f"{settle:g} s into the scan on (the probe is set on the skin at a lighter "
+            "press, which the force loop brings to the setpoint within about a second), for "
+            f"the median scan and the worst; issue #16's target is ±{band:g} N."
         )
     )
     return blocks

@@ -159,6 +159,33 @@ def sim_config_toml(cfg: EvalConfig) -> str:
     return common.to_toml(data)
 
 
+#: Issue #16's contact target: the true normal force within this of the force setpoint, N.
+FORCE_BAND_N = 1.0
+#: The force band is judged from this time on, s: the probe is set on the skin at a lighter
+#: press and the force loop brings it to the setpoint within about a second (the demo's
+#: phantoms 1000-1015, the sonographer's 10 Hz loop on a breathing patient: largest error
+#: 2.1 N in the first period, under 1 N from 1.0-1.1 s on).
+FORCE_SETTLE_S = 1.0
+
+
+def force_tracking(
+    min_force: list[float], max_force: list[float], setpoint: list[float], control_rate_hz: float
+) -> dict[str, Any]:
+    """How well the force loop held its setpoint over one scan, from ``FORCE_SETTLE_S`` on:
+    the largest error of the true normal force over any servo tick (each control period's
+    smallest and largest force against the setpoint after it), N, and the share of control
+    periods entirely within ``FORCE_BAND_N``; None where the scan ended before."""
+    first = int(round(FORCE_SETTLE_S * control_rate_hz))
+    lo, hi, sp = (np.asarray(v[first:], np.float64) for v in (min_force, max_force, setpoint))
+    if len(sp) == 0:
+        return {"max_force_error_n": None, "force_in_band_share": None}
+    err = np.maximum(np.abs(hi - sp), np.abs(lo - sp))
+    return {
+        "max_force_error_n": float(err.max()),
+        "force_in_band_share": float(np.mean(err <= FORCE_BAND_N)),
+    }
+
+
 def scan_metrics(
     acceptable: list[bool],
     q: list[float],
@@ -224,6 +251,8 @@ def rollout_batch(
             "q",
             "action",
             "breath_held",
+            "force_min",
+            "setpoint",
         )
     }
     runner = None if policy is None else make_runner(policy)
@@ -249,6 +278,8 @@ def rollout_batch(
         for j in range(n):
             traces["acceptable"][j].append(bool(info["acceptable"][j]))
             traces["force"][j].append(float(info["max_normal_force_n"][j]))
+            traces["force_min"][j].append(float(info["min_normal_force_n"][j]))
+            traces["setpoint"][j].append(float(info["force_setpoint_n"][j]))
             traces["distance"][j].append(float(gt["distance_m"][j]))
             traces["visible"][j].append(float(gt["kidney_visible_fraction"][j]))
             traces["contact"][j].append(float(gt["contact_fraction"][j]))
@@ -274,6 +305,12 @@ def rollout_batch(
             judgement=tuple(final["judgement"][j]),
         )
         m.update(
+            **force_tracking(
+                traces["force_min"][j],
+                traces["force"][j],
+                traces["setpoint"][j],
+                sim.control_rate_hz,
+            ),
             phantom_seed=phantom,
             start_seed=start,
             start_distance_m=float(start_dist[j]),
@@ -299,6 +336,10 @@ def summarize(episodes: list[dict[str, Any]]) -> dict[str, Any]:
     """Rates with intervals, medians and the failure taxonomy over the scans of one policy."""
     steps = [e["steps_to_target"] for e in episodes if e["steps_to_target"] is not None]
     rms = [e["tracking_rms_m"] for e in episodes if e.get("tracking_rms_m") is not None]
+    force_err = [e["max_force_error_n"] for e in episodes if e.get("max_force_error_n") is not None]
+    in_band = [
+        e["force_in_band_share"] for e in episodes if e.get("force_in_band_share") is not None
+    ]
     rate = _rate(episodes)
     dist = np.array([e["final_distance_m"] for e in episodes])
     ang = np.array([e["final_angle_rad"] for e in episodes])
@@ -324,6 +365,13 @@ def summarize(episodes: list[dict[str, Any]]) -> dict[str, Any]:
         "failures": {m: sum(e["failure"] == m for e in episodes) for m in FAILURE_MODES},
         "judgement": sorted({e.get("judgement", "held_to_end") for e in episodes}),
         "median_tracking_rms_m": float(np.median(rms)) if rms else None,
+        # The force loop (force_tracking): the median scan's largest error, the worst scan's,
+        # and the share of all control periods within FORCE_BAND_N of the setpoint.
+        "median_max_force_error_n": float(np.median(force_err)) if force_err else None,
+        "max_force_error_n": float(max(force_err)) if force_err else None,
+        "force_in_band_share": float(np.mean(in_band)) if in_band else None,
+        "force_band_n": FORCE_BAND_N,
+        "force_settle_s": FORCE_SETTLE_S,
         "success_by_direction": by_direction,
         "success_by_side": by_side,
     }
