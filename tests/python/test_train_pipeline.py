@@ -594,3 +594,30 @@ def test_the_evaluation_judges_a_breathing_scan_by_its_protocol(trained, tmp_pat
         truth.step(np.zeros((1, 7)))
         held.append(bool(truth.ground_truth()["breath_held"][0]))
     assert held == [True] * 19 + [False] * 21, held
+
+
+def test_each_patient_breathes_its_own_breath_and_the_evaluation_keeps_it(trained):
+    """Issue #16: with amplitude and period ranges each phantom draws its own breath (the
+    phantom seed decides, the start does not); the ground truth of VecEnv and Env and every
+    evaluated scan carry it."""
+    toml = (
+        "[phantom]\nbreathing_amplitude_m = 0.005\nbreathing_amplitude_max_m = 0.015\n"
+        "breathing_period_s = 3.0\nbreathing_period_max_s = 5.0\n"
+    )
+    sim = us_py.VecEnv(6, config_toml=toml)
+    sim.reset(list(range(1000, 1006)), list(range(6)))
+    gt = sim.ground_truth()
+    amp, period = np.asarray(gt["breathing_amplitude_m"]), np.asarray(gt["breathing_period_s"])
+    assert np.all((0.005 <= amp) & (amp <= 0.015)) and np.all((3.0 <= period) & (period <= 5.0))
+    assert len(set(amp.round(6))) == 6 and len(set(period.round(6))) == 6
+    sim.reset(list(range(1000, 1006)), [7] * 6)  # other starts, the same patients
+    np.testing.assert_array_equal(sim.ground_truth()["breathing_amplitude_m"], amp)
+    env = us_py.Env(config_toml=toml)
+    env.reset(1003, 0)
+    assert env.ground_truth()["breathing_period_s"] == period[3]
+    quality = common.load_model(trained[0] / "q" / "best")
+    eps = evaluate.rollout_batch(
+        us_py.VecEnv(2, config_toml=toml), None, quality, [(1000, 0), (1001, 1)], 1, {},
+        "sonographer",
+    )  # fmt: skip
+    assert [e["breathing_amplitude_m"] for e in eps] == amp[:2].tolist()

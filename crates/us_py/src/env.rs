@@ -219,6 +219,9 @@ fn truth_dict<'py>(py: Python<'py>, env: &Env) -> PyResult<Bound<'py, PyDict>> {
         PyArray1::from_slice(py, &env.target_in_probe_m()),
     )?;
     d.set_item("breath_held", env.breath_held())?;
+    let breath = env.phantom().breathing();
+    d.set_item("breathing_amplitude_m", breath.amplitude_m())?;
+    d.set_item("breathing_period_s", breath.period_s())?;
     let j = env.judgement();
     d.set_item("judgement", (j.as_str(), j.steps()))?;
     Ok(d)
@@ -746,6 +749,15 @@ impl PyVecEnv {
         d.set_item(
             "breath_held",
             Array1::from_iter(self.envs.iter().map(|e| e.breath_held())).into_pyarray(py),
+        )?;
+        // Each patient's own breath (drawn per phantom from the configured ranges).
+        d.set_item(
+            "breathing_amplitude_m",
+            col(&|e| e.phantom().breathing().amplitude_m()),
+        )?;
+        d.set_item(
+            "breathing_period_s",
+            col(&|e| e.phantom().breathing().period_s()),
         )?;
         // How each scan's success is judged (its patient's breathing): a list of (name, steps).
         let judgements: Vec<(&str, usize)> = self

@@ -240,6 +240,9 @@ def rollout_batch(
     gt = sim.ground_truth()
     start_dist = np.asarray(gt["distance_m"], np.float64)
     start_target = np.asarray(gt["target_in_probe_m"], np.float64)
+    start_breath = [
+        np.asarray(gt[k], np.float64) for k in ("breathing_amplitude_m", "breathing_period_s")
+    ]
     traces: dict[str, list[list[Any]]] = {
         k: [[] for _ in range(n)]
         for k in (
@@ -315,6 +318,9 @@ def rollout_batch(
             start_seed=start,
             start_distance_m=float(start_dist[j]),
             start_target_in_probe_m=start_target[j].tolist(),
+            # The patient's own breath (drawn per phantom where the sim config gives ranges).
+            breathing_amplitude_m=float(start_breath[0][j]),
+            breathing_period_s=float(start_breath[1][j]),
             q_trace=traces["q"][j],
             distance_trace=traces["distance"][j],
             visible_trace=traces["visible"][j],
