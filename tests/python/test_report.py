@@ -337,7 +337,7 @@ def test_demo_reference_evaluations_take_a_second_core_once_the_other_lane_is_do
         with lock:
             running[0] += 1
             most.append(running[0])
-        time.sleep(0.15)
+        time.sleep(0.3)  # long beside the waits below, on a slow machine too
         with lock:
             running[0] -= 1
         return 0, ""
