@@ -9,14 +9,19 @@
 # The survey was reverted (it did not help): run this with the sonographer of commit fc4e4e0
 # (`git checkout fc4e4e0 -- crates/us_sim && make build py-bindings`). Results: see the README.
 set -euo pipefail
-D=${DEMO_RUN:-runs/demo/default}; MODE=${MODE:-distance}; E=${OUT:-runs/exp16/survey_$MODE}
+# BEST_VIEW=1 adds the best-view memory (DengConfig.history_best_view, scored by D's quality
+# network) to the since-start input MODE.
+D=${DEMO_RUN:-runs/demo/default}; MODE=${MODE:-distance}; BV=false; SUFFIX=""
+if [ "${BEST_VIEW:-0}" = 1 ]; then BV=true; SUFFIX=_best_view; fi
+E=${OUT:-runs/exp16/survey_$MODE$SUFFIX}
 TR=.venv/bin/us-train; P=bench/experiments/pair_evals.py; NAME="survey $MODE"
 SEARCH=${SEARCH_DEMOS:-runs/exp16/demos-seed0-n300-survey.mcap}
 mkdir -p "$E"
 [ -f "$SEARCH" ] || target/debug/us-runtime record --demos 300 --seed 0 \
   --config configs/demo/sim_search.toml --out "$SEARCH" > "$E/record.log" 2>&1
 [ -f "$E/memory_bc/results.json" ] || $TR bc --config "$D/configs/memory_bc.json" \
-  --set "model.history_since_start='$MODE'" --set "data=['$SEARCH']" --set "out='$E/memory_bc'" \
+  --set "model.history_since_start='$MODE'" --set "model.history_best_view=$BV" \
+  --set "data=['$SEARCH']" --set "out='$E/memory_bc'" \
   --set "view_scorer_checkpoint='$D/quality/best'" > "$E/memory_bc.log" 2>&1
 [ -f "$E/dagger/results.json" ] || $TR dagger --config "$D/configs/dagger.json" \
   --set "policy_checkpoint='$E/memory_bc/best'" --set "demos=['$SEARCH']" \
