@@ -1,39 +1,5 @@
 #!/usr/bin/env bash
-# Issue #16, patients who differ: the demo run D's policies on 200 held-out breathing scans
-# (phantoms 1000-1199) whose breath is drawn per phantom from 5-15 mm and 3-5 s
-# (bench/experiments/sim_*_patients.toml) instead of the demo's one 10 mm / 4 s breath: the
-# breath-hold protocol through the policies' 2 Hz loop, both protocols in the hand's own 10 Hz
-# loop. The demo's own eval configs with the simulator swapped. Results: see the README.
+# Issue #16, patients who differ: breathing_200.sh with each phantom's breath drawn from
+# 5-15 mm and 3-5 s (PATIENTS=1; see there). Results: see the README.
 set -euo pipefail
-D=${DEMO_RUN:-runs/demo/default}; E=${OUT:-runs/exp16/breathing_patients}; X=bench/experiments
-TR=.venv/bin/us-train
-mkdir -p "$E"
-run() {  # run EVAL SIM
-  [ -f "$E/$1/eval.json" ] || $TR eval --config "$D/configs/$1.json" --set scans=200 \
-    --set "reuse=[]" --set video_scans=0 --set "sim_config='$X/$2'" --set "out='$E/$1'" \
-    > "$E/$1.log" 2>&1
-}
-run eval_breath_hold sim_breath_hold_patients.toml &
-run eval_hand_breath_hold sim_hand_breath_hold_patients.toml &
-run eval_hand_breathing sim_hand_breathing_patients.toml &
-wait
-for ev in eval_breath_hold eval_hand_breath_hold eval_hand_breathing; do
-  grep -E "success|McNemar" "$E/$ev.log" | grep -v "it/s\|scan/s\|s/scan" || true
-done
-# Success of the hand's free-breathing scans against its patient's peak breathing speed
-# (2 pi amplitude / period; the hand tracks at up to us_sim::sonographer::TRACKING_SPEED_FACTOR
-# times its 8 mm/s).
-.venv/bin/python - "$E/eval_hand_breathing/eval.json" "$X/sim_hand_breathing_patients.toml" <<'PY'
-import json, sys
-import numpy as np
-import us_py
-eps = json.load(open(sys.argv[1]))["policies"]["searching"]["episodes"]
-sim = us_py.VecEnv(len(eps), config_path=sys.argv[2])
-sim.reset([e["phantom_seed"] for e in eps], [e["start_seed"] for e in eps])
-gt = sim.ground_truth()
-peak = 2e3 * np.pi * np.asarray(gt["breathing_amplitude_m"]) / np.asarray(gt["breathing_period_s"])
-ok = np.asarray([e["success"] for e in eps])
-for lo, hi in ((0, 10), (10, 16), (16, 20), (20, 25), (25, 40)):
-    m = (peak >= lo) & (peak < hi)
-    print(f"hand, free breathing, peak {lo}-{hi} mm/s: {ok[m].sum()} / {m.sum()}")
-PY
+PATIENTS=1 exec bench/experiments/breathing_200.sh

@@ -14,22 +14,10 @@ set -euo pipefail
 D=${DEMO_RUN:-runs/demo/default}; MODE=${MODE:-distance}; BV=false; SUFFIX=""
 if [ "${BEST_VIEW:-0}" = 1 ]; then BV=true; SUFFIX=_best_view; fi
 E=${OUT:-runs/exp16/survey_$MODE$SUFFIX}
-TR=.venv/bin/us-train; P=bench/experiments/pair_evals.py; NAME="survey $MODE"
 SEARCH=${SEARCH_DEMOS:-runs/exp16/demos-seed0-n300-survey.mcap}
 mkdir -p "$E"
 [ -f "$SEARCH" ] || target/debug/us-runtime record --demos 300 --seed 0 \
   --config configs/demo/sim_search.toml --out "$SEARCH" > "$E/record.log" 2>&1
-[ -f "$E/memory_bc/results.json" ] || $TR bc --config "$D/configs/memory_bc.json" \
-  --set "model.history_since_start='$MODE'" --set "model.history_best_view=$BV" \
-  --set "data=['$SEARCH']" --set "out='$E/memory_bc'" \
-  --set "view_scorer_checkpoint='$D/quality/best'" > "$E/memory_bc.log" 2>&1
-[ -f "$E/dagger/results.json" ] || $TR dagger --config "$D/configs/dagger.json" \
-  --set "policy_checkpoint='$E/memory_bc/best'" --set "demos=['$SEARCH']" \
-  --set "out='$E/dagger'" --set background_validation=true > "$E/dagger.log" 2>&1
-for ev in eval_breathing_off eval_far; do
-  [ -f "$E/$ev/eval.json" ] || $TR eval --config "$D/configs/$ev.json" \
-    --set "policies={\"$NAME\" = \"$E/dagger/final\"}" --set "out='$E/$ev'" --set video_scans=0 \
-    --set "quality_checkpoint='$D/quality/best'" > "$E/$ev.log" 2>&1
-  .venv/bin/python $P "$D/$ev/eval.json" memory+dagger "$E/$ev/eval.json" "$NAME"
-done
-echo "kept round: $(.venv/bin/python -c 'import json, sys; print(json.load(open(sys.argv[1]))["selected_round"])' "$E/dagger/results.json")"
+. bench/experiments/memory_recipe.sh
+memory_recipe "$E" "survey $MODE" "$SEARCH" \
+  --set "model.history_since_start='$MODE'" --set "model.history_best_view=$BV"

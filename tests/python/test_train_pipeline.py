@@ -133,12 +133,11 @@ def test_post_opt_eval_and_export(trained, sim_config, tmp_path):
     saved = sum(len(e["action"]) for e in load_episodes(round_dir)) if has_files else 0
     assert saved == skip["labelled_states"]
 
-    ev = evaluate.run(
-        evaluate.EvalConfig(
-            policies={
-                "pre-trained": str(root / "bc" / "best"),
-                "optimized": str(tmp_path / "po" / "final"),
-            },
+    both = {"pre-trained": str(root / "bc" / "best"), "optimized": str(tmp_path / "po" / "final")}
+
+    def eval_config(**kw):
+        c = dict(
+            policies=both,
             quality_checkpoint=str(root / "q" / "best"),
             phantom_seeds=[1000],
             max_steps=4,
@@ -146,7 +145,9 @@ def test_post_opt_eval_and_export(trained, sim_config, tmp_path):
             out=str(tmp_path / "ev"),
             video_scans=1,
         )
-    )
+        return evaluate.EvalConfig(**{**c, **kw})
+
+    ev = evaluate.run(eval_config())
     saved = json.loads((tmp_path / "ev" / "eval.json").read_text())
     for name in ("pre-trained", "optimized"):
         s = saved["policies"][name]["summary"]
@@ -163,20 +164,11 @@ def test_post_opt_eval_and_export(trained, sim_config, tmp_path):
     # (and their videos), and runs the rest; other weights or settings are run again.
     def later(**kw):
         c = dict(
-            policies={
-                "pre-trained": str(root / "bc" / "best"),
-                "optimized": str(tmp_path / "po" / "final"),
-                "sonographer": "",
-            },
-            quality_checkpoint=str(root / "q" / "best"),
-            phantom_seeds=[1000],
-            max_steps=4,
-            sim_config=sim_config,
+            policies={**both, "sonographer": ""},
             out=str(tmp_path / "ev2"),
-            video_scans=1,
             reuse=[str(tmp_path / "ev" / "eval.json")],
         )
-        return evaluate.EvalConfig(**{**c, **kw})
+        return eval_config(**{**c, **kw})
 
     assert sorted(evaluate.reusable(later())) == ["optimized", "pre-trained"]
     assert evaluate.reusable(later(max_steps=5)) == {}

@@ -1,0 +1,25 @@
+# Sourced by the memory-policy experiment scripts (not run on its own).
+# `memory_recipe OUT NAME DEMOS [--set KEY=VALUE ...]`: the demo's memory recipe from the demo
+# run $D's configs (memory behaviour cloning on the searching demonstrations DEMOS with the
+# given overrides, then its DAgger), the kept policy as NAME on the demo's 200 held-out scans
+# and its 100 far starts, each paired against $D's memory + DAgger policy, and the kept round.
+# Runs that finished are not run again.
+memory_recipe() {
+  local e=$1 name=$2 demos=$3 ev tr=.venv/bin/us-train
+  shift 3
+  mkdir -p "$e"
+  [ -f "$e/memory_bc/results.json" ] || $tr bc --config "$D/configs/memory_bc.json" "$@" \
+    --set "data=['$demos']" --set "out='$e/memory_bc'" \
+    --set "view_scorer_checkpoint='$D/quality/best'" > "$e/memory_bc.log" 2>&1
+  [ -f "$e/dagger/results.json" ] || $tr dagger --config "$D/configs/dagger.json" \
+    --set "policy_checkpoint='$e/memory_bc/best'" --set "demos=['$demos']" \
+    --set "out='$e/dagger'" --set background_validation=true > "$e/dagger.log" 2>&1
+  for ev in eval_breathing_off eval_far; do
+    [ -f "$e/$ev/eval.json" ] || $tr eval --config "$D/configs/$ev.json" \
+      --set "policies={\"$name\" = \"$e/dagger/final\"}" --set "out='$e/$ev'" --set video_scans=0 \
+      --set "quality_checkpoint='$D/quality/best'" > "$e/$ev.log" 2>&1
+    .venv/bin/python bench/experiments/pair_evals.py "$D/$ev/eval.json" memory+dagger \
+      "$e/$ev/eval.json" "$name"
+  done
+  echo "kept round: $(.venv/bin/python -c 'import json, sys; print(json.load(open(sys.argv[1]))["selected_round"])' "$e/dagger/results.json")"
+}
