@@ -3,17 +3,19 @@
 # run $D's configs (memory behaviour cloning on the searching demonstrations DEMOS with the
 # given overrides, then its DAgger), the kept policy as NAME on the demo's 200 held-out scans
 # and its 100 far starts, each paired against $D's memory + DAgger policy, and the kept round.
-# Runs that finished are not run again.
+# Runs that finished are not run again. VIEW_SCORER: the best-view memory's scorer checkpoint
+# (default $D's quality network); DAGGER_SIM: DAgger's simulator TOML (default $D's).
 memory_recipe() {
   local e=$1 name=$2 demos=$3 ev tr=.venv/bin/us-train
   shift 3
   mkdir -p "$e"
   [ -f "$e/memory_bc/results.json" ] || $tr bc --config "$D/configs/memory_bc.json" "$@" \
     --set "data=['$demos']" --set "out='$e/memory_bc'" \
-    --set "view_scorer_checkpoint='$D/quality/best'" > "$e/memory_bc.log" 2>&1
+    --set "view_scorer_checkpoint='${VIEW_SCORER:-$D/quality/best}'" > "$e/memory_bc.log" 2>&1
   [ -f "$e/dagger/results.json" ] || $tr dagger --config "$D/configs/dagger.json" \
     --set "policy_checkpoint='$e/memory_bc/best'" --set "demos=['$demos']" \
-    --set "out='$e/dagger'" --set background_validation=true > "$e/dagger.log" 2>&1
+    --set "out='$e/dagger'" --set background_validation=true \
+    ${DAGGER_SIM:+--set "sim_config='$DAGGER_SIM'"} > "$e/dagger.log" 2>&1
   for ev in eval_breathing_off eval_far; do
     [ -f "$e/$ev/eval.json" ] || $tr eval --config "$D/configs/$ev.json" \
       --set "policies={\"$name\" = \"$e/dagger/final\"}" --set "out='$e/$ev'" --set video_scans=0 \

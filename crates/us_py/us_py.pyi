@@ -180,6 +180,9 @@ class Env:
         """(7,) the noise-free sonographer's per-sample action for the current state."""
     def ground_truth(self) -> _GroundTruth: ...
     def observation(self) -> _Observation: ...
+    def visible_fraction_at(self, position: _ArrayLike, orientation: _ArrayLike) -> _F64:
+        """(N,) the kidney's visible section the probe would see at each pose (N, 3), (N, 4)
+        [w,x,y,z] in base, the phantom and time as now (the probe does not move)."""
     def standard_plane(self) -> tuple[_F64, _F64]:
         """(position (3,), orientation (4,)) of the standard plane in base now."""
     def probe_pose(self) -> tuple[_F64, _F64]:

@@ -393,6 +393,11 @@ pub struct SonographerConfig {
     /// moves to the probe's +y side and, the target lying the other way, turns back when the
     /// kidney's section shrinks.
     pub search_probability: f64,
+    /// A searching scan that has not yet seen the kidney surveys across the image plane in
+    /// legs of growing reach, leg k sweeping to (k + 1) times this from where it began (+y
+    /// first, then alternating), until the kidney appears; 0 = off (it turns back after
+    /// `us_sim::sonographer::SEARCH_MAX_M` like any search), m.
+    pub survey_leg_m: f64,
     /// Top hand speed across the probe axis, m/s.
     pub speed_m_s: f64,
     /// How long a demonstration holds the standard plane before it ends, s.
@@ -412,6 +417,7 @@ impl Default for SonographerConfig {
             overshoot_probability: 0.2,
             hesitation_probability: 0.05,
             search_probability: 0.0,
+            survey_leg_m: 0.0,
             // Free-hand abdominal sweeps run at roughly 5-10 mm/s (DESIGN.md brief).
             speed_m_s: 0.008,
             hold_s: 2.0,
@@ -879,6 +885,7 @@ impl Config {
             0.0,
             1.0,
         )?;
+        check_range("sonographer.survey_leg_m", so.survey_leg_m, 0.0, 0.1)?;
         check_range("sonographer.speed_m_s", so.speed_m_s, 0.0005, 0.05)?;
         check_range("sonographer.hold_s", so.hold_s, 0.0, 30.0)?;
         let l = &self.logging;

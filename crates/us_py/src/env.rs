@@ -424,6 +424,33 @@ impl PyEnv {
         obs_dict(py, self.inner.observation())
     }
 
+    /// The kidney's visible section (fraction of the standard plane's, as `ground_truth`'s
+    /// `kidney_visible_fraction`) the probe would see at each pose in base, the phantom and
+    /// time as they are now (the probe does not move): position (N, 3) m, orientation (N, 4)
+    /// `[w,x,y,z]` -> (N,). Labels poses recorded elsewhere (e.g. a demonstration's samples).
+    fn visible_fraction_at<'py>(
+        &self,
+        py: Python<'py>,
+        position: &Bound<'py, PyAny>,
+        orientation: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let (p, shape) = f64_array(position, "position", &[None, Some(3)])?;
+        let n = shape[0];
+        let (o, _) = f64_array(orientation, "orientation [w, x, y, z]", &[Some(n), Some(4)])?;
+        let mut out = Vec::with_capacity(n);
+        for (i, (p, o)) in p.chunks_exact(3).zip(o.chunks_exact(4)).enumerate() {
+            let pose = us_core::quat::pose([p[0], p[1], p[2]], [o[0], o[1], o[2], o[3]])
+                .ok_or_else(|| {
+                    value_error(format!(
+                        "pose {i}: {p:?} {o:?}: expected a finite position and a finite \
+                         quaternion [w, x, y, z] of non-zero norm"
+                    ))
+                })?;
+            out.push(self.inner.errors_at(&pose).kidney_visible_fraction);
+        }
+        Ok(PyArray1::from_vec(py, out))
+    }
+
     /// The standard-plane probe pose in base now: (position (3,), orientation (4,)).
     fn standard_plane<'py>(&self, py: Python<'py>) -> crate::robot::PosePair<'py> {
         pose_arrays(py, &self.inner.standard_plane_in_base())

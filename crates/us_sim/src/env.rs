@@ -757,6 +757,13 @@ impl Env {
         self.episode.errors
     }
 
+    /// Ground-truth errors the probe would have at `probe_in_base` now (the phantom and time
+    /// as they are; the probe is not moved): labels for poses recorded elsewhere.
+    pub fn errors_at(&self, probe_in_base: &Isometry3<f64>) -> Errors {
+        self.ground_truth
+            .errors(&self.phantom, &base_to_world(probe_in_base), self.time_s())
+    }
+
     /// Ground-truth label of the current pose.
     pub fn acceptable(&self) -> bool {
         self.episode.acceptable

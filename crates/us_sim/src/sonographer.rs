@@ -147,6 +147,16 @@ pub const SEARCH_MIN_OFFSET_M: f64 = 0.003;
 pub const SEARCH_SHRINK: f64 = 0.15;
 /// Longest wrong-way sweep before the hand turns back regardless, m.
 pub const SEARCH_MAX_M: f64 = 0.015;
+/// The demo's survey leg (`sonographer.survey_leg_m`, configs/demo/sim_survey.toml), m: a
+/// searching hand that has not yet seen the kidney surveys across the image plane in legs of
+/// growing reach, leg `k` sweeping to `(k + 1)` times the leg from where the survey began, on
+/// the probe's +y side first and then alternating (+30 mm, -60 mm, +90 mm, ...), as a
+/// sonographer who has lost the organ sweeps further each time. The kidney's section shows
+/// within about 20 mm across the plane (the demo's phantoms 1000-1004: 0.13-0.25 of the
+/// standard section at 20 mm, none at 25 mm), so a first leg of 30 mm finds a target up to
+/// 50 mm away on the +y side without a turn, and the second one up to 80 mm on the -y side;
+/// a longer first leg costs every start on the -y side twice its length.
+pub const SURVEY_LEG_M: f64 = 0.03;
 /// Hand-speed factor of a searching scan while the kidney is out of view: a survey sweep,
 /// slowed to the scan's own speed once the organ appears. At the default 8 mm/s hand this is
 /// 16 mm/s, within the 5-20 mm/s of hand-guided scans (configs/sim.toml, `[controller]`
@@ -162,6 +172,15 @@ pub const REACTION_LAG_S: f64 = 0.2;
 /// the peak speed of a 10 mm / 4 s breath (15.7 mm/s).
 pub const TRACKING_SPEED_FACTOR: f64 = SEARCH_SURVEY_SPEED_FACTOR;
 
+/// The way leg `leg` of a survey goes along its axis: +1 for the first and every other one.
+fn leg_sign(leg: u32) -> f64 {
+    if leg % 2 == 0 {
+        1.0
+    } else {
+        -1.0
+    }
+}
+
 /// Where a scan is in its search across the image plane (see [`Sonographer::action_for_view`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum Search {
@@ -175,6 +194,16 @@ enum Search {
         dir: Vector3<f64>,
         from: Vector3<f64>,
         best: f64,
+    },
+    /// Nothing seen yet: leg `leg` of the survey (see [`SURVEY_LEG_M`]) along `axis` (base;
+    /// the probe's +y when the survey began) from `from`; `turn` is the furthest the probe
+    /// got along this leg's direction, so a probe taken back the other way (a policy, under
+    /// DAgger) ends the leg as the hand's own turn would.
+    Surveying {
+        axis: Vector3<f64>,
+        from: Vector3<f64>,
+        leg: u32,
+        turn: f64,
     },
     /// Turned back: it goes to the target like any scan.
     Done,
@@ -296,6 +325,15 @@ impl Sonographer {
         matches!(self.search, Search::Sweeping { .. })
     }
 
+    /// The leg of the survey this scan is on while it has not seen the kidney yet (see
+    /// [`SURVEY_LEG_M`]), else `None`.
+    pub fn survey_leg(&self) -> Option<u32> {
+        match self.search {
+            Search::Surveying { leg, .. } => Some(leg),
+            _ => None,
+        }
+    }
+
     /// [`Sonographer::action_for`] for a hand that also watches the image: `visible` is the
     /// kidney's section in it as a fraction of the standard plane's (ground truth's
     /// `kidney_visible_fraction`). A searching scan (`sonographer.search_probability`)
@@ -304,6 +342,8 @@ impl Sonographer {
     /// is a convention a policy can see), and, if the target lay the other way, turns back
     /// when the section has shrunk by [`SEARCH_SHRINK`] (or after [`SEARCH_MAX_M`]): every
     /// turn is decided by what the image showed, as a sonographer finds the side by moving.
+    /// With `sonographer.survey_leg_m` > 0, shown a first image without the kidney, it surveys
+    /// in legs of growing reach ([`SURVEY_LEG_M`]) until the kidney appears, then goes to it.
     pub fn action_for_view(
         &mut self,
         probe: &Isometry3<f64>,
@@ -318,7 +358,12 @@ impl Sonographer {
         if let Some(v) = visible {
             self.update_search(probe, &perceived, v);
         }
-        if let Search::Sweeping { dir, .. } = self.search {
+        let sweep = match self.search {
+            Search::Sweeping { dir, .. } => Some(dir),
+            Search::Surveying { axis, leg, .. } => Some(axis * leg_sign(leg)),
+            _ => None,
+        };
+        if let Some(dir) = sweep {
             // Keep correcting along the array and in rotation; across the plane, keep sweeping.
             let across = probe.rotation * Vector3::y();
             let e = perceived.translation.vector - probe.translation.vector;
@@ -426,7 +471,14 @@ impl Sonographer {
                 let e_y = (perceived.translation.vector - p).dot(&across);
                 // Close to the plane, or the target on the +y side the search starts towards
                 // anyway: the hand simply goes there.
-                self.search = if e_y <= -SEARCH_MIN_OFFSET_M {
+                self.search = if visible <= 0.0 && self.cfg.survey_leg_m > 0.0 {
+                    Search::Surveying {
+                        axis: across,
+                        from: p,
+                        leg: 0,
+                        turn: 0.0,
+                    }
+                } else if e_y <= -SEARCH_MIN_OFFSET_M {
                     Search::Sweeping {
                         dir: across,
                         from: p,
@@ -448,6 +500,29 @@ impl Sonographer {
                     Search::Done
                 } else {
                     Search::Sweeping { dir, from, best }
+                };
+            }
+            Search::Surveying {
+                axis,
+                from,
+                leg,
+                turn,
+            } => {
+                // The kidney came into view ahead: the hand goes to it.
+                if visible > 0.0 {
+                    self.search = Search::Done;
+                    return;
+                }
+                let along = (p - from).dot(&axis) * leg_sign(leg);
+                let turn = turn.max(along);
+                let reach = f64::from(leg + 1) * self.cfg.survey_leg_m;
+                let next = along >= reach || along <= turn - SEARCH_MIN_OFFSET_M;
+                self.search = Search::Surveying {
+                    axis,
+                    from,
+                    leg: leg + u32::from(next),
+                    // The next leg starts where this one turned: its own way, that is -along.
+                    turn: if next { -along } else { turn },
                 };
             }
             Search::Off | Search::Done => {}

@@ -8,7 +8,8 @@ use rand_chacha::ChaCha8Rng;
 use us_core::config::SonographerConfig;
 use us_core::{quat, Action};
 use us_sim::sonographer::{
-    expert_action, pose_error, ExpertParams, Sonographer, HOLD_ENTER, SEARCH_SURVEY_SPEED_FACTOR,
+    expert_action, pose_error, ExpertParams, Sonographer, HOLD_ENTER, SEARCH_MAX_M,
+    SEARCH_SURVEY_SPEED_FACTOR, SURVEY_LEG_M,
 };
 
 /// The standard plane somewhere in `base`, beam pointing down and a little tilted.
@@ -370,4 +371,116 @@ fn a_sweep_ends_when_the_probe_was_taken_the_other_way() {
         across(&p2, &a2) < 0.0,
         "label {a2:?} does not go to the plane"
     );
+}
+
+/// Runs a noise-free searching hand from `y` m across the plane of `target()` (probe +y), the
+/// kidney's section showing within 20 mm of it; returns the furthest the probe got on the
+/// +y and -y sides, the survey legs it began, and the final lateral error.
+fn survey_from(y: f64) -> (f64, f64, u32, f64) {
+    survey_with(y, SURVEY_LEG_M)
+}
+
+/// [`survey_from`] with the survey leg `leg_m` (0 = no survey).
+fn survey_with(y: f64, leg_m: f64) -> (f64, f64, u32, f64) {
+    let cfg = SonographerConfig {
+        search_probability: 1.0,
+        survey_leg_m: leg_m,
+        ..SonographerConfig::default().without_imperfections()
+    };
+    let t = target();
+    let mut p = Isometry3::from_parts(
+        Translation3::from(t.translation.vector + t.rotation * Vector3::new(0.0, y, 0.0)),
+        t.rotation,
+    );
+    let offset = |p: &Isometry3<f64>| {
+        (p.translation.vector - t.translation.vector).dot(&(t.rotation * Vector3::y()))
+    };
+    let visible = |p: &Isometry3<f64>| (1.0 - offset(p).abs() / 0.02).max(0.0);
+    let mut son = Sonographer::new(&cfg, 4);
+    let (mut hi, mut lo, mut legs) = (f64::MIN, f64::MAX, 0);
+    for _ in 0..600 {
+        let a = son.action_for_view(&p, &t, Some(visible(&p)));
+        if let Some(leg) = son.survey_leg() {
+            legs = legs.max(leg + 1);
+        }
+        p = apply(&p, &a);
+        hi = hi.max(offset(&p) - y);
+        lo = lo.min(offset(&p) - y);
+    }
+    (hi, lo, legs, pose_error(&p, &t).0)
+}
+
+#[test]
+fn a_searching_hand_that_sees_no_kidney_surveys_further_each_leg_until_it_appears() {
+    // 45 mm on the -y side (the target lies +y): the first leg (+y) finds it, no turn.
+    let (hi, lo, legs, d) = survey_from(-0.045);
+    assert_eq!(legs, 1);
+    assert!(lo > -1e-3 && hi < 0.0455, "went {lo}..{hi} m");
+    assert!(d < HOLD_ENTER.0, "ended {d} m off");
+    // 45 mm on the +y side (the target lies -y): +y for a whole leg, then back past the start
+    // until the kidney shows (25 mm short of the plane), then to the plane.
+    let (hi, lo, legs, d) = survey_from(0.045);
+    assert_eq!(legs, 2);
+    assert!((hi - SURVEY_LEG_M).abs() < 2e-3, "first leg reached {hi} m");
+    assert!(lo < -0.04, "came back only to {lo} m");
+    assert!(d < HOLD_ENTER.0, "ended {d} m off");
+    // 55 mm on the -y side: the first leg turns 25 mm short of the plane, 5 mm before the
+    // section would show; the second goes 60 mm the wrong way, the third finds it.
+    let (hi, lo, legs, _) = survey_from(-0.055);
+    assert_eq!(legs, 3);
+    assert!(
+        (lo + 2.0 * SURVEY_LEG_M).abs() < 2e-3,
+        "second leg reached {lo} m"
+    );
+    assert!(hi > SURVEY_LEG_M + 0.01, "third leg reached only {hi} m");
+}
+
+#[test]
+fn without_a_survey_leg_a_hand_that_sees_no_kidney_turns_back_after_the_longest_sweep() {
+    // survey_leg_m = 0 (the default): 45 mm on the +y side, the sweep goes +y and turns after
+    // SEARCH_MAX_M, never beginning a survey leg.
+    let (hi, _, legs, d) = survey_with(0.045, 0.0);
+    assert_eq!(legs, 0);
+    assert!(
+        (hi - SEARCH_MAX_M).abs() < 2e-3,
+        "swept {hi} m before turning"
+    );
+    assert!(d < HOLD_ENTER.0, "ended {d} m off");
+}
+
+#[test]
+fn a_survey_follows_a_probe_taken_the_other_way() {
+    // Under DAgger the policy moves the probe: once it has gone SEARCH_MIN_OFFSET_M against
+    // the leg, the hand is on the next leg and labels that way (what the policy's memory of
+    // its motion can tell), not back the way it came.
+    let cfg = SonographerConfig {
+        search_probability: 1.0,
+        survey_leg_m: SURVEY_LEG_M,
+        ..SonographerConfig::default().without_imperfections()
+    };
+    let t = target();
+    let at = |y: f64| {
+        Isometry3::from_parts(
+            Translation3::from(t.translation.vector + t.rotation * Vector3::new(0.0, y, 0.0)),
+            t.rotation,
+        )
+    };
+    let across =
+        |p: &Isometry3<f64>, a: &Action| Vector3::from(a.dp).dot(&(p.rotation * Vector3::y()));
+    let mut son = Sonographer::new(&cfg, 5);
+    let a0 = son.action_for_view(&at(0.03), &t, Some(0.0));
+    assert_eq!(son.survey_leg(), Some(0));
+    assert!(across(&at(0.03), &a0) > 0.0);
+    // 5 mm +y, then back 2 mm: still the first leg.
+    son.action_for_view(&at(0.035), &t, Some(0.0));
+    let a1 = son.action_for_view(&at(0.033), &t, Some(0.0));
+    assert_eq!(son.survey_leg(), Some(0));
+    assert!(across(&at(0.033), &a1) > 0.0);
+    // 4 mm back from the furthest: the second leg, -y.
+    let a2 = son.action_for_view(&at(0.031 - 1e-4), &t, Some(0.0));
+    assert_eq!(son.survey_leg(), Some(1));
+    assert!(across(&at(0.031), &a2) < 0.0);
+    // The kidney shows: the survey is over.
+    son.action_for_view(&at(0.02), &t, Some(0.1));
+    assert_eq!(son.survey_leg(), None);
 }

@@ -27,6 +27,7 @@ from tqdm import tqdm
 from us_train import common
 from us_train.data import DemoDataset, load_episodes, make_loader, split_by_episode
 from us_train.data.augment import AugmentConfig
+from us_train.data.visibility import VISIBLE_THRESHOLD, with_visible_labels
 from us_train.policies.deng import DengPolicy
 
 
@@ -53,12 +54,29 @@ class QualityConfig:
     #: reference's frozen front; ``front_lr`` is its learning rate (the head's is ``lr``).
     train_front: bool = False
     front_lr: float = 1e-4
+    #: What the network learns: ``"acceptable"``, the reference's label (an acceptable standard
+    #: plane); ``"visible"``, whether the kidney is in view (its section at least
+    #: ``visible_threshold`` of the standard plane's, from the simulator's ground truth at each
+    #: sample's pose: ``us_train.data.visibility``), the scorer of a best-view memory.
+    target: str = "acceptable"
+    visible_threshold: float = VISIBLE_THRESHOLD
+    #: Simulator TOML of the episodes' phantoms (``target = "visible"``; empty: the defaults).
+    sim_config: str = ""
 
     def __post_init__(self) -> None:
         if isinstance(self.data, str):
             self.data = [self.data]
         if not self.front_lr > 0:
             raise ValueError(f"QualityConfig.front_lr = {self.front_lr}: expected > 0")
+        if self.target not in ("acceptable", "visible"):
+            raise ValueError(
+                f"QualityConfig.target = {self.target!r}: expected 'acceptable' or 'visible'"
+            )
+        if not 0.0 < self.visible_threshold <= 1.0:
+            raise ValueError(
+                f"QualityConfig.visible_threshold = {self.visible_threshold}: expected a "
+                "fraction in (0, 1]"
+            )
         if self.balance not in ("pos_weight", "sampler"):
             raise ValueError(
                 f"QualityConfig.balance = {self.balance!r}: expected 'pos_weight' or 'sampler'"
@@ -127,6 +145,8 @@ def run(cfg: QualityConfig) -> dict[str, Any]:
     src = Path(cfg.out) / "last" if cfg.resume else Path(cfg.bc_checkpoint)
     model = common.load_model(src, device)
     episodes = load_episodes(cfg.data)
+    if cfg.target == "visible":
+        episodes = with_visible_labels(episodes, cfg.sim_config, cfg.visible_threshold)
     train_ids, val_ids = split_by_episode(len(episodes), cfg.val_fraction, cfg.seed)
     ds_tr = DemoDataset([episodes[i] for i in train_ids])
     ds_va = DemoDataset([episodes[i] for i in val_ids])
@@ -140,8 +160,8 @@ def run(cfg: QualityConfig) -> dict[str, Any]:
     n_neg = len(y_tr) - n_pos
     if n_pos == 0 or n_neg == 0:
         raise ValueError(
-            f"training split has {n_pos} acceptable and {n_neg} unacceptable states: "
-            "the quality head needs both classes"
+            f"training split ({cfg.target!r} labels) has {n_pos} positive and {n_neg} negative "
+            "states: the quality head needs both classes"
         )
     front = [p for m in model.front_modules() for p in m.parameters()]
     model.requires_grad_(False)
@@ -223,7 +243,11 @@ def run(cfg: QualityConfig) -> dict[str, Any]:
         "best_val": best_rec["val"],
         "pos_weight": None if pos_weight is None else float(pos_weight),
         "balance": cfg.balance,
-        "reference_accuracy": {"train": 0.9852, "val": 0.9504},
+        # The reference's figures are for its label, the acceptable plane.
+        "reference_accuracy": (
+            {"train": 0.9852, "val": 0.9504} if cfg.target == "acceptable" else None
+        ),
+        "target": cfg.target,
         "num_parameters_head": sum(p.numel() for p in head.parameters()),
         "train_front": cfg.train_front,
     }
