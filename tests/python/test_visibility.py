@@ -78,13 +78,10 @@ def test_visible_labels_are_the_thresholded_ground_truth(far_log):
         with_visible_labels(eps, threshold=0.0)
 
 
-def test_a_quality_network_learns_whether_the_kidney_is_in_view(far_log, tmp_path):
-    from us_train.train import bc
-
-    bc.run(bc.BCConfig(data=[far_log], out=str(tmp_path / "bc"), model="tiny", epochs=1,
-                       batch_size=32, plots=False))  # fmt: skip
+def test_a_quality_network_learns_whether_the_kidney_is_in_view_from_scratch(far_log, tmp_path):
+    # No behaviour-cloning front (bc_checkpoint empty): a fresh network of the preset.
     res = quality.run(quality.QualityConfig(
-        bc_checkpoint=str(tmp_path / "bc" / "best"), data=[far_log], out=str(tmp_path / "v"),
+        bc_checkpoint="", model="tiny", data=[far_log], out=str(tmp_path / "v"),
         epochs=5, batch_size=32, front_lr=1e-3, train_front=True, target="visible",
     ))  # fmt: skip
     assert res["target"] == "visible" and res["reference_accuracy"] is None
@@ -94,3 +91,5 @@ def test_a_quality_network_learns_whether_the_kidney_is_in_view(far_log, tmp_pat
     assert res["train"]["samples"] == 400
     with pytest.raises(ValueError, match="target"):
         quality.QualityConfig(target="kidney")
+    with pytest.raises(ValueError, match="train_front"):
+        quality.QualityConfig(bc_checkpoint="", train_front=False)

@@ -196,14 +196,14 @@ enum Search {
         best: f64,
     },
     /// Nothing seen yet: leg `leg` of the survey (see [`SURVEY_LEG_M`]) along `axis` (base;
-    /// the probe's +y when the survey began) from `from`; `turn` is the furthest the probe
-    /// got along this leg's direction, so a probe taken back the other way (a policy, under
-    /// DAgger) ends the leg as the hand's own turn would.
+    /// the probe's +y when the survey began) from `from`. A leg ends only where it reaches:
+    /// a probe that someone else (a policy, under DAgger) takes the other way, or past the
+    /// leg's end, is told to go on with the plan, not followed (followed, the labels would say
+    /// "keep going whichever way you go", and the policy would never learn to turn).
     Surveying {
         axis: Vector3<f64>,
         from: Vector3<f64>,
         leg: u32,
-        turn: f64,
     },
     /// Turned back: it goes to the target like any scan.
     Done,
@@ -476,7 +476,6 @@ impl Sonographer {
                         axis: across,
                         from: p,
                         leg: 0,
-                        turn: 0.0,
                     }
                 } else if e_y <= -SEARCH_MIN_OFFSET_M {
                     Search::Sweeping {
@@ -502,27 +501,18 @@ impl Sonographer {
                     Search::Sweeping { dir, from, best }
                 };
             }
-            Search::Surveying {
-                axis,
-                from,
-                leg,
-                turn,
-            } => {
+            Search::Surveying { axis, from, leg } => {
                 // The kidney came into view ahead: the hand goes to it.
                 if visible > 0.0 {
                     self.search = Search::Done;
                     return;
                 }
                 let along = (p - from).dot(&axis) * leg_sign(leg);
-                let turn = turn.max(along);
                 let reach = f64::from(leg + 1) * self.cfg.survey_leg_m;
-                let next = along >= reach || along <= turn - SEARCH_MIN_OFFSET_M;
                 self.search = Search::Surveying {
                     axis,
                     from,
-                    leg: leg + u32::from(next),
-                    // The next leg starts where this one turned: its own way, that is -along.
-                    turn: if next { -along } else { turn },
+                    leg: leg + u32::from(along >= reach),
                 };
             }
             Search::Off | Search::Done => {}

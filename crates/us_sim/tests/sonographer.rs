@@ -449,10 +449,10 @@ fn without_a_survey_leg_a_hand_that_sees_no_kidney_turns_back_after_the_longest_
 }
 
 #[test]
-fn a_survey_follows_a_probe_taken_the_other_way() {
-    // Under DAgger the policy moves the probe: once it has gone SEARCH_MIN_OFFSET_M against
-    // the leg, the hand is on the next leg and labels that way (what the policy's memory of
-    // its motion can tell), not back the way it came.
+fn a_survey_keeps_its_plan_when_the_probe_is_taken_the_other_way() {
+    // Under DAgger the policy moves the probe. Taken back before the leg's end, the hand still
+    // labels the leg's way; taken past the end, the next leg's way, however far it goes: a
+    // hand that followed the probe's way would teach "go on whichever way you go".
     let cfg = SonographerConfig {
         search_probability: 1.0,
         survey_leg_m: SURVEY_LEG_M,
@@ -471,15 +471,18 @@ fn a_survey_follows_a_probe_taken_the_other_way() {
     let a0 = son.action_for_view(&at(0.03), &t, Some(0.0));
     assert_eq!(son.survey_leg(), Some(0));
     assert!(across(&at(0.03), &a0) > 0.0);
-    // 5 mm +y, then back 2 mm: still the first leg.
+    // 5 mm +y, then 10 mm back: still the first leg, +y.
     son.action_for_view(&at(0.035), &t, Some(0.0));
-    let a1 = son.action_for_view(&at(0.033), &t, Some(0.0));
+    let a1 = son.action_for_view(&at(0.025), &t, Some(0.0));
     assert_eq!(son.survey_leg(), Some(0));
-    assert!(across(&at(0.033), &a1) > 0.0);
-    // 4 mm back from the furthest: the second leg, -y.
-    let a2 = son.action_for_view(&at(0.031 - 1e-4), &t, Some(0.0));
-    assert_eq!(son.survey_leg(), Some(1));
-    assert!(across(&at(0.031), &a2) < 0.0);
+    assert!(across(&at(0.025), &a1) > 0.0);
+    // The leg's end (30 mm from where it began): the second leg, -y, and it stays -y while
+    // the probe is taken on +y, 20 and 50 mm past the end.
+    for y in [0.061, 0.08, 0.11] {
+        let a = son.action_for_view(&at(y), &t, Some(0.0));
+        assert_eq!(son.survey_leg(), Some(1), "at {y} m");
+        assert!(across(&at(y), &a) < 0.0, "at {y} m");
+    }
     // The kidney shows: the survey is over.
     son.action_for_view(&at(0.02), &t, Some(0.1));
     assert_eq!(son.survey_leg(), None);

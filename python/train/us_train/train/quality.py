@@ -26,17 +26,21 @@ from tqdm import tqdm
 
 from us_train import common
 from us_train.data import DemoDataset, load_episodes, make_loader, split_by_episode
+from us_train.data.dataset import compute_stats
 from us_train.data.augment import AugmentConfig
 from us_train.data.visibility import VISIBLE_THRESHOLD, with_visible_labels
-from us_train.policies.deng import DengPolicy
+from us_train.policies.deng import DengConfig, DengPolicy
 
 
 @dataclass
 class QualityConfig:
     """Quality-head run; every key may be set in a TOML/JSON file."""
 
-    #: Behaviour-cloning checkpoint directory whose front network is reused (frozen).
+    #: Behaviour-cloning checkpoint directory whose front network is reused (frozen); empty:
+    #: a fresh network of preset ``model`` (normalised on the training split), which needs
+    #: ``train_front = true``.
     bc_checkpoint: str = "runs/bc/best"
+    model: str = "compact"
     #: Labelled episodes (MCAP / npz / directories); split by episode like BC (same seed).
     data: list[str] = field(default_factory=list)
     out: str = "runs/quality"
@@ -68,6 +72,12 @@ class QualityConfig:
             self.data = [self.data]
         if not self.front_lr > 0:
             raise ValueError(f"QualityConfig.front_lr = {self.front_lr}: expected > 0")
+        if not self.bc_checkpoint and not self.train_front:
+            raise ValueError(
+                "QualityConfig: bc_checkpoint is empty (a fresh network) with train_front = "
+                "false: a fresh front has nothing to keep frozen; expected train_front = true "
+                "or a behaviour-cloning checkpoint"
+            )
         if self.target not in ("acceptable", "visible"):
             raise ValueError(
                 f"QualityConfig.target = {self.target!r}: expected 'acceptable' or 'visible'"
@@ -142,12 +152,16 @@ def run(cfg: QualityConfig) -> dict[str, Any]:
         raise ValueError("QualityConfig.data is empty: give labelled MCAP logs or npz episodes")
     device = common.prepare_run(cfg.num_threads, cfg.seed, cfg.device)
     out = Path(cfg.out)
-    src = Path(cfg.out) / "last" if cfg.resume else Path(cfg.bc_checkpoint)
-    model = common.load_model(src, device)
     episodes = load_episodes(cfg.data)
     if cfg.target == "visible":
         episodes = with_visible_labels(episodes, cfg.sim_config, cfg.visible_threshold)
     train_ids, val_ids = split_by_episode(len(episodes), cfg.val_fraction, cfg.seed)
+    if cfg.resume or cfg.bc_checkpoint:
+        src = Path(cfg.out) / "last" if cfg.resume else Path(cfg.bc_checkpoint)
+        model = common.load_model(src, device)
+    else:
+        stats = compute_stats([episodes[i] for i in train_ids])
+        model = DengPolicy(DengConfig.preset(cfg.model), stats).to(device)
     ds_tr = DemoDataset([episodes[i] for i in train_ids])
     ds_va = DemoDataset([episodes[i] for i in val_ids])
     if cfg.train_front:
