@@ -548,10 +548,36 @@ def test_report_shows_the_peer_table_from_the_peer_script(tmp_path):
     act = next(r for r in table["rows"] if r["policy"] == "act")
     assert act["train_wall_s"] == pytest.approx(3723.5)
     assert act["vs_pre_trained"]["a_only"] == 3
+    # Another evaluation of the same scans adds its row, paired against its own behaviour
+    # cloning (a second run of the same script replaces it, no duplicate).
+    ev2 = {
+        "config": {"phantom_seed_start": 1000, "start_seed": 20210},
+        "policies": {
+            "pre-trained": {"summary": _summary(worse), "episodes": worse, "checkpoint": "b"},
+            "diffusion": {"summary": _summary(eps), "episodes": eps},
+        },
+        "pairs": {"pre-trained vs diffusion": {"mcnemar": {"a_only": 0, "b_only": 3, "p": 0.25}}},
+    }
+    _write(tmp_path / "peers" / "eval_diffusion" / "eval.json", ev2)
+    add = [str(script), "--add", str(tmp_path / "peers" / "eval_diffusion" / "eval.json"),
+           "diffusion", str(tmp_path / "missing_time.txt"), str(figs / "peers.json")]  # fmt: skip
+    for _ in range(2):
+        subprocess.run([sys.executable, *add], check=True)
+    table = json.loads((figs / "peers.json").read_text())
+    assert [r["policy"] for r in table["rows"]] == ["pre-trained", "act", "diffusion"]
+    diff = table["rows"][-1]
+    assert diff["paired_pre_trained"] == {"checkpoint": "b", "success_rate": 0.25}
+    assert diff["train_wall_s"] is None
+    # Inference times (bench/experiments/peer_inference.py's fields): a chunking peer's
+    # planning call beside its median, our network's rows tract's figure.
+    diff["inference_ms"] = {"median": 0.8, "p99": 40.0, "plan_ms": 35.2}
+    table["tract_ms"] = {"median": 0.4926, "p99": 0.6}
+    (figs / "peers.json").write_text(json.dumps(table))
     md = report.to_markdown(report.peers_section(figs))
     assert "(experiment script)" in md
-    assert "| pre-trained | 4 | 100.0 % [51-100] |" in md and "| 374 | — |" in md
-    assert "| act | 4 | 25.0 % [5-70] |" in md and "| 3724 | 3 / 0, p = 0.25 |" in md
+    assert "| pre-trained | 4 | 100.0 % [51-100] |" in md and "| 374 | 0.49 (tract) | — |" in md
+    assert "| act | 4 | 25.0 % [5-70] |" in md and "| 3724 | — | 3 / 0, p = 0.25 |" in md
+    assert "| 0.8 (planning 35) | 0 / 3, p = 0.25 (against a behaviour-cloned 25.0 %) |" in md
     assert "Not available" in report.to_markdown(report.peers_section(tmp_path / "none"))
 
 

@@ -915,26 +915,46 @@ def experiments_section(out: Path, figures: Path = FIGURES) -> list[Block]:
     return blocks
 
 
+#: The peer table's rows that run our own network (exported, they run in tract).
+OUR_NETWORK_ROWS = ("pre-trained", "optimized", "dagger")
+
+
+def _inference_cell(row: dict[str, Any], tract: dict[str, Any] | None) -> str:
+    """A peer row's inference time per control step: its own torch measurement (and a chunking
+    policy's planning call), or for our network's rows the tract figure of ``make bench``."""
+    t = row.get("inference_ms")
+    if t:
+        plan = t.get("plan_ms")
+        return f"{t['median']:.1f}" + ("" if plan is None else f" (planning {plan:.0f})")
+    if tract and row["policy"].startswith(OUR_NETWORK_ROWS):
+        return f"{tract['median']:.2f} (tract)"
+    return "—"
+
+
 def peers_section(figures: Path = FIGURES) -> list[Block]:
-    """The peer benchmark (issue #17): LeRobot's ACT and textbook DAgger beside the reference's
-    rows on the same held-out scans, measured by ``bench/experiments/peers.sh``."""
+    """The peer benchmark (issue #17): LeRobot's ACT and Diffusion Policy and textbook DAgger
+    beside the reference's rows on the same held-out scans, measured by
+    ``bench/experiments/peers.sh`` (and ``peers_diffusion.sh``)."""
     blocks: list[Block] = [Heading(2, "Peers on the same benchmark (experiment script)")]
     peers = _read_json(figures / "peers.json")
     if peers is None:
         return blocks + [Para(f"Not available: no peer results in {figures}.")]
+    tract = peers.get("tract_ms")
     rows = []
     for r in peers["rows"]:
         mc = r.get("vs_pre_trained")
         test = "—" if mc is None else f"{mc['a_only']} / {mc['b_only']}, p = {mc['p']:.2g}"
+        if r.get("paired_pre_trained"):
+            test += f" (against a behaviour-cloned {pct(r['paired_pre_trained']['success_rate'])})"
         train = r.get("train_wall_s")
         rows.append(
             [r["policy"], str(r["scans"]), ci(r), pct(r.get("overshoot_rate")),
              num(r.get("median_final_distance_m"), ".1f", 1e3),
              num(r.get("median_final_angle_rad"), ".1f", 180 / np.pi),
-             "—" if train is None else f"{train:.0f}", test]
+             "—" if train is None else f"{train:.0f}", _inference_cell(r, tract), test]
         )  # fmt: skip
     header = ["policy", "scans", "success [95 % CI]", "overshoot", "median final distance (mm)",
-              "median final angle (deg)", "training wall time (s)",
+              "median final angle (deg)", "training wall time (s)", "inference per step (ms)",
               "McNemar vs pre-trained (pre-trained only / it only)"]  # fmt: skip
     blocks.append(Table(header, rows))
     blocks.append(
@@ -942,10 +962,15 @@ def peers_section(figures: Path = FIGURES) -> list[Block]:
             f"All on the same held-out scans (phantoms from {peers.get('phantom_seed_start')}, "
             f"start seed {peers.get('start_seed')}: this report's breathing-off scans), trained "
             "on the same 300 demonstrations, by `" + peers["source"] + "` (not by this run). "
-            "ACT is LeRobot's, trained from scratch by `lerobot-train` on our LeRobot export at "
-            "64 x 64 (no pretrained backbone can be downloaded here); the DAgger row is "
-            "textbook DAgger with the ground-truth sonographer as expert, our network, as many "
-            "expert queries as the post-optimization. Wall times are on this 2-core CPU."
+            "ACT and Diffusion Policy are LeRobot's, trained from scratch by `lerobot-train` on "
+            "our LeRobot export at 64 x 64 (no pretrained backbone can be downloaded here); the "
+            "DAgger row is textbook DAgger with the ground-truth sonographer as expert, our "
+            "network, as many expert queries as the post-optimization. Wall times are on this "
+            "2-core CPU. Inference per control step: the median of every call in the closed loop "
+            "(batch 1, one thread; `bench/experiments/peer_inference.py`), for a chunking "
+            "policy also its planning calls; our network's rows run the exported graph in "
+            "tract (`make bench`). A row paired against another run's behaviour cloning says "
+            "so."
         )
     )
     return blocks

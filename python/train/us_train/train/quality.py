@@ -26,8 +26,8 @@ from tqdm import tqdm
 
 from us_train import common
 from us_train.data import DemoDataset, load_episodes, make_loader, split_by_episode
-from us_train.data.dataset import compute_stats
 from us_train.data.augment import AugmentConfig
+from us_train.data.dataset import compute_stats
 from us_train.data.visibility import VISIBLE_THRESHOLD, with_visible_labels
 from us_train.policies.deng import DengConfig, DengPolicy
 
