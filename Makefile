@@ -79,7 +79,7 @@ fuzz:
 	PROPTEST_CASES=2000 cargo test -p us_sim --test force_limit
 
 ## demo: the main job, end to end (record -> train -> evaluate -> report/index.md); SCALE=default|paper;
-## PEERS=1 adds the peer benchmark (LeRobot's ACT, textbook DAgger; bench/experiments/peers.sh)
+## PEERS=1 adds the peer benchmark (LeRobot's ACT and Diffusion Policy, textbook DAgger; bench/experiments/peers.sh)
 demo: setup
 	$(PY) -m us_train.demo --scale $(SCALE)
 	if [ "$(PEERS)" = 1 ]; then \

@@ -12,6 +12,7 @@ some calls and pops its queue on the others: the median is then the pop, and ``p
 
 from __future__ import annotations
 
+import argparse
 import json
 import sys
 import time
@@ -52,16 +53,22 @@ def tract_ms(results: Path) -> dict[str, float]:
 
 def main(argv: list[str]) -> None:
     """Entry point."""
+    p = argparse.ArgumentParser(description=__doc__)
+    p.add_argument("out", type=Path)
+    p.add_argument("policies", nargs="+", metavar="NAME=CHECKPOINT")
+    p.add_argument("--scans", type=int, default=5)
+    p.add_argument("--steps", type=int, default=60)
+    a = p.parse_args(argv)
     torch.set_num_threads(1)
-    out = Path(argv[0])
+    out = a.out
     table = json.loads(out.read_text())
     measured: dict[str, dict] = {}
-    for item in argv[1:]:
+    for item in a.policies:
         name, path = item.split("=", 1)
         if name == "tract":
             measured[name] = tract_ms(Path(path))
             continue
-        t = np.asarray(step_times(path)) * 1e3
+        t = np.asarray(step_times(path, a.scans, a.steps)) * 1e3
         med = float(np.median(t))
         plans = t[t > 2 * med]
         measured[name] = {

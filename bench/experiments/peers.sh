@@ -7,6 +7,7 @@
 #     before its convolutions); a CPU-sized ACT (dim 256, 4 encoder layers, chunk 10,
 #     replanned every control step), STEPS optimizer steps of batch 16 (a checkpoint every 100:
 #     the run can be stopped at a wall-clock budget and its last checkpoint evaluated);
+#   - Diffusion Policy (peers_diffusion.sh, run at the end) and every row's inference time;
 #   - textbook DAgger with the ground-truth sonographer as expert, our network, as many expert
 #     queries as the demo's post-optimization (3 rounds x 6 scans x 60 steps = 1,080).
 # Results: see the README's peer table. Needs `make demo` and `make lerobot`.
@@ -35,3 +36,9 @@ echo "{\"scans\": 200, \"phantom_seed_start\": 1000, \"start_seed\": 20210, \"ma
  \"out\": \"$E/eval\"}" > "$E/eval.json"
 [ -f "$E/eval/eval.json" ] || $LR/us-train eval --config "$E/eval.json"
 .venv/bin/python bench/experiments/peers_table.py "$E/eval/eval.json" "$D/timings.json" "$E/act_time.txt" docs/figures/peers.json
+# The Diffusion Policy row (its own evaluation of the same scans, added to the table), then
+# every row's inference time per control step.
+DEMO_RUN=$D OUT=$E bench/experiments/peers_diffusion.sh
+$LR/python bench/experiments/peer_inference.py docs/figures/peers.json \
+  "act=$E/act/checkpoints/last/pretrained_model" \
+  "diffusion=$E/diffusion/checkpoints/last/pretrained_model" tract=bench/results.json

@@ -581,6 +581,33 @@ def test_report_shows_the_peer_table_from_the_peer_script(tmp_path):
     assert "Not available" in report.to_markdown(report.peers_section(tmp_path / "none"))
 
 
+def test_peer_inference_times_a_policy_in_the_closed_loop_and_fills_the_table(tmp_path):
+    """bench/experiments/peer_inference.py: every act() of a real policy in the real env, timed,
+    lands in its row of the peer table (and tract's figure from make bench's results)."""
+    import subprocess
+    import sys
+
+    from us_train import common
+    from us_train.policies.deng import DengConfig, DengPolicy
+
+    common.save_model(tmp_path / "tiny", DengPolicy(DengConfig.tiny()), {"kind": "test"})
+    table = {"phantom_seed_start": 1000, "start_seed": 20210,
+             "rows": [{"policy": "tiny"}, {"policy": "pre-trained"}]}  # fmt: skip
+    (tmp_path / "peers.json").write_text(json.dumps(table))
+    bench = {"figures": [{"name": "infer.policy_step_median.tract", "value": 492.6},
+                         {"name": "infer.policy_step_p99.tract", "value": 599.6}]}  # fmt: skip
+    (tmp_path / "results.json").write_text(json.dumps(bench))
+    script = ROOT / "bench" / "experiments" / "peer_inference.py"
+    args = [str(tmp_path / "peers.json"), f"tiny={tmp_path / 'tiny'}",
+            f"tract={tmp_path / 'results.json'}", "--scans", "1", "--steps", "8"]  # fmt: skip
+    subprocess.run([sys.executable, str(script), *args], check=True, cwd=ROOT)
+    out = json.loads((tmp_path / "peers.json").read_text())
+    t = out["rows"][0]["inference_ms"]
+    assert 0 < t["median"] <= t["p99"] < 1000
+    assert "inference_ms" not in out["rows"][1]  # not measured: left alone
+    assert out["tract_ms"]["median"] == pytest.approx(0.4926)
+
+
 def test_report_dagger_section_shows_each_round_and_the_policy_kept(tmp_path):
     run = make_run(tmp_path)
     per_round = [
