@@ -40,6 +40,7 @@ class QualityConfig:
     #: a fresh network of preset ``model`` (normalised on the training split), which needs
     #: ``train_front = true``.
     bc_checkpoint: str = "runs/bc/best"
+    #: Preset of the fresh network (``DengConfig.preset``) where ``bc_checkpoint`` is empty.
     model: str = "compact"
     #: Labelled episodes (MCAP / npz / directories); split by episode like BC (same seed).
     data: list[str] = field(default_factory=list)
