@@ -238,9 +238,15 @@ fn pose_in_base(
         "start_pose orientation [w, x, y, z]",
         &[Some(4)],
     )?;
+    pose_of(&p, &o, "start_pose")
+}
+
+/// The pose of position `p` (3) and quaternion `o` (4, `[w,x,y,z]`), or a `ValueError` naming
+/// `what` when either is not finite or the quaternion has no norm.
+fn pose_of(p: &[f64], o: &[f64], what: &str) -> PyResult<nalgebra::Isometry3<f64>> {
     us_core::quat::pose([p[0], p[1], p[2]], [o[0], o[1], o[2], o[3]]).ok_or_else(|| {
         value_error(format!(
-            "start_pose {p:?} {o:?}: expected a finite position and a finite quaternion \
+            "{what} {p:?} {o:?}: expected a finite position and a finite quaternion \
              [w, x, y, z] of non-zero norm"
         ))
     })
@@ -439,13 +445,7 @@ impl PyEnv {
         let (o, _) = f64_array(orientation, "orientation [w, x, y, z]", &[Some(n), Some(4)])?;
         let mut out = Vec::with_capacity(n);
         for (i, (p, o)) in p.chunks_exact(3).zip(o.chunks_exact(4)).enumerate() {
-            let pose = us_core::quat::pose([p[0], p[1], p[2]], [o[0], o[1], o[2], o[3]])
-                .ok_or_else(|| {
-                    value_error(format!(
-                        "pose {i}: {p:?} {o:?}: expected a finite position and a finite \
-                         quaternion [w, x, y, z] of non-zero norm"
-                    ))
-                })?;
+            let pose = pose_of(p, o, &format!("pose {i}:"))?;
             out.push(self.inner.errors_at(&pose).kidney_visible_fraction);
         }
         Ok(PyArray1::from_vec(py, out))
