@@ -29,6 +29,19 @@ fn apply(p: &Isometry3<f64>, a: &Action) -> Isometry3<f64> {
     )
 }
 
+/// The target's pose moved `y` m across its image plane (its +y), orientation kept.
+fn across_from(t: &Isometry3<f64>, y: f64) -> Isometry3<f64> {
+    Isometry3::from_parts(
+        Translation3::from(t.translation.vector + t.rotation * Vector3::new(0.0, y, 0.0)),
+        t.rotation,
+    )
+}
+
+/// The part of an action's dP across the image plane of the probe at `p` (its +y), m.
+fn dp_across(p: &Isometry3<f64>, a: &Action) -> f64 {
+    Vector3::from(a.dp).dot(&(p.rotation * Vector3::y()))
+}
+
 /// A pose 1-3 cm off the target (across its beam), tilted by up to ~6 deg.
 fn random_start(rng: &mut impl Rng) -> Isometry3<f64> {
     let t = target();
@@ -282,7 +295,7 @@ fn a_searching_sonographer_probes_the_plus_y_side_first_and_turns_back_when_the_
         t.rotation,
     );
     let a = blind.action_for(&q, &t);
-    assert!(Vector3::from(a.dp).dot(&(q.rotation * Vector3::y())) * across(&q) > 0.0);
+    assert!(dp_across(&q, &a) * across(&q) > 0.0);
     // With the target on the +y side the search starts towards anyway, it goes straight there:
     // the first move is +y on either side, so it is something one frame can predict.
     let mut son = Sonographer::new(&cfg, 9);
@@ -347,18 +360,11 @@ fn a_sweep_ends_when_the_probe_was_taken_the_other_way() {
         ..SonographerConfig::default().without_imperfections()
     };
     let t = target();
-    let at = |y: f64| {
-        Isometry3::from_parts(
-            Translation3::from(t.translation.vector + t.rotation * Vector3::new(0.0, y, 0.0)),
-            t.rotation,
-        )
-    };
-    let across =
-        |p: &Isometry3<f64>, a: &Action| Vector3::from(a.dp).dot(&(p.rotation * Vector3::y()));
+    let at = |y: f64| across_from(&t, y);
     let mut son = Sonographer::new(&cfg, 5);
     let p0 = at(0.02);
     let a0 = son.action_for_view(&p0, &t, Some(0.3));
-    assert!(son.is_searching() && across(&p0, &a0) > 0.0);
+    assert!(son.is_searching() && dp_across(&p0, &a0) > 0.0);
     // The policy moved 2 mm towards the plane: the section grew, the hand still sweeps.
     let p1 = at(0.018);
     son.action_for_view(&p1, &t, Some(0.4));
@@ -368,7 +374,7 @@ fn a_sweep_ends_when_the_probe_was_taken_the_other_way() {
     let a2 = son.action_for_view(&p2, &t, Some(0.5));
     assert!(!son.is_searching());
     assert!(
-        across(&p2, &a2) < 0.0,
+        dp_across(&p2, &a2) < 0.0,
         "label {a2:?} does not go to the plane"
     );
 }
@@ -388,10 +394,7 @@ fn survey_with(y: f64, leg_m: f64) -> (f64, f64, u32, f64) {
         ..SonographerConfig::default().without_imperfections()
     };
     let t = target();
-    let mut p = Isometry3::from_parts(
-        Translation3::from(t.translation.vector + t.rotation * Vector3::new(0.0, y, 0.0)),
-        t.rotation,
-    );
+    let mut p = across_from(&t, y);
     let offset = |p: &Isometry3<f64>| {
         (p.translation.vector - t.translation.vector).dot(&(t.rotation * Vector3::y()))
     };
@@ -459,29 +462,22 @@ fn a_survey_keeps_its_plan_when_the_probe_is_taken_the_other_way() {
         ..SonographerConfig::default().without_imperfections()
     };
     let t = target();
-    let at = |y: f64| {
-        Isometry3::from_parts(
-            Translation3::from(t.translation.vector + t.rotation * Vector3::new(0.0, y, 0.0)),
-            t.rotation,
-        )
-    };
-    let across =
-        |p: &Isometry3<f64>, a: &Action| Vector3::from(a.dp).dot(&(p.rotation * Vector3::y()));
+    let at = |y: f64| across_from(&t, y);
     let mut son = Sonographer::new(&cfg, 5);
     let a0 = son.action_for_view(&at(0.03), &t, Some(0.0));
     assert_eq!(son.survey_leg(), Some(0));
-    assert!(across(&at(0.03), &a0) > 0.0);
+    assert!(dp_across(&at(0.03), &a0) > 0.0);
     // 5 mm +y, then 10 mm back: still the first leg, +y.
     son.action_for_view(&at(0.035), &t, Some(0.0));
     let a1 = son.action_for_view(&at(0.025), &t, Some(0.0));
     assert_eq!(son.survey_leg(), Some(0));
-    assert!(across(&at(0.025), &a1) > 0.0);
+    assert!(dp_across(&at(0.025), &a1) > 0.0);
     // The leg's end (30 mm from where it began): the second leg, -y, and it stays -y while
     // the probe is taken on +y, 20 and 50 mm past the end.
     for y in [0.061, 0.08, 0.11] {
         let a = son.action_for_view(&at(y), &t, Some(0.0));
         assert_eq!(son.survey_leg(), Some(1), "at {y} m");
-        assert!(across(&at(y), &a) < 0.0, "at {y} m");
+        assert!(dp_across(&at(y), &a) < 0.0, "at {y} m");
     }
     // The kidney shows: the survey is over.
     son.action_for_view(&at(0.02), &t, Some(0.1));
