@@ -1,6 +1,7 @@
 """How well a policy's first action points the sonographer's way on the demonstrations' own path
 (issue #17, the Diffusion Policy row): ``python peer_direction.py CHECKPOINT [CHECKPOINT ...]``
-walks 40 held-out scans (phantoms 1000-1039, the demo's start seeds) 8 steps each with the
+walks the first 40 of the evaluation's held-out scans (``EvalConfig.scan_list``: phantoms
+1000-1039, start seed 20210) 8 steps each with the
 ground-truth sonographer's action and, at every state, compares each policy's action with it:
 the median cosine of the dP directions and the median |dP| (README)."""
 
@@ -17,6 +18,7 @@ def main(argv: list[str]) -> None:
     """Entry point."""
     import us_py
     from us_train.rollout import load_policy, make_runner
+    from us_train.train.eval import EvalConfig
 
     torch.set_num_threads(2)
     seed = int(os.environ.get("SEED", "0"))
@@ -25,8 +27,8 @@ def main(argv: list[str]) -> None:
     env = us_py.Env(config_path="configs/demo/sim.toml")
     cos = [[] for _ in argv]
     size = [[] for _ in argv]
-    for k in range(40):
-        obs = env.reset(1000 + k, 20210 + k)
+    for phantom, start in EvalConfig(scans=40).scan_list():
+        obs = env.reset(phantom, start)
         for r in runners:
             r.reset()
         for _ in range(8):

@@ -1,6 +1,7 @@
 """Inference time per control step of the peer benchmark's policies (issue #17 item 3):
 ``python peer_inference.py OUT_JSON NAME=CHECKPOINT ...`` runs each policy in the closed loop
-(``us_train.rollout``'s runner, batch 1, one torch thread) on 5 scans of 60 control steps and
+(``us_train.rollout``'s runner, batch 1, one torch thread) on the first 5 of the evaluation's
+held-out scans (``EvalConfig.scan_list``), 60 control steps each, and
 records the wall time of every ``act`` call (the observation's preprocessing included), then
 writes each row's median and 99th percentile, ms, into OUT_JSON's rows (``peers.json``) as
 ``inference_ms``. A chunking peer (Diffusion Policy, ACT with n_action_steps > 1) plans on
@@ -26,12 +27,13 @@ def step_times(checkpoint: str, scans: int = 5, steps: int = 60) -> list[float]:
     """Wall time of every ``act`` of the policy at ``checkpoint`` over ``scans`` scans, s."""
     import us_py
     from us_train.rollout import load_policy, make_runner
+    from us_train.train.eval import EvalConfig
 
     runner = make_runner(load_policy(checkpoint))
     env = us_py.Env(config_path="configs/demo/sim.toml")
     times = []
-    for k in range(scans):
-        obs = env.reset(1000 + k, 20210 + k)
+    for phantom, start in EvalConfig(scans=scans).scan_list():
+        obs = env.reset(phantom, start)
         runner.reset()
         for _ in range(steps):
             t0 = time.perf_counter()
