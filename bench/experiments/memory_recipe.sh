@@ -4,7 +4,8 @@
 # given overrides, then its DAgger), the kept policy as NAME on the demo's 200 held-out scans
 # and its 100 far starts, each paired against $D's memory + DAgger policy, and the kept round.
 # Runs that finished are not run again. VIEW_SCORER: the best-view memory's scorer checkpoint
-# (default $D's quality network); DAGGER_SIM: DAgger's simulator TOML (default $D's).
+# (default $D's quality network); DAGGER_SIM: DAgger's simulator TOML (default $D's);
+# DAGGER_SEED: DAgger's seed (default $D's).
 memory_recipe() {
   local e=$1 name=$2 demos=$3 ev tr=.venv/bin/us-train
   shift 3
@@ -15,7 +16,8 @@ memory_recipe() {
   [ -f "$e/dagger/results.json" ] || $tr dagger --config "$D/configs/dagger.json" \
     --set "policy_checkpoint='$e/memory_bc/best'" --set "demos=['$demos']" \
     --set "out='$e/dagger'" --set background_validation=true \
-    ${DAGGER_SIM:+--set "sim_config='$DAGGER_SIM'"} > "$e/dagger.log" 2>&1
+    ${DAGGER_SIM:+--set "sim_config='$DAGGER_SIM'"} ${DAGGER_SEED:+--set "seed=$DAGGER_SEED"} \
+    > "$e/dagger.log" 2>&1
   for ev in eval_breathing_off eval_far; do
     [ -f "$e/$ev/eval.json" ] || $tr eval --config "$D/configs/$ev.json" \
       --set "policies={\"$name\" = \"$e/dagger/final\"}" --set "out='$e/$ev'" --set video_scans=0 \

@@ -300,6 +300,17 @@ def test_a_since_start_memory_sees_how_far_the_scan_has_gone_as_training_does():
         home = dist.action(img, o, w, img, m, since_start=torch.zeros(1, 3))
     torch.testing.assert_close(plus, minus)
     assert float((plus - home).abs().max()) > 1e-7
+    # Clamped at 20 mm: 30 and 50 mm read alike, and both unlike 10 mm.
+    clip = DengPolicy(DengConfig(**{**cfg, "history_since_start_clip_m": 0.02})).eval()
+    with torch.no_grad():
+        at = [clip.action(img, o, w, img, m, since_start=torch.tensor([[0.0, y, 0.0]]))
+              for y in (0.01, 0.03, 0.05)]  # fmt: skip
+    torch.testing.assert_close(at[1], at[2])
+    assert float((at[0] - at[1]).abs().max()) > 1e-7
+    with pytest.raises(ValueError, match="history_since_start_clip_m"):
+        DengConfig(history_lag=2, history_since_start_clip_m=0.02)
+    with pytest.raises(ValueError, match="history_since_start_clip_m"):
+        DengConfig(history_lag=2, history_since_start="distance", history_since_start_clip_m=-1)
 
 
 def test_a_best_view_memory_remembers_where_the_view_was_best_as_training_does():

@@ -398,6 +398,10 @@ pub struct SonographerConfig {
     /// first, then alternating), until the kidney appears; 0 = off (it turns back after
     /// `us_sim::sonographer::SEARCH_MAX_M` like any search), m.
     pub survey_leg_m: f64,
+    /// Longest wrong-way sweep of a search before the hand turns back regardless, m (default
+    /// `us_sim::sonographer::SEARCH_MAX_M`, 15 mm): with nothing in view, the hand finds a
+    /// target on the sweep's side up to this plus the ~20 mm the section shows from.
+    pub search_sweep_m: f64,
     /// Top hand speed across the probe axis, m/s.
     pub speed_m_s: f64,
     /// How long a demonstration holds the standard plane before it ends, s.
@@ -418,6 +422,7 @@ impl Default for SonographerConfig {
             hesitation_probability: 0.05,
             search_probability: 0.0,
             survey_leg_m: 0.0,
+            search_sweep_m: 0.015, // us_sim::sonographer::SEARCH_MAX_M
             // Free-hand abdominal sweeps run at roughly 5-10 mm/s (DESIGN.md brief).
             speed_m_s: 0.008,
             hold_s: 2.0,
@@ -886,6 +891,7 @@ impl Config {
             1.0,
         )?;
         check_range("sonographer.survey_leg_m", so.survey_leg_m, 0.0, 0.1)?;
+        check_range("sonographer.search_sweep_m", so.search_sweep_m, 0.003, 0.1)?;
         check_range("sonographer.speed_m_s", so.speed_m_s, 0.0005, 0.05)?;
         check_range("sonographer.hold_s", so.hold_s, 0.0, 30.0)?;
         let l = &self.logging;

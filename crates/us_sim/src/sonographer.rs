@@ -145,7 +145,10 @@ pub const SEARCH_MIN_OFFSET_M: f64 = 0.003;
 /// A searching hand turns back once the kidney's section has shrunk by this fraction of the
 /// standard plane's area below the largest it saw on the way (or once a section it saw is gone).
 pub const SEARCH_SHRINK: f64 = 0.15;
-/// Longest wrong-way sweep before the hand turns back regardless, m.
+/// Longest wrong-way sweep before the hand turns back regardless, m: the default of
+/// `sonographer.search_sweep_m`. With nothing in view the sweep finds a target on its own side
+/// up to this plus the ~20 mm the section shows from (so up to ~35 mm: every training start,
+/// 1-3 cm, but not a far one).
 pub const SEARCH_MAX_M: f64 = 0.015;
 /// The demo's survey leg (`sonographer.survey_leg_m`, configs/demo/sim_survey.toml), m: a
 /// searching hand that has not yet seen the kidney surveys across the image plane in legs of
@@ -340,8 +343,9 @@ impl Sonographer {
     /// whose target lies across the image plane first moves towards the probe's +y side,
     /// whichever side the target is on (one frame does not tell the side, so the first move
     /// is a convention a policy can see), and, if the target lay the other way, turns back
-    /// when the section has shrunk by [`SEARCH_SHRINK`] (or after [`SEARCH_MAX_M`]): every
-    /// turn is decided by what the image showed, as a sonographer finds the side by moving.
+    /// when the section has shrunk by [`SEARCH_SHRINK`] (or after `sonographer.search_sweep_m`,
+    /// by default [`SEARCH_MAX_M`]): every turn is decided by what the image showed, as a
+    /// sonographer finds the side by moving.
     /// With `sonographer.survey_leg_m` > 0, shown a first image without the kidney, it surveys
     /// in legs of growing reach ([`SURVEY_LEG_M`]) until the kidney appears, then goes to it.
     pub fn action_for_view(
@@ -493,7 +497,7 @@ impl Sonographer {
                 // Along the sweep: a probe that someone else (a policy, under DAgger) moved the
                 // other way has shown the hand the section growing towards the plane.
                 let progress = (p - from).dot(&dir);
-                let too_far = progress >= SEARCH_MAX_M;
+                let too_far = progress >= self.cfg.search_sweep_m;
                 let went_back = progress <= -SEARCH_MIN_OFFSET_M;
                 self.search = if shrunk || too_far || went_back {
                     Search::Done

@@ -388,10 +388,20 @@ fn survey_from(y: f64) -> (f64, f64, u32, f64) {
 
 /// [`survey_from`] with the survey leg `leg_m` (0 = no survey).
 fn survey_with(y: f64, leg_m: f64) -> (f64, f64, u32, f64) {
+    search_with(
+        y,
+        SonographerConfig {
+            survey_leg_m: leg_m,
+            ..SonographerConfig::default()
+        },
+    )
+}
+
+/// [`survey_from`] for a searching hand with `cfg`'s search keys, its imperfections removed.
+fn search_with(y: f64, cfg: SonographerConfig) -> (f64, f64, u32, f64) {
     let cfg = SonographerConfig {
         search_probability: 1.0,
-        survey_leg_m: leg_m,
-        ..SonographerConfig::default().without_imperfections()
+        ..cfg.without_imperfections()
     };
     let t = target();
     let mut p = across_from(&t, y);
@@ -448,6 +458,22 @@ fn without_a_survey_leg_a_hand_that_sees_no_kidney_turns_back_after_the_longest_
         (hi - SEARCH_MAX_M).abs() < 2e-3,
         "swept {hi} m before turning"
     );
+    assert!(d < HOLD_ENTER.0, "ended {d} m off");
+}
+
+#[test]
+fn the_longest_sweep_is_a_config_key_defaulting_to_search_max_m() {
+    assert_eq!(SonographerConfig::default().search_sweep_m, SEARCH_MAX_M);
+    // 45 mm on the +y side (the target lies -y), a 35 mm sweep: +y for 35 mm, then back past
+    // the start to the plane.
+    let cfg = SonographerConfig {
+        search_sweep_m: 0.035,
+        ..SonographerConfig::default()
+    };
+    let (hi, lo, legs, d) = search_with(0.045, cfg);
+    assert_eq!(legs, 0);
+    assert!((hi - 0.035).abs() < 2e-3, "swept {hi} m before turning");
+    assert!(lo < -0.04, "came back only to {lo} m");
     assert!(d < HOLD_ENTER.0, "ended {d} m off");
 }
 

@@ -88,6 +88,10 @@ class DengConfig:
     #: ``START_SCALE_M``); ``"distance"``, its absolute value per axis, how far but not which
     #: way, so the action cannot copy the way the scan has been going.
     history_since_start: str = "off"
+    #: Where the since-start input stops growing, m (0 = nowhere): each axis is clamped to
+    #: +-this, so a scan that has gone further than any demonstration (a start beyond the
+    #: training range) reads as one at the edge of the range, not as an input never seen.
+    history_since_start_clip_m: float = 0.0
     #: The memory also keeps the best view of the scan (a sonographer remembers where the
     #: image was best and goes back there when it gets worse): every frame is scored by a
     #: frozen copy of the reference's state-quality network, and the history branch reads the
@@ -151,6 +155,17 @@ class DengConfig:
             raise ValueError(
                 f"DengConfig.history_since_start = {self.history_since_start!r}: expected one "
                 f"of {SINCE_START_INPUTS}"
+            )
+        if not self.history_since_start_clip_m >= 0.0:
+            raise ValueError(
+                f"DengConfig.history_since_start_clip_m = {self.history_since_start_clip_m}: "
+                "expected >= 0 (0 = no clamp)"
+            )
+        if self.history_since_start_clip_m > 0.0 and not self.carries_start:
+            raise ValueError(
+                f"DengConfig.history_since_start_clip_m = {self.history_since_start_clip_m} with "
+                "history_since_start = 'off': there is no since-start input to clamp; expected "
+                "0 or a since-start input"
             )
         if self.carries_start and self.history_lag == 0:
             raise ValueError(

@@ -430,6 +430,9 @@ class DengPolicy(nn.Module):
                     "observation (us_train.data.history)"
                 )
             s = since_start[:, :3].to(torch.float32) / START_SCALE_M
+            if self.config.history_since_start_clip_m > 0.0:
+                c = self.config.history_since_start_clip_m / START_SCALE_M
+                s = s.clamp(-c, c)
             if self.config.history_since_start == "distance":
                 s = s.abs()
             m = torch.cat([m, s], dim=1)
