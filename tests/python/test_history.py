@@ -300,6 +300,14 @@ def test_a_since_start_memory_sees_how_far_the_scan_has_gone_as_training_does():
         home = dist.action(img, o, w, img, m, since_start=torch.zeros(1, 3))
     torch.testing.assert_close(plus, minus)
     assert float((plus - home).abs().max()) > 1e-7
+    # "across" reads only how far across the image plane: 15 mm along the array reads as home.
+    across = DengPolicy(DengConfig(**{**cfg, "history_since_start": "across"})).eval()
+    with torch.no_grad():
+        y = across.action(img, o, w, img, m, since_start=torch.tensor([[0.0, -0.015, 0.0]]))
+        x = across.action(img, o, w, img, m, since_start=torch.tensor([[0.015, 0.0, 0.004]]))
+        home = across.action(img, o, w, img, m, since_start=torch.zeros(1, 3))
+    torch.testing.assert_close(x, home)
+    assert float((y - home).abs().max()) > 1e-7
     # Clamped at 20 mm: 30 and 50 mm read alike, and both unlike 10 mm.
     clip = DengPolicy(DengConfig(**{**cfg, "history_since_start_clip_m": 0.02})).eval()
     with torch.no_grad():

@@ -23,7 +23,7 @@ DIRECTION_SCALE_M = 5e-4
 #: sweep (us_sim::sonographer::SEARCH_MAX_M, 15 mm) reads 1.5.
 START_SCALE_M = 0.01
 #: Values of ``DengConfig.history_since_start``.
-SINCE_START_INPUTS = ("off", "translation", "distance")
+SINCE_START_INPUTS = ("off", "translation", "distance", "across")
 #: The best-view input (``DengConfig.history_best_view``): the view score now, how far below
 #: the best of the scan it is, and the translation to where the best was seen (probe frame).
 BEST_VIEW_DIM = 5
@@ -86,7 +86,10 @@ class DengConfig:
     #: actions apart cannot tell how far a sweep over an empty image has gone): ``"off"``;
     #: ``"translation"``, the translation since the first observation (probe frame now, over
     #: ``START_SCALE_M``); ``"distance"``, its absolute value per axis, how far but not which
-    #: way, so the action cannot copy the way the scan has been going.
+    #: way, so the action cannot copy the way the scan has been going; ``"across"``, that
+    #: distance across the image plane alone (probe y, the sweep's axis): along the array and
+    #: in depth, how far a scan from 1-3 cm has gone tells how far the plane still is, a
+    #: shortcut that fails from further away.
     history_since_start: str = "off"
     #: Where the since-start input stops growing, m (0 = nowhere): each axis is clamped to
     #: +-this, so a scan that has gone further than any demonstration (a start beyond the
@@ -217,6 +220,11 @@ class DengConfig:
                 f"output size {side}x{side} (image_size {self.image_size}); the legacy ONNX "
                 "exporter needs an adaptive pool whose output divides its input"
             )
+
+    @property
+    def since_start_dim(self) -> int:
+        """Width of the since-start input (0 without one)."""
+        return {"off": 0, "across": 1}.get(self.history_since_start, 3)
 
     @property
     def rotation_scale(self) -> float:

@@ -301,7 +301,7 @@ class DengPolicy(nn.Module):
             half = cfg.feature_dim // 2
             self.history_image_branch = nn.Sequential(*pair, _mlp([flat, half], 0.0, True))
             motion_in = 3 if cfg.history_motion == "direction" else MOTION_DIM
-            motion_in += 3 if cfg.carries_start else 0
+            motion_in += cfg.since_start_dim
             motion_in += BEST_VIEW_DIM if cfg.history_best_view else 0
             self.history_motion_branch = _mlp([motion_in, cfg.state_hidden, half], 0.0, True)
             action_in += 2 * half
@@ -435,6 +435,8 @@ class DengPolicy(nn.Module):
                 s = s.clamp(-c, c)
             if self.config.history_since_start == "distance":
                 s = s.abs()
+            elif self.config.history_since_start == "across":
+                s = s[:, 1:2].abs()
             m = torch.cat([m, s], dim=1)
         if self.config.history_best_view:
             if best_view is None:

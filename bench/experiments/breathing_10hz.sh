@@ -1,0 +1,39 @@
+#!/usr/bin/env bash
+# Issue #16, free breathing: a memory policy trained for the hand's own 10 Hz loop. The demo's
+# memory policy, trained for 2 Hz on still patients, follows a 10 mm / 4 s breath in 0 % of
+# scans at 2 Hz and 10 % in a 10 Hz loop (2026-12-24): it finds the plane and loses it. The
+# breath moves the kidney along the array (in the image plane), ~16 mm/s at its fastest, and
+# the hand follows it at 10 Hz in 200 / 200 scans. Here the policy is shown that: DEMOS_N
+# (150) searching demonstrations on breathing patients (configs/demo/sim_search_breathing.toml;
+# a hand following the moving plane leaves its hold band within a breath, so each runs the
+# whole 30 s, most of it following the plane), the demo's memory recipe at execution scale 1
+# (one sample's worth per action, as the hand moves at 10 Hz), then DAgger in the 10 Hz loop
+# on breathing patients (configs/demo/sim_hand_breathing.toml, 300 steps = the same 30 s;
+# ROUNDS (3) of SCANS_PER_ROUND (24) scans, each five times as long as the demo's, validated
+# on VALIDATION_SCANS (32)), judged on the demo's 50 breathing scans (free breathing and
+# breath-hold, 10 Hz) and paired against the demo run D's own 2 Hz rows on the same scans.
+set -euo pipefail
+D=${DEMO_RUN:-runs/demo/default}; E=${OUT:-runs/exp18/breathing_10hz}
+tr=.venv/bin/us-train; name="memory+dagger 10 Hz"
+N=${DEMOS_N:-150}; DEMOS=$E/demos-seed0-n$N-breathing.mcap
+mkdir -p "$E"
+[ -f "$DEMOS" ] || target/debug/us-runtime record --demos "$N" --seed 0 \
+  --config configs/demo/sim_search_breathing.toml --out "$DEMOS" > "$E/record.log" 2>&1
+[ -f "$E/memory_bc/results.json" ] || $tr bc --config "$D/configs/memory_bc.json" \
+  --set "data=['$DEMOS']" --set "out='$E/memory_bc'" --set model.execution_scale=1.0 \
+  > "$E/memory_bc.log" 2>&1
+[ -f "$E/dagger/results.json" ] || $tr dagger --config "$D/configs/dagger.json" \
+  --set "policy_checkpoint='$E/memory_bc/best'" --set "demos=['$DEMOS']" --set "out='$E/dagger'" \
+  --set "sim_config='configs/demo/sim_hand_breathing.toml'" --set max_steps=300 \
+  --set "scans_per_round=${SCANS_PER_ROUND:-24}" --set "rounds=${ROUNDS:-3}" \
+  --set "validation_scans=${VALIDATION_SCANS:-32}" --set background_validation=true \
+  > "$E/dagger.log" 2>&1
+for ev in breathing_on breath_hold; do
+  sim=configs/demo/sim_hand_${ev/_on/}.toml
+  [ -f "$E/$ev/eval.json" ] || $tr eval --config "$D/configs/eval_$ev.json" \
+    --set "policies={\"$name\" = \"$E/dagger/final\"}" --set "sim_config='$sim'" \
+    --set max_steps=300 --set 'reuse=[]' --set video_scans=0 --set "out='$E/$ev'" \
+    > "$E/$ev.log" 2>&1
+  .venv/bin/python bench/experiments/pair_evals.py "$D/eval_$ev/eval.json" memory+dagger \
+    "$E/$ev/eval.json" "$name"
+done
