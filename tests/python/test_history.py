@@ -148,7 +148,7 @@ def best_view_policy(ep: dict, **cfg) -> DengPolicy:
 @pytest.mark.parametrize(
     ("since_start", "execution_scale", "best_view"),
     [("off", 1.0, False), ("translation", 1.0, False), ("off", 2.5, False),
-     ("translation", 1.0, True)],
+     ("translation", 1.0, True), ("across", 1.0, False)],
 )  # fmt: skip
 def test_an_exported_memory_policy_steps_like_the_closed_loop(
     tmp_path, since_start, execution_scale, best_view
@@ -158,11 +158,15 @@ def test_an_exported_memory_policy_steps_like_the_closed_loop(
     from us_train.train import export
 
     ep = synthetic_episode(5, 9)
+    if since_start == "across":  # the clamp is crossed on the way
+        assert np.abs(episode_since_start(ep)[:, 1]).max() > 0.001
     cfg = {
         **DengConfig.tiny().to_dict(),
         "history_lag": 3,
         "history_motion": "full",
         "history_since_start": since_start,
+        # The across-the-plane distance clamped where the synthetic scan passes it (in the graph).
+        "history_since_start_clip_m": 0.001 if since_start == "across" else 0.0,
         "execution_scale": execution_scale,
     }
     if best_view:

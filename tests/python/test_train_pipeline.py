@@ -486,7 +486,6 @@ def test_the_rust_loop_scans_like_the_python_evaluation(
             "history_lag": 2,
             "history_motion": "direction",
             "history_since_start": "distance",  # the scan's start pose is state too
-            "history_since_start_clip_m": 0.01,  # clamped in the graph
             # So are the best view and where it was (a frozen quality network in the graph).
             "history_best_view": True,
             "execution_scale": 2.0,  # the graph executes two samples' worth per action

@@ -104,8 +104,9 @@ class EvalConfig:
         bad = [s for s in self.phantom_seeds if int(s) < HELD_OUT_START]
         if bad or self.phantom_seed_start < HELD_OUT_START:
             raise ValueError(
-                f"EvalConfig phantom seeds {bad or [self.phantom_seed_start]} are < 1000: seeds "
-                "below 1000 are training phantoms; evaluate on held-out seeds >= 1000"
+                f"EvalConfig phantom seeds {bad or [self.phantom_seed_start]} are < "
+                f"{HELD_OUT_START}: seeds below {HELD_OUT_START} are training phantoms; evaluate "
+                f"on held-out seeds >= {HELD_OUT_START}"
             )
         if not self.policies:
             raise ValueError("EvalConfig.policies is empty: give name -> checkpoint entries")
