@@ -7,10 +7,11 @@
 # showing from ~20 mm) means "the plane is the other way". Here the searching hand sweeps up to
 # 35 mm (sonographer.search_sweep_m, configs/demo/sim_search_sweep.toml and sim_sweep.toml),
 # finding a plane up to ~55 mm on the sweep's side, and the memory reads how far the scan has
-# gone since its start (DengConfig.history_since_start = MODE, "distance" or "translation"), so
-# that the turn is something it can see; CLIP (m, default 0: none) clamps that input
-# (DengConfig.history_since_start_clip_m), so that a far start's approach, further from its
-# start than any demonstration's, reads as one at the edge of the training range. New searching demonstrations (the demo's 300 phantoms
+# gone since its start (DengConfig.history_since_start = MODE: "distance", "translation" or
+# "across"), so that the turn is something it can see; CLIP (m, default 0: none) clamps that
+# input (DengConfig.history_since_start_clip_m), so that a far start's approach, further from
+# its start than any demonstration's, reads as one at the edge of the training range;
+# DAGGER_SEED, NAME (the run's folder). New searching demonstrations (the demo's 300 phantoms
 # and seed), then the demo's memory recipe with DAgger taught by the same hand, on the demo's
 # 200 held-out scans and 100 far starts, paired against the demo run D's memory + DAgger policy.
 set -euo pipefail

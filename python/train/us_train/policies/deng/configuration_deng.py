@@ -87,9 +87,8 @@ class DengConfig:
     #: ``"translation"``, the translation since the first observation (probe frame now, over
     #: ``START_SCALE_M``); ``"distance"``, its absolute value per axis, how far but not which
     #: way, so the action cannot copy the way the scan has been going; ``"across"``, that
-    #: distance across the image plane alone (probe y, the sweep's axis): along the array and
-    #: in depth, how far a scan from 1-3 cm has gone tells how far the plane still is, a
-    #: shortcut that fails from further away.
+    #: distance across the image plane alone (probe y, the axis a search sweeps), without the
+    #: along-array and depth distances.
     history_since_start: str = "off"
     #: Where the since-start input stops growing, m (0 = nowhere): each axis is clamped to
     #: +-this, so a scan that has gone further than any demonstration (a start beyond the
