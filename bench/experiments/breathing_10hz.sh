@@ -12,6 +12,8 @@
 # ROUNDS (3) of SCANS_PER_ROUND (24) scans, each five times as long as the demo's, validated
 # on VALIDATION_SCANS (32)), judged on the demo's 50 breathing scans (free breathing and
 # breath-hold, 10 Hz) and paired against the demo run D's own 2 Hz rows on the same scans.
+# HISTORY_LAG (4, the demo's) is the memory's frame pair's distance in actions: 0.4 s at 10 Hz;
+# HISTORY_MOTION (direction, the demo's) what the memory reads of the probe's own motion.
 set -euo pipefail
 D=${DEMO_RUN:-runs/demo/default}; E=${OUT:-runs/exp18/breathing_10hz}
 tr=.venv/bin/us-train; name="memory+dagger 10 Hz"
@@ -21,6 +23,7 @@ mkdir -p "$E"
   --config configs/demo/sim_search_breathing.toml --out "$DEMOS" > "$E/record.log" 2>&1
 [ -f "$E/memory_bc/results.json" ] || $tr bc --config "$D/configs/memory_bc.json" \
   --set "data=['$DEMOS']" --set "out='$E/memory_bc'" --set model.execution_scale=1.0 \
+  --set "model.history_lag=${HISTORY_LAG:-4}" --set "model.history_motion='${HISTORY_MOTION:-direction}'" \
   > "$E/memory_bc.log" 2>&1
 [ -f "$E/dagger/results.json" ] || $tr dagger --config "$D/configs/dagger.json" \
   --set "policy_checkpoint='$E/memory_bc/best'" --set "demos=['$DEMOS']" --set "out='$E/dagger'" \

@@ -146,12 +146,13 @@ def best_view_policy(ep: dict, **cfg) -> DengPolicy:
 
 
 @pytest.mark.parametrize(
-    ("since_start", "execution_scale", "best_view"),
-    [("off", 1.0, False), ("translation", 1.0, False), ("off", 2.5, False),
-     ("translation", 1.0, True), ("across", 1.0, False)],
+    ("since_start", "execution_scale", "best_view", "motion"),
+    [("off", 1.0, False, "full"), ("translation", 1.0, False, "full"),
+     ("off", 2.5, False, "full"), ("translation", 1.0, True, "full"),
+     ("across", 1.0, False, "full"), ("off", 1.0, False, "none")],
 )  # fmt: skip
 def test_an_exported_memory_policy_steps_like_the_closed_loop(
-    tmp_path, since_start, execution_scale, best_view
+    tmp_path, since_start, execution_scale, best_view, motion
 ):
     import onnxruntime as ort
 
@@ -163,7 +164,7 @@ def test_an_exported_memory_policy_steps_like_the_closed_loop(
     cfg = {
         **DengConfig.tiny().to_dict(),
         "history_lag": 3,
-        "history_motion": "full",
+        "history_motion": motion,
         "history_since_start": since_start,
         # The across-the-plane distance clamped where the synthetic scan passes it (in the graph).
         "history_since_start_clip_m": 0.001 if since_start == "across" else 0.0,
@@ -218,11 +219,13 @@ def test_an_exported_memory_policy_steps_like_the_closed_loop(
         best = len(logits) - 1 - int(np.argmax(logits[::-1]))  # ties: the newer
         np.testing.assert_allclose(state["memory_best_logit"][0, 0], logits[best], atol=1e-5)
         np.testing.assert_array_equal(state["memory_best_position"][0], ep["position"][best])
-    # The memory matters: from reset, the last observation gets another action.
+    # The memory matters: from reset, the last observation gets another action (by more than
+    # a hundredth of how much this untrained network's actions vary over the whole scan).
     runner.reset()
     last = {k: ep[k][-1] for k in ("orientation", "wrench", "position")}
     last["image"] = ep["images"][-1]
-    assert np.abs(runner.act(last) - want[-1]).max() > 1e-7
+    spread = np.ptp(np.asarray(want), axis=0).max()
+    assert np.abs(runner.act(last) - want[-1]).max() > 1e-2 * spread > 0
     # Its sidecar lists the state for the runtime to carry.
     meta = export.sidecar(model, "policy", path, export.ExportConfig(image_dtype="uint8"), 0.0, "t")
     assert [(s["input"], s["output"]) for s in meta["state"]] == [(n, n + "_next") for n in names]
@@ -251,6 +254,24 @@ def test_a_direction_memory_sees_which_way_the_probe_went_not_how_fast():
     assert not torch.allclose(f_slow, f_back)
     with pytest.raises(ValueError, match="history_motion"):
         DengConfig(history_lag=2, history_motion="speed")
+
+
+def test_a_memory_without_motion_sees_the_frame_pair_but_not_how_the_probe_moved():
+    torch.manual_seed(0)
+    cfg = {**DengConfig.tiny().to_dict(), "history_lag": 2, "history_motion": "none"}
+    model = DengPolicy(DengConfig(**cfg)).eval()
+    img = torch.zeros(2, 1, 224, 224, dtype=torch.uint8)
+    moved = img.clone()
+    moved[:, :, 80:140, 80:140] = 200
+    still = torch.zeros(2, 6)
+    went = torch.tensor([[0.004, -0.01, 0.0, 0.1, 0.0, 0.0]] * 2)
+    with torch.no_grad():
+        f_still = model.history_features(img, img, still)
+        f_went = model.history_features(img, img, went)
+        f_seen = model.history_features(img, moved, still)
+    # Which way and how far the probe went are not read; what changed in the image is.
+    torch.testing.assert_close(f_still, f_went)
+    assert not torch.allclose(f_still, f_seen)
 
 
 def test_a_since_start_memory_sees_how_far_the_scan_has_gone_as_training_does():

@@ -22,6 +22,8 @@ DIRECTION_SCALE_M = 5e-4
 #: the scan's first observation divided by this, m: the searching hand's longest wrong-way
 #: sweep (us_sim::sonographer::SEARCH_MAX_M, 15 mm) reads 1.5.
 START_SCALE_M = 0.01
+#: Values of ``DengConfig.history_motion``.
+HISTORY_MOTIONS = ("full", "direction", "none")
 #: Values of ``DengConfig.history_since_start``.
 SINCE_START_INPUTS = ("off", "translation", "distance", "across")
 #: The best-view input (``DengConfig.history_best_view``): the view score now, how far below
@@ -77,7 +79,9 @@ class DengConfig:
     #: What the history branch reads of the probe's motion: ``"full"`` the translation and
     #: rotation vector; ``"direction"`` only which way the probe went (``tanh`` of the
     #: translation over ``DIRECTION_SCALE_M``, saturating within a millimetre), so the action
-    #: cannot copy its own past speed (a timid step would shrink the next, down to a halt).
+    #: cannot copy its own past speed (a timid step would shrink the next, down to a halt);
+    #: ``"none"`` nothing of it (the input stays in the graph, read as zeros), so the action
+    #: cannot copy the way it has been going either: what moved must be seen in the frame pair.
     history_motion: str = "full"
     #: Convolutions of the history branch over the stacked frame pair, as ``image_convs``.
     history_convs: list[list[int]] = field(default_factory=lambda: [[16, 3, 2, 0], [32, 3, 2, 0]])
@@ -146,10 +150,10 @@ class DengConfig:
                     f"DengConfig.image_convs[{i}] = {layer}: expected [out_channels>=1, "
                     "kernel>=1, stride>=1, maxpool in {0, 1}]"
                 )
-        if self.history_motion not in ("full", "direction"):
+        if self.history_motion not in HISTORY_MOTIONS:
             raise ValueError(
-                f"DengConfig.history_motion = {self.history_motion!r}: expected 'full' or "
-                "'direction'"
+                f"DengConfig.history_motion = {self.history_motion!r}: expected one of "
+                f"{', '.join(map(repr, HISTORY_MOTIONS))}"
             )
         if self.history_lag < 0:
             raise ValueError(f"DengConfig.history_lag = {self.history_lag}: expected >= 0")

@@ -300,7 +300,7 @@ class DengPolicy(nn.Module):
             )
             half = cfg.feature_dim // 2
             self.history_image_branch = nn.Sequential(*pair, _mlp([flat, half], 0.0, True))
-            motion_in = 3 if cfg.history_motion == "direction" else MOTION_DIM
+            motion_in = MOTION_DIM if cfg.history_motion == "full" else 3
             motion_in += cfg.since_start_dim
             motion_in += BEST_VIEW_DIM if cfg.history_best_view else 0
             self.history_motion_branch = _mlp([motion_in, cfg.state_hidden, half], 0.0, True)
@@ -420,6 +420,9 @@ class DengPolicy(nn.Module):
         pair = torch.cat([image, prev_image], dim=1)
         if self.config.history_motion == "direction":
             m = torch.tanh(motion[:, :3].to(torch.float32) / DIRECTION_SCALE_M)
+        elif self.config.history_motion == "none":
+            # Zero times the input, not a constant: the exported graph keeps its inputs.
+            m = motion[:, :3].to(torch.float32) * 0.0
         else:
             m = (motion.to(torch.float32) - self.motion_mean) / self.motion_std
         if self.config.carries_start:
