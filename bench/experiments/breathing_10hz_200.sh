@@ -1,0 +1,23 @@
+#!/usr/bin/env bash
+# Issue #16 at the skill issue's rigour: a policy trained for the 10 Hz loop on breathing patients
+# (bench/experiments/breathing_10hz.sh) on 200 held-out breathing scans (phantoms 1000-1199, the
+# demo's start seed) instead of the demo's 50, both protocols in the 10 Hz loop (300 steps), paired
+# on the same scans against runs/exp16/breathing200 (bench/experiments/breathing_200.sh): free
+# breathing against the sonographer's own 10 Hz loop, breath-hold against the demo's memory +
+# DAgger policy in its 2 Hz loop. POLICY (checkpoint), NAME, OUT.
+set -euo pipefail
+D=${DEMO_RUN:-runs/demo/default}; B=${BASELINE:-runs/exp16/breathing200}
+: "${POLICY:?the checkpoint to evaluate}"; NAME=${NAME:-memory+dagger 10 Hz}
+E=${OUT:?the folder the evaluations go to}
+mkdir -p "$E"
+for ev in breathing_on breath_hold; do
+  sim=configs/demo/sim_hand_${ev/_on/}.toml
+  [ -f "$E/$ev/eval.json" ] || .venv/bin/us-train eval --config "$D/configs/eval_$ev.json" \
+    --set scans=200 --set "policies={\"$NAME\" = \"$POLICY\"}" --set "sim_config='$sim'" \
+    --set max_steps=300 --set 'reuse=[]' --set video_scans=0 --set "out='$E/$ev'" \
+    > "$E/$ev.log" 2>&1 &
+done
+wait
+X=bench/experiments/pair_evals.py
+.venv/bin/python $X "$B/eval_hand_breathing/eval.json" sonographer "$E/breathing_on/eval.json" "$NAME"
+.venv/bin/python $X "$B/eval_breath_hold/eval.json" memory+dagger "$E/breath_hold/eval.json" "$NAME"
