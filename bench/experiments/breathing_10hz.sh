@@ -13,7 +13,8 @@
 # on VALIDATION_SCANS (32)), judged on the demo's 50 breathing scans (free breathing and
 # breath-hold, 10 Hz) and paired against the demo run D's own 2 Hz rows on the same scans.
 # HISTORY_LAG (4, the demo's) is the memory's frame pair's distance in actions: 0.4 s at 10 Hz;
-# HISTORY_MOTION (direction, the demo's) what the memory reads of the probe's own motion.
+# HISTORY_MOTION (direction, the demo's) what the memory reads of the probe's own motion;
+# SINCE_START (off) and SINCE_START_CLIP (m, 0) its since-start input and where it is clamped.
 set -euo pipefail
 D=${DEMO_RUN:-runs/demo/default}; E=${OUT:-runs/exp18/breathing_10hz}
 tr=.venv/bin/us-train; name="memory+dagger 10 Hz"
@@ -24,6 +25,8 @@ mkdir -p "$E"
 [ -f "$E/memory_bc/results.json" ] || $tr bc --config "$D/configs/memory_bc.json" \
   --set "data=['$DEMOS']" --set "out='$E/memory_bc'" --set model.execution_scale=1.0 \
   --set "model.history_lag=${HISTORY_LAG:-4}" --set "model.history_motion='${HISTORY_MOTION:-direction}'" \
+  --set "model.history_since_start='${SINCE_START:-off}'" \
+  --set "model.history_since_start_clip_m=${SINCE_START_CLIP:-0}" \
   > "$E/memory_bc.log" 2>&1
 [ -f "$E/dagger/results.json" ] || $tr dagger --config "$D/configs/dagger.json" \
   --set "policy_checkpoint='$E/memory_bc/best'" --set "demos=['$DEMOS']" --set "out='$E/dagger'" \
