@@ -3,7 +3,7 @@
 # (bench/experiments/breathing_10hz.sh) on 200 held-out breathing scans (phantoms 1000-1199, the
 # demo's start seed) instead of the demo's 50, both protocols in the 10 Hz loop (300 steps), paired
 # on the same scans against runs/exp16/breathing200 (bench/experiments/breathing_200.sh): free
-# breathing against the sonographer's own 10 Hz loop, breath-hold against the demo's memory +
+# breathing against the searching hand's own 10 Hz loop, breath-hold against the demo's memory +
 # DAgger policy in its 2 Hz loop. POLICY (checkpoint), NAME, OUT.
 set -euo pipefail
 D=${DEMO_RUN:-runs/demo/default}; B=${BASELINE:-runs/exp16/breathing200}
@@ -19,5 +19,5 @@ for ev in breathing_on breath_hold; do
 done
 wait
 X=bench/experiments/pair_evals.py
-.venv/bin/python $X "$B/eval_hand_breathing/eval.json" sonographer "$E/breathing_on/eval.json" "$NAME"
+.venv/bin/python $X "$B/eval_hand_breathing/eval.json" searching "$E/breathing_on/eval.json" "$NAME"
 .venv/bin/python $X "$B/eval_breath_hold/eval.json" memory+dagger "$E/breath_hold/eval.json" "$NAME"
