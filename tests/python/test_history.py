@@ -220,12 +220,16 @@ def test_an_exported_memory_policy_steps_like_the_closed_loop(
         np.testing.assert_allclose(state["memory_best_logit"][0, 0], logits[best], atol=1e-5)
         np.testing.assert_array_equal(state["memory_best_position"][0], ep["position"][best])
     # The memory matters: from reset, the last observation gets another action (by more than
-    # a hundredth of how much this untrained network's actions vary over the whole scan).
+    # a hundredth of how much this untrained network's actions vary over the whole scan; the
+    # frame pair alone, without motion, moves this network's ~1e-6 m actions by ~1e-7 m).
     runner.reset()
     last = {k: ep[k][-1] for k in ("orientation", "wrench", "position")}
     last["image"] = ep["images"][-1]
     spread = np.ptp(np.asarray(want), axis=0).max()
-    assert np.abs(runner.act(last) - want[-1]).max() > 1e-2 * spread > 0
+    moved = np.abs(runner.act(last) - want[-1]).max()
+    assert moved > 1e-2 * spread > 0
+    if motion == "full":  # the motion input alone moves it by more than this
+        assert moved > 1e-7
     # Its sidecar lists the state for the runtime to carry.
     meta = export.sidecar(model, "policy", path, export.ExportConfig(image_dtype="uint8"), 0.0, "t")
     assert [(s["input"], s["output"]) for s in meta["state"]] == [(n, n + "_next") for n in names]
