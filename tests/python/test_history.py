@@ -8,7 +8,15 @@ import pytest
 import torch
 from conftest import synthetic_episode
 
-from us_train.data import DemoDataset, compute_stats
+from us_train.data import (
+    DemoDataset,
+    closed_loop_episode,
+    compute_stats,
+    load_episodes,
+    save_episode_npz,
+    validate_episode,
+)
+from us_train.data.dataset import PREV_INDEX_KEY, FrameBank
 from us_train.data.history import (
     episode_best_view,
     episode_history,
@@ -403,3 +411,65 @@ def test_a_best_view_memory_remembers_where_the_view_was_best_as_training_does()
         DengPolicy(DengConfig(history_lag=2, history_best_view=True))
     with pytest.raises(ValueError, match="stateless quality network"):
         DengConfig(view_scorer=DengConfig(history_lag=2).to_dict())
+
+
+def _closed_loop_steps(ep: dict) -> dict[str, list]:
+    keys = ("images", "orientation", "wrench", "position", "action", "label", "time_ns")
+    return {k: list(ep[k]) for k in keys}
+
+
+def test_a_closed_loop_scans_history_is_stored_as_indices_into_its_own_frames(tmp_path):
+    ep = synthetic_episode(5, 10)
+    prev, motion = episode_history(ep, 3)
+    history = ([ep["images"][i] for i in prev], list(motion))
+    compact = closed_loop_episode(_closed_loop_steps(ep), 5, history)
+    # Every previous frame is one of the scan's own: no second copy of it.
+    assert "prev_images" not in compact
+    np.testing.assert_array_equal(compact[PREV_INDEX_KEY], prev)
+    # A state whose previous frame is not among the scan's (post-optimization's, which are not
+    # contiguous) keeps the frames themselves.
+    foreign = history[0][:4] + [np.full((224, 224), 7, np.uint8)] + history[0][5:]
+    full = closed_loop_episode(_closed_loop_steps(ep), 5, (foreign, list(motion)))
+    assert PREV_INDEX_KEY not in full and full["prev_images"].shape == (10, 224, 224)
+    # The dataset pairs each frame with the same previous frame and motion either way, beside a
+    # demonstration that rebuilds its own; and the compact form survives an npz round trip.
+    path = save_episode_npz(tmp_path / "ep.npz", compact)
+    (reread,) = load_episodes(path)
+    np.testing.assert_array_equal(reread[PREV_INDEX_KEY], prev)
+    demo = synthetic_episode(6, 8)
+    for stored in (reread, full):
+        ds = DemoDataset([demo, stored], history_lag=3)
+        b = ds.__getitems__(list(range(8, 18)))
+        want = np.stack(history[0] if stored is reread else foreign)
+        np.testing.assert_array_equal(b["prev_image"][:, 0].numpy(), want)
+        np.testing.assert_allclose(b["motion"].numpy(), motion)
+        np.testing.assert_array_equal(b["image"][:, 0].numpy(), ep["images"])
+        np.testing.assert_array_equal(
+            ds.__getitems__([7])["prev_image"][0, 0].numpy(), demo["images"][4]
+        )
+
+
+def test_a_stored_history_index_out_of_the_scan_or_beside_the_frames_is_refused():
+    ep = synthetic_episode(5, 6)
+    ep["motion"] = np.zeros((6, 6), np.float32)
+    ep[PREV_INDEX_KEY] = np.array([0, 0, 1, 2, 3, 6])
+    with pytest.raises(ValueError, match=r"prev_index .* integers indexing the episode's 6"):
+        validate_episode(ep)
+    ep[PREV_INDEX_KEY] = np.array([0, 0, 1, 2, 3, 4])
+    ep["prev_images"] = ep["images"]
+    with pytest.raises(ValueError, match="both prev_images and prev_index"):
+        validate_episode(ep)
+    del ep["prev_images"], ep["motion"]
+    with pytest.raises(ValueError, match="not motion"):
+        validate_episode(ep)
+
+
+def test_the_frame_bank_gathers_across_episodes_as_one_array_would():
+    blocks = [synthetic_episode(s, n)["images"] for s, n in ((1, 3), (2, 5), (3, 1))]
+    bank = FrameBank(blocks)
+    whole = np.concatenate(blocks)
+    index = np.array([8, 0, 3, 2, 7, 3])
+    assert len(bank) == 9
+    np.testing.assert_array_equal(bank[torch.from_numpy(index)].numpy(), whole[index])
+    with pytest.raises(IndexError, match="holds 9 frames"):
+        bank[np.array([9])]

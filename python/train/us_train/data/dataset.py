@@ -44,6 +44,10 @@ EPISODE_ARRAYS: dict[str, tuple[int, ...]] = {
 #: visited in closed loop (post-optimization's labelled states are not contiguous, so their
 #: history cannot be rebuilt from neighbours); without them it is rebuilt from the episode.
 OPTIONAL_ARRAYS: dict[str, tuple[int, ...]] = {"prev_images": (224, 224), "motion": (6,)}
+#: The compact form of ``prev_images`` where every previous frame is one of the episode's own
+#: frames (a closed-loop scan recorded from reset): each sample's index into ``images``. A 10 Hz
+#: DAgger run holds ~10^5 states; storing each previous frame again doubled its memory.
+PREV_INDEX_KEY = "prev_index"
 #: Recorded beside them by a memory with ``history_since_start`` (the probe's translation since
 #: the scan began, which states that do not start at reset cannot rebuild); optional alone.
 SINCE_START_SHAPE = (3,)
@@ -76,13 +80,30 @@ def closed_loop_episode(
         "phantom_seed": phantom_seed,
     }
     if history is not None and history[0]:
-        ep["prev_images"] = np.stack(history[0]).astype(np.uint8)
+        prev_images = np.stack(history[0]).astype(np.uint8)
+        prev_index = frame_indices(prev_images, ep["images"])
+        if prev_index is None:
+            ep["prev_images"] = prev_images
+        else:
+            ep[PREV_INDEX_KEY] = prev_index
         ep["motion"] = np.stack(history[1]).astype(np.float32)
         if len(history) > 2 and history[2]:
             ep["since_start"] = np.stack(history[2]).astype(np.float32)
         if len(history) > 3 and history[3]:
             ep["best_view"] = np.stack(history[3]).astype(np.float32)
     return ep
+
+
+def frame_indices(frames: np.ndarray, images: np.ndarray) -> np.ndarray | None:
+    """(len(frames),) int64: the index of each of ``frames`` among ``images`` (the first equal
+    one), or None when one of them is not there."""
+    first: dict[bytes, int] = {}
+    for i, im in enumerate(images):
+        first.setdefault(im.tobytes(), i)
+    index = [first.get(f.tobytes()) for f in frames]
+    if any(i is None for i in index):
+        return None
+    return np.array(index, np.int64)
 
 
 def validate_episode(ep: dict[str, Any], origin: str = "episode") -> dict[str, Any]:
@@ -111,12 +132,28 @@ def validate_episode(ep: dict[str, Any], origin: str = "episode") -> dict[str, A
             if key != "joints" and not np.isfinite(a).all():
                 raise ValueError(f"{origin}: {key} contains non-finite values")
         out[key] = a
-    if any(k in ep for k in OPTIONAL_ARRAYS):
+    if PREV_INDEX_KEY in ep:
+        if "prev_images" in ep:
+            raise ValueError(
+                f"{origin}: has both prev_images and {PREV_INDEX_KEY}; expected one of them"
+            )
+        a = np.asarray(ep[PREV_INDEX_KEY])
+        if a.shape != (n,) or a.dtype.kind not in "iu" or a.min() < 0 or a.max() >= n:
+            raise ValueError(
+                f"{origin}: {PREV_INDEX_KEY} has shape {a.shape} and dtype {a.dtype}: expected "
+                f"{(n,)} integers indexing the episode's {n} images"
+            )
+        out[PREV_INDEX_KEY] = a.astype(np.int64)
+    previous = PREV_INDEX_KEY if PREV_INDEX_KEY in ep else "prev_images"
+    if any(k in ep for k in (*OPTIONAL_ARRAYS, PREV_INDEX_KEY)):
         for key, tail in OPTIONAL_ARRAYS.items():
+            if key == "prev_images" and previous == PREV_INDEX_KEY:
+                continue
             if key not in ep:
                 raise ValueError(
                     f"{origin}: has {sorted(set(OPTIONAL_ARRAYS) & set(ep))} but "
-                    f"not {key}; expected both {sorted(OPTIONAL_ARRAYS)} or neither"
+                    f"not {key}; expected both {sorted(OPTIONAL_ARRAYS)} (or {PREV_INDEX_KEY} "
+                    "and motion) or neither"
                 )
             a = np.asarray(ep[key])
             if a.shape != (n, *tail):
@@ -215,6 +252,33 @@ def _best_view_of(ep: dict, view_scorer: DengPolicy | None) -> np.ndarray:
     return np.zeros((len(ep["images"]), BEST_VIEW_DIM), np.float32)
 
 
+class FrameBank:
+    """Frames of many arrays (the episodes' own) under one sample index, gathered per batch
+    instead of concatenated: the dataset holds no second copy of the images (a 10 Hz DAgger
+    run's aggregated frames alone are several GB)."""
+
+    def __init__(self, blocks: Sequence[np.ndarray]):
+        self.blocks = list(blocks)
+        self.starts = np.cumsum([0] + [len(b) for b in self.blocks])
+
+    def __len__(self) -> int:
+        """Number of frames."""
+        return int(self.starts[-1])
+
+    def __getitem__(self, index: torch.Tensor | np.ndarray) -> torch.Tensor:
+        """The frames at the given sample indices, stacked: (len(index), H, W)."""
+        index = np.asarray(index, np.int64).reshape(-1)
+        if len(index) and (index.min() < 0 or index.max() >= len(self)):
+            raise IndexError(f"frame index out of range: the bank holds {len(self)} frames")
+        block = np.searchsorted(self.starts, index, side="right") - 1
+        local = index - self.starts[block]
+        return torch.from_numpy(
+            np.stack(
+                [self.blocks[b][i] for b, i in zip(block.tolist(), local.tolist(), strict=True)]
+            )
+        )
+
+
 class DemoDataset(Dataset):
     """Samples of many episodes, concatenated; batches are gathered at once (``__getitems__``).
 
@@ -241,9 +305,9 @@ class DemoDataset(Dataset):
         if not episodes:
             raise ValueError("DemoDataset: no episodes")
         # Frames of every episode, then the recorded previous frames of those that carry their
-        # own history (post-optimization's labelled states).
+        # own history (post-optimization's labelled states), read in place.
         own = [e["prev_images"] for e in episodes if "prev_images" in e]
-        self.images = torch.from_numpy(np.concatenate([e["images"] for e in episodes] + own))
+        self.images = FrameBank([e["images"] for e in episodes] + own)
         f32 = {"dtype": torch.float32}
         self.orientation = torch.as_tensor(
             np.concatenate([e["orientation"] for e in episodes]), **f32
@@ -263,6 +327,9 @@ class DemoDataset(Dataset):
                 prev.append(np.arange(extra, extra + n))
                 motion.append(e["motion"].astype(np.float32))
                 extra += n
+            elif PREV_INDEX_KEY in e:
+                prev.append(e[PREV_INDEX_KEY] + offset)
+                motion.append(e["motion"].astype(np.float32))
             else:
                 p, m = episode_history(e, history_lag)
                 prev.append(p + offset)

@@ -405,8 +405,8 @@ def _rounds(
             desc=f"dagger retrain {r + 1}", weights=loss_weights(cfg.action_loss_weights),
             huber_delta=cfg.action_loss_huber_delta,
         )  # fmt: skip
-        # Its tensors copy every aggregated image: freed before the next round builds its own,
-        # so that two copies never coexist (a 10 Hz run of 5 rounds x 32 scans reached 12 GB).
+        # Its per-sample tensors (not the images: it reads the episodes' own) are freed
+        # before the next round builds its own.
         del train_ds
         entry = {
             "round": r + 1,
