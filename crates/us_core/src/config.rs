@@ -304,11 +304,24 @@ impl Default for ContactConfig {
     }
 }
 
+/// The force the admittance loop holds at the setpoint (`controller.regulated_force`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RegulatedForce {
+    /// Its component along the probe axis: on skin tilted against the beam (a slope, the
+    /// skin patch's curved edge) the normal force is larger than that by up to 1 / cos(tilt).
+    Axial,
+    /// Its magnitude (the default): the normal force itself to within friction's share (Coulomb friction
+    /// mu adds at most a factor sqrt(1 + mu^2), 2 % at the gel's 0.2), however the skin lies.
+    #[default]
+    Magnitude,
+}
+
 /// The force-limited Cartesian controller.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ControllerConfig {
-    /// Contact force held along the probe axis, newtons.
+    /// Contact force the admittance loop holds (`regulated_force`), newtons.
     pub force_setpoint_n: f64,
     /// Lowest force setpoint an action may ask for, newtons.
     pub force_min_n: f64,
@@ -322,6 +335,9 @@ pub struct ControllerConfig {
     pub max_rotation_rad: f64,
     /// Admittance gain: probe-axis velocity per newton of force error, m/(N s).
     pub admittance_gain: f64,
+    /// Which force the admittance loop holds at the setpoint (the band and the hard limit
+    /// always look at the magnitude).
+    pub regulated_force: RegulatedForce,
     /// Joint speed limit, rad/s (UR5e: 180 deg/s).
     pub joint_speed_limit_rad_s: f64,
     /// Joint acceleration limit, rad/s^2.
@@ -355,7 +371,12 @@ impl Default for ControllerConfig {
             force_limit_n: 20.0,
             max_translation_m: 0.01,
             max_rotation_rad: 0.1,
-            admittance_gain: 0.002,
+            // Against skin rising or falling under a sliding probe the loop lags by (speed /
+            // gain) N: the patch's edge crossed at 12 mm/s rises ~2.4 mm/s, 0.4 N at this gain
+            // (1.2 N at the earlier 0.002). Per servo tick the loop gain is 0.006 x 12.1 kN/m /
+            // 500 Hz = 0.15, within the validator's 0.5 (MAX_ADMITTANCE_LOOP_GAIN).
+            admittance_gain: 0.006,
+            regulated_force: RegulatedForce::Magnitude,
             joint_speed_limit_rad_s: std::f64::consts::PI,
             joint_acceleration_limit_rad_s2: 10.0,
             max_linear_speed_m_s: 0.05,
@@ -1134,6 +1155,14 @@ mod tests {
         let err = Config::parse("[policy]\nkind = \"magic\"\n", "t").unwrap_err();
         let msg = err.to_string();
         assert!(msg.contains("policy.kind") && msg.contains("onnx"), "{msg}");
+        let err = Config::parse("[controller]\nregulated_force = \"normal\"\n", "t").unwrap_err();
+        let msg = err.to_string();
+        assert!(
+            msg.contains("regulated_force") && msg.contains("`axial` or `magnitude`"),
+            "{msg}"
+        );
+        let cfg = Config::parse("[controller]\nregulated_force = \"axial\"\n", "t").unwrap();
+        assert_eq!(cfg.controller.regulated_force, RegulatedForce::Axial);
     }
 
     #[test]

@@ -29,7 +29,8 @@
 //!    the force magnitude, extrapolated [`LOOKAHEAD_S`] ahead at its smoothed
 //!    rate of rise, above the midpoint of `force_max_n` and `force_limit_n`;
 //! 2. admittance along the probe axis: the depth offset moves at
-//!    `admittance_gain * (setpoint - measured axial force)`, capped at
+//!    `admittance_gain * (setpoint - measured force)`, the force's axial part or its
+//!    magnitude (`regulated_force`), capped at
 //!    `max_linear_speed_m_s`, and backs out at that speed in the band; it may
 //!    lead the probe into the tissue by at most [`MAX_AXIAL_LEAD_M`]
 //!    (anti-windup while the joints lag);
@@ -56,7 +57,7 @@
 use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
-use crate::config::ControllerConfig;
+use crate::config::{ControllerConfig, RegulatedForce};
 use crate::quat;
 use crate::types::{Action, Wrench};
 
@@ -645,7 +646,11 @@ impl CartesianController {
             // In the protective band and above the limit: back off at full speed.
             -v_max
         } else {
-            (cfg.admittance_gain * (self.state.force_setpoint_n - f)).clamp(-v_max, v_max)
+            let held = match cfg.regulated_force {
+                RegulatedForce::Axial => f,
+                RegulatedForce::Magnitude => f_total,
+            };
+            (cfg.admittance_gain * (self.state.force_setpoint_n - held)).clamp(-v_max, v_max)
         };
         self.state.axial_offset_m += v_ax * dt;
 

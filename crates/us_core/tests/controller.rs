@@ -5,7 +5,7 @@
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use us_core::config::{ContactConfig, ControllerConfig};
+use us_core::config::{ContactConfig, ControllerConfig, RegulatedForce};
 use us_core::controller::{
     axial_force_n, ActionStatus, CartesianController, Joints, ProbeKinematics,
 };
@@ -172,6 +172,42 @@ fn admittance_holds_the_setpoint_on_a_flat_spring_within_one_newton() {
         "force error after settling {worst_after_settling} N"
     );
     assert_eq!(c.counters().force_limit_trips, 0);
+}
+
+/// The settled normal force on a spring whose surface normal is tilted by `tilt_rad` from the
+/// beam (the reading is that normal force along the tilted normal), holding still.
+fn settled_normal_force_on_tilted_skin(cfg: &ControllerConfig, tilt_rad: f64) -> f64 {
+    let robot = Robot::ur5e_probe();
+    let mut c = controller(&robot, cfg, 10.0, [0.45, 0.0, 0.152]);
+    let mut tissue = Spring::new(0.150);
+    let normal_in_probe = Vector3::new(tilt_rad.sin(), 0.0, -tilt_rad.cos());
+    let mut n = 0.0;
+    for _ in 0..(8.0 * SERVO_HZ) as usize {
+        let q = c.servo(&(normal_in_probe * n), &robot);
+        n = tissue.force(robot.probe_in_base(&q).translation.z);
+    }
+    n
+}
+
+#[test]
+fn the_regulated_force_is_the_magnitude_or_the_axial_share_as_configured() {
+    // Skin tilted 30 deg against the beam: holding the axial share at 8 N presses 8 / cos 30 deg
+    // = 9.24 N into it; holding the magnitude presses 8 N.
+    let tilt = 30f64.to_radians();
+    let magnitude = ControllerConfig::default();
+    assert_eq!(magnitude.regulated_force, RegulatedForce::Magnitude);
+    let axial = ControllerConfig {
+        regulated_force: RegulatedForce::Axial,
+        ..ControllerConfig::default()
+    };
+    let sp = magnitude.force_setpoint_n;
+    let held = settled_normal_force_on_tilted_skin(&magnitude, tilt);
+    assert!((held - sp).abs() < 0.05, "magnitude held at {held} N");
+    let pressed = settled_normal_force_on_tilted_skin(&axial, tilt);
+    assert!(
+        (pressed - sp / tilt.cos()).abs() < 0.05,
+        "axial share held, {pressed} N"
+    );
 }
 
 #[test]

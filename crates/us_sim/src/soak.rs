@@ -7,7 +7,7 @@
 
 use nalgebra::Vector3;
 use rand::Rng;
-use us_core::config::{Config, ForceLoopStiffness};
+use us_core::config::{Config, ForceLoopStiffness, RegulatedForce};
 use us_core::Action;
 
 use crate::env::{Env, EnvError, StartPose};
@@ -67,6 +67,12 @@ pub fn random_config(rng: &mut impl Rng) -> Config {
     if cfg.controller.admittance_gain > max_gain && rng.random_bool(0.8) {
         cfg.controller.admittance_gain = max_gain * rng.random_range(0.05..=1.0);
     }
+    // Drawn last, so that the draws above are those of the soaks before it existed.
+    cfg.controller.regulated_force = if rng.random_bool(0.5) {
+        RegulatedForce::Axial
+    } else {
+        RegulatedForce::Magnitude
+    };
     cfg
 }
 

@@ -4,12 +4,13 @@
 use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use us_core::config::Config;
+use us_core::config::{Config, RegulatedForce};
 use us_core::controller::axial_force_n;
 use us_core::{quat, Action};
 use us_sim::env::{Env, EnvError, StartPose};
 use us_sim::ground_truth::standard_plane;
 use us_sim::phantom::{Phantom, Tissue};
+use us_sim::scene::base_to_world;
 use us_sim::sonographer::Sonographer;
 
 fn env() -> Env {
@@ -214,6 +215,60 @@ fn force_loop_tracks_the_setpoint_within_one_newton_on_a_flat_phantom() {
     }
     eprintln!("flat phantom: worst {worst:.3} N, mean {:.3} N", sum / n);
     assert!(worst < 1.0, "tracking error {worst} N");
+}
+
+/// Worst |true normal force - setpoint| after the first second of strokes of +-36 mm along
+/// base x at 12 mm/s (a 10 Hz policy's pace), orientation held, from x = 0.345 m: over the
+/// skin patch's curved edge, where the skin under a probe held as it started slopes by up
+/// to ~0.2 and rises or falls under it as it goes.
+fn worst_normal_force_error_over_the_sloping_edge(cfg: &Config, phantom: u64) -> f64 {
+    let mut env = Env::new(cfg).unwrap();
+    env.set_render_images(false);
+    env.set_control_rate_hz(10.0).unwrap();
+    let o = env.reset(phantom, StartPose::Sampled { seed: 0 }).unwrap();
+    let start = quat::pose([0.345, o.position[1], o.position[2]], o.orientation).unwrap();
+    env.reset(phantom, StartPose::InWorld(base_to_world(&start)))
+        .unwrap();
+    let mut worst: f64 = 0.0;
+    for k in 0..120 {
+        let s = if (k / 30) % 2 == 0 { 1.2e-3 } else { -1.2e-3 };
+        let r = env
+            .step(&Action {
+                dp: [s, 0.0, 0.0],
+                d_o: [0.0; 4],
+            })
+            .unwrap();
+        if k >= 10 {
+            let sp = r.outcome.force_setpoint_n;
+            worst = worst
+                .max((r.max_normal_force_n - sp).abs())
+                .max((r.min_normal_force_n - sp).abs());
+        }
+    }
+    worst
+}
+
+#[test]
+fn force_loop_holds_the_normal_force_within_one_newton_sliding_over_the_sloping_edge() {
+    // The axial share at the earlier default gain (0.002) lets the normal force run 1.2-1.5 N
+    // over: the skin tilted against the beam carries more normal force than the beam sees, and
+    // a gain that low lags a surface rising at a few mm/s by (speed / gain) newtons.
+    let mut axial = Config::default();
+    axial.controller.regulated_force = RegulatedForce::Axial;
+    axial.controller.admittance_gain = 0.002;
+    for phantom in [3, 21] {
+        let held = worst_normal_force_error_over_the_sloping_edge(&Config::default(), phantom);
+        let before = worst_normal_force_error_over_the_sloping_edge(&axial, phantom);
+        eprintln!("phantom {phantom}: worst {held:.2} N (axial share, gain 0.002: {before:.2} N)");
+        assert!(
+            held < 1.0,
+            "phantom {phantom}: normal force {held:.2} N off its setpoint"
+        );
+        assert!(
+            before > 1.0,
+            "phantom {phantom}: the case no longer tests the slope ({before:.2} N)"
+        );
+    }
 }
 
 #[test]
