@@ -305,15 +305,15 @@ impl Default for ContactConfig {
 }
 
 /// The force the admittance loop holds at the setpoint (`controller.regulated_force`).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum RegulatedForce {
     /// Its component along the probe axis: on skin tilted against the beam (a slope, the
     /// skin patch's curved edge) the normal force is larger than that by up to 1 / cos(tilt).
     Axial,
-    /// Its magnitude (the default): the normal force itself to within friction's share (Coulomb friction
-    /// mu adds at most a factor sqrt(1 + mu^2), 2 % at the gel's 0.2), however the skin lies.
-    #[default]
+    /// Its magnitude (`ControllerConfig`'s default): the normal force itself to within
+    /// friction's share (Coulomb friction mu adds at most a factor sqrt(1 + mu^2), 2 % at the
+    /// gel's 0.2), however the skin lies.
     Magnitude,
 }
 

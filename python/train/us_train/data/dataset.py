@@ -65,8 +65,9 @@ def closed_loop_episode(
     images, orientation, wrench, position, action (the labels), label (acceptable) and
     time_ns; joints are unknown (NaN). ``history`` = (previous frames, motions[, translations
     since the scan began]) a policy with memory saw at each state, stored as ``prev_images`` /
-    ``motion`` / ``since_start`` (none: omitted); a fourth list, the best-view inputs, as
-    ``best_view``."""
+    ``motion`` / ``since_start`` (none: omitted; the previous frames as ``prev_index`` instead
+    when every one of them is one of the episode's own frames); a fourth list, the best-view
+    inputs, as ``best_view``."""
     n = len(steps["action"])
     ep = {
         "images": np.stack(steps["images"]).astype(np.uint8),
@@ -144,10 +145,9 @@ def validate_episode(ep: dict[str, Any], origin: str = "episode") -> dict[str, A
                 f"{(n,)} integers indexing the episode's {n} images"
             )
         out[PREV_INDEX_KEY] = a.astype(np.int64)
-    previous = PREV_INDEX_KEY if PREV_INDEX_KEY in ep else "prev_images"
     if any(k in ep for k in (*OPTIONAL_ARRAYS, PREV_INDEX_KEY)):
         for key, tail in OPTIONAL_ARRAYS.items():
-            if key == "prev_images" and previous == PREV_INDEX_KEY:
+            if key == "prev_images" and PREV_INDEX_KEY in ep:
                 continue
             if key not in ep:
                 raise ValueError(
