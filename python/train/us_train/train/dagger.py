@@ -56,6 +56,7 @@ from us_train.envs.vector import sized_vec_env
 from us_train.rollout import PolicyRunner, executed
 from us_train.train.bc import loss_weights, train_epochs
 from us_train.train.distributed import DistInfo
+from us_train.train.pushes import Push, Pushes, plan, pushed_actions
 
 TEACHERS = ("searching", "sonographer")
 
@@ -109,6 +110,17 @@ class DaggerConfig:
     #: scans and retraining (with ``num_threads`` torch threads; results unchanged), instead
     #: of between rounds: on a 2-core CPU retraining leaves one core idle.
     background_validation: bool = False
+    #: Share of each round's scans pushed once off their course (``us_train.train.pushes``:
+    #: DART's noise injection; 0: none). Validation never pushes.
+    push_share: float = 0.0
+    #: Largest tangential translation of a push, m.
+    push_translation_m: float = 0.02
+    #: Largest tilt of a push, rad (6 deg).
+    push_tilt_rad: float = 0.105
+    #: Control steps a push lasts.
+    push_steps: int = 5
+    #: A push begins at a control step drawn from [0, push_latest_start).
+    push_latest_start: int = 30
 
     def __post_init__(self) -> None:
         if isinstance(self.demos, str):
@@ -135,11 +147,25 @@ class DaggerConfig:
                 "make room"
             )
         loss_weights(self.action_loss_weights)
+        try:
+            self.pushes()
+        except ValueError as e:
+            raise ValueError(f"DaggerConfig.push_*: {e}") from None
         if not self.action_loss_huber_delta >= 0.0:
             raise ValueError(
                 f"DaggerConfig.action_loss_huber_delta = {self.action_loss_huber_delta}: "
                 "expected 0 (the plain MSE) or a positive threshold in normalised units"
             )
+
+    def pushes(self) -> Pushes:
+        """The rollouts' pushes."""
+        return Pushes(
+            share=self.push_share,
+            translation_m=self.push_translation_m,
+            tilt_rad=self.push_tilt_rad,
+            steps=self.push_steps,
+            latest_start=self.push_latest_start,
+        )
 
     def validation_list(self) -> list[tuple[int, int]]:
         """The validation scans (phantom seed, start seed), the same for every round."""
@@ -150,11 +176,20 @@ class DaggerConfig:
 
 @torch.no_grad()
 def rollout_batch(
-    sim, policy, teacher: str, scans: list[tuple[int, int]], max_steps: int, beta: float, rng
+    sim,
+    policy,
+    teacher: str,
+    scans: list[tuple[int, int]],
+    max_steps: int,
+    beta: float,
+    rng,
+    pushes: list[Push | None] | None = None,
 ) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
-    """Scans ``scans`` (phantom, start seed) on ``sim`` (a VecEnv of len(scans) envs); returns
-    the labelled episodes (read_log form) and per-scan statistics."""
+    """Scans ``scans`` (phantom, start seed) on ``sim`` (a VecEnv of len(scans) envs), each
+    pushed as ``pushes`` plans it (default: none); returns the labelled episodes (read_log
+    form) and per-scan statistics."""
     n = len(scans)
+    pushes = pushes or [None] * n
     obs = sim.reset([p for p, _ in scans], [s for _, s in scans])
     runner = PolicyRunner(policy)
     keys = ("images", "orientation", "wrench", "position", "action", "label", "time_ns")
@@ -162,7 +197,7 @@ def rollout_batch(
     hist: list[list[tuple[np.ndarray, ...]]] = [[] for _ in range(n)]
     agree: list[float] = []
     taught = 0
-    for _ in range(max_steps):
+    for step in range(max_steps):
         gt = sim.ground_truth()
         a_pol = np.atleast_2d(runner.act(obs))
         label = np.asarray(
@@ -186,7 +221,9 @@ def rollout_batch(
             if nu > 0 and nv > 0:
                 agree.append(float(u @ v / (nu * nv)))
         # The teacher's step runs at the policy's execution scale (a label is one sample's).
-        obs, info = sim.step(np.where(by_teacher[:, None], executed(policy, label), a_pol))
+        act = np.where(by_teacher[:, None], executed(policy, label), a_pol)
+        pushed, push = pushed_actions(pushes, step, np.asarray(obs["orientation"]))
+        obs, info = sim.step(np.where(pushed[:, None], push, act))
         if bool(np.all(info["done"])):
             break
     final = sim.ground_truth()
@@ -208,6 +245,7 @@ def rollout_batch(
                 "steps": steps,
                 "final_acceptable": bool(final["acceptable"][j]),
                 "final_distance_m": float(final["distance_m"][j]),
+                "pushed": pushes[j] is not None,
             }
         )
     summary = {
@@ -369,6 +407,8 @@ def _rounds(
     device = info.device
     sims: dict[int, Any] = {}
     rng = np.random.default_rng([cfg.seed, 0xDA66])
+    # Its own stream, so that a run without pushes draws what it drew before they existed.
+    push_rng = np.random.default_rng([cfg.seed, 0x9054])
     aggregated: list[dict[str, Any]] = []
     log: list[dict[str, Any]] = []
     optimizer = None
@@ -384,7 +424,10 @@ def _rounds(
         for b in tqdm(range(0, len(scans), cfg.num_envs), desc=f"dagger round {r + 1}"):
             batch = scans[b : b + cfg.num_envs]
             sim = sized_vec_env(sims, len(batch), config_path=cfg.sim_config or None)
-            eps, st = rollout_batch(sim, policy, cfg.teacher, batch, cfg.max_steps, beta, rng)
+            plans = plan(cfg.pushes(), len(batch), push_rng)
+            eps, st = rollout_batch(
+                sim, policy, cfg.teacher, batch, cfg.max_steps, beta, rng, plans
+            )
             round_eps += eps
             round_stats += st
         for e, ep in enumerate(round_eps):
@@ -418,6 +461,7 @@ def _rounds(
                 np.mean([s["final_acceptable"] for s in round_stats])
             ),
             "mean_final_distance_m": float(np.mean([s["final_distance_m"] for s in round_stats])),
+            "pushed_scans": int(sum(s["pushed"] for s in round_stats)),
             "direction_cosine": float(np.nanmean([s["direction_cosine"] for s in round_stats])),
             "final_train_loss": hist[-1]["train_loss"],
         }
