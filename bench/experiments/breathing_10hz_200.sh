@@ -18,6 +18,7 @@ for ev in breathing_on breath_hold; do
     > "$E/$ev.log" 2>&1 &
 done
 wait
-X=bench/experiments/pair_evals.py
-.venv/bin/python $X "$B/eval_hand_breathing/eval.json" searching "$E/breathing_on/eval.json" "$NAME"
-.venv/bin/python $X "$B/eval_breath_hold/eval.json" memory+dagger "$E/breath_hold/eval.json" "$NAME"
+# The baselines' pairs where that run exists (breathing_200.sh makes it).
+pair() { [ ! -f "$1" ] || .venv/bin/python bench/experiments/pair_evals.py "$@"; }
+pair "$B/eval_hand_breathing/eval.json" searching "$E/breathing_on/eval.json" "$NAME"
+pair "$B/eval_breath_hold/eval.json" memory+dagger "$E/breath_hold/eval.json" "$NAME"

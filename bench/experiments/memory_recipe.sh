@@ -5,7 +5,8 @@
 # and its 100 far starts, each paired against $D's memory + DAgger policy, and the kept round.
 # Runs that finished are not run again. VIEW_SCORER: the best-view memory's scorer checkpoint
 # (default $D's quality network); DAGGER_SIM: DAgger's simulator TOML (default $D's);
-# DAGGER_SEED: DAgger's seed (default $D's).
+# DAGGER_SEED: DAgger's seed (default $D's); PUSH_SHARE, PUSH_M, PUSH_RAD, PUSH_STEPS: DAgger's
+# pushes (DaggerConfig.push_*; unset: $D's).
 memory_recipe() {
   local e=$1 name=$2 demos=$3 ev tr=.venv/bin/us-train
   shift 3
@@ -17,6 +18,8 @@ memory_recipe() {
     --set "policy_checkpoint='$e/memory_bc/best'" --set "demos=['$demos']" \
     --set "out='$e/dagger'" --set background_validation=true \
     ${DAGGER_SIM:+--set "sim_config='$DAGGER_SIM'"} ${DAGGER_SEED:+--set "seed=$DAGGER_SEED"} \
+    ${PUSH_SHARE:+--set "push_share=$PUSH_SHARE"} ${PUSH_M:+--set "push_translation_m=$PUSH_M"} \
+    ${PUSH_RAD:+--set "push_tilt_rad=$PUSH_RAD"} ${PUSH_STEPS:+--set "push_steps=$PUSH_STEPS"} \
     > "$e/dagger.log" 2>&1
   for ev in eval_breathing_off eval_far; do
     [ -f "$e/$ev/eval.json" ] || $tr eval --config "$D/configs/$ev.json" \
