@@ -8,19 +8,12 @@
 # (0.02), PUSH_RAD (0.105), PUSH_STEPS (5), LATEST (30), DAGGER_SEED (D's).
 set -euo pipefail
 D=${DEMO_RUN:-runs/demo/default}; E=${OUT:-runs/exp21/pushes}; NAME=${NAME:-pushed}
-tr=.venv/bin/us-train
 mkdir -p "$E"
-[ -f "$E/dagger/results.json" ] || $tr dagger --config "$D/configs/dagger.json" \
+[ -f "$E/dagger/results.json" ] || .venv/bin/us-train dagger --config "$D/configs/dagger.json" \
   --set "policy_checkpoint='$D/memory_bc/best'" --set "out='$E/dagger'" \
   --set "push_share=${SHARE:-0.5}" --set "push_translation_m=${PUSH_M:-0.02}" \
   --set "push_tilt_rad=${PUSH_RAD:-0.105}" --set "push_steps=${PUSH_STEPS:-5}" \
   --set "push_latest_start=${LATEST:-30}" ${DAGGER_SEED:+--set "seed=$DAGGER_SEED"} \
   > "$E/dagger.log" 2>&1
-for ev in eval_breathing_off eval_far; do
-  [ -f "$E/$ev/eval.json" ] || $tr eval --config "$D/configs/$ev.json" \
-    --set "policies={\"$NAME\" = \"$E/dagger/final\"}" --set "out='$E/$ev'" --set video_scans=0 \
-    --set "quality_checkpoint='$D/quality/best'" > "$E/$ev.log" 2>&1
-  .venv/bin/python bench/experiments/pair_evals.py "$D/$ev/eval.json" memory+dagger \
-    "$E/$ev/eval.json" "$NAME"
-done
-echo "kept round: $(.venv/bin/python -c 'import json, sys; print(json.load(open(sys.argv[1]))["selected_round"])' "$E/dagger/results.json")"
+. bench/experiments/memory_recipe.sh
+judge_dagger "$E" "$NAME"

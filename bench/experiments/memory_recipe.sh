@@ -8,7 +8,7 @@
 # DAGGER_SEED: DAgger's seed (default $D's); PUSH_SHARE, PUSH_M, PUSH_RAD, PUSH_STEPS: DAgger's
 # pushes (DaggerConfig.push_*; unset: $D's).
 memory_recipe() {
-  local e=$1 name=$2 demos=$3 ev tr=.venv/bin/us-train
+  local e=$1 name=$2 demos=$3 tr=.venv/bin/us-train
   shift 3
   mkdir -p "$e"
   [ -f "$e/memory_bc/results.json" ] || $tr bc --config "$D/configs/memory_bc.json" "$@" \
@@ -21,8 +21,16 @@ memory_recipe() {
     ${PUSH_SHARE:+--set "push_share=$PUSH_SHARE"} ${PUSH_M:+--set "push_translation_m=$PUSH_M"} \
     ${PUSH_RAD:+--set "push_tilt_rad=$PUSH_RAD"} ${PUSH_STEPS:+--set "push_steps=$PUSH_STEPS"} \
     > "$e/dagger.log" 2>&1
+  judge_dagger "$e" "$name"
+}
+
+# `judge_dagger OUT NAME`: OUT/dagger's kept policy as NAME on $D's 200 held-out scans and its
+# 100 far starts (evaluations that finished are not run again), each paired against $D's
+# memory + DAgger policy, and the kept round.
+judge_dagger() {
+  local e=$1 name=$2 ev
   for ev in eval_breathing_off eval_far; do
-    [ -f "$e/$ev/eval.json" ] || $tr eval --config "$D/configs/$ev.json" \
+    [ -f "$e/$ev/eval.json" ] || .venv/bin/us-train eval --config "$D/configs/$ev.json" \
       --set "policies={\"$name\" = \"$e/dagger/final\"}" --set "out='$e/$ev'" --set video_scans=0 \
       --set "quality_checkpoint='$D/quality/best'" > "$e/$ev.log" 2>&1
     .venv/bin/python bench/experiments/pair_evals.py "$D/$ev/eval.json" memory+dagger \

@@ -112,15 +112,15 @@ class DaggerConfig:
     background_validation: bool = False
     #: Share of each round's scans pushed once off their course (``us_train.train.pushes``:
     #: DART's noise injection; 0: none). Validation never pushes.
-    push_share: float = 0.0
+    push_share: float = Pushes.share
     #: Largest tangential translation of a push, m.
-    push_translation_m: float = 0.02
-    #: Largest tilt of a push, rad (6 deg).
-    push_tilt_rad: float = 0.105
+    push_translation_m: float = Pushes.translation_m
+    #: Largest tilt of a push, rad.
+    push_tilt_rad: float = Pushes.tilt_rad
     #: Control steps a push lasts.
-    push_steps: int = 5
+    push_steps: int = Pushes.steps
     #: A push begins at a control step drawn from [0, push_latest_start).
-    push_latest_start: int = 30
+    push_latest_start: int = Pushes.latest_start
 
     def __post_init__(self) -> None:
         if isinstance(self.demos, str):

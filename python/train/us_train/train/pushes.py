@@ -13,6 +13,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import torch
+
+from us_train.policies.deng.modeling_deng import quat_mul
 
 
 @dataclass(frozen=True)
@@ -81,35 +84,23 @@ def plan(pushes: Pushes, scans: int, rng: np.random.Generator) -> list[Push | No
     return out
 
 
-def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton product of [w,x,y,z] quaternions."""
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return np.array(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ]
-    )
-
-
 def push_action(push: Push, orientation: np.ndarray) -> np.ndarray:
     """The action (7,) of one step of ``push`` for a probe at ``orientation`` ([w,x,y,z],
     probe in ``base``): 1 / steps of its translation (in ``base``) and of its tilt (``dO``,
     the change of the orientation quaternion, as the controller reads it)."""
-    q = np.asarray(orientation, np.float64)
-    q = q / np.linalg.norm(q)
+    f64 = torch.float64
+    q = torch.as_tensor(np.asarray(orientation), dtype=f64)
+    q = q / q.norm()
     n = push.steps
-    along = np.array([np.cos(push.heading_rad), np.sin(push.heading_rad), 0.0])
-    v = np.concatenate([[0.0], along])
-    dp = _quat_mul(_quat_mul(q, v), q * np.array([1.0, -1.0, -1.0, -1.0]))[1:]
-    half = 0.5 * push.tilt_rad / n
-    axis = np.array([np.cos(push.tilt_axis_rad), np.sin(push.tilt_axis_rad), 0.0])
+    h = push.heading_rad
+    along = torch.tensor([0.0, np.cos(h), np.sin(h), 0.0], dtype=f64)
+    dp = quat_mul(quat_mul(q, along), q * torch.tensor([1.0, -1.0, -1.0, -1.0], dtype=f64))[1:]
+    half, a = 0.5 * push.tilt_rad / n, push.tilt_axis_rad
     # The tilt's axis is in the probe frame (across the beam): right-multiplied.
-    q_new = _quat_mul(q, np.concatenate([[np.cos(half)], np.sin(half) * axis]))
-    return np.concatenate([dp * push.translation_m / n, q_new - q])
+    turn = torch.tensor([np.cos(half), np.sin(half) * np.cos(a), np.sin(half) * np.sin(a), 0.0],
+                        dtype=f64)  # fmt: skip
+    q_new = quat_mul(q, turn)
+    return torch.cat([dp * push.translation_m / n, q_new - q]).numpy()
 
 
 def pushed_actions(

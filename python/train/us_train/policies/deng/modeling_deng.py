@@ -697,7 +697,8 @@ def scale_action(
     return torch.cat([action[:, :3] * scale, scaled], dim=1)
 
 
-def _quat_mul(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+def quat_mul(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """Hamilton product of [w,x,y,z] quaternions (..., 4)."""
     aw, ax, ay, az = a.unbind(-1)
     bw, bx, by, bz = b.unbind(-1)
     return torch.stack(
@@ -719,7 +720,7 @@ def to_probe_frame(orientation: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
     """``v`` (N, 3), a vector in ``base``, in the probe frame of the unit quaternions
     ``orientation`` (N, 4) [w,x,y,z] (probe in base)."""
     vq = torch.cat([torch.zeros_like(v[:, :1]), v], dim=1)
-    return _quat_mul(_quat_mul(_conj(orientation), vq), orientation)[:, 1:]
+    return quat_mul(quat_mul(_conj(orientation), vq), orientation)[:, 1:]
 
 
 def motion_in_probe_torch(
@@ -734,7 +735,7 @@ def motion_in_probe_torch(
     o_prev = o_prev / o_prev.norm(dim=1, keepdim=True)
     o_now = o_now / o_now.norm(dim=1, keepdim=True)
     dp = to_probe_frame(o_now, (p_now - p_prev).to(torch.float32))
-    rel = _quat_mul(_conj(o_now), o_prev)
+    rel = quat_mul(_conj(o_now), o_prev)
     rel = rel * torch.where(
         rel[:, :1] < 0.0, -torch.ones_like(rel[:, :1]), torch.ones_like(rel[:, :1])
     )
