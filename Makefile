@@ -9,7 +9,7 @@ export CARGO_TARGET_DIR ?= $(CURDIR)/target
 export PYTHONHASHSEED := 0
 SCALE ?= default
 
-.PHONY: setup venv build py-bindings test lint cargo-test pytest bench soak fuzz demo clean lerobot test-lerobot
+.PHONY: setup venv build py-bindings test lint cargo-test pytest bench soak fuzz demo clean clean-runs lerobot test-lerobot
 
 ## setup: Python venv at .venv with the training stack, the Rust build, and the us_py bindings (idempotent)
 setup: venv build py-bindings
@@ -85,6 +85,13 @@ demo: setup
 	if [ "$(PEERS)" = 1 ]; then \
 	  $(MAKE) lerobot && DEMO_RUN=runs/demo/$(SCALE) bench/experiments/peers.sh && \
 	  $(PY) -m us_train.report --run runs/demo/$(SCALE) --out report; fi
+
+## clean-runs: free the disk that finished experiments (runs/exp*) hold in their DAgger and
+## post-opt rounds' episodes (~90 MB a round; kept for analysis only): weights, evaluations, logs stay
+clean-runs:
+	find runs -path 'runs/exp*' -name results.json -printf '%h\n' | while read -r d; do \
+	  rm -rf "$$d"/round[0-9][0-9]; done
+	df -h runs
 
 clean:
 	cargo clean
