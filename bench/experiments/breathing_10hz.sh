@@ -15,12 +15,14 @@
 # HISTORY_LAG (4, the demo's) is the memory's frame pair's distance in actions: 0.4 s at 10 Hz;
 # HISTORY_MOTION (direction, the demo's) what the memory reads of the probe's own motion;
 # SINCE_START (off) and SINCE_START_CLIP (m, 0) its since-start input and where it is clamped;
-# PUSH_SHARE, PUSH_M, PUSH_RAD, PUSH_STEPS, PUSH_LATEST: DAgger's pushes (DaggerConfig.push_*,
-# unset: its defaults, no pushes).
+# PUSH_SHARE, PUSH_M, PUSH_RAD, PUSH_STEPS, PUSH_LATEST: DAgger's pushes (memory_recipe.sh's
+# push_flags; unset: D's).
 set -euo pipefail
 D=${DEMO_RUN:-runs/demo/default}; E=${OUT:-runs/exp18/breathing_10hz}
 tr=.venv/bin/us-train; name="memory+dagger 10 Hz"
 N=${DEMOS_N:-150}; DEMOS=$E/demos-seed0-n$N-breathing.mcap
+. bench/experiments/memory_recipe.sh
+push_flags
 mkdir -p "$E"
 [ -f "$DEMOS" ] || target/debug/us-runtime record --demos "$N" --seed 0 \
   --config configs/demo/sim_search_breathing.toml --out "$DEMOS" > "$E/record.log" 2>&1
@@ -35,10 +37,7 @@ mkdir -p "$E"
   --set "sim_config='configs/demo/sim_hand_breathing.toml'" --set max_steps=300 \
   --set "scans_per_round=${SCANS_PER_ROUND:-24}" --set "rounds=${ROUNDS:-3}" \
   --set "validation_scans=${VALIDATION_SCANS:-32}" --set background_validation=true \
-  ${PUSH_SHARE:+--set "push_share=$PUSH_SHARE"} ${PUSH_M:+--set "push_translation_m=$PUSH_M"} \
-  ${PUSH_RAD:+--set "push_tilt_rad=$PUSH_RAD"} ${PUSH_STEPS:+--set "push_steps=$PUSH_STEPS"} \
-  ${PUSH_LATEST:+--set "push_latest_start=$PUSH_LATEST"} \
-  > "$E/dagger.log" 2>&1
+  "${PUSH_FLAGS[@]}" > "$E/dagger.log" 2>&1
 for ev in breathing_on breath_hold; do
   sim=configs/demo/sim_hand_${ev/_on/}.toml
   [ -f "$E/$ev/eval.json" ] || $tr eval --config "$D/configs/eval_$ev.json" \

@@ -5,12 +5,13 @@
 # and its 100 far starts, each paired against $D's memory + DAgger policy, and the kept round.
 # Runs that finished are not run again. VIEW_SCORER: the best-view memory's scorer checkpoint
 # (default $D's quality network); DAGGER_SIM: DAgger's simulator TOML (default $D's);
-# DAGGER_SEED: DAgger's seed (default $D's); PUSH_SHARE, PUSH_M, PUSH_RAD, PUSH_STEPS: DAgger's
-# pushes (DaggerConfig.push_*; unset: $D's).
+# DAGGER_SEED: DAgger's seed (default $D's); PUSH_SHARE, PUSH_M, PUSH_RAD, PUSH_STEPS,
+# PUSH_LATEST: DAgger's pushes (see push_flags).
 memory_recipe() {
   local e=$1 name=$2 demos=$3 tr=.venv/bin/us-train
   shift 3
   mkdir -p "$e"
+  push_flags
   [ -f "$e/memory_bc/results.json" ] || $tr bc --config "$D/configs/memory_bc.json" "$@" \
     --set "data=['$demos']" --set "out='$e/memory_bc'" \
     --set "view_scorer_checkpoint='${VIEW_SCORER:-$D/quality/best}'" > "$e/memory_bc.log" 2>&1
@@ -18,10 +19,21 @@ memory_recipe() {
     --set "policy_checkpoint='$e/memory_bc/best'" --set "demos=['$demos']" \
     --set "out='$e/dagger'" --set background_validation=true \
     ${DAGGER_SIM:+--set "sim_config='$DAGGER_SIM'"} ${DAGGER_SEED:+--set "seed=$DAGGER_SEED"} \
-    ${PUSH_SHARE:+--set "push_share=$PUSH_SHARE"} ${PUSH_M:+--set "push_translation_m=$PUSH_M"} \
-    ${PUSH_RAD:+--set "push_tilt_rad=$PUSH_RAD"} ${PUSH_STEPS:+--set "push_steps=$PUSH_STEPS"} \
-    > "$e/dagger.log" 2>&1
+    "${PUSH_FLAGS[@]}" > "$e/dagger.log" 2>&1
   judge_dagger "$e" "$name"
+}
+
+# `push_flags`: DAgger's pushes (DaggerConfig.push_*) as `--set` flags in the array PUSH_FLAGS,
+# from PUSH_SHARE (push_share), PUSH_M (push_translation_m), PUSH_RAD (push_tilt_rad),
+# PUSH_STEPS (push_steps) and PUSH_LATEST (push_latest_start); each unset: the config's own.
+push_flags() {
+  local pair var
+  PUSH_FLAGS=()
+  for pair in PUSH_SHARE:push_share PUSH_M:push_translation_m PUSH_RAD:push_tilt_rad \
+    PUSH_STEPS:push_steps PUSH_LATEST:push_latest_start; do
+    var=${pair%%:*}
+    [ -z "${!var:-}" ] || PUSH_FLAGS+=(--set "${pair#*:}=${!var}")
+  done
 }
 
 # `judge_dagger OUT NAME`: OUT/dagger's kept policy as NAME on $D's 200 held-out scans and its
