@@ -38,12 +38,8 @@ mkdir -p "$E"
   --set "scans_per_round=${SCANS_PER_ROUND:-24}" --set "rounds=${ROUNDS:-3}" \
   --set "validation_scans=${VALIDATION_SCANS:-32}" --set background_validation=true \
   "${PUSH_FLAGS[@]}" > "$E/dagger.log" 2>&1
+breathing_evals "$E" "$E/dagger/final" "$name" 50
 for ev in breathing_on breath_hold; do
-  sim=configs/demo/sim_hand_${ev/_on/}.toml
-  [ -f "$E/$ev/eval.json" ] || $tr eval --config "$D/configs/eval_$ev.json" \
-    --set "policies={\"$name\" = \"$E/dagger/final\"}" --set "sim_config='$sim'" \
-    --set max_steps=300 --set 'reuse=[]' --set video_scans=0 --set "out='$E/$ev'" \
-    > "$E/$ev.log" 2>&1
   .venv/bin/python bench/experiments/pair_evals.py "$D/eval_$ev/eval.json" memory+dagger \
     "$E/$ev/eval.json" "$name"
 done

@@ -10,14 +10,8 @@ D=${DEMO_RUN:-runs/demo/default}; B=${BASELINE:-runs/exp16/breathing200}
 : "${POLICY:?the checkpoint to evaluate}"; NAME=${NAME:-memory+dagger 10 Hz}
 E=${OUT:?the folder the evaluations go to}
 mkdir -p "$E"
-for ev in breathing_on breath_hold; do
-  sim=configs/demo/sim_hand_${ev/_on/}.toml
-  [ -f "$E/$ev/eval.json" ] || .venv/bin/us-train eval --config "$D/configs/eval_$ev.json" \
-    --set scans=200 --set "policies={\"$NAME\" = \"$POLICY\"}" --set "sim_config='$sim'" \
-    --set max_steps=300 --set 'reuse=[]' --set video_scans=0 --set "out='$E/$ev'" \
-    > "$E/$ev.log" 2>&1 &
-done
-wait
+. bench/experiments/memory_recipe.sh
+breathing_evals "$E" "$POLICY" "$NAME" 200
 # The baselines' pairs where that run exists (breathing_200.sh makes it).
 pair() { [ ! -f "$1" ] || .venv/bin/python bench/experiments/pair_evals.py "$@"; }
 pair "$B/eval_hand_breathing/eval.json" searching "$E/breathing_on/eval.json" "$NAME"

@@ -50,3 +50,19 @@ judge_dagger() {
   done
   echo "kept round: $(.venv/bin/python -c 'import json, sys; print(json.load(open(sys.argv[1]))["selected_round"])' "$e/dagger/results.json")"
 }
+
+# `breathing_evals OUT POLICY NAME SCANS`: POLICY as NAME on $D's first SCANS breathing scans,
+# free breathing (OUT/breathing_on) and breath-hold (OUT/breath_hold), both in the hand's 10 Hz
+# loop (300 steps), side by side; evaluations that finished are not run again.
+breathing_evals() {
+  local e=$1 policy=$2 name=$3 scans=$4 ev pid pids=()
+  for ev in breathing_on breath_hold; do
+    [ -f "$e/$ev/eval.json" ] && continue
+    .venv/bin/us-train eval --config "$D/configs/eval_$ev.json" --set "scans=$scans" \
+      --set "policies={\"$name\" = \"$policy\"}" --set max_steps=300 --set 'reuse=[]' \
+      --set "sim_config='configs/demo/sim_hand_${ev/_on/}.toml'" --set video_scans=0 \
+      --set "out='$e/$ev'" > "$e/$ev.log" 2>&1 &
+    pids+=($!)
+  done
+  for pid in "${pids[@]}"; do wait "$pid"; done
+}
