@@ -16,24 +16,27 @@
 # HISTORY_MOTION (direction, the demo's) what the memory reads of the probe's own motion;
 # SINCE_START (off) and SINCE_START_CLIP (m, 0) its since-start input and where it is clamped;
 # PUSH_SHARE, PUSH_M, PUSH_RAD, PUSH_STEPS, PUSH_LATEST: DAgger's pushes (memory_recipe.sh's
-# push_flags; unset: D's).
+# push_flags; unset: D's, so PUSH_SHARE=0 for none). START_POLICY: DAgger's start instead of
+# the cloning (which is then not run), e.g. a 10 Hz policy trained under another force loop;
+# DEMOS: the demonstrations' MCAP (default: recorded into OUT).
 set -euo pipefail
 D=${DEMO_RUN:-runs/demo/default}; E=${OUT:-runs/exp18/breathing_10hz}
 tr=.venv/bin/us-train; name="memory+dagger 10 Hz"
-N=${DEMOS_N:-150}; DEMOS=$E/demos-seed0-n$N-breathing.mcap
+N=${DEMOS_N:-150}; DEMOS=${DEMOS:-$E/demos-seed0-n$N-breathing.mcap}
+START=${START_POLICY:-$E/memory_bc/best}
 . bench/experiments/memory_recipe.sh
 push_flags
 mkdir -p "$E"
 [ -f "$DEMOS" ] || target/debug/us-runtime record --demos "$N" --seed 0 \
   --config configs/demo/sim_search_breathing.toml --out "$DEMOS" > "$E/record.log" 2>&1
-[ -f "$E/memory_bc/results.json" ] || $tr bc --config "$D/configs/memory_bc.json" \
+[ -n "${START_POLICY:-}" ] || [ -f "$E/memory_bc/results.json" ] || $tr bc --config "$D/configs/memory_bc.json" \
   --set "data=['$DEMOS']" --set "out='$E/memory_bc'" --set model.execution_scale=1.0 \
   --set "model.history_lag=${HISTORY_LAG:-4}" --set "model.history_motion='${HISTORY_MOTION:-direction}'" \
   --set "model.history_since_start='${SINCE_START:-off}'" \
   --set "model.history_since_start_clip_m=${SINCE_START_CLIP:-0}" \
   > "$E/memory_bc.log" 2>&1
 [ -f "$E/dagger/results.json" ] || $tr dagger --config "$D/configs/dagger.json" \
-  --set "policy_checkpoint='$E/memory_bc/best'" --set "demos=['$DEMOS']" --set "out='$E/dagger'" \
+  --set "policy_checkpoint='$START'" --set "demos=['$DEMOS']" --set "out='$E/dagger'" \
   --set "sim_config='configs/demo/sim_hand_breathing.toml'" --set max_steps=300 \
   --set "scans_per_round=${SCANS_PER_ROUND:-24}" --set "rounds=${ROUNDS:-3}" \
   --set "validation_scans=${VALIDATION_SCANS:-32}" --set background_validation=true \
