@@ -22,11 +22,15 @@
 set -euo pipefail
 D=${DEMO_RUN:-runs/demo/default}; E=${OUT:-runs/exp18/breathing_10hz}
 tr=.venv/bin/us-train; name="memory+dagger 10 Hz"
-N=${DEMOS_N:-150}; DEMOS=${DEMOS:-$E/demos-seed0-n$N-breathing.mcap}
+N=${DEMOS_N:-150}; DEMOS_GIVEN=${DEMOS:-}; DEMOS=${DEMOS:-$E/demos-seed0-n$N-breathing.mcap}
 START=${START_POLICY:-$E/memory_bc/best}
 . bench/experiments/memory_recipe.sh
 push_flags
 mkdir -p "$E"
+if [ -n "$DEMOS_GIVEN" ] && [ ! -f "$DEMOS" ]; then
+  echo "DEMOS=$DEMOS: no such recording (a dangling link?); unset DEMOS to record into OUT" >&2
+  exit 1
+fi
 [ -f "$DEMOS" ] || target/debug/us-runtime record --demos "$N" --seed 0 \
   --config configs/demo/sim_search_breathing.toml --out "$DEMOS" > "$E/record.log" 2>&1
 [ -n "${START_POLICY:-}" ] || [ -f "$E/memory_bc/results.json" ] || $tr bc --config "$D/configs/memory_bc.json" \
