@@ -18,7 +18,8 @@
 # PUSH_SHARE, PUSH_M, PUSH_RAD, PUSH_STEPS, PUSH_LATEST: DAgger's pushes (memory_recipe.sh's
 # push_flags; unset: D's, so PUSH_SHARE=0 for none). START_POLICY: DAgger's start instead of
 # the cloning (which is then not run), e.g. a 10 Hz policy trained under another force loop;
-# DEMOS: the demonstrations' MCAP (default: recorded into OUT).
+# DEMOS: the demonstrations' MCAP (default: recorded into OUT); DAGGER_LR: its retraining's
+# learning rate (default D's).
 set -euo pipefail
 D=${DEMO_RUN:-runs/demo/default}; E=${OUT:-runs/exp18/breathing_10hz}
 tr=.venv/bin/us-train; name="memory+dagger 10 Hz"
@@ -44,7 +45,7 @@ fi
   --set "sim_config='configs/demo/sim_hand_breathing.toml'" --set max_steps=300 \
   --set "scans_per_round=${SCANS_PER_ROUND:-24}" --set "rounds=${ROUNDS:-3}" \
   --set "validation_scans=${VALIDATION_SCANS:-32}" --set background_validation=true \
-  "${PUSH_FLAGS[@]}" > "$E/dagger.log" 2>&1
+  ${DAGGER_LR:+--set "lr=$DAGGER_LR"} "${PUSH_FLAGS[@]}" > "$E/dagger.log" 2>&1
 breathing_evals "$E" "$E/dagger/final" "$name" 50
 for ev in breathing_on breath_hold; do
   .venv/bin/python bench/experiments/pair_evals.py "$D/eval_$ev/eval.json" memory+dagger \
