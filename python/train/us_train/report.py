@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import html
 import json
+import math
 import re
 import shutil
 import textwrap
@@ -442,7 +443,7 @@ def dagger_section(run: Path, out: Path) -> list[Block]:
     rows = []
     if 0 in val:
         rows.append(
-            ["0 (start)", "—", "—", "—", "—", *validation(0), "yes" if selected == 0 else ""]
+            ["0 (start)", "—", "—", "—", "—", "—", *validation(0), "yes" if selected == 0 else ""]
         )
     for e in res.get("rounds", []):
         r = int(e["round"])
@@ -451,6 +452,7 @@ def dagger_section(run: Path, out: Path) -> list[Block]:
                 str(r),
                 num(e.get("beta"), ".3f"),
                 str(e.get("labelled_states", "—")),
+                str(e.get("pushed_scans", "—")),
                 pct(e.get("exploration_success_rate")),
                 num(e.get("direction_cosine"), ".2f"),
                 *validation(r),
@@ -460,10 +462,11 @@ def dagger_section(run: Path, out: Path) -> list[Block]:
     if mean:
         span = mean["averaged_rounds"]
         rows.append(
-            [f"mean of rounds {span[0]}-{span[-1]} (weights)", "—", "—", "—", "—",
+            [f"mean of rounds {span[0]}-{span[-1]} (weights)", "—", "—", "—", "—", "—",
              *validation("mean"), "yes" if selected == "mean" else ""]
         )  # fmt: skip
-    header = ["round", "β (teacher executes)", "labelled states", "explored success",
+    header = ["round", "β (teacher executes)", "labelled states", "pushed scans",
+              "explored success",
               "policy/teacher direction cosine", "validation success [95 % CI]",
               "validation median final distance (mm)", "kept"]  # fmt: skip
     blocks.append(Table(header, rows))
@@ -490,10 +493,24 @@ def dagger_section(run: Path, out: Path) -> list[Block]:
                 + ("; the mean of the rounds' weights is one more candidate" if mean else "")
                 + "). "
                 "Explored success is the round's own scans, where the teacher executed "
-                "with probability β."
+                "with probability β." + pushes_sentence(run, res.get("rounds", []))
             )
         )
     return blocks
+
+
+def pushes_sentence(run: Path, rounds: list[dict[str, Any]]) -> str:
+    """How DAgger's pushed scans were pushed (its config's ``push_*``), or "" if none were."""
+    cfg = _read_json(run / "configs" / "dagger.json") or {}
+    if not any(e.get("pushed_scans") for e in rounds) or "push_translation_m" not in cfg:
+        return ""
+    return (
+        " A pushed scan was moved off its course once (DART's noise injection, Laskey et al. "
+        f"2017): from a random step in 0-{int(cfg['push_latest_start']) - 1}, for "
+        f"{cfg['push_steps']} steps, by up to {1e3 * cfg['push_translation_m']:.0f} mm across "
+        f"the beam and {math.degrees(cfg['push_tilt_rad']):.0f}° of tilt instead of the "
+        "executed action, the teacher labelling every state, the way back included."
+    )
 
 
 def comparison_section(evals: dict[str, dict[str, Any] | None]) -> list[Block]:
