@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 import torch
@@ -10,6 +11,8 @@ from conftest import synthetic_episode
 from us_train.data import (
     AugmentConfig,
     DemoDataset,
+    ImageDraw,
+    apply_image_augmentation,
     augment_image,
     augment_wrench,
     compute_stats,
@@ -105,6 +108,37 @@ def test_default_augmentation_shifts_depth_but_keeps_the_lateral_cue():
     assert len(cols) > 3 and all(abs(c - 150) <= 4 for c in cols)
     with pytest.raises(ValueError, match=">= 0"):
         AugmentConfig(max_lateral_shift_px=-1)
+
+
+def test_integer_shift_matches_opencvs_warp_and_batches_match_single_frames(synthetic_dir):
+    # The shift is a slice copy with zero fill; OpenCV's nearest-neighbour warp by the same
+    # integer offset is the reference it must equal (content moves by +dy rows, +dx columns).
+    frame = synthetic_episode(2, n=1)["images"][0]
+    off = AugmentConfig(gain_db=0.0, max_shift_px=0, speckle_sigma=0.0)
+    for dy, dx in [(3, 0), (-4, 0), (0, 2), (-2, -3), (5, 4), (0, 0)]:
+        ours = apply_image_augmentation(frame[None], [ImageDraw(dy=dy, dx=dx)], off)[0]
+        m = np.float32([[1, 0, dx], [0, 1, dy]])
+        ref = cv2.warpAffine(
+            frame.astype(np.float32), m, frame.shape[::-1],
+            flags=cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
+        )  # fmt: skip
+        np.testing.assert_array_equal(ours, np.clip(ref + 0.5, 0, 255).astype(np.uint8))
+    # The dataset's batch: each frame and its predecessor augmented by the sample's one draw,
+    # exactly what augment_image gives each of them alone from that (seed, epoch, index).
+    eps = load_episodes(synthetic_dir)
+    cfg = AugmentConfig(max_lateral_shift_px=2)
+    ds = DemoDataset(eps[:2], augment=cfg, seed=5, history_lag=3)
+    ds.set_epoch(2)
+    idx = [0, 9, 64, 119]
+    batch = ds.__getitems__(idx)
+    for j, i in enumerate(idx):
+        for key, frame_index in (("image", i), ("prev_image", int(ds.prev[i]))):
+            stored = ds.images[torch.tensor([frame_index])][0].numpy()
+            alone = augment_image(stored, np.random.default_rng([5, 2, i]), cfg)
+            np.testing.assert_array_equal(batch[key][j, 0].numpy(), alone)
+    assert not torch.equal(batch["image"][1, 0], ds.images[torch.tensor([9])][0])
+    with pytest.raises(ValueError, match="2 draws for 1 frames"):
+        apply_image_augmentation(frame[None], [ImageDraw(), ImageDraw()], off)
 
 
 def test_wrench_noise_hides_lateral_friction_but_keeps_the_contact_force(synthetic_dir):

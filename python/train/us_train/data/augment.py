@@ -1,4 +1,4 @@
-"""Training augmentation: B-mode frames (numpy/OpenCV: gain, small shifts, multiplicative
+"""Training augmentation: B-mode frames (numpy: gain, small shifts, multiplicative
 noise) and the wrench (noise on its lateral components).
 
 The frames are 8-bit after log compression over ``dynamic_range_db``, so a receive-gain change
@@ -19,10 +19,10 @@ cue; the contact force fz, which says whether the probe couples, is left alone.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 
-import cv2
 import numpy as np
 
 
@@ -74,32 +74,84 @@ def _noise_bank(sigma: float) -> np.ndarray:
     return np.exp(np.float32(sigma) * z)
 
 
+@dataclass(frozen=True)
+class ImageDraw:
+    """One frame's augmentation draw: what ``augment_image`` takes from its generator."""
+
+    #: Shift along the rows (depth) and the columns (the array), pixels.
+    dy: int = 0
+    dx: int = 0
+    #: Corner of the crop of the speckle-noise bank.
+    y0: int = 0
+    x0: int = 0
+    #: Grey levels added for the receive-gain change.
+    gain_offset: float = 0.0
+
+
+def draw_image_augmentation(
+    rng: np.random.Generator, cfg: AugmentConfig, shape: tuple[int, int]
+) -> ImageDraw:
+    """Draws one frame's augmentation (the order of draws is part of the seeded contract)."""
+    h, w = shape
+    dy = dx = y0 = x0 = 0
+    gain_offset = 0.0
+    if cfg.max_shift_px > 0 or cfg.max_lateral_shift_px > 0:
+        dy = int(rng.integers(-cfg.max_shift_px, cfg.max_shift_px + 1))
+        dx = int(rng.integers(-cfg.max_lateral_shift_px, cfg.max_lateral_shift_px + 1))
+    if cfg.speckle_sigma > 0:
+        if h > _BANK_SIDE or w > _BANK_SIDE:
+            raise ValueError(f"augment_image: frames up to {_BANK_SIDE} px per side, got {h}x{w}")
+        y0 = int(rng.integers(0, _BANK_SIDE - h + 1))
+        x0 = int(rng.integers(0, _BANK_SIDE - w + 1))
+    if cfg.gain_db > 0:
+        gain_offset = float(rng.uniform(-cfg.gain_db, cfg.gain_db) / cfg.dynamic_range_db * 255.0)
+    return ImageDraw(dy, dx, y0, x0, gain_offset)
+
+
+def apply_image_augmentation(
+    frames: np.ndarray, draws: Sequence[ImageDraw], cfg: AugmentConfig
+) -> np.ndarray:
+    """Augmented copies of uint8 (N, H, W) frames, frame i by ``draws[i]``."""
+    if frames.dtype != np.uint8 or frames.ndim != 3:
+        raise ValueError(
+            f"augment_image: expected uint8 (N, H, W) frames, got {frames.dtype} {frames.shape}"
+        )
+    if len(draws) != len(frames):
+        raise ValueError(f"augment_image: {len(draws)} draws for {len(frames)} frames")
+    n, h, w = frames.shape
+    out = np.empty((n, h, w), np.uint8)
+    bank = _noise_bank(float(cfg.speckle_sigma)) if cfg.speckle_sigma > 0 else None
+    # One frame at a time through one float buffer that stays in cache; the operations and
+    # their float32 rounding are those of the frame alone (shift, speckle, gain, +0.5, clip).
+    buf = np.empty((h, w), np.float32)
+    for i, d in enumerate(draws):
+        # An integer shift with zero fill (the content moves by +dy rows, +dx columns).
+        dst_y, src_y = slice(max(d.dy, 0), h + min(d.dy, 0)), slice(max(-d.dy, 0), h - max(d.dy, 0))
+        dst_x, src_x = slice(max(d.dx, 0), w + min(d.dx, 0)), slice(max(-d.dx, 0), w - max(d.dx, 0))
+        if d.dy or d.dx:
+            buf.fill(0.0)
+        src = frames[i, src_y, src_x]
+        if bank is not None:
+            crop = bank[d.y0 : d.y0 + h, d.x0 : d.x0 + w]
+            np.multiply(src, crop[dst_y, dst_x], out=buf[dst_y, dst_x])
+        else:
+            buf[dst_y, dst_x] = src
+        if cfg.gain_db > 0:
+            buf += np.float32(d.gain_offset)
+        buf += np.float32(0.5)
+        np.clip(buf, 0, 255, out=buf)
+        out[i] = buf
+    return out
+
+
 def augment_image(image: np.ndarray, rng: np.random.Generator, cfg: AugmentConfig) -> np.ndarray:
     """Returns an augmented copy of a uint8 (H, W) B-mode frame."""
     if image.dtype != np.uint8 or image.ndim != 2:
         raise ValueError(
             f"augment_image: expected a uint8 (H, W) frame, got {image.dtype} {image.shape}"
         )
-    out = image.astype(np.float32)
-    if cfg.max_shift_px > 0 or cfg.max_lateral_shift_px > 0:
-        dy = rng.integers(-cfg.max_shift_px, cfg.max_shift_px + 1)
-        dx = rng.integers(-cfg.max_lateral_shift_px, cfg.max_lateral_shift_px + 1)
-        if dx or dy:
-            m = np.float32([[1, 0, dx], [0, 1, dy]])
-            h, w = image.shape
-            out = cv2.warpAffine(
-                out, m, (w, h), flags=cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT
-            )
-    if cfg.speckle_sigma > 0:
-        bank = _noise_bank(float(cfg.speckle_sigma))
-        h, w = out.shape
-        if h > _BANK_SIDE or w > _BANK_SIDE:
-            raise ValueError(f"augment_image: frames up to {_BANK_SIDE} px per side, got {h}x{w}")
-        y0, x0 = rng.integers(0, _BANK_SIDE - h + 1), rng.integers(0, _BANK_SIDE - w + 1)
-        out *= bank[y0 : y0 + h, x0 : x0 + w]
-    if cfg.gain_db > 0:
-        out += np.float32(rng.uniform(-cfg.gain_db, cfg.gain_db) / cfg.dynamic_range_db * 255.0)
-    return np.clip(out + 0.5, 0, 255).astype(np.uint8)
+    draw = draw_image_augmentation(rng, cfg, image.shape)
+    return apply_image_augmentation(image[None], [draw], cfg)[0]
 
 
 def augment_wrench(wrench: np.ndarray, rng: np.random.Generator, cfg: AugmentConfig) -> np.ndarray:

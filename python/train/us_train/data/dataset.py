@@ -20,7 +20,12 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset, DistributedSampler
 
-from us_train.data.augment import AugmentConfig, augment_image, augment_wrench
+from us_train.data.augment import (
+    AugmentConfig,
+    apply_image_augmentation,
+    augment_wrench,
+    draw_image_augmentation,
+)
 from us_train.data.history import episode_best_view, episode_history, episode_since_start
 from us_train.data.oracle import target_in_probe
 from us_train.policies.deng import NormStats
@@ -400,23 +405,21 @@ class DemoDataset(Dataset):
             )
 
             # The frame and its predecessor get the same draw (same gain, shift, speckle
-            # seed), so what differs between them is what the probe's motion changed.
-            def augmented(frames: np.ndarray) -> torch.Tensor:
-                return torch.from_numpy(
-                    np.stack(
-                        [
-                            augment_image(
-                                frames[j],
-                                np.random.default_rng([self.seed, self.epoch, int(i)]),
-                                self.augment,
-                            )
-                            for j, i in enumerate(idx.tolist())
-                        ]
-                    )
+            # crop), so what differs between them is what the probe's motion changed.
+            frame_shape = tuple(images.shape[1:])
+            draws = [
+                draw_image_augmentation(
+                    np.random.default_rng([self.seed, self.epoch, int(i)]),
+                    self.augment,
+                    frame_shape,
                 )
-
-            images = augmented(images.numpy())
-            prev_images = augmented(prev_images.numpy())
+                for i in idx.tolist()
+            ]
+            both = apply_image_augmentation(
+                np.concatenate([images.numpy(), prev_images.numpy()]), draws + draws, self.augment
+            )
+            images = torch.from_numpy(both[: len(draws)])
+            prev_images = torch.from_numpy(both[len(draws) :])
         return {
             "image": images.unsqueeze(1),
             "prev_image": prev_images.unsqueeze(1),

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import argparse
 import multiprocessing
+import time
 from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -421,6 +422,7 @@ def _rounds(
         seeds = rng.integers(0, [cfg.phantom_seed_max, 2**31 - 1], size=(cfg.scans_per_round, 2))
         scans = [(int(p), int(s)) for p, s in seeds]
         round_eps, round_stats = [], []
+        t_round = time.perf_counter()
         for b in tqdm(range(0, len(scans), cfg.num_envs), desc=f"dagger round {r + 1}"):
             batch = scans[b : b + cfg.num_envs]
             sim = sized_vec_env(sims, len(batch), config_path=cfg.sim_config or None)
@@ -433,6 +435,7 @@ def _rounds(
         for e, ep in enumerate(round_eps):
             save_episode_npz(out / f"round{r:02d}" / f"ep{e:03d}.npz", ep)
         aggregated += round_eps
+        t_rollouts = time.perf_counter()
         train_ds = DemoDataset(
             demos + aggregated,
             augment=AugmentConfig() if cfg.augment else None,
@@ -451,6 +454,7 @@ def _rounds(
         # Its per-sample tensors (not the images: it reads the episodes' own) are freed
         # before the next round builds its own.
         del train_ds
+        t_trained = time.perf_counter()
         entry = {
             "round": r + 1,
             "beta": beta,
@@ -464,6 +468,9 @@ def _rounds(
             "pushed_scans": int(sum(s["pushed"] for s in round_stats)),
             "direction_cosine": float(np.nanmean([s["direction_cosine"] for s in round_stats])),
             "final_train_loss": hist[-1]["train_loss"],
+            # Wall times of the round's phases (the background validation runs beside them).
+            "rollout_s": round(t_rollouts - t_round, 2),
+            "retrain_s": round(t_trained - t_rollouts, 2),
         }
         log.append(entry)
         tqdm.write(
