@@ -620,6 +620,7 @@ def test_report_dagger_section_shows_each_round_and_the_policy_kept(tmp_path):
          "exploration_success_rate": 0.5, "direction_cosine": 0.8, **per_round[r]}
         for r in (1, 2)
     ]  # fmt: skip
+    rounds[0].update(rollout_s=31.6, retrain_s=72.9)  # round 2 as a run from before they were kept
     validation = {"scans": 4, "phantom_seeds": [900, 903], "per_round": per_round}
     res = {"rounds": rounds, "selected_round": 1, "validation": validation}
     _write(run / "dagger" / "results.json", res)
@@ -628,9 +629,9 @@ def test_report_dagger_section_shows_each_round_and_the_policy_kept(tmp_path):
     _write(run / "configs" / "dagger.json", pushes)
     md = report.generate(run, tmp_path / "report").read_text()
     # 3 of 4 with its Wilson interval, the median distance in mm, and the kept round marked.
-    assert "| 1 | 0.500 | 120 | 2 | 50.0 % | 0.80 | 75.0 % [30-95] | 2.0 | yes |" in md
-    assert "| 2 | 0.250 | 120 | 1 | 50.0 % | 0.80 | 50.0 % [15-85] | 3.0 |  |" in md
-    assert "| 0 (start) | — | — | — | — | — | 25.0 % [5-70] | 20.0 |  |" in md
+    assert "| 1 | 0.500 | 120 | 2 | 50.0 % | 0.80 | 75.0 % [30-95] | 2.0 | 32 / 73 | yes |" in md
+    assert "| 2 | 0.250 | 120 | 1 | 50.0 % | 0.80 | 50.0 % [15-85] | 3.0 | — |  |" in md
+    assert "| 0 (start) | — | — | — | — | — | 25.0 % [5-70] | 20.0 | — |  |" in md
     assert "phantoms 900-903" in md and "(round 1)" in md
     # How the scans were pushed, from the run's DAgger config.
     assert "from a random step in 0-29, for 6 steps, by up to 30 mm across the beam and 8°" in md
@@ -640,9 +641,9 @@ def test_report_dagger_section_shows_each_round_and_the_policy_kept(tmp_path):
             "validation_median_final_distance_m": 0.001}  # fmt: skip
     _write(run / "dagger" / "results.json", {**res, "selected_round": "mean", "mean": mean})
     md = report.generate(run, tmp_path / "r_mean").read_text()
-    mean_row = "| mean of rounds 1-2 (weights) | — | — | — | — | — | 100.0 % [51-100] | 1.0 | yes |"
-    assert mean_row in md
-    assert "| 1 | 0.500 | 120 | 2 | 50.0 % | 0.80 | 75.0 % [30-95] | 2.0 |  |" in md
+    mean_row = "| mean of rounds 1-2 (weights) | — | — | — | — | — | 100.0 % [51-100] | 1.0 | — |"
+    assert mean_row + " yes |" in md
+    assert "| 1 | 0.500 | 120 | 2 | 50.0 % | 0.80 | 75.0 % [30-95] | 2.0 | 32 / 73 |  |" in md
     assert "(the mean of the rounds)" in md and "one more candidate" in md
     # No scan pushed: no word of pushes.
     unpushed = [{**e, "pushed_scans": 0} for e in rounds]

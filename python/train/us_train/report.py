@@ -442,9 +442,8 @@ def dagger_section(run: Path, out: Path) -> list[Block]:
 
     rows = []
     if 0 in val:
-        rows.append(
-            ["0 (start)", "—", "—", "—", "—", "—", *validation(0), "yes" if selected == 0 else ""]
-        )
+        start = ["0 (start)", "—", "—", "—", "—", "—", *validation(0), "—"]
+        rows.append([*start, "yes" if selected == 0 else ""])
     for e in res.get("rounds", []):
         r = int(e["round"])
         rows.append(
@@ -456,6 +455,7 @@ def dagger_section(run: Path, out: Path) -> list[Block]:
                 pct(e.get("exploration_success_rate")),
                 num(e.get("direction_cosine"), ".2f"),
                 *validation(r),
+                _round_wall_times(e),
                 "yes" if selected == r else "",
             ]
         )
@@ -463,12 +463,13 @@ def dagger_section(run: Path, out: Path) -> list[Block]:
         span = mean["averaged_rounds"]
         rows.append(
             [f"mean of rounds {span[0]}-{span[-1]} (weights)", "—", "—", "—", "—", "—",
-             *validation("mean"), "yes" if selected == "mean" else ""]
+             *validation("mean"), "—", "yes" if selected == "mean" else ""]
         )  # fmt: skip
     header = ["round", "β (teacher executes)", "labelled states", "pushed scans",
               "explored success",
               "policy/teacher direction cosine", "validation success [95 % CI]",
-              "validation median final distance (mm)", "kept"]  # fmt: skip
+              "validation median final distance (mm)", "rollouts / retraining (s)",
+              "kept"]  # fmt: skip
     blocks.append(Table(header, rows))
     if val and n_val:
         from us_train import plots
@@ -497,6 +498,13 @@ def dagger_section(run: Path, out: Path) -> list[Block]:
             )
         )
     return blocks
+
+
+def _round_wall_times(entry: dict[str, Any]) -> str:
+    """A DAgger round's wall times, rollouts / retraining (runs before they were kept: —)."""
+    if "rollout_s" not in entry or "retrain_s" not in entry:
+        return "—"
+    return f"{entry['rollout_s']:.0f} / {entry['retrain_s']:.0f}"
 
 
 def pushes_sentence(run: Path, rounds: list[dict[str, Any]]) -> str:
