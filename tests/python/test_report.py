@@ -166,6 +166,27 @@ def test_report_strips_videos_and_html(tmp_path):
         assert (out / f"{stem}.png").stat().st_size > 1000
         assert (out / f"{stem}.mp4").stat().st_size > 0
         assert f"]({stem}.mp4)" in md
+    assert "memory_dagger_target" not in md  # no memory policy in this run
+    # An optimized policy that never stops at the target on video; a memory + DAgger one that does.
+    ev_path = run / "eval_breathing_off" / "eval.json"
+    ev = json.loads(ev_path.read_text())
+    stop = ev["policies"]["optimized"]["episodes"][0]
+    miss = [
+        _episode(1000, False, False, 0.02, [0.1] * 6),
+        *ev["policies"]["optimized"]["episodes"][1:],
+    ]
+    ev["policies"]["optimized"]["episodes"] = miss
+    ev["policies"]["memory+dagger"] = {"summary": _summary([stop]), "episodes": [stop]}
+    _write(ev_path, ev)
+    with Mp4Writer(
+        run / "eval_breathing_off" / "videos" / "memory+dagger_phantom1000_0.mp4", 2.0
+    ) as w:
+        for t in range(6):
+            w.write(np.full((32, 32), 40 * t, dtype=np.uint8))
+    md2 = report.generate(run, tmp_path / "r_ours").read_text()
+    assert "among those recorded on video (the first 1 of each evaluation)" in md2
+    assert "](optimized_same_start.mp4)" in md2 and "](memory_dagger_target.mp4)" in md2
+    assert "Memory + DAgger scan (ours) that stops at the target: phantom 1000" in md2
     page = (out / "index.html").read_text()
     assert page.startswith("<!DOCTYPE html>")
     n_md_rows = sum(1 for ln in md.splitlines() if ln.startswith("| ") and "---" not in ln)

@@ -749,23 +749,37 @@ def strips_section(run: Path, out: Path, evals: dict[str, dict[str, Any] | None]
     if stop is not None:
         tag, i, e = stop
         what = "post-optimized scan that stops at the target"
-        return blocks + _strip_blocks(run, out, "optimized", tag, i, e, "optimized_target", what)
-    blocks.append(
-        Para(
-            "No post-optimized scan that stops at the target: none of the optimized scans "
-            "(breathing off or on) reached an acceptable plane and held it to the end."
-        )  # fmt: skip
-    )
-    if over is not None:
-        tag, i, _ = over
-        ev = evals[tag]
-        eps = ev["policies"].get("optimized", {}).get("episodes", []) if ev else []
-        if i < len(eps):
-            what = "post-optimized scan of the same phantom and start pose (not at the target)"
-            blocks += _strip_blocks(
-                run, out, "optimized", tag, i, eps[i], "optimized_same_start", what
-            )
+        blocks += _strip_blocks(run, out, "optimized", tag, i, e, "optimized_target", what)
+    else:
+        blocks.append(
+            Para(
+                "No post-optimized scan that stops at the target among those recorded on "
+                f"video (the first {_video_scans(evals)} of each evaluation): none reached an "
+                "acceptable plane and held it to the end without overshooting."
+            )  # fmt: skip
+        )
+        if over is not None:
+            tag, i, _ = over
+            ev = evals[tag]
+            eps = ev["policies"].get("optimized", {}).get("episodes", []) if ev else []
+            if i < len(eps):
+                what = "post-optimized scan of the same phantom and start pose (not at the target)"
+                blocks += _strip_blocks(
+                    run, out, "optimized", tag, i, eps[i], "optimized_same_start", what
+                )
+    ours = pick_episode(evals, "memory+dagger", "target")
+    if ours is not None:
+        tag, i, e = ours
+        what = "memory + DAgger scan (ours) that stops at the target"
+        blocks += _strip_blocks(run, out, "memory+dagger", tag, i, e, "memory_dagger_target", what)
     return blocks
+
+
+def _video_scans(evals: dict[str, dict[str, Any] | None]) -> str:
+    """How many scans per evaluation were recorded on video ("?" where no config says)."""
+    counts = {ev.get("config", {}).get("video_scans") for ev in evals.values() if ev is not None}
+    counts.discard(None)
+    return str(counts.pop()) if len(counts) == 1 else "?"
 
 
 def start_distance_section(
