@@ -347,9 +347,13 @@ def test_dagger_background_validation_changes_nothing_but_where_it_runs(
     away = dagger.run(
         dagger.DaggerConfig(out=str(tmp_path / "away"), background_validation=True, **kw)
     )
+    assert json.loads((tmp_path / "away" / "rounds.json").read_text()) == away["rounds"]
+    # Everything equal but the rounds' own wall times (kept for the report).
+    for res in (here, away):
+        for e in res["rounds"]:
+            assert e.pop("rollout_s") > 0 and e.pop("retrain_s") > 0
     assert away == here
     assert all("validation_successes" in e for e in away["rounds"])
-    assert json.loads((tmp_path / "away" / "rounds.json").read_text()) == away["rounds"]
 
 
 def test_dagger_selection_prefers_success_then_distance_then_the_later_round():
