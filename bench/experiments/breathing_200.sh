@@ -6,12 +6,12 @@
 # configs with scans = 200. PATIENTS=1: each phantom draws its breath from 5-15 mm and 3-5 s
 # (bench/experiments/sim_*_patients.toml) instead of the demo's one 10 mm / 4 s breath, and the
 # hand's free-breathing success is split by its patient's peak breathing speed.
-# Results: see the README.
+# EVALS: which of the three (default all). Results: see the README.
 set -euo pipefail
 D=${DEMO_RUN:-runs/demo/default}; X=bench/experiments; TR=.venv/bin/us-train
 PATIENTS=${PATIENTS:-0}
 E=${OUT:-runs/exp16/$([ "$PATIENTS" = 1 ] && echo breathing_patients || echo breathing200)}
-EVALS="eval_breath_hold eval_hand_breath_hold eval_hand_breathing"
+EVALS=${EVALS:-"eval_breath_hold eval_hand_breath_hold eval_hand_breathing"}
 mkdir -p "$E"
 run() {  # run EVAL: the demo's config of EVAL at 200 scans (its patients' sim with PATIENTS=1)
   local sim=()
