@@ -19,7 +19,9 @@
 # push_flags; unset: D's, so PUSH_SHARE=0 for none). START_POLICY: DAgger's start instead of
 # the cloning (which is then not run), e.g. a 10 Hz policy trained under another force loop;
 # DEMOS: the demonstrations' MCAP (default: recorded into OUT); DAGGER_LR: its retraining's
-# learning rate (default D's).
+# learning rate (default D's); RECORD_SIM / DAGGER_SIM: the simulator TOMLs of the recording and
+# of DAgger's rollouts (defaults above; e.g. bench/experiments/sim_*_axial.toml, the force loop
+# before 2026-12-24). The evaluations always run the demo's own simulators.
 set -euo pipefail
 D=${DEMO_RUN:-runs/demo/default}; E=${OUT:-runs/exp18/breathing_10hz}
 tr=.venv/bin/us-train; name="memory+dagger 10 Hz"
@@ -33,7 +35,7 @@ if [ -n "$DEMOS_GIVEN" ] && [ ! -f "$DEMOS" ]; then
   exit 1
 fi
 [ -f "$DEMOS" ] || target/debug/us-runtime record --demos "$N" --seed 0 \
-  --config configs/demo/sim_search_breathing.toml --out "$DEMOS" > "$E/record.log" 2>&1
+  --config "${RECORD_SIM:-configs/demo/sim_search_breathing.toml}" --out "$DEMOS" > "$E/record.log" 2>&1
 [ -n "${START_POLICY:-}" ] || [ -f "$E/memory_bc/results.json" ] || $tr bc --config "$D/configs/memory_bc.json" \
   --set "data=['$DEMOS']" --set "out='$E/memory_bc'" --set model.execution_scale=1.0 \
   --set "model.history_lag=${HISTORY_LAG:-4}" --set "model.history_motion='${HISTORY_MOTION:-direction}'" \
@@ -42,7 +44,7 @@ fi
   > "$E/memory_bc.log" 2>&1
 [ -f "$E/dagger/results.json" ] || $tr dagger --config "$D/configs/dagger.json" \
   --set "policy_checkpoint='$START'" --set "demos=['$DEMOS']" --set "out='$E/dagger'" \
-  --set "sim_config='configs/demo/sim_hand_breathing.toml'" --set max_steps=300 \
+  --set "sim_config='${DAGGER_SIM:-configs/demo/sim_hand_breathing.toml}'" --set max_steps=300 \
   --set "scans_per_round=${SCANS_PER_ROUND:-24}" --set "rounds=${ROUNDS:-3}" \
   --set "validation_scans=${VALIDATION_SCANS:-32}" --set background_validation=true \
   ${DAGGER_LR:+--set "lr=$DAGGER_LR"} "${PUSH_FLAGS[@]}" > "$E/dagger.log" 2>&1
