@@ -7,11 +7,11 @@
 # own eval config), each paired against behaviour cloning and the demo's recipe of the same
 # DAgger seed (seed 0: the demo's own run; seed 1: runs/exp12/dagger_s1 of
 # dagger_selection_seeds.sh). SINCE_START=distance adds the since-start distance
-# (history_since_start; the run of the README: SINCE_START=distance SEEDS=0
+# (history_since_start; the run of docs/EXPERIMENTS.md: SINCE_START=distance SEEDS=0
 # OUT=runs/exp13/best_view_since_start). In the demo's run the memory + DAgger policy's failures
 # were mostly "passed it" (23 of 51: it had the plane and left it) and "drifted off" (26: never
 # near it); the since-start distance once cut "drifted off" 36 -> 6 but let the policy pass the
-# plane (11 -> 46), and the best view is the way back. Results: see the README.
+# plane (11 -> 46), and the best view is the way back. Results: see docs/EXPERIMENTS.md.
 set -euo pipefail
 D=${DEMO_RUN:-runs/demo/default}; E=${OUT:-runs/exp13/best_view}; TR=.venv/bin/us-train
 SEEDS=${SEEDS:-0 1}; SINCE_START=${SINCE_START:-off}

@@ -6,7 +6,7 @@
 # configs with scans = 200. PATIENTS=1: each phantom draws its breath from 5-15 mm and 3-5 s
 # (bench/experiments/sim_*_patients.toml) instead of the demo's one 10 mm / 4 s breath, and the
 # hand's free-breathing success is split by its patient's peak breathing speed.
-# EVALS: which of the three (default all). Results: see the README.
+# EVALS: which of the three (default all). Results: see docs/EXPERIMENTS.md.
 set -euo pipefail
 D=${DEMO_RUN:-runs/demo/default}; X=bench/experiments; TR=.venv/bin/us-train
 PATIENTS=${PATIENTS:-0}

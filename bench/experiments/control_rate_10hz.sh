@@ -11,7 +11,7 @@
 # patients (free breathing and breath-hold, 50 scans each), paired with the demo's 2 Hz
 # policy where the scans are the same. Start it once the demo's dagger stage has begun;
 # its pairing waits for the demo's eval. DAGGER_SIM=breathing runs DAgger's scans on the
-# breathing patient (configs/demo/sim_hand_breathing.toml) instead. Results: see the README.
+# breathing patient (configs/demo/sim_hand_breathing.toml) instead. Results: see docs/EXPERIMENTS.md.
 set -euo pipefail
 D=${DEMO_RUN:-runs/demo/default}; SEED=${SEED:-0}; SCANS=${SCANS:-32}; X=bench/experiments
 case ${DAGGER_SIM:-off} in

@@ -5,7 +5,7 @@
 # (seed 0: the demo's own run), the means of the rounds in SETS (default "1-5 2-5"), each on
 # the validation scans, then the kept round and the means on the demo's 200 held-out scans
 # (its own eval config), paired against the kept round. Seeds run side by side (THREADS torch
-# threads each). Results: see the README.
+# threads each). Results: see docs/EXPERIMENTS.md.
 set -euo pipefail
 D=${DEMO_RUN:-runs/demo/default}; E=${OUT:-runs/exp14/dagger_average_rounds}
 TR=.venv/bin/us-train; PY=.venv/bin/python; P=bench/experiments/pair_evals.py

@@ -6,7 +6,7 @@
 # beyond DELTA a label's pull stays bounded. From the demo's memory behaviour cloning, for each
 # DAgger seed of SEEDS (default 0), the kept policy on the demo's 200 held-out scans (its own
 # eval config), paired against the demo's policy (seed 0, the same recipe with the MSE) and
-# against runs given as BASELINE_S<seed>=EVAL.json:NAME. Results: see the README.
+# against runs given as BASELINE_S<seed>=EVAL.json:NAME. Results: see docs/EXPERIMENTS.md.
 set -euo pipefail
 D=${DEMO_RUN:-runs/demo/default}; DELTA=${DELTA:-1.0}; E=${OUT:-runs/exp14/dagger_huber_$DELTA}
 SEEDS=${SEEDS:-0}

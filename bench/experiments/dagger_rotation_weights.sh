@@ -7,7 +7,7 @@
 # retraining loss rose with it (0.44 -> 1.52). From the demo's memory behaviour cloning, for
 # each DAgger seed of SEEDS (default "0 1"), the kept policy on the demo's 200 held-out scans
 # (its own eval config), paired against the demo's recipe of the same seed (seed 0: the demo's run; seed 1:
-# runs/exp12/dagger_s1). Results: see the README.
+# runs/exp12/dagger_s1). Results: see docs/EXPERIMENTS.md.
 set -euo pipefail
 D=${DEMO_RUN:-runs/demo/default}; E=${OUT:-runs/exp13/dagger_rotation_weights}
 SEEDS=${SEEDS:-0 1}

@@ -3,7 +3,7 @@
 # more DAgger seeds (SEEDS, default "1 2"; the demo's own run is seed 0), from the demo's memory
 # behaviour cloning: on the demo's 200 held-out scans, the kept policy against the plain
 # 3-round recipe (round 3) and the last round (round 5) of the same run. Run after the demo's
-# dagger stage. Results: see the README.
+# dagger stage. Results: see docs/EXPERIMENTS.md.
 set -euo pipefail
 D=${DEMO_RUN:-runs/demo/default}; TR=.venv/bin/us-train; P=bench/experiments/pair_evals.py
 for SEED in ${SEEDS:-1 2}; do

@@ -3,7 +3,7 @@
 # actions, each member with its own memory: us_train.rollout.EnsembleRunner)? Members: the
 # demo's memory + DAgger (72.0 %), the same recipe with the auxiliary offset head
 # (offset_head.sh) and with the since-start distance (since_start.sh); on the demo's 200
-# held-out scans, paired against the demo's policy. Results: see the README's experiment table.
+# held-out scans, paired against the demo's policy. Results: see docs/EXPERIMENTS.md.
 # Run after `make demo`, offset_head.sh and since_start.sh (OUT as theirs).
 set -euo pipefail
 D=runs/demo/default; X=${OUT:-runs/exp}; E=$X/ensemble

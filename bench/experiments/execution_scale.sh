@@ -7,7 +7,7 @@
 # memory + DAgger: (a) the demo's policy executed at K without retraining; (b) DAgger from the
 # demo's memory behaviour cloning with K from the start (its teacher executed at K too, its
 # labels one sample's). Run after the demo's dagger stage (`python -m us_train.demo --to
-# dagger`). Results: see the README's experiment table.
+# dagger`). Results: see docs/EXPERIMENTS.md.
 set -euo pipefail
 D=${DEMO_RUN:-runs/demo/default}; E=${OUT:-runs/exp11}/execution_scale; K=${K:-2}
 PY=.venv/bin/python

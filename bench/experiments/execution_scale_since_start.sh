@@ -5,7 +5,7 @@
 # (execution_scale.sh) the same sweeps take 1/K of the time. The demo's memory recipe (its
 # searching demonstrations, lag 4, direction, DAgger 3 x 64 scans) with both; on the demo's 200
 # held-out scans, paired against the demo's memory + DAgger; SEED (default 0) repeats the
-# run. Run after the demo's record stage (and execution_scale.sh for the pairing). Results: see the README's experiment table.
+# run. Run after the demo's record stage (and execution_scale.sh for the pairing). Results: see docs/EXPERIMENTS.md.
 set -euo pipefail
 D=${DEMO_RUN:-runs/demo/default}; K=${K:-2}; E=${OUT:-runs/exp11}/since_start_k$K${SEED:+_s$SEED}
 TR=.venv/bin/us-train; THREADS=${THREADS:-0}; SEED=${SEED:-0}

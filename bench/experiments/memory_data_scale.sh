@@ -2,7 +2,7 @@
 # Issue #13 item 6 for the demo's best policy: the memory + DAgger recipe of `make demo`
 # (searching demonstrations at 10 Hz, lag 4, direction; DAgger 3 x 64 scans with the searching
 # teacher) trained on more demonstrations, on the demo's 200 held-out scans, paired against
-# the demo's own policy (300 demonstrations). Results: see the README's experiment table.
+# the demo's own policy (300 demonstrations). Results: see docs/EXPERIMENTS.md.
 # Run from the repository root after `make demo` (it reads runs/demo/default); about an hour
 # per 1,000 demonstrations on 2 cores.
 set -euo pipefail

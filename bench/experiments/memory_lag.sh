@@ -9,7 +9,7 @@
 # the demo's 200 held-out scans, paired with the demo's own DAgger policies: the one it keeps
 # (from the demo's eval stage) and its round 3 (the plain 3-round recipe). Start it once the
 # demo's memory_bc stage has begun; its evaluation waits for the demo's eval. Results: see the
-# README (not run yet: written 2026-12-22, left for a later session).
+# docs/EXPERIMENTS.md (not run yet: written 2026-12-22, left for a later session).
 set -euo pipefail
 D=${DEMO_RUN:-runs/demo/default}; LAG=${LAG:-8}; SEED=${SEED:-0}
 E=${OUT:-runs/exp12}/lag$LAG$([ "$SEED" = 0 ] || echo "_s$SEED"); TR=.venv/bin/us-train

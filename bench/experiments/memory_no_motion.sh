@@ -8,7 +8,7 @@
 # Here, on still patients at 2 Hz: the demo's searching demonstrations, memory behaviour cloning
 # with history_motion = "none", its DAgger, on the demo's 200 held-out scans and 100 far starts,
 # paired against the demo run D's memory + DAgger policy. OUT (runs/exp19/no_motion),
-# DAGGER_SEED as memory_recipe.sh. Result (README): 76.0 % held-out and 51 % far, against the
+# DAGGER_SEED as memory_recipe.sh. Result (docs/EXPERIMENTS.md): 76.0 % held-out and 51 % far, against the
 # demo's policy's 95.5 / 70 %; not adopted.
 set -euo pipefail
 D=${DEMO_RUN:-runs/demo/default}; E=${OUT:-runs/exp19/no_motion}

@@ -3,7 +3,7 @@
 # offset_loss_weight; privileged information at training time only, the exported graph is
 # unchanged) make the demo's memory + DAgger recipe find the plane more often? Same
 # demonstrations, same DAgger, same 200 held-out scans, paired against the demo's own policy.
-# Results: see the README's experiment table. Run from the repository root after `make demo`
+# Results: see docs/EXPERIMENTS.md. Run from the repository root after `make demo`
 # (it reads runs/demo/default); about 40 minutes on 2 cores.
 set -euo pipefail
 D=runs/demo/default; TR=.venv/bin/us-train

@@ -7,7 +7,7 @@
 # memory behaviour cloning (the same weights, the rotation scale set in its config), with
 # dagger_rotation_weights.sh's dO-weighted DAgger, for each DAgger seed of SEEDS (default
 # "0"); paired against dagger_rotation_weights.sh's policy of the same seed. Results: see the
-# README.
+# docs/EXPERIMENTS.md.
 set -euo pipefail
 D=${DEMO_RUN:-runs/demo/default}; E=${OUT:-runs/exp13/rotation_scale}; TR=.venv/bin/us-train
 PY=.venv/bin/python; SEEDS=${SEEDS:-0}

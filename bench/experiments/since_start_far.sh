@@ -6,7 +6,7 @@
 # apart cannot tell how far a sweep over an empty image has gone. From the demo run D's
 # searching demonstrations and its configs (paths overridden, so D may be a copy of a run); the
 # kept policy on the demo's 200 held-out scans and its 100 far starts, paired against the
-# demo's memory + DAgger policy on both. Results: see the README.
+# demo's memory + DAgger policy on both. Results: see docs/EXPERIMENTS.md.
 set -euo pipefail
 D=${DEMO_RUN:-runs/demo/default}; MODE=${MODE:-distance}; E=${OUT:-runs/exp15/since_start_$MODE}
 . bench/experiments/memory_recipe.sh

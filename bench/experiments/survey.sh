@@ -7,7 +7,7 @@
 # the kept policy on the demo's 200 held-out scans and its 100 far starts, paired against the
 # demo run D's memory + DAgger policy on both (D's policy was trained before the survey).
 # The survey was reverted (it did not help): run this with the sonographer of commit fc4e4e0
-# (`git checkout fc4e4e0 -- crates/us_sim && make build py-bindings`). Results: see the README.
+# (`git checkout fc4e4e0 -- crates/us_sim && make build py-bindings`). Results: see docs/EXPERIMENTS.md.
 set -euo pipefail
 # BEST_VIEW=1 adds the best-view memory (DengConfig.history_best_view, scored by D's quality
 # network) to the since-start input MODE.

@@ -3,7 +3,7 @@ it since the scan began (issue #13, the surveying teacher): ``python survey_labe
 prints, for each round's labelled episodes (``DAGGER_OUT/roundNN``), per band of the since-start
 translation along the probe's y, the number of labels and how many say +y and -y (more than
 0.2 mm). A teacher that keeps its survey's plan says -y beyond the first leg's end (+30 mm);
-one that follows the policy says +y there (``README``, 2026-12-24)."""
+one that follows the policy says +y there (``docs/EXPERIMENTS.md``, 2026-12-24)."""
 
 from __future__ import annotations
 
