@@ -19,9 +19,9 @@
 # push_flags; unset: D's, so PUSH_SHARE=0 for none). START_POLICY: DAgger's start instead of
 # the cloning (which is then not run), e.g. a 10 Hz policy trained under another force loop;
 # DEMOS: the demonstrations' MCAP (default: recorded into OUT); DAGGER_LR: its retraining's
-# learning rate (default D's); RECORD_SIM / DAGGER_SIM: the simulator TOMLs of the recording and
-# of DAgger's rollouts (defaults above; e.g. bench/experiments/sim_*_axial.toml, the force loop
-# before 2026-12-24). The evaluations always run the demo's own simulators.
+# learning rate (default D's); DAGGER_SEED: its seed (default D's); RECORD_SIM / DAGGER_SIM: the
+# simulator TOMLs of the recording and of DAgger's rollouts (defaults above; e.g.
+# bench/experiments/sim_*_axial.toml, the force loop before 2026-12-24). The evaluations always run the demo's own simulators.
 set -euo pipefail
 D=${DEMO_RUN:-runs/demo/default}; E=${OUT:-runs/exp18/breathing_10hz}
 tr=.venv/bin/us-train; name="memory+dagger 10 Hz"
@@ -47,7 +47,8 @@ fi
   --set "sim_config='${DAGGER_SIM:-configs/demo/sim_hand_breathing.toml}'" --set max_steps=300 \
   --set "scans_per_round=${SCANS_PER_ROUND:-24}" --set "rounds=${ROUNDS:-3}" \
   --set "validation_scans=${VALIDATION_SCANS:-32}" --set background_validation=true \
-  ${DAGGER_LR:+--set "lr=$DAGGER_LR"} "${PUSH_FLAGS[@]}" > "$E/dagger.log" 2>&1
+  ${DAGGER_LR:+--set "lr=$DAGGER_LR"} ${DAGGER_SEED:+--set "seed=$DAGGER_SEED"} \
+  "${PUSH_FLAGS[@]}" > "$E/dagger.log" 2>&1
 breathing_evals "$E" "$E/dagger/final" "$name" 50
 for ev in breathing_on breath_hold; do
   .venv/bin/python bench/experiments/pair_evals.py "$D/eval_$ev/eval.json" memory+dagger \
