@@ -12,7 +12,8 @@
 # ROUNDS (3) of SCANS_PER_ROUND (24) scans, each five times as long as the demo's, validated
 # on VALIDATION_SCANS (32)), judged on the demo's 50 breathing scans (free breathing and
 # breath-hold, 10 Hz) and paired against the demo run D's own 2 Hz rows on the same scans.
-# HISTORY_LAG (4, the demo's) is the memory's frame pair's distance in actions: 0.4 s at 10 Hz;
+# HISTORY_LAG (4, the demo's) is the memory's frame pair's distance in actions: 0.4 s at 10 Hz
+# (10, 1 s, is the best of these runs, docs/EXPERIMENTS.md "A longer memory in the 10 Hz loop");
 # HISTORY_MOTION (direction, the demo's) what the memory reads of the probe's own motion;
 # SINCE_START (off) and SINCE_START_CLIP (m, 0) its since-start input and where it is clamped;
 # PUSH_SHARE, PUSH_M, PUSH_RAD, PUSH_STEPS, PUSH_LATEST: DAgger's pushes (memory_recipe.sh's
