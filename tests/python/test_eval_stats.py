@@ -41,6 +41,25 @@ def test_mcnemar_exact_counts_only_the_discordant_scans():
         stats.mcnemar_exact([True], [True, False])
 
 
+def test_fisher_exact_matches_textbook_tables():
+    # Fisher's tea-tasting table [[3, 1], [1, 3]]: two-sided p = 34 / 70 (Fisher 1935).
+    assert stats.fisher_exact(3, 4, 1, 4) == pytest.approx(34 / 70, rel=1e-12)
+    # [[1, 9], [11, 3]]: 0.002759, the worked example of Wikipedia's "Fisher's exact test".
+    assert stats.fisher_exact(1, 10, 11, 14) == pytest.approx(0.0027594, rel=1e-4)
+    # Symmetric in the two runs, 1 for equal rates, and it separates 54.5 % from 33.5 % of 200.
+    swapped = stats.fisher_exact(67, 200, 109, 200)
+    assert stats.fisher_exact(109, 200, 67, 200) == pytest.approx(swapped)
+    assert stats.fisher_exact(50, 100, 50, 100) == pytest.approx(1.0)
+    assert stats.fisher_exact(109, 200, 67, 200) < 1e-4 < stats.fisher_exact(109, 200, 89, 200)
+
+
+def test_fisher_exact_names_a_bad_count():
+    with pytest.raises(ValueError, match="b: 201 successes of 200 scans"):
+        stats.fisher_exact(3, 10, 201, 200)
+    with pytest.raises(ValueError, match="at least one scan"):
+        stats.fisher_exact(0, 0, 1, 2)
+
+
 def test_paired_bootstrap_brackets_the_mean_difference():
     rng = np.random.default_rng(0)
     base = rng.normal(0.01, 0.005, 200)

@@ -5,7 +5,10 @@
 - :func:`mcnemar_exact`: two policies on the same scans, success vs failure: the exact
   two-sided binomial test on the discordant pairs (McNemar 1947, exact form);
 - :func:`paired_bootstrap`: the mean paired difference of a per-scan figure (e.g. final
-  distance) with a percentile bootstrap interval over scans (Efron & Tibshirani 1993).
+  distance) with a percentile bootstrap interval over scans (Efron & Tibshirani 1993);
+- :func:`fisher_exact`: two success rates on different (or no longer paired) scans: Fisher's
+  exact two-sided test of the 2 x 2 table (Fisher 1935), weaker than McNemar's where the
+  scans are the same, so a paired test is used whenever both runs' scans are at hand.
 """
 
 from __future__ import annotations
@@ -68,3 +71,29 @@ def paired_bootstrap(
     means = d[idx].mean(axis=1)
     lo, hi = np.percentile(means, [2.5, 97.5])
     return {"mean": float(d.mean()), "lo": float(lo), "hi": float(hi), "n": int(len(d))}
+
+
+def fisher_exact(a_successes: int, a_n: int, b_successes: int, b_n: int) -> float:
+    """Two-sided p of Fisher's exact test: ``a_successes`` of ``a_n`` scans against ``b_*``.
+
+    The sum of the hypergeometric probabilities of every table with the same margins that is
+    no more likely than the one observed (the "minimum likelihood" two-sided rule).
+    """
+    for name, k, n in (("a", a_successes, a_n), ("b", b_successes, b_n)):
+        if n <= 0 or not 0 <= k <= n:
+            raise ValueError(
+                f"fisher_exact: {name}: {k} successes of {n} scans; expected 0 <= successes"
+                " <= scans and at least one scan"
+            )
+    total, successes = a_n + b_n, a_successes + b_successes
+    norm = math.comb(total, a_n)
+
+    def prob(k: int) -> float:
+        return math.comb(successes, k) * math.comb(total - successes, a_n - k) / norm
+
+    observed = prob(a_successes)
+    lo, hi = max(0, a_n - (total - successes)), min(a_n, successes)
+    # The relative tolerance keeps tables exactly as likely as the observed one (ties in exact
+    # arithmetic) from being dropped by float rounding.
+    p = sum(q for k in range(lo, hi + 1) if (q := prob(k)) <= observed * (1 + 1e-9))
+    return min(1.0, p)
