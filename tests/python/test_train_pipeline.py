@@ -617,3 +617,44 @@ def test_each_patient_breathes_its_own_breath_and_the_evaluation_keeps_it(traine
         "sonographer",
     )  # fmt: skip
     assert [e["breathing_amplitude_m"] for e in eps] == amp[:2].tolist()
+
+
+def test_scan_outcomes_keep_an_evaluation_pairable_without_its_traces(trained, tmp_path):
+    """bench/experiments/scan_outcomes.py on a real eval.json: the per-step traces go, each
+    scan's identity and outcome stay, and pair_evals.py pairs the compact file exactly as the
+    full one."""
+    import subprocess
+    import sys
+
+    root, _, _ = trained
+    cfg = evaluate.EvalConfig(
+        policies={"searching": ""}, quality_checkpoint=str(root / "q" / "best"), scans=3,
+        max_steps=20, num_envs=3, out=str(tmp_path / "ev"),
+    )  # fmt: skip
+    evaluate.run(cfg)
+    full_path, compact_path = tmp_path / "ev" / "eval.json", tmp_path / "kept" / "ev.json"
+    repo = Path(__file__).resolve().parents[2]
+    script = repo / "bench" / "experiments"
+    subprocess.run(
+        [sys.executable, str(script / "scan_outcomes.py"), str(full_path), str(compact_path)],
+        check=True,
+    )
+    full = json.loads(full_path.read_text())["policies"]["searching"]
+    kept = json.loads(compact_path.read_text())["policies"]["searching"]
+    assert kept["summary"] == full["summary"]
+    assert [set(e) for e in kept["episodes"]] == [
+        {k for k in evaluate.OUTCOME_KEYS if k in e} for e in full["episodes"]
+    ]
+    assert all("q_trace" not in e and "action_trace" not in e for e in kept["episodes"])
+    for k in ("phantom_seed", "start_seed", "success", "final_distance_m"):
+        assert [e[k] for e in kept["episodes"]] == [e[k] for e in full["episodes"]]
+    assert compact_path.stat().st_size < full_path.stat().st_size / 5
+    paired = [
+        subprocess.run(
+            [sys.executable, str(script / "pair_evals.py"), str(a), "searching", str(b),
+             "searching"],
+            check=True, capture_output=True, text=True,
+        ).stdout
+        for a, b in ((full_path, full_path), (full_path, compact_path))
+    ]  # fmt: skip
+    assert paired[0] == paired[1] and "McNemar 0 / 0" in paired[1], paired

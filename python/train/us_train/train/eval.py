@@ -397,6 +397,31 @@ def compare(a: list[dict[str, Any]], b: list[dict[str, Any]]) -> dict[str, Any]:
     return {"mcnemar": mc, "final_distance_diff_m": boot}
 
 
+#: What :func:`scan_outcomes` keeps of each scan: its identity, outcome and patient.
+OUTCOME_KEYS = (
+    "phantom_seed", "start_seed", "success", "failure", "judgement", "final_distance_m",
+    "final_angle_rad", "tracking_rms_m", "max_force_error_n", "breathing_amplitude_m",
+    "breathing_period_s",
+)  # fmt: skip
+
+
+def scan_outcomes(result: dict[str, Any]) -> dict[str, Any]:
+    """An evaluation's result (``eval.json``) without its per-step traces: the config, each
+    policy's checkpoint digest and summary, and per scan only :data:`OUTCOME_KEYS`. A few kB
+    that can be kept beside a reported row, so that a later run on the same scans is still
+    compared paired (:func:`compare` and ``bench/experiments/pair_evals.py`` read it as they
+    read the full result)."""
+    policies = {}
+    for name, p in result["policies"].items():
+        policies[name] = {
+            "checkpoint": p.get("checkpoint", ""),
+            "checkpoint_digest": p.get("checkpoint_digest", ""),
+            "summary": p["summary"],
+            "episodes": [{k: e[k] for k in OUTCOME_KEYS if k in e} for e in p["episodes"]],
+        }
+    return {"config": result["config"], "policies": policies}
+
+
 #: The ``EvalConfig`` keys that decide a scan's outcome: a reused result must share them.
 REUSE_KEYS = (
     "phantom_seeds", "scans", "phantom_seed_start", "starts_per_phantom", "start_seed",
