@@ -22,7 +22,8 @@
 # DEMOS: the demonstrations' MCAP (default: recorded into OUT); DAGGER_LR: its retraining's
 # learning rate (default D's); DAGGER_SEED: its seed (default D's); RECORD_SIM / DAGGER_SIM: the
 # simulator TOMLs of the recording and of DAgger's rollouts (defaults above; e.g.
-# bench/experiments/sim_*_axial.toml, the force loop before 2026-12-24). The evaluations always run the demo's own simulators.
+# bench/experiments/sim_*_axial.toml, the force loop before 2026-12-24). The evaluations always
+# run the demo's own simulators.
 set -euo pipefail
 D=${DEMO_RUN:-runs/demo/default}; E=${OUT:-runs/exp18/breathing_10hz}
 tr=.venv/bin/us-train; name="memory+dagger 10 Hz"

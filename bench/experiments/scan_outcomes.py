@@ -1,7 +1,7 @@
 """Keeps an evaluation's per-scan outcomes beside the row it reports (``runs/`` is not
 committed, and a later run can only be paired against scans whose outcomes it still has):
 ``python scan_outcomes.py EVAL.json OUT.json`` writes ``us_train.train.eval.scan_outcomes``
-of it (the traces dropped: ~26 MB -> ~60 kB for 200 breathing scans), which
+of it (the traces dropped: ~26 MB -> ~65 kB for 200 breathing scans), which
 ``pair_evals.py`` reads as it reads the full result."""
 
 from __future__ import annotations

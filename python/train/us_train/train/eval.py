@@ -407,7 +407,7 @@ OUTCOME_KEYS = (
 
 def scan_outcomes(result: dict[str, Any]) -> dict[str, Any]:
     """An evaluation's result (``eval.json``) without its per-step traces: the config, each
-    policy's checkpoint digest and summary, and per scan only :data:`OUTCOME_KEYS`. A few kB
+    policy's checkpoint digest and summary, and per scan only :data:`OUTCOME_KEYS`: tens of kB
     that can be kept beside a reported row, so that a later run on the same scans is still
     compared paired (:func:`compare` and ``bench/experiments/pair_evals.py`` read it as they
     read the full result)."""
