@@ -4,6 +4,8 @@ post-optimization -> evaluation on held-out phantoms -> ONNX export."""
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -16,6 +18,9 @@ from us_train import common  # noqa: E402
 from us_train.data import load_episodes  # noqa: E402
 from us_train.train import bc, export, post_opt, quality  # noqa: E402
 from us_train.train import eval as evaluate
+
+#: The repository root (the bench scripts the tests run live under it).
+ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture(scope="module")
@@ -623,9 +628,6 @@ def test_scan_outcomes_keep_an_evaluation_pairable_without_its_traces(trained, t
     """bench/experiments/scan_outcomes.py on a real eval.json: the per-step traces go, each
     scan's identity and outcome stay, and pair_evals.py pairs the compact file exactly as the
     full one."""
-    import subprocess
-    import sys
-
     root, _, _ = trained
     cfg = evaluate.EvalConfig(
         policies={"searching": ""}, quality_checkpoint=str(root / "q" / "best"), scans=3,
@@ -633,8 +635,7 @@ def test_scan_outcomes_keep_an_evaluation_pairable_without_its_traces(trained, t
     )  # fmt: skip
     evaluate.run(cfg)
     full_path, compact_path = tmp_path / "ev" / "eval.json", tmp_path / "kept" / "ev.json"
-    repo = Path(__file__).resolve().parents[2]
-    script = repo / "bench" / "experiments"
+    script = ROOT / "bench" / "experiments"
     subprocess.run(
         [sys.executable, str(script / "scan_outcomes.py"), str(full_path), str(compact_path)],
         check=True,
