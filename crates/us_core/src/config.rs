@@ -427,6 +427,19 @@ pub struct SonographerConfig {
     pub speed_m_s: f64,
     /// How long a demonstration holds the standard plane before it ends, s.
     pub hold_s: f64,
+    /// A hand tracking a moving plane anticipates it: it extrapolates the plane's acceleration
+    /// over its reaction lag as well as its velocity, and keeps closing its error while it
+    /// holds. Pursuit of a predictable periodic target loses its lag within a cycle or two
+    /// (Dallos & Jones 1963, IEEE Trans Autom Control 8(3):218; Barnes 2008, Brain Cogn
+    /// 68(3):309). False: the velocity only, and a hold that follows the plane's motion without
+    /// correcting within its band (2.5 mm), which leaves the probe ~2-3 mm RMS behind a breath.
+    pub predictive_tracking: bool,
+    /// A searching hand that found the kidney and then lost its section (below
+    /// `us_sim::sonographer::SEARCH_AGAIN_VISIBLE` of the standard one, the plane across the
+    /// image) searches again as it did at the start: +y first, turning back when the section
+    /// shrinks, so every move across the plane is one the image explains. False: it goes
+    /// straight back to the plane, the side taken from the ground truth.
+    pub search_again: bool,
 }
 
 impl Default for SonographerConfig {
@@ -447,6 +460,8 @@ impl Default for SonographerConfig {
             // Free-hand abdominal sweeps run at roughly 5-10 mm/s (DESIGN.md brief).
             speed_m_s: 0.008,
             hold_s: 2.0,
+            predictive_tracking: false,
+            search_again: false,
         }
     }
 }

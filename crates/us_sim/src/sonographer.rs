@@ -15,8 +15,11 @@
 //! A moving target (a breathing patient) is tracked as a person tracks one: the hand sees
 //! the plane [`REACTION_LAG_S`] late, extrapolates its motion over that lag and the coming
 //! step, and adds that motion to its own (feed-forward), up to [`TRACKING_SPEED_FACTOR`]
-//! times its hand speed; a hold follows the plane instead of standing still. A target that
-//! does not move leaves every action as it was without tracking.
+//! times its hand speed; a hold follows the plane instead of standing still. A predictive
+//! hand (`sonographer.predictive_tracking`) also extrapolates the plane's acceleration and
+//! keeps closing its error while it holds: ~0.6 mm RMS behind a 10 mm / 4 s breath in the
+//! 10 Hz loop instead of ~2.6 mm. A target that does not move leaves every action as it was
+//! without tracking.
 //!
 //! Depth is not the hand's business here: the force loop of the controller
 //! owns the probe axis, so the expert moves the probe only across its axis
@@ -166,6 +169,10 @@ pub const SURVEY_LEG_M: f64 = 0.03;
 /// `max_linear_speed_m_s`); without it, a start 25-30 mm the wrong side with nothing in
 /// view ran out of the 30 s scan (12 of 200 held-out scans of the noise-free searching hand).
 pub const SEARCH_SURVEY_SPEED_FACTOR: f64 = 2.0;
+/// With `sonographer.search_again`, a hand that found the kidney searches again once its
+/// section falls below this fraction of the standard plane's: the acceptable plane's least
+/// (`ground_truth::ACCEPT_VISIBLE_FRACTION`), where the image says the plane is lost.
+pub const SEARCH_AGAIN_VISIBLE: f64 = crate::ground_truth::ACCEPT_VISIBLE_FRACTION;
 
 /// How late the hand sees the plane move, s: a simple visual reaction time is about
 /// 0.2-0.25 s (Woods et al. 2015, Front Hum Neurosci 9:131).
@@ -210,6 +217,9 @@ enum Search {
     },
     /// Turned back: it goes to the target like any scan.
     Done,
+    /// Done, and the section has been acceptable since (`sonographer.search_again`): losing
+    /// it now starts a new search.
+    Found,
 }
 
 /// One simulated sonographer in one episode (see the module docs).
@@ -390,8 +400,15 @@ impl Sonographer {
         }
 
         let (dist, angle) = pose_error(probe, &aim);
+        // A hold follows a moving plane; a predictive hand also keeps closing its error within
+        // the hold band (pursuit corrects continuously), where a lagged one only follows.
         let hold = Action {
-            dp: feed_forward.into(),
+            dp: if self.cfg.predictive_tracking && feed_forward != Vector3::zeros() {
+                let closing = Vector3::from(expert_action(probe, &aim, &self.params).dp);
+                self.tracking_capped(closing + feed_forward).into()
+            } else {
+                feed_forward.into()
+            },
             ..Action::default()
         };
         if self.holding {
@@ -431,17 +448,25 @@ impl Sonographer {
         };
         let mut ideal = expert_action(probe, &aim, &params);
         if feed_forward != Vector3::zeros() {
-            // The plane's own motion on top of the approach, within the tracking speed.
-            let top = TRACKING_SPEED_FACTOR * self.params.speed_m_s * self.speed_factor;
-            let dp = Vector3::from(ideal.dp) + feed_forward;
-            ideal.dp = (dp * (top * self.params.step_s / dp.norm()).min(1.0)).into();
+            // The plane's own motion on top of the approach.
+            ideal.dp = self
+                .tracking_capped(Vector3::from(ideal.dp) + feed_forward)
+                .into();
         }
         self.with_tremor(probe, ideal)
     }
 
+    /// `dp` (one step, m) shortened to the hand's tracking speed ([`TRACKING_SPEED_FACTOR`]).
+    fn tracking_capped(&self, dp: Vector3<f64>) -> Vector3<f64> {
+        let top = TRACKING_SPEED_FACTOR * self.params.speed_m_s * self.speed_factor;
+        dp * (top * self.params.step_s / dp.norm()).min(1.0)
+    }
+
     /// The target as the hand perceives it, [`REACTION_LAG_S`] late and extrapolated over the
-    /// lag and the coming step, and the plane's motion over one step across the probe axis
-    /// (the feed-forward); the target itself and zero for a target that does not move.
+    /// lag and the coming step, and the plane's motion over that step across the probe axis
+    /// (the feed-forward); the target itself and zero for a target that does not move. The
+    /// extrapolation carries the plane's last velocity and, with
+    /// `sonographer.predictive_tracking`, its acceleration too.
     fn track(
         &mut self,
         target: &Isometry3<f64>,
@@ -450,29 +475,52 @@ impl Sonographer {
         let step = self.params.step_s;
         let lag = (REACTION_LAG_S / step).round() as usize;
         self.seen.push_back(target.translation.vector);
-        while self.seen.len() > lag + 2 {
+        while self.seen.len() > lag + 3 {
             self.seen.pop_front();
         }
         let n = self.seen.len();
-        let late = self.seen[n.saturating_sub(1 + lag)];
-        let before = self.seen[n.saturating_sub(2 + lag)];
-        let per_step = late - before;
+        let at = |back: usize| self.seen[n.saturating_sub(1 + lag + back)];
+        let late = at(0);
+        let per_step = late - at(1);
         if per_step == Vector3::zeros() && late == target.translation.vector {
             return (*target, Vector3::zeros());
         }
+        // The lagged hand aims a step beyond the plane it extrapolates to now and adds the
+        // coming step's motion on top, so it counts that step twice (it leads a breath by a
+        // step); the predictive one aims at the plane now and lets the feed-forward carry it.
+        let (ahead, accel) = if self.cfg.predictive_tracking {
+            (lag as f64, per_step - (at(1) - at(2)))
+        } else {
+            ((lag + 1) as f64, Vector3::zeros())
+        };
+        // A constant second difference: x(k + m) = x(k) + m v(k) + m (m + 1) / 2 a.
         let mut perceived = *target;
-        perceived.translation.vector = late + per_step * (lag + 1) as f64;
+        perceived.translation.vector =
+            late + per_step * ahead + accel * (ahead * (ahead + 1.0) / 2.0);
+        let motion = per_step + accel * (ahead + 1.0);
         let axis = probe.rotation * Vector3::z();
-        (perceived, per_step - axis * per_step.dot(&axis))
+        (perceived, motion - axis * motion.dot(&axis))
     }
 
     /// Starts, follows and ends the search from the section `visible` in the image now.
     fn update_search(&mut self, probe: &Isometry3<f64>, perceived: &Isometry3<f64>, visible: f64) {
         let p = probe.translation.vector;
+        let across = probe.rotation * Vector3::y();
+        let e_y = (perceived.translation.vector - p).dot(&across);
         match self.search {
+            Search::Done if self.cfg.search_again && visible >= SEARCH_AGAIN_VISIBLE => {
+                self.search = Search::Found;
+            }
+            // Lost with the plane on the -y side: sweep +y as at the start (on the +y side the
+            // hand goes there, which is the same move).
+            Search::Found if visible < SEARCH_AGAIN_VISIBLE && e_y <= -SEARCH_MIN_OFFSET_M => {
+                self.search = Search::Sweeping {
+                    dir: across,
+                    from: p,
+                    best: visible,
+                };
+            }
             Search::Pending => {
-                let across = probe.rotation * Vector3::y();
-                let e_y = (perceived.translation.vector - p).dot(&across);
                 // Close to the plane, or the target on the +y side the search starts towards
                 // anyway: the hand simply goes there.
                 self.search = if visible <= 0.0 && self.cfg.survey_leg_m > 0.0 {
@@ -519,7 +567,7 @@ impl Sonographer {
                     leg: leg + u32::from(along >= reach),
                 };
             }
-            Search::Off | Search::Done => {}
+            Search::Off | Search::Done | Search::Found => {}
         }
     }
 

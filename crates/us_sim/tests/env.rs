@@ -4,7 +4,7 @@
 use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use us_core::config::{Config, RegulatedForce};
+use us_core::config::{Config, RegulatedForce, SonographerConfig};
 use us_core::controller::axial_force_n;
 use us_core::{quat, Action};
 use us_sim::env::{Env, EnvError, StartPose};
@@ -605,7 +605,9 @@ fn an_explicit_start_replays_identically_whatever_ran_before() {
 /// Issue #16: on a freely breathing patient (10 mm / 4 s) the sonographer's own 10 Hz loop
 /// holds the moving plane: the tracking hand (reaction lag, extrapolation, feed-forward)
 /// keeps >= 80 % of the last breath acceptable, and tracks far closer than the same ideal
-/// hand without tracking (the stateless `expert_action`, which only chases the plane).
+/// hand without tracking (the stateless `expert_action`, which only chases the plane); the
+/// predictive hand (`sonographer.predictive_tracking`) closer still, through the controller
+/// and the contact.
 #[test]
 fn the_tracking_sonographer_holds_the_plane_of_a_breathing_patient() {
     use us_sim::metrics::{scan_metrics, Judgement, ScanTrace};
@@ -613,13 +615,13 @@ fn the_tracking_sonographer_holds_the_plane_of_a_breathing_patient() {
     let mut cfg = Config::default();
     cfg.phantom.breathing_amplitude_m = 0.01;
     cfg.sim.control_rate_hz = 10.0;
-    let hand_cfg = cfg.sonographer.without_imperfections();
-    let params = ExpertParams::from_config(&hand_cfg, 0.1);
-    let run = |tracking: bool| {
+    let lagged_cfg = cfg.sonographer.without_imperfections();
+    let params = ExpertParams::from_config(&lagged_cfg, 0.1);
+    let run = |tracking: Option<&SonographerConfig>| {
         let mut env = Env::new(&cfg).unwrap();
         env.reset(1004, StartPose::Sampled { seed: 2 }).unwrap();
         assert_eq!(env.judgement(), Judgement::LastCycle { steps: 40 });
-        let mut hand = Sonographer::with_params(&hand_cfg, params, 0);
+        let mut hand = tracking.map(|c| Sonographer::with_params(c, params, 0));
         let mut trace = ScanTrace {
             judgement: env.judgement(),
             start_distance_m: env.errors().distance_m,
@@ -627,10 +629,9 @@ fn the_tracking_sonographer_holds_the_plane_of_a_breathing_patient() {
         };
         for _ in 0..300 {
             let (probe, plane) = (env.probe_in_base(), env.standard_plane_in_base());
-            let a = if tracking {
-                hand.action_for(&probe, &plane)
-            } else {
-                expert_action(&probe, &plane, &params)
+            let a = match hand.as_mut() {
+                Some(hand) => hand.action_for(&probe, &plane),
+                None => expert_action(&probe, &plane, &params),
             };
             let r = env.step(&a).unwrap();
             trace.acceptable.push(r.acceptable);
@@ -642,13 +643,22 @@ fn the_tracking_sonographer_holds_the_plane_of_a_breathing_patient() {
         trace.final_distance_m = env.errors().distance_m;
         scan_metrics(&trace)
     };
-    let tracked = run(true);
-    let chased = run(false);
+    let predictive_cfg = SonographerConfig {
+        predictive_tracking: true,
+        ..lagged_cfg.clone()
+    };
+    let tracked = run(Some(&lagged_cfg));
+    let predicted = run(Some(&predictive_cfg));
+    let chased = run(None);
     assert!(tracked.success, "{tracked:?}");
-    let (t, c) = (
+    assert!(predicted.success, "{predicted:?}");
+    let (t, p, c) = (
         tracked.tracking_rms_m.unwrap(),
+        predicted.tracking_rms_m.unwrap(),
         chased.tracking_rms_m.unwrap(),
     );
     assert!(t < 0.003, "tracking RMS {t} m");
     assert!(c > 1.5 * t, "tracking {t} m vs chasing {c} m");
+    // Measured: lagged 2.6 mm, predictive 0.69 mm, chasing 5.4 mm.
+    assert!(p < 0.5 * t, "predictive {p} m vs lagged {t} m");
 }

@@ -509,3 +509,98 @@ fn a_survey_keeps_its_plan_when_the_probe_is_taken_the_other_way() {
     son.action_for_view(&at(0.02), &t, Some(0.1));
     assert_eq!(son.survey_leg(), None);
 }
+
+/// Issue #16: a hand following a breathing plane (10 mm / 4 s along its array, a step of
+/// 0.1 s) kinematically. The predictive hand (`sonographer.predictive_tracking`) stays within
+/// a millimetre of it; the lagged hand, which aims a step ahead and adds the
+/// coming step on top, leads the breath by millimetres.
+#[test]
+fn a_predictive_hand_follows_a_breathing_plane_closer_than_a_lagged_one() {
+    let rms_behind = |predictive: bool| {
+        let cfg = SonographerConfig {
+            predictive_tracking: predictive,
+            ..SonographerConfig::default().without_imperfections()
+        };
+        let params = ExpertParams::from_config(&cfg, 0.1);
+        let mut hand = Sonographer::with_params(&cfg, params, 0);
+        let breath = |k: usize| {
+            let t = target();
+            let x = 0.01 * (std::f64::consts::TAU * k as f64 * 0.1 / 4.0).sin();
+            Isometry3::from_parts(
+                Translation3::from(t.translation.vector + t.rotation * Vector3::new(x, 0.0, 0.0)),
+                t.rotation,
+            )
+        };
+        let mut probe = breath(0);
+        let mut squares = Vec::new();
+        for k in 0..300 {
+            let plane = breath(k);
+            if k >= 100 {
+                squares.push(pose_error(&probe, &plane).0.powi(2));
+            }
+            probe = apply(&probe, &hand.action_for(&probe, &plane));
+        }
+        (squares.iter().sum::<f64>() / squares.len() as f64).sqrt()
+    };
+    let (predictive, lagged) = (rms_behind(true), rms_behind(false));
+    // Measured: 0.51 mm (what extrapolating a sinusoid at constant acceleration over the lag
+    // leaves) against 2.65 mm.
+    assert!(
+        predictive < 1e-3,
+        "predictive hand {predictive} m behind the breath"
+    );
+    assert!(
+        lagged > 4.0 * predictive,
+        "lagged {lagged} m vs predictive {predictive} m"
+    );
+}
+
+/// `sonographer.search_again`: a hand that found the plane and then lost the section (the
+/// probe pushed 12 mm across, under DAgger) searches again as at the start, +y first and back
+/// when the section shrinks, so its first move does not depend on the side it cannot see;
+/// without it the hand goes straight back, the side taken from the ground truth.
+#[test]
+fn a_hand_that_loses_the_section_searches_again_only_when_told_to() {
+    let t = target();
+    let across = |p: &Isometry3<f64>| {
+        (t.translation.vector - p.translation.vector).dot(&(p.rotation * Vector3::y()))
+    };
+    let visible = |p: &Isometry3<f64>| (1.0 - across(p).abs() / 0.03).max(0.0);
+    // The first move across after a push of `y` m (+: the plane on the probe's -y side), and
+    // whether the hand ends back on the plane, holding.
+    let after_push = |search_again: bool, y: f64| {
+        let cfg = SonographerConfig {
+            search_probability: 1.0,
+            search_again,
+            ..SonographerConfig::default().without_imperfections()
+        };
+        let mut son = Sonographer::new(&cfg, 9);
+        let mut p = t;
+        for _ in 0..10 {
+            p = apply(&p, &son.action_for_view(&p, &t, Some(visible(&p))));
+        }
+        assert!(son.is_holding());
+        p = across_from(&p, y);
+        let first = son.action_for_view(&p, &t, Some(visible(&p)));
+        let searching = son.is_searching();
+        let first_across = dp_across(&p, &first);
+        p = apply(&p, &first);
+        for _ in 0..400 {
+            p = apply(&p, &son.action_for_view(&p, &t, Some(visible(&p))));
+        }
+        (first_across, searching, pose_error(&p, &t).0 < HOLD_ENTER.0)
+    };
+    // (first move +y, searching, back on the plane) for each push.
+    let moves = |search_again: bool, y: f64| {
+        let (first, searching, back) = after_push(search_again, y);
+        (first > 0.0, searching, back)
+    };
+    // The plane on the -y side: it sweeps +y (away) first, then finds it.
+    assert_eq!(moves(true, 0.012), (true, true, true));
+    // The plane on the +y side: +y is the way to it; no search needed.
+    assert_eq!(moves(true, -0.012), (true, false, true));
+    // Without search_again the hand goes straight to the plane on either side.
+    assert_eq!(moves(false, 0.012), (false, false, true));
+    // A push that leaves the section acceptable (3 mm, 0.9 of it) is corrected directly.
+    assert_eq!(moves(true, 0.003), (false, false, true));
+}
