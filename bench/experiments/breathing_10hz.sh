@@ -22,8 +22,10 @@
 # DEMOS: the demonstrations' MCAP (default: recorded into OUT); DAGGER_LR: its retraining's
 # learning rate (default D's); DAGGER_SEED: its seed (default D's); RECORD_SIM / DAGGER_SIM: the
 # simulator TOMLs of the recording and of DAgger's rollouts (defaults above; e.g.
-# bench/experiments/sim_*_axial.toml, the force loop before 2026-12-24). The evaluations always
-# run the demo's own simulators.
+# bench/experiments/sim_*_axial.toml, the force loop before 2026-12-24; sim_*_predictive.toml, the
+# predictive tracking hand). BEST_VIEW=1: the cloning's memory also keeps the best view of the scan
+# (DengConfig.history_best_view, scored by D's quality network). The evaluations always run the
+# demo's own simulators.
 set -euo pipefail
 D=${DEMO_RUN:-runs/demo/default}; E=${OUT:-runs/exp18/breathing_10hz}
 tr=.venv/bin/us-train; name="memory+dagger 10 Hz"
@@ -31,6 +33,9 @@ N=${DEMOS_N:-150}; DEMOS_GIVEN=${DEMOS:-}; DEMOS=${DEMOS:-$E/demos-seed0-n$N-bre
 START=${START_POLICY:-$E/memory_bc/best}
 . bench/experiments/memory_recipe.sh
 push_flags
+BEST_VIEW_FLAGS=()
+[ "${BEST_VIEW:-0}" = 0 ] || BEST_VIEW_FLAGS=(--set model.history_best_view=true
+  --set "view_scorer_checkpoint='$D/quality/best'")
 mkdir -p "$E"
 if [ -n "$DEMOS_GIVEN" ] && [ ! -f "$DEMOS" ]; then
   echo "DEMOS=$DEMOS: no such recording (a dangling link?); unset DEMOS to record into OUT" >&2
@@ -42,7 +47,7 @@ fi
   --set "data=['$DEMOS']" --set "out='$E/memory_bc'" --set model.execution_scale=1.0 \
   --set "model.history_lag=${HISTORY_LAG:-4}" --set "model.history_motion='${HISTORY_MOTION:-direction}'" \
   --set "model.history_since_start='${SINCE_START:-off}'" \
-  --set "model.history_since_start_clip_m=${SINCE_START_CLIP:-0}" \
+  --set "model.history_since_start_clip_m=${SINCE_START_CLIP:-0}" "${BEST_VIEW_FLAGS[@]}" \
   > "$E/memory_bc.log" 2>&1
 [ -f "$E/dagger/results.json" ] || $tr dagger --config "$D/configs/dagger.json" \
   --set "policy_checkpoint='$START'" --set "demos=['$DEMOS']" --set "out='$E/dagger'" \

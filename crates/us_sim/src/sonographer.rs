@@ -463,9 +463,9 @@ impl Sonographer {
     }
 
     /// The target as the hand perceives it, [`REACTION_LAG_S`] late and extrapolated over the
-    /// lag and the coming step, and the plane's motion over that step across the probe axis
-    /// (the feed-forward); the target itself and zero for a target that does not move. The
-    /// extrapolation carries the plane's last velocity and, with
+    /// lag (the lagged hand: and the coming step), and the plane's motion over the coming step
+    /// across the probe axis (the feed-forward); the target itself and zero for a target that
+    /// does not move. The extrapolation carries the plane's last velocity and, with
     /// `sonographer.predictive_tracking`, its acceleration too.
     fn track(
         &mut self,

@@ -1,0 +1,63 @@
+"""Where a 10 Hz policy's (or the hand's) breathing error lies (issue #16): replays the first N
+scans of an evaluation and prints the RMS of the standard position in the probe frame over the
+last breath (the judged 40 steps of a 4 s breath at 10 Hz), along the array (x, where the breath
+moves the kidney) and across the image plane (y), for all scans and split by the evaluation's
+outcome. CHECKPOINT ``hand`` replays the searching teacher (``VecEnv.teacher_actions``) in its own
+loop instead, on the same scans.
+
+``python breathing_tracking_axes.py EVAL.json NAME CHECKPOINT|hand SIM_CONFIG [N=60]``
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+import us_py
+from us_train import common
+from us_train.rollout import PolicyRunner
+
+#: Steps of the last breath judged (us_sim::metrics: 4 s at 10 Hz).
+LAST_BREATH = 40
+
+
+def main(argv: list[str]) -> None:
+    """Entry point."""
+    eval_path, name, checkpoint, sim_config = argv[:4]
+    n = int(argv[4]) if len(argv) > 4 else 60
+    ev = json.loads(Path(eval_path).read_text())
+    scans = ev["policies"][name]["episodes"][:n]
+    runner = None
+    if checkpoint != "hand":
+        runner = PolicyRunner(common.load_model(checkpoint, "cpu").eval())
+    sim = us_py.VecEnv(len(scans), config_path=sim_config)
+    obs = sim.reset([e["phantom_seed"] for e in scans], [e["start_seed"] for e in scans])
+    if runner is not None:
+        runner.reset()
+    target = []
+    for _ in range(int(ev["config"]["max_steps"])):
+        target.append(np.asarray(sim.ground_truth()["target_in_probe_m"]) * 1e3)
+        if runner is None:
+            a = np.asarray(sim.teacher_actions())
+        else:
+            a = np.atleast_2d(runner.act(obs))
+        obs, _ = sim.step(a)
+    last = np.array(target)[-LAST_BREATH:]  # (steps, scans, 3) mm
+    ok = np.array([e["success"] for e in scans])
+    who = "the hand" if runner is None else checkpoint
+    for label, m in (("all", np.ones_like(ok)), ("succeeded", ok), ("failed", ~ok)):
+        if not m.any():
+            continue
+        t = last[:, m]
+        print(
+            f"{who}, {label} in the evaluation ({m.sum()} scans): RMS over the last breath along "
+            f"the array {np.sqrt((t[..., 0] ** 2).mean()):.2f} mm, across the image plane "
+            f"{np.sqrt((t[..., 1] ** 2).mean()):.2f} mm"
+        )
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
