@@ -354,7 +354,7 @@ fn uint8_image_graph_matches_torch() {
 /// otherwise on the same observation), and reset starts the scan over exactly.
 #[test]
 fn memory_policy_matches_torch_over_a_scan() {
-    memory_scan_matches_torch("memory", 4);
+    memory_scan_matches_torch("memory", "memory", 4);
 }
 
 /// The same for a memory that also carries the scan's start pose and its best view (a frozen
@@ -362,15 +362,29 @@ fn memory_policy_matches_torch_over_a_scan() {
 /// are state).
 #[test]
 fn best_view_memory_policy_matches_torch_over_a_scan() {
-    memory_scan_matches_torch("memory_best", 8);
+    memory_scan_matches_torch("memory_best", "memory_best", 8);
 }
 
-fn memory_scan_matches_torch(name: &str, state_tensors: usize) {
+/// The same for an ensemble of two memory policies exported as one graph (the mean action;
+/// each member's state, 4 and 6 tensors, carried under its own prefix): the runtime runs it
+/// as it runs one policy.
+#[test]
+fn ensemble_of_memory_policies_matches_torch_over_a_scan() {
+    memory_scan_matches_torch("memory_ensemble", "memory", 10);
+    let dir = data_dir().join("memory_ensemble");
+    let p = PolicyNetwork::from_dir(&dir).unwrap();
+    let state = &p.network().sidecar().state;
+    assert_eq!(state[0].input, "m0_memory_images");
+    assert_eq!(state[9].output, "m1_memory_start_orientation_next");
+}
+
+/// `name`'s policy stepped through the scan of `scan` (its observations) from reset.
+fn memory_scan_matches_torch(name: &str, scan: &str, state_tensors: usize) {
     let dir = data_dir().join(name);
     let mut p = PolicyNetwork::from_dir(&dir).unwrap();
     assert!(p.is_stateful());
     assert_eq!(p.network().sidecar().state.len(), state_tensors);
-    let obs = observations_in(name);
+    let obs = observations_in(scan);
     let want = Npy::read(&format!("{name}/action.npy")).f32();
     assert!(obs.len() >= 4, "the scan must run past the lag (2)");
     let mut got = Vec::new();

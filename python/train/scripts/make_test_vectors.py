@@ -21,6 +21,12 @@ running statistics, exports it through the project's exporter (legacy, opset 17)
         the same scan through a micro policy whose memory also carries the scan's start pose
         (``history_since_start``) and its best view (``history_best_view``, scored by a frozen
         micro quality network inside the graph): eight state tensors.
+    memory_ensemble/...
+        the same scan through an ensemble of two micro memory policies (the second also carrying
+        the start pose) exported as one graph (``us_train.train.export_ensemble``: the mean
+        action, each member's state prefixed ``m0_`` / ``m1_``): ten state tensors, and
+        action.npy, the mean of the members' ``memory_step`` actions on memory/'s scan (member 0
+        is memory/'s policy).
 
 The Rust test ``crates/us_infer/tests/parity.rs`` checks tract's outputs against these.
 Everything is deterministic given the seed (torch CPU kernels, fixed numpy generator).
@@ -109,15 +115,8 @@ def write_pair(
 MEMORY_STEPS = 6
 
 
-def write_memory_scan(out: Path, seed: int, best_view: bool = False) -> None:
-    """The ``memory/`` vectors of the module docstring (``best_view``: ``memory_best/``)."""
-    extra: dict = {}
-    if best_view:
-        extra = {
-            "history_since_start": "translation",
-            "history_best_view": True,
-            "view_scorer": micro_config().to_dict(),
-        }
+def memory_model(seed: int, **extra) -> DengPolicy:
+    """A micro policy with memory (history_lag 2, full motion; ``extra``: more config)."""
     cfg = DengConfig(
         **{**micro_config().to_dict(), "history_lag": 2, "history_motion": "full", **extra}
     )
@@ -128,14 +127,15 @@ def write_memory_scan(out: Path, seed: int, best_view: bool = False) -> None:
             "motion_std": [1e-3, 1e-3, 3e-4, 5e-3, 5e-3, 5e-3],
         }
     )
-    model = build(cfg, seed + 30)
+    model = build(cfg, seed)
     model.set_stats(stats)
     if model.view_scorer is not None:
         model.view_scorer.set_stats(STATS)
-    write_pair(model, out, seed)
-    feeds = export.sample_inputs(model, MEMORY_STEPS, seed + 31)
-    # A scan: the probe moves ~1 mm per step across the image plane and turns a little.
-    feeds["position"] = feeds["position"][0] + np.outer(np.arange(MEMORY_STEPS), [2e-4, 1e-3, 0.0])
+    return model
+
+
+def scan_actions(model: DengPolicy, feeds: dict[str, np.ndarray]) -> list[np.ndarray]:
+    """Torch's actions stepped from reset through the scan ``feeds`` (batch 1)."""
     state = export.memory_state(model, 1, "float32")
     actions = []
     with torch.no_grad():
@@ -146,11 +146,56 @@ def write_memory_scan(out: Path, seed: int, best_view: bool = False) -> None:
             r = memory_step(model, *args, state)
             state = r.state
             actions.append(r.action.numpy()[0])
+    return actions
+
+
+def memory_scan_feeds(model: DengPolicy, seed: int) -> dict[str, np.ndarray]:
+    """A scan: the probe moves ~1 mm per step across the image plane and turns a little."""
+    feeds = export.sample_inputs(model, MEMORY_STEPS, seed + 31)
+    feeds["position"] = feeds["position"][0] + np.outer(np.arange(MEMORY_STEPS), [2e-4, 1e-3, 0.0])
+    return feeds
+
+
+def save_scan(out: Path, feeds: dict[str, np.ndarray], actions: list[np.ndarray]) -> None:
+    """The scan's inputs and torch's actions, as ``crates/us_infer/tests/parity.rs`` reads them."""
     np.save(out / "image.npy", feeds["image"][:, 0].astype(np.uint8))
     np.save(out / "orientation.npy", feeds["orientation"].astype(np.float32))
     np.save(out / "wrench.npy", feeds["wrench"].astype(np.float32))
     np.save(out / "position.npy", feeds["position"].astype(np.float64))
     np.save(out / "action.npy", np.asarray(actions, np.float32))
+
+
+def write_memory_scan(out: Path, seed: int, best_view: bool = False) -> None:
+    """The ``memory/`` vectors of the module docstring (``best_view``: ``memory_best/``)."""
+    extra: dict = {}
+    if best_view:
+        extra = {
+            "history_since_start": "translation",
+            "history_best_view": True,
+            "view_scorer": micro_config().to_dict(),
+        }
+    model = memory_model(seed + 30, **extra)
+    write_pair(model, out, seed)
+    feeds = memory_scan_feeds(model, seed)
+    save_scan(out, feeds, scan_actions(model, feeds))
+
+
+def write_memory_ensemble(out: Path, seed: int) -> None:
+    """The ``memory_ensemble/`` vectors of the module docstring."""
+    from us_train.train import export_ensemble
+
+    members = [memory_model(seed + 30), memory_model(seed + 40, history_since_start="translation")]
+    cfg = export.ExportConfig(out=str(out), seed=seed)
+    path = export_ensemble.export_graph(members, out / "policy.onnx", cfg.opset, cfg.image_dtype)
+    diff = export_ensemble.parity(members, path, cfg.check_samples, seed, cfg.image_dtype)
+    if not diff <= cfg.tolerance:
+        raise AssertionError(f"{path}: onnxruntime differs from torch by {diff:.3g}")
+    meta = export_ensemble.sidecar(members, path, cfg, diff, f"make_test_vectors seed {seed}")
+    common.write_json(out / "policy.json", meta)
+    # Member 0 is built as memory/'s policy is, so the scan is memory/'s (not repeated here).
+    feeds = memory_scan_feeds(members[0], seed)
+    actions = np.mean([scan_actions(m, feeds) for m in members], axis=0)
+    np.save(out / "action.npy", actions.astype(np.float32))
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -206,6 +251,7 @@ def main(argv: list[str] | None = None) -> None:
 
     write_memory_scan(out / "memory", a.seed)
     write_memory_scan(out / "memory_best", a.seed, best_view=True)
+    write_memory_ensemble(out / "memory_ensemble", a.seed)
 
     total = sum(f.stat().st_size for f in out.rglob("*") if f.is_file())
     print(f"wrote {out} ({total / 1e6:.2f} MB); action[0] = {action[0].tolist()}")

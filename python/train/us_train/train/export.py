@@ -24,6 +24,10 @@ state, which the runtime feeds back at the next step (zeros after reset; see
 
 The sidecar's ``state`` lists each (input, output) pair with its shape and dtype.
 
+An ensemble directory (``us_train.rollout.ENSEMBLE_FILE``) as the policy checkpoint exports as
+one graph with the members' mean action and every member's state, prefixed ``m0_``, ``m1_``, ...
+(``us_train.train.export_ensemble``).
+
 Beside ``policy.onnx`` and ``quality.onnx`` go ``policy.json`` and ``quality.json`` with the
 input/output names, shapes and dtypes, the normalisation statistics, the model config, the
 SHA-256 of the weights and of the ONNX file, and the measured torch-vs-onnxruntime difference.
@@ -345,22 +349,54 @@ def sidecar(
 
 
 def run(cfg: ExportConfig) -> dict[str, Any]:
-    """Exports both graphs, checks them against torch, writes the sidecars."""
+    """Exports both graphs, checks them against torch, writes the sidecars. A policy
+    checkpoint that is an ensemble directory (``us_train.rollout.ENSEMBLE_FILE``) is exported
+    as one graph (``us_train.train.export_ensemble``), its quality graph from
+    ``quality_checkpoint``."""
+    from us_train.rollout import ENSEMBLE_FILE
+
     out = Path(cfg.out)
+    ensemble = (Path(cfg.policy_checkpoint) / ENSEMBLE_FILE).is_file()
+    if ensemble and not cfg.quality_checkpoint:
+        raise ValueError(
+            f"export: {cfg.policy_checkpoint} is an ensemble; give quality_checkpoint, the "
+            "checkpoint whose quality network goes beside it"
+        )
     qckpt = cfg.quality_checkpoint or cfg.policy_checkpoint
     results = {}
     for kind, ckpt in (("policy", cfg.policy_checkpoint), ("quality", qckpt)):
-        model = common.load_model(ckpt)
-        path = export_model(model, kind, out / f"{kind}.onnx", cfg.opset, cfg.image_dtype)
-        diff = onnx_parity(model, kind, path, cfg.check_samples, cfg.seed, cfg.image_dtype)
-        if not diff <= cfg.tolerance:
-            raise AssertionError(
-                f"{path}: onnxruntime differs from torch by {diff:.3g} > {cfg.tolerance}"
-            )
-        meta = sidecar(model, kind, path, cfg, diff, str(ckpt))
+        path = out / f"{kind}.onnx"
+        if kind == "policy" and ensemble:
+            meta, diff = _export_ensemble(cfg, path)
+        else:
+            model = common.load_model(ckpt)
+            export_model(model, kind, path, cfg.opset, cfg.image_dtype)
+            diff = onnx_parity(model, kind, path, cfg.check_samples, cfg.seed, cfg.image_dtype)
+            _check_tolerance(path, diff, cfg)
+            meta = sidecar(model, kind, path, cfg, diff, str(ckpt))
         common.write_json(out / f"{kind}.json", meta)
         results[kind] = {"path": str(path), "max_abs_diff": diff, "sha256": meta["onnx_sha256"]}
     return results
+
+
+def _check_tolerance(path: Path, diff: float, cfg: ExportConfig) -> None:
+    """Fails the export where onnxruntime and torch differ by more than ``cfg.tolerance``."""
+    if not diff <= cfg.tolerance:
+        raise AssertionError(
+            f"{path}: onnxruntime differs from torch by {diff:.3g} > {cfg.tolerance}"
+        )
+
+
+def _export_ensemble(cfg: ExportConfig, path: Path) -> tuple[dict[str, Any], float]:
+    """The ensemble's policy graph at ``path``, checked: (its sidecar, the parity)."""
+    from us_train.rollout import load_policy
+    from us_train.train import export_ensemble
+
+    models = export_ensemble.check_members(load_policy(cfg.policy_checkpoint))
+    export_ensemble.export_graph(models, path, cfg.opset, cfg.image_dtype)
+    diff = export_ensemble.parity(models, path, cfg.check_samples, cfg.seed, cfg.image_dtype)
+    _check_tolerance(path, diff, cfg)
+    return export_ensemble.sidecar(models, path, cfg, diff, cfg.policy_checkpoint), diff
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:

@@ -1,0 +1,119 @@
+"""An ensemble of policies with memory exported as one ONNX graph (us_train.train.export_ensemble):
+it steps like us_train.rollout.EnsembleRunner, each member on its own memory."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+from conftest import synthetic_episode
+
+from us_train import common
+from us_train.data import compute_stats
+from us_train.policies.deng import DengConfig, DengPolicy
+from us_train.rollout import ENSEMBLE_FILE, EnsembleRunner, PolicyRunner, load_policy
+from us_train.train import export
+
+
+def scan_actions(runner, ep: dict) -> list[np.ndarray]:
+    """A runner's actions over the scan ``ep``, from reset."""
+    runner.reset()
+    out = []
+    for i in range(len(ep["images"])):
+        obs = {k: ep[k][i] for k in ("orientation", "wrench", "position")}
+        obs["image"] = ep["images"][i]
+        out.append(np.asarray(runner.act(obs)))
+    return out
+
+
+def memory_policy(seed: int, ep: dict, **cfg) -> DengPolicy:
+    """A tiny untrained policy with memory, the episode's statistics."""
+    torch.manual_seed(seed)
+    config = {**DengConfig.tiny().to_dict(), "history_motion": "full", **cfg}
+    model = DengPolicy(DengConfig(**config))
+    model.set_stats(compute_stats([ep], config["history_lag"]))
+    return model.eval()
+
+
+@pytest.fixture(scope="module")
+def ensemble_dir(tmp_path_factory):
+    """Two members that differ in memory (lag 3; lag 2 with the since-start translation)."""
+    ep = synthetic_episode(5, 9)
+    root = tmp_path_factory.mktemp("ensemble")
+    members = [
+        memory_policy(0, ep, history_lag=3),
+        memory_policy(1, ep, history_lag=2, history_since_start="translation"),
+    ]
+    for i, m in enumerate(members):
+        common.save_model(root / f"m{i}", m)
+    spec = {"members": [str(root / "m0"), str(root / "m1")]}
+    (root / "ens").mkdir()
+    (root / "ens" / ENSEMBLE_FILE).write_text(json.dumps(spec))
+    return root, ep
+
+
+def test_an_exported_ensemble_steps_like_the_ensemble_runner(ensemble_dir, tmp_path):
+    import onnxruntime as ort
+
+    root, ep = ensemble_dir
+    res = export.run(
+        export.ExportConfig(
+            policy_checkpoint=str(root / "ens"), quality_checkpoint=str(root / "m0"),
+            out=str(tmp_path / "models"), image_dtype="uint8",
+        )
+    )  # fmt: skip
+    assert res["policy"]["max_abs_diff"] < 1e-4
+    meta = json.loads((tmp_path / "models" / "policy.json").read_text())
+    names = [s["input"] for s in meta["state"]]
+    assert names[:4] == ["m0_memory_images", "m0_memory_positions", "m0_memory_orientations",
+                         "m0_memory_steps"]  # fmt: skip
+    assert names[4:] == ["m1_" + n for n in ("memory_images", "memory_positions",
+                         "memory_orientations", "memory_steps", "memory_start_position",
+                         "memory_start_orientation")]  # fmt: skip
+    assert meta["state"][0]["shape"] == ["N", 3, 224, 224]  # each member its own lag
+    assert meta["state"][4]["shape"] == ["N", 2, 224, 224]
+    assert [i["name"] for i in meta["inputs"]] == [*export.INPUT_NAMES, "position", *names]
+    assert (tmp_path / "models" / "quality.json").is_file()
+    sess = ort.InferenceSession(str(tmp_path / "models" / "policy.onnx"))
+    assert [i.name for i in sess.get_inputs()] == [i["name"] for i in meta["inputs"]]
+    # Stepped through a scan on its own state, the graph gives the runner's mean action.
+    state = {s["input"]: np.zeros([1, *s["shape"][1:]], s["dtype"]) for s in meta["state"]}
+    want = scan_actions(EnsembleRunner(load_policy(str(root / "ens"))), ep)
+    got = []
+    for i in range(len(ep["images"])):
+        feeds = {
+            "image": ep["images"][i][None, None],
+            "orientation": ep["orientation"][i : i + 1].astype(np.float32),
+            "wrench": ep["wrench"][i : i + 1].astype(np.float32),
+            "position": ep["position"][i : i + 1].astype(np.float64),
+            **state,
+        }
+        action, *nxt = sess.run(None, feeds)
+        state = dict(zip(names, nxt, strict=True))
+        got.append(action[0])
+    np.testing.assert_allclose(np.asarray(got), np.asarray(want), rtol=1e-4, atol=1e-6)
+    # Each member's memory moves on its own: the lag-3 member holds three frames.
+    np.testing.assert_array_equal(state["m0_memory_images"][0, -1], ep["images"][-1])
+    np.testing.assert_array_equal(state["m1_memory_start_position"][0], ep["position"][0])
+    # The mean differs from either member's action (both count).
+    alone = [scan_actions(PolicyRunner(m), ep)[-1] for m in load_policy(str(root / "ens"))]
+    assert all(np.abs(got[-1] - a).max() > 1e-9 for a in alone)
+
+
+def test_an_ensemble_that_cannot_be_one_graph_is_refused_by_name(ensemble_dir, tmp_path):
+    from us_train.train import export_ensemble
+
+    root, ep = ensemble_dir
+    with pytest.raises(ValueError, match="give quality_checkpoint"):
+        export.run(export.ExportConfig(policy_checkpoint=str(root / "ens"), out=str(tmp_path)))
+    stateless = memory_policy(2, ep, history_lag=0)
+    members = load_policy(str(root / "ens"))
+    with pytest.raises(ValueError, match="member 1 has history_lag = 0"):
+        export_ensemble.check_members([members[0], stateless])
+    faster = memory_policy(3, ep, history_lag=2, execution_scale=2.0)
+    with pytest.raises(ValueError, match="member 1 has execution_scale = 2.0, member 0 1.0"):
+        export_ensemble.check_members([members[0], faster])
+    with pytest.raises(ValueError, match="1 member"):
+        export_ensemble.check_members(members[:1])
