@@ -27,7 +27,7 @@ import torch
 
 import us_py
 from us_train import common
-from us_train.rollout import PolicyRunner
+from us_train.rollout import load_policy, make_runner
 
 #: A scan: ``(phantom seed, start seed)``, or a ``policy.scans`` table with an explicit
 #: ``start_position`` (m, in ``base``) and ``start_orientation`` (``[w, x, y, z]``).
@@ -158,6 +158,12 @@ def agreement(
     }
 
 
+def action_std(policy: Any) -> list[float]:
+    """The action std a policy (``load_policy``'s: one, or an ensemble's list) normalises by:
+    an ensemble's first member's."""
+    return (policy[0] if isinstance(policy, list) else policy).stats().action_std
+
+
 @torch.no_grad()
 def replay(
     sim_toml: str, policy_checkpoint: str | Path, scans: list[Scan], rust: list[dict[str, Any]]
@@ -167,10 +173,11 @@ def replay(
     the explicit pose) and stepped with the Rust loop's commanded actions, and the torch
     policy (``PolicyRunner``, its memory included) acting on every observation on the way.
     Returns the largest difference of torch's action from tract's, normalised by the
-    policy's action std, per scan and over all, and how far the replayed states are from the
-    Rust loop's own (the distance to the plane, m: 0 when the replay is exact)."""
-    model = common.load_model(str(policy_checkpoint))
-    std = np.asarray(model.stats().action_std, np.float64)
+    policy's action std (an ensemble's: its first member's), per scan and over all, and how far
+    the replayed states are from the Rust loop's own (the distance to the plane, m: 0 when the
+    replay is exact)."""
+    policy = load_policy(str(policy_checkpoint))
+    std = np.asarray(action_std(policy), np.float64)
     per_scan = []
     if len(scans) != len(rust):
         raise ValueError(f"replay: {len(scans)} scans but {len(rust)} Rust episodes")
@@ -181,7 +188,7 @@ def replay(
         if "start_position" in spec:
             pose = (np.asarray(spec["start_position"]), np.asarray(spec["start_orientation"]))
         obs = env.reset(spec["phantom_seed"], spec.get("start_seed", 0), start_pose=pose)
-        runner = PolicyRunner(model)
+        runner = make_runner(policy)
         diffs, state_error = [], 0.0
         for t, commanded in enumerate(ep["action_trace"]):
             a = runner.act(obs)
