@@ -17,6 +17,7 @@ import sys
 from pathlib import Path
 
 from us_train import common
+from us_train.rollout import load_policy
 from us_train.train import eval as evaluate
 from us_train.train import export, rust_loop
 
@@ -41,7 +42,7 @@ def main(argv: list[str]) -> None:
     summary = rust_loop.run(US_RUNTIME, sim_toml, out_dir / "models", scans, out_dir / "rust")
     rust = rust_loop.episodes(summary)
     python = ev["policies"][name]["episodes"][:n]
-    std = rust_loop.action_std(rust_loop.load_policy(policy))
+    std = rust_loop.action_std(load_policy(policy))
     result = {
         "policy": policy,
         "scans": n,
