@@ -61,6 +61,36 @@ def synthetic_episode(seed: int, n: int = 60) -> dict:
     return out
 
 
+def runner_scan(runner, ep: dict) -> list[np.ndarray]:
+    """A policy runner's actions over the scan ``ep``, from reset (``us_train.rollout``)."""
+    runner.reset()
+    out = []
+    for i in range(len(ep["images"])):
+        obs = {k: ep[k][i] for k in ("orientation", "wrench", "position")}
+        obs["image"] = ep["images"][i]
+        out.append(np.asarray(runner.act(obs)))
+    return out
+
+
+def onnx_scan(sess, ep: dict, state: dict[str, np.ndarray]) -> tuple[np.ndarray, dict]:
+    """An exported memory graph's actions over the scan ``ep`` (batch 1, uint8 images) from
+    ``state`` (input name -> array), and its state after the scan."""
+    names = list(state)
+    out = []
+    for i in range(len(ep["images"])):
+        feeds = {
+            "image": ep["images"][i][None, None],
+            "orientation": ep["orientation"][i : i + 1].astype(np.float32),
+            "wrench": ep["wrench"][i : i + 1].astype(np.float32),
+            "position": ep["position"][i : i + 1].astype(np.float64),
+            **state,
+        }
+        action, *nxt = sess.run(None, feeds)
+        state = dict(zip(names, nxt, strict=True))
+        out.append(action[0])
+    return np.asarray(out), state
+
+
 @pytest.fixture(scope="session")
 def synthetic_dir(tmp_path_factory):
     """Directory of 10 synthetic .npz episodes (600 samples)."""

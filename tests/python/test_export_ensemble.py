@@ -8,24 +8,13 @@ import json
 import numpy as np
 import pytest
 import torch
-from conftest import synthetic_episode
+from conftest import onnx_scan, runner_scan, synthetic_episode
 
 from us_train import common
 from us_train.data import compute_stats
 from us_train.policies.deng import DengConfig, DengPolicy
 from us_train.rollout import ENSEMBLE_FILE, EnsembleRunner, PolicyRunner, load_policy
 from us_train.train import export
-
-
-def scan_actions(runner, ep: dict) -> list[np.ndarray]:
-    """A runner's actions over the scan ``ep``, from reset."""
-    runner.reset()
-    out = []
-    for i in range(len(ep["images"])):
-        obs = {k: ep[k][i] for k in ("orientation", "wrench", "position")}
-        obs["image"] = ep["images"][i]
-        out.append(np.asarray(runner.act(obs)))
-    return out
 
 
 def memory_policy(seed: int, ep: dict, **cfg) -> DengPolicy:
@@ -79,26 +68,15 @@ def test_an_exported_ensemble_steps_like_the_ensemble_runner(ensemble_dir, tmp_p
     sess = ort.InferenceSession(str(tmp_path / "models" / "policy.onnx"))
     assert [i.name for i in sess.get_inputs()] == [i["name"] for i in meta["inputs"]]
     # Stepped through a scan on its own state, the graph gives the runner's mean action.
-    state = {s["input"]: np.zeros([1, *s["shape"][1:]], s["dtype"]) for s in meta["state"]}
-    want = scan_actions(EnsembleRunner(load_policy(str(root / "ens"))), ep)
-    got = []
-    for i in range(len(ep["images"])):
-        feeds = {
-            "image": ep["images"][i][None, None],
-            "orientation": ep["orientation"][i : i + 1].astype(np.float32),
-            "wrench": ep["wrench"][i : i + 1].astype(np.float32),
-            "position": ep["position"][i : i + 1].astype(np.float64),
-            **state,
-        }
-        action, *nxt = sess.run(None, feeds)
-        state = dict(zip(names, nxt, strict=True))
-        got.append(action[0])
+    reset = {s["input"]: np.zeros([1, *s["shape"][1:]], s["dtype"]) for s in meta["state"]}
+    got, state = onnx_scan(sess, ep, reset)
+    want = runner_scan(EnsembleRunner(load_policy(str(root / "ens"))), ep)
     np.testing.assert_allclose(np.asarray(got), np.asarray(want), rtol=1e-4, atol=1e-6)
     # Each member's memory moves on its own: the lag-3 member holds three frames.
     np.testing.assert_array_equal(state["m0_memory_images"][0, -1], ep["images"][-1])
     np.testing.assert_array_equal(state["m1_memory_start_position"][0], ep["position"][0])
     # The mean differs from either member's action (both count).
-    alone = [scan_actions(PolicyRunner(m), ep)[-1] for m in load_policy(str(root / "ens"))]
+    alone = [runner_scan(PolicyRunner(m), ep)[-1] for m in load_policy(str(root / "ens"))]
     assert all(np.abs(got[-1] - a).max() > 1e-9 for a in alone)
 
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from conftest import synthetic_episode
+from conftest import onnx_scan, runner_scan, synthetic_episode
 
 from us_train.data import (
     DemoDataset,
@@ -191,32 +191,10 @@ def test_an_exported_memory_policy_steps_like_the_closed_loop(
     names = export.state_names(model)
     assert len(names) == 4 + 2 * (since_start != "off") + 2 * best_view
 
-    def onnx_scan(steps):
-        state = {
-            n: t.numpy()
-            for n, t in zip(names, export.memory_state(model, 1, "uint8").tensors(), strict=True)
-        }
-        out = []
-        for i in range(steps):
-            feeds = {
-                "image": ep["images"][i][None, None],
-                "orientation": ep["orientation"][i : i + 1].astype(np.float32),
-                "wrench": ep["wrench"][i : i + 1].astype(np.float32),
-                "position": ep["position"][i : i + 1].astype(np.float64),
-                **state,
-            }
-            action, *nxt = sess.run(None, feeds)
-            state = dict(zip(names, nxt, strict=True))
-            out.append(action[0])
-        return np.asarray(out), state
-
+    reset = export.memory_state(model, 1, "uint8").tensors()
+    got, state = onnx_scan(sess, ep, {n: t.numpy() for n, t in zip(names, reset, strict=True)})
     runner = PolicyRunner(model)
-    want = []
-    for i in range(len(ep["images"])):
-        obs = {k: ep[k][i] for k in ("orientation", "wrench", "position")}
-        obs["image"] = ep["images"][i]
-        want.append(runner.act(obs))
-    got, state = onnx_scan(len(ep["images"]))
+    want = runner_scan(runner, ep)
     np.testing.assert_allclose(got, np.asarray(want), rtol=1e-4, atol=1e-6)
     assert state["memory_steps"][0, 0] == len(ep["images"])
     np.testing.assert_array_equal(state["memory_images"][0, -1], ep["images"][-1])

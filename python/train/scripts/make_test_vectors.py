@@ -105,8 +105,7 @@ def write_pair(
             diff = 0.0  # every output is NaN by construction; nothing finite to compare
         else:
             diff = export.onnx_parity(model, kind, path, cfg.check_samples, seed, cfg.image_dtype)
-            if not diff <= cfg.tolerance:
-                raise AssertionError(f"{path}: onnxruntime differs from torch by {diff:.3g}")
+            export.check_tolerance(path, diff, cfg)
         meta = export.sidecar(model, kind, path, cfg, diff, f"make_test_vectors seed {seed}")
         common.write_json(out / f"{kind}.json", meta)
 
@@ -188,8 +187,7 @@ def write_memory_ensemble(out: Path, seed: int) -> None:
     cfg = export.ExportConfig(out=str(out), seed=seed)
     path = export_ensemble.export_graph(members, out / "policy.onnx", cfg.opset, cfg.image_dtype)
     diff = export_ensemble.parity(members, path, cfg.check_samples, seed, cfg.image_dtype)
-    if not diff <= cfg.tolerance:
-        raise AssertionError(f"{path}: onnxruntime differs from torch by {diff:.3g}")
+    export.check_tolerance(path, diff, cfg)
     meta = export_ensemble.sidecar(members, path, cfg, diff, f"make_test_vectors seed {seed}")
     common.write_json(out / "policy.json", meta)
     # Member 0 is built as memory/'s policy is, so the scan is memory/'s (not repeated here).

@@ -162,6 +162,15 @@ def export_model(
     else:
         wrapper = PolicyExport(model)
         inputs, outputs = INPUT_NAMES, ["action"]
+    return write_onnx(wrapper, args, path, inputs, outputs, opset)
+
+
+def write_onnx(
+    wrapper: torch.nn.Module, args: tuple, path: str | Path, inputs: list[str],
+    outputs: list[str], opset: int,
+) -> Path:  # fmt: skip
+    """Writes ``wrapper`` (in eval mode) traced on ``args`` as a checked ONNX file, every input
+    and output with a dynamic batch axis."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     with warnings.catch_warnings():
@@ -183,6 +192,14 @@ def export_model(
     return path
 
 
+def moved_feeds(feeds: dict[str, np.ndarray], t: int) -> dict[str, np.ndarray]:
+    """The inputs and probe position of step ``t`` of the memory parity check: sample t mod N
+    of ``feeds`` in row 0, the probe moved by t mm (so the motion input is not zero)."""
+    roll = {k: np.roll(v, t, axis=0) for k, v in feeds.items()}
+    roll["position"] = roll["position"] + 1e-3 * t * np.array([0.3, 1.0, 0.0])
+    return {k: roll[k] for k in (*INPUT_NAMES, "position")}
+
+
 def memory_rollout(
     model: DengPolicy, feeds: dict[str, np.ndarray], steps: int, image_dtype: str
 ) -> list[dict[str, np.ndarray]]:
@@ -193,9 +210,7 @@ def memory_rollout(
     state = memory_state(model, n, image_dtype)
     out = []
     for t in range(steps):
-        roll = {k: np.roll(v, t, axis=0) for k, v in feeds.items()}
-        roll["position"] = roll["position"] + 1e-3 * t * np.array([0.3, 1.0, 0.0])
-        step_feeds = {k: roll[k] for k in (*INPUT_NAMES, "position")}
+        step_feeds = moved_feeds(feeds, t)
         step_feeds.update(
             {name: t.numpy() for name, t in zip(state_names(model), state.tensors(), strict=True)}
         )
@@ -254,16 +269,13 @@ def _sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def sidecar(
-    model: DengPolicy, kind: str, onnx_path: Path, cfg: ExportConfig, diff: float, ckpt: str
-) -> dict[str, Any]:
-    """The JSON description of one exported graph."""
+def state_specs(model: DengPolicy, image_dtype: str) -> list[dict[str, Any]]:
+    """The sidecar's ``state`` of a policy with memory: each state tensor's input and output
+    names, shape, dtype and meaning, in graph order."""
     size = model.config.image_size
-    out_name, out_shape = ("action", ["N", 7]) if kind == "policy" else ("quality", ["N", 1])
-    memory = kind == "policy" and model.uses_history
     k = model.config.history_lag
     specs = [
-        (["N", k, size, size], cfg.image_dtype, f"the last {k} image inputs, oldest first"),
+        (["N", k, size, size], image_dtype, f"the last {k} image inputs, oldest first"),
         (["N", k, 3], "float64", f"the last {k} probe positions in base, m"),
         (["N", k, 4], "float32", f"the last {k} orientations [w, x, y, z]"),
         (
@@ -282,10 +294,20 @@ def sidecar(
             (["N", 1], "float32", "the best view score since reset (clamped quality logit)"),
             (["N", 3], "float64", "the probe position in base where it was seen, m"),
         ]
-    state = [
+    return [
         {"input": n, "output": n + NEXT, "shape": shape, "dtype": dtype, "meaning": meaning}
         for n, (shape, dtype, meaning) in zip(state_names(model), specs, strict=True)
-    ] if memory else []  # fmt: skip
+    ]
+
+
+def sidecar(
+    model: DengPolicy, kind: str, onnx_path: Path, cfg: ExportConfig, diff: float, ckpt: str
+) -> dict[str, Any]:
+    """The JSON description of one exported graph."""
+    size = model.config.image_size
+    out_name, out_shape = ("action", ["N", 7]) if kind == "policy" else ("quality", ["N", 1])
+    memory = kind == "policy" and model.uses_history
+    state = state_specs(model, cfg.image_dtype) if memory else []
     extra_inputs = (
         [{"name": "position", "shape": ["N", 3], "dtype": "float64",
           "meaning": "probe position in base, m (the memory's motion input)"}]
@@ -372,14 +394,14 @@ def run(cfg: ExportConfig) -> dict[str, Any]:
             model = common.load_model(ckpt)
             export_model(model, kind, path, cfg.opset, cfg.image_dtype)
             diff = onnx_parity(model, kind, path, cfg.check_samples, cfg.seed, cfg.image_dtype)
-            _check_tolerance(path, diff, cfg)
+            check_tolerance(path, diff, cfg)
             meta = sidecar(model, kind, path, cfg, diff, str(ckpt))
         common.write_json(out / f"{kind}.json", meta)
         results[kind] = {"path": str(path), "max_abs_diff": diff, "sha256": meta["onnx_sha256"]}
     return results
 
 
-def _check_tolerance(path: Path, diff: float, cfg: ExportConfig) -> None:
+def check_tolerance(path: Path, diff: float, cfg: ExportConfig) -> None:
     """Fails the export where onnxruntime and torch differ by more than ``cfg.tolerance``."""
     if not diff <= cfg.tolerance:
         raise AssertionError(
@@ -395,7 +417,7 @@ def _export_ensemble(cfg: ExportConfig, path: Path) -> tuple[dict[str, Any], flo
     models = export_ensemble.check_members(load_policy(cfg.policy_checkpoint))
     export_ensemble.export_graph(models, path, cfg.opset, cfg.image_dtype)
     diff = export_ensemble.parity(models, path, cfg.check_samples, cfg.seed, cfg.image_dtype)
-    _check_tolerance(path, diff, cfg)
+    check_tolerance(path, diff, cfg)
     return export_ensemble.sidecar(models, path, cfg, diff, cfg.policy_checkpoint), diff
 
 

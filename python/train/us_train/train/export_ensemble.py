@@ -11,7 +11,6 @@ it (the quality graph comes from its own checkpoint).
 from __future__ import annotations
 
 import hashlib
-import warnings
 from pathlib import Path
 from typing import Any
 
@@ -97,25 +96,7 @@ def export_graph(
     names = state_names(models)
     inputs = [*export.INPUT_NAMES, "position", *names]
     outputs = ["action", *(s + export.NEXT for s in names)]
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", DeprecationWarning)  # the legacy exporter is on purpose
-        torch.onnx.export(
-            wrapper,
-            args,
-            str(path),
-            dynamo=False,
-            opset_version=opset,
-            input_names=inputs,
-            output_names=outputs,
-            dynamic_axes={name: {0: "N"} for name in [*inputs, *outputs]},
-            do_constant_folding=True,
-        )
-    import onnx
-
-    onnx.checker.check_model(onnx.load(str(path)))
-    return path
+    return export.write_onnx(wrapper, args, path, inputs, outputs, opset)
 
 
 @torch.no_grad()
@@ -123,7 +104,7 @@ def parity(
     models: list[DengPolicy], path: str | Path, n: int, seed: int, image_dtype: str
 ) -> float:
     """Largest |torch - onnxruntime| over ``export.MEMORY_CHECK_STEPS`` steps from reset on
-    ``n`` sample inputs (moved as ``export.memory_rollout`` moves them), every state output
+    ``n`` sample inputs (``export.moved_feeds``, as the single policy's check), every state output
     included; each side runs on its own state."""
     import onnxruntime as ort
 
@@ -135,9 +116,7 @@ def parity(
     onnx_state = {k: t.numpy() for k, t in zip(names, torch_state, strict=True)}
     worst = 0.0
     for t in range(export.MEMORY_CHECK_STEPS):
-        roll = {k: np.roll(v, t, axis=0) for k, v in feeds.items()}
-        roll["position"] = roll["position"] + 1e-3 * t * np.array([0.3, 1.0, 0.0])
-        step = {k: roll[k] for k in (*export.INPUT_NAMES, "position")}
+        step = export.moved_feeds(feeds, t)
         want = wrapper(*(torch.from_numpy(step[k]) for k in step), *torch_state)
         got = sess.run(None, {**step, **onnx_state})
         for g, w in zip(got, want, strict=True):
@@ -155,11 +134,11 @@ def sidecar(
     """The JSON description of the ensemble's graph: member 0's, with every member's state
     (prefixed), the members' configs and a weights hash over all of them."""
     meta = export.sidecar(models[0], "policy", path, cfg, diff, ckpt)
-    state = []
-    for i, m in enumerate(models):
-        for s in export.sidecar(m, "policy", path, cfg, diff, ckpt)["state"]:
-            p = member_prefix(i)
-            state.append({**s, "input": p + s["input"], "output": p + s["output"]})
+    state = [
+        {**s, "input": member_prefix(i) + s["input"], "output": member_prefix(i) + s["output"]}
+        for i, m in enumerate(models)
+        for s in export.state_specs(m, cfg.image_dtype)
+    ]
     position = next(i for i in meta["inputs"] if i["name"] == "position")
     meta["inputs"] = [
         *meta["inputs"][: len(export.INPUT_NAMES)],
