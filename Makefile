@@ -79,11 +79,15 @@ fuzz:
 	PROPTEST_CASES=2000 cargo test -p us_sim --test force_limit
 
 ## demo: the main job, end to end (record -> train -> evaluate -> report/index.md); SCALE=default|paper;
-## PEERS=1 adds the peer benchmark (LeRobot's ACT and Diffusion Policy, textbook DAgger; bench/experiments/peers.sh)
+## PEERS=1 adds the peer benchmark (LeRobot's ACT and Diffusion Policy, textbook DAgger; bench/experiments/peers.sh);
+## BREATHING=1 the 10 Hz free-breathing policy (issue #16; ~2.5 h on 2 cores; bench/experiments/breathing_demo.sh)
 demo: setup
 	$(PY) -m us_train.demo --scale $(SCALE)
 	if [ "$(PEERS)" = 1 ]; then \
 	  $(MAKE) lerobot && DEMO_RUN=runs/demo/$(SCALE) bench/experiments/peers.sh && \
+	  $(PY) -m us_train.report --run runs/demo/$(SCALE) --out report; fi
+	if [ "$(BREATHING)" = 1 ]; then \
+	  DEMO_RUN=runs/demo/$(SCALE) bench/experiments/breathing_demo.sh && \
 	  $(PY) -m us_train.report --run runs/demo/$(SCALE) --out report; fi
 
 ## clean-runs: free the disk that finished experiments (runs/exp*) hold in their DAgger and

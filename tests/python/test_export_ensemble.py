@@ -13,7 +13,7 @@ from conftest import onnx_scan, runner_scan, synthetic_episode
 from us_train import common
 from us_train.data import compute_stats
 from us_train.policies.deng import DengConfig, DengPolicy
-from us_train.rollout import ENSEMBLE_FILE, EnsembleRunner, PolicyRunner, load_policy
+from us_train.rollout import ENSEMBLE_FILE, PolicyRunner, load_policy, make_runner
 from us_train.train import export
 
 
@@ -38,8 +38,9 @@ def ensemble_dir(tmp_path_factory):
     for i, m in enumerate(members):
         common.save_model(root / f"m{i}", m)
     spec = {"members": [str(root / "m0"), str(root / "m1")]}
-    (root / "ens").mkdir()
-    (root / "ens" / ENSEMBLE_FILE).write_text(json.dumps(spec))
+    for name, extra in (("ens", {}), ("ens_gain", {"gain": 1.3})):
+        (root / name).mkdir()
+        (root / name / ENSEMBLE_FILE).write_text(json.dumps({**spec, **extra}))
     return root, ep
 
 
@@ -70,13 +71,13 @@ def test_an_exported_ensemble_steps_like_the_ensemble_runner(ensemble_dir, tmp_p
     # Stepped through a scan on its own state, the graph gives the runner's mean action.
     reset = {s["input"]: np.zeros([1, *s["shape"][1:]], s["dtype"]) for s in meta["state"]}
     got, state = onnx_scan(sess, ep, reset)
-    want = runner_scan(EnsembleRunner(load_policy(str(root / "ens"))), ep)
+    want = runner_scan(make_runner(load_policy(str(root / "ens"))), ep)
     np.testing.assert_allclose(np.asarray(got), np.asarray(want), rtol=1e-4, atol=1e-6)
     # Each member's memory moves on its own: the lag-3 member holds three frames.
     np.testing.assert_array_equal(state["m0_memory_images"][0, -1], ep["images"][-1])
     np.testing.assert_array_equal(state["m1_memory_start_position"][0], ep["position"][0])
     # The mean differs from either member's action (both count).
-    alone = [runner_scan(PolicyRunner(m), ep)[-1] for m in load_policy(str(root / "ens"))]
+    alone = [runner_scan(PolicyRunner(m), ep)[-1] for m in load_policy(str(root / "ens")).members]
     assert all(np.abs(got[-1] - a).max() > 1e-9 for a in alone)
 
 
@@ -87,7 +88,7 @@ def test_an_ensemble_that_cannot_be_one_graph_is_refused_by_name(ensemble_dir, t
     with pytest.raises(ValueError, match="give quality_checkpoint"):
         export.run(export.ExportConfig(policy_checkpoint=str(root / "ens"), out=str(tmp_path)))
     stateless = memory_policy(2, ep, history_lag=0)
-    members = load_policy(str(root / "ens"))
+    members = load_policy(str(root / "ens")).members
     with pytest.raises(ValueError, match="member 1 has history_lag = 0"):
         export_ensemble.check_members([members[0], stateless])
     faster = memory_policy(3, ep, history_lag=2, execution_scale=2.0)
@@ -95,3 +96,29 @@ def test_an_ensemble_that_cannot_be_one_graph_is_refused_by_name(ensemble_dir, t
         export_ensemble.check_members([members[0], faster])
     with pytest.raises(ValueError, match="1 member"):
         export_ensemble.check_members(members[:1])
+
+
+def test_an_ensembles_gain_scales_its_mean_action_in_python_and_in_the_graph(
+    ensemble_dir, tmp_path
+):
+    import onnxruntime as ort
+
+    root, ep = ensemble_dir
+    plain = np.asarray(runner_scan(make_runner(load_policy(str(root / "ens"))), ep))
+    scaled = np.asarray(runner_scan(make_runner(load_policy(str(root / "ens_gain"))), ep))
+    # The members' memories read the scan's recorded states, so only the action is scaled.
+    np.testing.assert_allclose(scaled, 1.3 * plain, rtol=1e-6, atol=1e-9)
+    assert np.abs(plain).max() > 1e-4  # m: not a zero action scaled
+    res = export.run(
+        export.ExportConfig(
+            policy_checkpoint=str(root / "ens_gain"), quality_checkpoint=str(root / "m0"),
+            out=str(tmp_path / "models"), image_dtype="uint8",
+        )
+    )  # fmt: skip
+    assert res["policy"]["max_abs_diff"] < 1e-4
+    meta = json.loads((tmp_path / "models" / "policy.json").read_text())
+    assert meta["ensemble_gain"] == 1.3 and meta["outputs"][0]["meaning"].startswith("1.3 x ")
+    sess = ort.InferenceSession(str(tmp_path / "models" / "policy.onnx"))
+    reset = {s["input"]: np.zeros([1, *s["shape"][1:]], s["dtype"]) for s in meta["state"]}
+    got, _ = onnx_scan(sess, ep, reset)
+    np.testing.assert_allclose(np.asarray(got), scaled, rtol=1e-4, atol=1e-6)

@@ -489,16 +489,10 @@ def test_report_breathing_section_reads_each_protocol_and_its_breath(tmp_path):
         ("eval_breathing_on", "configs/demo/sim_breathing.toml", 0.0061),
         ("eval_breath_hold", "configs/demo/sim_breath_hold.toml", 0.0012),
     ):
-        eps = [_episode(1000, True, False, 0.002, [0.5] * 6)]
-        eps[0]["tracking_rms_m"] = rms
-        eps[0].update(max_force_error_n=0.42, force_in_band_share=1.0)
-        ev = {
-            "config": {"sim_config": str(root / sim)},
-            "policies": {"pre-trained": {"summary": _summary(eps), "episodes": eps}},
-            "pairs": {},
-        }
-        _write(run / d / "eval.json", ev)
+        _write(run / d / "eval.json", _breathing_eval(root / sim, "pre-trained", rms))
     md = report.generate(run, tmp_path / "report").read_text()
+    # No 10 Hz breathing policy in this run (make demo without BREATHING=1): no such rows.
+    assert "policy's 10 Hz loop |" not in md and "policy's 10 Hz loop: not" not in md
     assert "## A breathing patient (free breathing and breath hold)" in md
     row = "| free breathing | behaviour-cloned | 1 | 100.0 % [21-100] | 6.1 | 2.0 | 0.42 / 0.42 |"
     assert row + " 100.0 % |" in md
@@ -509,6 +503,27 @@ def test_report_breathing_section_reads_each_protocol_and_its_breath(tmp_path):
     # The distance from the moving plane over time, both protocols, at the sims' 2 Hz.
     assert "![distance from the moving standard plane over time" in md
     assert (tmp_path / "report" / "breathing_tracking.png").stat().st_size > 5_000
+    # `make demo BREATHING=1` adds the 10 Hz breathing ensemble under both protocols.
+    for d, sim in (("breathing_on", "sim_hand_breathing"), ("breath_hold", "sim_hand_breath_hold")):
+        ev = _breathing_eval(root / f"configs/demo/{sim}.toml", "breathing ensemble", 0.0023)
+        _write(run / "breathing_10hz" / "ensemble" / d / "eval.json", ev)
+    md = report.generate(run, tmp_path / "report").read_text()
+    label = "breathing ensemble (ours: three 1 s memory policies) | 1 | 100.0 % [21-100] | 2.3 |"
+    assert f"| free breathing, policy's 10 Hz loop | {label}" in md
+    assert f"| breath hold, policy's 10 Hz loop | {label}" in md
+    assert "| free breathing | behaviour-cloned | 1 | 100.0 % [21-100] | 6.1 |" in md
+
+
+def _breathing_eval(sim: Path, policy: str, rms: float) -> dict:
+    """A breathing evaluation of one scan by ``policy`` with tracking RMS ``rms`` under ``sim``."""
+    eps = [_episode(1000, True, False, 0.002, [0.5] * 6)]
+    eps[0]["tracking_rms_m"] = rms
+    eps[0].update(max_force_error_n=0.42, force_in_band_share=1.0)
+    return {
+        "config": {"sim_config": str(sim)},
+        "policies": {policy: {"summary": _summary(eps), "episodes": eps}},
+        "pairs": {},
+    }
 
 
 def test_report_shows_the_experiment_rows_labelled_as_such(tmp_path):

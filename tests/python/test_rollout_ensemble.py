@@ -39,7 +39,21 @@ def test_an_ensemble_executes_the_mean_of_its_members(tmp_path):
     assert all(m.last_inputs is None for m in ensemble.members)
 
 
-def test_an_ensemble_without_members_is_refused(tmp_path):
-    (tmp_path / "ensemble.json").write_text(json.dumps({"members": []}))
-    with pytest.raises(ValueError, match="members"):
+@pytest.mark.parametrize(
+    "spec, message",
+    [
+        ({"members": []}, "members = \\[\\]"),
+        ({"members": ["m0"], "gain": 0}, "gain = 0;"),
+        ({"members": ["m0"], "gain": "1.3"}, "gain = '1.3';"),
+        ({"members": ["m0"], "gain": float("nan")}, "gain = nan;"),
+        ({"members": ["m0"], "weights": [1, 2]}, "unknown keys \\['weights'\\]"),
+        (["m0"], "members = None"),
+    ],
+)
+def test_a_bad_ensemble_file_is_refused_by_name(tmp_path, spec, message):
+    (tmp_path / "ensemble.json").write_text(json.dumps(spec))
+    with pytest.raises(ValueError, match=f"ensemble.json: {message}.*expected"):
+        load_policy(str(tmp_path))
+    (tmp_path / "ensemble.json").write_text("{members: ")
+    with pytest.raises(ValueError, match="not JSON"):
         load_policy(str(tmp_path))

@@ -38,6 +38,7 @@ POLICY_LABEL = {
     "pre-trained": "behaviour-cloned",
     "optimized": "post-optimized",
     "memory+dagger": "memory + DAgger (ours)",
+    "breathing ensemble": "breathing ensemble (ours: three 1 s memory policies)",
     "searching": "searching sonographer (DAgger's teacher)",
     "sonographer": "sonographer (reference)",
 }
@@ -349,9 +350,14 @@ EVALS = {
     "hold": ("eval_breath_hold", "breath-hold protocol"),
     "hand_on": ("eval_hand_breathing", "free breathing, hand's 10 Hz loop"),
     "hand_hold": ("eval_hand_breath_hold", "breath hold, hand's 10 Hz loop"),
+    # The 10 Hz breathing policy (`make demo BREATHING=1`, bench/experiments/breathing_demo.sh).
+    "on_10hz": ("breathing_10hz/ensemble/breathing_on", "free breathing, policy's 10 Hz loop"),
+    "hold_10hz": ("breathing_10hz/ensemble/breath_hold", "breath hold, policy's 10 Hz loop"),
 }
+#: Evaluations of optional stages: left out of the report where the run has none.
+OPTIONAL_EVALS = ("on_10hz", "hold_10hz")
 #: The breathing evaluations (the breathing section's table).
-BREATHING_EVALS = ("on", "hold", "hand_on", "hand_hold")
+BREATHING_EVALS = ("on", "hold", "hand_on", "hand_hold", "on_10hz", "hold_10hz")
 #: Failure modes of the taxonomy, as the eval names them, with their column titles.
 FAILURE_LABEL = {
     "lost_contact": "lost contact",
@@ -1019,7 +1025,10 @@ def _tracking_figure(evals: dict[str, dict[str, Any] | None], out: Path) -> list
     """The distance from the moving plane over time through the breaths, both protocols."""
     from us_train import plots
 
-    protocols = (("free breathing", ("on", "hand_on")), ("breath hold", ("hold", "hand_hold")))
+    protocols = (
+        ("free breathing", ("on", "hand_on", "on_10hz")),
+        ("breath hold", ("hold", "hand_hold", "hold_10hz")),
+    )
     panels: dict[str, dict[str, tuple[float, list[Any]]]] = {}
     for title, tags in protocols:
         for tag in tags:
@@ -1091,7 +1100,10 @@ def breathing_section(
             "the held steps). One definition, `us_sim::metrics`, for Rust and Python. The "
             "hand's 10 Hz loop is the sonographer as it records demonstrations (0.2 s "
             "reaction lag, extrapolating the plane's motion, up to twice its hand speed); the "
-            "other rows run the policies' 2 Hz loop, where an action is a per-image motion "
+            "policy's 10 Hz loop rows, where present, are the breathing policy of `make demo "
+            "BREATHING=1` (an ensemble of three 1 s memory policies trained in that loop, "
+            "`bench/experiments/breathing_demo.sh`); "
+            "the other rows run the policies' 2 Hz loop, where an action is a per-image motion "
             "(the sonographer's: 0.8 mm) executed over 0.5 s, about 1.6 mm/s"
             + (
                 f" ({1.6 * memory_scale:.1f} mm/s for the memory policy, which executes "
@@ -1100,7 +1112,7 @@ def breathing_section(
                 else ""
             )
             + ": far below the breath's peak, so no policy of the reference's design follows "
-            "free breathing in that loop, and the breath hold is the protocol it can use. "
+            "free breathing in that loop, and the breath hold is the protocol it can use there. "
             "Contact under motion: the force error is the largest difference between the true "
             "normal force on any servo tick and the force setpoint, from "
             f"{settle:g} s into the scan on (the probe is set on the skin at a lighter "
@@ -1166,6 +1178,9 @@ def build(run: Path, out: Path, timings: dict[str, Any] | None = None) -> list[B
     if timings is None:
         timings = _read_json(run / "timings.json")
     evals = {tag: _read_json(run / d / "eval.json") for tag, (d, _) in EVALS.items()}
+    for tag in OPTIONAL_EVALS:  # only runs with the stage that writes them have them
+        if evals[tag] is None:
+            del evals[tag]
     shown = {tag: evals[tag] for tag in ("off", "on")}  # the breathing evals with plots/videos
     scale = (timings or {}).get("scale", "?")
     blocks: list[Block] = [

@@ -4,6 +4,8 @@ state at a time, CPU or GPU)."""
 from __future__ import annotations
 
 import json
+import math
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -15,6 +17,7 @@ from us_train.policies.deng.modeling_deng import as_frames, obs_tensors, scale_a
 
 __all__ = [
     "ENSEMBLE_FILE",
+    "Ensemble",
     "EnsembleRunner",
     "PolicyRunner",
     "as_frames",
@@ -79,15 +82,27 @@ class PolicyRunner:
 ENSEMBLE_FILE = "ensemble.json"
 
 
-class EnsembleRunner:
-    """Runs several policies side by side on the same observations, each with its own memory,
-    and executes the mean of their raw actions (an ensemble's variance is lower than each
-    member's)."""
+@dataclass
+class Ensemble:
+    """Policies executed together (``ENSEMBLE_FILE``): each steps on the same observations with
+    its own memory, and the executed action is ``gain`` times the mean of their raw actions."""
 
-    def __init__(self, members: list[Any]):
+    members: list[Any]
+    #: The mean action's multiplier: averaging members that disagree, and each member's
+    #: regression to the mean, shrink the action (a follower's lag grows as its gain falls).
+    gain: float = 1.0
+
+
+class EnsembleRunner:
+    """Runs an ``Ensemble``: its members side by side on the same observations, each with its
+    own memory, executing ``gain`` times the mean of their raw actions (an ensemble's variance is
+    lower than each member's)."""
+
+    def __init__(self, members: list[Any], gain: float = 1.0):
         if not members:
             raise ValueError("an ensemble needs at least one member")
         self.members = [make_runner(m) for m in members]
+        self.gain = float(gain)
         #: No single history to record (DAgger and post-optimization read this).
         self.last_inputs = None
 
@@ -97,35 +112,53 @@ class EnsembleRunner:
             m.reset()
 
     def act(self, obs: dict[str, Any], truth: dict[str, Any] | None = None) -> np.ndarray:
-        """The mean of the members' raw actions."""
-        return np.mean([np.asarray(m.act(obs, truth=truth)) for m in self.members], axis=0)
+        """``gain`` times the mean of the members' raw actions."""
+        mean = np.mean([np.asarray(m.act(obs, truth=truth)) for m in self.members], axis=0)
+        return mean if self.gain == 1.0 else self.gain * mean
 
 
 def load_policy(path: str, device: torch.device | str = "cpu") -> Any:
     """A policy checkpoint: ours (``common.load_model``), a LeRobot peer's
     (``us_train.policies.lerobot_peer``, a ``lerobot-train`` ``pretrained_model`` directory), or
-    an ensemble (a directory whose ``ensemble.json`` lists member checkpoints: ``{"members":
-    [PATH, ...]}``, paths absolute or relative to the working directory)."""
+    an ``Ensemble`` (a directory whose ``ensemble.json`` lists member checkpoints, paths absolute
+    or relative to the working directory, and optionally the gain: ``{"members": [PATH, ...],
+    "gain": 1.3}``)."""
     from us_train import common
     from us_train.policies import lerobot_peer
 
     spec = Path(path) / ENSEMBLE_FILE
     if spec.is_file():
-        members = json.loads(spec.read_text()).get("members")
-        if not isinstance(members, list) or not members:
-            raise ValueError(f'{spec}: expected {{"members": [CHECKPOINT, ...]}}, not empty')
-        return [load_policy(str(m), device) for m in members]
+        return Ensemble(*_ensemble_spec(spec, device))
     if lerobot_peer.is_checkpoint(path):
         return lerobot_peer.load(path, device)
     return common.load_model(path, device)
+
+
+def _ensemble_spec(spec: Path, device: torch.device | str) -> tuple[list[Any], float]:
+    """An ``ENSEMBLE_FILE``'s loaded members and gain, or an error naming what is wrong."""
+    expected = 'expected {"members": [CHECKPOINT, ...], "gain": G > 0 (optional, default 1)}'
+    try:
+        doc = json.loads(spec.read_text())
+    except json.JSONDecodeError as e:
+        raise ValueError(f"{spec}: not JSON ({e}); {expected}") from None
+    unknown = sorted(set(doc) - {"members", "gain"}) if isinstance(doc, dict) else []
+    members = doc.get("members") if isinstance(doc, dict) else None
+    if unknown or not isinstance(members, list) or not members:
+        what = f"unknown keys {unknown}" if unknown else f"members = {members!r}"
+        raise ValueError(f"{spec}: {what}; {expected}")
+    gain = doc.get("gain", 1.0)
+    ok = isinstance(gain, int | float) and not isinstance(gain, bool)
+    if not ok or not math.isfinite(gain) or gain <= 0:
+        raise ValueError(f"{spec}: gain = {gain!r}; {expected}")
+    return [load_policy(str(m), device) for m in members], float(gain)
 
 
 def make_runner(policy: Any) -> Any:
     """The closed-loop runner of a policy ``load_policy`` gave (``reset``, ``act``)."""
     from us_train.policies import lerobot_peer
 
-    if isinstance(policy, list):
-        return EnsembleRunner(policy)
+    if isinstance(policy, Ensemble):
+        return EnsembleRunner(policy.members, policy.gain)
     if isinstance(policy, lerobot_peer.LeRobotPolicy):
         return lerobot_peer.LeRobotRunner(policy)
     return PolicyRunner(policy)

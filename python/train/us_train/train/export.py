@@ -414,11 +414,12 @@ def _export_ensemble(cfg: ExportConfig, path: Path) -> tuple[dict[str, Any], flo
     from us_train.rollout import load_policy
     from us_train.train import export_ensemble
 
-    models = export_ensemble.check_members(load_policy(cfg.policy_checkpoint))
-    export_ensemble.export_graph(models, path, cfg.opset, cfg.image_dtype)
-    diff = export_ensemble.parity(models, path, cfg.check_samples, cfg.seed, cfg.image_dtype)
+    ensemble = load_policy(cfg.policy_checkpoint)
+    models, gain = export_ensemble.check_members(ensemble.members), ensemble.gain
+    export_ensemble.export_graph(models, path, cfg.opset, cfg.image_dtype, gain)
+    diff = export_ensemble.parity(models, path, cfg.check_samples, cfg.seed, cfg.image_dtype, gain)
     check_tolerance(path, diff, cfg)
-    return export_ensemble.sidecar(models, path, cfg, diff, cfg.policy_checkpoint), diff
+    return export_ensemble.sidecar(models, path, cfg, diff, cfg.policy_checkpoint, gain), diff
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:

@@ -1,8 +1,9 @@
 """ONNX export of an ensemble of policies with memory (a directory whose ``ensemble.json`` lists
 the members, ``us_train.rollout.load_policy``): one graph that steps every member on the same
-raw inputs, each with its own memory, and gives the mean of their raw actions, as
-``us_train.rollout.EnsembleRunner`` runs them in Python. The runtime (crates/us_infer) carries
-the members' state tensors like a single policy's, member ``i``'s named with the prefix ``m{i}_``
+raw inputs, each with its own memory, and gives the mean of their raw actions times the
+ensemble's gain, as ``us_train.rollout.EnsembleRunner`` runs them in Python. The runtime
+(crates/us_infer) carries the members' state tensors like a single policy's, member ``i``'s
+named with the prefix ``m{i}_``
 (``m0_memory_images``, ``m0_memory_images_next``, ...), so the Rust loop runs an ensemble
 without knowing it is one. ``us-train export --policy ENSEMBLE_DIR --quality QUALITY`` writes
 it (the quality graph comes from its own checkpoint).
@@ -54,22 +55,25 @@ def check_members(models: list[Any]) -> list[DengPolicy]:
 
 class EnsembleExport(nn.Module):
     """Export wrapper: raw inputs, the probe position and every member's ``MemoryState``
-    tensors (member after member) -> the members' mean raw action and their next states."""
+    tensors (member after member) -> ``gain`` times the members' mean raw action and their next
+    states."""
 
-    def __init__(self, models: list[DengPolicy]):
+    def __init__(self, models: list[DengPolicy], gain: float = 1.0):
         super().__init__()
         self.members = nn.ModuleList(MemoryExport(m.cpu().eval()) for m in models)
         self.counts = [len(export.state_names(m)) for m in models]
+        self.gain = float(gain)
 
     def forward(self, image, orientation, wrench, position, *states):
-        """(mean action (N, 7), *each member's next state tensors)."""
+        """(gain x mean action (N, 7), *each member's next state tensors)."""
         actions, nxt, at = [], [], 0
         for member, k in zip(self.members, self.counts, strict=True):
             out = member(image, orientation, wrench, position, *states[at : at + k])
             actions.append(out[0])
             nxt.extend(out[1:])
             at += k
-        return (torch.stack(actions).mean(dim=0), *nxt)
+        mean = torch.stack(actions).mean(dim=0)
+        return (mean if self.gain == 1.0 else self.gain * mean, *nxt)
 
 
 def state_names(models: list[DengPolicy]) -> list[str]:
@@ -83,11 +87,15 @@ def initial_states(models: list[DengPolicy], n: int, image_dtype: str) -> list[t
 
 
 def export_graph(
-    models: list[DengPolicy], path: str | Path, opset: int = 17, image_dtype: str = "float32"
+    models: list[DengPolicy],
+    path: str | Path,
+    opset: int = 17,
+    image_dtype: str = "float32",
+    gain: float = 1.0,
 ) -> Path:
-    """Writes the ensemble's policy graph as an ONNX file."""
+    """Writes the ensemble's policy graph (its mean action times ``gain``) as an ONNX file."""
     models = check_members(models)
-    wrapper = EnsembleExport(models).eval()
+    wrapper = EnsembleExport(models, gain).eval()
     ex = export.sample_inputs(models[0], 2, 0, image_dtype)
     args = (
         *(torch.from_numpy(ex[k]) for k in (*export.INPUT_NAMES, "position")),
@@ -101,14 +109,19 @@ def export_graph(
 
 @torch.no_grad()
 def parity(
-    models: list[DengPolicy], path: str | Path, n: int, seed: int, image_dtype: str
+    models: list[DengPolicy],
+    path: str | Path,
+    n: int,
+    seed: int,
+    image_dtype: str,
+    gain: float = 1.0,
 ) -> float:
     """Largest |torch - onnxruntime| over ``export.MEMORY_CHECK_STEPS`` steps from reset on
     ``n`` sample inputs (``export.moved_feeds``, as the single policy's check), every state output
     included; each side runs on its own state."""
     import onnxruntime as ort
 
-    wrapper = EnsembleExport(models).eval()
+    wrapper = EnsembleExport(models, gain).eval()
     feeds = export.sample_inputs(models[0], n, seed, image_dtype)
     sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
     names = state_names(models)
@@ -129,10 +142,15 @@ def parity(
 
 
 def sidecar(
-    models: list[DengPolicy], path: Path, cfg: export.ExportConfig, diff: float, ckpt: str
+    models: list[DengPolicy],
+    path: Path,
+    cfg: export.ExportConfig,
+    diff: float,
+    ckpt: str,
+    gain: float = 1.0,
 ) -> dict[str, Any]:
     """The JSON description of the ensemble's graph: member 0's, with every member's state
-    (prefixed), the members' configs and a weights hash over all of them."""
+    (prefixed), the gain, the members' configs and a weights hash over all of them."""
     meta = export.sidecar(models[0], "policy", path, cfg, diff, ckpt)
     state = [
         {**s, "input": member_prefix(i) + s["input"], "output": member_prefix(i) + s["output"]}
@@ -146,11 +164,12 @@ def sidecar(
         *({"name": s["input"], "shape": s["shape"], "dtype": s["dtype"]} for s in state),
     ]
     meta["outputs"] = [
-        {**meta["outputs"][0], "meaning": "the mean over the members of "
-         + meta["outputs"][0]["meaning"]},
+        {**meta["outputs"][0], "meaning": (f"{gain:g} x " if gain != 1.0 else "")
+         + "the mean over the members of " + meta["outputs"][0]["meaning"]},
         *({"name": s["output"], "shape": s["shape"], "dtype": s["dtype"]} for s in state),
     ]  # fmt: skip
     meta["state"] = state
+    meta["ensemble_gain"] = float(gain)
     meta["model_config"] = {"ensemble": [m.config.to_dict() for m in models]}
     meta["normalization"] = {"ensemble": [m.stats().to_dict() for m in models]}
     meta["num_parameters"] = sum(m.num_parameters("policy") for m in models)

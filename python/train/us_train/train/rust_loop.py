@@ -27,7 +27,7 @@ import torch
 
 import us_py
 from us_train import common
-from us_train.rollout import load_policy, make_runner
+from us_train.rollout import Ensemble, load_policy, make_runner
 
 #: A scan: ``(phantom seed, start seed)``, or a ``policy.scans`` table with an explicit
 #: ``start_position`` (m, in ``base``) and ``start_orientation`` (``[w, x, y, z]``).
@@ -159,9 +159,9 @@ def agreement(
 
 
 def action_std(policy: Any) -> list[float]:
-    """The action std a policy (``load_policy``'s: one, or an ensemble's list) normalises by:
-    an ensemble's first member's."""
-    return (policy[0] if isinstance(policy, list) else policy).stats().action_std
+    """The action std a policy (``load_policy``'s: one, or an ``Ensemble``) normalises by: an
+    ensemble's first member's."""
+    return (policy.members[0] if isinstance(policy, Ensemble) else policy).stats().action_std
 
 
 @torch.no_grad()
