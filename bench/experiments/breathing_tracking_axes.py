@@ -2,8 +2,10 @@
 scans of an evaluation and prints the RMS of the standard position in the probe frame over the
 last breath (the judged 40 steps of a 4 s breath at 10 Hz), along the array (x, where the breath
 moves the kidney) and across the image plane (y), for all scans and split by the evaluation's
-outcome. CHECKPOINT ``hand`` replays the searching teacher (``VecEnv.teacher_actions``) in its own
-loop instead, on the same scans.
+outcome, each split into the scan's steady offset (its mean over the breath, RMS over the scans)
+and what moves around it (the rest). CHECKPOINT: a policy or an ensemble directory
+(``us_train.rollout.load_policy``); ``hand`` replays the searching teacher
+(``VecEnv.teacher_actions``) in its own loop instead, on the same scans.
 
 ``python breathing_tracking_axes.py EVAL.json NAME CHECKPOINT|hand SIM_CONFIG [N=60]``
 """
@@ -17,8 +19,7 @@ from pathlib import Path
 import numpy as np
 
 import us_py
-from us_train import common
-from us_train.rollout import PolicyRunner
+from us_train.rollout import load_policy, make_runner
 
 #: Steps of the last breath judged (us_sim::metrics: 4 s at 10 Hz).
 LAST_BREATH = 40
@@ -32,7 +33,7 @@ def main(argv: list[str]) -> None:
     scans = ev["policies"][name]["episodes"][:n]
     runner = None
     if checkpoint != "hand":
-        runner = PolicyRunner(common.load_model(checkpoint, "cpu").eval())
+        runner = make_runner(load_policy(checkpoint))
     sim = us_py.VecEnv(len(scans), config_path=sim_config)
     obs = sim.reset([e["phantom_seed"] for e in scans], [e["start_seed"] for e in scans])
     if runner is not None:
@@ -52,10 +53,14 @@ def main(argv: list[str]) -> None:
         if not m.any():
             continue
         t = last[:, m]
+        rms = np.sqrt((t**2).mean(axis=(0, 1)))
+        steady = np.sqrt((t.mean(axis=0) ** 2).mean(axis=0))  # each scan's offset over the breath
+        moving = np.sqrt(np.maximum(rms**2 - steady**2, 0.0))
         print(
             f"{who}, {label} in the evaluation ({m.sum()} scans): RMS over the last breath along "
-            f"the array {np.sqrt((t[..., 0] ** 2).mean()):.2f} mm, across the image plane "
-            f"{np.sqrt((t[..., 1] ** 2).mean()):.2f} mm"
+            f"the array {rms[0]:.2f} mm (steady {steady[0]:.2f}, moving {moving[0]:.2f}), "
+            f"across the image plane {rms[1]:.2f} mm (steady {steady[1]:.2f}, moving "
+            f"{moving[1]:.2f})"
         )
 
 
