@@ -8,6 +8,7 @@ import sys
 import time
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 
@@ -147,7 +148,7 @@ def test_report_tables_come_from_the_run(tmp_path):
     # 20 mm at the end from a 20 mm start: stopped short; 30 mm: drifted off.
     assert "| breathing off | behaviour-cloned | 0.0 % [0-66] | 0 | 0 | 1 | 0 | 0 | 1 |" in md
     assert "| breathing off | behaviour-cloned | — | — | — | 0/2 (0.0 %) |" in md
-    assert "Breathing on: not available" in md
+    assert "Free breathing: not available" in md
     assert "Starts beyond training: not available" in md
     assert (tmp_path / "report" / "success_vs_start_distance.png").stat().st_size > 5000
     # The Rust step failed: its reason is reported, not hidden.
@@ -507,11 +508,18 @@ def test_report_breathing_section_reads_each_protocol_and_its_breath(tmp_path):
     for d, sim in (("breathing_on", "sim_hand_breathing"), ("breath_hold", "sim_hand_breath_hold")):
         ev = _breathing_eval(root / f"configs/demo/{sim}.toml", "breathing ensemble", 0.0023)
         _write(run / "breathing_10hz" / "ensemble" / d / "eval.json", ev)
+    q_png = run / "breathing_10hz" / "ensemble" / "breathing_on" / "confidence.png"
+    cv2.imwrite(str(q_png), np.full((8, 8, 3), 200, np.uint8))  # eval's q(s) plot, as it writes
     md = report.generate(run, tmp_path / "report").read_text()
     label = "breathing ensemble (ours: three 1 s memory policies) | 1 | 100.0 % [21-100] | 2.3 |"
     assert f"| free breathing, policy's 10 Hz loop | {label}" in md
     assert f"| breath hold, policy's 10 Hz loop | {label}" in md
     assert "| free breathing | behaviour-cloned | 1 | 100.0 % [21-100] | 6.1 |" in md
+    # q(s) through the breaths: the 10 Hz policy's plot beside the 2 Hz ones.
+    assert "](confidence_breathing_on_10hz.png)" in md
+    assert (
+        tmp_path / "report" / "confidence_breathing_on_10hz.png"
+    ).read_bytes() == q_png.read_bytes()
 
 
 def _breathing_eval(sim: Path, policy: str, rms: float) -> dict:

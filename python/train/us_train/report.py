@@ -818,19 +818,18 @@ def start_distance_section(
 
 
 def confidence_section(run: Path, out: Path, tags: list[str]) -> list[Block]:
-    """Confidence-over-time plots eval writes, breathing off and on."""
+    """Confidence-over-time plots eval writes, breathing off and on (and, where the run has
+    it, the 10 Hz breathing policy's through the breaths)."""
     blocks: list[Block] = [Heading(2, "Confidence over time, pre-trained vs optimized")]
     for tag in tags:
-        src = run / f"eval_breathing_{tag}" / "confidence.png"
+        directory, label = EVALS[tag]
+        src = run / directory / "confidence.png"
+        name = f"confidence_breathing_{tag}.png"
         if src.exists():
-            shutil.copyfile(src, out / f"confidence_breathing_{tag}.png")
-            blocks.append(
-                Image(
-                    f"confidence_breathing_{tag}.png", f"q(s) over held-out scans, breathing {tag}"
-                )
-            )
+            shutil.copyfile(src, out / name)
+            blocks.append(Image(name, f"q(s) over held-out scans, {label}"))
         else:
-            blocks.append(Para(f"Breathing {tag}: not available."))
+            blocks.append(Para(f"{label[0].upper() + label[1:]}: not available."))
     return blocks
 
 
@@ -1207,7 +1206,7 @@ def build(run: Path, out: Path, timings: dict[str, Any] | None = None) -> list[B
     blocks += experiments_section(out)
     blocks += peers_section()
     blocks += start_distance_section(run, out, evals)
-    blocks += confidence_section(run, out, list(shown))
+    blocks += confidence_section(run, out, [*shown, *(t for t in ("on_10hz",) if t in evals)])
     blocks += strips_section(run, out, shown)
     blocks += rust_section(run)
     blocks += timing_section(run, timings)
