@@ -15,9 +15,7 @@ from __future__ import annotations
 import sys
 
 import numpy as np
-
-import us_py
-from us_train.rollout import load_policy, make_runner
+from breathing_replay import replay
 
 #: Steps (10 Hz) before the slope is taken: the first search for the plane, not the tracking.
 SETTLE = 100
@@ -34,18 +32,12 @@ def main(argv: list[str]) -> None:
     n = int(argv[2]) if len(argv) > 2 else 16
     first = int(argv[3]) if len(argv) > 3 else 900
     start_seed = int(argv[4]) if len(argv) > 4 else 20210
-    runner = make_runner(load_policy(checkpoint))
-    sim = us_py.VecEnv(n, config_path=sim_config)
-    rng = np.random.default_rng(start_seed)
-    obs = sim.reset(list(range(first, first + n)), rng.integers(0, 2**31, n).tolist())
-    runner.reset()
+    starts = np.random.default_rng(start_seed).integers(0, 2**31, n).tolist()
     pol, tea = [], []
-    for t in range(300):
-        a = np.atleast_2d(runner.act(obs))
+    for t, sim, a in replay(checkpoint, sim_config, range(first, first + n), starts, 300):
         if t >= SETTLE:
             pol.append(a[:, :3])
             tea.append(np.asarray(sim.teacher_actions())[:, :3])
-        obs, _ = sim.step(a)
     p, q = np.concatenate(pol), np.concatenate(tea)
     s = slope(p, q)
     share = (q * q).sum(axis=0) / (q * q).sum()  # an axis's slope means little where it is ~0

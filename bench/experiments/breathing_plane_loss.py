@@ -2,7 +2,8 @@
 "passed_it" scans of an evaluation with the policy and, at the last step where a run of at
 least 10 acceptable steps ended, prints the standard position in the probe frame (x along the
 array, y across the image plane) and the mean action of the policy and of the DAgger teacher
-(``VecEnv.teacher_actions``) over the 50 steps before.
+(``VecEnv.teacher_actions``) over the 50 steps before. CHECKPOINT: a policy or an ensemble
+directory.
 
 ``python breathing_plane_loss.py EVAL.json NAME CHECKPOINT SIM_CONFIG [N=12]``
 """
@@ -14,10 +15,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
-
-import us_py
-from us_train import common
-from us_train.rollout import PolicyRunner
+from breathing_replay import replay
 
 #: Steps of the window before the loss that the means are taken over.
 WINDOW = 50
@@ -46,19 +44,14 @@ def main(argv: list[str]) -> None:
     scans = [e for e in ev["policies"][name]["episodes"] if e["failure"] == "passed_it"][:n]
     if not scans:
         raise SystemExit(f"{eval_path}: {name} has no passed_it scans")
-    runner = PolicyRunner(common.load_model(checkpoint, "cpu").eval())
-    sim = us_py.VecEnv(len(scans), config_path=sim_config)
-    obs = sim.reset([e["phantom_seed"] for e in scans], [e["start_seed"] for e in scans])
-    runner.reset()
     target, ok, policy, teacher = [], [], [], []
-    for _ in range(int(ev["config"]["max_steps"])):
+    seeds = [e["phantom_seed"] for e in scans], [e["start_seed"] for e in scans]
+    for _, sim, a in replay(checkpoint, sim_config, *seeds, int(ev["config"]["max_steps"])):
         gt = sim.ground_truth()
-        a = np.atleast_2d(runner.act(obs))
         target.append(np.asarray(gt["target_in_probe_m"]) * 1e3)
         ok.append(np.asarray(gt["acceptable"], bool))
         policy.append(a[:, :3] * 1e3)
         teacher.append(np.asarray(sim.teacher_actions())[:, :3] * 1e3)
-        obs, _ = sim.step(a)
     target, ok, policy, teacher = map(np.array, (target, ok, policy, teacher))
     for j, e in enumerate(scans):
         k = last_loss(ok[:, j])

@@ -17,9 +17,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
-
-import us_py
-from us_train.rollout import load_policy, make_runner
+from breathing_replay import HAND, replay
 
 #: Steps of the last breath judged (us_sim::metrics: 4 s at 10 Hz).
 LAST_BREATH = 40
@@ -31,24 +29,14 @@ def main(argv: list[str]) -> None:
     n = int(argv[4]) if len(argv) > 4 else 60
     ev = json.loads(Path(eval_path).read_text())
     scans = ev["policies"][name]["episodes"][:n]
-    runner = None
-    if checkpoint != "hand":
-        runner = make_runner(load_policy(checkpoint))
-    sim = us_py.VecEnv(len(scans), config_path=sim_config)
-    obs = sim.reset([e["phantom_seed"] for e in scans], [e["start_seed"] for e in scans])
-    if runner is not None:
-        runner.reset()
-    target = []
-    for _ in range(int(ev["config"]["max_steps"])):
-        target.append(np.asarray(sim.ground_truth()["target_in_probe_m"]) * 1e3)
-        if runner is None:
-            a = np.asarray(sim.teacher_actions())
-        else:
-            a = np.atleast_2d(runner.act(obs))
-        obs, _ = sim.step(a)
+    seeds = [e["phantom_seed"] for e in scans], [e["start_seed"] for e in scans]
+    target = [
+        np.asarray(sim.ground_truth()["target_in_probe_m"]) * 1e3
+        for _, sim, _ in replay(checkpoint, sim_config, *seeds, int(ev["config"]["max_steps"]))
+    ]
     last = np.array(target)[-LAST_BREATH:]  # (steps, scans, 3) mm
     ok = np.array([e["success"] for e in scans])
-    who = "the hand" if runner is None else checkpoint
+    who = "the hand" if checkpoint == HAND else checkpoint
     for label, m in (("all", np.ones_like(ok)), ("succeeded", ok), ("failed", ~ok)):
         if not m.any():
             continue
