@@ -57,3 +57,25 @@ def test_a_bad_ensemble_file_is_refused_by_name(tmp_path, spec, message):
     (tmp_path / "ensemble.json").write_text("{members: ")
     with pytest.raises(ValueError, match="not JSON"):
         load_policy(str(tmp_path))
+
+
+def test_an_ensembles_digest_is_its_file_and_its_members_weights(tmp_path):
+    """What `us-train eval --reuse` matches an ensemble's results by: its members and gain, not
+    the evaluations written beside its file."""
+    from us_train.train.eval import checkpoint_digest
+
+    torch.manual_seed(0)
+    common.save_model(tmp_path / "m0", DengPolicy(DengConfig.tiny()), {"kind": "test"})
+    ens = tmp_path / "ens"
+    ens.mkdir()
+    (ens / "ensemble.json").write_text(json.dumps({"members": [str(tmp_path / "m0")]}))
+    digest = checkpoint_digest(str(ens))
+    (ens / "breathing_on").mkdir()
+    (ens / "breathing_on" / "eval.json").write_text("{}")
+    assert checkpoint_digest(str(ens)) == digest
+    (ens / "ensemble.json").write_text(json.dumps({"members": [str(tmp_path / "m0")], "gain": 2}))
+    with_gain = checkpoint_digest(str(ens))
+    assert with_gain != digest
+    torch.manual_seed(1)
+    common.save_model(tmp_path / "m0", DengPolicy(DengConfig.tiny()), {"kind": "test"})
+    assert checkpoint_digest(str(ens)) != with_gain

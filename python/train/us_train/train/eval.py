@@ -46,7 +46,7 @@ import us_py
 from us_train import common, stats
 from us_train.envs.vector import sized_vec_env
 from us_train.policies.deng.modeling_deng import scale_action
-from us_train.rollout import load_policy, make_runner, quality_of
+from us_train.rollout import ENSEMBLE_FILE, load_policy, make_runner, quality_of
 
 SONOGRAPHER = "sonographer"
 SEARCHING = "searching"
@@ -431,10 +431,22 @@ REUSE_KEYS = (
 
 
 def checkpoint_digest(ckpt: str) -> str:
-    """SHA-256 over a checkpoint directory's files (names and bytes); "" for a teacher."""
+    """SHA-256 over a checkpoint directory's files (names and bytes); "" for a teacher. An
+    ensemble's (``ENSEMBLE_FILE``): over its file (members and gain) and each member's digest,
+    so its weights count and whatever else lies in its directory does not."""
     if not ckpt:
         return ""
     h = hashlib.sha256()
+    spec = Path(ckpt) / ENSEMBLE_FILE
+    if spec.is_file():
+        h.update(spec.read_bytes())
+        try:  # a malformed file is load_policy's to refuse, by name
+            members = json.loads(spec.read_text()).get("members", [])
+        except (ValueError, AttributeError):
+            members = []
+        for member in members if isinstance(members, list) else []:
+            h.update(checkpoint_digest(str(member)).encode())
+        return h.hexdigest()
     for f in sorted(p for p in Path(ckpt).rglob("*") if p.is_file()):
         h.update(f.relative_to(ckpt).as_posix().encode())
         h.update(f.read_bytes())

@@ -3,10 +3,9 @@ the members, ``us_train.rollout.load_policy``): one graph that steps every membe
 raw inputs, each with its own memory, and gives the mean of their raw actions times the
 ensemble's gain, as ``us_train.rollout.EnsembleRunner`` runs them in Python. The runtime
 (crates/us_infer) carries the members' state tensors like a single policy's, member ``i``'s
-named with the prefix ``m{i}_``
-(``m0_memory_images``, ``m0_memory_images_next``, ...), so the Rust loop runs an ensemble
-without knowing it is one. ``us-train export --policy ENSEMBLE_DIR --quality QUALITY`` writes
-it (the quality graph comes from its own checkpoint).
+named with the prefix ``m{i}_`` (``m0_memory_images``, ``m0_memory_images_next``, ...), so the
+Rust loop runs an ensemble without knowing it is one. ``us-train export --policy ENSEMBLE_DIR
+--quality QUALITY`` writes it (the quality graph comes from its own checkpoint).
 """
 
 from __future__ import annotations
