@@ -94,8 +94,9 @@ def test_an_ensemble_that_cannot_be_one_graph_is_refused_by_name(ensemble_dir, t
     faster = memory_policy(3, ep, history_lag=2, execution_scale=2.0)
     with pytest.raises(ValueError, match="member 1 has execution_scale = 2.0, member 0 1.0"):
         export_ensemble.check_members([members[0], faster])
-    with pytest.raises(ValueError, match="1 member"):
-        export_ensemble.check_members(members[:1])
+    with pytest.raises(ValueError, match="no members"):
+        export_ensemble.check_members([])
+    assert export_ensemble.check_members(members[:1]) == members[:1]  # a policy with a gain
 
 
 def test_an_ensembles_gain_scales_its_mean_action_in_python_and_in_the_graph(

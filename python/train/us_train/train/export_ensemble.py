@@ -35,8 +35,8 @@ def member_prefix(i: int) -> str:
 
 def check_members(models: list[Any]) -> list[DengPolicy]:
     """The members, or a clear error where the ensemble cannot be one graph."""
-    if len(models) < 2:
-        raise ValueError(f"ensemble export: {len(models)} member(s); expected 2 or more")
+    if not models:  # one member is a policy with a gain
+        raise ValueError("ensemble export: no members; expected 1 or more")
     for i, m in enumerate(models):
         if not isinstance(m, DengPolicy):
             raise ValueError(f"ensemble export: member {i} is {type(m).__name__}; expected ours")
