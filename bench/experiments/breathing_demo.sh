@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Issue #16 in `make demo BREATHING=1`: the free-breathing policy of docs/EXPERIMENTS.md ("The
-# ensemble's gain: 91 % under free breathing") trained from the demo run D and evaluated on 200 held-out
-# breathing scans under both protocols, in the policies' own 10 Hz loop; the report then shows
-# it in its breathing table (us_train.report, RUN/breathing_10hz). Three members, each the 1 s
+# ensemble's gain: 91 % under free breathing") trained from the demo run D and evaluated on 200
+# held-out breathing scans under both protocols, in the policies' own 10 Hz loop; the report
+# then shows it in its breathing table (us_train.report, RUN/breathing_10hz). Three members, each the 1 s
 # memory recipe of breathing_10hz.sh (100 searching demonstrations on breathing patients,
 # memory cloning, 5 DAgger rounds of 64 pushed 10 Hz scans), executed as one ensemble (the
 # mean of their actions times GAIN, us_train.rollout.EnsembleRunner; `us-train export` writes it
