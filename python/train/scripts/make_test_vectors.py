@@ -185,10 +185,9 @@ def write_memory_ensemble(out: Path, seed: int) -> None:
 
     members = [memory_model(seed + 30), memory_model(seed + 40, history_since_start="translation")]
     cfg = export.ExportConfig(out=str(out), seed=seed)
-    path = export_ensemble.export_graph(members, out / "policy.onnx", cfg.opset, cfg.image_dtype)
-    diff = export_ensemble.parity(members, path, cfg.check_samples, seed, cfg.image_dtype)
-    export.check_tolerance(path, diff, cfg)
-    meta = export_ensemble.sidecar(members, path, cfg, diff, f"make_test_vectors seed {seed}")
+    meta, _ = export_ensemble.write(
+        members, out / "policy.onnx", cfg, f"make_test_vectors seed {seed}"
+    )
     common.write_json(out / "policy.json", meta)
     # Member 0 is built as memory/'s policy is, so the scan is memory/'s (not repeated here).
     feeds = memory_scan_feeds(members[0], seed)

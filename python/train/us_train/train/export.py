@@ -414,12 +414,8 @@ def _export_ensemble(cfg: ExportConfig, path: Path) -> tuple[dict[str, Any], flo
     from us_train.rollout import load_policy
     from us_train.train import export_ensemble
 
-    ensemble = load_policy(cfg.policy_checkpoint)
-    models, gain = export_ensemble.check_members(ensemble.members), ensemble.gain
-    export_ensemble.export_graph(models, path, cfg.opset, cfg.image_dtype, gain)
-    diff = export_ensemble.parity(models, path, cfg.check_samples, cfg.seed, cfg.image_dtype, gain)
-    check_tolerance(path, diff, cfg)
-    return export_ensemble.sidecar(models, path, cfg, diff, cfg.policy_checkpoint, gain), diff
+    ensemble = load_policy(cfg.policy_checkpoint)  # its members checked by the graph's export
+    return export_ensemble.write(ensemble.members, path, cfg, cfg.policy_checkpoint, ensemble.gain)
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:

@@ -140,6 +140,17 @@ def parity(
     return worst
 
 
+def write(
+    models: list[DengPolicy], path: Path, cfg: export.ExportConfig, ckpt: str, gain: float = 1.0
+) -> tuple[dict[str, Any], float]:
+    """Writes the ensemble's policy graph at ``path`` and checks it against torch
+    (``cfg.tolerance``): (its sidecar, the parity)."""
+    export_graph(models, path, cfg.opset, cfg.image_dtype, gain)
+    diff = parity(models, path, cfg.check_samples, cfg.seed, cfg.image_dtype, gain)
+    export.check_tolerance(path, diff, cfg)
+    return sidecar(models, path, cfg, diff, ckpt, gain), diff
+
+
 def sidecar(
     models: list[DengPolicy],
     path: Path,
