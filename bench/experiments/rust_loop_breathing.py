@@ -17,7 +17,6 @@ import sys
 from pathlib import Path
 
 from us_train import common
-from us_train.rollout import load_policy
 from us_train.train import eval as evaluate
 from us_train.train import export, rust_loop
 
@@ -40,18 +39,11 @@ def main(argv: list[str]) -> None:
     )
     sim_toml = evaluate.sim_config_toml(cfg)
     summary = rust_loop.run(US_RUNTIME, sim_toml, out_dir / "models", scans, out_dir / "rust")
-    rust = rust_loop.episodes(summary)
     python = ev["policies"][name]["episodes"][:n]
-    std = rust_loop.action_std(load_policy(policy))
     result = {
         "policy": policy,
         "scans": n,
-        "python": evaluate.summarize(python),
-        "rust": evaluate.summarize(rust),
-        "pair": evaluate.compare(python, rust),
-        "agreement": rust_loop.agreement(python, rust, std),
-        "replay": rust_loop.replay(sim_toml, policy, scans, rust),
-        "loop_latency": summary["sim"]["loop_latency"],
+        **rust_loop.against_python(sim_toml, policy, scans, python, summary),
     }
     common.write_json(out_dir / "rust_eval.json", result)
     agree = result["agreement"]

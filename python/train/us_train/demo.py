@@ -500,31 +500,20 @@ class Pipeline:
             **{**self.cfg["eval"], "scans": n, "sim_config": self.cfg["sim_config"]},
             policies={name: str(self.best_policy)},
         )
+        sim_toml, scans = evaluate.sim_config_toml(ev_cfg), ev_cfg.scan_list()
         result: dict[str, Any] = {"available": False, "policy": name, "scans": n}
         self.note_command("rust_eval", [self.us_runtime, "--config", str(out / "session.toml")])
         try:
-            summary = rust_loop.run(
-                self.us_runtime, evaluate.sim_config_toml(ev_cfg), self.out / "models",
-                ev_cfg.scan_list(), out,
-            )  # fmt: skip
+            summary = rust_loop.run(self.us_runtime, sim_toml, self.out / "models", scans, out)
         except RuntimeError as e:
             result["reason"] = str(e)
         else:
-            rust = rust_loop.episodes(summary)
             self._breathing_off_done.wait()  # the evaluation beside this one, in this run
             ev = json.loads((self.out / "eval_breathing_off" / "eval.json").read_text())
             python = ev["policies"][name]["episodes"][:n]
-            std = common.load_model(self.best_policy).stats().action_std
             result.update(
                 available=True,
-                python=evaluate.summarize(python),
-                rust=evaluate.summarize(rust),
-                pair=evaluate.compare(python, rust),
-                agreement=rust_loop.agreement(python, rust, std),
-                replay=rust_loop.replay(
-                    evaluate.sim_config_toml(ev_cfg), self.best_policy, ev_cfg.scan_list(), rust
-                ),
-                loop_latency=summary["sim"]["loop_latency"],
+                **rust_loop.against_python(sim_toml, self.best_policy, scans, python, summary),
                 gate=summary["controller"]["gate"],
                 policy_report=summary["policy"],
                 real_time_factor=summary["sim"]["real_time_factor"],

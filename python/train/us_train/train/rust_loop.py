@@ -158,6 +158,30 @@ def agreement(
     }
 
 
+def against_python(
+    sim_toml: str,
+    policy_checkpoint: str | Path,
+    scans: list[Scan],
+    python: list[dict[str, Any]],
+    summary: dict[str, Any],
+) -> dict[str, Any]:
+    """The Rust loop's run of a policy (``run``'s ``summary``) against the Python evaluation's
+    ``episodes`` of the same scans: each loop's summary, the paired comparison, both agreements
+    (``agreement``, ``replay``) and the Rust loop's latency."""
+    from us_train.train import eval as evaluate
+
+    rust = episodes(summary)
+    std = action_std(load_policy(str(policy_checkpoint)))
+    return {
+        "python": evaluate.summarize(python),
+        "rust": evaluate.summarize(rust),
+        "pair": evaluate.compare(python, rust),
+        "agreement": agreement(python, rust, std),
+        "replay": replay(sim_toml, policy_checkpoint, scans, rust),
+        "loop_latency": summary["sim"]["loop_latency"],
+    }
+
+
 def action_std(policy: Any) -> list[float]:
     """The action std a policy (``load_policy``'s: one, or an ``Ensemble``) normalises by: an
     ensemble's first member's."""
