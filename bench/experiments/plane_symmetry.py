@@ -17,8 +17,10 @@ import sys
 
 import cv2
 import numpy as np
+import torch
 
 import us_py
+from us_train.policies.deng.modeling_deng import to_probe_frame
 
 #: First held-out phantom.
 FIRST = 1000
@@ -29,16 +31,11 @@ SETTLE_STEPS = 2
 BLUR_PX = 4.0
 
 
-def rotation(q: np.ndarray) -> np.ndarray:
-    """Rotation matrix of a unit quaternion [w, x, y, z]."""
-    w, x, y, z = q / np.linalg.norm(q)
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
+def probe_axes(q: np.ndarray) -> np.ndarray:
+    """The probe frame's axes in ``base`` as columns, for the orientation ``q`` [w, x, y, z]:
+    row ``i`` is base axis ``i`` in the probe frame (``modeling_deng.to_probe_frame``)."""
+    eye = torch.eye(3, dtype=torch.float64)
+    return to_probe_frame(torch.as_tensor(q).expand(3, 4), eye).numpy()
 
 
 def image_at(env: us_py.Env, seed: int, position: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -60,7 +57,7 @@ def main(argv: list[str]) -> None:
     for seed in range(FIRST, FIRST + n):
         env.reset(seed, 0)
         p, q = (np.asarray(a, np.float64) for a in env.standard_plane())
-        r = rotation(q)
+        r = probe_axes(q)
         centre = image_at(env, seed, p, q)
         noise = float(np.sqrt(((image_at(env, seed, p, q) - centre) ** 2).mean()))
         for axis, name in ((1, "y (across the plane)"), (0, "x (along the array)")):
