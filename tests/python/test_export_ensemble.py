@@ -44,18 +44,29 @@ def ensemble_dir(tmp_path_factory):
     return root, ep
 
 
-def test_an_exported_ensemble_steps_like_the_ensemble_runner(ensemble_dir, tmp_path):
+def export_and_scan(root, name: str, ep: dict, out) -> tuple[dict, dict, np.ndarray, dict]:
+    """Ensemble ``name`` exported into ``out`` (its quality graph member 0's), and its graph
+    stepped through the scan ``ep`` from reset: (export.run's results, the policy sidecar, the
+    actions, the state after the scan)."""
     import onnxruntime as ort
 
-    root, ep = ensemble_dir
     res = export.run(
         export.ExportConfig(
-            policy_checkpoint=str(root / "ens"), quality_checkpoint=str(root / "m0"),
-            out=str(tmp_path / "models"), image_dtype="uint8",
+            policy_checkpoint=str(root / name), quality_checkpoint=str(root / "m0"),
+            out=str(out), image_dtype="uint8",
         )
     )  # fmt: skip
+    meta = json.loads((out / "policy.json").read_text())
+    sess = ort.InferenceSession(str(out / "policy.onnx"))
+    assert [i.name for i in sess.get_inputs()] == [i["name"] for i in meta["inputs"]]
+    reset = {s["input"]: np.zeros([1, *s["shape"][1:]], s["dtype"]) for s in meta["state"]}
+    return res, meta, *onnx_scan(sess, ep, reset)
+
+
+def test_an_exported_ensemble_steps_like_the_ensemble_runner(ensemble_dir, tmp_path):
+    root, ep = ensemble_dir
+    res, meta, got, state = export_and_scan(root, "ens", ep, tmp_path / "models")
     assert res["policy"]["max_abs_diff"] < 1e-4
-    meta = json.loads((tmp_path / "models" / "policy.json").read_text())
     names = [s["input"] for s in meta["state"]]
     assert names[:4] == ["m0_memory_images", "m0_memory_positions", "m0_memory_orientations",
                          "m0_memory_steps"]  # fmt: skip
@@ -66,11 +77,7 @@ def test_an_exported_ensemble_steps_like_the_ensemble_runner(ensemble_dir, tmp_p
     assert meta["state"][4]["shape"] == ["N", 2, 224, 224]
     assert [i["name"] for i in meta["inputs"]] == [*export.INPUT_NAMES, "position", *names]
     assert (tmp_path / "models" / "quality.json").is_file()
-    sess = ort.InferenceSession(str(tmp_path / "models" / "policy.onnx"))
-    assert [i.name for i in sess.get_inputs()] == [i["name"] for i in meta["inputs"]]
     # Stepped through a scan on its own state, the graph gives the runner's mean action.
-    reset = {s["input"]: np.zeros([1, *s["shape"][1:]], s["dtype"]) for s in meta["state"]}
-    got, state = onnx_scan(sess, ep, reset)
     want = runner_scan(make_runner(load_policy(str(root / "ens"))), ep)
     np.testing.assert_allclose(np.asarray(got), np.asarray(want), rtol=1e-4, atol=1e-6)
     # Each member's memory moves on its own: the lag-3 member holds three frames.
@@ -102,24 +109,13 @@ def test_an_ensemble_that_cannot_be_one_graph_is_refused_by_name(ensemble_dir, t
 def test_an_ensembles_gain_scales_its_mean_action_in_python_and_in_the_graph(
     ensemble_dir, tmp_path
 ):
-    import onnxruntime as ort
-
     root, ep = ensemble_dir
     plain = np.asarray(runner_scan(make_runner(load_policy(str(root / "ens"))), ep))
     scaled = np.asarray(runner_scan(make_runner(load_policy(str(root / "ens_gain"))), ep))
     # The members' memories read the scan's recorded states, so only the action is scaled.
     np.testing.assert_allclose(scaled, 1.3 * plain, rtol=1e-6, atol=1e-9)
     assert np.abs(plain).max() > 1e-4  # m: not a zero action scaled
-    res = export.run(
-        export.ExportConfig(
-            policy_checkpoint=str(root / "ens_gain"), quality_checkpoint=str(root / "m0"),
-            out=str(tmp_path / "models"), image_dtype="uint8",
-        )
-    )  # fmt: skip
+    res, meta, got, _ = export_and_scan(root, "ens_gain", ep, tmp_path / "models")
     assert res["policy"]["max_abs_diff"] < 1e-4
-    meta = json.loads((tmp_path / "models" / "policy.json").read_text())
     assert meta["ensemble_gain"] == 1.3 and meta["outputs"][0]["meaning"].startswith("1.3 x ")
-    sess = ort.InferenceSession(str(tmp_path / "models" / "policy.onnx"))
-    reset = {s["input"]: np.zeros([1, *s["shape"][1:]], s["dtype"]) for s in meta["state"]}
-    got, _ = onnx_scan(sess, ep, reset)
     np.testing.assert_allclose(np.asarray(got), scaled, rtol=1e-4, atol=1e-6)
