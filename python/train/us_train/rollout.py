@@ -113,8 +113,9 @@ class EnsembleRunner:
 
     def act(self, obs: dict[str, Any], truth: dict[str, Any] | None = None) -> np.ndarray:
         """``gain`` times the mean of the members' raw actions."""
-        mean = np.mean([np.asarray(m.act(obs, truth=truth)) for m in self.members], axis=0)
-        return mean if self.gain == 1.0 else self.gain * mean
+        return self.gain * np.mean(
+            [np.asarray(m.act(obs, truth=truth)) for m in self.members], axis=0
+        )
 
 
 def load_policy(path: str, device: torch.device | str = "cpu") -> Any:
